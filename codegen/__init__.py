@@ -1,0 +1,1 @@
+"""ftsm-fast code generator: describe (spec) → derive (model, laws) → emit (emit/)."""

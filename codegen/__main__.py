@@ -1,0 +1,61 @@
+"""Command line: ``python -m codegen {build, check-paper}``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ftsm_fast.spec import SpecError
+
+
+def _check_paper(args: argparse.Namespace) -> int:
+    from codegen.paper import check_paper, errata_table
+
+    records = check_paper()
+    if args.json:
+        keys = ("entry", "verdict", "printed", "derived", "note")
+        print(json.dumps([{k: r[k] for k in keys} for r in records], indent=2, ensure_ascii=False))
+    else:
+        print(errata_table(records))
+    return 0
+
+
+def _build(args: argparse.Namespace) -> int:
+    from codegen.build import build, check
+
+    if args.check:
+        stale = check(args.model, args.out)
+        if stale:
+            print("generated/ is stale; rerun 'python -m codegen build'. Differing files:")
+            for path in stale:
+                print(f"  {path}")
+            return 1
+        print("generated/ is up to date")
+        return 0
+    summary = build(args.model, args.out)
+    print(summary)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m codegen", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("check-paper", help="compare the paper's printed b/h/g with the derivation")
+    p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    p.set_defaults(func=_check_paper)
+    p = sub.add_parser("build", help="derive and emit kernels into generated/<model>/")
+    p.add_argument("--model", default="arm3", help="embedded model name or path to a .toml")
+    p.add_argument("--out", default=None, help="output root (default: generated/)")
+    p.add_argument("--check", action="store_true", help="exit 1 if generated/ is stale")
+    p.set_defaults(func=_build)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SpecError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

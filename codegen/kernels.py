@@ -1,0 +1,353 @@
+"""The kernel set of a model, as backend-neutral IR (symbolic definitions + outputs).
+
+A :class:`Kernel` lists its array arguments (inputs as flat symbol lists, outputs as flat
+expression lists) and a chain of named intermediate definitions. Linear algebra is done on such
+intermediates (an LDLᵀ factorisation of B, never a symbolic inverse of the trigonometric entries),
+so expression size grows polynomially with m instead of exploding.
+
+Step kernels additionally carry a :class:`Guard`: which inputs must be finite, which output is the
+conditioning measure of M0 and which safe values replace the outputs on a fault. Each backend
+implements the guard in its own idiom (branches in Numba, ``if_else`` in CasADi).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from codegen import laws
+from codegen.model import ArmModel
+
+#: Fault codes written by the step kernels.
+FAULT_OK, FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 0, 1, 2, 3
+#: A fault is raised when det(S)/trace(S)^n < RCOND_MIN for S = M0⁻¹ (a lower bound on 1/cond).
+RCOND_MIN = 1e-12
+
+#: Gain vectors, in order. Paper names: eps0 = ε0, eps1 = ε1, alpha1 = α1, gamma_p = γ', eta_p = η',
+#: gamma_pp = γ'', phi = φ. Law 31's exponents are given as odd-denominator rationals num/den.
+GAINS = {
+    "step": ("eps0", "eps1", "alpha1", "k1", "k2", "gamma_p", "eta_p", "phi", "delta_dot_mode"),
+    "law31": ("eps0", "eps1", "alpha1", "mu1", "mu2", "gamma_num", "gamma_den", "eta_num",
+              "eta_den", "phi", "delta_dot_mode"),
+    "step_free": ("k3", "k4", "gamma_pp", "phi"),
+    "observer": ("eps0", "eps1"),
+}
+
+
+@dataclass
+class Guard:
+    """Fault handling of a step kernel (see module docstring)."""
+
+    finite_inputs: tuple[str, ...]
+    rcond_output: str
+    safe: dict[str, tuple[str, ...] | float]  # output → input name to hold, or a constant
+    fault_output: str = "fault"
+
+
+@dataclass
+class Kernel:
+    """Backend-neutral kernel: ``name(inputs..., outputs...)`` writing into the outputs."""
+
+    name: str
+    doc: str
+    inputs: list[tuple[str, list[sp.Symbol]]]
+    outputs: list[tuple[str, list[sp.Expr]]]
+    defs: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
+    guard: Guard | None = None
+    scalar_inputs: tuple[str, ...] = ()
+
+
+class Chain:
+    """Named intermediate definitions with deterministic names."""
+
+    def __init__(self, prefix: str) -> None:
+        self.prefix = prefix
+        self.defs: list[tuple[sp.Symbol, sp.Expr]] = []
+
+    def let(self, name: str, expr: sp.Expr) -> sp.Expr:
+        if expr.is_Atom:
+            return expr
+        sym = sp.Symbol(f"{self.prefix}{name}", real=True)
+        self.defs.append((sym, expr))
+        return sym
+
+    def matrix(self, name: str, M: sp.Matrix) -> sp.Matrix:
+        return sp.Matrix(M.rows, M.cols, lambda i, j: self.let(f"{name}{i}{j}", M[i, j]))
+
+
+def ldl(chain: Chain, A: sp.Matrix, tag: str) -> tuple[list[list[sp.Expr]], list[sp.Expr]]:
+    """LDLᵀ of symmetric positive definite A (no square roots): L unit lower, D diagonal."""
+    n = A.rows
+    L = [[sp.Integer(0)] * n for _ in range(n)]
+    D = [sp.Integer(0)] * n
+    for j in range(n):
+        L[j][j] = sp.Integer(1)
+        D[j] = chain.let(f"{tag}D{j}", A[j, j] - sum((L[j][k] ** 2 * D[k] for k in range(j)),
+                                                      sp.Integer(0)))
+        for i in range(j + 1, n):
+            acc = A[i, j] - sum((L[i][k] * L[j][k] * D[k] for k in range(j)), sp.Integer(0))
+            L[i][j] = chain.let(f"{tag}L{i}{j}", acc / D[j])
+    return L, D
+
+
+def ldl_solve(chain: Chain, L, D, rhs: sp.Matrix, tag: str) -> sp.Matrix:
+    """Solve L D Lᵀ x = rhs by forward and back substitution."""
+    n = len(D)
+    y = [sp.Integer(0)] * n
+    for i in range(n):
+        y[i] = chain.let(f"{tag}y{i}", rhs[i] - sum((L[i][k] * y[k] for k in range(i)),
+                                                    sp.Integer(0)))
+    x = [sp.Integer(0)] * n
+    for i in reversed(range(n)):
+        x[i] = chain.let(f"{tag}x{i}", y[i] / D[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)),
+                                                         sp.Integer(0)))
+    return sp.Matrix(x)
+
+
+def ldl_inverse(chain: Chain, L, D, tag: str) -> sp.Matrix:
+    """A⁻¹ column by column from the factorisation (symmetric: only the lower half is formed)."""
+    n = len(D)
+    cols = [ldl_solve(chain, L, D, sp.eye(n)[:, j], f"{tag}{j}") for j in range(n)]
+    return sp.Matrix(n, n, lambda i, j: cols[j][i] if i >= j else cols[i][j])
+
+
+def vec(name: str, n: int) -> list[sp.Symbol]:
+    """Flat symbol list ``name_0 … name_{n−1}`` for an array argument."""
+    return [sp.Symbol(f"{name}_{i}", real=True) for i in range(n)]
+
+
+def flat(M: sp.Matrix) -> list[sp.Expr]:
+    """Row-major entries of a matrix (the layout of every matrix output)."""
+    return [M[i, j] for i in range(M.rows) for j in range(M.cols)]
+
+
+class KernelBuilder:
+    """Builds every kernel of one model from the symbolic derivation."""
+
+    def __init__(self, model: ArmModel) -> None:
+        self.model = model
+        self.m = model.m
+        self.active = list(model.spec.active)
+        self.passive = list(model.spec.passive)
+        self.n = len(self.active)
+        # Kernel argument symbols. The model's own symbols are substituted by array entries.
+        self.q, self.qd = vec("q", self.m), vec("qd", self.m)
+        self.params = vec("params", len(model.params))
+        self.to_args = dict(zip(list(model.q) + list(model.qd) + list(model.params),
+                                self.q + self.qd + self.params, strict=True))
+
+    # -- shared pieces --------------------------------------------------------------------------
+    def _dynamics(self, chain: Chain, qd_used: list[sp.Symbol] | None = None):
+        """B, n = C q̇ + g (with q̇ := qd_used) as chained definitions, and the LDLᵀ of B."""
+        sub = dict(self.to_args)
+        if qd_used is not None:
+            sub.update(dict(zip(self.model.qd, qd_used, strict=True)))
+        B = chain.matrix("b", self.model.B.xreplace(sub))
+        nb = sp.Matrix([chain.let(f"n{i}", self.model.n[i].xreplace(sub)) for i in range(self.m)])
+        L, D = ldl(chain, B, "B")
+        return B, nb, L, D
+
+    def _schur(self, chain: Chain, B: sp.Matrix) -> sp.Matrix:
+        """S = M0⁻¹ = B_aa − B_ap B_pp⁻¹ B_pa (the inverse of a principal block of B⁻¹)."""
+        a, p = self.active, self.passive
+        Baa = B.extract(a, a)
+        if not p:
+            return Baa
+        Bpp, Bpa = B.extract(p, p), B.extract(p, a)
+        Lp, Dp = ldl(chain, Bpp, "P")
+        X = sp.Matrix.hstack(*[ldl_solve(chain, Lp, Dp, Bpa[:, j], f"P{j}")
+                               for j in range(len(a))])
+        return chain.matrix("S", Baa - Bpa.T * X)
+
+    def _rcond(self, S: sp.Matrix) -> sp.Expr:
+        """det(S)/trace(S)^n ≤ λ_min/λ_max for SPD S: cheap lower bound on 1/cond(M0)."""
+        return S.det(method="berkowitz") / S.trace() ** S.rows
+
+    # -- dynamics kernels ------------------------------------------------------------------------
+    def dynamics_kernels(self) -> list[Kernel]:
+        qp = [("q", self.q), ("params", self.params)]
+        qqp = [("q", self.q), ("qd", self.qd), ("params", self.params)]
+        model, sub = self.model, self.to_args
+        out = []
+        out.append(Kernel("mass_matrix", "B(q), eq. 1 (row-major m×m).", qp,
+                          [("out", flat(model.B.xreplace(sub)))]))
+        c = Chain("_")
+        B, _, L, D = self._dynamics(c)
+        c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
+        out.append(Kernel("mass_matrix_inv", "B(q)⁻¹ via LDLᵀ (row-major m×m).", qp,
+                          [("out", flat(ldl_inverse(c, L, D, "I")))], c.defs))
+        out.append(Kernel("coriolis", "C(q, q̇) from Christoffel symbols (row-major m×m).", qqp,
+                          [("out", flat(model.C.xreplace(sub)))]))
+        out.append(Kernel("gravity", "g(q).", qp, [("out", list(model.g.xreplace(sub)))]))
+        out.append(Kernel("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp,
+                          [("out", list(model.n.xreplace(sub)))]))
+        c = Chain("_")
+        _, nb, L, D = self._dynamics(c)
+        out.append(Kernel("f", "f(q, q̇) = −B⁻¹ n (eq. 6).", qqp,
+                          [("out", list(-ldl_solve(c, L, D, nb, "F")))], c.defs))
+        c = Chain("_")
+        u = vec("u", self.m)
+        _, nb, L, D = self._dynamics(c)
+        acc = ldl_solve(c, L, D, sp.Matrix(u) - nb, "F")
+        out.append(Kernel("forward_dynamics", "q̈ = B⁻¹ (u − n) for joint torques u (m).",
+                          [("q", self.q), ("qd", self.qd), ("u", u), ("params", self.params)],
+                          [("out", list(acc))], c.defs))
+        c = Chain("_")
+        B, _, L, D = self._dynamics(c)
+        c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
+        Binv = ldl_inverse(c, L, D, "I")
+        blocks = model.blocks(Binv)
+        out.append(Kernel("M0", "M0 = B⁻¹[active, active] (eqs. 7–8; row-major n×n).", qp,
+                          [("out", flat(blocks["M0"]))], c.defs))
+        out.append(Kernel("Mprime", "M′ = B⁻¹[:, active] (eq. 51; row-major m×n).", qp,
+                          [("out", flat(blocks["Mprime"]))], list(c.defs)))
+        return out
+
+    # -- braked case: observer, laws 31/44 and the step -----------------------------------------
+    def _braked_common(self, c: Chain, gains: dict, t, dt, obs, q_ref, qd_ref, qdd_ref, e0):
+        a, n = self.active, self.n
+        B, nb, L, D = self._dynamics(c)
+        f = -ldl_solve(c, L, D, nb, "F")
+        f_a = sp.Matrix([f[i] for i in a])
+        S = self._schur(c, B)
+        z = sp.Matrix(obs[:n])
+        delta_prev = sp.Matrix(obs[n:])
+        qd_a = sp.Matrix([self.qd[i] for i in a])
+        e = sp.Matrix([self.q[i] for i in a]) - sp.Matrix(q_ref)
+        ed = qd_a - sp.Matrix(qd_ref)
+        delta, Dhat = laws.observer(z, qd_a, gains["eps0"], gains["eps1"])
+        delta = sp.Matrix([c.let(f"delta{i}", x) for i, x in enumerate(delta)])
+        Dhat = sp.Matrix([c.let(f"Dhat{i}", x) for i, x in enumerate(Dhat)])
+        delta_dot = gains["delta_dot_mode"] * (delta - delta_prev) / dt
+        s, sd = laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t)
+        s = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s)])
+        sd = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd)])
+        offset = laws.surface_accel_offset(sp.Matrix(e0), gains["phi"], t)
+        return dict(f_a=f_a, S=S, z=z, delta=delta, Dhat=Dhat, delta_dot=delta_dot, s=s, sd=sd,
+                    offset=offset, qdd_ref=sp.Matrix(qdd_ref), n=n)
+
+    def _braked_inputs(self, gain_names):
+        n = self.n
+        t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
+        g = vec("gains", len(gain_names))
+        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("obs", vec("obs", 2 * n)),
+               ("q_ref", vec("q_ref", n)), ("qd_ref", vec("qd_ref", n)),
+               ("qdd_ref", vec("qdd_ref", n)), ("e0", vec("e0", n)), ("gains", g),
+               ("params", self.params), ("dt", [dt])]
+        return ins, dict(zip(gain_names, g, strict=True)), t, dt
+
+    def braked_law_kernel(self, law: str) -> Kernel:
+        """One sample of observer + law 31 or 44 (step = law 44 with a fault guard)."""
+        key = "law31" if law == "31" else "step"
+        ins, gains, t, dt = self._braked_inputs(GAINS[key])
+        arg = dict(ins)
+        c = Chain("_")
+        p = self._braked_common(c, gains, t, dt, arg["obs"], arg["q_ref"], arg["qd_ref"],
+                                arg["qdd_ref"], arg["e0"])
+        if law == "31":
+            gains = dict(gains, gamma=(gains["gamma_num"], gains["gamma_den"]),
+                         eta=(gains["eta_num"], gains["eta_den"]))
+            sigma = [laws.sigma1(p["s"][i], p["sd"][i], gains["mu1"], gains["mu2"],
+                                 gains["gamma"], gains["eta"]) for i in range(p["n"])]
+            law_v = laws.law31_v
+        else:
+            sigma = [laws.sigma2(p["s"][i], p["sd"][i], gains["k1"], gains["k2"],
+                                 gains["gamma_p"], gains["eta_p"]) for i in range(p["n"])]
+            law_v = laws.law44_v
+        sigma = sp.Matrix([c.let(f"sigma{i}", x) for i, x in enumerate(sigma)])
+        v = law_v(p["s"], p["sd"], p["f_a"], p["qdd_ref"], p["Dhat"], p["delta_dot"],
+                  p["offset"], sigma, gains)
+        v = sp.Matrix([c.let(f"v{i}", x) for i, x in enumerate(v)])
+        u = p["S"] * v
+        # Observer update, explicit Euler over one sample: ż = D̂ + f + M0 u and M0 u = v.
+        z_next = p["z"] + dt * (p["Dhat"] + p["f_a"] + v)
+        diag = list(p["s"]) + list(p["sd"]) + list(sigma) + list(p["delta"]) + list(p["Dhat"])
+        outs = [("u", list(u)), ("obs_next", list(z_next) + list(p["delta"])), ("diag", diag)]
+        name = "law31" if law == "31" else "step"
+        doc = ("Observer (eqs. 16–18) + law 31 with real roots (Remark 1)." if law == "31" else
+               "One control sample: observer (eqs. 16–18) + law 44, with fault guard.")
+        kern = Kernel(name, doc, ins, outs, c.defs, scalar_inputs=("t", "dt"))
+        if law == "44":
+            kern.outputs.append(("rcond", [self._rcond(p["S"])]))
+            kern.guard = Guard(
+                finite_inputs=("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0",
+                               "gains", "params", "dt"),
+                rcond_output="rcond",
+                safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0},
+            )
+        return kern
+
+    def observer_kernel(self) -> Kernel:
+        n, a = self.n, self.active
+        z, u, dt = vec("z", n), vec("u", n), sp.Symbol("dt", real=True)
+        g = vec("gains", 2)
+        c = Chain("_")
+        _, nb, L, D = self._dynamics(c)
+        f = -ldl_solve(c, L, D, nb, "F")
+        Binv = ldl_inverse(c, L, D, "I")
+        M0 = self.model.blocks(Binv)["M0"]
+        qd_a = sp.Matrix([self.qd[i] for i in a])
+        delta, Dhat = laws.observer(sp.Matrix(z), qd_a, g[0], g[1])
+        zdot = Dhat + sp.Matrix([f[i] for i in a]) + M0 * sp.Matrix(u)
+        return Kernel("observer", "TSM disturbance observer eqs. 16–18, explicit Euler sample.",
+                      [("q", self.q), ("qd", self.qd), ("z", z), ("u", u), ("gains", g),
+                       ("params", self.params), ("dt", [dt])],
+                      [("z_next", list(sp.Matrix(z) + dt * zdot)), ("Dhat", list(Dhat)),
+                       ("delta", list(delta))], c.defs, scalar_inputs=("dt",))
+
+    # -- no-brake case: law 58 --------------------------------------------------------------------
+    def free_step_kernel(self) -> Kernel:
+        m = self.m
+        t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
+        g = vec("gains", len(GAINS["step_free"]))
+        gains = dict(zip(GAINS["step_free"], g, strict=True))
+        h1 = sp.Symbol("h1_hat_0", real=True)
+        q_ref, qd_ref, qdd_ref, e0 = (vec(x, m) for x in ("q_ref", "qd_ref", "qdd_ref", "e0"))
+        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("h1_hat", [h1]), ("q_ref", q_ref),
+               ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("e0", e0), ("gains", g),
+               ("params", self.params), ("dt", [dt])]
+        c = Chain("_")
+        _, nb, L, D = self._dynamics(c)
+        f = -ldl_solve(c, L, D, nb, "F")
+        Binv = ldl_inverse(c, L, D, "I")
+        Mp = c.matrix("Mp", self.model.blocks(Binv)["Mprime"])
+        e = sp.Matrix(self.q) - sp.Matrix(q_ref)
+        ed = sp.Matrix(self.qd) - sp.Matrix(qd_ref)
+        s1, sd1 = laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t)
+        s1 = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s1)])
+        sd1 = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd1)])
+        sigma = [laws.sigma3(s1[i], sd1[i], gains["k3"], gains["k4"], gains["gamma_pp"])
+                 for i in range(m)]
+        sigma = sp.Matrix([c.let(f"sigma{i}", x) for i, x in enumerate(sigma)])
+        offset = laws.surface_accel_offset(sp.Matrix(e0), gains["phi"], t)
+        w = laws.law58_w(s1, sd1, f, sp.Matrix(qdd_ref), offset, sigma, h1, gains)
+        w = sp.Matrix([c.let(f"w{i}", x) for i, x in enumerate(w)])
+        # Least-squares u3 = (M′ᵀM′)⁻¹ M′ᵀ w (M′ has full column rank n).
+        G = c.matrix("G", Mp.T * Mp)
+        Lg, Dg = ldl(c, G, "G")
+        u = ldl_solve(c, Lg, Dg, Mp.T * w, "U")
+        h1_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
+        diag = list(s1) + list(sd1) + list(sigma)
+        rcond = G.det(method="berkowitz") / G.trace() ** G.rows
+        kern = Kernel("step_free", "One control sample of the no-brake law 58 with ĥ1 (eq. 56).",
+                      ins, [("u", list(u)), ("h1_next", [h1_next]), ("diag", diag),
+                            ("rcond", [rcond])], c.defs, scalar_inputs=("t", "dt"))
+        kern.guard = Guard(
+            finite_inputs=tuple(name for name, _ in ins), rcond_output="rcond",
+            safe={"u": 0.0, "h1_next": ("h1_hat",), "diag": 0.0},
+        )
+        return kern
+
+    def all_kernels(self) -> list[Kernel]:
+        out = self.dynamics_kernels()
+        out.append(self.observer_kernel())
+        if self.passive:
+            out.append(self.braked_law_kernel("31"))
+            out.append(self.braked_law_kernel("44"))
+            out.append(self.free_step_kernel())
+        else:
+            # Fully actuated: the braked laws apply with no passive block (M0 = B⁻¹).
+            out.append(self.braked_law_kernel("31"))
+            out.append(self.braked_law_kernel("44"))
+        return out

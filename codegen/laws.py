@@ -1,0 +1,162 @@
+"""Section III of the paper as SymPy expressions: observer, surfaces, manifolds and control laws.
+
+Every law here is *derived* from its manifold and its reaching law, not copied: each function
+returns the quantity the law must place in the controlled acceleration, and the tests substitute it
+back into σ̇ to recover the reaching law exactly. Deviations from the printed formulas:
+
+* eq. 43 prints ``k2 |s|^η' sign(s)``; Section IV's σ2(0) and eq. 45 (``k2 η' |·|^{η'-1} s̈``)
+  need ``k2 |ṡ|^η' sign(ṡ)``. We follow eq. 45.
+* eq. 44 prints the k1 term as ``(k1 γ'/(η' k2)) |ṡ|^{1-η'} |s|^{γ'-1}``; the derivation gives
+  ``… |s|^{γ'-1} ṡ`` (a factor ṡ is missing in print).
+* eq. 58 needs ``M'^T (M' M'^T)^{-1}``, but M' is m×n with n < m, so M' M'^T is singular. We use
+  the least-squares inverse ``M'^+ = (M'^T M')^{-1} M'^T``; the law then cancels only the part of the
+  required acceleration that lies in range(M') (see :func:`law58_w`).
+* δ̇ in eqs. 31/44: with eq. 21, ``−D̂ + δ̇ = −D`` exactly. A sampled controller has no δ̇; we take
+  ``delta_dot_mode`` 0 → δ̇ := 0 (trust D̂, exact once the observer has converged) or 1 → the
+  backward difference of δ over one sample.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+
+def sign(x: sp.Expr) -> sp.Expr:
+    """sign(), with sign(0) = 0 as in the paper's reaching laws."""
+    return sp.sign(x)
+
+
+def real_pow(x: sp.Expr, num: sp.Expr, den: sp.Expr) -> sp.Expr:
+    """Real root x^(num/den) for odd ``den`` (Remark 1): |x|^(num/den) · sign(x)^num.
+
+    For odd den the real den-th root of a negative number exists and has the sign of x raised to
+    ``num``. The runtime refuses even denominators, where the real power is undefined.
+    """
+    return sp.Abs(x) ** (num / den) * sign(x) ** num
+
+
+def sig_pow(x: sp.Expr, p: sp.Expr) -> sp.Expr:
+    """|x|^p sign(x), the sign-preserving power of eqs. 43 and 55."""
+    return sp.Abs(x) ** p * sign(x)
+
+
+# --- TSM disturbance observer, eqs. 16–18 ---------------------------------------------------------
+
+
+def observer(z: sp.Matrix, qd_a: sp.Matrix, eps0: sp.Expr, eps1: sp.Expr) -> tuple:
+    """δ = z − q̇ (eq. 16) and D̂ = −ε0 δ − ε1 sign(δ) (eq. 18); ż = D̂ + f + M0 u (eq. 17)."""
+    delta = z - qd_a
+    Dhat = -eps0 * delta - eps1 * delta.applyfunc(sign)
+    return delta, Dhat
+
+
+# --- GSMC surfaces, eqs. 29, 32–33 and 54, 60–61 --------------------------------------------------
+
+
+def surface(e: sp.Matrix, ed: sp.Matrix, e0: sp.Matrix, phi: sp.Expr, t: sp.Expr) -> tuple:
+    """s = e − e(0) e^{−φt} and ṡ = ė + φ e(0) e^{−φt} (eqs. 29/32; 54/60)."""
+    decay = sp.exp(-phi * t)
+    return e - e0 * decay, ed + phi * e0 * decay
+
+
+def surface_accel_offset(e0: sp.Matrix, phi: sp.Expr, t: sp.Expr) -> sp.Matrix:
+    """s̈ = q̈ − q̈_d − φ² e(0) e^{−φt} (eqs. 33/61): this returns q̈_d + φ² e(0) e^{−φt}."""
+    return phi**2 * e0 * sp.exp(-phi * t)
+
+
+# --- manifolds, eqs. 30, 43, 55 and their time derivatives (per joint, scalar) ---------------------
+
+
+def sigma1(s, sd, mu1, mu2, gamma, eta):
+    """σ1 = s + μ1 s^γ + μ2 ṡ^η (eq. 30), with real roots; γ, η given as (num, den) pairs."""
+    return s + mu1 * real_pow(s, *gamma) + mu2 * real_pow(sd, *eta)
+
+
+def sigma1_dot(s, sd, sdd, mu1, mu2, gamma, eta):
+    """σ̇1 = ṡ + μ1 γ s^{γ−1} ṡ + μ2 η ṡ^{η−1} s̈ (eq. 34), real roots."""
+    g_num, g_den = gamma
+    e_num, e_den = eta
+    return (sd + mu1 * (g_num / g_den) * real_pow(s, g_num - g_den, g_den) * sd
+            + mu2 * (e_num / e_den) * real_pow(sd, e_num - e_den, e_den) * sdd)
+
+
+def sigma2(s, sd, k1, k2, gamma_p, eta_p):
+    """σ2 = s + k1 |s|^γ' sign(s) + k2 |ṡ|^η' sign(ṡ) (eq. 43 as eq. 45 and Section IV use it)."""
+    return s + k1 * sig_pow(s, gamma_p) + k2 * sig_pow(sd, eta_p)
+
+
+def sigma2_dot(s, sd, sdd, k1, k2, gamma_p, eta_p):
+    """σ̇2 = ṡ + k1 γ' |s|^{γ'−1} ṡ + k2 η' |ṡ|^{η'−1} s̈ (eq. 45)."""
+    return (sd + k1 * gamma_p * sp.Abs(s) ** (gamma_p - 1) * sd
+            + k2 * eta_p * sp.Abs(sd) ** (eta_p - 1) * sdd)
+
+
+def sigma3(s1, sd1, k3, k4, gamma_pp):
+    """σ3 = s1 + k3 |s1|^γ'' sign(s1) + k4 ṡ1 (eq. 55)."""
+    return s1 + k3 * sig_pow(s1, gamma_pp) + k4 * sd1
+
+
+def sigma3_dot(s1, sd1, sdd1, k3, k4, gamma_pp):
+    """σ̇3 = ṡ1 + k3 γ'' |s1|^{γ''−1} ṡ1 + k4 s̈1."""
+    return sd1 + k3 * gamma_pp * sp.Abs(s1) ** (gamma_pp - 1) * sd1 + k4 * sdd1
+
+
+# --- control laws: the acceleration each law must produce -----------------------------------------
+# For the braked laws the returned v is the required M0 u, so u = M0⁻¹ v (eqs. 31, 44).
+
+
+def law31_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, sigma, gains) -> sp.Matrix:
+    """M0 u of eq. 31, derived from σ̇1 = −ε0 σ1 − α1 sign σ1 (eq. 35) with D = D̂ − δ̇ (eq. 21)."""
+    eps0, alpha1, mu1, mu2 = gains["eps0"], gains["alpha1"], gains["mu1"], gains["mu2"]
+    g_num, g_den = gains["gamma"]
+    e_num, e_den = gains["eta"]
+    out = []
+    for i in range(s.rows):
+        reach = -eps0 * sigma[i] - alpha1 * sign(sigma[i])
+        lin = -sd[i] - mu1 * (g_num / g_den) * real_pow(s[i], g_num - g_den, g_den) * sd[i]
+        scale = real_pow(sd[i], e_den - e_num, e_den) / (mu2 * e_num / e_den)
+        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach))
+    return sp.Matrix(out)
+
+
+def law44_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, sigma, gains) -> sp.Matrix:
+    """M0 u2 of eq. 44, derived from σ̇2 = −ε0 σ2 − α1 sign σ2 (eq. 46) with D = D̂ − δ̇ (eq. 21)."""
+    eps0, alpha1 = gains["eps0"], gains["alpha1"]
+    k1, k2, gamma_p, eta_p = gains["k1"], gains["k2"], gains["gamma_p"], gains["eta_p"]
+    out = []
+    for i in range(s.rows):
+        reach = -eps0 * sigma[i] - alpha1 * sign(sigma[i])
+        lin = -sd[i] - k1 * gamma_p * sp.Abs(s[i]) ** (gamma_p - 1) * sd[i]
+        scale = sp.Abs(sd[i]) ** (1 - eta_p) / (eta_p * k2)
+        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach))
+    return sp.Matrix(out)
+
+
+def k5_gain(sigma: sp.Matrix, k4: sp.Expr) -> sp.Expr:
+    """k5 = k4 (σ3ᵀ sign σ3 − ‖σ3‖) (eq. 59) = k4 (‖σ3‖₁ − ‖σ3‖₂) ≥ 0."""
+    l1 = sum((x * sign(x) for x in sigma), sp.Integer(0))
+    l2 = sp.sqrt(sum((x**2 for x in sigma), sp.Integer(0)))
+    return k4 * (l1 - l2)
+
+
+def law58_w(s1, sd1, f, qdd_d, offset, sigma, h1_hat, gains) -> sp.Matrix:
+    """The acceleration w that eq. 58 asks M'u to equal, from σ̇3 of eq. 62.
+
+    u3 = M'^+ w. Only the projection of w onto range(M') is produced: with P = M' M'^+,
+    σ̇3 = −k4 sign(σ3) ĥ1 + k4 D̄ − k5 sign(σ3) + k4 (P − I) w, so the printed eq. 62 holds
+    exactly only where w ∈ range(M') (e.g. never for a generic 3-joint reference with n = 2).
+    """
+    k3, k4, gamma_pp = gains["k3"], gains["k4"], gains["gamma_pp"]
+    k5 = k5_gain(sigma, k4)
+    out = []
+    for i in range(s1.rows):
+        sg = sign(sigma[i])
+        inner = (-sd1[i] - k3 * gamma_pp * sp.Abs(s1[i]) ** (gamma_pp - 1) * sd1[i]
+                 - k4 * sg * h1_hat - k5 * sg)
+        out.append(-f[i] + qdd_d[i] + offset[i] + inner / k4)
+    return sp.Matrix(out)
+
+
+def h1_rate(sigma: sp.Matrix, k4: sp.Expr) -> sp.Expr:
+    """ĥ̇1 = k4 ‖σ3‖ (eq. 56)."""
+    return k4 * sp.sqrt(sum((x**2 for x in sigma), sp.Integer(0)))

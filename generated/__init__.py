@@ -1,0 +1,1 @@
+"""Committed output of `python -m codegen build` (ftsm_fast.generated)."""

@@ -1,0 +1,93 @@
+"""The same arm in independent rigid-body engines: Pinocchio (PyPI ``pin``) and MuJoCo.
+
+Both are built from the flattened parameter vector, so they describe exactly the arm of a
+generated model. With k_r = 1, rotor i turns rigidly with link i (ω_{i−1} + k_r q̇_i = ω_i) and
+sits on its joint axis, so it folds into link i as a point mass with an inertia on that axis.
+Neither engine represents the gyroscopic coupling of a geared rotor (k_r ≠ 1: the terms k_ri I_mi
+off the diagonal of B); building one for k_r ≠ 1 is refused rather than silently wrong.
+These engines are cross-checks and peers for benchmarks; they are not runtime dependencies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftsm_fast.spec import SpecError
+
+
+def _links(m: int, names: tuple[str, ...], values) -> list[dict[str, float]]:
+    p = dict(zip(names, (float(v) for v in values), strict=True))
+    links = []
+    for i in range(1, m + 1):
+        link = {f: p[f"{f}{i}"] for f in ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")}
+        if link["k_r"] != 1.0:
+            raise SpecError(
+                f"params: k_r{i} = {link['k_r']!r}; rigid-body engines can only represent"
+                " k_r = 1 (a geared rotor's gyroscopic coupling has no equivalent body)")
+        links.append(link)
+    return links
+
+
+def pinocchio_model(m: int, names: tuple[str, ...], values, g0: float | None = None):
+    """A ``pinocchio.Model`` of the planar arm: revolute z joints, gravity along −y."""
+    import pinocchio as pin
+
+    p = dict(zip(names, values, strict=True))
+    model = pin.Model()
+    model.gravity.linear = np.array([0.0, -float(p["g0"] if g0 is None else g0), 0.0])
+    parent, offset = 0, 0.0
+    for i, link in enumerate(_links(m, names, values), start=1):
+        placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
+        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i}")
+        model.appendBodyToJoint(
+            jid, pin.Inertia(link["m_l"], np.array([link["l"], 0.0, 0.0]),
+                             np.diag([link["I_l"]] * 3)), pin.SE3.Identity())
+        model.appendBodyToJoint(
+            jid, pin.Inertia(link["m_m"], np.zeros(3), np.diag([link["I_m"]] * 3)),
+            pin.SE3.Identity())
+        parent, offset = jid, link["a"]
+    return model
+
+
+def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
+               timestep: float = 1e-4, actuated: tuple[int, ...] | None = None) -> str:
+    """MJCF of the planar arm: hinge joints about z, gravity along −y, no contacts.
+
+    Bodies carry explicit inertials (no geoms), so MuJoCo infers nothing. ``actuated`` lists the
+    0-based joints that get a torque motor (default: all).
+    """
+    p = dict(zip(names, values, strict=True))
+    links = _links(m, names, values)
+    actuated = tuple(range(m)) if actuated is None else actuated
+
+    def body(i: int, indent: str) -> str:
+        link = links[i]
+        pos = f"{links[i - 1]['a']!r} 0 0" if i > 0 else "0 0 0"
+        inner = ""
+        if i + 1 < m:
+            inner = body(i + 1, indent + "  ")
+        return (
+            f'{indent}<body name="link{i + 1}" pos="{pos}">\n'
+            f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="0 0 1"/>\n'
+            f'{indent}  <inertial pos="{link["l"]!r} 0 0" mass="{link["m_l"]!r}"'
+            f' diaginertia="{link["I_l"]!r} {link["I_l"]!r} {link["I_l"]!r}"/>\n'
+            f'{indent}  <body name="rotor{i + 1}" pos="0 0 0">\n'
+            f'{indent}    <inertial pos="0 0 0" mass="{link["m_m"]!r}"'
+            f' diaginertia="{link["I_m"]!r} {link["I_m"]!r} {link["I_m"]!r}"/>\n'
+            f"{indent}  </body>\n{inner}"
+            f"{indent}</body>\n"
+        )
+
+    motors = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
+                     for i in actuated)
+    return (
+        f'<mujoco model="{name}">\n'
+        f'  <option gravity="0 {-float(p["g0"])!r} 0" timestep="{timestep!r}" integrator="RK4">\n'
+        '    <flag contact="disable"/>\n'
+        "  </option>\n"
+        "  <worldbody>\n"
+        f"{body(0, '    ')}"
+        "  </worldbody>\n"
+        f"  <actuator>\n{motors}  </actuator>\n"
+        "</mujoco>\n"
+    )

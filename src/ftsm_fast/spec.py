@@ -1,0 +1,209 @@
+"""Robot description: a TOML file → a validated :class:`ArmSpec`.
+
+Every error names the file, the field and the offending value, so a bad description never
+surfaces as a traceback from inside SymPy.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
+
+#: Per-link fields, in the order of the flattened parameter vector (DESIGN.md conventions).
+LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
+#: Optional top-level lists of 1-based joint numbers.
+JOINT_LISTS = ("passive", "brake")
+#: Global fields, appended after the per-link ones.
+GLOBAL_FIELDS = ("g0", "f_s", "f_d")
+MAX_LINKS = 6
+
+
+class SpecError(ValueError):
+    """A robot description is invalid; the message names file, field and value."""
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """One link of the planar arm with the motor that drives its joint (Siciliano §7.2).
+
+    ``a`` is the link length, ``l`` the distance of its centre of mass from joint i, ``m_l`` and
+    ``I_l`` its mass and centroidal inertia; ``m_m``, ``I_m``, ``k_r`` are mass, rotor inertia and
+    gear ratio of motor i, which sits on joint i's axis and is carried by link i-1.
+    """
+
+    a: float
+    l: float  # noqa: E741 - the paper's name
+    m_l: float
+    I_l: float
+    m_m: float
+    I_m: float
+    k_r: float
+    passive: bool = False
+    brake: bool = False
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """A validated planar m-link arm description."""
+
+    name: str
+    source: str
+    links: tuple[LinkSpec, ...]
+    g0: float
+    f_s: float
+    f_d: float
+
+    @property
+    def m(self) -> int:
+        """Number of joints."""
+        return len(self.links)
+
+    @property
+    def active(self) -> tuple[int, ...]:
+        """0-based indices of the actuated joints (the paper's first n joints)."""
+        return tuple(i for i, link in enumerate(self.links) if not link.passive)
+
+    @property
+    def passive(self) -> tuple[int, ...]:
+        """0-based indices of the passive joints (the paper's last r joints)."""
+        return tuple(i for i, link in enumerate(self.links) if link.passive)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """Flattened parameter names ``a1, l1, m_l1, ..., k_r<m>, g0, f_s, f_d``."""
+        return param_names(self.m)
+
+    @property
+    def param_values(self) -> tuple[float, ...]:
+        """Parameter values in the order of :attr:`param_names`."""
+        values = [getattr(link, f) for link in self.links for f in LINK_FIELDS]
+        return tuple(values + [self.g0, self.f_s, self.f_d])
+
+
+def param_names(m: int) -> tuple[str, ...]:
+    """Flattened parameter names of an m-link arm."""
+    per_link = [f"{f}{i}" for i in range(1, m + 1) for f in LINK_FIELDS]
+    return tuple(per_link + list(GLOBAL_FIELDS))
+
+
+def _number(where: str, field: str, value: object, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise SpecError(f"{where}: field '{field}' must be a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise SpecError(f"{where}: field '{field}' must be finite, got {value!r}")
+    if positive and x <= 0.0:
+        raise SpecError(f"{where}: field '{field}' must be > 0, got {value!r}")
+    if not positive and x < 0.0:
+        raise SpecError(f"{where}: field '{field}' must be >= 0, got {value!r}")
+    return x
+
+
+def _joint_list(source: str, field: str, value: object, m: int) -> tuple[int, ...]:
+    """A list of distinct 1-based joint numbers in 1..m → sorted 0-based indices."""
+    if not isinstance(value, list):
+        raise SpecError(f"{source}: field '{field}' must be a list of joint numbers, got {value!r}")
+    for j in value:
+        if isinstance(j, bool) or not isinstance(j, int):
+            raise SpecError(f"{source}: field '{field}' must hold joint numbers, got {j!r}")
+        if not 1 <= j <= m:
+            raise SpecError(f"{source}: field '{field}': joint {j} is out of range 1..{m}")
+    if len(set(value)) != len(value):
+        raise SpecError(f"{source}: field '{field}' repeats a joint: {value!r}")
+    return tuple(sorted(j - 1 for j in value))
+
+
+def spec_from_dict(data: dict, source: str) -> ArmSpec:
+    """Validate a parsed description; ``source`` names the file in error messages."""
+    known = {"name", "link", *GLOBAL_FIELDS, *JOINT_LISTS}
+    for key in data:
+        if key not in known:
+            raise SpecError(f"{source}: unknown field '{key}' (known: {', '.join(sorted(known))})")
+    for key in ("name", "link", *GLOBAL_FIELDS):
+        if key not in data:
+            raise SpecError(f"{source}: missing field '{key}'")
+    name = data["name"]
+    if not isinstance(name, str) or not name.isidentifier():
+        raise SpecError(f"{source}: field 'name' must be an identifier, got {name!r}")
+    raw_links = data["link"]
+    if not isinstance(raw_links, list) or len(raw_links) < 1:
+        raise SpecError(f"{source}: field 'link' must list at least one [[link]], got {raw_links!r}")
+    if len(raw_links) > MAX_LINKS:
+        raise SpecError(
+            f"{source}: field 'link' has {len(raw_links)} links; at most {MAX_LINKS} are supported"
+        )
+    links = []
+    for i, raw in enumerate(raw_links, start=1):
+        where = f"{source}: link {i}"
+        if not isinstance(raw, dict):
+            raise SpecError(f"{where}: must be a table, got {raw!r}")
+        for key in raw:
+            if key not in LINK_FIELDS:
+                raise SpecError(f"{where}: unknown field '{key}' (known: {', '.join(LINK_FIELDS)})")
+        values = {}
+        for field in LINK_FIELDS:
+            if field not in raw:
+                raise SpecError(f"{where}: missing field '{field}'")
+            values[field] = _number(where, field, raw[field], positive=True)
+        links.append(values)
+    passive = _joint_list(source, "passive", data.get("passive", []), len(links))
+    brake = _joint_list(source, "brake", data.get("brake", []), len(links))
+    for j in brake:
+        if j not in passive:
+            raise SpecError(f"{source}: field 'brake': joint {j + 1} is not passive")
+    links = [LinkSpec(**v, passive=i in passive, brake=i in brake) for i, v in enumerate(links)]
+    globals_ = {f: _number(source, f, data[f], positive=False) for f in GLOBAL_FIELDS}
+    spec = ArmSpec(name=name, source=source, links=tuple(links), **globals_)
+    if not spec.active:
+        raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
+    return spec
+
+
+def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides: dict | None,
+                    source: str = "params") -> tuple[float, ...]:
+    """Apply ``overrides`` (flattened name → value) to a parameter vector, validating each.
+
+    Per-link fields must be finite and > 0, ``g0``, ``f_s``, ``f_d`` finite and >= 0. An unknown
+    name lists the known ones.
+    """
+    out = dict(zip(names, values, strict=True))
+    for key, value in (overrides or {}).items():
+        if key not in out:
+            raise SpecError(f"{source}: unknown parameter '{key}' (known: {', '.join(names)})")
+        out[key] = _number(source, key, value, positive=key not in GLOBAL_FIELDS)
+    return tuple(out[n] for n in names)
+
+
+def load_spec(model: str | Path = "arm3") -> ArmSpec:
+    """Load a robot description by embedded name (``"arm3"``) or by path to a TOML file."""
+    path = Path(model)
+    if path.suffix != ".toml":
+        path = ROBOTS_DIR / f"{model}.toml"
+        if not path.is_file():
+            known = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
+            raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)}; or a .toml path)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML ({exc})") from None
+    return spec_from_dict(data, str(path))
+
+
+def uniform_spec(m: int, passive: tuple[int, ...] = (), name: str | None = None) -> ArmSpec:
+    """An m-link arm with the paper's per-link values, for scaling studies and tests.
+
+    ``passive`` holds 0-based joint indices; each passive joint gets a brake.
+    """
+    link = {"a": 1.0, "l": 0.5, "m_l": 10.0, "I_l": 1.0, "m_m": 1.0, "I_m": 1.0, "k_r": 1.0}
+    data = {"name": name or f"arm{m}", "g0": 9.81, "f_s": 0.001, "f_d": 0.001,
+            "link": [dict(link) for _ in range(m)], "passive": [i + 1 for i in passive],
+            "brake": [i + 1 for i in passive]}
+    return spec_from_dict(data, f"<uniform m={m}>")

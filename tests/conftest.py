@@ -1,0 +1,43 @@
+"""Shared fixtures: the symbolic arm3 model, random states and random parameters."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/reference_dynamics.py
+
+from ftsm_fast.spec import LINK_FIELDS, load_spec  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def arm3_symbolic():
+    from codegen.model import derive
+
+    return derive(load_spec("arm3"))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)
+
+
+def random_params(rng: np.random.Generator, m: int, *, unit_gear: bool = False) -> dict:
+    """Random positive link/motor parameters (k_r = 1 where the engines need it)."""
+    p = {}
+    for i in range(1, m + 1):
+        for f in LINK_FIELDS:
+            p[f"{f}{i}"] = float(rng.uniform(0.2, 3.0))
+        if unit_gear:
+            p[f"k_r{i}"] = 1.0
+        else:
+            p[f"k_r{i}"] = float(rng.uniform(1.0, 100.0))
+    p.update(g0=float(rng.uniform(1.0, 20.0)), f_s=0.0, f_d=0.0)
+    return p
+
+
+def random_state(rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarray]:
+    return rng.uniform(-np.pi, np.pi, m), rng.uniform(-3.0, 3.0, m)

@@ -1,0 +1,58 @@
+"""`python -m codegen check-paper` finds the paper's printed errors.
+
+Expected verdicts come from a hand derivation of the 3-link arm (Siciliano §7.2), written down
+before the tool ran: e.g. b11 must contain 2 a1 a2 m_m3 cos q2 (the printed cos q1 is wrong), and
+h33 = 0 because b33 is constant, so the printed h33 ≠ 0 is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from codegen.paper import PRINTED, check_paper
+
+EXPECTED = {
+    "b11": "typo", "b22": "ocr", "b33": "match", "b12": "match", "b13": "match", "b23": "match",
+    "h11": "typo", "h22": "match", "h33": "typo", "h12": "typo", "h13": "typo", "h21": "typo",
+    "h23": "match", "h31": "match", "h32": "typo", "g1": "ocr", "g2": "ocr", "g3": "match",
+    "Cqd": "typo", "Cqd_locked": "typo", "D90": "typo",
+}
+
+
+@pytest.fixture(scope="module")
+def records(arm3_symbolic):
+    return {r["entry"]: r for r in check_paper(arm3_symbolic)}
+
+
+def test_every_printed_entry_is_judged(records):
+    assert {p.entry for p in PRINTED} | {"Cqd", "Cqd_locked", "D90"} == set(records)
+
+
+@pytest.mark.parametrize("entry", sorted(EXPECTED))
+def test_verdict(records, entry):
+    assert records[entry]["verdict"] == EXPECTED[entry], records[entry]["note"]
+
+
+def test_typo_notes_name_the_wrong_and_the_correct_term(records):
+    assert "cos(q1)" in records["b11"]["note"] and "cos(q2)" in records["b11"]["note"]
+    assert "qd1*sin(q1)" in records["h11"]["note"]      # printed −m_m3 a1 a2 s1 q̇1
+    assert "qd2*sin(q2)" in records["h11"]["note"]      # should be −m_m3 a1 a2 s2 q̇2
+    assert "sign(q_i)" in records["D90"]["note"]
+
+
+def test_errors_are_sized_at_the_papers_parameters(records):
+    # b11's wrong term is 2 a1 a2 m_m3 (cos q1 − cos q2): at most 4 kg m² at the paper's values
+    assert 3.0 < records["b11"]["max_abs_error"] <= 4.0 + 1e-9
+    assert records["D90"]["max_abs_error"] < 1e-2  # f_s = 0.001: numerically tiny
+
+
+def test_cli_json_shape():
+    out = subprocess.run([sys.executable, "-m", "codegen", "check-paper", "--json"],
+                         capture_output=True, text=True, check=True).stdout
+    rows = json.loads(out)
+    assert all(set(r) == {"entry", "verdict", "printed", "derived", "note"} for r in rows)
+    assert {r["entry"] for r in rows} == set(EXPECTED)

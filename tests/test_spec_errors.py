@@ -1,0 +1,89 @@
+"""Bad robot descriptions fail with one clear message naming file, field and value."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+
+from ftsm_fast.spec import SpecError, load_spec, validate_params
+
+LINK = 'a = 1.0\nl = 0.5\nm_l = 10.0\nI_l = 1.0\nm_m = 1.0\nI_m = 1.0\nk_r = 1.0\n'
+
+
+def write(tmp_path, body: str) -> str:
+    path = tmp_path / "bad.toml"
+    path.write_text(textwrap.dedent(body))
+    return str(path)
+
+
+def arm(links: list[str], head: str = 'name = "x"\ng0 = 9.81\nf_s = 0.0\nf_d = 0.0\n') -> str:
+    return head + "".join(f"[[link]]\n{body}" for body in links)
+
+
+CASES = [
+    ("missing key", arm([LINK.replace("m_l = 10.0\n", "")]), ["link 1", "'m_l'", "missing"]),
+    ("unknown key", arm([LINK + "mass = 3\n"]), ["link 1", "'mass'", "unknown"]),
+    ("unknown global", arm([LINK]) + "gravity = 1\n", ["'gravity'", "unknown"]),
+    ("non-numeric", arm([LINK.replace("a = 1.0", 'a = "long"')]), ["'a'", "'long'", "number"]),
+    ("boolean as number", arm([LINK.replace("l = 0.5", "l = true")]), ["'l'", "True"]),
+    ("zero mass", arm([LINK.replace("m_l = 10.0", "m_l = 0.0")]), ["'m_l'", "0.0", "> 0"]),
+    ("negative length", arm([LINK.replace("a = 1.0", "a = -1.0")]), ["'a'", "-1.0", "> 0"]),
+    ("negative inertia", arm([LINK.replace("I_m = 1.0", "I_m = -2")]), ["'I_m'", "-2"]),
+    ("negative gravity", arm([LINK], 'name = "x"\ng0 = -9.81\nf_s = 0\nf_d = 0\n'),
+     ["'g0'", "-9.81", ">= 0"]),
+    ("missing global", arm([LINK], 'name = "x"\ng0 = 9.81\nf_s = 0\n'), ["'f_d'", "missing"]),
+    ("no active joint", arm([LINK], 'name = "x"\ng0 = 1\nf_s = 0\nf_d = 0\npassive = [1]\n'),
+     ["'passive'", "active"]),
+    ("passive index out of range", arm([LINK, LINK], 'name = "x"\ng0 = 1\nf_s = 0\nf_d = 0\n'
+                                      'passive = [3]\n'), ["'passive'", "joint 3", "1..2"]),
+    ("passive index not a number", arm([LINK, LINK], 'name = "x"\ng0 = 1\nf_s = 0\nf_d = 0\n'
+                                      'passive = ["2"]\n'), ["'passive'", "'2'"]),
+    ("no links", 'name = "x"\ng0 = 9.81\nf_s = 0\nf_d = 0\nlink = []\n', ["'link'", "at least"]),
+    ("brake on active joint", arm([LINK, LINK], 'name = "x"\ng0 = 1\nf_s = 0\nf_d = 0\n'
+                                 'brake = [2]\n'), ["'brake'", "joint 2", "not passive"]),
+    ("too many links", arm([LINK] * 7), ["'link'", "7 links"]),
+    ("not toml", "name = \n", ["not valid TOML"]),
+]
+
+
+@pytest.mark.parametrize("label, body, needles", CASES, ids=[c[0] for c in CASES])
+def test_bad_description_names_file_field_and_value(tmp_path, label, body, needles):
+    path = write(tmp_path, body)
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    message = str(info.value)
+    assert path in message
+    for needle in needles:
+        assert needle in message, f"{label}: {needle!r} not in {message!r}"
+    assert "\n" not in message
+
+
+def test_unknown_embedded_model_lists_known_ones():
+    with pytest.raises(SpecError, match="arm3"):
+        load_spec("no_such_arm")
+
+
+def test_embedded_arm3_is_the_papers_arm():
+    spec = load_spec("arm3")
+    assert spec.m == 3 and spec.passive == (2,) and spec.active == (0, 1)
+    assert spec.links[2].brake
+    values = dict(zip(spec.param_names, spec.param_values, strict=True))
+    # Section IV, after eq. 87
+    for i in (1, 2, 3):
+        assert values[f"m_m{i}"] == 1 and values[f"m_l{i}"] == 10 and values[f"l{i}"] == 0.5
+        assert values[f"I_l{i}"] == 1 and values[f"I_m{i}"] == 1 and values[f"k_r{i}"] == 1
+    assert values["a1"] == values["a2"] == 1 and values["f_s"] == values["f_d"] == 0.001
+
+
+def test_parameter_override_errors():
+    spec = load_spec("arm3")
+    names, values = spec.param_names, spec.param_values
+    with pytest.raises(SpecError, match="unknown parameter 'm_l9'"):
+        validate_params(names, values, {"m_l9": 1.0})
+    with pytest.raises(SpecError, match="'m_l1' must be > 0, got -1"):
+        validate_params(names, values, {"m_l1": -1})
+    with pytest.raises(SpecError, match="'k_r3' must be finite"):
+        validate_params(names, values, {"k_r3": float("nan")})
+    out = validate_params(names, values, {"m_l1": 12.0})
+    assert out[names.index("m_l1")] == 12.0
