@@ -32,6 +32,7 @@ def real_pow(x: sp.Expr, num: sp.Expr, den: sp.Expr) -> sp.Expr:
     For odd den the real den-th root of a negative number exists and has the sign of x raised to
     ``num``. The runtime refuses even denominators, where the real power is undefined.
     """
+    num, den = sp.sympify(num), sp.sympify(den)
     return sp.Abs(x) ** (num / den) * sign(x) ** num
 
 
@@ -74,8 +75,8 @@ def sigma1(s, sd, mu1, mu2, gamma, eta):
 
 def sigma1_dot(s, sd, sdd, mu1, mu2, gamma, eta):
     """σ̇1 = ṡ + μ1 γ s^{γ−1} ṡ + μ2 η ṡ^{η−1} s̈ (eq. 34), real roots."""
-    g_num, g_den = gamma
-    e_num, e_den = eta
+    g_num, g_den = sp.sympify(gamma)
+    e_num, e_den = sp.sympify(eta)
     return (sd + mu1 * (g_num / g_den) * real_pow(s, g_num - g_den, g_den) * sd
             + mu2 * (e_num / e_den) * real_pow(sd, e_num - e_den, e_den) * sdd)
 
@@ -108,8 +109,8 @@ def sigma3_dot(s1, sd1, sdd1, k3, k4, gamma_pp):
 def law31_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, sigma, gains) -> sp.Matrix:
     """M0 u of eq. 31, derived from σ̇1 = −ε0 σ1 − α1 sign σ1 (eq. 35) with D = D̂ − δ̇ (eq. 21)."""
     eps0, alpha1, mu1, mu2 = gains["eps0"], gains["alpha1"], gains["mu1"], gains["mu2"]
-    g_num, g_den = gains["gamma"]
-    e_num, e_den = gains["eta"]
+    g_num, g_den = sp.sympify(gains["gamma"])
+    e_num, e_den = sp.sympify(gains["eta"])
     out = []
     for i in range(s.rows):
         reach = -eps0 * sigma[i] - alpha1 * sign(sigma[i])

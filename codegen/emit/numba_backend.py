@@ -35,8 +35,9 @@ class NumbaPrinter(PythonCodePrinter):
         base, ex = expr.base, expr.exp
         b = self.parenthesize(base, 60)
         if ex.is_Integer and 0 < abs(int(ex)) <= self.config.max_int_pow:
+            # Parenthesised: the Mul printer treats a Pow as one atom (e.g. after '/').
             prod = "*".join([b] * abs(int(ex)))
-            return prod if ex > 0 else f"1.0/({prod})"
+            return f"({prod})" if ex > 0 else f"(1.0/({prod}))"
         if ex == sp.Rational(1, 2):
             return f"math.sqrt({self._print(base)})"
         if ex == sp.Rational(-1, 2):

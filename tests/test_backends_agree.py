@@ -1,0 +1,152 @@
+"""Numba, CasADi (Function and compiled C) and direct SymPy/NumPy evaluation agree to 1e-12."""
+
+from __future__ import annotations
+
+import subprocess
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+from conftest import random_params, random_state
+from step_reference import random_step_inputs, reference_step, symbolic_dynamics
+
+from ftsm_fast import load_model
+
+RTOL = 1e-12
+GEN = Path(__file__).resolve().parent.parent / "generated" / "arm3"
+STEP_INPUTS = ("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
+
+
+def close(a, b, rtol=RTOL):
+    a, b = np.asarray(a, float).ravel(), np.asarray(b, float).ravel()
+    scale = max(np.max(np.abs(b)), 1.0)
+    return np.max(np.abs(a - b)) <= rtol * scale
+
+
+@pytest.fixture(scope="module")
+def models():
+    return load_model("arm3"), load_model("arm3", backend="casadi")
+
+
+def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
+    syms = list(arm3_symbolic.q) + list(arm3_symbolic.qd) + list(arm3_symbolic.params)
+    exprs = {"mass_matrix": arm3_symbolic.B, "coriolis": arm3_symbolic.C,
+             "gravity": arm3_symbolic.g, "bias": arm3_symbolic.n}
+    fns = {k: sp.lambdify(syms, v, "numpy") for k, v in exprs.items()}
+    for _ in range(5):
+        p = random_params(rng, 3)
+        nb, ca = load_model("arm3", params=p), load_model("arm3", backend="casadi", params=p)
+        for _ in range(10):
+            q, qd = random_state(rng, 3)
+            ref = {k: np.array(fn(*q, *qd, *nb.params), dtype=float) for k, fn in fns.items()}
+            Binv = np.linalg.inv(ref["mass_matrix"])
+            ref["mass_matrix_inv"] = Binv
+            ref["f"] = -Binv @ ref["bias"].ravel()
+            u = rng.uniform(-50, 50, 3)
+            ref["forward_dynamics"] = Binv @ (u - ref["bias"].ravel())
+            ref["M0"] = Binv[:2, :2]
+            ref["Mprime"] = Binv[:, :2]
+            for model in (nb, ca):
+                got = {"mass_matrix": model.mass_matrix(q), "coriolis": model.coriolis(q, qd),
+                       "gravity": model.gravity(q), "bias": model.bias(q, qd),
+                       "mass_matrix_inv": model.mass_matrix_inv(q), "f": model.f(q, qd),
+                       "forward_dynamics": model.forward_dynamics(q, qd, u),
+                       "M0": model.M0(q), "Mprime": model.Mprime(q)}
+                for k, v in got.items():
+                    # inverses lose a few digits to conditioning; 1e-12 relative on the rest
+                    tol = RTOL * max(np.linalg.cond(ref["mass_matrix"]), 1) if k in (
+                        "mass_matrix_inv", "f", "forward_dynamics", "M0", "Mprime") else RTOL
+                    assert close(v, ref[k], tol), (model.backend, k)
+
+
+def run_numba_step(model, x):
+    k = model.kernels
+    u, obs_next, diag = np.empty(model.n), np.empty(2 * model.n), np.empty(5 * model.n)
+    fault = np.zeros(1, dtype=np.int64)
+    k.step(*[x[name] for name in STEP_INPUTS], u, obs_next, diag, fault)
+    return dict(u=u, obs_next=obs_next, diag=diag, fault=int(fault[0]))
+
+
+def run_casadi_step(model, x):
+    res = model.function("step").call({name: x[name] for name in STEP_INPUTS})
+    return {k: np.array(v, dtype=float).ravel() for k, v in res.items()}
+
+
+@pytest.mark.parametrize("mode", [0.0, 1.0])
+@pytest.mark.parametrize("eta_p", [1.0, 0.6])
+def test_step_agrees_with_numpy_reference(models, arm3_symbolic, rng, mode, eta_p):
+    nb, ca = models
+    dyn = symbolic_dynamics(arm3_symbolic, nb.params)
+    names = nb.manifest["gains"]["step"]
+    for _ in range(50):
+        x = random_step_inputs(rng, nb, mode=mode, eta_p=eta_p)
+        ref = reference_step(dyn, nb.active, x, names)
+        a, b = run_numba_step(nb, x), run_casadi_step(ca, x)
+        assert a["fault"] == 0 and b["fault"][0] == 0
+        for key in ("u", "obs_next", "diag"):
+            assert close(a[key], ref[key], 1e-10), key  # vs dense-inverse NumPy
+            assert close(a[key], b[key]), key           # Numba vs CasADi: same DAG
+
+
+C_MAIN = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "arm3.h"
+/* Reads the step's inputs (in order) as doubles from stdin, prints u, obs_next, diag, fault. */
+int main(void) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, i, k;
+  double in[64], out[32];
+  if (arm3_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w)) return 1;
+  /* CasADi needs sz_arg/sz_res pointer slots, which may exceed n_in/n_out */
+  const double **arg = malloc(sizeof(double *) * sz_arg);
+  double **res = malloc(sizeof(double *) * sz_res);
+  casadi_int *iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
+  double *w = malloc(sizeof(double) * (sz_w + 1));
+  for (i = 0; i < 64 && scanf("%lf", &in[i]) == 1; i++) {}
+  double *p = in;
+  for (k = 0; k < arm3_step_n_in(); k++) { arg[k] = p; p += arm3_step_sparsity_in(k)[0]; }
+  double *o = out;
+  for (k = 0; k < arm3_step_n_out(); k++) { res[k] = o; o += arm3_step_sparsity_out(k)[0]; }
+  if (arm3_step(arg, res, iw, w, 0)) return 2;
+  for (i = 0; i < o - out; i++) printf("%.17g\n", out[i]);
+  free(iw); free(w); free(arg); free(res);
+  return 0;
+}
+"""
+
+
+def test_generated_c_compiles_with_werror_and_matches_python(models, rng, tmp_path):
+    nb, _ = models
+    (tmp_path / "main.c").write_text(textwrap.dedent(C_MAIN))
+    exe = tmp_path / "step_c"
+    subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", f"-I{GEN / 'c'}",
+                    str(tmp_path / "main.c"), str(GEN / "c" / "arm3.c"), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True, text=True)
+    for mode in (0.0, 1.0):
+        x = random_step_inputs(rng, nb, mode=mode, eta_p=0.7)
+        flat_in = np.concatenate([np.atleast_1d(np.asarray(x[k], float)) for k in STEP_INPUTS])
+        out = subprocess.run([str(exe)], input="\n".join(repr(float(v)) for v in flat_in),
+                             capture_output=True, text=True, check=True).stdout
+        got = np.array([float(v) for v in out.split()])
+        ref = run_numba_step(nb, x)
+        want = np.concatenate([ref["u"], ref["obs_next"], ref["diag"], [ref["fault"]]])
+        assert got.shape == want.shape
+        assert close(got, want)
+
+
+def test_law31_kernel_agrees_between_backends(models, rng):
+    nb, ca = models
+    names = nb.manifest["gains"]["law31"]
+    g = dict(eps0=2.0, eps1=5.2, alpha1=2.9, mu1=1.0, mu2=0.4, gamma_num=5, gamma_den=3,
+             eta_num=3, eta_den=5, phi=2.0, delta_dot_mode=1.0)
+    for _ in range(20):
+        x = random_step_inputs(rng, nb)
+        x["gains"] = np.array([float(g[k]) for k in names])
+        u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
+        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, obs, diag)
+        res = ca.function("law31").call({k: x[k] for k in STEP_INPUTS})
+        assert np.all(np.isfinite(u))
+        assert close(u, np.array(res["u"]).ravel())
+        assert close(diag, np.array(res["diag"]).ravel())

@@ -1,0 +1,93 @@
+"""A real-time step never raises and never emits NaN: bad inputs give a fault code and a safe
+command (u = 0, observer state held) in both the Numba and the CasADi/C kernels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from step_reference import random_step_inputs
+from test_backends_agree import run_casadi_step, run_numba_step
+
+from ftsm_fast import load_model
+
+FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 1, 2, 3
+
+
+@pytest.fixture(scope="module")
+def models():
+    return load_model("arm3"), load_model("arm3", backend="casadi")
+
+
+def both(models, x):
+    nb, ca = models
+    a, b = run_numba_step(nb, x), run_casadi_step(ca, x)
+    b["fault"] = int(b["fault"][0])
+    return a, b
+
+
+def assert_safe(out, x, code):
+    assert out["fault"] == code
+    assert np.all(out["u"] == 0.0)
+    held = np.where(np.isfinite(x["obs"]), x["obs"], 0.0)
+    assert np.array_equal(out["obs_next"], held)
+    assert np.all(np.isfinite(out["diag"]))
+
+
+@pytest.mark.parametrize("field, index, value", [
+    ("q", 0, np.nan), ("qd", 1, np.inf), ("obs", 2, -np.inf), ("q_ref", 1, np.nan),
+    ("gains", 0, np.nan), ("params", 2, np.inf), ("t", None, np.nan), ("dt", None, np.inf),
+])
+def test_non_finite_input_gives_fault_and_safe_command(models, rng, field, index, value):
+    x = random_step_inputs(rng, models[0])
+    if index is None:
+        x[field] = value
+    else:
+        x[field] = x[field].copy()
+        x[field][index] = value
+    for out in both(models, x):
+        assert_safe(out, x, FAULT_NONFINITE_INPUT)
+
+
+def test_ill_conditioned_M0_gives_fault(models, rng):
+    nb = models[0]
+    x = random_step_inputs(rng, nb)
+    p = dict(zip(nb.param_names, nb.params, strict=True))
+    # a heavy first link and a nearly massless, inertia-free second link: cond(M0) ~ 1e15
+    p.update({"m_l1": 1e6, "I_l1": 1e6, "m_l2": 1e-9, "I_l2": 1e-9, "I_m2": 1e-9, "m_m2": 1e-9,
+              "m_l3": 1e-9, "I_l3": 1e-9, "I_m3": 1e-9, "m_m3": 1e-9})
+    x["params"] = np.array([p[k] for k in nb.param_names])
+    for out in both(models, x):
+        assert_safe(out, x, FAULT_ILL_CONDITIONED)
+
+
+def test_non_finite_output_gives_fault(models, rng):
+    # δ̇ by backward difference with dt = 0 divides by zero: inf must not leave the step
+    x = random_step_inputs(rng, models[0], mode=1.0)
+    x["dt"] = 0.0
+    for out in both(models, x):
+        assert_safe(out, x, FAULT_NONFINITE_OUTPUT)
+
+
+def test_free_step_fault_and_normal_operation(rng):
+    nb = load_model("arm3")
+    ca = load_model("arm3", backend="casadi")
+    names = nb.manifest["gains"]["step_free"]
+    g = np.array([{"k3": 5.0, "k4": 0.1, "gamma_pp": 9 / 7, "phi": 2.0}[k] for k in names])
+    x = dict(t=0.3, q=rng.uniform(-1, 1, 3), qd=rng.uniform(-1, 1, 3), h1_hat=np.array([0.2]),
+             q_ref=rng.uniform(-1, 1, 3), qd_ref=rng.uniform(-1, 1, 3),
+             qdd_ref=rng.uniform(-1, 1, 3), e0=rng.uniform(-1, 1, 3), gains=g,
+             params=nb.params.copy(), dt=1e-3)
+    order = [name for name, _ in nb.manifest["kernels"]["step_free"]["inputs"].items()]
+    for bad in (None, "q"):
+        y = dict(x)
+        if bad:
+            y[bad] = np.array([np.nan, 0.0, 0.0])
+        u, h1n, diag = np.empty(2), np.empty(1), np.empty(9)
+        fault = np.zeros(1, dtype=np.int64)
+        nb.kernels.step_free(*[y[k] for k in order], u, h1n, diag, fault)
+        res = ca.function("step_free").call({k: y[k] for k in order})
+        assert int(fault[0]) == int(res["fault"]) == (FAULT_NONFINITE_INPUT if bad else 0)
+        assert np.allclose(u, np.array(res["u"]).ravel(), rtol=1e-12, atol=1e-12)
+        assert np.all(np.isfinite(u)) and np.all(np.isfinite(diag))
+        if not bad:
+            assert h1n[0] > y["h1_hat"][0]  # ĥ̇1 = k4 ‖σ3‖ > 0
