@@ -26,12 +26,35 @@ RCOND_MIN = 1e-12
 
 #: Gain vectors, in order. Paper names: eps0 = ε0, eps1 = ε1, alpha1 = α1, gamma_p = γ', eta_p = η',
 #: gamma_pp = γ'', phi = φ. Law 31's exponents are given as odd-denominator rationals num/den.
+#: ``width`` is the boundary-layer width of the sat/tanh variants; lam, kp, kd are baseline gains.
+_LAW44 = ("eps0", "eps1", "alpha1", "k1", "k2", "gamma_p", "eta_p", "phi", "delta_dot_mode")
 GAINS = {
-    "step": ("eps0", "eps1", "alpha1", "k1", "k2", "gamma_p", "eta_p", "phi", "delta_dot_mode"),
+    "step": _LAW44,
+    "step_sat": _LAW44 + ("width",),
+    "step_tanh": _LAW44 + ("width",),
+    "step_implicit": _LAW44,
     "law31": ("eps0", "eps1", "alpha1", "mu1", "mu2", "gamma_num", "gamma_den", "eta_num",
               "eta_den", "phi", "delta_dot_mode"),
+    "baseline_smc": ("eps0", "eps1", "alpha1", "lam", "delta_dot_mode"),
+    "baseline_ctc": ("eps0", "eps1", "kp", "kd", "delta_dot_mode"),
     "step_free": ("k3", "k4", "gamma_pp", "phi"),
     "observer": ("eps0", "eps1"),
+}
+#: Braked-case step kernels: name → (law, switching function of observer and reaching law).
+BRAKED_STEPS = {
+    "step": ("44", "sign"),
+    "step_sat": ("44", "sat"),
+    "step_tanh": ("44", "tanh"),
+    "step_implicit": ("44", "implicit"),
+    "law31": ("31", "sign"),
+    "baseline_smc": ("smc", "sign"),
+    "baseline_ctc": ("ctc", "sign"),
+}
+_DOCS = {
+    "44": "observer (eqs. 16–18) + law 44",
+    "31": "observer (eqs. 16–18) + law 31 with real roots (Remark 1)",
+    "smc": "observer + conventional linear-surface SMC (baseline, not in the paper)",
+    "ctc": "observer + computed-torque PD (baseline, not in the paper)",
 }
 
 
@@ -204,29 +227,7 @@ class KernelBuilder:
                           [("out", flat(blocks["Mprime"]))], list(c.defs)))
         return out
 
-    # -- braked case: observer, laws 31/44 and the step -----------------------------------------
-    def _braked_common(self, c: Chain, gains: dict, t, dt, obs, q_ref, qd_ref, qdd_ref, e0):
-        a, n = self.active, self.n
-        B, nb, L, D = self._dynamics(c)
-        f = -ldl_solve(c, L, D, nb, "F")
-        f_a = sp.Matrix([f[i] for i in a])
-        S = self._schur(c, B)
-        z = sp.Matrix(obs[:n])
-        delta_prev = sp.Matrix(obs[n:])
-        qd_a = sp.Matrix([self.qd[i] for i in a])
-        e = sp.Matrix([self.q[i] for i in a]) - sp.Matrix(q_ref)
-        ed = qd_a - sp.Matrix(qd_ref)
-        delta, Dhat = laws.observer(z, qd_a, gains["eps0"], gains["eps1"])
-        delta = sp.Matrix([c.let(f"delta{i}", x) for i, x in enumerate(delta)])
-        Dhat = sp.Matrix([c.let(f"Dhat{i}", x) for i, x in enumerate(Dhat)])
-        delta_dot = gains["delta_dot_mode"] * (delta - delta_prev) / dt
-        s, sd = laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t)
-        s = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s)])
-        sd = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd)])
-        offset = laws.surface_accel_offset(sp.Matrix(e0), gains["phi"], t)
-        return dict(f_a=f_a, S=S, z=z, delta=delta, Dhat=Dhat, delta_dot=delta_dot, s=s, sd=sd,
-                    offset=offset, qdd_ref=sp.Matrix(qdd_ref), n=n)
-
+    # -- braked case: observer + laws 31/44 and baselines, one control sample each -------------
     def _braked_inputs(self, gain_names):
         n = self.n
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
@@ -237,46 +238,71 @@ class KernelBuilder:
                ("params", self.params), ("dt", [dt])]
         return ins, dict(zip(gain_names, g, strict=True)), t, dt
 
-    def braked_law_kernel(self, law: str) -> Kernel:
-        """One sample of observer + law 31 or 44 (step = law 44 with a fault guard)."""
-        key = "law31" if law == "31" else "step"
-        ins, gains, t, dt = self._braked_inputs(GAINS[key])
+    def braked_step_kernel(self, name: str) -> Kernel:
+        """One sample of observer + braked law; inputs and outputs are those of ``step``.
+
+        Outputs: u (n), obs_next = [z_next, δ] (2n: δ is kept for the backward difference of δ̇),
+        diag = [s, ṡ, σ, δ, D̂] (5n), fault. The observer state advances by explicit Euler of
+        ż = D̂ + f + M0 u over the sample (M0 u = v).
+        """
+        law, kind = BRAKED_STEPS[name]
+        ins, gains, t, dt = self._braked_inputs(GAINS[name])
         arg = dict(ins)
+        a, n = self.active, self.n
+        width = gains.get("width")
         c = Chain("_")
-        p = self._braked_common(c, gains, t, dt, arg["obs"], arg["q_ref"], arg["qd_ref"],
-                                arg["qdd_ref"], arg["e0"])
+        B, nb, L, D = self._dynamics(c)
+        f = -ldl_solve(c, L, D, nb, "F")
+        f_a = sp.Matrix([f[i] for i in a])
+        S = self._schur(c, B)
+        z, delta_prev = sp.Matrix(arg["obs"][:n]), sp.Matrix(arg["obs"][n:])
+        qd_a = sp.Matrix([self.qd[i] for i in a])
+        e = sp.Matrix([self.q[i] for i in a]) - sp.Matrix(arg["q_ref"])
+        ed = qd_a - sp.Matrix(arg["qd_ref"])
+        qdd_ref, e0 = sp.Matrix(arg["qdd_ref"]), sp.Matrix(arg["e0"])
+        delta, Dhat = laws.observer(z, qd_a, gains["eps0"], gains["eps1"], kind, width, dt)
+        delta = sp.Matrix([c.let(f"delta{i}", x) for i, x in enumerate(delta)])
+        Dhat = sp.Matrix([c.let(f"Dhat{i}", x) for i, x in enumerate(Dhat)])
+        delta_dot = gains["delta_dot_mode"] * (delta - delta_prev) / dt
+        if law in ("31", "44"):
+            s, sd = laws.surface(e, ed, e0, gains["phi"], t)
+        else:
+            s, sd = (e if law == "ctc" else ed + gains["lam"] * e), ed
+        s = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s)])
+        sd = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd)])
         if law == "31":
             gains = dict(gains, gamma=(gains["gamma_num"], gains["gamma_den"]),
                          eta=(gains["eta_num"], gains["eta_den"]))
-            sigma = [laws.sigma1(p["s"][i], p["sd"][i], gains["mu1"], gains["mu2"],
-                                 gains["gamma"], gains["eta"]) for i in range(p["n"])]
-            law_v = laws.law31_v
+            sigma = [laws.sigma1(s[i], sd[i], gains["mu1"], gains["mu2"], gains["gamma"],
+                                 gains["eta"]) for i in range(n)]
+        elif law == "44":
+            sigma = [laws.sigma2(s[i], sd[i], gains["k1"], gains["k2"], gains["gamma_p"],
+                                 gains["eta_p"]) for i in range(n)]
         else:
-            sigma = [laws.sigma2(p["s"][i], p["sd"][i], gains["k1"], gains["k2"],
-                                 gains["gamma_p"], gains["eta_p"]) for i in range(p["n"])]
-            law_v = laws.law44_v
+            sigma = list(s) if law == "smc" else [sp.Integer(0)] * n
         sigma = sp.Matrix([c.let(f"sigma{i}", x) for i, x in enumerate(sigma)])
-        v = law_v(p["s"], p["sd"], p["f_a"], p["qdd_ref"], p["Dhat"], p["delta_dot"],
-                  p["offset"], sigma, gains)
+        if law == "ctc":
+            v = laws.law_ctc_v(e, ed, f_a, qdd_ref, Dhat, delta_dot, gains["kp"], gains["kd"])
+        else:
+            reach = laws.reaching_law(sigma, gains["eps0"], gains["alpha1"], kind, width, dt)
+            reach = sp.Matrix([c.let(f"reach{i}", x) for i, x in enumerate(reach)])
+            if law == "smc":
+                v = laws.law_smc_v(e, ed, f_a, qdd_ref, Dhat, delta_dot, reach, gains["lam"])
+            else:
+                offset = laws.surface_accel_offset(e0, gains["phi"], t)
+                law_v = laws.law31_v if law == "31" else laws.law44_v
+                v = law_v(s, sd, f_a, qdd_ref, Dhat, delta_dot, offset, reach, gains)
         v = sp.Matrix([c.let(f"v{i}", x) for i, x in enumerate(v)])
-        u = p["S"] * v
-        # Observer update, explicit Euler over one sample: ż = D̂ + f + M0 u and M0 u = v.
-        z_next = p["z"] + dt * (p["Dhat"] + p["f_a"] + v)
-        diag = list(p["s"]) + list(p["sd"]) + list(sigma) + list(p["delta"]) + list(p["Dhat"])
-        outs = [("u", list(u)), ("obs_next", list(z_next) + list(p["delta"])), ("diag", diag)]
-        name = "law31" if law == "31" else "step"
-        doc = ("Observer (eqs. 16–18) + law 31 with real roots (Remark 1)." if law == "31" else
-               "One control sample: observer (eqs. 16–18) + law 44, with fault guard.")
-        kern = Kernel(name, doc, ins, outs, c.defs, scalar_inputs=("t", "dt"))
-        if law == "44":
-            kern.outputs.append(("rcond", [self._rcond(p["S"])]))
-            kern.guard = Guard(
-                finite_inputs=("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0",
-                               "gains", "params", "dt"),
-                rcond_output="rcond",
-                safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0},
-            )
-        return kern
+        u = S * v
+        z_next = z + dt * (Dhat + f_a + v)
+        diag = list(s) + list(sd) + list(sigma) + list(delta) + list(Dhat)
+        outs = [("u", list(u)), ("obs_next", list(z_next) + list(delta)), ("diag", diag),
+                ("rcond", [self._rcond(S)])]
+        switch = "" if kind == "sign" else f", {kind} switching"
+        doc = f"One control sample: {_DOCS[law]}{switch}; fault-guarded."
+        return Kernel(name, doc, ins, outs, c.defs, scalar_inputs=("t", "dt"), guard=Guard(
+            finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
+            safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0}))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active
@@ -342,12 +368,8 @@ class KernelBuilder:
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
+        # Fully actuated arms (no passive joint) use the braked laws with M0 = B⁻¹.
+        out += [self.braked_step_kernel(name) for name in BRAKED_STEPS]
         if self.passive:
-            out.append(self.braked_law_kernel("31"))
-            out.append(self.braked_law_kernel("44"))
             out.append(self.free_step_kernel())
-        else:
-            # Fully actuated: the braked laws apply with no passive block (M0 = B⁻¹).
-            out.append(self.braked_law_kernel("31"))
-            out.append(self.braked_law_kernel("44"))
         return out

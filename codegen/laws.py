@@ -44,10 +44,49 @@ def sig_pow(x: sp.Expr, p: sp.Expr) -> sp.Expr:
 # --- TSM disturbance observer, eqs. 16–18 ---------------------------------------------------------
 
 
-def observer(z: sp.Matrix, qd_a: sp.Matrix, eps0: sp.Expr, eps1: sp.Expr) -> tuple:
-    """δ = z − q̇ (eq. 16) and D̂ = −ε0 δ − ε1 sign(δ) (eq. 18); ż = D̂ + f + M0 u (eq. 17)."""
+def switch(x: sp.Expr, kind: str, width: sp.Expr) -> sp.Expr:
+    """Switching function: ``sign`` (the paper), or a ``sat``/``tanh`` boundary layer of ``width``."""
+    if kind == "sign":
+        return sign(x)
+    if kind == "sat":
+        return sp.Max(-1, sp.Min(1, x / width))
+    if kind == "tanh":
+        return sp.tanh(x / width)
+    raise ValueError(f"unknown switching function {kind!r}")
+
+
+def implicit_reaching(x: sp.Expr, lin: sp.Expr, sw: sp.Expr, dt: sp.Expr) -> tuple:
+    """Implicit (Acary–Brogliato) Euler step of ẋ = −lin·x − sw·Sgn(x) over one sample dt.
+
+    Solves x⁺(1 + dt·lin) + dt·sw·ξ = x with ξ ∈ Sgn(x⁺) (set-valued sign): ξ = sat(x/(dt·sw)),
+    x⁺ = (x − dt·sw·ξ)/(1 + dt·lin). Returns (ξ, x⁺). Unlike sign(x) at a finite rate, ξ lands on
+    the manifold in one sample instead of chattering around it, with no width to tune.
+    """
+    xi = sp.Max(-1, sp.Min(1, x / (dt * sw)))
+    return xi, (x - dt * sw * xi) / (1 + dt * lin)
+
+
+def reaching_law(sigma: sp.Matrix, eps0, alpha1, kind: str, width=None, dt=None) -> sp.Matrix:
+    """σ̇ = −ε0 σ − α1 sign σ (eqs. 35/46), or its boundary-layer / implicit discretisation."""
+    out = []
+    for x in sigma:
+        if kind == "implicit":
+            xi, x_next = implicit_reaching(x, eps0, alpha1, dt)
+            out.append(-eps0 * x_next - alpha1 * xi)
+        else:
+            out.append(-eps0 * x - alpha1 * switch(x, kind, width))
+    return sp.Matrix(out)
+
+
+def observer(z: sp.Matrix, qd_a: sp.Matrix, eps0, eps1, kind: str = "sign", width=None,
+             dt=None) -> tuple:
+    """δ = z − q̇ (eq. 16) and D̂ = −ε0 δ − ε1 sign(δ) (eq. 18); ż = D̂ + f + M0 u (eq. 17).
+
+    With ``kind="implicit"`` D̂ = −ε0 δ⁺ − ε1 ξ from :func:`implicit_reaching`: the observer error
+    dynamics δ̇ = D̂ − D (eq. 21) discretised implicitly.
+    """
     delta = z - qd_a
-    Dhat = -eps0 * delta - eps1 * delta.applyfunc(sign)
+    Dhat = reaching_law(delta, eps0, eps1, kind, width, dt)
     return delta, Dhat
 
 
@@ -106,31 +145,43 @@ def sigma3_dot(s1, sd1, sdd1, k3, k4, gamma_pp):
 # For the braked laws the returned v is the required M0 u, so u = M0⁻¹ v (eqs. 31, 44).
 
 
-def law31_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, sigma, gains) -> sp.Matrix:
-    """M0 u of eq. 31, derived from σ̇1 = −ε0 σ1 − α1 sign σ1 (eq. 35) with D = D̂ − δ̇ (eq. 21)."""
-    eps0, alpha1, mu1, mu2 = gains["eps0"], gains["alpha1"], gains["mu1"], gains["mu2"]
+def law31_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, reach, gains) -> sp.Matrix:
+    """M0 u of eq. 31, derived from σ̇1 = reach (eq. 35: reach = −ε0 σ1 − α1 sign σ1) with
+    D = D̂ − δ̇ (eq. 21)."""
+    mu1, mu2 = gains["mu1"], gains["mu2"]
     g_num, g_den = sp.sympify(gains["gamma"])
     e_num, e_den = sp.sympify(gains["eta"])
     out = []
     for i in range(s.rows):
-        reach = -eps0 * sigma[i] - alpha1 * sign(sigma[i])
         lin = -sd[i] - mu1 * (g_num / g_den) * real_pow(s[i], g_num - g_den, g_den) * sd[i]
         scale = real_pow(sd[i], e_den - e_num, e_den) / (mu2 * e_num / e_den)
-        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach))
+        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach[i]))
     return sp.Matrix(out)
 
 
-def law44_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, sigma, gains) -> sp.Matrix:
-    """M0 u2 of eq. 44, derived from σ̇2 = −ε0 σ2 − α1 sign σ2 (eq. 46) with D = D̂ − δ̇ (eq. 21)."""
-    eps0, alpha1 = gains["eps0"], gains["alpha1"]
+def law44_v(s, sd, f, qdd_d, Dhat, delta_dot, offset, reach, gains) -> sp.Matrix:
+    """M0 u2 of eq. 44, derived from σ̇2 = reach (eq. 46: reach = −ε0 σ2 − α1 sign σ2) with
+    D = D̂ − δ̇ (eq. 21)."""
     k1, k2, gamma_p, eta_p = gains["k1"], gains["k2"], gains["gamma_p"], gains["eta_p"]
     out = []
     for i in range(s.rows):
-        reach = -eps0 * sigma[i] - alpha1 * sign(sigma[i])
         lin = -sd[i] - k1 * gamma_p * sp.Abs(s[i]) ** (gamma_p - 1) * sd[i]
         scale = sp.Abs(sd[i]) ** (1 - eta_p) / (eta_p * k2)
-        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach))
+        out.append(-f[i] + qdd_d[i] - Dhat[i] + delta_dot[i] + offset[i] + scale * (lin + reach[i]))
     return sp.Matrix(out)
+
+
+# --- baselines on the same observer (not from the paper) ------------------------------------------
+
+
+def law_smc_v(e, ed, f, qdd_d, Dhat, delta_dot, reach, lam) -> sp.Matrix:
+    """Conventional SMC: s = ė + λ e with ṡ = reach; M0 u = −f + q̈_d − λ ė − D̂ + δ̇ + reach."""
+    return -f + qdd_d - lam * ed - Dhat + delta_dot + reach
+
+
+def law_ctc_v(e, ed, f, qdd_d, Dhat, delta_dot, kp, kd) -> sp.Matrix:
+    """Computed-torque PD with observer: M0 u = q̈_d − K_p e − K_d ė − f − D̂ + δ̇."""
+    return qdd_d - kp * e - kd * ed - f - Dhat + delta_dot
 
 
 def k5_gain(sigma: sp.Matrix, k4: sp.Expr) -> sp.Expr:

@@ -145,7 +145,9 @@ def test_law31_kernel_agrees_between_backends(models, rng):
         x = random_step_inputs(rng, nb)
         x["gains"] = np.array([float(g[k]) for k in names])
         u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
-        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, obs, diag)
+        fault = np.zeros(1, dtype=np.int64)
+        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, obs, diag, fault)
+        assert fault[0] == 0
         res = ca.function("law31").call({k: x[k] for k in STEP_INPUTS})
         assert np.all(np.isfinite(u))
         assert close(u, np.array(res["u"]).ravel())

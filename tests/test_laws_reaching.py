@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 
+import numpy as np
 import pytest
 import sympy as sp
 
@@ -36,7 +37,8 @@ def test_law44_gives_reaching_law_46(ss, sds):
     s, sd = ss * s_, sds * sd_
     sigma = laws.sigma2(s, sd, k1, k2, gamma_p, eta_p)
     gains = dict(eps0=eps0, alpha1=alpha1, k1=k1, k2=k2, gamma_p=gamma_p, eta_p=eta_p)
-    v = laws.law44_v(M(s), M(sd), M(f), M(qdd_d), M(Dhat), M(delta_dot), M(offset), M(sigma),
+    reach = laws.reaching_law(M(sigma), eps0, alpha1, "sign")
+    v = laws.law44_v(M(s), M(sd), M(f), M(qdd_d), M(Dhat), M(delta_dot), M(offset), reach,
                      gains)[0]
     sigma_dot = laws.sigma2_dot(s, sd, sddot(v), k1, k2, gamma_p, eta_p)
     reaching = -eps0 * sigma - alpha1 * sp.sign(sigma)
@@ -50,7 +52,8 @@ def test_law31_gives_reaching_law_35_with_real_roots(ss, sds, gamma, eta):
     s, sd = ss * s_, sds * sd_
     sigma = laws.sigma1(s, sd, mu1, mu2, gamma, eta)
     gains = dict(eps0=eps0, alpha1=alpha1, mu1=mu1, mu2=mu2, gamma=gamma, eta=eta)
-    v = laws.law31_v(M(s), M(sd), M(f), M(qdd_d), M(Dhat), M(delta_dot), M(offset), M(sigma),
+    reach = laws.reaching_law(M(sigma), eps0, alpha1, "sign")
+    v = laws.law31_v(M(s), M(sd), M(f), M(qdd_d), M(Dhat), M(delta_dot), M(offset), reach,
                      gains)[0]
     sigma_dot = laws.sigma1_dot(s, sd, sddot(v), mu1, mu2, gamma, eta)
     reaching = -eps0 * sigma - alpha1 * sp.sign(sigma)
@@ -110,3 +113,19 @@ def test_schur_complement_is_inverse_of_M0():
     M0 = B.inv()[:2, :2]
     S = B[:2, :2] - B[:2, 2:] * B[2:, 2:].inv() * B[2:, :2]
     assert (M0 * S).applyfunc(sp.cancel) == sp.eye(2)
+
+
+def test_implicit_reaching_step_solves_the_inclusion():
+    """x⁺(1 + T ε0) + T α1 ξ = x with ξ ∈ Sgn(x⁺): on the manifold in one step when |x| ≤ T α1."""
+    x = sp.Symbol("x", real=True)
+    T, e0, a1 = 1e-3, 2.0, 2.9
+    xi_e, xn_e = laws.implicit_reaching(x, e0, a1, T)
+    for xv in (-1.0, -0.004, -0.0029, -1e-5, 0.0, 2e-4, 0.0029, 0.5):
+        xi, xn = float(xi_e.subs(x, xv)), float(xn_e.subs(x, xv))
+        assert xn * (1 + T * e0) + T * a1 * xi == pytest.approx(xv, abs=1e-15)
+        on_manifold = abs(xn) < 1e-15  # zero up to roundoff
+        if not on_manifold:
+            assert xi == np.sign(xn)
+        else:
+            assert -1.0 <= xi <= 1.0
+        assert on_manifold == (abs(xv) <= T * a1)

@@ -67,6 +67,13 @@ def _to_sx(expr: sp.Expr, env: dict[sp.Symbol, ca.SX], memo: dict) -> ca.SX:
         out = ca.sin(_to_sx(expr.args[0], env, memo))
     elif isinstance(expr, sp.cos):
         out = ca.cos(_to_sx(expr.args[0], env, memo))
+    elif isinstance(expr, sp.tanh):
+        out = ca.tanh(_to_sx(expr.args[0], env, memo))
+    elif isinstance(expr, sp.Max | sp.Min):
+        fold = ca.fmax if isinstance(expr, sp.Max) else ca.fmin
+        out = _to_sx(expr.args[0], env, memo)
+        for a in expr.args[1:]:
+            out = fold(out, _to_sx(a, env, memo))
     elif isinstance(expr, sp.exp):
         out = ca.exp(_to_sx(expr.args[0], env, memo))
     elif isinstance(expr, sp.Abs):

@@ -144,8 +144,10 @@ def op_counts(program: Program) -> dict[str, int]:
                 counts["pow"] += 1
         elif isinstance(e, sp.sin | sp.cos):
             counts["trig"] += 1
-        elif isinstance(e, sp.exp):
+        elif isinstance(e, sp.exp | sp.tanh):
             counts["exp"] += 1
+        elif isinstance(e, sp.Max | sp.Min):
+            counts["abs_sign"] += len(e.args) - 1
         elif isinstance(e, sp.Abs | sp.sign):
             counts["abs_sign"] += 1
         for a in e.args:

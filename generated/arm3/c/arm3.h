@@ -197,24 +197,6 @@ int arm3_observer_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define arm3_observer_SZ_RES 3
 #define arm3_observer_SZ_IW 0
 #define arm3_observer_SZ_W 0
-int arm3_law31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int arm3_law31_checkout(void);
-void arm3_law31_release(int mem);
-void arm3_law31_incref(void);
-void arm3_law31_decref(void);
-casadi_int arm3_law31_n_in(void);
-casadi_int arm3_law31_n_out(void);
-casadi_real arm3_law31_default_in(casadi_int i);
-const char* arm3_law31_name_in(casadi_int i);
-const char* arm3_law31_name_out(casadi_int i);
-const casadi_int* arm3_law31_sparsity_in(casadi_int i);
-const casadi_int* arm3_law31_sparsity_out(casadi_int i);
-int arm3_law31_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int arm3_law31_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm3_law31_SZ_ARG 11
-#define arm3_law31_SZ_RES 3
-#define arm3_law31_SZ_IW 0
-#define arm3_law31_SZ_W 0
 int arm3_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3_step_checkout(void);
 void arm3_step_release(int mem);
@@ -233,6 +215,114 @@ int arm3_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define arm3_step_SZ_RES 4
 #define arm3_step_SZ_IW 0
 #define arm3_step_SZ_W 0
+int arm3_step_sat(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_sat_checkout(void);
+void arm3_step_sat_release(int mem);
+void arm3_step_sat_incref(void);
+void arm3_step_sat_decref(void);
+casadi_int arm3_step_sat_n_in(void);
+casadi_int arm3_step_sat_n_out(void);
+casadi_real arm3_step_sat_default_in(casadi_int i);
+const char* arm3_step_sat_name_in(casadi_int i);
+const char* arm3_step_sat_name_out(casadi_int i);
+const casadi_int* arm3_step_sat_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_sat_sparsity_out(casadi_int i);
+int arm3_step_sat_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_sat_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_sat_SZ_ARG 11
+#define arm3_step_sat_SZ_RES 4
+#define arm3_step_sat_SZ_IW 0
+#define arm3_step_sat_SZ_W 0
+int arm3_step_tanh(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_tanh_checkout(void);
+void arm3_step_tanh_release(int mem);
+void arm3_step_tanh_incref(void);
+void arm3_step_tanh_decref(void);
+casadi_int arm3_step_tanh_n_in(void);
+casadi_int arm3_step_tanh_n_out(void);
+casadi_real arm3_step_tanh_default_in(casadi_int i);
+const char* arm3_step_tanh_name_in(casadi_int i);
+const char* arm3_step_tanh_name_out(casadi_int i);
+const casadi_int* arm3_step_tanh_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_tanh_sparsity_out(casadi_int i);
+int arm3_step_tanh_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_tanh_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_tanh_SZ_ARG 11
+#define arm3_step_tanh_SZ_RES 4
+#define arm3_step_tanh_SZ_IW 0
+#define arm3_step_tanh_SZ_W 0
+int arm3_step_implicit(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_implicit_checkout(void);
+void arm3_step_implicit_release(int mem);
+void arm3_step_implicit_incref(void);
+void arm3_step_implicit_decref(void);
+casadi_int arm3_step_implicit_n_in(void);
+casadi_int arm3_step_implicit_n_out(void);
+casadi_real arm3_step_implicit_default_in(casadi_int i);
+const char* arm3_step_implicit_name_in(casadi_int i);
+const char* arm3_step_implicit_name_out(casadi_int i);
+const casadi_int* arm3_step_implicit_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_implicit_sparsity_out(casadi_int i);
+int arm3_step_implicit_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_implicit_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_implicit_SZ_ARG 11
+#define arm3_step_implicit_SZ_RES 4
+#define arm3_step_implicit_SZ_IW 0
+#define arm3_step_implicit_SZ_W 0
+int arm3_law31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_law31_checkout(void);
+void arm3_law31_release(int mem);
+void arm3_law31_incref(void);
+void arm3_law31_decref(void);
+casadi_int arm3_law31_n_in(void);
+casadi_int arm3_law31_n_out(void);
+casadi_real arm3_law31_default_in(casadi_int i);
+const char* arm3_law31_name_in(casadi_int i);
+const char* arm3_law31_name_out(casadi_int i);
+const casadi_int* arm3_law31_sparsity_in(casadi_int i);
+const casadi_int* arm3_law31_sparsity_out(casadi_int i);
+int arm3_law31_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_law31_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_law31_SZ_ARG 11
+#define arm3_law31_SZ_RES 4
+#define arm3_law31_SZ_IW 0
+#define arm3_law31_SZ_W 0
+int arm3_baseline_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_baseline_smc_checkout(void);
+void arm3_baseline_smc_release(int mem);
+void arm3_baseline_smc_incref(void);
+void arm3_baseline_smc_decref(void);
+casadi_int arm3_baseline_smc_n_in(void);
+casadi_int arm3_baseline_smc_n_out(void);
+casadi_real arm3_baseline_smc_default_in(casadi_int i);
+const char* arm3_baseline_smc_name_in(casadi_int i);
+const char* arm3_baseline_smc_name_out(casadi_int i);
+const casadi_int* arm3_baseline_smc_sparsity_in(casadi_int i);
+const casadi_int* arm3_baseline_smc_sparsity_out(casadi_int i);
+int arm3_baseline_smc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_baseline_smc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_baseline_smc_SZ_ARG 11
+#define arm3_baseline_smc_SZ_RES 4
+#define arm3_baseline_smc_SZ_IW 0
+#define arm3_baseline_smc_SZ_W 0
+int arm3_baseline_ctc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_baseline_ctc_checkout(void);
+void arm3_baseline_ctc_release(int mem);
+void arm3_baseline_ctc_incref(void);
+void arm3_baseline_ctc_decref(void);
+casadi_int arm3_baseline_ctc_n_in(void);
+casadi_int arm3_baseline_ctc_n_out(void);
+casadi_real arm3_baseline_ctc_default_in(casadi_int i);
+const char* arm3_baseline_ctc_name_in(casadi_int i);
+const char* arm3_baseline_ctc_name_out(casadi_int i);
+const casadi_int* arm3_baseline_ctc_sparsity_in(casadi_int i);
+const casadi_int* arm3_baseline_ctc_sparsity_out(casadi_int i);
+int arm3_baseline_ctc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_baseline_ctc_SZ_ARG 11
+#define arm3_baseline_ctc_SZ_RES 4
+#define arm3_baseline_ctc_SZ_IW 0
+#define arm3_baseline_ctc_SZ_W 0
 int arm3_step_free(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3_step_free_checkout(void);
 void arm3_step_free_release(int mem);

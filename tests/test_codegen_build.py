@@ -1,0 +1,122 @@
+"""`python -m codegen build`: deterministic, stale output detected, every model packaged, printers
+faithful to the expressions they print, any m builds."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from codegen.build import build, check
+from codegen.emit.numba_backend import NumbaConfig, NumbaPrinter
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def test_committed_generated_is_not_stale():
+    proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--check"], cwd=REPO,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_build_is_byte_identical_on_rerun(tmp_path):
+    build("arm3", tmp_path / "a")
+    build("arm3", tmp_path / "b")
+    files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*")
+                   if p.is_file())
+    assert len(files) > 10
+    for rel in files:
+        assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
+
+
+def test_check_names_stale_missing_and_extra_files(tmp_path):
+    build("arm3", tmp_path)
+    assert check("arm3", tmp_path) == []
+    with open(tmp_path / "arm3" / "kernels.py", "a") as fh:
+        fh.write("# edited\n")
+    (tmp_path / "arm3" / "step.casadi").unlink()
+    (tmp_path / "arm3" / "left_over.casadi").write_text("x")
+    stale = check("arm3", tmp_path)
+    name = tmp_path.name
+    assert stale == sorted([f"{name}/arm3/kernels.py", f"{name}/arm3/left_over.casadi",
+                            f"{name}/arm3/step.casadi"])
+
+
+def test_check_detects_a_changed_model_file(tmp_path):
+    src = (REPO / "src/ftsm_fast/robots/arm3.toml").read_text()
+    model = tmp_path / "arm3.toml"
+    model.write_text(src)
+    build(model, tmp_path / "gen")
+    model.write_text(src.replace("m_l = 10.0", "m_l = 11.0", 1))
+    stale = check(model, tmp_path / "gen")
+    assert "gen/arm3/manifest.json" in stale  # input hash and parameter values changed
+
+
+def test_every_generated_model_is_packaged():
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for manifest in (REPO / "generated").glob("*/manifest.json"):
+        name = manifest.parent.name
+        assert f"ftsm_fast.generated.{name}" in cfg["packages"]
+        assert f"ftsm_fast.generated.{name}.c" in cfg["packages"]
+
+
+TRICKY = ["x/y**2", "x/(x + y)**2", "(x + y)**(-3)", "-x**2", "x**y", "x**(-y)",
+          "Abs(x)**Rational(5, 3)*sign(x)", "sqrt(x + 2)/y**4", "x*(y**2 + 1)**(-1/2)", "2**x/y**3",
+          "exp(-y*x)/(1 + x**2)**2", "1/(x*y)**3"]
+
+
+@pytest.mark.parametrize("text", TRICKY)
+def test_numba_printer_preserves_value(text):
+    x, y = sp.symbols("x y", real=True)
+    expr = sp.sympify(text, locals={"x": x, "y": y})
+    code = NumbaPrinter(NumbaConfig()).doprint(expr)
+    for xv, yv in [(0.7, 1.3), (2.1, -0.4), (1.5, 0.9)]:
+        want = float(expr.subs({x: xv, y: yv}).evalf(30))
+        got = eval(code, {"math": math, "abs": abs,
+                          "_sign": lambda v: float(np.sign(v))}, {"x": xv, "y": yv})
+        assert got == pytest.approx(want, rel=1e-13), code
+
+
+@pytest.mark.parametrize("m, passive", [(2, ()), (4, (3,)), (4, (1,))])
+def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
+    from codegen.model import derive
+    from ftsm_fast.spec import uniform_spec
+
+    spec = uniform_spec(m, passive=passive, name=f"arm{m}p{''.join(map(str, passive))}")
+    path = tmp_path / f"{spec.name}.toml"
+    links = "".join("[[link]]\na = 1.0\nl = 0.5\nm_l = 10.0\nI_l = 1.0\nm_m = 1.0\nI_m = 1.0\n"
+                    "k_r = 2.0\n" for _ in range(m))
+    lists = f"passive = {[i + 1 for i in passive]}\nbrake = {[i + 1 for i in passive]}\n"
+    path.write_text(f'name = "{spec.name}"\ng0 = 9.81\nf_s = 0.0\nf_d = 0.0\n{lists}{links}')
+    build(path, tmp_path / "gen")
+    mod_path = tmp_path / "gen" / spec.name / "kernels.py"
+    mod_spec = importlib.util.spec_from_file_location(f"k_{spec.name}", mod_path)
+    mod = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(mod)
+    from ftsm_fast.spec import load_spec
+
+    sym = derive(load_spec(path))
+    params = np.array(sym.spec.param_values)
+    rng = np.random.default_rng(m)
+    fB = sp.lambdify(list(sym.q), sym.B.subs(dict(zip(sym.params, params, strict=True))))
+    for _ in range(5):
+        q = rng.uniform(-3, 3, m)
+        B = np.array(fB(*q), dtype=float)
+        out = np.empty(m * m)
+        mod.mass_matrix_inv(q, params, out)
+        assert np.allclose(out.reshape(m, m) @ B, np.eye(m), atol=1e-12)
+        u, obs, diag = np.empty(m - len(passive)), np.empty(2 * (m - len(passive))), \
+            np.empty(5 * (m - len(passive)))
+        nact = m - len(passive)
+        fault = np.zeros(1, dtype=np.int64)
+        gains = np.array([2.0, 5.2, 2.9, 1.0, 0.4, 5 / 3, 1.0, 2.0, 0.0])
+        mod.step(0.1, q, np.zeros(m), np.zeros(2 * nact), np.zeros(nact), np.zeros(nact),
+                 np.zeros(nact), np.zeros(nact), gains, params, 1e-3, u, obs, diag, fault)
+        assert fault[0] == 0 and np.all(np.isfinite(u))
