@@ -33,6 +33,7 @@ GAINS = {
     "step_sat": _LAW44 + ("width",),
     "step_tanh": _LAW44 + ("width",),
     "step_implicit": _LAW44,
+    "step_locked": _LAW44,
     "law31": ("eps0", "eps1", "alpha1", "mu1", "mu2", "gamma_num", "gamma_den", "eta_num",
               "eta_den", "phi", "delta_dot_mode"),
     "baseline_smc": ("eps0", "eps1", "alpha1", "lam", "delta_dot_mode"),
@@ -41,8 +42,11 @@ GAINS = {
     "observer": ("eps0", "eps1"),
 }
 #: Braked-case step kernels: name → (law, switching function of observer and reaching law).
+#: ``step_locked`` uses the physically locked model, M0⁻¹ = B_aa and f_a = −B_aa⁻¹ n_a, instead
+#: of the paper's blocks of B⁻¹ (eqs. 88–91), which ignore the brake's reaction torque.
 BRAKED_STEPS = {
     "step": ("44", "sign"),
+    "step_locked": ("44", "sign"),
     "step_sat": ("44", "sat"),
     "step_tanh": ("44", "tanh"),
     "step_implicit": ("44", "implicit"),
@@ -251,10 +255,17 @@ class KernelBuilder:
         a, n = self.active, self.n
         width = gains.get("width")
         c = Chain("_")
-        B, nb, L, D = self._dynamics(c)
-        f = -ldl_solve(c, L, D, nb, "F")
-        f_a = sp.Matrix([f[i] for i in a])
-        S = self._schur(c, B)
+        if name == "step_locked":
+            qd_locked = [self.qd[i] if i in a else sp.Integer(0) for i in range(self.m)]
+            B, nb, _, _ = self._dynamics(c, qd_locked)
+            S = B.extract(a, a)
+            La, Da = ldl(c, S, "A")
+            f_a = -ldl_solve(c, La, Da, sp.Matrix([nb[i] for i in a]), "F")
+        else:
+            B, nb, L, D = self._dynamics(c)
+            f = -ldl_solve(c, L, D, nb, "F")
+            f_a = sp.Matrix([f[i] for i in a])
+            S = self._schur(c, B)
         z, delta_prev = sp.Matrix(arg["obs"][:n]), sp.Matrix(arg["obs"][n:])
         qd_a = sp.Matrix([self.qd[i] for i in a])
         e = sp.Matrix([self.q[i] for i in a]) - sp.Matrix(arg["q_ref"])
@@ -299,6 +310,7 @@ class KernelBuilder:
         outs = [("u", list(u)), ("obs_next", list(z_next) + list(delta)), ("diag", diag),
                 ("rcond", [self._rcond(S)])]
         switch = "" if kind == "sign" else f", {kind} switching"
+        switch += ", locked-joint model (M0⁻¹ = B_aa)" if name == "step_locked" else ""
         doc = f"One control sample: {_DOCS[law]}{switch}; fault-guarded."
         return Kernel(name, doc, ins, outs, c.defs, scalar_inputs=("t", "dt"), guard=Guard(
             finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",

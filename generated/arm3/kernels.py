@@ -993,6 +993,177 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
 
 
 @njit(cache=True, error_model="numpy")
+def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+    """One control sample: observer (eqs. 16–18) + law 44, locked-joint model (M0⁻¹ = B_aa); fault-guarded."""
+    if not (math.isfinite(t) and _all_finite(q) and _all_finite(qd) and _all_finite(obs) and _all_finite(q_ref) and _all_finite(qd_ref) and _all_finite(qdd_ref) and _all_finite(e0) and _all_finite(gains) and _all_finite(params) and math.isfinite(dt)):
+        fault[0] = 1
+        u[:] = 0.0
+        _hold(obs, obs_next)
+        diag[:] = 0.0
+        return
+    q_0 = q[0]
+    q_1 = q[1]
+    q_2 = q[2]
+    qd_0 = qd[0]
+    qd_1 = qd[1]
+    obs_0 = obs[0]
+    obs_1 = obs[1]
+    obs_2 = obs[2]
+    obs_3 = obs[3]
+    q_ref_0 = q_ref[0]
+    q_ref_1 = q_ref[1]
+    qd_ref_0 = qd_ref[0]
+    qd_ref_1 = qd_ref[1]
+    qdd_ref_0 = qdd_ref[0]
+    qdd_ref_1 = qdd_ref[1]
+    e0_0 = e0[0]
+    e0_1 = e0[1]
+    gains_0 = gains[0]
+    gains_1 = gains[1]
+    gains_2 = gains[2]
+    gains_3 = gains[3]
+    gains_4 = gains[4]
+    gains_5 = gains[5]
+    gains_6 = gains[6]
+    gains_7 = gains[7]
+    gains_8 = gains[8]
+    params_0 = params[0]
+    params_1 = params[1]
+    params_2 = params[2]
+    params_3 = params[3]
+    params_5 = params[5]
+    params_6 = params[6]
+    params_7 = params[7]
+    params_8 = params[8]
+    params_9 = params[9]
+    params_10 = params[10]
+    params_11 = params[11]
+    params_12 = params[12]
+    params_13 = params[13]
+    params_15 = params[15]
+    params_16 = params[16]
+    params_17 = params[17]
+    params_18 = params[18]
+    params_19 = params[19]
+    params_21 = params[21]
+    _c_q_1 = math.cos(q_1)
+    _s_q_1 = math.sin(q_1)
+    _c_q_2 = math.cos(q_2)
+    _s_q_2 = math.sin(q_2)
+    _c_q_1pq_2 = _c_q_1*_c_q_2 - _s_q_1*_s_q_2
+    _s_q_1pq_2 = _c_q_1*_s_q_2 + _c_q_2*_s_q_1
+    _c_q_0 = math.cos(q_0)
+    _s_q_0 = math.sin(q_0)
+    _c_q_0pq_1 = _c_q_0*_c_q_1 - _s_q_0*_s_q_1
+    _s_q_0pq_1 = _c_q_0*_s_q_1 + _c_q_1*_s_q_0
+    _c_q_0pq_1pq_2 = _c_q_0pq_1*_c_q_2 - _s_q_0pq_1*_s_q_2
+    x0 = (params_0*params_0)
+    x1 = _c_q_1*params_0
+    x2 = params_16*params_7
+    x3 = x1*x2
+    x4 = params_18*params_7
+    x5 = x1*x4
+    x6 = params_8*params_9
+    x7 = x1*x6
+    x8 = params_0*params_16
+    x9 = params_15*x8
+    x10 = _c_q_1pq_2*x9
+    x11 = (params_7*params_7)
+    x12 = params_15*x2
+    x13 = _c_q_2*x12
+    x14 = (params_15*params_15)*params_16 + params_17
+    x15 = params_10 + params_16*x11 + params_18*x11 + params_19 + (params_8*params_8)*params_9 + 2.0*x13 + x14
+    _b00 = (params_1*params_1)*params_2 + params_11*x0 + params_12 + params_16*x0 + params_18*x0 + params_3 + params_5*(params_6*params_6) + params_9*x0 + 2.0*x10 + x15 + 2.0*x3 + 2.0*x5 + 2.0*x7
+    _b11 = params_12*(params_13*params_13) + x15
+    x16 = params_12*params_13 + x10 + x15 + x3 + x5 + x7
+    _b01 = x16
+    _b10 = x16
+    x19 = _c_q_0pq_1pq_2*params_15*params_16*params_21
+    x20 = _c_q_0*params_21
+    x21 = params_0*x20
+    x22 = (qd_1*qd_1)
+    x23 = _s_q_1*params_0
+    x24 = x22*x23
+    x25 = _s_q_1pq_2*x9
+    x26 = 2.0*qd_0*qd_1
+    x27 = x23*x26
+    x28 = _c_q_0pq_1*params_21
+    x29 = x2*x28 + x28*x4 + x28*x6
+    _n0 = params_1*params_2*x20 + params_11*x21 + params_18*x21 + params_9*x21 + x19 - x2*x24 - x2*x27 + x20*x8 - x22*x25 - x24*x4 - x24*x6 - x25*x26 - x27*x4 - x27*x6 + x29
+    x30 = (qd_0*qd_0)
+    x31 = x23*x30
+    x32 = x19 + x25*x30
+    _n1 = x2*x31 + x29 + x31*x4 + x31*x6 + x32
+    x34 = (1.0/(_b00))
+    x35 = _b10*x34
+    _AL10 = x35
+    _Fy1 = -_AL10*_n0 + _n1
+    x36 = -_b11
+    _AD1 = -(_AL10*_AL10)*_b00 - x36
+    _Fx1 = _Fy1/_AD1
+    _Fx0 = -_AL10*_Fx1 + _n0*x34
+    x37 = obs_0 - qd_0
+    _delta0 = x37
+    _Dhat0 = -gains_0*x37 - gains_1*_sign(x37)
+    x38 = obs_1 - qd_1
+    _delta1 = x38
+    _Dhat1 = -gains_0*x38 - gains_1*_sign(x38)
+    x39 = math.exp(-gains_7*t)
+    x40 = e0_0*x39
+    _s0 = q_0 - q_ref_0 - x40
+    _sd0 = gains_7*x40 + qd_0 - qd_ref_0
+    x41 = e0_1*x39
+    _s1 = q_1 - q_ref_1 - x41
+    _sd1 = gains_7*x41 + qd_1 - qd_ref_1
+    x42 = abs(_s0)
+    x43 = abs(_sd0)
+    _sigma0 = _s0 + gains_3*x42**gains_5*_sign(_s0) + gains_4*x43**gains_6*_sign(_sd0)
+    _reach0 = -_sigma0*gains_0 - gains_2*_sign(_sigma0)
+    x44 = abs(_s1)
+    x45 = abs(_sd1)
+    _sigma1 = _s1 + gains_3*x44**gains_5*_sign(_s1) + gains_4*x45**gains_6*_sign(_sd1)
+    _reach1 = -_sigma1*gains_0 - gains_2*_sign(_sigma1)
+    x46 = gains_8/dt
+    x47 = (gains_7*gains_7)
+    x48 = gains_6 - 1.0
+    x49 = gains_5 - 1.0
+    x50 = gains_3*gains_5
+    x51 = 1.0/(gains_4*gains_6)
+    _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x40*x47 + x46*(_delta0 - obs_2) + x43**(-x48)*x51*(_reach0 - _sd0*x42**x49*x50 - _sd0)
+    _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x41*x47 + x46*(_delta1 - obs_3) + x45**(-x48)*x51*(_reach1 - _sd1*x44**x49*x50 - _sd1)
+    rcond = (_b00*_b11 - _b01*_b10)/((_b00 + _b11)*(_b00 + _b11))
+    if not (rcond > RCOND_MIN):
+        fault[0] = 2
+        u[:] = 0.0
+        _hold(obs, obs_next)
+        diag[:] = 0.0
+        return
+    u[0] = _b00*_v0 + _b01*_v1
+    u[1] = _b10*_v0 + _b11*_v1
+    obs_next[0] = dt*(_Dhat0 - _Fx0 + _v0) + obs_0
+    obs_next[1] = dt*(_Dhat1 - _Fx1 + _v1) + obs_1
+    obs_next[2] = _delta0
+    obs_next[3] = _delta1
+    diag[0] = _s0
+    diag[1] = _s1
+    diag[2] = _sd0
+    diag[3] = _sd1
+    diag[4] = _sigma0
+    diag[5] = _sigma1
+    diag[6] = _delta0
+    diag[7] = _delta1
+    diag[8] = _Dhat0
+    diag[9] = _Dhat1
+    if not (_all_finite(u) and _all_finite(obs_next) and _all_finite(diag)):
+        fault[0] = 3
+        u[:] = 0.0
+        _hold(obs, obs_next)
+        diag[:] = 0.0
+        return
+    fault[0] = FAULT_OK
+
+
+@njit(cache=True, error_model="numpy")
 def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, sat switching; fault-guarded."""
     if not (math.isfinite(t) and _all_finite(q) and _all_finite(qd) and _all_finite(obs) and _all_finite(q_ref) and _all_finite(qd_ref) and _all_finite(qdd_ref) and _all_finite(e0) and _all_finite(gains) and _all_finite(params) and math.isfinite(dt)):

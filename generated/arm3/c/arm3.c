@@ -39,6 +39,7 @@ extern "C" {
 #define casadi_f15 CASADI_PREFIX(f15)
 #define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -3353,8 +3354,720 @@ CASADI_SYMBOL_EXPORT int arm3_step_work_bytes(casadi_int *sz_arg, casadi_int* sz
   return 0;
 }
 
-/* arm3_step_sat:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
+/* arm3_step_locked:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61;
+  a00=1.;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=casadi_fabs(a01);
+  a03=casadi_inf;
+  a02=(a02<a03);
+  a02=(a00&&a02);
+  a04=arg[1]? arg[1][0] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a03);
+  a02=(a02&&a05);
+  a05=arg[1]? arg[1][1] : 0;
+  a06=casadi_fabs(a05);
+  a06=(a06<a03);
+  a02=(a02&&a06);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a03);
+  a02=(a02&&a07);
+  a07=arg[2]? arg[2][0] : 0;
+  a08=casadi_fabs(a07);
+  a08=(a08<a03);
+  a02=(a02&&a08);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a03);
+  a02=(a02&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a09=casadi_fabs(a09);
+  a09=(a09<a03);
+  a02=(a02&&a09);
+  a09=arg[3]? arg[3][0] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a03);
+  a02=(a02&&a10);
+  a10=arg[3]? arg[3][1] : 0;
+  a11=casadi_fabs(a10);
+  a11=(a11<a03);
+  a02=(a02&&a11);
+  a11=arg[3]? arg[3][2] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a03);
+  a02=(a02&&a12);
+  a12=arg[3]? arg[3][3] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a03);
+  a02=(a02&&a13);
+  a13=arg[4]? arg[4][0] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a03);
+  a02=(a02&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a15=casadi_fabs(a14);
+  a15=(a15<a03);
+  a02=(a02&&a15);
+  a15=arg[5]? arg[5][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a03);
+  a02=(a02&&a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a17=casadi_fabs(a16);
+  a17=(a17<a03);
+  a02=(a02&&a17);
+  a17=arg[6]? arg[6][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a03);
+  a02=(a02&&a18);
+  a18=arg[6]? arg[6][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a03);
+  a02=(a02&&a19);
+  a19=arg[7]? arg[7][0] : 0;
+  a20=casadi_fabs(a19);
+  a20=(a20<a03);
+  a02=(a02&&a20);
+  a20=arg[7]? arg[7][1] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a03);
+  a02=(a02&&a21);
+  a21=arg[8]? arg[8][0] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a03);
+  a02=(a02&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a23=casadi_fabs(a22);
+  a23=(a23<a03);
+  a02=(a02&&a23);
+  a23=arg[8]? arg[8][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a03);
+  a02=(a02&&a24);
+  a24=arg[8]? arg[8][3] : 0;
+  a25=casadi_fabs(a24);
+  a25=(a25<a03);
+  a02=(a02&&a25);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a03);
+  a02=(a02&&a26);
+  a26=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a03);
+  a02=(a02&&a27);
+  a27=arg[8]? arg[8][6] : 0;
+  a28=casadi_fabs(a27);
+  a28=(a28<a03);
+  a02=(a02&&a28);
+  a28=arg[8]? arg[8][7] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a03);
+  a02=(a02&&a29);
+  a29=arg[8]? arg[8][8] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a03);
+  a02=(a02&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a03);
+  a02=(a02&&a31);
+  a31=arg[9]? arg[9][1] : 0;
+  a32=casadi_fabs(a31);
+  a32=(a32<a03);
+  a02=(a02&&a32);
+  a32=arg[9]? arg[9][2] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a03);
+  a02=(a02&&a33);
+  a33=arg[9]? arg[9][3] : 0;
+  a34=casadi_fabs(a33);
+  a34=(a34<a03);
+  a02=(a02&&a34);
+  a34=arg[9]? arg[9][4] : 0;
+  a34=casadi_fabs(a34);
+  a34=(a34<a03);
+  a02=(a02&&a34);
+  a34=arg[9]? arg[9][5] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a03);
+  a02=(a02&&a35);
+  a35=arg[9]? arg[9][6] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a03);
+  a02=(a02&&a36);
+  a36=arg[9]? arg[9][7] : 0;
+  a37=casadi_fabs(a36);
+  a37=(a37<a03);
+  a02=(a02&&a37);
+  a37=arg[9]? arg[9][8] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a03);
+  a02=(a02&&a38);
+  a38=arg[9]? arg[9][9] : 0;
+  a39=casadi_fabs(a38);
+  a39=(a39<a03);
+  a02=(a02&&a39);
+  a39=arg[9]? arg[9][10] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a03);
+  a02=(a02&&a40);
+  a40=arg[9]? arg[9][11] : 0;
+  a41=casadi_fabs(a40);
+  a41=(a41<a03);
+  a02=(a02&&a41);
+  a41=arg[9]? arg[9][12] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a03);
+  a02=(a02&&a42);
+  a42=arg[9]? arg[9][13] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a03);
+  a02=(a02&&a43);
+  a43=arg[9]? arg[9][14] : 0;
+  a43=casadi_fabs(a43);
+  a43=(a43<a03);
+  a02=(a02&&a43);
+  a43=arg[9]? arg[9][15] : 0;
+  a44=casadi_fabs(a43);
+  a44=(a44<a03);
+  a02=(a02&&a44);
+  a44=arg[9]? arg[9][16] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a03);
+  a02=(a02&&a45);
+  a45=arg[9]? arg[9][17] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a03);
+  a02=(a02&&a46);
+  a46=arg[9]? arg[9][18] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a03);
+  a02=(a02&&a47);
+  a47=arg[9]? arg[9][19] : 0;
+  a48=casadi_fabs(a47);
+  a48=(a48<a03);
+  a02=(a02&&a48);
+  a48=arg[9]? arg[9][20] : 0;
+  a48=casadi_fabs(a48);
+  a48=(a48<a03);
+  a02=(a02&&a48);
+  a48=arg[9]? arg[9][21] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a03);
+  a02=(a02&&a49);
+  a49=arg[9]? arg[9][22] : 0;
+  a49=casadi_fabs(a49);
+  a49=(a49<a03);
+  a02=(a02&&a49);
+  a49=arg[9]? arg[9][23] : 0;
+  a49=casadi_fabs(a49);
+  a49=(a49<a03);
+  a02=(a02&&a49);
+  a49=arg[10]? arg[10][0] : 0;
+  a50=casadi_fabs(a49);
+  a50=(a50<a03);
+  a02=(a02&&a50);
+  a50=(!a02);
+  a50=(a50?a00:0);
+  a51=9.9999999999999998e-13;
+  a52=casadi_sq(a43);
+  a52=(a44*a52);
+  a45=(a45+a52);
+  a45=(a45+a39);
+  a45=(a45+a47);
+  a47=(a44*a36);
+  a39=(a47*a43);
+  a52=cos(a06);
+  a39=(a39*a52);
+  a39=(2.*a39);
+  a45=(a45+a39);
+  a39=casadi_sq(a36);
+  a53=(a39*a44);
+  a45=(a45+a53);
+  a39=(a39*a46);
+  a45=(a45+a39);
+  a39=casadi_sq(a37);
+  a39=(a38*a39);
+  a45=(a45+a39);
+  a39=(a45+a41);
+  a39=(a39+a33);
+  a33=(a30*a44);
+  a53=(a33*a43);
+  a54=cos(a05);
+  a55=(a54*a52);
+  a56=sin(a05);
+  a06=sin(a06);
+  a57=(a56*a06);
+  a55=(a55-a57);
+  a55=(a53*a55);
+  a57=(2.*a55);
+  a39=(a39+a57);
+  a57=(a54*a30);
+  a58=(a57*a47);
+  a59=(2.*a58);
+  a39=(a39+a59);
+  a36=(a46*a36);
+  a59=(a57*a36);
+  a60=(2.*a59);
+  a39=(a39+a60);
+  a37=(a37*a38);
+  a57=(a57*a37);
+  a60=(2.*a57);
+  a39=(a39+a60);
+  a60=casadi_sq(a30);
+  a61=(a60*a40);
+  a39=(a39+a61);
+  a61=(a60*a44);
+  a39=(a39+a61);
+  a61=(a60*a46);
+  a39=(a39+a61);
+  a60=(a60*a38);
+  a39=(a39+a60);
+  a60=casadi_sq(a31);
+  a60=(a32*a60);
+  a39=(a39+a60);
+  a35=casadi_sq(a35);
+  a34=(a34*a35);
+  a39=(a39+a34);
+  a34=casadi_sq(a42);
+  a34=(a41*a34);
+  a34=(a45+a34);
+  a35=(a39*a34);
+  a55=(a55+a45);
+  a55=(a55+a58);
+  a55=(a55+a59);
+  a55=(a55+a57);
+  a41=(a41*a42);
+  a55=(a55+a41);
+  a41=casadi_sq(a55);
+  a35=(a35-a41);
+  a41=(a39+a34);
+  a41=casadi_sq(a41);
+  a35=(a35/a41);
+  a51=(a51<a35);
+  a35=(!a51);
+  a41=2.;
+  a35=(a35?a41:0);
+  a41=cos(a04);
+  a42=(a41*a54);
+  a57=sin(a04);
+  a59=(a57*a56);
+  a42=(a42-a59);
+  a59=(a42*a52);
+  a58=(a41*a56);
+  a57=(a54*a57);
+  a58=(a58+a57);
+  a58=(a58*a06);
+  a59=(a59-a58);
+  a59=(a59*a43);
+  a59=(a59*a44);
+  a59=(a59*a48);
+  a42=(a42*a48);
+  a44=(a47*a42);
+  a43=(a42*a36);
+  a44=(a44+a43);
+  a42=(a42*a37);
+  a44=(a44+a42);
+  a42=(a59+a44);
+  a41=(a41*a48);
+  a33=(a41*a33);
+  a42=(a42+a33);
+  a33=(a41*a30);
+  a40=(a33*a40);
+  a42=(a42+a40);
+  a46=(a33*a46);
+  a42=(a42+a46);
+  a33=(a33*a38);
+  a42=(a42+a33);
+  a33=casadi_sq(a08);
+  a30=(a56*a30);
+  a38=(a33*a30);
+  a46=(a47*a38);
+  a42=(a42-a46);
+  a46=(2.*a07);
+  a46=(a46*a08);
+  a40=(a30*a46);
+  a48=(a47*a40);
+  a42=(a42-a48);
+  a54=(a54*a06);
+  a52=(a52*a56);
+  a54=(a54+a52);
+  a53=(a53*a54);
+  a33=(a33*a53);
+  a42=(a42-a33);
+  a33=(a38*a36);
+  a42=(a42-a33);
+  a38=(a38*a37);
+  a42=(a42-a38);
+  a46=(a53*a46);
+  a42=(a42-a46);
+  a46=(a40*a36);
+  a42=(a42-a46);
+  a40=(a40*a37);
+  a42=(a42-a40);
+  a41=(a41*a31);
+  a41=(a41*a32);
+  a42=(a42+a41);
+  a41=(a42/a39);
+  a32=(a55/a39);
+  a31=casadi_sq(a07);
+  a53=(a53*a31);
+  a59=(a59+a53);
+  a44=(a44+a59);
+  a30=(a30*a31);
+  a47=(a47*a30);
+  a44=(a44+a47);
+  a36=(a30*a36);
+  a44=(a44+a36);
+  a30=(a30*a37);
+  a44=(a44+a30);
+  a42=(a32*a42);
+  a44=(a44-a42);
+  a42=casadi_sq(a32);
+  a42=(a39*a42);
+  a42=(a34-a42);
+  a44=(a44/a42);
+  a32=(a32*a44);
+  a41=(a41-a32);
+  a17=(a41+a17);
+  a32=(a09-a07);
+  a42=(a32*a21);
+  a30=casadi_sign(a32);
+  a30=(a22*a30);
+  a42=(a42+a30);
+  a17=(a17+a42);
+  a01=(a28*a01);
+  a01=(-a01);
+  a01=exp(a01);
+  a19=(a01*a19);
+  a30=casadi_sq(a28);
+  a37=(a19*a30);
+  a17=(a17+a37);
+  a29=(a29/a49);
+  a37=(a32-a11);
+  a37=(a29*a37);
+  a17=(a17+a37);
+  a37=(1./a25);
+  a37=(a37/a27);
+  a07=(a07-a15);
+  a15=(a19*a28);
+  a07=(a07+a15);
+  a15=casadi_fabs(a07);
+  a36=-1.;
+  a47=(a36+a27);
+  a47=(-a47);
+  a31=pow(a15,a47);
+  a31=(a37*a31);
+  a04=(a04-a19);
+  a04=(a04-a13);
+  a13=casadi_fabs(a04);
+  a19=pow(a13,a26);
+  a19=(a24*a19);
+  a59=casadi_sign(a04);
+  a19=(a19*a59);
+  a19=(a04+a19);
+  a15=pow(a15,a27);
+  a15=(a25*a15);
+  a59=casadi_sign(a07);
+  a15=(a15*a59);
+  a19=(a19+a15);
+  a15=(a19*a21);
+  a59=casadi_sign(a19);
+  a59=(a23*a59);
+  a15=(a15+a59);
+  a15=(a15+a07);
+  a59=(a24*a26);
+  a53=(a59*a07);
+  a36=(a36+a26);
+  a13=pow(a13,a36);
+  a53=(a53*a13);
+  a15=(a15+a53);
+  a31=(a31*a15);
+  a17=(a17-a31);
+  a39=(a39*a17);
+  a18=(a44+a18);
+  a31=(a10-a08);
+  a15=(a31*a21);
+  a53=casadi_sign(a31);
+  a22=(a22*a53);
+  a15=(a15+a22);
+  a18=(a18+a15);
+  a01=(a01*a20);
+  a30=(a01*a30);
+  a18=(a18+a30);
+  a30=(a31-a12);
+  a29=(a29*a30);
+  a18=(a18+a29);
+  a08=(a08-a16);
+  a28=(a01*a28);
+  a08=(a08+a28);
+  a28=casadi_fabs(a08);
+  a47=pow(a28,a47);
+  a37=(a37*a47);
+  a05=(a05-a01);
+  a05=(a05-a14);
+  a14=casadi_fabs(a05);
+  a26=pow(a14,a26);
+  a24=(a24*a26);
+  a26=casadi_sign(a05);
+  a24=(a24*a26);
+  a24=(a05+a24);
+  a28=pow(a28,a27);
+  a25=(a25*a28);
+  a28=casadi_sign(a08);
+  a25=(a25*a28);
+  a24=(a24+a25);
+  a21=(a24*a21);
+  a25=casadi_sign(a24);
+  a23=(a23*a25);
+  a21=(a21+a23);
+  a21=(a21+a08);
+  a59=(a59*a08);
+  a14=pow(a14,a36);
+  a59=(a59*a14);
+  a21=(a21+a59);
+  a37=(a37*a21);
+  a18=(a18-a37);
+  a37=(a55*a18);
+  a39=(a39+a37);
+  a37=casadi_fabs(a39);
+  a37=(a37<a03);
+  a00=(a00&&a37);
+  a55=(a55*a17);
+  a34=(a34*a18);
+  a55=(a55+a34);
+  a34=casadi_fabs(a55);
+  a34=(a34<a03);
+  a00=(a00&&a34);
+  a17=(a17-a42);
+  a17=(a17-a41);
+  a17=(a49*a17);
+  a17=(a09+a17);
+  a41=casadi_fabs(a17);
+  a41=(a41<a03);
+  a00=(a00&&a41);
+  a18=(a18-a15);
+  a18=(a18-a44);
+  a49=(a49*a18);
+  a49=(a10+a49);
+  a18=casadi_fabs(a49);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a32);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a31);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a04);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a05);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a07);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a08);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a19);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a24);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a32);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a31);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a42);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a18=casadi_fabs(a15);
+  a18=(a18<a03);
+  a00=(a00&&a18);
+  a00=(!a00);
+  a18=3.;
+  a00=(a00?a18:0);
+  a51=(a51?a00:0);
+  a35=(a35+a51);
+  a02=(a02?a35:0);
+  a50=(a50+a02);
+  a02=0.;
+  a02=(a50==a02);
+  a39=(a02?a39:0);
+  if (res[0]!=0) res[0][0]=a39;
+  a55=(a02?a55:0);
+  if (res[0]!=0) res[0][1]=a55;
+  a17=(a02?a17:0);
+  a55=(!a02);
+  a39=casadi_fabs(a09);
+  a39=(a39<a03);
+  a39=(a39?a09:0);
+  a55=(a55?a39:0);
+  a17=(a17+a55);
+  if (res[1]!=0) res[1][0]=a17;
+  a49=(a02?a49:0);
+  a17=(!a02);
+  a55=casadi_fabs(a10);
+  a55=(a55<a03);
+  a55=(a55?a10:0);
+  a17=(a17?a55:0);
+  a49=(a49+a17);
+  if (res[1]!=0) res[1][1]=a49;
+  a49=(a02?a32:0);
+  a17=(!a02);
+  a55=casadi_fabs(a11);
+  a55=(a55<a03);
+  a55=(a55?a11:0);
+  a17=(a17?a55:0);
+  a49=(a49+a17);
+  if (res[1]!=0) res[1][2]=a49;
+  a49=(a02?a31:0);
+  a17=(!a02);
+  a55=casadi_fabs(a12);
+  a55=(a55<a03);
+  a55=(a55?a12:0);
+  a17=(a17?a55:0);
+  a49=(a49+a17);
+  if (res[1]!=0) res[1][3]=a49;
+  a04=(a02?a04:0);
+  if (res[2]!=0) res[2][0]=a04;
+  a05=(a02?a05:0);
+  if (res[2]!=0) res[2][1]=a05;
+  a07=(a02?a07:0);
+  if (res[2]!=0) res[2][2]=a07;
+  a08=(a02?a08:0);
+  if (res[2]!=0) res[2][3]=a08;
+  a19=(a02?a19:0);
+  if (res[2]!=0) res[2][4]=a19;
+  a24=(a02?a24:0);
+  if (res[2]!=0) res[2][5]=a24;
+  a32=(a02?a32:0);
+  if (res[2]!=0) res[2][6]=a32;
+  a31=(a02?a31:0);
+  if (res[2]!=0) res[2][7]=a31;
+  a42=(-a42);
+  a42=(a02?a42:0);
+  if (res[2]!=0) res[2][8]=a42;
+  a15=(-a15);
+  a02=(a02?a15:0);
+  if (res[2]!=0) res[2][9]=a02;
+  if (res[3]!=0) res[3][0]=a50;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f11(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_locked_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_locked_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_locked_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_locked_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "obs";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "params";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_locked_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "obs_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_locked_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s2;
+    case 9: return casadi_s1;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_locked_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_sat:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4063,7 +4776,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat_checkout(void) {
@@ -4160,7 +4873,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_sat_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* arm3_step_tanh:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4865,7 +5578,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh_checkout(void) {
@@ -4962,7 +5675,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_tanh_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_step_implicit:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5683,7 +6396,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit_checkout(void) {
@@ -5780,7 +6493,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_implicit_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* arm3_law31:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[11],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -6501,7 +7214,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31_checkout(void) {
@@ -6598,7 +7311,7 @@ CASADI_SYMBOL_EXPORT int arm3_law31_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* arm3_baseline_smc:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -7223,7 +7936,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc_checkout(void) {
@@ -7320,7 +8033,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_smc_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* arm3_baseline_ctc:(t,q[3],qd[3],obs[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],params[24],dt)->(u[2],obs_next[4],diag[10],fault) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -7929,7 +8642,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_checkout(void) {
@@ -8026,7 +8739,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* arm3_step_free:(t,q[3],qd[3],h1_hat,q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[4],params[24],dt)->(u[2],h1_next,diag[9],fault) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -8703,7 +9416,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free_checkout(void) {

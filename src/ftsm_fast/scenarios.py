@@ -1,0 +1,103 @@
+"""The paper's Section IV scenarios, Lemma 1's convergence-time bound, and the run settings.
+
+Values the paper leaves unstated are chosen here, each with its reason (README "Unstated values"):
+
+* z(0) = q̇(0) + δ(0) with δ(0) = [1, 1]: the paper's own V3(0) = 6.38 / 3.3 uses δ(0) = [1, 1].
+* ĥ1(0) = 0 (case B): the adaptive estimate starts from no knowledge of the bound.
+* controller rate 10 kHz, plant RK4 with 4 substeps (2.5e-5 s), 10 s per run: the top of a
+  1–10 kHz loop, with plant integration error far below the controller's effect.
+* δ̇ := 0 (delta_dot_mode 0): see :mod:`codegen.laws`; the backward difference is an option.
+* g0 = 9.81 m/s² (the paper prints only "g"); a3 = 1 m (never enters a printed entry).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+GAINS_A = dict(eps0=2.0, eps1=5.2, alpha1=2.9, k1=1.0, k2=0.4, gamma_p=5 / 3, eta_p=1.0, phi=2.0,
+               delta_dot_mode=0.0)
+H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h)
+GAINS_B = dict(k3=5.0, k4=0.1, gamma_pp=9 / 7, phi=2.0)
+#: Baselines on the braked scenarios (not in the paper), gains comparable to law 44's:
+#: λ = 1/k2 is the slope of σ2's linear part; ω_n = 5 rad/s, ζ = 1 for the PD.
+BASELINE_GAINS = {
+    "baseline_smc": dict(eps0=2.0, eps1=5.2, alpha1=2.9, lam=2.5, delta_dot_mode=0.0),
+    "baseline_ctc": dict(eps0=2.0, eps1=5.2, kp=25.0, kd=10.0, delta_dot_mode=0.0),
+}
+SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
+DEFAULTS = dict(rate=10_000.0, substeps=4, duration=10.0, width=0.01)
+
+
+def sine(amp: float = 1.0, omega: float = TWO_PI, phase: float = 0.0, offset: float = 0.0):
+    """q_d(t) = amp sin(ω t + phase) + offset (cos is a phase of π/2, a constant has amp 0)."""
+    return (amp, omega, phase, offset)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One of the paper's simulations."""
+
+    name: str
+    title: str
+    figures: str
+    free: bool
+    q0: tuple[float, ...]
+    ref: tuple[tuple[float, float, float, float], ...]
+    tau: tuple[float, float, float]  # τ1(t) = amp cos(ω t) + offset
+    gains: dict = field(default_factory=dict)
+    plant: str = "paper"
+    paper_t_bound: float | None = None
+    delta0: tuple[float, ...] = (1.0, 1.0)
+    h1_0: float = 0.0
+
+    @property
+    def qd0(self) -> tuple[float, ...]:
+        return (0.0,) * len(self.q0)  # all scenarios start at rest
+
+    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q_d, q̇_d) at time t."""
+        amp, omega, phase, offset = (np.array(c) for c in zip(*self.ref, strict=True))
+        arg = omega * t + phase
+        return amp * np.sin(arg) + offset, amp * omega * np.cos(arg)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "A1": Scenario("A1", "braked, law 44, tau1 = 1", "Figs. 2-4", False, (0.5, 0.0, 0.0),
+                   (sine(), sine()), (0.0, 0.0, 1.0), GAINS_A, paper_t_bound=0.62),
+    "A2": Scenario("A2", "braked, law 44, tau1 = cos(0.2 pi t)", "Figs. 5-8", False,
+                   (0.5, 0.5, 1.0), (sine(), sine(phase=math.pi / 2)),
+                   (1.0, 0.2 * math.pi, 0.0), GAINS_A, paper_t_bound=0.51),
+    "B": Scenario("B", "no brake, law 58, tau1 = 0.5", "Figs. 9-12", True, (0.5, 0.0, 0.5),
+                  (sine(), sine(), sine(amp=0.0, offset=1.0)), (0.0, 0.0, 0.5), GAINS_B,
+                  plant="free"),
+}
+
+
+def unknown_scenario(name: str) -> KeyError:
+    return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+
+
+def initial_manifold(sc: Scenario, active: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """σ2(0) and δ(0) as Section IV computes them: s(0) = 0, ṡ(0) = q̇(0) − q̇_d(0) + φ e(0)."""
+    g = sc.gains
+    qd_ref0 = sc.reference(0.0)[1]
+    q0, qd0 = np.array(sc.q0)[list(active)], np.array(sc.qd0)[list(active)]
+    e0 = q0 - sc.reference(0.0)[0]
+    sd0 = qd0 - qd_ref0 + g["phi"] * e0
+    sigma0 = g["k2"] * np.abs(sd0) ** g["eta_p"] * np.sign(sd0)  # s(0) = 0
+    return sigma0, np.array(sc.delta0)
+
+
+def lemma1_bound(sigma0: np.ndarray, delta0: np.ndarray, eps0: float, alpha1: float) -> float:
+    """t_s of eq. 10 for V3 = ½‖σ2‖² + ½‖δ‖² with α'' = 2ε0, β'' = √2 α1, ρ = ½ (eqs. 47–50).
+
+    The paper prints β'' = 2α1 after eq. 50 but uses √2 α1 = 4.10 in its numbers, which is what
+    eq. 49 gives (Lemma 2: ‖σ‖ + ‖δ‖ ≥ (‖σ‖² + ‖δ‖²)^½ = √2 V3^½).
+    """
+    V0 = 0.5 * float(sigma0 @ sigma0) + 0.5 * float(delta0 @ delta0)
+    a, b, rho = 2.0 * eps0, math.sqrt(2.0) * alpha1, 0.5
+    return 1.0 / (a * (1.0 - rho)) * math.log((a * V0 ** (1.0 - rho) + b) / b)
