@@ -16,7 +16,7 @@ import time
 from importlib import metadata
 from pathlib import Path
 
-from codegen.emit import casadi_backend, numba_backend
+from codegen.emit import casadi_backend, loop_backend, numba_backend
 from codegen.emit.cse import op_counts, optimize
 from codegen.kernels import GAINS, RCOND_MIN, KernelBuilder
 from codegen.model import derive
@@ -31,7 +31,7 @@ PACKAGE_INIT = '"""Committed output of `python -m codegen build` (ftsm_fast.gene
 def _generator_hash() -> str:
     """Hash of the generator's own sources: editing the generator makes generated/ stale."""
     h = hashlib.sha256()
-    for path in sorted(CODEGEN.rglob("*.py")):
+    for path in sorted([*CODEGEN.rglob("*.py"), *CODEGEN.rglob("*.txt")]):
         h.update(path.relative_to(CODEGEN).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -68,6 +68,8 @@ def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
     (target / "kernels.py").write_text(
         numba_backend.emit(programs, spec.name, spec.param_names, RCOND_MIN))
     casadi_backend.emit(programs, spec.name, target)
+    controllers = [p.kernel.name for p in programs if p.kernel.guard is not None]
+    (target / "sim_loop.py").write_text(loop_backend.emit(spec, controllers))
 
     source_path = Path(spec.source)
     manifest = {
@@ -85,6 +87,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
         "param_values": list(spec.param_values),
         "gains": {k: list(v) for k, v in GAINS.items()},
         "rcond_min": RCOND_MIN,
+        "controllers": controllers,
         "kernels": {
             p.kernel.name: {
                 "inputs": {n: len(s) for n, s in p.kernel.inputs},

@@ -9,8 +9,8 @@ back into σ̇ to recover the reaching law exactly. Deviations from the printed 
 * eq. 44 prints the k1 term as ``(k1 γ'/(η' k2)) |ṡ|^{1-η'} |s|^{γ'-1}``; the derivation gives
   ``… |s|^{γ'-1} ṡ`` (a factor ṡ is missing in print).
 * eq. 58 needs ``M'^T (M' M'^T)^{-1}``, but M' is m×n with n < m, so M' M'^T is singular. We use
-  the least-squares inverse ``M'^+ = (M'^T M')^{-1} M'^T``; the law then cancels only the part of the
-  required acceleration that lies in range(M') (see :func:`law58_w`).
+  the least-squares inverse ``M'^+ = (M'^T M')^{-1} M'^T``; the law then cancels only the part
+  of the required acceleration that lies in range(M') (see :func:`law58_w`).
 * δ̇ in eqs. 31/44: with eq. 21, ``−D̂ + δ̇ = −D`` exactly. A sampled controller has no δ̇; we take
   ``delta_dot_mode`` 0 → δ̇ := 0 (trust D̂, exact once the observer has converged) or 1 → the
   backward difference of δ over one sample.
@@ -45,7 +45,7 @@ def sig_pow(x: sp.Expr, p: sp.Expr) -> sp.Expr:
 
 
 def switch(x: sp.Expr, kind: str, width: sp.Expr) -> sp.Expr:
-    """Switching function: ``sign`` (the paper), or a ``sat``/``tanh`` boundary layer of ``width``."""
+    """Switching function: ``sign`` (the paper), or a ``sat``/``tanh`` layer of ``width``."""
     if kind == "sign":
         return sign(x)
     if kind == "sat":
@@ -104,7 +104,7 @@ def surface_accel_offset(e0: sp.Matrix, phi: sp.Expr, t: sp.Expr) -> sp.Matrix:
     return phi**2 * e0 * sp.exp(-phi * t)
 
 
-# --- manifolds, eqs. 30, 43, 55 and their time derivatives (per joint, scalar) ---------------------
+# --- manifolds, eqs. 30, 43, 55 and their time derivatives (per joint, scalar) -------------------
 
 
 def sigma1(s, sd, mu1, mu2, gamma, eta):

@@ -254,8 +254,8 @@ def _check_eq90(model: ArmModel, rng: np.random.Generator) -> dict:
         "printed": "D = -B^-1 (f_s sign(q) + f_d [q̇1, q̇2, 0] + τ1 [1,1,1])",
         "derived": "D = -B^-1 (f_s sgn(q̇) + f_d q̇ + τ1 [1,1,1]) from eq. 69, q̇3 = 0",
         "note": ("static friction is printed as f_s sign(q_i); eq. 69 has f_s sgn(q̇_i), and with"
-                 f" q̇3 = 0 its third entry vanishes. Effect at the paper's f_s: max ‖ΔD‖ = {worst:.3g}"
-                 " rad/s² over random states"),
+                 " q̇3 = 0 its third entry vanishes. Effect at the paper's f_s: max ‖ΔD‖ ="
+                 f" {worst:.3g} rad/s² over random states"),
         "max_abs_error": worst,
     }
 
@@ -266,7 +266,8 @@ def errata_table(records: list[dict]) -> str:
     for r in records:
         size = ""
         if r["verdict"] == "typo" and "max_abs_derived" in r:
-            size = f" (max error {r['max_abs_error']:.3g} vs max |entry| {r['max_abs_derived']:.3g})"
+            size = (f" (max error {r['max_abs_error']:.3g} vs max |entry|"
+                    f" {r['max_abs_derived']:.3g})")
         note = (r["note"] + size).replace("|", "\\|").replace("*", "·")
         lines.append(f"| {r['entry']} | {r['equation']} | {r['verdict']} | {note} |")
     return "\n".join(lines)

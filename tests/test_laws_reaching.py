@@ -1,4 +1,4 @@
-"""Each control law, substituted back into its manifold's derivative, gives its reaching law exactly.
+"""Each control law, substituted into its manifold's derivative, gives its reaching law exactly.
 
 The plant is the paper's active dynamics: s̈ = M0 u + D + f − q̈_d − φ² e(0) e^{−φt} (eq. 33) with
 D = D̂ − δ̇ (eq. 21). Signs of s and ṡ are fixed per case so that |·| and sign() are resolved

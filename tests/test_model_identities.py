@@ -1,4 +1,4 @@
-"""Symbolic identities that any correct Euler–Lagrange model satisfies, and the textbook 2-link arm."""
+"""Symbolic identities any correct Euler–Lagrange model satisfies; the textbook 2-link arm."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def test_two_link_matches_siciliano_eq_7_82():
 
 
 def test_free_motion_conserves_energy(arm3_symbolic, rng):
-    """RK4 on the generated forward dynamics (u = 0, no friction): T + U from the symbolic energy."""
+    """RK4 on the generated forward dynamics (u = 0, no friction); T + U from symbolic energy."""
     from ftsm_fast import load_model
 
     p = random_params(rng, 3)

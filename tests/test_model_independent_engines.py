@@ -1,7 +1,7 @@
 """Our B and n = C q̇ + g against engines that share nothing with our derivation.
 
 Pinocchio (``pin``) and MuJoCo with k_r = 1 (rotor i rigid with link i); for k_r ≠ 1 a
-Lagrangian built from explicit positions and differentiated by CasADi's AD (tests/reference_dynamics).
+Lagrangian from explicit positions, differentiated by CasADi's AD (tests/reference_dynamics).
 """
 
 from __future__ import annotations

@@ -128,6 +128,11 @@ def _safe_lines(program: Program, code: int) -> list[str]:
     return lines
 
 
+def _fault_return(program: Program, code: int) -> list[str]:
+    """The body of an ``if <fault>:`` branch: safe outputs, then return."""
+    return ["    " + ln for ln in _safe_lines(program, code)] + ["        return"]
+
+
 def print_kernel(program: Program, printer: NumbaPrinter) -> str:
     """Source of one kernel."""
     k = program.kernel
@@ -140,7 +145,7 @@ def print_kernel(program: Program, printer: NumbaPrinter) -> str:
         checks = [f"math.isfinite({n})" if n in k.scalar_inputs else f"_all_finite({n})"
                   for n in k.guard.finite_inputs]
         lines.append(f"    if not ({' and '.join(checks)}):")
-        lines += ["    " + ln for ln in _safe_lines(program, FAULT_NONFINITE_INPUT)] + ["        return"]
+        lines += _fault_return(program, FAULT_NONFINITE_INPUT)
     lines += _arg_symbols(program)
     for sym, expr in program.assignments:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
@@ -149,7 +154,7 @@ def print_kernel(program: Program, printer: NumbaPrinter) -> str:
         rc = printer.doprint(outputs[k.guard.rcond_output][0])
         lines.append(f"    rcond = {rc}")
         lines.append("    if not (rcond > RCOND_MIN):")
-        lines += ["    " + ln for ln in _safe_lines(program, FAULT_ILL_CONDITIONED)] + ["        return"]
+        lines += _fault_return(program, FAULT_ILL_CONDITIONED)
     for name, exprs in program.outputs:
         if k.guard and name == k.guard.rcond_output:
             continue
@@ -158,7 +163,7 @@ def print_kernel(program: Program, printer: NumbaPrinter) -> str:
     if k.guard:
         outs = [n for n, _ in k.outputs if n != k.guard.rcond_output]
         lines.append(f"    if not ({' and '.join(f'_all_finite({n})' for n in outs)}):")
-        lines += ["    " + ln for ln in _safe_lines(program, FAULT_NONFINITE_OUTPUT)] + ["        return"]
+        lines += _fault_return(program, FAULT_NONFINITE_OUTPUT)
         lines.append("    fault[0] = FAULT_OK")
     return "\n".join(lines) + "\n"
 

@@ -4,8 +4,8 @@ Values the paper leaves unstated are chosen here, each with its reason (README "
 
 * z(0) = q̇(0) + δ(0) with δ(0) = [1, 1]: the paper's own V3(0) = 6.38 / 3.3 uses δ(0) = [1, 1].
 * ĥ1(0) = 0 (case B): the adaptive estimate starts from no knowledge of the bound.
-* controller rate 10 kHz, plant RK4 with 4 substeps (2.5e-5 s), 10 s per run: the top of a
-  1–10 kHz loop, with plant integration error far below the controller's effect.
+* controller rate 10 kHz, plant RK4 with one step per sample (1e-4 s), 10 s per run: the top of a
+  1–10 kHz loop; halving the RK4 step changes the trajectory by < 1e-8 rad (a test checks it).
 * δ̇ := 0 (delta_dot_mode 0): see :mod:`codegen.laws`; the backward difference is an option.
 * g0 = 9.81 m/s² (the paper prints only "g"); a3 = 1 m (never enters a printed entry).
 """
@@ -29,7 +29,7 @@ BASELINE_GAINS = {
     "baseline_ctc": dict(eps0=2.0, eps1=5.2, kp=25.0, kd=10.0, delta_dot_mode=0.0),
 }
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
-DEFAULTS = dict(rate=10_000.0, substeps=4, duration=10.0, width=0.01)
+DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0, width=0.01)
 
 
 def sine(amp: float = 1.0, omega: float = TWO_PI, phase: float = 0.0, offset: float = 0.0):

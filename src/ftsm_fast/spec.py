@@ -131,7 +131,8 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         raise SpecError(f"{source}: field 'name' must be an identifier, got {name!r}")
     raw_links = data["link"]
     if not isinstance(raw_links, list) or len(raw_links) < 1:
-        raise SpecError(f"{source}: field 'link' must list at least one [[link]], got {raw_links!r}")
+        raise SpecError(f"{source}: field 'link' must list at least one [[link]], "
+                        f"got {raw_links!r}")
     if len(raw_links) > MAX_LINKS:
         raise SpecError(
             f"{source}: field 'link' has {len(raw_links)} links; at most {MAX_LINKS} are supported"
@@ -185,7 +186,8 @@ def load_spec(model: str | Path = "arm3") -> ArmSpec:
         path = ROBOTS_DIR / f"{model}.toml"
         if not path.is_file():
             known = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
-            raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)}; or a .toml path)")
+            raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
+                            " or a .toml path)")
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -1,0 +1,84 @@
+"""Figures matching the paper's Figs. 2–12 (PNG, matplotlib's Agg backend)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def scenario_figures(run, out: Path) -> list[str]:
+    """Positions vs reference, tracking errors, manifolds (δ/ĥ1, s, σ) and control inputs."""
+    tr, sc = run.traj, run.scenario
+    m, n = run.model.m, run.model.n
+    idx = run.ref_idx
+    prefix = f"{sc.name}_"
+    names = []
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for j in range(m):
+        ax.plot(tr.t, tr.q[:, j], label=f"q{j + 1}")
+    for k, j in enumerate(idx):
+        ax.plot(tr.t, tr.q_ref[:, k], "--", lw=0.9, label=f"q{j + 1},d")
+    ax.set(xlabel="t (s)", ylabel="rad", title=f"{sc.name}: joint positions ({sc.figures})")
+    ax.legend(ncol=3, fontsize=8)
+    names.append(_save(fig, out / f"{prefix}positions.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for k, j in enumerate(idx):
+        ax.plot(tr.t, tr.q[:, j] - tr.q_ref[:, k], label=f"e{j + 1}")
+    ax.set(xlabel="t (s)", ylabel="rad", title=f"{sc.name}: tracking errors")
+    ax.legend(fontsize=8)
+    names.append(_save(fig, out / f"{prefix}errors.png"))
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    if sc.free:
+        axes[0].plot(tr.t, tr.cstate[:, 0])
+        axes[0].set(ylabel="ĥ1", title=f"{sc.name}: (a) estimate of h1, (b) s1, (c) σ3")
+        blocks = [(1, tr.diag[:, :m], "s1"), (2, tr.diag[:, 2 * m: 3 * m], "σ3")]
+    else:
+        delta = tr.diag[:, 3 * n: 4 * n]
+        for k in range(n):
+            axes[0].plot(tr.t, delta[:, k], label=f"δ{k + 1}")
+        axes[0].set(ylabel="δ", title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
+        axes[0].legend(fontsize=8)
+        blocks = [(1, tr.diag[:, :n], "s"), (2, tr.diag[:, 2 * n: 3 * n], "σ2")]
+    for row, data, label in blocks:
+        for k in range(data.shape[1]):
+            axes[row].plot(tr.t, data[:, k], label=f"{label}, joint {idx[k] + 1}")
+        axes[row].set(ylabel=label)
+        axes[row].legend(fontsize=8)
+    axes[-1].set(xlabel="t (s)")
+    names.append(_save(fig, out / f"{prefix}manifolds.png"))
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for k in range(n):
+        ax.plot(tr.t, tr.u[:, k], lw=0.6, label=f"u{run.model.active[k] + 1}")
+    ax.set(xlabel="t (s)", ylabel="N·m", title=f"{sc.name}: control inputs")
+    ax.legend(fontsize=8)
+    names.append(_save(fig, out / f"{prefix}control.png"))
+    return names
+
+
+def chattering_figure(sign_run, implicit_run, out: Path) -> str:
+    """u over 50 ms after convergence: sign() at the sample rate against the implicit law."""
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for ax, run, label in ((axes[0], sign_run, "sign (paper)"),
+                           (axes[1], implicit_run, "implicit (Acary–Brogliato)")):
+        tr = run.traj
+        window = (tr.t >= 5.0) & (tr.t < 5.05)
+        for k in range(run.model.n):
+            ax.plot(tr.t[window], tr.u[window, k], lw=0.8, label=f"u{k + 1}")
+        ax.set(ylabel="N·m", title=f"{run.scenario.name}: control input, {label}")
+        ax.legend(fontsize=8)
+    axes[-1].set(xlabel="t (s)")
+    return _save(fig, out / f"{sign_run.scenario.name}_chattering.png")

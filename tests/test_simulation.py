@@ -1,0 +1,157 @@
+"""The sampled-data closed loop reproduces Section IV, against independent routes.
+
+* Lemma 1's bound recomputed from the initial conditions equals the paper's 0.62 s / 0.51 s.
+* The compiled loop equals a plain-Python loop (NumPy law 44 + SymPy dynamics + RK4).
+* A1 and A2 track and converge within the bound; halving the RK4 step changes nothing visible.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from step_reference import reference_step, symbolic_dynamics
+
+from ftsm_fast.experiments import measure, reproduce, run_scenario
+from ftsm_fast.scenarios import SCENARIOS, initial_manifold, lemma1_bound
+from ftsm_fast.sim import SimulationError
+
+
+@pytest.mark.parametrize("name, paper_v3, paper_t", [("A1", 6.38, 0.62), ("A2", 3.3, 0.51)])
+def test_lemma1_bound_matches_the_papers_numbers(name, paper_v3, paper_t):
+    sigma0, delta0 = initial_manifold(SCENARIOS[name], (0, 1))
+    v3 = 0.5 * sigma0 @ sigma0 + 0.5 * delta0 @ delta0
+    # the paper rounds σ2(0) to two decimals before squaring: 6.38 (exact 6.391), 3.3 (3.313)
+    assert v3 == pytest.approx(paper_v3, abs=0.02)
+    assert lemma1_bound(sigma0, delta0, eps0=2.0, alpha1=2.9) == pytest.approx(paper_t, abs=0.005)
+
+
+def python_loop(arm3_symbolic, model, sc, plant: str, nsteps: int, rate: float):
+    """A slow, independent closed loop for the braked scenarios (paper or locked plant)."""
+    dyn = symbolic_dynamics(arm3_symbolic, model.params)
+    names = model.manifest["gains"]["step"]
+    p = dict(zip(model.param_names, model.params, strict=True))
+    dt = 1.0 / rate
+    amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
+    q, qd = np.array(sc.q0, float), np.zeros(3)
+    e0 = q[:2] - (amp * np.sin(phase) + offset)
+    obs = np.array([1.0, 1.0, 0.0, 0.0])
+    gains = np.array([sc.gains[k] for k in names])
+
+    def accel(q, qd, u, tau1):
+        qd_used = np.array([qd[0], qd[1], 0.0])
+        load = p["f_d"] * qd_used + p["f_s"] * np.sign(qd_used) + tau1
+        B, nb = dyn(q, qd_used)
+        if plant == "paper":
+            qdd = np.linalg.solve(B, np.append(u, 0.0) - load - nb)
+            return np.array([qdd[0], qdd[1], 0.0])
+        qdd_a = np.linalg.solve(B[:2, :2], u - load[:2] - nb[:2])
+        return np.array([qdd_a[0], qdd_a[1], 0.0])
+
+    qs = []
+    for k in range(nsteps):
+        t = k * dt
+        arg = omega * t + phase
+        x = dict(t=t, q=q, qd=qd, obs=obs, q_ref=amp * np.sin(arg) + offset,
+                 qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),
+                 e0=e0, gains=gains, dt=dt)
+        out = reference_step(dyn, (0, 1), x, names)
+        qs.append(q.copy())
+        obs = out["obs_next"]
+        tau = [sc.tau[0] * np.cos(sc.tau[1] * s) + sc.tau[2] for s in (t, t + dt / 2, t + dt)]
+        k1 = np.concatenate([qd, accel(q, qd, out["u"], tau[0])])
+        y = np.concatenate([q, qd]) + dt / 2 * k1
+        k2 = np.concatenate([y[3:], accel(y[:3], y[3:], out["u"], tau[1])])
+        y = np.concatenate([q, qd]) + dt / 2 * k2
+        k3 = np.concatenate([y[3:], accel(y[:3], y[3:], out["u"], tau[1])])
+        y = np.concatenate([q, qd]) + dt * k3
+        k4 = np.concatenate([y[3:], accel(y[:3], y[3:], out["u"], tau[2])])
+        xn = np.concatenate([q, qd]) + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        q, qd = xn[:3], xn[3:]
+    return np.array(qs)
+
+
+@pytest.mark.parametrize("name, plant", [("A1", "paper"), ("A2", "paper"), ("A1", "locked")])
+def test_compiled_loop_equals_independent_python_loop(arm3_symbolic, name, plant):
+    run = run_scenario(name, plant=plant, duration=0.05)
+    ref = python_loop(arm3_symbolic, run.model, SCENARIOS[name], plant, len(run.traj.t), 1e4)
+    assert np.max(np.abs(run.traj.q - ref)) < 1e-9
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return {name: run_scenario(name) for name in ("A1", "A2")}
+
+
+@pytest.mark.parametrize("name", ["A1", "A2"])
+def test_braked_scenarios_track_and_converge_within_lemma1(paper_runs, name):
+    r = measure(paper_runs[name])
+    assert max(r["rms_error"]) < 1e-4            # rad, second half of the run
+    assert r["t_reach"] is not None
+    assert r["t_reach"] <= r["t_bound"]           # Lemma 1 holds at 10 kHz on the paper's plant
+    assert r["t_bound"] == pytest.approx(SCENARIOS[name].paper_t_bound, abs=0.005)
+
+
+def test_halving_the_rk4_step_changes_the_trajectory_by_under_1e_8():
+    a = run_scenario("A2", duration=1.0, substeps=1)
+    b = run_scenario("A2", duration=1.0, substeps=2)
+    assert np.max(np.abs(a.traj.q - b.traj.q)) < 1e-8
+
+
+def test_implicit_discretisation_removes_chattering(paper_runs):
+    implicit = measure(run_scenario("A1", switching="implicit"))
+    sign = measure(paper_runs["A1"])
+    assert sum(implicit["u_total_variation"]) < 1e-2 * sum(sign["u_total_variation"])
+    assert max(implicit["sigma_rms_late"]) < 1e-2 * max(sign["sigma_rms_late"])
+
+
+def test_locked_brake_breaks_the_papers_model_and_the_locked_model_fixes_it():
+    """With a real brake the paper's M0 (block of B⁻¹) is wrong; B_aa is right."""
+    wrong = measure(run_scenario("A1", plant="locked", controller="step"))
+    right = measure(run_scenario("A1", plant="locked", controller="step_locked"))
+    assert max(wrong["rms_error"]) > 0.1
+    assert max(right["rms_error"]) < 1e-4
+
+
+def test_case_b_does_not_track_with_two_torques_for_three_manifolds():
+    r = measure(run_scenario("B", duration=4))
+    assert r["t_reach"] is None and max(r["rms_error"]) > 0.1
+    assert any("range(M')" in note for note in r["notes"])
+
+
+def test_plant_mismatch_is_applied_to_the_plant_only():
+    nominal = run_scenario("A1", duration=0.2)
+    heavier = run_scenario("A1", duration=0.2, plant_scale={"m_l2": 1.2})
+    assert np.max(np.abs(nominal.traj.q - heavier.traj.q)) > 1e-6
+    assert np.array_equal(nominal.model.params, heavier.model.params)
+
+
+def test_diverging_simulation_stops_with_a_clear_report():
+    light = {k: 0.01 for k in ("m_l1", "I_l1", "I_m1", "m_l2", "I_l2", "I_m2", "m_l3", "I_l3",
+                               "I_m3", "m_m2", "m_m3")}
+    with pytest.raises(SimulationError, match=r"diverged at t = [0-9.]+ s: qd1"):
+        run_scenario("A1", duration=1.0, plant_scale=light)
+
+
+def test_unknown_scenario_lists_the_known_ones():
+    proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "simulate", "C"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "unknown scenario 'C'; known: A1, A2, B" in proc.stderr
+
+
+def test_reproduce_writes_summary_and_figures(tmp_path):
+    summary = reproduce(tmp_path, progress=lambda _: None, duration=1.0)
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert set(data["scenarios"]) == {"A1", "A2", "B"}
+    for r in data["scenarios"].values():
+        for key in ("t_bound", "t_reach", "rms_error", "max_abs_u", "u_total_variation",
+                    "settings"):
+            assert key in r
+        for fig in r["figures"]:
+            assert (tmp_path / fig).stat().st_size > 10_000
+    assert data["scenarios"]["B"]["t_bound"] is None
+    assert summary["chattering"]["A1"]["implicit"]["t_reach"] is not None
