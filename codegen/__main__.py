@@ -10,9 +10,13 @@ from ftsm_fast.spec import SpecError
 
 
 def _check_paper(args: argparse.Namespace) -> int:
+    from codegen.model import derive
     from codegen.paper import check_paper, errata_table
+    from codegen.paper_laws import check_laws
+    from ftsm_fast.spec import load_spec
 
-    records = check_paper()
+    model = derive(load_spec("arm3"))
+    records = check_paper(model) + check_laws(model)
     if args.json:
         keys = ("entry", "verdict", "printed", "derived", "note")
         print(json.dumps([{k: r[k] for k in keys} for r in records], indent=2, ensure_ascii=False))

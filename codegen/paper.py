@@ -268,6 +268,6 @@ def errata_table(records: list[dict]) -> str:
         if r["verdict"] == "typo" and "max_abs_derived" in r:
             size = (f" (max error {r['max_abs_error']:.3g} vs max |entry|"
                     f" {r['max_abs_derived']:.3g})")
-        note = (r["note"] + size).replace("|", "\\|").replace("*", "·")
+        note = (r["note"] + size).replace("|", "\\|").replace("**", "^").replace("*", "·")
         lines.append(f"| {r['entry']} | {r['equation']} | {r['verdict']} | {note} |")
     return "\n".join(lines)

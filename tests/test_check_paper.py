@@ -21,6 +21,8 @@ EXPECTED = {
     "h23": "match", "h31": "match", "h32": "typo", "g1": "ocr", "g2": "ocr", "g3": "match",
     "Cqd": "typo", "Cqd_locked": "typo", "D90": "typo",
 }
+LAW_EXPECTED = {"eq43": "typo", "eq44": "typo", "eq50": "typo", "eq58": "typo",
+                "eq31/44 δ̇": "unstated"}
 
 
 @pytest.fixture(scope="module")
@@ -55,4 +57,14 @@ def test_cli_json_shape():
                          capture_output=True, text=True, check=True).stdout
     rows = json.loads(out)
     assert all(set(r) == {"entry", "verdict", "printed", "derived", "note"} for r in rows)
-    assert {r["entry"] for r in rows} == set(EXPECTED)
+    assert {r["entry"]: r["verdict"] for r in rows} == EXPECTED | LAW_EXPECTED
+
+
+def test_law_errata_carry_their_evidence(arm3_symbolic):
+    from codegen.paper_laws import check_laws
+
+    records = {r["entry"]: r for r in check_laws(arm3_symbolic)}
+    assert "[-2.11, -2.51]" in records["eq43"]["note"] and "[0.0, 0.0]" in records["eq43"]["note"]
+    assert "not 0" in records["eq44"]["note"] and "(sd - 1)" in records["eq44"]["note"]
+    assert "t = 0.62 s" in records["eq50"]["note"]
+    assert "rank 2 < 3" in records["eq58"]["note"]
