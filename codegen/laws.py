@@ -41,6 +41,14 @@ def sig_pow(x: sp.Expr, p: sp.Expr) -> sp.Expr:
     return sp.Abs(x) ** p * sign(x)
 
 
+def sig_pow_gt1(x: sp.Expr, p: sp.Expr) -> sp.Expr:
+    """|x|^p sign(x) written as |x|^(p−1)·x, valid (and 0 at x = 0) for p > 1 (γ', γ'').
+
+    The factor |x|^(p−1) also appears in the manifold's derivative, so CSE shares one pow.
+    """
+    return sp.Abs(x) ** (p - 1) * x
+
+
 # --- TSM disturbance observer, eqs. 16–18 ---------------------------------------------------------
 
 
@@ -122,7 +130,7 @@ def sigma1_dot(s, sd, sdd, mu1, mu2, gamma, eta):
 
 def sigma2(s, sd, k1, k2, gamma_p, eta_p):
     """σ2 = s + k1 |s|^γ' sign(s) + k2 |ṡ|^η' sign(ṡ) (eq. 43 as eq. 45 and Section IV use it)."""
-    return s + k1 * sig_pow(s, gamma_p) + k2 * sig_pow(sd, eta_p)
+    return s + k1 * sig_pow_gt1(s, gamma_p) + k2 * sig_pow(sd, eta_p)
 
 
 def sigma2_dot(s, sd, sdd, k1, k2, gamma_p, eta_p):
@@ -133,7 +141,7 @@ def sigma2_dot(s, sd, sdd, k1, k2, gamma_p, eta_p):
 
 def sigma3(s1, sd1, k3, k4, gamma_pp):
     """σ3 = s1 + k3 |s1|^γ'' sign(s1) + k4 ṡ1 (eq. 55)."""
-    return s1 + k3 * sig_pow(s1, gamma_pp) + k4 * sd1
+    return s1 + k3 * sig_pow_gt1(s1, gamma_pp) + k4 * sd1
 
 
 def sigma3_dot(s1, sd1, sdd1, k3, k4, gamma_pp):

@@ -1,10 +1,12 @@
-"""Test helpers: realistic random inputs for the step kernels and a plain NumPy re-implementation
-of the paper's observer + law 44 (dense inverses, no CSE, no LDLᵀ, no Schur complement)."""
+"""Test helpers: realistic random inputs for the step kernels, SymPy-evaluated dynamics, and the
+plain NumPy observer + law 44 on top of them."""
 
 from __future__ import annotations
 
 import numpy as np
 import sympy as sp
+
+from ftsm_fast.numpy_reference import law44_step
 
 PAPER_GAINS_44 = dict(eps0=2.0, eps1=5.2, alpha1=2.9, k1=1.0, k2=0.4, gamma_p=5 / 3, eta_p=1.0,
                       phi=2.0, delta_dot_mode=0.0)
@@ -43,28 +45,7 @@ def symbolic_dynamics(model_sym, params):
 
 
 def reference_step(dyn, active, x: dict, gain_names) -> dict:
-    """Observer (eqs. 16–18) + law 44 as the derivation gives it, in NumPy."""
-    g = dict(zip(gain_names, x["gains"], strict=True))
-    a = list(active)
-    n = len(a)
+    """Observer + law 44 in plain NumPy (ftsm_fast.numpy_reference) on SymPy-evaluated B, n."""
     B, nb = dyn(x["q"], x["qd"])
-    Binv = np.linalg.inv(B)
-    f = -Binv @ nb
-    M0 = Binv[np.ix_(a, a)]
-    z, dprev = x["obs"][:n], x["obs"][n:]
-    delta = z - x["qd"][a]
-    Dhat = -g["eps0"] * delta - g["eps1"] * np.sign(delta)
-    decay = np.exp(-g["phi"] * x["t"])
-    s = x["q"][a] - x["q_ref"] - x["e0"] * decay
-    sd = x["qd"][a] - x["qd_ref"] + g["phi"] * x["e0"] * decay
-    sigma = s + g["k1"] * np.abs(s) ** g["gamma_p"] * np.sign(s) \
-        + g["k2"] * np.abs(sd) ** g["eta_p"] * np.sign(sd)
-    ddot = g["delta_dot_mode"] * (delta - dprev) / x["dt"]
-    inner = -sd - g["k1"] * g["gamma_p"] * np.abs(s) ** (g["gamma_p"] - 1) * sd \
-        - g["eps0"] * sigma - g["alpha1"] * np.sign(sigma)
-    v = -f[a] + x["qdd_ref"] - Dhat + ddot + g["phi"] ** 2 * x["e0"] * decay \
-        + np.abs(sd) ** (1 - g["eta_p"]) / (g["eta_p"] * g["k2"]) * inner
-    u = np.linalg.solve(M0, v)
-    z_next = z + x["dt"] * (Dhat + f[a] + M0 @ u)
-    return dict(u=u, obs_next=np.concatenate([z_next, delta]),
-                diag=np.concatenate([s, sd, sigma, delta, Dhat]))
+    return law44_step(np.linalg.inv(B), nb, active, x, dict(zip(gain_names, x["gains"],
+                                                               strict=True)))

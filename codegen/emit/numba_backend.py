@@ -88,18 +88,6 @@ def _sign(x):
     return 0.0
 
 
-{deco}
-def _all_finite(x):
-    for i in range(x.shape[0]):
-        if not math.isfinite(x[i]):
-            return False
-    return True
-
-
-{deco}
-def _hold(src, dst):
-    for i in range(dst.shape[0]):
-        dst[i] = src[i] if math.isfinite(src[i]) else 0.0
 '''
 
 
@@ -118,13 +106,18 @@ def _arg_symbols(program: Program) -> list[str]:
 
 
 def _safe_lines(program: Program, code: int) -> list[str]:
+    """Safe outputs on a fault, unrolled per element (no slicing, no helper calls)."""
     guard = program.kernel.guard
+    sizes = {name: len(exprs) for name, exprs in program.kernel.outputs}
+    sizes.update({name: len(syms) for name, syms in program.kernel.inputs})
     lines = [f"    fault[0] = {code}"]
     for out, rule in guard.safe.items():
-        if isinstance(rule, tuple):
-            lines.append(f"    _hold({rule[0]}, {out})")
-        else:
-            lines.append(f"    {out}[:] = {float(rule)!r}")
+        for i in range(sizes[out]):
+            if isinstance(rule, tuple):
+                src = f"{rule[0]}[{i}]"
+                lines.append(f"    {out}[{i}] = {src} if math.isfinite({src}) else 0.0")
+            else:
+                lines.append(f"    {out}[{i}] = {float(rule)!r}")
     return lines
 
 
@@ -133,38 +126,68 @@ def _fault_return(program: Program, code: int) -> list[str]:
     return ["    " + ln for ln in _safe_lines(program, code)] + ["        return"]
 
 
+def _finite_check(terms: list[str]) -> list[str]:
+    """``_chk`` is 0.0 when every term is finite and NaN otherwise (x·0 is NaN for inf and NaN).
+
+    Unrolled over scalars, no calls and no array passing on the hot path; products, not a sum of
+    the values, so large finite values cannot overflow into a false fault; summed as a balanced
+    tree, so the check adds a dependency chain of log2(n) additions, not n.
+    """
+    level = [f"{t}*0.0" for t in terms]
+    lines = []
+    depth = 0
+    while len(level) > 1:
+        nxt = []
+        for i in range(0, len(level), 2):
+            pair = level[i:i + 2]
+            name = f"_c{depth}_{i // 2}"
+            lines.append(f"    {name} = {' + '.join(pair)}")
+            nxt.append(name)
+        level, depth = nxt, depth + 1
+    lines.append(f"    _chk = {level[0]}")
+    return lines
+
+
 def print_kernel(program: Program, printer: NumbaPrinter) -> str:
     """Source of one kernel."""
     k = program.kernel
-    args = [name for name, _ in k.inputs] + [name for name, _ in k.outputs
-                                             if not (k.guard and name == k.guard.rcond_output)]
+    outs = [(name, exprs) for name, exprs in program.outputs
+            if not (k.guard and name == k.guard.rcond_output)]
+    args = [name for name, _ in k.inputs] + [name for name, _ in outs]
     if k.guard:
         args.append(k.guard.fault_output)
     lines = [printer.config.decorator, f"def {k.name}({', '.join(args)}):", f'    """{k.doc}"""']
     if k.guard:
-        checks = [f"math.isfinite({n})" if n in k.scalar_inputs else f"_all_finite({n})"
-                  for n in k.guard.finite_inputs]
-        lines.append(f"    if not ({' and '.join(checks)}):")
+        terms = [n if n in k.scalar_inputs else f"{n}[{i}]"
+                 for n, syms in k.inputs if n in k.guard.finite_inputs
+                 for i in range(len(syms))]
+        lines += _finite_check(terms)
+        lines.append("    if not math.isfinite(_chk):")
         lines += _fault_return(program, FAULT_NONFINITE_INPUT)
     lines += _arg_symbols(program)
     for sym, expr in program.assignments:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
-    outputs = dict(program.outputs)
-    if k.guard:
-        rc = printer.doprint(outputs[k.guard.rcond_output][0])
-        lines.append(f"    rcond = {rc}")
-        lines.append("    if not (rcond > RCOND_MIN):")
-        lines += _fault_return(program, FAULT_ILL_CONDITIONED)
-    for name, exprs in program.outputs:
-        if k.guard and name == k.guard.rcond_output:
-            continue
+    if not k.guard:
+        for name, exprs in outs:
+            for i, e in enumerate(exprs):
+                lines.append(f"    {name}[{i}] = {printer.doprint(e)}")
+        return "\n".join(lines) + "\n"
+    rc = printer.doprint(dict(program.outputs)[k.guard.rcond_output][0])
+    lines.append(f"    rcond = {rc}")
+    lines.append("    if not (rcond > RCOND_MIN):")
+    lines += _fault_return(program, FAULT_ILL_CONDITIONED)
+    # outputs into locals first: nothing is written unless every value is finite
+    local = []
+    for name, exprs in outs:
         for i, e in enumerate(exprs):
-            lines.append(f"    {name}[{i}] = {printer.doprint(e)}")
-    if k.guard:
-        outs = [n for n, _ in k.outputs if n != k.guard.rcond_output]
-        lines.append(f"    if not ({' and '.join(f'_all_finite({n})' for n in outs)}):")
-        lines += _fault_return(program, FAULT_NONFINITE_OUTPUT)
-        lines.append("    fault[0] = FAULT_OK")
+            local.append((f"_o_{name}_{i}", name, i))
+            lines.append(f"    _o_{name}_{i} = {printer.doprint(e)}")
+    lines += _finite_check([v for v, _, _ in local])
+    lines.append("    if not math.isfinite(_chk):")
+    lines += _fault_return(program, FAULT_NONFINITE_OUTPUT)
+    for var, name, i in local:
+        lines.append(f"    {name}[{i}] = {var}")
+    lines.append("    fault[0] = FAULT_OK")
     return "\n".join(lines) + "\n"
 
 

@@ -49,13 +49,11 @@ def ctrl(which, t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, di
 
 
 @njit(cache=True)
-def accel(plant, q, qd, u_a, tau1, params, qdd, work):
+def accel(plant, q, qd, u_a, tau1, params, qdd, torque, qd_used, bflat, nb, baa, rhs):
     """Joint accelerations of plant PAPER, LOCKED or FREE (see ftsm_fast.plants) for held u_a.
 
-    work rows: 0 torque, 1 velocity used, 2 B (flat), 3 n, 4..4+N-1 B_aa, 4+N rhs.
+    torque, qd_used, bflat (M*M), nb, baa (N×N) and rhs are caller-owned scratch arrays.
     """
-    torque = work[0, :M]
-    qd_used = work[1, :M]
     fs = params[I_FS]
     fd = params[I_FD]
     for i in range(M):
@@ -65,16 +63,13 @@ def accel(plant, q, qd, u_a, tau1, params, qdd, work):
     for j in range(N):
         torque[ACTIVE[j]] += u_a[j]
     if plant == LOCKED:
-        mass_matrix(q, params, work[2, : M * M])
-        nb = work[3, :M]
+        mass_matrix(q, params, bflat)
         bias(q, qd_used, params, nb)
-        Baa = work[4 : 4 + N, :N]
-        rhs = work[4 + N, :N]
         for a in range(N):
             rhs[a] = torque[ACTIVE[a]] - nb[ACTIVE[a]]
             for b in range(N):
-                Baa[a, b] = work[2, ACTIVE[a] * M + ACTIVE[b]]
-        solve_spd_inplace(Baa, rhs, N)
+                baa[a, b] = bflat[ACTIVE[a] * M + ACTIVE[b]]
+        solve_spd_inplace(baa, rhs, N)
         for i in range(M):
             qdd[i] = 0.0
         for a in range(N):
@@ -99,78 +94,77 @@ def reference(t, ref, qr, qdr, qddr):
 
 
 @njit(cache=True)
-def _stage(plant, x, k_prev, a, u, tau1, params, xs, k_out, work):
-    """k_out = f(x + a·k_prev): one RK4 stage over the state x = [q, q̇]."""
-    for i in range(2 * M):
-        xs[i] = x[i] + a * k_prev[i]
-    for i in range(M):
-        k_out[i] = xs[M + i]
-    accel(plant, xs[:M], xs[M:], u, tau1, params, k_out[M:], work)
-
-
-@njit(cache=True)
 def run(which, plant, x0, c0, ref_idx, ref, tau, gains, cparams, pparams, dt, substeps, nsteps,
-        work, x_end, rec_t, rec_q, rec_qd, rec_qr, rec_u, rec_diag, rec_c, rec_fault):
+        x_end, rec_t, rec_q, rec_qd, rec_qr, rec_u, rec_diag, rec_c, rec_fault):
     """Sample k: measure, run the controller, hold u over [t_k, t_k + dt) while RK4 substeps
-    integrate the plant with its own parameters. Returns (samples done, stop reason)."""
+    integrate the plant with its own parameters. Returns (samples done, stop reason).
+
+    All scratch is allocated once here; the per-sample path creates no arrays or views.
+    """
     nref = ref.shape[1]
-    x = x0.copy()
+    q, qd = x0[:M].copy(), x0[M:].copy()
+    qs, qds = np.zeros(M), np.zeros(M)
+    # RK4 stages: velocity parts kq*, acceleration parts ka*
+    kq1, kq2, kq3, kq4 = np.zeros(M), np.zeros(M), np.zeros(M), np.zeros(M)
+    ka1, ka2, ka3, ka4 = np.zeros(M), np.zeros(M), np.zeros(M), np.zeros(M)
+    torque, qd_used, bflat, nb = np.zeros(M), np.zeros(M), np.zeros(M * M), np.zeros(M)
+    baa, rhs = np.zeros((N, N)), np.zeros(N)
     c = c0.copy()
     c_next = c0.copy()
-    qr = np.zeros(nref)
-    qdr = np.zeros(nref)
-    qddr = np.zeros(nref)
-    e0 = np.zeros(nref)
+    qr, qdr, qddr, e0 = np.zeros(nref), np.zeros(nref), np.zeros(nref), np.zeros(nref)
     u = np.zeros(rec_u.shape[1])
     diag = np.zeros(rec_diag.shape[1])
     fault = np.zeros(1, dtype=np.int64)
-    k1 = np.zeros(2 * M)
-    k2 = np.zeros(2 * M)
-    k3 = np.zeros(2 * M)
-    k4 = np.zeros(2 * M)
-    xs = np.zeros(2 * M)
     h = dt / substeps
     # e(0) = q(0) − q_d(0) (eqs. 29, 54)
     reference(0.0, ref, qr, qdr, qddr)
     for i in range(nref):
-        e0[i] = x[ref_idx[i]] - qr[i]
+        e0[i] = x0[ref_idx[i]] - qr[i]
     for k in range(nsteps):
         t = k * dt
         reference(t, ref, qr, qdr, qddr)
-        ctrl(which, t, x[:M], x[M:], c, qr, qdr, qddr, e0, gains, cparams, dt, u, c_next, diag,
-             fault)
+        ctrl(which, t, q, qd, c, qr, qdr, qddr, e0, gains, cparams, dt, u, c_next, diag, fault)
         rec_t[k] = t
-        for i in range(M):
-            rec_q[k, i] = x[i]
-            rec_qd[k, i] = x[M + i]
-        for i in range(nref):
-            rec_qr[k, i] = qr[i]
-        for i in range(u.shape[0]):
-            rec_u[k, i] = u[i]
-        for i in range(diag.shape[0]):
-            rec_diag[k, i] = diag[i]
-        for i in range(c.shape[0]):
-            rec_c[k, i] = c[i]
+        rec_q[k, :] = q
+        rec_qd[k, :] = qd
+        rec_qr[k, :] = qr
+        rec_u[k, :] = u
+        rec_diag[k, :] = diag
+        rec_c[k, :] = c
         rec_fault[k] = fault[0]
         if fault[0] != 0:
             return k, CONTROLLER_FAULT
-        for i in range(c.shape[0]):
-            c[i] = c_next[i]
+        c[:] = c_next
         for j in range(substeps):
             ts = t + j * h
             # τ1(t) = amp cos(ω t) + offset at the RK4 stage times
             tau_a = tau[0] * np.cos(tau[1] * ts) + tau[2]
             tau_b = tau[0] * np.cos(tau[1] * (ts + 0.5 * h)) + tau[2]
             tau_c = tau[0] * np.cos(tau[1] * (ts + h)) + tau[2]
-            _stage(plant, x, k1, 0.0, u, tau_a, pparams, xs, k1, work)
-            _stage(plant, x, k1, 0.5 * h, u, tau_b, pparams, xs, k2, work)
-            _stage(plant, x, k2, 0.5 * h, u, tau_b, pparams, xs, k3, work)
-            _stage(plant, x, k3, h, u, tau_c, pparams, xs, k4, work)
-            for i in range(2 * M):
-                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            kq1[:] = qd
+            accel(plant, q, qd, u, tau_a, pparams, ka1, torque, qd_used, bflat, nb, baa, rhs)
+            for i in range(M):
+                qs[i] = q[i] + 0.5 * h * kq1[i]
+                qds[i] = qd[i] + 0.5 * h * ka1[i]
+            kq2[:] = qds
+            accel(plant, qs, qds, u, tau_b, pparams, ka2, torque, qd_used, bflat, nb, baa, rhs)
+            for i in range(M):
+                qs[i] = q[i] + 0.5 * h * kq2[i]
+                qds[i] = qd[i] + 0.5 * h * ka2[i]
+            kq3[:] = qds
+            accel(plant, qs, qds, u, tau_b, pparams, ka3, torque, qd_used, bflat, nb, baa, rhs)
+            for i in range(M):
+                qs[i] = q[i] + h * kq3[i]
+                qds[i] = qd[i] + h * ka3[i]
+            kq4[:] = qds
+            accel(plant, qs, qds, u, tau_c, pparams, ka4, torque, qd_used, bflat, nb, baa, rhs)
+            for i in range(M):
+                q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
+                qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
+        for i in range(M):
+            x_end[i] = q[i]
+            x_end[M + i] = qd[i]
         for i in range(2 * M):
-            x_end[i] = x[i]
-        for i in range(2 * M):
-            if not (abs(x[i]) < DIVERGENCE_LIMIT):  # also catches NaN
+            if not (abs(x_end[i]) < DIVERGENCE_LIMIT):  # also catches NaN
                 return k + 1, DIVERGED
     return nsteps, DONE

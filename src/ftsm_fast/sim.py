@@ -43,7 +43,6 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     """Run the compiled loop and return the recorded trajectory; raise on divergence/fault."""
     loop = importlib.import_module(f"ftsm_fast.generated.{model.name}.sim_loop")
     names = loop.CONTROLLERS
-    work_shape = (5 + model.n, max(model.m * model.m, model.m))
     if controller not in names:
         raise ValueError(f"unknown controller {controller!r} (known: {', '.join(names)})")
     dt = 1.0 / rate
@@ -61,7 +60,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
         names.index(controller), plant_code(plant), x0, np.asarray(c0, float),
         np.asarray(ref_idx, np.int64), np.ascontiguousarray(ref, float), np.asarray(tau, float),
         np.asarray(gains, float), model.params, np.asarray(plant_params, float), dt,
-        int(substeps), nsteps, np.zeros(work_shape), x_end, rec["t"], rec["q"], rec["qd"],
+        int(substeps), nsteps, x_end, rec["t"], rec["q"], rec["qd"],
         rec["q_ref"], rec["u"], rec["diag"], rec["cstate"], rec["fault"])
     if reason == DIVERGED:
         q, qd = x_end[:m], x_end[m:]

@@ -1,0 +1,1 @@
+"""ftsm-fast benchmarks: ``python -m benchmarks [--quick] [--json PATH]``."""

@@ -1,0 +1,35 @@
+"""``python -m benchmarks [--quick] [--json PATH] [--md PATH]``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from benchmarks.harness import IncorrectVariant, markdown, run
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="small counts, m ≤ 4 (< ~60 s)")
+    parser.add_argument("--json", default=None, help="write the results as JSON")
+    parser.add_argument("--md", default=None, help="write the markdown tables")
+    args = parser.parse_args(argv)
+    try:
+        res = run(args.quick, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+    except IncorrectVariant as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    table = markdown(res)
+    print(table)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(res, fh, indent=1)
+    if args.md:
+        with open(args.md, "w") as fh:
+            fh.write(table + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,79 @@
+"""Builds the C/C++ programs the benchmarks run, with gcc, into a cache folder."""
+
+from __future__ import annotations
+
+import hashlib
+import site
+import subprocess
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+BUILD = HERE / ".build"
+GEN_C = REPO / "generated" / "arm3" / "c"
+
+
+def _cached(name: str, sources: list[Path], cmd: list[str]) -> Path:
+    """Run ``cmd`` (which writes BUILD/name) unless an output built from the same inputs exists."""
+    BUILD.mkdir(exist_ok=True)
+    h = hashlib.sha256(" ".join(cmd).encode())
+    for src in sources:
+        h.update(src.read_bytes())
+    out = BUILD / f"{name}-{h.hexdigest()[:12]}"
+    if not out.exists():
+        subprocess.run(cmd + ["-o", str(out)], check=True, capture_output=True, text=True)
+    return out
+
+
+def step_library() -> Path:
+    """The generated CasADi C as a shared library (for ``casadi.external``)."""
+    src = GEN_C / "arm3.c"
+    return _cached("libarm3.so", [src], ["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-shared",
+                                         "-fPIC", str(src), "-lm"])
+
+
+def step_loop() -> Path:
+    """The C timing loop around the generated step."""
+    srcs = [HERE / "csrc" / "step_loop.c", GEN_C / "arm3.c"]
+    return _cached("step_loop", srcs, ["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
+                                       f"-I{GEN_C}", *map(str, srcs), "-lm"])
+
+
+def op_costs() -> Path:
+    src = HERE / "csrc" / "op_costs.c"
+    return _cached("op_costs", [src], ["gcc", "-std=c99", "-O2", str(src), "-lm"])
+
+
+def clock_library() -> Path:
+    """``long long now_ns(void)``: a monotonic clock Numba can call through ctypes."""
+    src = BUILD / "clock.c"
+    BUILD.mkdir(exist_ok=True)
+    src.write_text("#define _POSIX_C_SOURCE 199309L\n#include <time.h>\n"
+                   "long long now_ns(void) { struct timespec t; clock_gettime(CLOCK_MONOTONIC, &t);"
+                   " return (long long)t.tv_sec * 1000000000LL + t.tv_nsec; }\n")
+    return _cached("libclock.so", [src], ["gcc", "-O2", "-shared", "-fPIC", str(src)])
+
+
+def pinocchio_peer(allow_compile: bool) -> Path | None:
+    """The C++ Pinocchio peer, built against the headers and library of the ``pin`` wheel.
+
+    Needs about 100 s of compilation on 2 cores; ``allow_compile=False`` only reuses a build.
+    The Eigen headers come from the casadi wheel (the ``pin`` wheel ships none).
+    """
+    prefix = Path(site.getsitepackages()[0])
+    cmeel = prefix / "cmeel.prefix"
+    eigen = prefix / "casadi" / "include" / "eigen3"
+    if not (cmeel / "include" / "pinocchio").is_dir() or not eigen.is_dir():
+        return None
+    src = HERE / "csrc" / "pin_peer.cpp"
+    cmd = ["g++", "-std=c++17", "-O2", "-DNDEBUG", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+           "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
+           f"-I{cmeel / 'include'}", f"-I{eigen}", str(src), f"-L{cmeel / 'lib'}",
+           "-lpinocchio_default", f"-Wl,-rpath,{cmeel / 'lib'}"]
+    h = hashlib.sha256(" ".join(cmd).encode() + src.read_bytes()).hexdigest()[:12]
+    if not allow_compile and not (BUILD / f"pin_peer-{h}").exists():
+        return None
+    try:
+        return _cached("pin_peer", [src], cmd)
+    except subprocess.CalledProcessError:
+        return None

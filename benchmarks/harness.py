@@ -1,0 +1,169 @@
+"""The benchmark run: correctness first, then interleaved timing, bound, real time, scaling."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from importlib import metadata
+
+import numpy as np
+
+from benchmarks import cbuild, lower_bound, variants
+from benchmarks.inputs import recorded_inputs
+from benchmarks.scaling import scaling
+from benchmarks.stats import summarize
+from ftsm_fast import load_model
+
+#: Samples per round for each variant: (quick, full). Compiled variants get ≥ 1e6 in a full run.
+COUNTS = {
+    "numba_py": (4_000, 20_000), "numba_loop": (20_000, 100_000), "c_loop": (20_000, 100_000),
+    "casadi_numpy": (100, 500), "casadi_buffer": (4_000, 20_000), "lambdify": (200, 1_000),
+    "pinocchio_numpy": (200, 1_000),
+}
+CHECK_SAMPLES = 500
+TOLERANCE = 1e-9
+
+
+class IncorrectVariant(RuntimeError):
+    """A variant computed a different step: its timing would be worthless."""
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+            "python": platform.python_version(),
+            **{name: metadata.version(name) for name in ("numpy", "numba", "casadi", "sympy",
+                                                        "pin")}}
+
+
+def check(variant_objs, x) -> dict:
+    """Every variant against the compiled Numba step, u and observer state, 1e-9 relative."""
+    _, u_ref, o_ref = variant_objs["numba_loop"].run(x, CHECK_SAMPLES)
+    scale = max(float(np.max(np.abs(u_ref))), 1.0)
+    errors = {}
+    for name, v in variant_objs.items():
+        _, u, o = v.run(x, CHECK_SAMPLES)
+        k = len(u)
+        err = max(float(np.max(np.abs(u - u_ref[:k]))) / scale,
+                  float(np.max(np.abs(o - o_ref[:k]))) / max(float(np.max(np.abs(o_ref))), 1.0))
+        errors[name] = err
+        if not err <= TOLERANCE:
+            raise IncorrectVariant(f"{name} differs from the generated step by {err:.3g} "
+                                   f"(relative, first {CHECK_SAMPLES} samples)")
+    return errors
+
+
+def run(quick: bool, progress=print, rounds: int | None = None,
+        counts: dict[str, int] | None = None, scaling_ms=None, closed_loop: bool = True) -> dict:
+    """The whole benchmark; ``counts``/``rounds``/``scaling_ms`` override the sizes (tests)."""
+    t_start = time.perf_counter()
+    x = recorded_inputs(1.0)
+    progress("checking every variant against the generated step")
+    objs = {V.name: V() for V in variants.ALL}
+    errors = check(objs, x)
+    rounds = rounds or (5 if quick else 10)
+    counts = counts or {k: v[0 if quick else 1] for k, v in COUNTS.items()}
+    lat: dict[str, list] = {k: [] for k in objs}
+    for r in range(rounds):
+        progress(f"timing round {r + 1}/{rounds} (interleaved)")
+        for name, v in objs.items():
+            lat[name].append(v.run(x, counts[name])[0])
+    stats = {k: summarize(np.concatenate(v)) for k, v in lat.items()}
+    peer = cbuild.pinocchio_peer(allow_compile=not quick)
+    if peer is not None:
+        import subprocess
+
+        model = load_model("arm3")
+        out = subprocess.run([str(peer), str(100_000 if not quick else 20_000), "3",
+                              *map(repr, model.params.tolist())],
+                             capture_output=True, text=True, check=True).stdout
+        vals = dict(line.split() for line in out.splitlines())
+        stats["pinocchio_cpp"] = {"median_ns": float(vals["minv_nle_ns"]), "p99_ns": None,
+                                  "p999_ns": None, "max_ns": None,
+                                  "note": "computeMinverse + nonLinearEffects only (no law), "
+                                          "median of per-sample steady_clock timings"}
+    costs = lower_bound.op_costs()
+    ops = load_model("arm3").manifest["kernels"]["step"]["ops"]
+    bound = lower_bound.bound_ns(ops, costs)
+    base = stats["numba_py"]["median_ns"]
+    ratios = {k: v["median_ns"] / base for k, v in stats.items()}
+    result = {
+        "machine": machine(),
+        "command": "python -m benchmarks" + (" --quick" if quick else ""),
+        "step": {
+            "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
+            "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
+            "measured_over_bound": {k: stats[k]["median_ns"] / bound
+                                    for k in ("numba_loop", "c_loop")},
+            "variants": stats, "median_over_numba_py": ratios,
+            "correctness_max_rel_error": errors,
+        },
+        "real_time": {k: stats[k] for k in ("numba_loop", "c_loop", "numba_py")},
+    }
+    progress("scaling m = 2…6" if not quick else "scaling m = 2…4")
+    ms = scaling_ms or ((2, 3, 4) if quick else (2, 3, 4, 5, 6))
+    result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
+    if closed_loop:
+        from ftsm_fast.experiments import run_scenario
+
+        run_scenario("A1", duration=0.1)
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            run_scenario("A1")
+            best = min(best, time.perf_counter() - t0)
+        result["closed_loop"] = {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0,
+                                 "wall_s": best, "ns_per_sample": best / 1e5 * 1e9}
+    else:
+        result["closed_loop"] = None
+    result["wall_s"] = time.perf_counter() - t_start
+    return result
+
+
+def markdown(res: dict) -> str:
+    """The README's tables."""
+    st = res["step"]
+    lines = [f"Machine: {res['machine']['cpu']}, {res['machine']['cores']} cores; "
+             f"`{res['command']}`.", "",
+             "| variant | median ns | p99 ns | p99.9 ns | max ns | kHz at median | "
+             "kHz at p99.9 | × numba_py |", "|---|---|---|---|---|---|---|---|"]
+
+    def f(v):
+        return "—" if v is None else f"{v:,.0f}"
+
+    for name, v in st["variants"].items():
+        lines.append(f"| {name} | {f(v['median_ns'])} | {f(v['p99_ns'])} | {f(v['p999_ns'])} | "
+                     f"{f(v['max_ns'])} | {f(v.get('khz_at_median'))} | "
+                     f"{f(v.get('khz_at_p999'))} | {st['median_over_numba_py'][name]:.3g} |")
+    lines += ["", f"Lower bound of the step: {st['lower_bound_ns']:.0f} ns "
+              f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); measured ÷ bound: "
+              + ", ".join(f"{k} {v:.2f}" for k, v in st["measured_over_bound"].items()), ""]
+    lines += ["| real time | samples | worst ns | std ns | p99.9 − median ns | misses 1 kHz | "
+              "4 kHz | 10 kHz |", "|---|---|---|---|---|---|---|---|"]
+    for name, v in res["real_time"].items():
+        d = v["deadline_misses"]
+        lines.append(f"| {name} | {v['samples']:,} | {v['max_ns']:,.0f} | {v['jitter_ns']:,.0f} |"
+                     f" {v['p999_minus_median_ns']:,.0f} | {d['1kHz']} | {d['4kHz']} | "
+                     f"{d['10kHz']} |")
+    lines += ["", "| m | passive | build s | ops B⁻¹ / f / step | ns B⁻¹ | ns f | ns step | "
+              "Pinocchio aba ns | Pinocchio Minv+nle ns |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in res["scaling"]:
+        ops = " / ".join(str(r["ops"][k]) for k in ("mass_matrix_inv", "f", "step"))
+        lines.append(f"| {r['m']} | {r['passive']} | {r['build_s']:.2f} | {ops} | "
+                     f"{r['ns']['mass_matrix_inv']:.0f} | {r['ns']['f']:.0f} | "
+                     f"{r['ns']['step']:.0f} | {f(r['pinocchio_aba_ns'])} | "
+                     f"{f(r['pinocchio_minv_nle_ns'])} |")
+    if res["closed_loop"]:
+        c = res["closed_loop"]
+        lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "
+                  f"{c['rate_hz'] / 1000:g} kHz in {c['wall_s']:.3f} s "
+                  f"({c['ns_per_sample']:.0f} ns per sample, plant RK4 included)."]
+    return "\n".join(lines)

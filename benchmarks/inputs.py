@@ -1,0 +1,63 @@
+"""Realistic step inputs: a recorded closed-loop run of scenario A1 (law 44 at 10 kHz)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftsm_fast import load_model
+from ftsm_fast.experiments import run_scenario
+
+ORDER = ("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
+
+
+@dataclass
+class Inputs:
+    """K samples of measured state and reference; constants; the first observer state."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    qdd_ref: np.ndarray
+    e0: np.ndarray
+    gains: np.ndarray
+    params: np.ndarray
+    dt: float
+    obs0: np.ndarray
+    gain_names: tuple[str, ...]
+
+    @property
+    def K(self) -> int:
+        return len(self.t)
+
+    def sample(self, k: int, obs: np.ndarray) -> dict:
+        """Named inputs of sample k (cycling) with the fed-back observer state ``obs``."""
+        k %= self.K
+        return dict(t=float(self.t[k]), q=self.q[k], qd=self.qd[k], obs=obs, q_ref=self.q_ref[k],
+                    qd_ref=self.qd_ref[k], qdd_ref=self.qdd_ref[k], e0=self.e0,
+                    gains=self.gains, params=self.params, dt=self.dt)
+
+    def rows(self, obs_rows: np.ndarray) -> np.ndarray:
+        """Flat inputs per sample in kernel order (for the C loop)."""
+        return np.array([np.concatenate([np.atleast_1d(np.asarray(v, float)) for v in
+                                         self.sample(k, obs_rows[k]).values()])
+                         for k in range(self.K)])
+
+
+def recorded_inputs(duration: float = 1.0) -> Inputs:
+    """Samples of A1 after t = 0: the observer converging, then sliding (both regimes)."""
+    run = run_scenario("A1", duration=duration)
+    tr, sc = run.traj, run.scenario
+    amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
+    arg = omega[None, :] * tr.t[:, None] + phase[None, :]
+    model = load_model("arm3")
+    names = tuple(model.manifest["gains"]["step"])
+    return Inputs(
+        t=tr.t.copy(), q=tr.q.copy(), qd=tr.qd.copy(), q_ref=amp * np.sin(arg) + offset,
+        qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),
+        e0=np.array(sc.q0)[:2] - (amp * np.sin(phase) + offset),
+        gains=np.array([run.settings["gains"][k] for k in names]), params=model.params.copy(),
+        dt=1.0 / run.settings["rate"], obs0=tr.cstate[0].copy(), gain_names=names)

@@ -1,0 +1,107 @@
+"""m = 2…6 links, all active and with the last joint passive: build time, op counts and compiled
+ns per call of B⁻¹, f and the step, beside Pinocchio's aba and computeMinverse + nle."""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from codegen.emit import numba_backend
+from codegen.emit.cse import op_counts, optimize
+from codegen.kernels import RCOND_MIN, KernelBuilder
+from codegen.model import derive
+from ftsm_fast.spec import uniform_spec
+
+KERNELS = ("mass_matrix_inv", "f", "step")
+
+
+def _time_kernel(fn, args, reps: int) -> float:
+    """ns per call of a kernel in a compiled loop (batch time: no per-call clock)."""
+
+    @njit
+    def loop(reps, q, *rest):
+        for k in range(reps):
+            q[0] = 0.1 + 1e-9 * k
+            fn(q, *rest)
+
+    loop(2, *args)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        loop(reps, *args)
+        best = min(best, (time.perf_counter() - t0) / reps * 1e9)
+    return best
+
+
+def _step_args(m: int, n: int, params: np.ndarray):
+    gains = np.array([2.0, 5.2, 2.9, 1.0, 0.4, 5 / 3, 1.0, 2.0, 0.0])
+    return (0.1, np.linspace(0.1, 0.5, m), np.zeros(m), np.zeros(2 * n), np.full(n, 0.2),
+            np.ones(n), np.ones(n), np.full(n, 0.1), gains, params, 1e-4, np.zeros(n),
+            np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64))
+
+
+def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:
+    spec = uniform_spec(m, passive=passive)
+    t0 = time.perf_counter()
+    kb = KernelBuilder(derive(spec))
+    kernels = [k for k in kb.dynamics_kernels() if k.name in KERNELS[:2]]
+    kernels.append(kb.braked_step_kernel("step"))
+    programs = [optimize(k) for k in kernels]
+    src = numba_backend.emit(programs, spec.name, spec.param_names, RCOND_MIN)
+    build_s = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"scaled_{m}_{len(passive)}.py"
+        path.write_text(src)
+        mspec = importlib.util.spec_from_file_location(path.stem, path)
+        mod = importlib.util.module_from_spec(mspec)
+        sys.modules[path.stem] = mod
+        mspec.loader.exec_module(mod)
+        params = np.array(spec.param_values)
+        n = len(spec.active)
+        q = np.linspace(0.1, 0.5, m)
+        ns = {
+            "mass_matrix_inv": _time_kernel(mod.mass_matrix_inv, (q, params, np.zeros(m * m)),
+                                            reps),
+            "f": _time_kernel(mod.f, (q, np.ones(m), params, np.zeros(m)), reps),
+        }
+        step_args = _step_args(m, n, params)
+        step = mod.step
+
+        @njit
+        def step_loop(reps, t, q, qd, obs, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
+            for k in range(reps):
+                q[0] = 0.1 + 1e-9 * k
+                step(t, q, qd, obs, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
+
+        step_loop(2, *step_args)
+        t1 = time.perf_counter()
+        step_loop(reps, *step_args)
+        ns["step"] = (time.perf_counter() - t1) / reps * 1e9
+    row = {"m": m, "passive": list(passive), "build_s": build_s,
+           "ops": {p.kernel.name: sum(op_counts(p).values()) for p in programs},
+           "ns": ns, "pinocchio_aba_ns": None, "pinocchio_minv_nle_ns": None}
+    if pin_peer is not None:
+        out = subprocess.run([str(pin_peer), str(reps), str(m), *map(repr, spec.param_values)],
+                             capture_output=True, text=True, check=True).stdout
+        vals = dict(line.split() for line in out.splitlines())
+        row["pinocchio_aba_ns"] = float(vals["aba_ns"])
+        row["pinocchio_minv_nle_ns"] = float(vals["minv_nle_ns"])
+    return row
+
+
+def scaling(ms, reps: int, pin_peer: Path | None, progress=print) -> list[dict]:
+    rows = []
+    for m in ms:
+        for passive in ((), (m - 1,)):
+            if m - len(passive) < 1:
+                continue
+            progress(f"  scaling m={m} passive={list(passive)}")
+            rows.append(scale_one(m, passive, reps, pin_peer))
+    return rows

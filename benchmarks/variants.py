@@ -1,0 +1,256 @@
+"""The ways to compute one observer + controller sample, each with a correctness run and a timer.
+
+Every variant implements ``run(inputs, count, timed) -> (latencies_ns, u, obs_next)``: ``count``
+samples with the observer state fed back; latencies are per call (None where only a batch time
+exists). Inputs are prepared outside the timed region; outputs are what the next call needs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+from numba import njit
+
+from benchmarks import cbuild
+from benchmarks.inputs import ORDER, Inputs
+from ftsm_fast import load_model
+from ftsm_fast.numpy_reference import law44_step
+
+
+def _outputs(n: int):
+    return np.zeros(n), np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64)
+
+
+class NumbaPython:
+    """Our Numba step called from a Python loop with preallocated buffers (dispatch included)."""
+
+    name = "numba_py"
+
+    def __init__(self) -> None:
+        self.model = load_model("arm3")
+        self.step = self.model.kernels.step
+
+    def run(self, x: Inputs, count: int):
+        n = self.model.n
+        u, obs_next, diag, fault = _outputs(n)
+        obs = x.obs0.copy()
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, n)), np.empty((count, 2 * n))
+        step, clock = self.step, time.perf_counter_ns
+        for k in range(count):
+            a = x.sample(k, obs)
+            args = (a["t"], a["q"], a["qd"], obs, a["q_ref"], a["qd_ref"], a["qdd_ref"], a["e0"],
+                    a["gains"], a["params"], a["dt"], u, obs_next, diag, fault)
+            t0 = clock()
+            step(*args)
+            lat[k] = clock() - t0
+            U[k], O[k] = u, obs_next
+            obs[:] = obs_next
+        return lat, U, O
+
+
+def _clock():
+    lib = ctypes.CDLL(str(cbuild.clock_library()))
+    lib.now_ns.restype = ctypes.c_longlong
+    lib.now_ns.argtypes = []
+    return lib.now_ns
+
+
+class NumbaLoop:
+    """Our step inside a compiled loop, each call timed with a monotonic clock (pure compute)."""
+
+    name = "numba_loop"
+
+    def __init__(self) -> None:
+        self.model = load_model("arm3")
+        step, now = self.model.kernels.step, _clock()
+
+        @njit
+        def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, obs, count, lat, U, O):
+            n = U.shape[1]
+            u, obs_next = np.zeros(n), np.zeros(2 * n)
+            diag, fault = np.zeros(5 * n), np.zeros(1, dtype=np.int64)
+            K = T.shape[0]
+            for k in range(count):
+                j = k % K
+                q, qd, qr, qdr, qddr = Q[j], QD[j], QR[j], QDR[j], QDDR[j]
+                t0 = now()
+                step(T[j], q, qd, obs, qr, qdr, qddr, e0, gains, params, dt, u, obs_next, diag,
+                     fault)
+                lat[k] = now() - t0
+                U[k, :] = u
+                O[k, :] = obs_next
+                obs[:] = obs_next
+
+        self.loop = loop
+
+    def run(self, x: Inputs, count: int):
+        n = self.model.n
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, n)), np.empty((count, 2 * n))
+        self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, x.params, x.dt,
+                  x.obs0.copy(), count, lat, U, O)
+        return lat, U, O
+
+
+class CLoop:
+    """The generated C step in a C loop (built with gcc -O2), clock_gettime around each call."""
+
+    name = "c_loop"
+
+    def __init__(self) -> None:
+        self.exe = cbuild.step_loop()
+
+    def run(self, x: Inputs, count: int):
+        n = 2
+        obs_rows = np.tile(x.obs0, (x.K, 1))
+        with tempfile.TemporaryDirectory() as tmp:
+            fin, fout = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
+            rows = x.rows(obs_rows)
+            np.concatenate([[rows.shape[0], rows.shape[1]], rows.ravel()]).tofile(fin)
+            subprocess.run([str(self.exe), str(fin), str(fout), str(count)], check=True)
+            raw = fout.read_bytes()
+        lat = np.frombuffer(raw[: 8 * count], dtype=np.int64).copy()
+        keep = min(x.K, count)
+        out = np.frombuffer(raw[8 * count:], dtype=np.float64).reshape(keep, 3 * n)
+        return lat, out[:, :n], out[:, n:]
+
+
+class CasadiNumpy:
+    """``casadi.Function`` called with NumPy arrays, outputs converted back (the common route)."""
+
+    name = "casadi_numpy"
+
+    def __init__(self) -> None:
+        self.fn = load_model("arm3", backend="casadi").function("step")
+
+    def run(self, x: Inputs, count: int):
+        obs = x.obs0.copy()
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, 2)), np.empty((count, 4))
+        fn, clock = self.fn, time.perf_counter_ns
+        for k in range(count):
+            a = x.sample(k, obs)
+            args = [a[name] for name in ORDER]
+            t0 = clock()
+            res = fn(*args)
+            u, obs_next = np.asarray(res[0]).ravel(), np.asarray(res[1]).ravel()
+            lat[k] = clock() - t0
+            U[k], O[k] = u, obs_next
+            obs = obs_next
+        return lat, U, O
+
+
+class CasadiBuffer:
+    """The compiled C library through ``casadi.external`` and ``Function.buffer()`` (the
+    low-overhead CasADi route): inputs and outputs are bound once, each call is one trigger."""
+
+    name = "casadi_buffer"
+
+    def __init__(self) -> None:
+        import casadi
+
+        self.fn = casadi.external("arm3_step", str(cbuild.step_library()))
+
+    def run(self, x: Inputs, count: int):
+        bufs = {name: np.zeros(np.atleast_1d(np.asarray(v, float)).size)
+                for name, v in x.sample(0, x.obs0).items()}
+        outs = [np.zeros(self.fn.nnz_out(i)) for i in range(self.fn.n_out())]
+        buf, trigger = self.fn.buffer()
+        for i, name in enumerate(ORDER):
+            buf.set_arg(i, memoryview(bufs[name]))
+        for i, arr in enumerate(outs):
+            buf.set_res(i, memoryview(arr))
+        obs = x.obs0.copy()
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, 2)), np.empty((count, 4))
+        clock = time.perf_counter_ns
+        for k in range(count):
+            for name, v in x.sample(k, obs).items():
+                bufs[name][:] = v
+            t0 = clock()
+            trigger()
+            lat[k] = clock() - t0
+            U[k], O[k] = outs[0], outs[1]
+            obs = outs[1].copy()
+        return lat, U, O
+
+
+class Lambdify:
+    """SymPy ``lambdify(cse=True)`` of the same step expressions (no fault guard)."""
+
+    name = "lambdify"
+
+    def __init__(self) -> None:
+        from codegen.kernels import KernelBuilder
+        from codegen.model import derive
+        from ftsm_fast.spec import load_spec
+
+        kernel = next(k for k in KernelBuilder(derive(load_spec("arm3"))).all_kernels()
+                      if k.name == "step")
+        subs: dict = {}
+        for sym, expr in kernel.defs:
+            subs[sym] = expr.xreplace(subs)
+        outs = dict(kernel.outputs)
+        exprs = [e.xreplace(subs) for e in outs["u"] + outs["obs_next"]]
+        args = [syms[0] if name in ("t", "dt") else syms for name, syms in kernel.inputs]
+        self.fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
+
+    def run(self, x: Inputs, count: int):
+        obs = x.obs0.copy()
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, 2)), np.empty((count, 4))
+        clock = time.perf_counter_ns
+        for k in range(count):
+            a = x.sample(k, obs)
+            args = [a[name] for name in ORDER]
+            t0 = clock()
+            out = self.fn(*args)
+            lat[k] = clock() - t0
+            U[k], O[k] = out[:2], out[2:]
+            obs = np.array(out[2:])
+        return lat, U, O
+
+
+class PinocchioNumpy:
+    """How a Pinocchio user writes it: computeMinverse + nonLinearEffects, the law in NumPy."""
+
+    name = "pinocchio_numpy"
+
+    def __init__(self) -> None:
+        import pinocchio as pin
+
+        from ftsm_fast.engines import pinocchio_model
+
+        model = load_model("arm3")
+        self.pin = pin
+        self.model = pinocchio_model(3, model.param_names, model.params)
+        self.data = self.model.createData()
+
+    def run(self, x: Inputs, count: int):
+        pin, model, data = self.pin, self.model, self.data
+        g = dict(zip(x.gain_names, x.gains, strict=True))
+        obs = x.obs0.copy()
+        lat = np.empty(count, dtype=np.int64)
+        U, O = np.empty((count, 2)), np.empty((count, 4))
+        clock = time.perf_counter_ns
+        for k in range(count):
+            a = x.sample(k, obs)
+            t0 = clock()
+            Minv = pin.computeMinverse(model, data, a["q"])
+            Minv = np.triu(Minv) + np.triu(Minv, 1).T  # Pinocchio fills the upper triangle
+            nle = pin.nonLinearEffects(model, data, a["q"], a["qd"])
+            out = law44_step(Minv, nle, (0, 1), a, g)
+            lat[k] = clock() - t0
+            U[k], O[k] = out["u"], out["obs_next"]
+            obs = out["obs_next"]
+        return lat, U, O
+
+
+ALL = (NumbaPython, NumbaLoop, CLoop, CasadiNumpy, CasadiBuffer, Lambdify, PinocchioNumpy)
