@@ -41,7 +41,7 @@ class NumbaPython:
         u, obs_next, diag, fault = _outputs(n)
         obs = x.obs0.copy()
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, n)), np.empty((count, 2 * n))
+        U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
         step, clock = self.step, time.perf_counter_ns
         for k in range(count):
             a = x.sample(k, obs)
@@ -50,9 +50,9 @@ class NumbaPython:
             t0 = clock()
             step(*args)
             lat[k] = clock() - t0
-            U[k], O[k] = u, obs_next
+            U[k], OBS[k] = u, obs_next
             obs[:] = obs_next
-        return lat, U, O
+        return lat, U, OBS
 
 
 def _clock():
@@ -72,7 +72,7 @@ class NumbaLoop:
         step, now = self.model.kernels.step, _clock()
 
         @njit
-        def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, obs, count, lat, U, O):
+        def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, obs, count, lat, U, OBS):
             n = U.shape[1]
             u, obs_next = np.zeros(n), np.zeros(2 * n)
             diag, fault = np.zeros(5 * n), np.zeros(1, dtype=np.int64)
@@ -85,7 +85,7 @@ class NumbaLoop:
                      fault)
                 lat[k] = now() - t0
                 U[k, :] = u
-                O[k, :] = obs_next
+                OBS[k, :] = obs_next
                 obs[:] = obs_next
 
         self.loop = loop
@@ -93,10 +93,10 @@ class NumbaLoop:
     def run(self, x: Inputs, count: int):
         n = self.model.n
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, n)), np.empty((count, 2 * n))
+        U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
         self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, x.params, x.dt,
-                  x.obs0.copy(), count, lat, U, O)
-        return lat, U, O
+                  x.obs0.copy(), count, lat, U, OBS)
+        return lat, U, OBS
 
 
 class CLoop:
@@ -133,7 +133,7 @@ class CasadiNumpy:
     def run(self, x: Inputs, count: int):
         obs = x.obs0.copy()
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, 2)), np.empty((count, 4))
+        U, OBS = np.empty((count, 2)), np.empty((count, 4))
         fn, clock = self.fn, time.perf_counter_ns
         for k in range(count):
             a = x.sample(k, obs)
@@ -142,9 +142,9 @@ class CasadiNumpy:
             res = fn(*args)
             u, obs_next = np.asarray(res[0]).ravel(), np.asarray(res[1]).ravel()
             lat[k] = clock() - t0
-            U[k], O[k] = u, obs_next
+            U[k], OBS[k] = u, obs_next
             obs = obs_next
-        return lat, U, O
+        return lat, U, OBS
 
 
 class CasadiBuffer:
@@ -169,7 +169,7 @@ class CasadiBuffer:
             buf.set_res(i, memoryview(arr))
         obs = x.obs0.copy()
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, 2)), np.empty((count, 4))
+        U, OBS = np.empty((count, 2)), np.empty((count, 4))
         clock = time.perf_counter_ns
         for k in range(count):
             for name, v in x.sample(k, obs).items():
@@ -177,9 +177,9 @@ class CasadiBuffer:
             t0 = clock()
             trigger()
             lat[k] = clock() - t0
-            U[k], O[k] = outs[0], outs[1]
+            U[k], OBS[k] = outs[0], outs[1]
             obs = outs[1].copy()
-        return lat, U, O
+        return lat, U, OBS
 
 
 class Lambdify:
@@ -205,7 +205,7 @@ class Lambdify:
     def run(self, x: Inputs, count: int):
         obs = x.obs0.copy()
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, 2)), np.empty((count, 4))
+        U, OBS = np.empty((count, 2)), np.empty((count, 4))
         clock = time.perf_counter_ns
         for k in range(count):
             a = x.sample(k, obs)
@@ -213,9 +213,9 @@ class Lambdify:
             t0 = clock()
             out = self.fn(*args)
             lat[k] = clock() - t0
-            U[k], O[k] = out[:2], out[2:]
+            U[k], OBS[k] = out[:2], out[2:]
             obs = np.array(out[2:])
-        return lat, U, O
+        return lat, U, OBS
 
 
 class PinocchioNumpy:
@@ -238,7 +238,7 @@ class PinocchioNumpy:
         g = dict(zip(x.gain_names, x.gains, strict=True))
         obs = x.obs0.copy()
         lat = np.empty(count, dtype=np.int64)
-        U, O = np.empty((count, 2)), np.empty((count, 4))
+        U, OBS = np.empty((count, 2)), np.empty((count, 4))
         clock = time.perf_counter_ns
         for k in range(count):
             a = x.sample(k, obs)
@@ -248,9 +248,9 @@ class PinocchioNumpy:
             nle = pin.nonLinearEffects(model, data, a["q"], a["qd"])
             out = law44_step(Minv, nle, (0, 1), a, g)
             lat[k] = clock() - t0
-            U[k], O[k] = out["u"], out["obs_next"]
+            U[k], OBS[k] = out["u"], out["obs_next"]
             obs = out["obs_next"]
-        return lat, U, O
+        return lat, U, OBS
 
 
 ALL = (NumbaPython, NumbaLoop, CLoop, CasadiNumpy, CasadiBuffer, Lambdify, PinocchioNumpy)

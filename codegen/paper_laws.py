@@ -11,7 +11,6 @@ import math
 import numpy as np
 import sympy as sp
 
-from codegen import laws
 from codegen.model import ArmModel
 
 
@@ -62,8 +61,9 @@ def _eq50() -> dict:
         "entry": "eq50", "equation": "50", "verdict": "typo",
         "printed": "β'' = 2 α1",
         "derived": "β'' = √2 α1 (eq. 49 via Lemma 2)",
-        "note": (f"Section IV uses β'' = 4.10 = √2·2.9 and gets t = {bound(math.sqrt(2) * alpha1):.2f}"
-                 f" s; the printed β'' = 2α1 = 5.8 would give {bound(2 * alpha1):.2f} s"),
+        "note": ("Section IV uses β'' = 4.10 = √2·2.9 and gets t ="
+                 f" {bound(math.sqrt(2) * alpha1):.2f} s; the printed β'' = 2α1 = 5.8 would give"
+                 f" {bound(2 * alpha1):.2f} s"),
     }
 
 
