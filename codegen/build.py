@@ -68,6 +68,8 @@ def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
     (target / "kernels.py").write_text(
         numba_backend.emit(programs, spec.name, spec.param_names, RCOND_MIN))
     casadi_backend.emit(programs, spec.name, target)
+    (target / "c" / f"{spec.name}_model.h").write_text(casadi_backend.model_header(
+        spec.name, spec.param_names, spec.param_values, GAINS))
     controllers = [p.kernel.name for p in programs if p.kernel.guard is not None]
     (target / "sim_loop.py").write_text(loop_backend.emit(spec, controllers))
 
