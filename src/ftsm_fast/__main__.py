@@ -53,6 +53,23 @@ def _simulate(args) -> int:
     return 0
 
 
+def _mujoco(args) -> int:
+    from pathlib import Path
+
+    from ftsm_fast.mujoco_sim import compare
+
+    cmp = compare(args.scenario, args.duration, controller=args.controller)
+    run, ours = cmp.pop("run"), cmp.pop("ours")
+    print(json.dumps(cmp, indent=1))
+    if args.plot:
+        from ftsm_fast.plots import mujoco_figure
+
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        print("figure:", out / mujoco_figure(dict(cmp, run=run), ours, out))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftsm_fast", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -81,6 +98,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", action="store_true", help="write the figures")
     p.add_argument("--out", default="out", help="folder for --plot")
     p.set_defaults(func=_simulate)
+    p = sub.add_parser("mujoco", help="run a scenario in MuJoCo with our step as controller")
+    p.add_argument("scenario", help="A1, A2 (brake locked in MuJoCo) or B (no brake)")
+    p.add_argument("--controller", default=None,
+                   help="step kernel (default: step_locked for A, step_free for B)")
+    p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
+    p.add_argument("--plot", action="store_true", help="write a PNG of the tracking")
+    p.add_argument("--out", default="out", help="folder for --plot")
+    p.set_defaults(func=_mujoco)
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=lambda a: print("\n".join(f"{k}: {v.title} ({v.figures})"
                                                   for k, v in SCENARIOS.items())) or 0)

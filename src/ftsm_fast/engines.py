@@ -50,26 +50,34 @@ def pinocchio_model(m: int, names: tuple[str, ...], values, g0: float | None = N
 
 
 def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
-               timestep: float = 1e-4, actuated: tuple[int, ...] | None = None) -> str:
+               timestep: float = 1e-4, actuated: tuple[int, ...] | None = None,
+               locked: dict[int, float] | None = None, damping: float = 0.0) -> str:
     """MJCF of the planar arm: hinge joints about z, gravity along −y, no contacts.
 
     Bodies carry explicit inertials (no geoms), so MuJoCo infers nothing. ``actuated`` lists the
-    0-based joints that get a torque motor (default: all).
+    0-based joints that get a torque motor (default: all). ``locked`` maps 0-based joints to a
+    fixed angle: a locked brake, the joint replaced by a rigid rotation (MuJoCo then computes the
+    brake's reaction itself). ``damping`` is the viscous friction f_d on every hinge.
     """
     p = dict(zip(names, values, strict=True))
     links = _links(m, names, values)
-    actuated = tuple(range(m)) if actuated is None else actuated
+    locked = {int(j): float(a) for j, a in (locked or {}).items()}
+    damping = float(damping)
+    actuated = tuple(i for i in range(m) if i not in locked) if actuated is None else actuated
 
     def body(i: int, indent: str) -> str:
         link = links[i]
         pos = f"{links[i - 1]['a']!r} 0 0" if i > 0 else "0 0 0"
-        inner = ""
-        if i + 1 < m:
-            inner = body(i + 1, indent + "  ")
+        inner = body(i + 1, indent + "  ") if i + 1 < m else ""
+        if i in locked:
+            head = f'{indent}<body name="link{i + 1}" pos="{pos}" euler="0 0 {locked[i]!r}">\n'
+        else:
+            head = (f'{indent}<body name="link{i + 1}" pos="{pos}">\n'
+                    f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="0 0 1"'
+                    f' damping="{damping!r}"/>\n')
         return (
-            f'{indent}<body name="link{i + 1}" pos="{pos}">\n'
-            f'{indent}  <joint name="joint{i + 1}" type="hinge" axis="0 0 1"/>\n'
-            f'{indent}  <inertial pos="{link["l"]!r} 0 0" mass="{link["m_l"]!r}"'
+            head
+            + f'{indent}  <inertial pos="{link["l"]!r} 0 0" mass="{link["m_l"]!r}"'
             f' diaginertia="{link["I_l"]!r} {link["I_l"]!r} {link["I_l"]!r}"/>\n'
             f'{indent}  <body name="rotor{i + 1}" pos="0 0 0">\n'
             f'{indent}    <inertial pos="0 0 0" mass="{link["m_m"]!r}"'
@@ -82,6 +90,7 @@ def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
                      for i in actuated)
     return (
         f'<mujoco model="{name}">\n'
+        '  <compiler angle="radian"/>\n'
         f'  <option gravity="0 {-float(p["g0"])!r} 0" timestep="{timestep!r}" integrator="RK4">\n'
         '    <flag contact="disable"/>\n'
         "  </option>\n"

@@ -82,3 +82,18 @@ def chattering_figure(sign_run, implicit_run, out: Path) -> str:
         ax.legend(fontsize=8)
     axes[-1].set(xlabel="t (s)")
     return _save(fig, out / f"{sign_run.scenario.name}_chattering.png")
+
+
+def mujoco_figure(cmp: dict, ours, out: Path) -> str:
+    """Joint positions in MuJoCo against our simulator and the reference."""
+    mj = cmp["run"]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    for j in range(mj.q.shape[1]):
+        ax.plot(mj.t, mj.q[:, j], lw=1.6, label=f"q{j + 1} MuJoCo")
+        ax.plot(ours.traj.t, ours.traj.q[:, j], "--", lw=0.9, label=f"q{j + 1} ours")
+    for k in range(mj.q_ref.shape[1]):
+        ax.plot(mj.t, mj.q_ref[:, k], ":", lw=0.9, color="k")
+    ax.set(xlabel="t (s)", ylabel="rad",
+           title=f"{cmp['scenario']} in MuJoCo, controller {cmp['controller']} (dotted: reference)")
+    ax.legend(ncol=3, fontsize=7)
+    return _save(fig, out / f"{cmp['scenario']}_mujoco.png")

@@ -1,0 +1,118 @@
+"""Our generated step as the controller of a MuJoCo simulation of the same arm.
+
+The MJCF comes from the same parameters (``engines.mujoco_xml``); the controller runs between
+``mj_step`` calls at its sample rate with zero-order hold; MuJoCo integrates with RK4 at the same
+step. A braked joint is locked for real (a rigid body rotation: MuJoCo computes the brake's
+reaction), so scenario A's counterpart in our simulator is the ``locked`` plant. Viscous friction
+f_d is MuJoCo joint damping; f_s sgn(q̇) and the load τ1 are applied forces held over each step
+(ours are evaluated at the RK4 stages, the one modelling difference). MuJoCo cannot represent the
+gyroscopic coupling of geared rotors (k_r ≠ 1): building such a model is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftsm_fast.engines import mujoco_xml
+from ftsm_fast.experiments import Run, _gains
+from ftsm_fast.loader import load_model
+from ftsm_fast.scenarios import DEFAULTS, SCENARIOS, unknown_scenario
+
+
+@dataclass
+class MujocoRun:
+    """Samples of a MuJoCo run (same layout as :class:`ftsm_fast.sim.Trajectory`)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    u: np.ndarray
+    mass_matrix_error: float  # max relative |M_mujoco − B_ours| over the run's samples
+    xml: str
+    controller: str
+
+
+def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10.0,
+               rate: float | None = None) -> MujocoRun:
+    """Run scenario ``name`` in MuJoCo with our step kernel as the controller."""
+    import mujoco
+
+    if name not in SCENARIOS:
+        raise unknown_scenario(name)
+    sc = SCENARIOS[name]
+    model = load_model("arm3")
+    controller = controller or ("step_free" if sc.free else "step_locked")
+    rate = rate or DEFAULTS["rate"]
+    dt = 1.0 / rate
+    p = dict(zip(model.param_names, model.params, strict=True))
+    locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
+    xml = mujoco_xml(model.m, model.param_names, model.params, name=f"arm3_{name}",
+                     timestep=dt, locked=locked, damping=p["f_d"], actuated=tuple(model.active))
+    mj = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(mj)
+    joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
+    data.qpos[:] = [sc.q0[j] for j in joints]
+    data.qvel[:] = 0.0
+    gains, _ = _gains(model, controller, sc, {})
+    step = getattr(model.kernels, controller)
+    ref_idx = list(range(model.m)) if sc.free else list(model.active)
+    amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
+    e0 = np.array(sc.q0)[ref_idx] - (amp * np.sin(phase) + offset)
+    n = model.n
+    c = np.array([sc.h1_0]) if sc.free else np.concatenate(
+        [np.array(sc.qd0)[list(model.active)] + np.array(sc.delta0), np.zeros(n)])
+    c_next = c.copy()
+    u, diag = np.zeros(n), np.zeros(3 * model.m if sc.free else 5 * n)
+    fault = np.zeros(1, dtype=np.int64)
+    steps = int(round(duration * rate))
+    rec = dict(t=np.zeros(steps), q=np.zeros((steps, model.m)), qd=np.zeros((steps, model.m)),
+               q_ref=np.zeros((steps, len(ref_idx))), u=np.zeros((steps, n)))
+    q, qd = np.array(sc.q0, dtype=float), np.zeros(model.m)
+    B = np.zeros((mj.nv, mj.nv))
+    mass_err = 0.0
+    for k in range(steps):
+        t = k * dt
+        q[joints], qd[joints] = data.qpos, data.qvel
+        arg = omega * t + phase
+        qr, qdr = amp * np.sin(arg) + offset, amp * omega * np.cos(arg)
+        qddr = -amp * omega**2 * np.sin(arg)
+        step(t, q, qd, c, qr, qdr, qddr, e0, gains, model.params, dt, u, c_next, diag, fault)
+        if fault[0]:
+            raise RuntimeError(f"controller fault {int(fault[0])} at t = {t:g} s in MuJoCo")
+        c[:] = c_next
+        rec["t"][k], rec["q"][k], rec["qd"][k], rec["q_ref"][k], rec["u"][k] = t, q, qd, qr, u
+        tau1 = sc.tau[0] * np.cos(sc.tau[1] * t) + sc.tau[2]
+        data.ctrl[:] = u
+        data.qfrc_applied[:] = -(p["f_s"] * np.sign(data.qvel) + tau1)
+        if k % 100 == 0:  # MuJoCo's inertia against ours on the joints MuJoCo has
+            mujoco.mj_forward(mj, data)
+            mujoco.mj_fullM(mj, data, B)
+            ours = model.mass_matrix(q)[np.ix_(joints, joints)]
+            mass_err = max(mass_err, float(np.max(np.abs(B - ours)) / np.max(np.abs(ours))))
+        mujoco.mj_step(mj, data)
+    return MujocoRun(**rec, mass_matrix_error=mass_err, xml=xml, controller=controller)
+
+
+def compare(name: str, duration: float, controller: str | None = None) -> dict:
+    """MuJoCo against our simulator (``locked`` plant for A, ``free`` for B), same controller."""
+    from ftsm_fast.experiments import run_scenario
+
+    mj = run_mujoco(name, controller=controller, duration=duration)
+    ours: Run = run_scenario(name, controller=mj.controller, duration=duration,
+                             plant="free" if SCENARIOS[name].free else "locked")
+    idx = ours.ref_idx
+    e_mj = mj.q[:, idx] - mj.q_ref
+    e_ours = ours.traj.q[:, idx] - ours.traj.q_ref
+    late = mj.t >= duration / 2
+    return {
+        "scenario": name, "controller": mj.controller, "duration_s": duration,
+        "max_abs_q_difference": float(np.max(np.abs(mj.q - ours.traj.q))),
+        "rms_error_mujoco": np.sqrt((e_mj[late] ** 2).mean(axis=0)).tolist(),
+        "rms_error_ours": np.sqrt((e_ours[late] ** 2).mean(axis=0)).tolist(),
+        "mass_matrix_max_rel_error": mj.mass_matrix_error,
+        "run": mj,
+        "ours": ours,
+    }

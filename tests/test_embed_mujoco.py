@@ -1,0 +1,37 @@
+"""Our generated step controls a MuJoCo model of the same arm (built from the same parameters):
+MuJoCo's mass matrix equals ours, and tracking in MuJoCo matches our own simulator.
+
+Stated tolerance: joint positions within 1e-5 rad over the run (MuJoCo holds f_s sgn(q̇) and τ1
+over each step, we evaluate them at the RK4 stages), tracking RMS within 1e-6 rad."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ftsm_fast.mujoco_sim import compare, run_mujoco
+from ftsm_fast.spec import SpecError
+
+
+@pytest.mark.parametrize("name, duration", [("A2", 2.0), ("B", 2.0)])
+def test_mujoco_tracking_matches_our_simulator(name, duration):
+    cmp = compare(name, duration)
+    assert cmp["mass_matrix_max_rel_error"] < 1e-12
+    assert cmp["max_abs_q_difference"] < 1e-5
+    assert np.allclose(cmp["rms_error_mujoco"], cmp["rms_error_ours"], atol=1e-6)
+
+
+def test_locked_brake_in_mujoco_tracks_with_the_locked_model_law():
+    mj = run_mujoco("A2", duration=4.0)
+    e = mj.q[mj.t >= 3.0][:, :2] - mj.q_ref[mj.t >= 3.0]
+    assert np.max(np.abs(e)) < 5e-3          # GSMC transient e(0)e^(−2t) has nearly decayed
+    assert np.all(mj.q[:, 2] == 1.0)         # q3 stays at q3(0) = 1 (reported by our loop)
+
+
+def test_geared_rotors_are_refused_for_mujoco():
+    from ftsm_fast import load_model
+    from ftsm_fast.engines import mujoco_xml
+
+    model = load_model("arm3", params={"k_r2": 50.0})
+    with pytest.raises(SpecError, match="k_r2"):
+        mujoco_xml(3, model.param_names, model.params)
