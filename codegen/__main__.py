@@ -1,4 +1,4 @@
-"""Command line: ``python -m codegen {build, check-paper}``."""
+"""Command line: ``python -m codegen {build, check-paper, fmu}``."""
 
 from __future__ import annotations
 
@@ -42,6 +42,13 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmu(args: argparse.Namespace) -> int:
+    from codegen.fmu import build_fmu
+
+    print(f"wrote {build_fmu(args.model, args.out)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m codegen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -53,6 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="output root (default: generated/)")
     p.add_argument("--check", action="store_true", help="exit 1 if generated/ is stale")
     p.set_defaults(func=_build)
+    p = sub.add_parser("fmu", help="package the generated C controller as an FMI 2.0 CS FMU")
+    p.add_argument("--model", default="arm3", help="a model built into generated/")
+    p.add_argument("--out", default=None, help="output folder (default: build/fmu/)")
+    p.set_defaults(func=_fmu)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -28,10 +28,11 @@ def step_cfunc(model: str = "arm3", kernel: str = "step"):
     mdl = load_model(model)
     info = mdl.manifest["kernels"][kernel]
     fn = getattr(mdl.kernels, kernel)
-    sz = {**info["inputs"], **info["outputs"]}
-    nq, nobs, nr, ng, npar = sz["q"], sz[list(info["inputs"])[3]], sz["q_ref"], sz["gains"], \
-        sz["params"]
-    nu, nobs_next, ndiag = sz["u"], sz[list(info["outputs"])[1]], sz["diag"]
+    ins, outs = info["inputs"], info["outputs"]
+    # braked steps carry the observer state obs/obs_next, the free step ĥ1 as h1_hat/h1_next
+    nobs, nobs_next = ins.get("obs", ins.get("h1_hat")), outs.get("obs_next", outs.get("h1_next"))
+    nq, nr, ng, npar = ins["q"], ins["q_ref"], ins["gains"], ins["params"]
+    nu, ndiag = outs["u"], outs["diag"]
     sig = types.void(types.float64, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR,
                      types.float64, _PTR, _PTR, _PTR, types.CPointer(types.int64))
 
