@@ -51,7 +51,8 @@ def plant_step(model, q, qd, u, tau1):
 
 def reference(t):
     w = 2 * np.pi
-    return np.full(2, np.sin(w * t)), np.full(2, w * np.cos(w * t)), np.full(2, -w * w * np.sin(w * t))
+    s, c = np.sin(w * t), np.cos(w * t)
+    return np.full(2, s), np.full(2, w * c), np.full(2, -w * w * s)
 
 
 def test_fmu_cosimulation_matches_python_controller(fmu_path):
