@@ -153,11 +153,13 @@ def markdown(res: dict) -> str:
         lines.append(f"| {name} | {v['samples']:,} | {v['max_ns']:,.0f} | {v['jitter_ns']:,.0f} |"
                      f" {v['p999_minus_median_ns']:,.0f} | {d['1kHz']} | {d['4kHz']} | "
                      f"{d['10kHz']} |")
-    lines += ["", "| m | passive | build s | ops B⁻¹ / f / step | ns B⁻¹ | ns f | ns step | "
-              "Pinocchio aba ns | Pinocchio Minv+nle ns |", "|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "| m | passive | derive s | build s | ops B⁻¹ / f / step | ns B⁻¹ | ns f | "
+              "ns step | Pinocchio aba ns | Pinocchio Minv+nle ns |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in res["scaling"]:
         ops = " / ".join(str(r["ops"][k]) for k in ("mass_matrix_inv", "f", "step"))
-        lines.append(f"| {r['m']} | {r['passive']} | {r['build_s']:.2f} | {ops} | "
+        lines.append(f"| {r['m']} | {r['passive']} | {r['derive_s']:.2f} | {r['build_s']:.2f} |"
+                     f" {ops} | "
                      f"{r['ns']['mass_matrix_inv']:.0f} | {r['ns']['f']:.0f} | "
                      f"{r['ns']['step']:.0f} | {f(r['pinocchio_aba_ns'])} | "
                      f"{f(r['pinocchio_minv_nle_ns'])} |")

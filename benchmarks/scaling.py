@@ -1,5 +1,6 @@
-"""m = 2…6 links, all active and with the last joint passive: build time, op counts and compiled
-ns per call of B⁻¹, f and the step, beside Pinocchio's aba and computeMinverse + nle."""
+"""m = 2…6 links, all active and with the last joint passive: derivation and build time (derive,
+kernel IR, trig + CSE, Numba source of B⁻¹, f and the step), op counts and compiled ns per call
+of B⁻¹, f and the step, beside Pinocchio's aba and computeMinverse + nle."""
 
 from __future__ import annotations
 
@@ -50,7 +51,9 @@ def _step_args(m: int, n: int, params: np.ndarray):
 def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:
     spec = uniform_spec(m, passive=passive)
     t0 = time.perf_counter()
-    kb = KernelBuilder(derive(spec))
+    sym = derive(spec)
+    derive_s = time.perf_counter() - t0
+    kb = KernelBuilder(sym)
     kernels = [k for k in kb.dynamics_kernels() if k.name in KERNELS[:2]]
     kernels.append(kb.braked_step_kernel("step"))
     programs = [optimize(k) for k in kernels]
@@ -81,10 +84,13 @@ def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None
                 step(t, q, qd, obs, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
 
         step_loop(2, *step_args)
+        if step_args[-1][0] != 0:
+            raise RuntimeError(f"m={m}: the step reports fault {step_args[-1][0]}; "
+                               "timing a faulting step would be worthless")
         t1 = time.perf_counter()
         step_loop(reps, *step_args)
         ns["step"] = (time.perf_counter() - t1) / reps * 1e9
-    row = {"m": m, "passive": list(passive), "build_s": build_s,
+    row = {"m": m, "passive": list(passive), "derive_s": derive_s, "build_s": build_s,
            "ops": {p.kernel.name: sum(op_counts(p).values()) for p in programs},
            "ns": ns, "pinocchio_aba_ns": None, "pinocchio_minv_nle_ns": None}
     if pin_peer is not None:

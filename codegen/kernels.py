@@ -21,7 +21,8 @@ from codegen.model import ArmModel
 
 #: Fault codes written by the step kernels.
 FAULT_OK, FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 0, 1, 2, 3
-#: A fault is raised when det(S)/trace(S)^n < RCOND_MIN for S = M0⁻¹ (a lower bound on 1/cond).
+#: A fault is raised when min pivot / max diagonal of S = M0⁻¹ (an upper bound on 1/cond(S))
+#: falls below RCOND_MIN, i.e. when cond(M0) > 1e12 for certain.
 RCOND_MIN = 1e-12
 
 #: Gain vectors, in order. Paper names: eps0 = ε0, eps1 = ε1, alpha1 = α1, gamma_p = γ', eta_p = η',
@@ -187,9 +188,12 @@ class KernelBuilder:
                                for j in range(len(a))])
         return chain.matrix("S", Baa - Bpa.T * X)
 
-    def _rcond(self, S: sp.Matrix) -> sp.Expr:
-        """det(S)/trace(S)^n ≤ λ_min/λ_max for SPD S: cheap lower bound on 1/cond(M0)."""
-        return S.det(method="berkowitz") / S.trace() ** S.rows
+    def _rcond(self, chain: Chain, S: sp.Matrix, tag: str) -> sp.Expr:
+        """min LDLᵀ pivot / max diagonal of SPD S: never below 1/cond(S), so a value under
+        RCOND_MIN proves cond(S) > 1/RCOND_MIN (no false faults), scale-free and cheap."""
+        _, D = ldl(chain, S, tag)
+        return sp.Min(*D) / sp.Max(*[S[i, i] for i in range(S.rows)]) if S.rows > 1 else \
+            sp.Integer(1)
 
     # -- dynamics kernels ------------------------------------------------------------------------
     def dynamics_kernels(self) -> list[Kernel]:
@@ -308,7 +312,7 @@ class KernelBuilder:
         z_next = z + dt * (Dhat + f_a + v)
         diag = list(s) + list(sd) + list(sigma) + list(delta) + list(Dhat)
         outs = [("u", list(u)), ("obs_next", list(z_next) + list(delta)), ("diag", diag),
-                ("rcond", [self._rcond(S)])]
+                ("rcond", [self._rcond(c, S, "R")])]
         switch = "" if kind == "sign" else f", {kind} switching"
         switch += ", locked-joint model (M0⁻¹ = B_aa)" if name == "step_locked" else ""
         doc = f"One control sample: {_DOCS[law]}{switch}; fault-guarded."
@@ -367,7 +371,7 @@ class KernelBuilder:
         u = ldl_solve(c, Lg, Dg, Mp.T * w, "U")
         h1_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
         diag = list(s1) + list(sd1) + list(sigma)
-        rcond = G.det(method="berkowitz") / G.trace() ** G.rows
+        rcond = self._rcond(c, G, "R")
         kern = Kernel("step_free", "One control sample of the no-brake law 58 with ĥ1 (eq. 56).",
                       ins, [("u", list(u)), ("h1_next", [h1_next]), ("diag", diag),
                             ("rcond", [rcond])], c.defs, scalar_inputs=("t", "dt"))

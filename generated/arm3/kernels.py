@@ -988,6 +988,8 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     _Dhat0 = -gains_0*x41 - gains_1*_sign(x41)
@@ -1016,7 +1018,7 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     x54 = 1.0/(gains_4*gains_6)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x44*x52 + x51*(_delta0 - obs_2) + x46**(-x53)*x54*(_reach0 - _sd0*gains_5*x48 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x45*x52 + x51*(_delta1 - obs_3) + x49**(-x53)*x54*(_reach1 - _sd1*gains_5*x50 - _sd1)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -1281,10 +1283,12 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     x35 = _b10*x34
     _AL10 = x35
     _Fy1 = -_AL10*_n0 + _n1
+    _RL10 = x35
     x36 = -_b11
     _AD1 = -(_AL10*_AL10)*_b00 - x36
     _Fx1 = _Fy1/_AD1
     _Fx0 = -_AL10*_Fx1 + _n0*x34
+    _RD1 = -(_RL10*_RL10)*_b00 - x36
     x37 = obs_0 - qd_0
     _delta0 = x37
     _Dhat0 = -gains_0*x37 - gains_1*_sign(x37)
@@ -1313,7 +1317,7 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     x50 = 1.0/(gains_4*gains_6)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x40*x48 + x47*(_delta0 - obs_2) + x42**(-x49)*x50*(_reach0 - _sd0*gains_5*x44 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x41*x48 + x47*(_delta1 - obs_3) + x45**(-x49)*x50*(_reach1 - _sd1*gains_5*x46 - _sd1)
-    rcond = (_b00*_b11 - _b01*_b10)/((_b00 + _b11)*(_b00 + _b11))
+    rcond = min(_RD1, _b00)/max(_b00, _b11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -1607,6 +1611,8 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     x42 = obs_1 - qd_1
@@ -1636,7 +1642,7 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     x55 = 1.0/(gains_4*gains_6)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x45*x53 + x52*(_delta0 - obs_2) + x47**(-x54)*x55*(_reach0 - _sd0*gains_5*x49 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x46*x53 + x52*(_delta1 - obs_3) + x50**(-x54)*x55*(_reach1 - _sd1*gains_5*x51 - _sd1)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -1930,6 +1936,8 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     x42 = obs_1 - qd_1
@@ -1959,7 +1967,7 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     x55 = 1.0/(gains_4*gains_6)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x45*x53 + x52*(_delta0 - obs_2) + x47**(-x54)*x55*(_reach0 - _sd0*gains_5*x49 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x46*x53 + x52*(_delta1 - obs_3) + x50**(-x54)*x55*(_reach1 - _sd1*gains_5*x51 - _sd1)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -2252,6 +2260,8 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     x42 = obs_1 - qd_1
@@ -2288,7 +2298,7 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     x62 = 1.0/(gains_4*gains_6)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x49*x60 + x59*(_delta0 - obs_2) + x51**(-x61)*x62*(_reach0 - _sd0*gains_5*x53 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x50*x60 + x59*(_delta1 - obs_3) + x54**(-x61)*x62*(_reach1 - _sd1*gains_5*x55 - _sd1)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -2584,6 +2594,8 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     _Dhat0 = -gains_0*x41 - gains_1*_sign(x41)
@@ -2623,7 +2635,7 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     x65 = gains_8/(gains_4*gains_7)
     _v0 = -_Dhat0 + _Fx0 + qdd_ref_0 + x44*x59 + x58*(_delta0 - obs_2) + x50**(-x60)*x51**x61*x65*(_reach0 - _sd0*x46**x62*x47**x63*x64 - _sd0)
     _v1 = -_Dhat1 + _Fx1 + qdd_ref_1 + x45*x59 + x58*(_delta1 - obs_3) + x56**(-x60)*x57**x61*x65*(_reach1 - _sd1*x54**x62*x55**x63*x64 - _sd1)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -2907,6 +2919,8 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     _Dhat0 = -gains_0*x41 - gains_1*_sign(x41)
@@ -2924,7 +2938,7 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     x45 = gains_4/dt
     _v0 = -_Dhat0 + _Fx0 + _reach0 - gains_3*x43 + qdd_ref_0 + x45*(_delta0 - obs_2)
     _v1 = -_Dhat1 + _Fx1 + _reach1 - gains_3*x44 + qdd_ref_1 + x45*(_delta1 - obs_3)
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -3208,6 +3222,8 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _S01 = -_P1x0*_b20 + _b01
     _S10 = -_P0x0*_b21 + _b10
     _S11 = -_P1x0*_b21 - x38
+    _RL10 = _S10/_S00
+    _RD1 = -(_RL10*_RL10)*_S00 + _S11
     x41 = obs_0 - qd_0
     _delta0 = x41
     _Dhat0 = -gains_0*x41 - gains_1*_sign(x41)
@@ -3227,7 +3243,7 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _v0 = -gains_2*x43 - gains_3*x45 + gains_4*x47*(_delta0 - obs_2) + qdd_ref_0 - x48
     x49 = _Dhat1 - _Fx1
     _v1 = -gains_2*x44 - gains_3*x46 + gains_4*x47*(_delta1 - obs_3) + qdd_ref_1 - x49
-    rcond = (_S00*_S11 - _S01*_S10)/((_S00 + _S11)*(_S00 + _S11))
+    rcond = min(_RD1, _S00)/max(_S00, _S11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
@@ -3544,15 +3560,18 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _G00 = (_I0x0*_I0x0) + (_I0x2*_I0x2) + x58
     _G11 = (_I1x1*_I1x1) + (_I1x2*_I1x2) + x58
     x59 = _I0x0*_I0x1 + _I0x1*_I1x1 + _I0x2*_I1x2
-    _G01 = x59
     _G10 = x59
     x60 = (1.0/(_G00))
-    _GL10 = _G10*x60
-    _GD1 = -_G00*(_GL10*_GL10) + _G11
+    x61 = _G10*x60
+    _GL10 = x61
     _Uy1 = -_GL10*_Uy0 + _I0x1*_w0 + _I1x1*_w1 + _I1x2*_w2
+    _RL10 = x61
+    x62 = -_G11
+    _GD1 = -_G00*(_GL10*_GL10) - x62
     _Ux1 = _Uy1/_GD1
     _Ux0 = -_GL10*_Ux1 + _Uy0*x60
-    rcond = (_G00*_G11 - _G01*_G10)/((_G00 + _G11)*(_G00 + _G11))
+    _RD1 = -_G00*(_RL10*_RL10) - x62
+    rcond = min(_G00, _RD1)/max(_G00, _G11)
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftsm_fast.gains import gain_vector
 from ftsm_fast.loader import Model, load_model
 from ftsm_fast.scenarios import (
     BASELINE_GAINS,
@@ -55,7 +56,8 @@ def _gains(model: Model, controller: str, sc: Scenario, overrides: dict) -> tupl
     values.setdefault("width", DEFAULTS["width"])
     values.update({k: v for k, v in overrides.items() if v is not None})
     names = model.manifest["gains"][controller]
-    return np.array([float(values[k]) for k in names]), {k: values[k] for k in names}
+    named = {k: values[k] for k in names}
+    return gain_vector(model, controller, named), named
 
 
 def run_scenario(name: str, *, controller: str | None = None, switching: str = "sign",
