@@ -27,6 +27,25 @@ def _outputs(n: int):
     return np.zeros(n), np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64)
 
 
+def _python_loop(x: Inputs, count: int, prepare, call, read, n: int = 2):
+    """The timing loop of the Python-called variants: ``prepare(inputs) -> args`` untimed, then
+    ``call(*args)`` timed, then ``read(result) -> (u, obs_next)`` untimed; the observer state is
+    fed back."""
+    obs = x.obs0.copy()
+    lat = np.empty(count, dtype=np.int64)
+    U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
+    clock = time.perf_counter_ns
+    for k in range(count):
+        args = prepare(x.sample(k, obs))
+        t0 = clock()
+        result = call(*args)
+        lat[k] = clock() - t0
+        u, obs_next = read(result)
+        U[k], OBS[k] = u, obs_next
+        obs = np.array(obs_next, dtype=float)
+    return lat, U, OBS
+
+
 class NumbaPython:
     """Our Numba step called from a Python loop with preallocated buffers (dispatch included)."""
 
@@ -37,22 +56,13 @@ class NumbaPython:
         self.step = self.model.kernels.step
 
     def run(self, x: Inputs, count: int):
-        n = self.model.n
-        u, obs_next, diag, fault = _outputs(n)
-        obs = x.obs0.copy()
-        lat = np.empty(count, dtype=np.int64)
-        U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
-        step, clock = self.step, time.perf_counter_ns
-        for k in range(count):
-            a = x.sample(k, obs)
-            args = (a["t"], a["q"], a["qd"], obs, a["q_ref"], a["qd_ref"], a["qdd_ref"], a["e0"],
-                    a["gains"], a["params"], a["dt"], u, obs_next, diag, fault)
-            t0 = clock()
-            step(*args)
-            lat[k] = clock() - t0
-            U[k], OBS[k] = u, obs_next
-            obs[:] = obs_next
-        return lat, U, OBS
+        u, obs_next, diag, fault = _outputs(self.model.n)
+
+        def prepare(a):
+            return (a["t"], a["q"], a["qd"], a["obs"], a["q_ref"], a["qd_ref"], a["qdd_ref"],
+                    a["e0"], a["gains"], a["params"], a["dt"], u, obs_next, diag, fault)
+
+        return _python_loop(x, count, prepare, self.step, lambda _: (u, obs_next), self.model.n)
 
 
 def _clock():
@@ -131,20 +141,10 @@ class CasadiNumpy:
         self.fn = load_model("arm3", backend="casadi").function("step")
 
     def run(self, x: Inputs, count: int):
-        obs = x.obs0.copy()
-        lat = np.empty(count, dtype=np.int64)
-        U, OBS = np.empty((count, 2)), np.empty((count, 4))
-        fn, clock = self.fn, time.perf_counter_ns
-        for k in range(count):
-            a = x.sample(k, obs)
-            args = [a[name] for name in ORDER]
-            t0 = clock()
-            res = fn(*args)
-            u, obs_next = np.asarray(res[0]).ravel(), np.asarray(res[1]).ravel()
-            lat[k] = clock() - t0
-            U[k], OBS[k] = u, obs_next
-            obs = obs_next
-        return lat, U, OBS
+        def read(res):  # DM → NumPy, as a user needs the command as an array
+            return np.asarray(res[0]).ravel(), np.asarray(res[1]).ravel()
+
+        return _python_loop(x, count, lambda a: [a[name] for name in ORDER], self.fn, read)
 
 
 class CasadiBuffer:
@@ -203,19 +203,8 @@ class Lambdify:
         self.fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
 
     def run(self, x: Inputs, count: int):
-        obs = x.obs0.copy()
-        lat = np.empty(count, dtype=np.int64)
-        U, OBS = np.empty((count, 2)), np.empty((count, 4))
-        clock = time.perf_counter_ns
-        for k in range(count):
-            a = x.sample(k, obs)
-            args = [a[name] for name in ORDER]
-            t0 = clock()
-            out = self.fn(*args)
-            lat[k] = clock() - t0
-            U[k], OBS[k] = out[:2], out[2:]
-            obs = np.array(out[2:])
-        return lat, U, OBS
+        return _python_loop(x, count, lambda a: [a[name] for name in ORDER], self.fn,
+                            lambda out: (out[:2], out[2:]))
 
 
 class PinocchioNumpy:
@@ -236,21 +225,15 @@ class PinocchioNumpy:
     def run(self, x: Inputs, count: int):
         pin, model, data = self.pin, self.model, self.data
         g = dict(zip(x.gain_names, x.gains, strict=True))
-        obs = x.obs0.copy()
-        lat = np.empty(count, dtype=np.int64)
-        U, OBS = np.empty((count, 2)), np.empty((count, 4))
-        clock = time.perf_counter_ns
-        for k in range(count):
-            a = x.sample(k, obs)
-            t0 = clock()
+
+        def call(a):
             Minv = pin.computeMinverse(model, data, a["q"])
             Minv = np.triu(Minv) + np.triu(Minv, 1).T  # Pinocchio fills the upper triangle
             nle = pin.nonLinearEffects(model, data, a["q"], a["qd"])
-            out = law44_step(Minv, nle, (0, 1), a, g)
-            lat[k] = clock() - t0
-            U[k], OBS[k] = out["u"], out["obs_next"]
-            obs = out["obs_next"]
-        return lat, U, OBS
+            return law44_step(Minv, nle, (0, 1), a, g)
+
+        return _python_loop(x, count, lambda a: (a,), call,
+                            lambda out: (out["u"], out["obs_next"]))
 
 
 ALL = (NumbaPython, NumbaLoop, CLoop, CasadiNumpy, CasadiBuffer, Lambdify, PinocchioNumpy)
