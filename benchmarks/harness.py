@@ -78,7 +78,11 @@ def run(quick: bool, progress=print, rounds: int | None = None,
             lat[name].append(v.run(x, counts[name])[0])
     stats = {k: summarize(np.concatenate(v)) for k, v in lat.items()}
     peer = cbuild.pinocchio_peer(allow_compile=not quick)
-    if peer is not None:
+    if peer is None:
+        progress("pinocchio_cpp skipped: no cached build of benchmarks/csrc/pin_peer.cpp "
+                 "(--quick never compiles it; a full run does, ~100 s) or no pin headers")
+        stats["pinocchio_cpp"] = None
+    else:
         import subprocess
 
         model = load_model("arm3")
@@ -94,7 +98,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     ops = load_model("arm3").manifest["kernels"]["step"]["ops"]
     bound = lower_bound.bound_ns(ops, costs)
     base = stats["numba_py"]["median_ns"]
-    ratios = {k: v["median_ns"] / base for k, v in stats.items()}
+    ratios = {k: v["median_ns"] / base for k, v in stats.items() if v is not None}
     result = {
         "machine": machine(),
         "command": "python -m benchmarks" + (" --quick" if quick else ""),
@@ -140,6 +144,10 @@ def markdown(res: dict) -> str:
         return "—" if v is None else f"{v:,.0f}"
 
     for name, v in st["variants"].items():
+        if v is None:
+            lines.append(f"| {name} | skipped (not built; see `python -m benchmarks`) "
+                         "| | | | | | |")
+            continue
         lines.append(f"| {name} | {f(v['median_ns'])} | {f(v['p99_ns'])} | {f(v['p999_ns'])} | "
                      f"{f(v['max_ns'])} | {f(v.get('khz_at_median'))} | "
                      f"{f(v.get('khz_at_p999'))} | {st['median_over_numba_py'][name]:.3g} |")

@@ -17,6 +17,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from codegen.kernels import GAINS
+from ftsm_fast.spec import SpecError, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
 TEMPLATE = Path(__file__).resolve().parent / "emit" / "templates" / "fmu_controller.c.txt"
@@ -96,8 +97,17 @@ def model_description(model: str, guid: str, vs: list[dict]) -> str:
 
 
 def build_fmu(model: str = "arm3", out: str | Path | None = None) -> Path:
-    """Compile and package ``<out>/<model>_controller.fmu``; returns its path."""
-    gen = REPO / "generated" / model
+    """Compile and package ``<out>/<model>_controller.fmu``; returns its path.
+
+    ``model`` is a model built into ``generated/`` (a name, or the .toml it was built from).
+    """
+    if str(model).endswith(".toml"):
+        model = load_spec(Path(model).resolve()).name
+    gen = REPO / "generated" / str(model)
+    if not (gen / "manifest.json").is_file():
+        built = sorted(p.parent.name for p in (REPO / "generated").glob("*/manifest.json"))
+        raise SpecError(f"model '{model}' is not built into generated/ (built: {', '.join(built)});"
+                        f" run 'python -m codegen build --model {model}' first")
     manifest = json.loads((gen / "manifest.json").read_text())
     vs = variables(manifest)
     index = {v["name"]: v["vr"] for v in vs}

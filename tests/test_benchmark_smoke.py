@@ -16,8 +16,8 @@ def test_every_variant_computes_the_same_step_and_json_shape():
     assert VARIANTS <= set(step["variants"])
     for name, err in step["correctness_max_rel_error"].items():
         assert err <= TOLERANCE, name
-    for v in step["variants"].values():
-        assert {"median_ns", "p99_ns", "p999_ns", "max_ns"} <= set(v)
+    for name in VARIANTS:  # pinocchio_cpp is None unless its C++ build is cached
+        assert {"median_ns", "p99_ns", "p999_ns", "max_ns"} <= set(step["variants"][name])
     assert step["lower_bound_ns"] > 0
     assert {"machine", "step", "scaling", "closed_loop"} <= set(res)
     assert res["scaling"] and {"m", "ops", "ns", "build_s"} <= set(res["scaling"][0])

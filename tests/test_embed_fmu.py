@@ -96,3 +96,10 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     fmu.terminate()
     fmu.freeInstance()
     assert worst_u < 1e-9 and worst_q < 1e-9
+
+
+def test_fmu_of_an_unbuilt_model_is_a_clear_error():
+    from ftsm_fast.spec import SpecError
+
+    with pytest.raises(SpecError, match="not built into generated/.*python -m codegen build"):
+        build_fmu("no_such_arm")

@@ -79,6 +79,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
     ctrl_model = load_model(model)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
+    known = ctrl_model.manifest["controllers"]
+    if controller not in known:
+        raise ValueError(f"unknown controller {controller!r} (known: {', '.join(known)})")
     plant = plant or sc.plant
     scale = dict(plant_scale or {})
     for key in scale:
