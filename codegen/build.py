@@ -52,8 +52,7 @@ def _source_ref(model: str | Path) -> str:
 def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
     """Build one model into ``<out>/<name>/`` and return a short summary text."""
     start = time.perf_counter()
-    spec = load_spec(model if Path(str(model)).suffix != ".toml" or Path(model).is_absolute()
-                     else REPO / model)
+    spec = load_spec(model)  # an embedded name, or a .toml path (relative to the working folder)
     root = Path(out) if out else GENERATED
     target = root / spec.name
     target.mkdir(parents=True, exist_ok=True)
