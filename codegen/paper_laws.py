@@ -68,24 +68,32 @@ def _eq50() -> dict:
 
 
 def _eq58(model: ArmModel) -> dict:
-    """M' M'ᵀ is m×m of rank n < m: the printed inverse does not exist."""
+    """M' M'ᵀ is m×m but factors through n < m dimensions: the printed inverse does not exist.
+
+    The evidence printed is the rank (structural, and counted numerically with a tolerance far
+    above rounding), never a rounding-level singular value, which would differ between machines.
+    """
     values = dict(zip(model.params, model.spec.param_values, strict=True))
-    Binv = sp.lambdify(list(model.q), model.B.subs(values), "numpy")
+    B = sp.lambdify(list(model.q), model.B.subs(values), "numpy")
     rng = np.random.default_rng(1)
-    worst = 0.0
-    for _ in range(50):
-        Mp = np.linalg.inv(np.array(Binv(*rng.uniform(-math.pi, math.pi, model.m)),
+    m, n = model.m, len(model.spec.active)
+    samples = 50
+    ranks = set()
+    for _ in range(samples):
+        Mp = np.linalg.inv(np.array(B(*rng.uniform(-math.pi, math.pi, m)),
                                     dtype=float))[:, list(model.spec.active)]
         sv = np.linalg.svd(Mp @ Mp.T, compute_uv=False)
-        worst = max(worst, sv[-1] / sv[0])
+        ranks.add(int(np.count_nonzero(sv > 1e-9 * sv[0])))
+    numeric = (f"rank {ranks.pop()} at all {samples} random states" if len(ranks) == 1 else
+               f"ranks {sorted(ranks)} at {samples} random states")
     return {
         "entry": "eq58", "equation": "58", "verdict": "typo",
         "printed": "u3 = M'ᵀ (M' M'ᵀ)⁻¹ (...)",
         "derived": "u3 = (M'ᵀ M')⁻¹ M'ᵀ (...) = M'⁺ (...)",
-        "note": (f"M' is {model.m}×{len(model.spec.active)}, so M'M'ᵀ has rank"
-                 f" {len(model.spec.active)} < {model.m}: its smallest/largest singular value is"
-                 f" ≤ {worst:.1e} at random states. The least-squares M'⁺ cancels only the part of"
-                 " the required acceleration in range(M'); eq. 62 does not follow"),
+        "note": (f"M' is {m}×{n}, so the {m}×{m} matrix M'M'ᵀ has rank ≤ {n} < {m} and no"
+                 f" inverse ({numeric}, singular values below 1e-9 of the largest counted as"
+                 " zero). The least-squares M'⁺ cancels only the part of the required"
+                 " acceleration in range(M'); eq. 62 does not follow"),
     }
 
 

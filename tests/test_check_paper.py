@@ -11,6 +11,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from codegen.paper import PRINTED, check_paper
@@ -67,4 +68,33 @@ def test_law_errata_carry_their_evidence(arm3_symbolic):
     assert "[-2.11, -2.51]" in records["eq43"]["note"] and "[0.0, 0.0]" in records["eq43"]["note"]
     assert "not 0" in records["eq44"]["note"] and "(sd - 1)" in records["eq44"]["note"]
     assert "t = 0.62 s" in records["eq50"]["note"]
-    assert "rank 2 < 3" in records["eq58"]["note"]
+    assert "rank ≤ 2 < 3" in records["eq58"]["note"]
+    assert "rank 2 at all 50 random states" in records["eq58"]["note"]
+
+
+class _Jittered:
+    """A NumPy generator whose uniform draws are perturbed by a relative 1e-11: what another
+    CPU's libm, SIMD path or BLAS does to a computation, only larger."""
+
+    _default_rng = staticmethod(np.random.default_rng)
+
+    def __init__(self, seed):
+        self._rng = self._default_rng(seed)
+        self._noise = self._default_rng(987)
+
+    def uniform(self, low=0.0, high=1.0, size=None):
+        x = self._rng.uniform(low, high, size)
+        return x * (1.0 + 1e-11 * self._noise.standard_normal(np.shape(x)))
+
+
+def test_errata_table_holds_no_rounding_level_number(arm3_symbolic, monkeypatch):
+    """The README compares this table as text, so no printed number may depend on rounding."""
+    from codegen.paper import errata_table
+    from codegen.paper_laws import check_laws
+
+    def table():
+        return errata_table(check_paper(arm3_symbolic) + check_laws(arm3_symbolic))
+
+    exact = table()
+    monkeypatch.setattr(np.random, "default_rng", _Jittered)
+    assert table() == exact
