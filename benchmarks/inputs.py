@@ -54,7 +54,7 @@ def recorded_inputs(duration: float = 1.0) -> Inputs:
     amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
     arg = omega[None, :] * tr.t[:, None] + phase[None, :]
     model = load_model("arm3")
-    names = tuple(model.manifest["gains"]["step"])
+    names = tuple(model.controllers["step"]["gain_vector"])
     return Inputs(
         t=tr.t.copy(), q=tr.q.copy(), qd=tr.qd.copy(), q_ref=amp * np.sin(arg) + offset,
         qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),

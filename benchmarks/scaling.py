@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from codegen.controllers import BY_NAME
 from codegen.emit import numba_backend
 from codegen.emit.cse import op_counts, optimize
 from codegen.kernels import RCOND_MIN, KernelBuilder
@@ -42,7 +43,7 @@ def _time_kernel(fn, args, reps: int) -> float:
 
 
 def _step_args(m: int, n: int, params: np.ndarray):
-    gains = np.array([2.0, 5.2, 2.9, 1.0, 0.4, 5 / 3, 1.0, 2.0, 0.0])
+    gains = np.array([g.default for g in BY_NAME["step"].gains])
     return (0.1, np.linspace(0.1, 0.5, m), np.zeros(m), np.zeros(2 * n), np.full(n, 0.2),
             np.ones(n), np.ones(n), np.full(n, 0.1), gains, params, 1e-4, np.zeros(n),
             np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64))
@@ -55,9 +56,9 @@ def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None
     derive_s = time.perf_counter() - t0
     kb = KernelBuilder(sym)
     kernels = [k for k in kb.dynamics_kernels() if k.name in KERNELS[:2]]
-    kernels.append(kb.braked_step_kernel("step"))
+    kernels.append(kb.braked_step_kernel(BY_NAME["step"]))
     programs = [optimize(k) for k in kernels]
-    src = numba_backend.emit(programs, spec.name, spec.param_names, RCOND_MIN)
+    src = numba_backend.source(programs, spec.name, spec.param_names, RCOND_MIN)
     build_s = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"scaled_{m}_{len(passive)}.py"

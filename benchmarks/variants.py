@@ -138,7 +138,7 @@ class CasadiNumpy:
     name = "casadi_numpy"
 
     def __init__(self) -> None:
-        self.fn = load_model("arm3", backend="casadi").function("step")
+        self.fn = load_model("arm3", backend="casadi").casadi_function("step")
 
     def run(self, x: Inputs, count: int):
         def read(res):  # DM → NumPy, as a user needs the command as an array

@@ -28,16 +28,17 @@ def _check_paper(args: argparse.Namespace) -> int:
 def _build(args: argparse.Namespace) -> int:
     from codegen.build import build, check
 
+    root = args.out or "generated"
     if args.check:
         stale = check(args.model, args.out)
         if stale:
-            print("generated/ is stale; rerun 'python -m codegen build'. Differing files:")
+            print(f"{root}/ is stale; rerun 'python -m codegen build'. Differing files:")
             for path in stale:
                 print(f"  {path}")
             return 1
-        print("generated/ is up to date")
+        print(f"{root}/ is up to date")
         return 0
-    summary = build(args.model, args.out)
+    summary = build(args.model or "arm3", args.out, replace=args.replace)
     print(summary)
     return 0
 
@@ -56,9 +57,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=_check_paper)
     p = sub.add_parser("build", help="derive and emit kernels into generated/<model>/")
-    p.add_argument("--model", default="arm3", help="embedded model name or path to a .toml")
+    p.add_argument("--model", default=None,
+                   help="embedded model name or path to a .toml (default arm3; with --check:"
+                        " every model in the output root)")
     p.add_argument("--out", default=None, help="output root (default: generated/)")
-    p.add_argument("--check", action="store_true", help="exit 1 if generated/ is stale")
+    p.add_argument("--check", action="store_true",
+                   help="rebuild into a temporary folder; exit 1 if the output root is stale")
+    p.add_argument("--replace", action="store_true",
+                   help="allow replacing a model of the same name built from another file")
     p.set_defaults(func=_build)
     p = sub.add_parser("fmu", help="package the generated C controller as an FMI 2.0 CS FMU")
     p.add_argument("--model", default="arm3", help="a model built into generated/")

@@ -1,8 +1,13 @@
-"""``python -m codegen build``: derive → optimise → emit into ``generated/<model>/``.
+"""``python -m codegen build``: derive → optimise → emit into ``<root>/<model>/``.
 
 The output is deterministic (byte-identical on rerun); ``build --check`` rebuilds into a temporary
 folder and compares every file, so a stale ``generated/`` is detected whatever made it stale: a
 model file, the generator's code or a tool version.
+
+A build is atomic: everything is written into a staging folder beside the target, the manifest
+(with the SHA-256 of every other file) last, and the folder is then renamed into place. A build
+killed at any moment leaves either the previous model or the new one, never a mixture, and the
+loader refuses a folder whose files do not match its manifest.
 """
 
 from __future__ import annotations
@@ -10,28 +15,32 @@ from __future__ import annotations
 import filecmp
 import hashlib
 import json
-import platform
+import os
+import shutil
 import tempfile
 import time
 from importlib import metadata
 from pathlib import Path
 
-from codegen.emit import casadi_backend, loop_backend, numba_backend
+from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for
+from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
-from codegen.kernels import GAINS, RCOND_MIN, KernelBuilder
+from codegen.emit.numba_backend import arguments
+from codegen.kernels import RCOND_MIN, KernelBuilder
 from codegen.model import derive
-from ftsm_fast.spec import load_spec
+from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
 GENERATED = REPO / "generated"
 CODEGEN = Path(__file__).resolve().parent
 PACKAGE_INIT = '"""Committed output of `python -m codegen build` (ftsm_fast.generated)."""\n'
+MANIFEST = "manifest.json"
 
 
 def _generator_hash() -> str:
     """Hash of the generator's own sources: editing the generator makes generated/ stale."""
     h = hashlib.sha256()
-    for path in sorted([*CODEGEN.rglob("*.py"), *CODEGEN.rglob("*.txt")]):
+    for path in sorted(CODEGEN.rglob("*.py")):
         h.update(path.relative_to(CODEGEN).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -49,56 +58,115 @@ def _source_ref(model: str | Path) -> str:
         return path.as_posix()
 
 
-def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
-    """Build one model into ``<out>/<name>/`` and return a short summary text."""
-    start = time.perf_counter()
-    spec = load_spec(model)  # an embedded name, or a .toml path (relative to the working folder)
-    root = Path(out) if out else GENERATED
-    target = root / spec.name
-    target.mkdir(parents=True, exist_ok=True)
-    (root / "__init__.py").write_text(PACKAGE_INIT)
-    (target / "__init__.py").write_text(f'"""Generated kernels of model {spec.name!r}."""\n')
+def file_hashes(folder: Path) -> dict[str, str]:
+    """SHA-256 of every file below ``folder`` but the manifest and bytecode caches."""
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != MANIFEST and "__pycache__" not in p.parts}
 
-    t0 = time.perf_counter()
-    sym = derive(spec)
-    t_derive = time.perf_counter() - t0
-    kernels = KernelBuilder(sym).all_kernels()
-    programs = [optimize(k) for k in kernels]
-    (target / "kernels.py").write_text(
-        numba_backend.emit(programs, spec.name, spec.param_names, RCOND_MIN))
-    casadi_backend.emit(programs, spec.name, target)
-    (target / "c" / f"{spec.name}_model.h").write_text(casadi_backend.model_header(
-        spec.name, spec.param_names, spec.param_values, GAINS))
-    controllers = [p.kernel.name for p in programs if p.kernel.guard is not None]
-    (target / "sim_loop.py").write_text(loop_backend.emit(spec, controllers))
 
-    source_path = Path(spec.source)
-    manifest = {
+def _refuse_shadowing(spec, source: str, target: Path, replace: bool) -> None:
+    """A user's description never silently replaces another model of the same name: neither a
+    built-in model in generated/ nor a model built from another file in the same root."""
+    if replace:
+        return
+    embedded = ROBOTS_DIR / f"{spec.name}.toml"
+    if (target.parent.resolve() == GENERATED.resolve() and embedded.is_file()
+            and Path(spec.source).resolve() != embedded.resolve()):
+        raise SpecError(f"{spec.source}: model name '{spec.name}' is the name of a built-in model;"
+                        " rename the model, or pass --replace to overwrite the built-in one")
+    manifest = target / MANIFEST
+    if manifest.is_file():
+        try:
+            built_from = json.loads(manifest.read_text()).get("source")
+        except (OSError, ValueError):
+            return  # an unreadable manifest marks a broken folder: rebuilding it is the fix
+        if built_from != source:
+            raise SpecError(f"{target} holds model '{spec.name}' built from {built_from!r};"
+                            f" building it from {source!r} would replace it: pass --replace,"
+                            " or rename the model")
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def manifest_of(spec, source: str, programs, folder: Path) -> dict:
+    """The build manifest: the model, the registry of its controllers, every kernel's
+    arguments and operation count, and the hash of every file written."""
+    m, n = spec.m, len(spec.active)
+    controllers = controllers_for(spec.passive)
+    return {
         "model": spec.name,
-        "source": _source_ref(model),
-        "input_sha256": hashlib.sha256(source_path.read_bytes()).hexdigest(),
+        "source": source,
+        "input_sha256": hashlib.sha256(Path(spec.source).read_bytes()).hexdigest(),
         "generator_sha256": _generator_hash(),
         "tools": {name: metadata.version(name) for name in ("sympy", "casadi")},
-        "python": platform.python_version_tuple()[0] + "." + platform.python_version_tuple()[1],
-        "m": spec.m,
+        "m": m,
         "active": list(spec.active),
         "passive": list(spec.passive),
         "brake": [link.brake for link in spec.links],
         "param_names": list(spec.param_names),
         "param_values": list(spec.param_values),
-        "gains": {k: list(v) for k, v in GAINS.items()},
         "rcond_min": RCOND_MIN,
-        "controllers": controllers,
+        "faults": {str(code): {"name": name, "meaning": text} for code, name, text in FAULTS},
+        "controllers": {c.name: c.to_json(m, n) for c in controllers},
+        "observer_gains": [g.to_json() for g in OBSERVER_GAINS],
         "kernels": {
             p.kernel.name: {
-                "inputs": {n: len(s) for n, s in p.kernel.inputs},
-                "outputs": {n: len(e) for n, e in p.kernel.outputs},
+                "doc": p.kernel.doc,
+                "arguments": [{"name": name, "size": size, "kind": kind}
+                              for name, size, kind in arguments(p)],
                 "ops": op_counts(p),
             }
             for p in programs
         },
+        "files": file_hashes(folder),
     }
-    (target / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+
+
+def build(model: str | Path = "arm3", out: str | Path | None = None, *,
+          replace: bool = False) -> str:
+    """Build one model into ``<out>/<name>/`` (default ``generated/``); return a summary text.
+
+    ``replace`` allows overwriting a model of the same name built from another description.
+    """
+    start = time.perf_counter()
+    spec = load_spec(model)  # an embedded name, or a .toml path (relative to the working folder)
+    source = _source_ref(model)
+    root = Path(out) if out else GENERATED
+    target = root / spec.name
+    _refuse_shadowing(spec, source, target, replace)
+    root.mkdir(parents=True, exist_ok=True)
+    for leftover in root.glob(f".staging-{spec.name}-*"):  # left by a killed build
+        shutil.rmtree(leftover, ignore_errors=True)
+    # (a staging name holding "<model>.c" would confuse CasADi's code generator)
+    staging = Path(tempfile.mkdtemp(prefix=f".staging-{spec.name}-", dir=root))
+    try:
+        staging.chmod(0o755)
+        (staging / "__init__.py").write_text(f'"""Generated kernels of model {spec.name!r}."""\n')
+        t0 = time.perf_counter()
+        sym = derive(spec)
+        t_derive = time.perf_counter() - t0
+        programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
+        for backend in BACKENDS:
+            backend.emit(programs, spec, staging)
+        manifest = manifest_of(spec, source, programs, staging)
+        (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False) + "\n")
+        _write_text_atomic(root / "__init__.py", PACKAGE_INIT)
+        if target.exists():
+            old = root / f".staging-{spec.name}-old"
+            shutil.rmtree(old, ignore_errors=True)
+            os.rename(target, old)
+            os.rename(staging, target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(staging, target)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
     total = time.perf_counter() - start
     lines = [f"built {spec.name} (m={spec.m}, active {list(spec.active)}) into {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
@@ -110,27 +178,28 @@ def build(model: str | Path = "arm3", out: str | Path | None = None) -> str:
 
 
 def _files(root: Path) -> set[Path]:
-    """Relative paths of the files below root, without bytecode caches."""
+    """Relative paths of the files below root, without bytecode caches and staging folders."""
     return {p.relative_to(root) for p in root.rglob("*")
-            if p.is_file() and "__pycache__" not in p.parts}
+            if p.is_file() and "__pycache__" not in p.parts
+            and not p.relative_to(root).parts[0].startswith(".")}
 
 
 def check(model: str | Path | None = None, out: str | Path | None = None) -> list[str]:
-    """Rebuild into a temporary folder and list the files of ``generated/`` that differ.
+    """Rebuild into a temporary folder and list the files of the output root that differ.
 
-    With no model, every model found in ``generated/`` is rebuilt from the source its manifest
+    With no model, every model found in the root is rebuilt from the source its manifest
     records (``arm3`` when there is none). Missing, extra and changed files are all reported.
     """
     root = Path(out) if out else GENERATED
     if model is not None:
         sources = [model]
     else:
-        manifests = sorted(root.glob("*/manifest.json"))
+        manifests = sorted(root.glob(f"*/{MANIFEST}"))
         sources = [json.loads(p.read_text())["source"] for p in manifests] or ["arm3"]
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         for src in sources:
-            build(REPO / src if str(src).endswith(".toml") else src, fresh)
+            build(REPO / src if str(src).endswith(".toml") else src, fresh, replace=True)
         want = _files(fresh)
         models = {p.parts[0] for p in want if len(p.parts) > 1}
         have = {p for p in _files(root) if len(p.parts) == 1 or p.parts[0] in models} \
@@ -139,4 +208,3 @@ def check(model: str | Path | None = None, out: str | Path | None = None) -> lis
                  or not filecmp.cmp(fresh / p, root / p, shallow=False)]
         stale += [p for p in have - want]
     return sorted(str(Path(root.name) / p) for p in stale)
-

@@ -10,20 +10,18 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import subprocess
 import tempfile
 import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from codegen.kernels import GAINS
-from ftsm_fast.spec import SpecError, load_spec
+from ftsm_fast.loader import model_folder, read_manifest
+from ftsm_fast.spec import GLOBAL_FIELDS, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
-TEMPLATE = Path(__file__).resolve().parent / "emit" / "templates" / "fmu_controller.c.txt"
-#: Defaults of the gain parameters: the paper's Section IV-A values.
-GAIN_DEFAULTS = dict(eps0=2.0, eps1=5.2, alpha1=2.9, k1=1.0, k2=0.4, gamma_p=5 / 3, eta_p=1.0,
-                     phi=2.0, delta_dot_mode=0.0)
+SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
 
 
 def fmi_headers() -> Path:
@@ -36,20 +34,35 @@ def fmi_headers() -> Path:
     return path
 
 
+def _gain_check(g: dict, index: dict[str, int]) -> dict:
+    """The FMU's range check of one gain, from its registry entry."""
+    if g["kind"] == "choice":
+        choices = sorted(g["choices"])
+        if choices != list(range(int(choices[0]), int(choices[-1]) + 1)):
+            raise ValueError(f"gain {g['name']}: the FMU checks only consecutive integer choices")
+        return dict(check="integer", low=choices[0], high=choices[-1], low_open=False,
+                    high_open=False)
+    high = g["high"]
+    return dict(check="range", low=-math.inf if g["low"] is None else g["low"],
+                high=math.inf if high is None or isinstance(high, str) else high,
+                high_ref=index[high] if isinstance(high, str) else -1,
+                low_open=g["low_open"], high_open=g["high_open"])
+
+
 def variables(manifest: dict) -> list[dict]:
-    """Scalar variables in value-reference order."""
+    """Scalar variables in value-reference order, parameters with their range checks."""
     m, n = manifest["m"], len(manifest["active"])
     out = []
 
-    def add(name, causality, variability, start=None, description=""):
+    def add(name, causality, variability, start=None, description="", **check):
         out.append(dict(name=name, vr=len(out), causality=causality, variability=variability,
-                        start=start, description=description))
+                        start=start, description=description, **check))
 
     for base, size, desc in (("q", m, "measured joint position (rad)"),
                              ("qd", m, "measured joint velocity (rad/s)"),
-                             ("q_ref", n, "reference position of the active joints"),
-                             ("qd_ref", n, "reference velocity"),
-                             ("qdd_ref", n, "reference acceleration")):
+                             ("q_ref", n, "reference position of the active joints (rad)"),
+                             ("qd_ref", n, "reference velocity (rad/s)"),
+                             ("qdd_ref", n, "reference acceleration (rad/s2)")):
         for i in range(size):
             add(f"{base}[{i + 1}]", "input", "continuous", 0.0, desc)
     for base, size, desc in (("u", n, "joint torque command, held over the step (N m)"),
@@ -59,15 +72,70 @@ def variables(manifest: dict) -> list[dict]:
                              ("Dhat", n, "disturbance estimate (eq. 18)")):
         for i in range(size):
             add(f"{base}[{i + 1}]", "output", "discrete", None, desc)
-    add("fault", "output", "discrete", None, "0 ok, 1 non-finite input, 2 ill-conditioned M0, "
-        "3 non-finite output (u = 0 then)")
-    for g in GAINS["step"]:
-        add(g, "parameter", "fixed", GAIN_DEFAULTS[g], "gain of law 44 / the observer")
+    add("fault", "output", "discrete", None, "; ".join(
+        f"{code} {f['meaning']}" for code, f in manifest["faults"].items()))
+    gains = manifest["controllers"]["step"]["gains"]
+    index = {g["name"]: len(out) + k for k, g in enumerate(gains)}
+    for g in gains:
+        add(g["name"], "parameter", "fixed", g["default"],
+            f"{g['symbol']} ({g['unit']}): {g['doc']}", **_gain_check(g, index))
     for name, value in zip(manifest["param_names"], manifest["param_values"], strict=True):
-        add(name, "parameter", "fixed", value, "model parameter (flattened name)")
+        add(name, "parameter", "fixed", value, "model parameter (flattened name)",
+            check="range", low=0.0, high=math.inf, low_open=name not in GLOBAL_FIELDS,
+            high_open=True)
     for i in range(n):
-        add(f"delta0[{i + 1}]", "parameter", "fixed", 1.0, "delta(0): z(0) = qd(0) + delta(0)")
+        add(f"delta0[{i + 1}]", "parameter", "fixed", 1.0, "delta(0): z(0) = qd(0) + delta(0)",
+            check="finite")
     return out
+
+
+def _c_double(x: float) -> str:
+    return "INFINITY" if x == math.inf else "-INFINITY" if x == -math.inf else repr(float(x))
+
+
+def config_header(model: str, guid: str, manifest: dict, vs: list[dict]) -> str:
+    """``fmu_config.h``: everything model-specific the FMU's C source needs, as data."""
+    index = {v["name"]: v["vr"] for v in vs}
+    cause = {"input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
+             "parameter": "CAUSALITY_PARAMETER"}
+    check = {"finite": "CHECK_FINITE", "range": "CHECK_RANGE", "integer": "CHECK_INTEGER"}
+    params = [v for v in vs if v["causality"] == "parameter"]
+    fault_input = next(int(c) for c, f in manifest["faults"].items()
+                       if f["name"] == "NONFINITE_INPUT")
+
+    def table(ctype: str, name: str, values) -> str:
+        return f"static const {ctype} {name}[NV] = {{{', '.join(values)}}};"
+
+    defaults = {"check": "finite", "low": -math.inf, "high": math.inf, "high_ref": -1,
+                "low_open": False, "high_open": False}
+    rows = [{**defaults, **v} for v in vs]
+    lines = [f"/* Model {model}: sizes, value references and parameter checks of its FMU."
+             " Generated by `python -m codegen fmu`; do not edit. */",
+             f'#define MODEL_HEADER "{model}.h"', f"#define STEP {model}_step",
+             f"#define STEP_WORK {model}_step_work"]
+    lines += [f"#define STEP_SZ_{k} {model}_step_SZ_{k}" for k in ("ARG", "RES", "IW", "W")]
+    lines += [f'#define GUID "{guid}"', f"#define NV {len(vs)}", f"#define M {manifest['m']}",
+              f"#define N {len(manifest['active'])}",
+              f"#define FAULT_NONFINITE_INPUT {fault_input}"]
+    for macro, var in (("Q", "q[1]"), ("QD", "qd[1]"), ("QREF", "q_ref[1]"),
+                       ("QDREF", "qd_ref[1]"), ("QDDREF", "qdd_ref[1]"), ("U", "u[1]"),
+                       ("DIAG", "s[1]"), ("FAULT", "fault"), ("DELTA0", "delta0[1]"),
+                       ("GAINS", manifest["controllers"]["step"]["gain_vector"][0]),
+                       ("PARAMS", manifest["param_names"][0])):
+        lines.append(f"#define VR_{macro} {index[var]}")
+    lines += [
+        f"static const int ACTIVE[N] = {{{', '.join(map(str, manifest['active']))}}};",
+        table("double", "START", [_c_double(v["start"] or 0.0) for v in vs]),
+        table("unsigned char", "CAUSALITY", [cause[v["causality"]] for v in vs]),
+        table("unsigned char", "CHECK", [check[r["check"]] for r in rows]),
+        table("double", "LOW", [_c_double(r["low"]) for r in rows]),
+        table("double", "HIGH", [_c_double(r["high"]) for r in rows]),
+        table("int", "HIGH_REF", [str(r["high_ref"]) for r in rows]),
+        table("unsigned char", "LOW_OPEN", [str(int(r["low_open"])) for r in rows]),
+        table("unsigned char", "HIGH_OPEN", [str(int(r["high_open"])) for r in rows]),
+        table("char *const", "NAME", [json.dumps(v["name"]) for v in vs]),
+        f"/* {len(params)} parameters */", ""]
+    return "\n".join(lines)
 
 
 def model_description(model: str, guid: str, vs: list[dict]) -> str:
@@ -96,56 +164,52 @@ def model_description(model: str, guid: str, vs: list[dict]) -> str:
         "  </ModelStructure>\n</fmiModelDescription>\n")
 
 
-def build_fmu(model: str = "arm3", out: str | Path | None = None) -> Path:
+def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path:
     """Compile and package ``<out>/<model>_controller.fmu``; returns its path.
 
-    ``model`` is a model built into ``generated/`` (a name, or the .toml it was built from).
+    ``model`` is a built model: a built-in name, a model folder written by ``build --out``, or
+    the .toml a model in ``generated/`` was built from.
     """
     if str(model).endswith(".toml"):
         model = load_spec(Path(model).resolve()).name
-    gen = REPO / "generated" / str(model)
-    if not (gen / "manifest.json").is_file():
-        built = sorted(p.parent.name for p in (REPO / "generated").glob("*/manifest.json"))
-        raise SpecError(f"model '{model}' is not built into generated/ (built: {', '.join(built)});"
-                        f" run 'python -m codegen build --model {model}' first")
-    manifest = json.loads((gen / "manifest.json").read_text())
+    folder, _ = model_folder(model)
+    manifest = read_manifest(folder)
+    name = manifest["model"]
     vs = variables(manifest)
-    index = {v["name"]: v["vr"] for v in vs}
-    m, n = manifest["m"], len(manifest["active"])
-    c_src = (gen / "c" / f"{model}.c").read_bytes()
-    guid_hash = hashlib.sha256(c_src + TEMPLATE.read_bytes() + json.dumps(vs).encode())
-    h = guid_hash.hexdigest()
+    c_src = (folder / "c" / f"{name}.c").read_bytes()
+    h = hashlib.sha256(c_src + SOURCE.read_bytes() + json.dumps(vs).encode()).hexdigest()
     guid = f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
-    wrapper = TEMPLATE.read_text().format(
-        model=model, guid=guid, n_vars=len(vs), m=m, n=n,
-        active=", ".join(map(str, manifest["active"])),
-        start=", ".join(repr(float(v["start"] or 0.0)) for v in vs),
-        vr_q=index["q[1]"], vr_qd=index["qd[1]"], vr_qref=index["q_ref[1]"],
-        vr_qdref=index["qd_ref[1]"], vr_qddref=index["qdd_ref[1]"], vr_u=index["u[1]"],
-        vr_diag=index["s[1]"], vr_fault=index["fault"], vr_gains=index[GAINS["step"][0]],
-        vr_params=index[manifest["param_names"][0]], vr_delta0=index["delta0[1]"])
-    ident = f"{model}_controller"
+    config = config_header(name, guid, manifest, vs)
+    ident = f"{name}_controller"
     out_dir = Path(out) if out else REPO / "build" / "fmu"
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        (tmp / "fmu_controller.c").write_text(wrapper)
+        (tmp / "fmu_config.h").write_text(config)
         lib = tmp / f"{ident}.so"
-        subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", "-shared", "-fPIC",
-                        f"-I{fmi_headers()}", f"-I{gen / 'c'}", str(tmp / "fmu_controller.c"),
-                        str(gen / "c" / f"{model}.c"), "-lm", "-o", str(lib)],
-                       check=True, capture_output=True, text=True)
+        # our wrapper with -Wextra too; CasADi's generated file has unused parameters
+        flags = ["-std=c99", "-O2", "-Wall", "-Werror", "-fPIC", f"-I{fmi_headers()}",
+                 f"-I{tmp}", f"-I{folder / 'c'}"]
+        for cmd in (["gcc", *flags, "-Wextra", "-c", str(SOURCE), "-o", str(tmp / "fmu.o")],
+                    ["gcc", *flags, "-c", str(folder / "c" / f"{name}.c"), "-o",
+                     str(tmp / "model.o")],
+                    ["gcc", "-shared", str(tmp / "fmu.o"), str(tmp / "model.o"), "-lm", "-o",
+                     str(lib)]):
+            cc = subprocess.run(cmd, capture_output=True, text=True)
+            if cc.returncode:
+                raise RuntimeError(f"compiling the FMU of {name} failed:\n{cc.stderr[-4000:]}")
         members = {
-            "modelDescription.xml": model_description(model, guid, vs).encode(),
+            "modelDescription.xml": model_description(name, guid, vs).encode(),
             f"binaries/linux64/{ident}.so": lib.read_bytes(),
-            "sources/fmu_controller.c": wrapper.encode(),
-            f"sources/{model}.c": c_src,
-            f"sources/{model}.h": (gen / "c" / f"{model}.h").read_bytes(),
+            "sources/fmu_controller.c": SOURCE.read_bytes(),
+            "sources/fmu_config.h": config.encode(),
+            f"sources/{name}.c": c_src,
+            f"sources/{name}.h": (folder / "c" / f"{name}.h").read_bytes(),
         }
     path = out_dir / f"{ident}.fmu"
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, data in members.items():
-            info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
+        for member, data in members.items():
+            info = zipfile.ZipInfo(member, date_time=(2020, 1, 1, 0, 0, 0))
             info.external_attr = 0o644 << 16
             zf.writestr(info, data)
     return path

@@ -17,50 +17,12 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from codegen import laws
+from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for
 from codegen.model import ArmModel
 
-#: Fault codes written by the step kernels.
-FAULT_OK, FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 0, 1, 2, 3
 #: A fault is raised when min pivot / max diagonal of S = M0⁻¹ (an upper bound on 1/cond(S))
 #: falls below RCOND_MIN, i.e. when cond(M0) > 1e12 for certain.
 RCOND_MIN = 1e-12
-
-#: Gain vectors, in order. Paper names: eps0 = ε0, eps1 = ε1, alpha1 = α1, gamma_p = γ', eta_p = η',
-#: gamma_pp = γ'', phi = φ. Law 31's exponents are given as odd-denominator rationals num/den.
-#: ``width`` is the boundary-layer width of the sat/tanh variants; lam, kp, kd are baseline gains.
-_LAW44 = ("eps0", "eps1", "alpha1", "k1", "k2", "gamma_p", "eta_p", "phi", "delta_dot_mode")
-GAINS = {
-    "step": _LAW44,
-    "step_sat": _LAW44 + ("width",),
-    "step_tanh": _LAW44 + ("width",),
-    "step_implicit": _LAW44,
-    "step_locked": _LAW44,
-    "law31": ("eps0", "eps1", "alpha1", "mu1", "mu2", "gamma_num", "gamma_den", "eta_num",
-              "eta_den", "phi", "delta_dot_mode"),
-    "baseline_smc": ("eps0", "eps1", "alpha1", "lam", "delta_dot_mode"),
-    "baseline_ctc": ("eps0", "eps1", "kp", "kd", "delta_dot_mode"),
-    "step_free": ("k3", "k4", "gamma_pp", "phi"),
-    "observer": ("eps0", "eps1"),
-}
-#: Braked-case step kernels: name → (law, switching function of observer and reaching law).
-#: ``step_locked`` uses the physically locked model, M0⁻¹ = B_aa and f_a = −B_aa⁻¹ n_a, instead
-#: of the paper's blocks of B⁻¹ (eqs. 88–91), which ignore the brake's reaction torque.
-BRAKED_STEPS = {
-    "step": ("44", "sign"),
-    "step_locked": ("44", "sign"),
-    "step_sat": ("44", "sat"),
-    "step_tanh": ("44", "tanh"),
-    "step_implicit": ("44", "implicit"),
-    "law31": ("31", "sign"),
-    "baseline_smc": ("smc", "sign"),
-    "baseline_ctc": ("ctc", "sign"),
-}
-_DOCS = {
-    "44": "observer (eqs. 16–18) + law 44",
-    "31": "observer (eqs. 16–18) + law 31 with real roots (Remark 1)",
-    "smc": "observer + conventional linear-surface SMC (baseline, not in the paper)",
-    "ctc": "observer + computed-torque PD (baseline, not in the paper)",
-}
 
 
 @dataclass
@@ -236,44 +198,55 @@ class KernelBuilder:
         return out
 
     # -- braked case: observer + laws 31/44 and baselines, one control sample each -------------
-    def _braked_inputs(self, gain_names):
+    def _braked_inputs(self, ctrl: Controller):
         n = self.n
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
-        g = vec("gains", len(gain_names))
+        g = vec("gains", len(ctrl.gain_vector))
         ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("obs", vec("obs", 2 * n)),
                ("q_ref", vec("q_ref", n)), ("qd_ref", vec("qd_ref", n)),
                ("qdd_ref", vec("qdd_ref", n)), ("e0", vec("e0", n)), ("gains", g),
                ("params", self.params), ("dt", [dt])]
-        return ins, dict(zip(gain_names, g, strict=True)), t, dt
+        return ins, dict(zip(ctrl.gain_vector, g, strict=True)), t, dt
 
-    def braked_step_kernel(self, name: str) -> Kernel:
-        """One sample of observer + braked law; inputs and outputs are those of ``step``.
+    def _errors(self, chain: Chain, q_ref, qd_ref, joints) -> tuple[sp.Matrix, sp.Matrix]:
+        """e = q − q_d and ė = q̇ − q̇_d of the tracked joints, as named intermediates: the
+        measured error is formed first, so s = e − e(0)e^(−φt) rounds the same in every backend."""
+        e = [chain.let(f"e{k}", self.q[i] - q_ref[k]) for k, i in enumerate(joints)]
+        ed = [chain.let(f"ed{k}", self.qd[i] - qd_ref[k]) for k, i in enumerate(joints)]
+        return sp.Matrix(e), sp.Matrix(ed)
+
+    def _paper_model(self, chain: Chain):
+        """M0⁻¹ (Schur complement) and f_a = (−B⁻¹ n)_a: the paper's blocks of B⁻¹."""
+        B, nb, L, D = self._dynamics(chain)
+        f = -ldl_solve(chain, L, D, nb, "F")
+        return self._schur(chain, B), sp.Matrix([f[i] for i in self.active])
+
+    def _locked_model(self, chain: Chain):
+        """M0⁻¹ = B_aa and f_a = −B_aa⁻¹ n_a(q, [q̇_a, 0]): a physically locked passive joint."""
+        a = self.active
+        qd_locked = [self.qd[i] if i in a else sp.Integer(0) for i in range(self.m)]
+        B, nb, _, _ = self._dynamics(chain, qd_locked)
+        S = B.extract(a, a)
+        La, Da = ldl(chain, S, "A")
+        return S, -ldl_solve(chain, La, Da, sp.Matrix([nb[i] for i in a]), "F")
+
+    def braked_step_kernel(self, ctrl: Controller) -> Kernel:
+        """One sample of observer + braked law ``ctrl``; inputs and outputs are those of ``step``.
 
         Outputs: u (n), obs_next = [z_next, δ] (2n: δ is kept for the backward difference of δ̇),
         diag = [s, ṡ, σ, δ, D̂] (5n), fault. The observer state advances by explicit Euler of
         ż = D̂ + f + M0 u over the sample (M0 u = v).
         """
-        law, kind = BRAKED_STEPS[name]
-        ins, gains, t, dt = self._braked_inputs(GAINS[name])
+        law, kind = ctrl.law, ctrl.switching
+        ins, gains, t, dt = self._braked_inputs(ctrl)
         arg = dict(ins)
-        a, n = self.active, self.n
+        n = self.n
         width = gains.get("width")
         c = Chain("_")
-        if name == "step_locked":
-            qd_locked = [self.qd[i] if i in a else sp.Integer(0) for i in range(self.m)]
-            B, nb, _, _ = self._dynamics(c, qd_locked)
-            S = B.extract(a, a)
-            La, Da = ldl(c, S, "A")
-            f_a = -ldl_solve(c, La, Da, sp.Matrix([nb[i] for i in a]), "F")
-        else:
-            B, nb, L, D = self._dynamics(c)
-            f = -ldl_solve(c, L, D, nb, "F")
-            f_a = sp.Matrix([f[i] for i in a])
-            S = self._schur(c, B)
+        S, f_a = (self._locked_model if ctrl.assumes == "locked" else self._paper_model)(c)
         z, delta_prev = sp.Matrix(arg["obs"][:n]), sp.Matrix(arg["obs"][n:])
-        qd_a = sp.Matrix([self.qd[i] for i in a])
-        e = sp.Matrix([self.q[i] for i in a]) - sp.Matrix(arg["q_ref"])
-        ed = qd_a - sp.Matrix(arg["qd_ref"])
+        qd_a = sp.Matrix([self.qd[i] for i in self.active])
+        e, ed = self._errors(c, arg["q_ref"], arg["qd_ref"], self.active)
         qdd_ref, e0 = sp.Matrix(arg["qdd_ref"]), sp.Matrix(arg["e0"])
         delta, Dhat = laws.observer(z, qd_a, gains["eps0"], gains["eps1"], kind, width, dt)
         delta = sp.Matrix([c.let(f"delta{i}", x) for i, x in enumerate(delta)])
@@ -313,17 +286,15 @@ class KernelBuilder:
         diag = list(s) + list(sd) + list(sigma) + list(delta) + list(Dhat)
         outs = [("u", list(u)), ("obs_next", list(z_next) + list(delta)), ("diag", diag),
                 ("rcond", [self._rcond(c, S, "R")])]
-        switch = "" if kind == "sign" else f", {kind} switching"
-        switch += ", locked-joint model (M0⁻¹ = B_aa)" if name == "step_locked" else ""
-        doc = f"One control sample: {_DOCS[law]}{switch}; fault-guarded."
-        return Kernel(name, doc, ins, outs, c.defs, scalar_inputs=("t", "dt"), guard=Guard(
-            finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
-            safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0}))
+        return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
+                      c.defs, scalar_inputs=("t", "dt"), guard=Guard(
+                          finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
+                          safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0}))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active
         z, u, dt = vec("z", n), vec("u", n), sp.Symbol("dt", real=True)
-        g = vec("gains", 2)
+        g = vec("gains", len(OBSERVER_GAINS))
         c = Chain("_")
         _, nb, L, D = self._dynamics(c)
         f = -ldl_solve(c, L, D, nb, "F")
@@ -339,11 +310,11 @@ class KernelBuilder:
                        ("delta", list(delta))], c.defs, scalar_inputs=("dt",))
 
     # -- no-brake case: law 58 --------------------------------------------------------------------
-    def free_step_kernel(self) -> Kernel:
+    def free_step_kernel(self, ctrl: Controller) -> Kernel:
         m = self.m
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
-        g = vec("gains", len(GAINS["step_free"]))
-        gains = dict(zip(GAINS["step_free"], g, strict=True))
+        g = vec("gains", len(ctrl.gain_vector))
+        gains = dict(zip(ctrl.gain_vector, g, strict=True))
         h1 = sp.Symbol("h1_hat_0", real=True)
         q_ref, qd_ref, qdd_ref, e0 = (vec(x, m) for x in ("q_ref", "qd_ref", "qdd_ref", "e0"))
         ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("h1_hat", [h1]), ("q_ref", q_ref),
@@ -354,8 +325,7 @@ class KernelBuilder:
         f = -ldl_solve(c, L, D, nb, "F")
         Binv = ldl_inverse(c, L, D, "I")
         Mp = c.matrix("Mp", self.model.blocks(Binv)["Mprime"])
-        e = sp.Matrix(self.q) - sp.Matrix(q_ref)
-        ed = sp.Matrix(self.qd) - sp.Matrix(qd_ref)
+        e, ed = self._errors(c, q_ref, qd_ref, range(m))
         s1, sd1 = laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t)
         s1 = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s1)])
         sd1 = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd1)])
@@ -372,7 +342,7 @@ class KernelBuilder:
         h1_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
         diag = list(s1) + list(sd1) + list(sigma)
         rcond = self._rcond(c, G, "R")
-        kern = Kernel("step_free", "One control sample of the no-brake law 58 with ĥ1 (eq. 56).",
+        kern = Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.",
                       ins, [("u", list(u)), ("h1_next", [h1_next]), ("diag", diag),
                             ("rcond", [rcond])], c.defs, scalar_inputs=("t", "dt"))
         kern.guard = Guard(
@@ -384,8 +354,6 @@ class KernelBuilder:
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
-        # Fully actuated arms (no passive joint) use the braked laws with M0 = B⁻¹.
-        out += [self.braked_step_kernel(name) for name in BRAKED_STEPS]
-        if self.passive:
-            out.append(self.free_step_kernel())
+        out += [(self.free_step_kernel if ctrl.free else self.braked_step_kernel)(ctrl)
+                for ctrl in controllers_for(tuple(self.passive))]
         return out

@@ -6,14 +6,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
+from ftsm_fast.gains import gain_vector
 from ftsm_fast.numpy_reference import law44_step
-
-PAPER_GAINS_44 = dict(eps0=2.0, eps1=5.2, alpha1=2.9, k1=1.0, k2=0.4, gamma_p=5 / 3, eta_p=1.0,
-                      phi=2.0, delta_dot_mode=0.0)
-
-
-def gains_vector(names, values: dict) -> np.ndarray:
-    return np.array([float(values[n]) for n in names])
 
 
 def random_step_inputs(rng, model, *, mode: float = 0.0, eta_p: float = 1.0) -> dict:
@@ -22,11 +16,11 @@ def random_step_inputs(rng, model, *, mode: float = 0.0, eta_p: float = 1.0) -> 
     q = rng.uniform(-np.pi, np.pi, m)
     qd = rng.uniform(-3, 3, m)
     qd[list(model.passive)] = 0.0
-    gains = dict(PAPER_GAINS_44, delta_dot_mode=mode, eta_p=eta_p)
     return dict(
         t=float(rng.uniform(0, 2)), q=q, qd=qd, obs=rng.uniform(-2, 2, 2 * n),
         q_ref=rng.uniform(-1, 1, n), qd_ref=rng.uniform(-6, 6, n), qdd_ref=rng.uniform(-40, 40, n),
-        e0=rng.uniform(-1, 1, n), gains=gains_vector(model.manifest["gains"]["step"], gains),
+        e0=rng.uniform(-1, 1, n),
+        gains=gain_vector(model, "step", dict(delta_dot_mode=mode, eta_p=eta_p)),
         params=model.params.copy(), dt=1e-3,
     )
 

@@ -13,6 +13,7 @@ from conftest import random_params, random_state
 from step_reference import random_step_inputs, reference_step, symbolic_dynamics
 
 from ftsm_fast import load_model
+from ftsm_fast.gains import gain_vector
 
 RTOL = 1e-12
 GEN = Path(__file__).resolve().parent.parent / "generated" / "arm3"
@@ -70,7 +71,7 @@ def run_numba_step(model, x):
 
 
 def run_casadi_step(model, x):
-    res = model.function("step").call({name: x[name] for name in STEP_INPUTS})
+    res = model.kernel("step").call({name: x[name] for name in STEP_INPUTS})
     return {k: np.array(v, dtype=float).ravel() for k, v in res.items()}
 
 
@@ -79,7 +80,7 @@ def run_casadi_step(model, x):
 def test_step_agrees_with_numpy_reference(models, arm3_symbolic, rng, mode, eta_p):
     nb, ca = models
     dyn = symbolic_dynamics(arm3_symbolic, nb.params)
-    names = nb.manifest["gains"]["step"]
+    names = nb.controllers["step"]["gain_vector"]
     for _ in range(50):
         x = random_step_inputs(rng, nb, mode=mode, eta_p=eta_p)
         ref = reference_step(dyn, nb.active, x, names)
@@ -138,17 +139,15 @@ def test_generated_c_compiles_with_werror_and_matches_python(models, rng, tmp_pa
 
 def test_law31_kernel_agrees_between_backends(models, rng):
     nb, ca = models
-    names = nb.manifest["gains"]["law31"]
-    g = dict(eps0=2.0, eps1=5.2, alpha1=2.9, mu1=1.0, mu2=0.4, gamma_num=5, gamma_den=3,
-             eta_num=3, eta_den=5, phi=2.0, delta_dot_mode=1.0)
+    gains = gain_vector(nb, "law31", dict(eta="3/5", delta_dot_mode=1))
     for _ in range(20):
         x = random_step_inputs(rng, nb)
-        x["gains"] = np.array([float(g[k]) for k in names])
+        x["gains"] = gains
         u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
         fault = np.zeros(1, dtype=np.int64)
         nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, obs, diag, fault)
         assert fault[0] == 0
-        res = ca.function("law31").call({k: x[k] for k in STEP_INPUTS})
+        res = ca.kernel("law31").call({k: x[k] for k in STEP_INPUTS})
         assert np.all(np.isfinite(u))
         assert close(u, np.array(res["u"]).ravel())
         assert close(diag, np.array(res["diag"]).ravel())

@@ -15,7 +15,7 @@ import pytest
 import sympy as sp
 
 from codegen.build import build, check
-from codegen.emit.numba_backend import NumbaConfig, NumbaPrinter
+from codegen.emit.numba_backend import expression
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -76,7 +76,7 @@ TRICKY = ["x/y**2", "x/(x + y)**2", "(x + y)**(-3)", "-x**2", "x**y", "x**(-y)",
 def test_numba_printer_preserves_value(text):
     x, y = sp.symbols("x y", real=True)
     expr = sp.sympify(text, locals={"x": x, "y": y})
-    code = NumbaPrinter(NumbaConfig()).doprint(expr)
+    code = expression(expr, {})
     for xv, yv in [(0.7, 1.3), (2.1, -0.4), (1.5, 0.9)]:
         want = float(expr.subs({x: xv, y: yv}).evalf(30))
         got = eval(code, {"math": math, "abs": abs,

@@ -12,7 +12,8 @@ from fmpy.validation import validate_fmu
 
 from codegen.fmu import build_fmu
 from ftsm_fast import load_model
-from ftsm_fast.scenarios import GAINS_A, SCENARIOS
+from ftsm_fast.gains import gain_vector
+from ftsm_fast.scenarios import SCENARIOS
 
 DT = 1e-4
 
@@ -70,7 +71,7 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
                                        ("qdd_ref", 2)) for i in range(1, k + 1)]
     outs = [vr["u[1]"], vr["u[2]"], vr["fault"]]
     sc = SCENARIOS["A1"]
-    gains = np.array([GAINS_A[k] for k in model.manifest["gains"]["step"]])
+    gains = gain_vector(model, "step")  # the registry's defaults, as the FMU's parameters
     # the Python controller: our Numba step with the same initialisation as the FMU
     obs = np.array([1.0, 1.0, 0.0, 0.0])
     u_py, obs_next, diag, fault = np.zeros(2), np.zeros(4), np.zeros(10), np.zeros(1, np.int64)
@@ -101,5 +102,117 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
 def test_fmu_of_an_unbuilt_model_is_a_clear_error():
     from ftsm_fast.spec import SpecError
 
-    with pytest.raises(SpecError, match="not built into generated/.*python -m codegen build"):
+    with pytest.raises(SpecError, match="unknown model 'no_such_arm'.*codegen build"):
         build_fmu("no_such_arm")
+
+
+FMI2_OK, FMI2_ERROR = 0, 3
+
+
+@pytest.fixture
+def slave(fmu_path):
+    """An instantiated FMU (fmpy) whose logged error messages are collected."""
+    from fmpy.fmi2 import calloc as fmi_calloc
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+    from fmpy.fmi2 import free as fmi_free
+
+    md = read_model_description(str(fmu_path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="ctrl")
+    messages = []
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg:
+                                       messages.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(fmi_calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(fmi_free)
+    fmu.instantiate(callbacks=cb)
+    fmu.vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.messages = messages
+    fmu.callbacks = cb  # keep the ctypes callbacks alive
+    yield fmu
+    fmu.freeInstance()
+
+
+def _raw_step(fmu, component, t=0.0, h=1e-4):
+    import ctypes
+
+    fn = fmu.dll.fmi2DoStep
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+    fn.restype = ctypes.c_int
+    return fn(component, t, h, 0)
+
+
+def test_fmu_refuses_null_foreign_and_freed_instance_pointers(slave):
+    import ctypes
+
+    assert _raw_step(slave, None) == FMI2_ERROR
+    foreign = ctypes.create_string_buffer(4096)
+    assert _raw_step(slave, ctypes.addressof(foreign)) == FMI2_ERROR
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    assert _raw_step(slave, slave.component) == FMI2_OK
+    slave.fmi2FreeInstance(slave.component)  # the library stays loaded (fmpy's freeInstance
+    assert _raw_step(slave, slave.component) == FMI2_ERROR  # would unload it): refused
+    slave.instantiate(callbacks=slave.callbacks)  # for the fixture's teardown
+
+
+def test_fmu_refuses_setting_outputs_and_fixed_parameters_after_initialisation(slave):
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(FMICallException):
+        slave.setReal([slave.vr["fault"]], [7.0])
+    with pytest.raises(FMICallException):
+        slave.setReal([slave.vr["u[1]"]], [1e9])
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        slave.setReal([slave.vr["m_l2"]], [-5.0])
+    assert any("m_l2 is a fixed parameter" in m for m in slave.messages)
+    slave.setReal([slave.vr["q[1]"]], [0.3])  # inputs stay settable
+
+
+@pytest.mark.parametrize("name, value, words", [
+    ("m_l2", -5.0, "m_l2 = -5 is out of range (0, inf)"),
+    ("g0", -1.0, "g0 = -1 is out of range [0, inf)"),
+    ("alpha1", 50.0, "alpha1 = 50 is out of range (0, 5.2)"),
+    ("delta_dot_mode", 0.5, "delta_dot_mode = 0.5 is out of range [0, 1] (an integer)"),
+    ("gamma_p", 0.5, "gamma_p = 0.5 is out of range (1, 2]"),
+    ("delta0[1]", float("nan"), "delta0[1] = nan"),
+])
+def test_fmu_refuses_out_of_range_parameters_when_initialisation_ends(slave, name, value, words):
+    from fmpy.fmi1 import FMICallException
+
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([slave.vr[name]], [value])
+    with pytest.raises(FMICallException):
+        slave.exitInitializationMode()
+    assert any(words in m for m in slave.messages), slave.messages
+
+
+def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
+    vr = slave.vr
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    qr, qdr, qddr = reference(0.0)
+    ins = [vr[f"q_ref[{i}]"] for i in (1, 2)] + [vr[f"qd_ref[{i}]"] for i in (1, 2)] + \
+        [vr[f"qdd_ref[{i}]"] for i in (1, 2)]
+    slave.setReal(ins, list(np.concatenate([qr, qdr, qddr])))
+    slave.setReal([vr["q[1]"]], [float("nan")])
+    slave.doStep(currentCommunicationPoint=0.0, communicationStepSize=DT)
+    assert slave.getReal([vr["fault"], vr["u[1]"]]) == [1.0, 0.0]
+    slave.setReal([vr["q[1]"]], [0.5])
+    slave.doStep(currentCommunicationPoint=DT, communicationStepSize=DT)
+    fault, u1 = slave.getReal([vr["fault"], vr["u[1]"]])
+    assert fault == 0.0 and u1 != 0.0
+    # e(0) = 0.5 − q_d1 = 0.5 taken at this first finite sample: s = e(0)(1 − e^(−φ t)), t = DT
+    assert slave.getReal([vr["s[1]"]])[0] == pytest.approx(0.5 * (1 - np.exp(-2.0 * DT)),
+                                                           rel=1e-12)

@@ -15,14 +15,17 @@ import numpy as np
 import pytest
 from step_reference import reference_step, symbolic_dynamics
 
+from ftsm_fast import load_model
 from ftsm_fast.experiments import measure, reproduce, run_scenario
+from ftsm_fast.gains import gain_vector, named_gains
 from ftsm_fast.scenarios import SCENARIOS, initial_manifold, lemma1_bound
 from ftsm_fast.sim import SimulationError
 
 
 @pytest.mark.parametrize("name, paper_v3, paper_t", [("A1", 6.38, 0.62), ("A2", 3.3, 0.51)])
 def test_lemma1_bound_matches_the_papers_numbers(name, paper_v3, paper_t):
-    sigma0, delta0 = initial_manifold(SCENARIOS[name], (0, 1))
+    sigma0, delta0 = initial_manifold(SCENARIOS[name], (0, 1),
+                                      named_gains(load_model("arm3"), "step"))
     v3 = 0.5 * sigma0 @ sigma0 + 0.5 * delta0 @ delta0
     # the paper rounds σ2(0) to two decimals before squaring: 6.38 (exact 6.391), 3.3 (3.313)
     assert v3 == pytest.approx(paper_v3, abs=0.02)
@@ -32,14 +35,14 @@ def test_lemma1_bound_matches_the_papers_numbers(name, paper_v3, paper_t):
 def python_loop(arm3_symbolic, model, sc, plant: str, nsteps: int, rate: float):
     """A slow, independent closed loop for the braked scenarios (paper or locked plant)."""
     dyn = symbolic_dynamics(arm3_symbolic, model.params)
-    names = model.manifest["gains"]["step"]
+    names = model.controllers["step"]["gain_vector"]
     p = dict(zip(model.param_names, model.params, strict=True))
     dt = 1.0 / rate
     amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
     q, qd = np.array(sc.q0, float), np.zeros(3)
     e0 = q[:2] - (amp * np.sin(phase) + offset)
     obs = np.array([1.0, 1.0, 0.0, 0.0])
-    gains = np.array([sc.gains[k] for k in names])
+    gains = gain_vector(model, "step")
 
     def accel(q, qd, u, tau1):
         qd_used = np.array([qd[0], qd[1], 0.0])

@@ -9,6 +9,7 @@ from step_reference import random_step_inputs
 from test_backends_agree import run_casadi_step, run_numba_step
 
 from ftsm_fast import load_model
+from ftsm_fast.gains import gain_vector
 
 FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 1, 2, 3
 
@@ -71,13 +72,12 @@ def test_non_finite_output_gives_fault(models, rng):
 def test_free_step_fault_and_normal_operation(rng):
     nb = load_model("arm3")
     ca = load_model("arm3", backend="casadi")
-    names = nb.manifest["gains"]["step_free"]
-    g = np.array([{"k3": 5.0, "k4": 0.1, "gamma_pp": 9 / 7, "phi": 2.0}[k] for k in names])
+    g = gain_vector(nb, "step_free")
     x = dict(t=0.3, q=rng.uniform(-1, 1, 3), qd=rng.uniform(-1, 1, 3), h1_hat=np.array([0.2]),
              q_ref=rng.uniform(-1, 1, 3), qd_ref=rng.uniform(-1, 1, 3),
              qdd_ref=rng.uniform(-1, 1, 3), e0=rng.uniform(-1, 1, 3), gains=g,
              params=nb.params.copy(), dt=1e-3)
-    order = [name for name, _ in nb.manifest["kernels"]["step_free"]["inputs"].items()]
+    order = [a["name"] for a in nb.arguments("step_free") if a["kind"] in ("in", "scalar")]
     for bad in (None, "q"):
         y = dict(x)
         if bad:
@@ -85,7 +85,7 @@ def test_free_step_fault_and_normal_operation(rng):
         u, h1n, diag = np.empty(2), np.empty(1), np.empty(9)
         fault = np.zeros(1, dtype=np.int64)
         nb.kernels.step_free(*[y[k] for k in order], u, h1n, diag, fault)
-        res = ca.function("step_free").call({k: y[k] for k in order})
+        res = ca.kernel("step_free").call({k: y[k] for k in order})
         assert int(fault[0]) == int(res["fault"]) == (FAULT_NONFINITE_INPUT if bad else 0)
         assert np.allclose(u, np.array(res["u"]).ravel(), rtol=1e-12, atol=1e-12)
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(diag))

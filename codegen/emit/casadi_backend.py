@@ -7,83 +7,58 @@ emits as a C conditional, so a NaN on the unselected branch never leaks into an 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import sympy as sp
 
+from codegen.controllers import FAULT_ILL_CONDITIONED, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT
 from codegen.emit.cse import Program
-from codegen.kernels import (
-    FAULT_ILL_CONDITIONED,
-    FAULT_NONFINITE_INPUT,
-    FAULT_NONFINITE_OUTPUT,
-    RCOND_MIN,
-)
+from codegen.emit.walker import walk
+from codegen.kernels import RCOND_MIN
 
 
-@dataclass(frozen=True)
-class CasadiConfig:
-    """Code-generator options (``casadi.CodeGenerator``)."""
+class CasadiOps:
+    """The walker's operations as CasADi SX (so the SX graph has the walker's operation order)."""
 
-    with_header: bool = True
-    casadi_real: str = "double"
-    casadi_int: str = "long long int"
+    _CALLS = {"sqrt": ca.sqrt, "sin": ca.sin, "cos": ca.cos, "tanh": ca.tanh, "exp": ca.exp,
+              "abs": ca.fabs, "sign": ca.sign}
 
+    def __init__(self, env: dict[sp.Symbol, ca.SX]) -> None:
+        self.env = env
 
-def _to_sx(expr: sp.Expr, env: dict[sp.Symbol, ca.SX], memo: dict) -> ca.SX:
-    """Translate one SymPy expression into SX over the symbols in ``env``."""
-    if expr in memo:
-        return memo[expr]
-    if expr.is_Symbol:
-        out = env[expr]
-    elif expr.is_Number:
-        out = ca.SX(float(expr))
-    elif isinstance(expr, sp.Add):
-        out = _to_sx(expr.args[0], env, memo)
-        for a in expr.args[1:]:
-            out = out + _to_sx(a, env, memo)
-    elif isinstance(expr, sp.Mul):
-        out = _to_sx(expr.args[0], env, memo)
-        for a in expr.args[1:]:
-            if a.is_Pow and a.exp.is_Number and a.exp < 0:
-                out = out / _to_sx(1 / a, env, memo)
-            else:
-                out = out * _to_sx(a, env, memo)
-    elif isinstance(expr, sp.Pow):
-        base = _to_sx(expr.base, env, memo)
-        ex = expr.exp
-        if ex == sp.Rational(1, 2):
-            out = ca.sqrt(base)
-        elif ex.is_Integer and int(ex) == 2:
-            out = base * base
-        elif ex.is_Integer and int(ex) == -1:
-            out = 1 / base
-        elif ex.is_Integer:
-            out = ca.constpow(base, float(ex))
-        else:
-            out = ca.power(base, _to_sx(ex, env, memo))
-    elif isinstance(expr, sp.sin):
-        out = ca.sin(_to_sx(expr.args[0], env, memo))
-    elif isinstance(expr, sp.cos):
-        out = ca.cos(_to_sx(expr.args[0], env, memo))
-    elif isinstance(expr, sp.tanh):
-        out = ca.tanh(_to_sx(expr.args[0], env, memo))
-    elif isinstance(expr, sp.Max | sp.Min):
-        fold = ca.fmax if isinstance(expr, sp.Max) else ca.fmin
-        out = _to_sx(expr.args[0], env, memo)
-        for a in expr.args[1:]:
-            out = fold(out, _to_sx(a, env, memo))
-    elif isinstance(expr, sp.exp):
-        out = ca.exp(_to_sx(expr.args[0], env, memo))
-    elif isinstance(expr, sp.Abs):
-        out = ca.fabs(_to_sx(expr.args[0], env, memo))
-    elif isinstance(expr, sp.sign):
-        out = ca.sign(_to_sx(expr.args[0], env, memo))
-    else:
-        raise TypeError(f"casadi backend: unsupported expression {type(expr).__name__}: {expr}")
-    memo[expr] = out
-    return out
+    def symbol(self, sym):
+        return self.env[sym]
+
+    def number(self, value):
+        return ca.SX(value)
+
+    def add(self, a, b):
+        return a + b
+
+    def sub(self, a, b):
+        return a - b
+
+    def mul(self, a, b):
+        return a * b
+
+    def div(self, a, b):
+        return a / b
+
+    def neg(self, a):
+        return -a
+
+    def pow(self, a, b):
+        return ca.power(a, b)
+
+    def call(self, fn, a):
+        return self._CALLS[fn](a)
+
+    def max(self, a, b):
+        return ca.fmax(a, b)
+
+    def min(self, a, b):
+        return ca.fmin(a, b)
 
 
 def _all_finite(x: ca.SX) -> ca.SX:
@@ -105,9 +80,10 @@ def to_function(program: Program, model: str) -> ca.Function:
         for i, s in enumerate(syms):
             env[s] = x[i]
     memo: dict = {}
+    ops = CasadiOps(env)
     for sym, expr in program.assignments:
-        env[sym] = _to_sx(expr, env, memo)
-    outs = {name: ca.vertcat(*[_to_sx(e, env, memo) for e in exprs])
+        env[sym] = walk(expr, ops, memo)
+    outs = {name: ca.vertcat(*[walk(e, ops, memo) for e in exprs])
             for name, exprs in program.outputs}
     if k.guard:
         g = k.guard
@@ -133,39 +109,73 @@ def to_function(program: Program, model: str) -> ca.Function:
                        list(outs))
 
 
-def model_header(model: str, param_names, param_values, gains: dict[str, tuple]) -> str:
-    """``c/<model>_model.h``: parameter vector defaults and the index of every parameter and gain,
-    so a C caller needs neither Python nor the manifest."""
-    up = model.upper()
-    lines = [f"/* Parameters and gain layout of model {model}. Generated by `python -m codegen"
-             " build`; do not edit. */", f"#ifndef {up}_MODEL_H", f"#define {up}_MODEL_H", "",
-             f"#define {up}_N_PARAMS {len(param_names)}",
-             f"#define {up}_PARAMS_DEFAULT {{{', '.join(repr(float(v)) for v in param_values)}}}"]
-    lines += [f"#define {up}_P_{name.upper()} {i}" for i, name in enumerate(param_names)]
-    for kernel, names in gains.items():
-        lines.append(f"#define {up}_{kernel.upper()}_N_GAINS {len(names)}")
-        lines += [f"#define {up}_{kernel.upper()}_G_{g.upper()} {i}" for i, g in enumerate(names)]
+def _c_array(values) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in values) + "}"
+
+
+def model_header(programs: list[Program], spec) -> str:
+    """``c/<model>_model.h``: everything a C caller needs besides the functions: sizes, the
+    default parameter vector, the index of every parameter, each controller's gain order and
+    default gains, its state and diagnostics layout, and the fault codes."""
+    from codegen.controllers import BY_NAME, FAULTS
+    from codegen.emit.numba_backend import arguments
+
+    up = spec.name.upper()
+    m, n = spec.m, len(spec.active)
+    lines = [f"/* Sizes, parameters, gains and fault codes of model {spec.name}. Generated by"
+             " `python -m codegen build`; do not edit. */", f"#ifndef {up}_MODEL_H",
+             f"#define {up}_MODEL_H", "", f"#define {up}_M {m}  /* joints */",
+             f"#define {up}_N {n}  /* active joints */",
+             f"#define {up}_ACTIVE {{{', '.join(map(str, spec.active))}}}",
+             f"#define {up}_N_PARAMS {len(spec.param_names)}",
+             f"#define {up}_PARAMS_DEFAULT {_c_array(spec.param_values)}"]
+    lines += [f"#define {up}_P_{name.upper()} {i}" for i, name in enumerate(spec.param_names)]
+    lines += [f"#define {up}_FAULT_{name} {code}  /* {text} */" for code, name, text in FAULTS]
+    for program in programs:
+        kernel = program.kernel.name
+        tag = f"{up}_{kernel.upper()}"
+        lines.append("")
+        lines += [f"#define {tag}_LEN_{name.upper()} {size}"
+                  for name, size, _ in arguments(program)]
+        ctrl = BY_NAME.get(kernel)
+        if ctrl is None:
+            continue
+        lines.append(f"#define {tag}_N_GAINS {len(ctrl.gain_vector)}")
+        lines += [f"#define {tag}_G_{g.upper()} {i}" for i, g in enumerate(ctrl.gain_vector)]
+        defaults = [v for g in ctrl.gains for v in _gain_default_slots(g)]
+        lines.append(f"#define {tag}_GAINS_DEFAULT {_c_array(defaults)}")
+        offset = 0
+        for block, size in ctrl.diag_layout(m, n):
+            lines.append(f"#define {tag}_DIAG_{block.upper()} {offset}  /* {size} entries */")
+            offset += size
     return "\n".join(lines + ["", "#endif", ""])
 
 
-def emit(programs: list[Program], model: str, out_dir: Path,
-         config: CasadiConfig | None = None) -> list[Path]:
-    """Write ``<kernel>.casadi`` files and ``c/<model>.c``, ``c/<model>.h``; return the paths."""
-    config = config or CasadiConfig()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "c").mkdir(exist_ok=True)
+def _gain_default_slots(gain) -> tuple[float, ...]:
+    """A gain's default as it sits in the gain vector (an odd rational: numerator, denominator)."""
+    if gain.kind != "odd_rational":
+        return (gain.default,)
+    from fractions import Fraction
+
+    frac = Fraction(gain.default).limit_denominator(1000)
+    return (float(frac.numerator), float(frac.denominator))
+
+
+def emit(programs: list[Program], spec, out_dir: Path) -> list[Path]:
+    """Write ``<kernel>.casadi``, ``c/<model>.c``, ``c/<model>.h`` and ``c/<model>_model.h``."""
+    model = spec.name
+    (out_dir / "c").mkdir(parents=True, exist_ok=True)
     written = []
     functions = [to_function(p, model) for p in programs]
     for fn in functions:
         path = out_dir / f"{fn.name()[len(model) + 1:]}.casadi"
         fn.save(str(path))
         written.append(path)
-    gen = ca.CodeGenerator(f"{model}.c", {"with_header": config.with_header,
-                                          "casadi_real": config.casadi_real,
-                                          "casadi_int": config.casadi_int,
-                                          "prefix": f"{model}_"})
+    gen = ca.CodeGenerator(f"{model}.c", {"with_header": True, "casadi_real": "double",
+                                          "casadi_int": "long long int", "prefix": f"{model}_"})
     for fn in functions:
         gen.add(fn)
     gen.generate(str(out_dir / "c") + "/")
-    written += [out_dir / "c" / f"{model}.c", out_dir / "c" / f"{model}.h"]
-    return written
+    header = out_dir / "c" / f"{model}_model.h"
+    header.write_text(model_header(programs, spec))
+    return written + [out_dir / "c" / f"{model}.c", out_dir / "c" / f"{model}.h", header]

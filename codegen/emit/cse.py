@@ -11,11 +11,11 @@ output expressions; backends only print it.
 from __future__ import annotations
 
 import heapq
-from collections import Counter
 from dataclasses import dataclass
 
 import sympy as sp
 
+from codegen.emit.walker import OP_CLASSES, CountOps, walk
 from codegen.kernels import Kernel
 
 
@@ -121,42 +121,13 @@ def optimize(kernel: Kernel) -> Program:
 
 
 def op_counts(program: Program) -> dict[str, int]:
-    """Floating-point operations of a program: add, mul, div, pow, sqrt, trig, exp, abs/sign."""
-    counts: Counter[str] = Counter()
-
-    def visit(e: sp.Expr) -> None:
-        if e.is_Atom:
-            return
-        if isinstance(e, sp.Add):
-            counts["add"] += len(e.args) - 1
-        elif isinstance(e, sp.Mul):
-            num = [a for a in e.args if not (a.is_Pow and a.exp.is_Number and a.exp < 0)]
-            counts["mul"] += max(len(num) - 1, 0)
-            counts["div"] += len(e.args) - len(num)
-        elif isinstance(e, sp.Pow):
-            ex = e.exp
-            if ex == sp.Rational(1, 2) or ex == sp.Rational(-1, 2):
-                counts["sqrt"] += 1
-            elif ex.is_Integer:
-                counts["mul"] += max(abs(int(ex)) - 1, 0)
-                counts["div"] += int(ex) < 0
-            else:
-                counts["pow"] += 1
-        elif isinstance(e, sp.sin | sp.cos):
-            counts["trig"] += 1
-        elif isinstance(e, sp.exp | sp.tanh):
-            counts["exp"] += 1
-        elif isinstance(e, sp.Max | sp.Min):
-            counts["abs_sign"] += len(e.args) - 1
-        elif isinstance(e, sp.Abs | sp.sign):
-            counts["abs_sign"] += 1
-        for a in e.args:
-            visit(a)
-
+    """Floating-point operations the backends execute for a program (the walker's count): add
+    (with subtractions and negations), mul, div, sqrt, pow, trig, exp (and tanh), abs/sign/max/min.
+    """
+    ops, memo = CountOps(), {}
     for _, expr in program.assignments:
-        visit(expr)
+        walk(expr, ops, memo)
     for _, es in program.outputs:
         for e in es:
-            visit(e)
-    return {k: counts.get(k, 0) for k in ("add", "mul", "div", "sqrt", "pow", "trig", "exp",
-                                           "abs_sign")}
+            walk(e, ops, memo)
+    return {k: ops.counts.get(k, 0) for k in OP_CLASSES}

@@ -14,7 +14,15 @@ from ftsm_fast.spec import ArmSpec
 TEMPLATE = Path(__file__).resolve().parent / "templates" / "sim_loop.py.txt"
 
 
-def emit(spec: ArmSpec, controllers: list[str]) -> str:
+def emit(programs, spec: ArmSpec, out_dir: Path) -> list[Path]:
+    """Write ``sim_loop.py`` for ``spec``, running any of the guarded step kernels."""
+    controllers = [p.kernel.name for p in programs if p.kernel.guard is not None]
+    path = out_dir / "sim_loop.py"
+    path.write_text(source(spec, controllers))
+    return [path]
+
+
+def source(spec: ArmSpec, controllers: list[str]) -> str:
     """Source of ``sim_loop.py`` for ``spec`` running any of ``controllers``."""
     dispatch = []
     for i, name in enumerate(controllers):

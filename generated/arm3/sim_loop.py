@@ -11,7 +11,7 @@ from numba import njit
 from ftsm_fast.plants import solve_spd_inplace
 
 from .kernels import bias, forward_dynamics, mass_matrix
-from .kernels import step, step_locked, step_sat, step_tanh, step_implicit, law31, baseline_smc, baseline_ctc, step_free
+from .kernels import step, step_sat, step_tanh, step_implicit, step_locked, law31, baseline_smc, baseline_ctc, step_free
 
 M = 3
 N = 2
@@ -22,7 +22,7 @@ I_FD = 23
 PAPER, LOCKED, FREE = 0, 1, 2
 RUNNING, DONE, DIVERGED, CONTROLLER_FAULT = 0, 1, 2, 3
 DIVERGENCE_LIMIT = 1e6
-CONTROLLERS = ('step', 'step_locked', 'step_sat', 'step_tanh', 'step_implicit', 'law31', 'baseline_smc', 'baseline_ctc', 'step_free')
+CONTROLLERS = ('step', 'step_sat', 'step_tanh', 'step_implicit', 'step_locked', 'law31', 'baseline_smc', 'baseline_ctc', 'step_free')
 
 
 @njit(cache=True)
@@ -31,13 +31,13 @@ def ctrl(which, t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, di
     if which == 0:
         step(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
     elif which == 1:
-        step_locked(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
-    elif which == 2:
         step_sat(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
-    elif which == 3:
+    elif which == 2:
         step_tanh(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
-    elif which == 4:
+    elif which == 3:
         step_implicit(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
+    elif which == 4:
+        step_locked(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
     elif which == 5:
         law31(t, q, qd, c, qr, qdr, qddr, e0, gains, params, dt, u, c_next, diag, fault)
     elif which == 6:

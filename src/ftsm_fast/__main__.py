@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None,
                    help=f"seconds (default {DEFAULTS['duration']:g})")
     p.add_argument("--width", type=float, default=None,
-                   help=f"sat/tanh boundary-layer width (default {DEFAULTS['width']:g})")
+                   help="sat/tanh boundary-layer width (default: the registry's, see 'list')")
     p.add_argument("--delta-dot", type=float, default=None, choices=[0.0, 1.0],
                    help="δ̇ estimate: 0 → δ̇ := 0 (default), 1 → backward difference")
     p.add_argument("--plant-scale", nargs="*", metavar="NAME=FACTOR",

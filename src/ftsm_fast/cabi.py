@@ -26,13 +26,14 @@ _PTR = types.CPointer(types.float64)
 def step_cfunc(model: str = "arm3", kernel: str = "step"):
     """Compile kernel ``kernel`` of ``model`` as a C function; returns the ``numba.cfunc``."""
     mdl = load_model(model)
-    info = mdl.manifest["kernels"][kernel]
+    if kernel not in mdl.controllers:
+        raise KeyError(f"model {mdl.name!r} has no step kernel {kernel!r} (step kernels: "
+                       f"{', '.join(mdl.controllers)})")
     fn = getattr(mdl.kernels, kernel)
-    ins, outs = info["inputs"], info["outputs"]
-    # braked steps carry the observer state obs/obs_next, the free step ĥ1 as h1_hat/h1_next
-    nobs, nobs_next = ins.get("obs", ins.get("h1_hat")), outs.get("obs_next", outs.get("h1_next"))
-    nq, nr, ng, npar = ins["q"], ins["q_ref"], ins["gains"], ins["params"]
-    nu, ndiag = outs["u"], outs["diag"]
+    # every step kernel has the same argument kinds in the same order (t, q, qd, state, q_ref,
+    # qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault); the sizes differ
+    (nq, _, nobs, nr, _, _, _, ng, npar, _, nu, nobs_next, ndiag, _) = [
+        a["size"] for a in mdl.arguments(kernel)[1:]]
     sig = types.void(types.float64, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR,
                      types.float64, _PTR, _PTR, _PTR, types.CPointer(types.int64))
 

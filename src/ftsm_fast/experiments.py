@@ -12,10 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftsm_fast.gains import gain_vector
+from ftsm_fast.gains import GainError, gain_vector, named_gains
 from ftsm_fast.loader import Model, load_model
 from ftsm_fast.scenarios import (
-    BASELINE_GAINS,
     DEFAULTS,
     H_A,
     SCENARIOS,
@@ -50,14 +49,27 @@ class Run:
         return list(range(self.model.m)) if self.scenario.free else list(self.model.active)
 
 
-def _gains(model: Model, controller: str, sc: Scenario, overrides: dict) -> tuple[np.ndarray, dict]:
+def scenario_gains(model: Model, controller: str, sc: Scenario,
+                   overrides: dict | None = None) -> tuple[np.ndarray, dict]:
+    """(gain vector, gains by name) of ``controller`` on scenario ``sc``: the registry's
+    defaults, then the scenario's overrides, then ``overrides`` (None entries ignored)."""
+    entry = model.controllers.get(controller)
+    if entry is None:
+        raise ValueError(f"unknown controller {controller!r} (known: "
+                         f"{', '.join(model.controllers)})")
+    if (entry["assumes"] == "free") != sc.free:
+        fits = [k for k, v in model.controllers.items() if (v["assumes"] == "free") == sc.free]
+        raise ValueError(f"controller {controller!r} ({entry['doc']}) does not apply to scenario"
+                         f" {sc.name} ({sc.title}); controllers for it: {', '.join(fits)}")
     values = dict(sc.gains)
-    values.update(BASELINE_GAINS.get(controller, {}))
-    values.setdefault("width", DEFAULTS["width"])
-    values.update({k: v for k, v in overrides.items() if v is not None})
-    names = model.manifest["gains"][controller]
-    named = {k: values[k] for k in names}
-    return gain_vector(model, controller, named), named
+    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    known = {g["name"] for g in entry["gains"]}
+    extra = sorted(set(values) - known - set(sc.gains))
+    if extra:
+        raise GainError(f"gains {extra} do not apply to controller {controller!r} (its gains:"
+                        f" {', '.join(sorted(known))})")
+    values = {k: v for k, v in values.items() if k in known}
+    return gain_vector(model, controller, values), named_gains(model, controller, values)
 
 
 def run_scenario(name: str, *, controller: str | None = None, switching: str = "sign",
@@ -79,9 +91,6 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
     ctrl_model = load_model(model)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
-    known = ctrl_model.manifest["controllers"]
-    if controller not in known:
-        raise ValueError(f"unknown controller {controller!r} (known: {', '.join(known)})")
     plant = plant or sc.plant
     scale = dict(plant_scale or {})
     for key in scale:
@@ -91,8 +100,8 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                                                  for k in ctrl_model.param_names])
     settings = dict(rate=rate or DEFAULTS["rate"], substeps=substeps or DEFAULTS["substeps"],
                     duration=duration or DEFAULTS["duration"])
-    gains, named = _gains(ctrl_model, controller, sc, {"width": width,
-                                                       "delta_dot_mode": delta_dot_mode})
+    gains, named = scenario_gains(ctrl_model, controller, sc, {"width": width,
+                                                               "delta_dot_mode": delta_dot_mode})
     n = ctrl_model.n
     if sc.free:
         c0 = np.array([sc.h1_0])
@@ -148,7 +157,7 @@ def measure(run: Run) -> dict:
     }
     g = run.settings["gains"]
     if not run.scenario.free and run.controller in LAW44:
-        sigma0, delta0 = initial_manifold(run.scenario, run.model.active)
+        sigma0, delta0 = initial_manifold(run.scenario, run.model.active, g)
         out["t_bound"] = lemma1_bound(sigma0, delta0, g["eps0"], g["alpha1"])
         out["t_bound_paper"] = run.scenario.paper_t_bound
         out["alpha1_equals_eps1_minus_h"] = math.isclose(g["alpha1"], g["eps1"] - H_A)

@@ -1,13 +1,17 @@
-"""Gain vectors for the step kernels, by name, validated.
+"""Gain vectors for the step kernels, by name, validated against the controller registry.
 
-The order of each kernel's gain vector is in ``manifest.json["gains"]``. Law 31 takes its
-exponents γ and η as fractions with odd denominators: only then is the real power of a negative
-s or ṡ defined (Remark 1), so other exponents are refused here rather than turned into NaN.
+The registry (``codegen/controllers.py``, exported into ``manifest.json["controllers"]``) gives
+each controller's gains in vector order with their defaults (the paper's Section IV values where
+it states them), units and the ranges its proof needs: ε0, ε1, k1, k2, φ > 0; 0 < α1 < ε1
+(α1 = ε1 − h, h > 0); 1 < γ', γ'' ≤ 2; 0 < η' ≤ 1; δ̇ mode 0 or 1. Law 31 takes its exponents γ
+and η as fractions with odd denominators: only then is the real power of a negative s or ṡ defined
+(Remark 1), so other exponents are refused here rather than turned into NaN.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from fractions import Fraction
 
 import numpy as np
@@ -16,46 +20,134 @@ from ftsm_fast.loader import Model
 
 
 class GainError(ValueError):
-    """A gain is missing, unknown or outside the range the law's proof needs."""
+    """A gain is unknown, not a number, or outside the range the law's proof needs."""
 
 
-def _odd_rational(name: str, value, low: Fraction, high: Fraction,
-                  low_open: bool) -> Fraction:
-    frac = Fraction(value).limit_denominator(1000) if isinstance(value, float) else Fraction(value)
-    if frac.denominator % 2 == 0:
-        raise GainError(f"gains: '{name}' = {frac} has an even denominator; the real power of a"
-                        " negative base is undefined (Remark 1): use an odd denominator")
-    if not ((low < frac if low_open else low <= frac) and frac <= high):
-        raise GainError(f"gains: '{name}' = {frac} must lie in {'(' if low_open else '['}"
-                        f"{low}, {high}]")
-    return frac
+def controller(model: Model, kernel: str) -> dict:
+    """The registry entry of ``kernel`` in ``model`` (law, gains, layouts)."""
+    entry = model.controllers.get(kernel)
+    if entry is None:
+        raise GainError(f"gains: model {model.name!r} has no controller {kernel!r} (controllers:"
+                        f" {', '.join(model.controllers)})")
+    return entry
 
 
-def gain_vector(model: Model, kernel: str, values: dict) -> np.ndarray:
-    """The gain vector of ``kernel`` from named values; law 31 accepts ``gamma`` and ``eta`` as
-    fractions (``Fraction(5, 3)``, ``"5/3"``) in place of the num/den pairs."""
-    names = model.manifest["gains"].get(kernel)
-    if names is None:
-        raise GainError(f"gains: model {model.name!r} has no kernel {kernel!r}")
-    values = dict(values)
-    if kernel == "law31":
-        for key, low, high, low_open in (("gamma", Fraction(1), Fraction(2), True),
-                                         ("eta", Fraction(0), Fraction(1), True)):
-            if key in values:
-                frac = _odd_rational(key, values.pop(key), low, high, low_open)
-                values[f"{key}_num"], values[f"{key}_den"] = frac.numerator, frac.denominator
-        for key in ("gamma", "eta"):
-            if f"{key}_num" in values:
-                _odd_rational(key, Fraction(int(values[f"{key}_num"]), int(values[f"{key}_den"])),
-                              Fraction(1 if key == "gamma" else 0), Fraction(2 if key == "gamma"
-                                                                             else 1), True)
-    missing = [n for n in names if n not in values]
-    unknown = [k for k in values if k not in names]
-    if missing or unknown:
-        raise GainError(f"gains of {kernel}: missing {missing}, unknown {unknown}; "
-                        f"expected {list(names)}")
-    out = np.array([float(values[n]) for n in names])
-    bad = [n for n, v in zip(names, out, strict=True) if not math.isfinite(v)]
-    if bad:
-        raise GainError(f"gains of {kernel}: non-finite {bad}")
+def defaults(model: Model, kernel: str) -> dict[str, float]:
+    """The registry's default gains of ``kernel`` by name (law 31's exponents as fractions)."""
+    return {g["name"]: g["default"] for g in controller(model, kernel)["gains"]}
+
+
+def _real(kernel: str, name: str, value) -> float:
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
+        raise GainError(f"gains of {kernel}: '{name}' must be a real number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise GainError(f"gains of {kernel}: '{name}' must be finite, got {value!r}")
+    return x
+
+
+def _fraction(kernel: str, name: str, value) -> Fraction:
+    """An exponent as a fraction: a Fraction, an int, a "p/q" string or a float (p/q ≤ 1000)."""
+    if not isinstance(value, str | Fraction | numbers.Integral) or isinstance(value, bool):
+        return Fraction(_real(kernel, name, value)).limit_denominator(1000)
+    try:
+        return Fraction(value.strip() if isinstance(value, str) else value)
+    except (ValueError, ZeroDivisionError):
+        raise GainError(f"gains of {kernel}: '{name}' must be a fraction p/q, got {value!r}"
+                        ) from None
+
+
+def _bound(g: dict, side: str, named: dict[str, float]) -> float | None:
+    b = g[side]
+    return named.get(b) if isinstance(b, str) else b
+
+
+def _check_range(kernel: str, g: dict, x, named: dict[str, float]) -> None:
+    low, high = _bound(g, "low", named), _bound(g, "high", named)
+    too_low = low is not None and (x <= low if g["low_open"] else x < low)
+    too_high = high is not None and (x >= high if g["high_open"] else x > high)
+    if too_low or too_high:
+        lo = "−∞" if g["low"] is None else (f"{g['low']} = {low:g}" if isinstance(g["low"], str)
+                                            else f"{low:g}")
+        hi = "∞" if g["high"] is None else (f"{g['high']} = {high:g}"
+                                            if isinstance(g["high"], str) else f"{high:g}")
+        interval = f"{'(' if g['low_open'] else '['}{lo}, {hi}{')' if g['high_open'] else ']'}"
+        raise GainError(f"gains of {kernel}: '{g['name']}' = {x} must lie in {interval}"
+                        f" ({g['doc']})")
+
+
+def gain_vector(model: Model, kernel: str, values: dict | None = None) -> np.ndarray:
+    """The gain vector of ``kernel``: the registry's defaults, overridden by ``values``.
+
+    Parameters
+    ----------
+    model : Model
+    kernel : str
+        A controller of the model (``"step"``, ``"law31"``, ``"step_free"``, …).
+    values : dict, optional
+        Gain name → value. Law 31's exponents are given as ``gamma``/``eta`` (a Fraction, a
+        ``"p/q"`` string, an int or a float) or as their ``*_num``/``*_den`` slots.
+
+    Returns
+    -------
+    ndarray, shape (G,)
+        In the order of ``manifest["controllers"][kernel]["gain_vector"]``.
+
+    Raises
+    ------
+    GainError
+        For an unknown name, a value that is not a real number, or one outside its range.
+    """
+    entry = controller(model, kernel)
+    gains = entry["gains"]
+    given = dict(values or {})
+    slots = set(entry["gain_vector"])
+    unknown = [k for k in given if k not in slots and k not in {g["name"] for g in gains}]
+    if unknown:
+        raise GainError(f"gains of {kernel}: unknown {unknown}; expected {entry['gain_vector']}"
+                        " (law 31 also takes gamma and eta as fractions)")
+    named: dict[str, float] = {}
+    vector: dict[str, float] = {}
+    for g in gains:
+        name = g["name"]
+        if g["kind"] == "odd_rational":
+            if f"{name}_num" in given or f"{name}_den" in given:
+                num = _real(kernel, f"{name}_num", given.get(f"{name}_num"))
+                den = _real(kernel, f"{name}_den", given.get(f"{name}_den"))
+                if num != int(num) or den != int(den) or den <= 0:
+                    raise GainError(f"gains of {kernel}: '{name}' = {num}/{den} needs integer"
+                                    " numerator and positive integer denominator")
+                frac = Fraction(int(num), int(den))
+            else:
+                frac = _fraction(kernel, name, given.get(name, g["default"]))
+            if frac.denominator % 2 == 0:
+                raise GainError(f"gains of {kernel}: '{name}' = {frac} has an even denominator;"
+                                " the real power of a negative base is undefined (Remark 1): use"
+                                " an odd denominator")
+            _check_range(kernel, g, frac, named)
+            named[name] = float(frac)
+            vector[f"{name}_num"], vector[f"{name}_den"] = frac.numerator, frac.denominator
+            continue
+        x = _real(kernel, name, given.get(name, g["default"]))
+        if g["kind"] == "choice" and x not in g["choices"]:
+            raise GainError(f"gains of {kernel}: '{name}' = {x} must be one of"
+                            f" {[int(c) if c == int(c) else c for c in g['choices']]}"
+                            f" ({g['doc']})")
+        named[name] = vector[name] = x
+    for g in gains:  # ranges last: a bound may name a gain given later (α1 < ε1)
+        if g["kind"] == "real":
+            _check_range(kernel, g, named[g["name"]], named)
+    return np.array([float(vector[k]) for k in entry["gain_vector"]])
+
+
+def named_gains(model: Model, kernel: str, values: dict | None = None) -> dict[str, float]:
+    """Every gain of ``kernel`` by name: the defaults overridden by ``values`` (validated)."""
+    vector = gain_vector(model, kernel, values)
+    entry = controller(model, kernel)
+    slots = dict(zip(entry["gain_vector"], vector.tolist(), strict=True))
+    out = {}
+    for g in entry["gains"]:
+        name = g["name"]
+        out[name] = (slots[f"{name}_num"] / slots[f"{name}_den"] if g["kind"] == "odd_rational"
+                     else slots[name])
     return out

@@ -1,33 +1,162 @@
-"""Load a generated model: ``load_model(name, backend, params)``.
+"""Load a generated model: ``load_model(name_or_folder, backend, params)``.
 
-The Numba backend imports ``ftsm_fast.generated.<name>.kernels``; the CasADi backend loads the
-saved ``.casadi`` functions. Both expose the same NumPy-returning methods, so they can be swapped
-and compared. Nothing here imports SymPy.
+A model is a folder written by ``python -m codegen build``: a built-in one ships inside the
+package (``ftsm_fast.generated.<name>``); any other is loaded from the folder ``build --out``
+wrote. Before anything is imported the folder is verified against its manifest (the SHA-256 of
+every file), so a model left half-written by an interrupted build, or edited by hand, is refused
+with a clear error instead of crashing the process. The Numba backend imports the folder's
+``kernels.py``; the CasADi backend loads the saved ``.casadi`` functions. Both expose the same
+checked, NumPy-returning methods. Nothing here imports SymPy.
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib
+import importlib.util
 import json
+import sys
 from functools import cached_property
 from importlib import resources
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ftsm_fast.numba_cache import ensure_cache_for
 from ftsm_fast.spec import SpecError, validate_params
 
 BACKENDS = ("numba", "casadi")
+_VERIFIED: set[str] = set()
 
 
-def _generated(name: str):
-    root = resources.files("ftsm_fast.generated")
-    path = root / name / "manifest.json"
-    if not path.is_file():
-        known = sorted(p.name for p in root.iterdir() if (p / "manifest.json").is_file())
-        raise SpecError(f"unknown generated model '{name}' (built: {', '.join(known)};"
-                        " run 'python -m codegen build --model NAME' to add one)")
-    return root / name
+class ModelError(SpecError):
+    """A generated model folder is missing, incomplete or does not match its manifest."""
+
+
+def _builtin_root() -> Path:
+    return Path(str(resources.files("ftsm_fast.generated")))
+
+
+def builtin_models() -> list[str]:
+    """Names of the models shipped in the package."""
+    root = _builtin_root()
+    return sorted(p.parent.name for p in root.glob("*/manifest.json"))
+
+
+def model_folder(model: str | Path) -> tuple[Path, bool]:
+    """(folder, built-in?) of a model given by built-in name or by folder path."""
+    path = Path(model)
+    if (path / "manifest.json").is_file():
+        return path.resolve(), False
+    if isinstance(model, str) and model.isidentifier():
+        folder = _builtin_root() / model
+        if (folder / "manifest.json").is_file():
+            return folder, True
+    raise ModelError(f"unknown model {str(model)!r}: not a built-in model (built in: "
+                     f"{', '.join(builtin_models())}) nor a folder holding a manifest.json written"
+                     " by 'python -m codegen build --out ROOT' (give ROOT/<name>)")
+
+
+def read_manifest(folder: Path) -> dict[str, Any]:
+    """The verified manifest of a model folder: every file it lists exists with its hash."""
+    path = folder / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text(encoding="utf-8"))
+        files = manifest["files"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ModelError(f"{path}: not a readable build manifest ({exc}); rebuild the model with"
+                         " 'python -m codegen build'") from None
+    key = str(folder)
+    if key in _VERIFIED:
+        return manifest
+    bad = []
+    for rel, digest in files.items():
+        try:
+            ok = hashlib.sha256((folder / rel).read_bytes()).hexdigest() == digest
+        except OSError:
+            ok = False
+        if not ok:
+            bad.append(rel)
+    if bad:
+        raise ModelError(f"{folder}: {', '.join(sorted(bad))} missing or not matching the manifest"
+                         " (an interrupted build or an edited file); rebuild the model with"
+                         f" 'python -m codegen build --model {manifest.get('source', '?')}'")
+    _VERIFIED.add(key)
+    return manifest
+
+
+def _import_user_model(folder: Path, name: str):
+    """Import a model folder outside the package as a uniquely named package."""
+    pkg = f"_ftsm_model_{name}_{hashlib.sha256(str(folder).encode()).hexdigest()[:10]}"
+    if pkg not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            pkg, folder / "__init__.py", submodule_search_locations=[str(folder)])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[pkg] = module
+        spec.loader.exec_module(module)
+    return pkg
+
+
+def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
+    """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
+    naming the argument, the expected shape and what was given."""
+    if value is None or isinstance(value, str | bytes | dict):
+        raise ValueError(f"{name} must be an array of {size} numbers, got {value!r}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of {size} numbers ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
+    arr = np.array(arr, dtype=np.float64, order="C", copy=not (arr.dtype == np.float64
+                                                               and arr.flags.c_contiguous
+                                                               and arr.flags.writeable))
+    if finite and not np.all(np.isfinite(arr)):
+        i = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValueError(f"{name}[{i}] = {arr[i]}: every entry must be finite")
+    return arr
+
+
+class CheckedFunction:
+    """A saved ``casadi.Function`` whose inputs are checked before the call.
+
+    CasADi's own rules would read an empty array as zeros and broadcast a length-1 array to any
+    length; this wrapper refuses both, naming the argument. Called like the ``casadi.Function``
+    (positionally, by keyword, or ``.call(dict)``); the raw function is ``.function``.
+    """
+
+    def __init__(self, function, arguments: list[dict]) -> None:
+        self.function = function
+        self.inputs = [(a["name"], a["size"]) for a in arguments if a["kind"] in ("in", "scalar")]
+
+    def _check(self, name: str, size: int, value):
+        prefix = f"{self.function.name()}: "
+        if size == 1 and np.ndim(value) == 0:
+            return as_vector(prefix + name, [value], 1, finite=False)[0]
+        return as_vector(prefix + name, value, size, finite=False)
+
+    def call(self, args: dict) -> dict:
+        known = dict(self.inputs)
+        unknown = set(args) - set(known)
+        missing = set(known) - set(args)
+        if unknown or missing:
+            raise ValueError(f"{self.function.name()}: unknown inputs {sorted(unknown)}, missing"
+                             f" {sorted(missing)}; expected {list(known)}")
+        return self.function.call({k: self._check(k, known[k], v) for k, v in args.items()})
+
+    def __call__(self, *args, **kwargs):
+        if args and kwargs:
+            raise ValueError(f"{self.function.name()}: pass inputs positionally or by name")
+        if kwargs:
+            return self.call(kwargs)
+        if len(args) != len(self.inputs):
+            raise ValueError(f"{self.function.name()}: {len(args)} inputs given, expected"
+                             f" {len(self.inputs)}: {[n for n, _ in self.inputs]}")
+        return self.function(*[self._check(n, s, v) for (n, s), v in zip(self.inputs, args,
+                                                                          strict=True)])
 
 
 class Model:
@@ -36,24 +165,27 @@ class Model:
     Attributes
     ----------
     name, backend : str
+    folder : Path
+        The model folder (verified against its manifest).
     m, n : int
         Number of joints and of active joints.
     active, passive : tuple of int
         0-based joint indices.
     param_names : tuple of str
-        Flattened parameter names (``a1, l1, m_l1, …, g0, f_s, f_d``).
-    params : ndarray
-        The parameter vector used by every call (float64, C-contiguous).
+        Flattened parameter names (``a1, l1, m_l1, …, g0, f_s, f_d``), size P.
+    params : ndarray, shape (P,)
+        The parameter vector every method uses (float64, C-contiguous).
     manifest : dict
-        The build manifest (op counts, gains order, tool versions).
+        The build manifest: kernels with the size of every argument, controllers with their
+        gains (defaults, units, ranges), diagnostics layout, fault codes, op counts.
     """
 
-    def __init__(self, name: str, backend: str, params: dict[str, float] | None) -> None:
+    def __init__(self, model: str | Path, backend: str, params: dict[str, float] | None) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
-        self.name, self.backend = name, backend
-        self._dir = _generated(name)
-        self.manifest: dict[str, Any] = json.loads((self._dir / "manifest.json").read_text())
+        self.folder, self.builtin = model_folder(model)
+        self.manifest: dict[str, Any] = read_manifest(self.folder)
+        self.name, self.backend = self.manifest["model"], backend
         self.m = int(self.manifest["m"])
         self.active = tuple(self.manifest["active"])
         self.passive = tuple(self.manifest["passive"])
@@ -63,82 +195,119 @@ class Model:
             validate_params(self.param_names, tuple(self.manifest["param_values"]), params),
             dtype=np.float64)
 
+    @property
+    def controllers(self) -> dict[str, dict]:
+        """The controller registry of this model (name → law, gains, layouts), from the build."""
+        return self.manifest["controllers"]
+
+    def arguments(self, kernel: str) -> list[dict]:
+        """The arguments of ``kernel`` in call order: dicts with ``name``, ``size``, ``kind``."""
+        try:
+            return self.manifest["kernels"][kernel]["arguments"]
+        except KeyError:
+            raise KeyError(f"model {self.name!r} has no kernel {kernel!r} (kernels: "
+                           f"{', '.join(self.manifest['kernels'])})") from None
+
     # -- raw kernels --------------------------------------------------------------------------
     @cached_property
     def kernels(self):
-        """The generated Numba module (``backend="numba"``): njit kernels writing into outputs."""
-        return importlib.import_module(f"ftsm_fast.generated.{self.name}.kernels")
+        """The generated Numba module: one ``njit`` function per kernel, writing into outputs.
 
-    def function(self, kernel: str):
-        """The saved ``casadi.Function`` of a kernel (available with either backend)."""
+        Each is compiled for float64 scalars and C-contiguous float64 vectors (int64 for fault):
+        other dtypes, dimensions or layouts are refused with Numba's TypeError, and every length
+        is checked on entry (fault 4 for a step kernel, ValueError otherwise).
+        """
+        ensure_cache_for(self.folder / "kernels.py")
+        if self.builtin:
+            return importlib.import_module(f"ftsm_fast.generated.{self.name}.kernels")
+        return importlib.import_module(f"{_import_user_model(self.folder, self.name)}.kernels")
+
+    def casadi_function(self, kernel: str):
+        """The saved ``casadi.Function`` of ``kernel``, unchecked: CasADi's own argument rules
+        apply (a scalar broadcasts, an empty array reads as zeros). :meth:`kernel` checks."""
         import casadi
 
+        self.arguments(kernel)
         cache = self.__dict__.setdefault("_functions", {})
         if kernel not in cache:
-            path = self._dir / f"{kernel}.casadi"
-            if not path.is_file():
-                raise KeyError(f"model {self.name!r} has no kernel {kernel!r}")
-            with resources.as_file(path) as p:
-                cache[kernel] = casadi.Function.load(str(p))
+            cache[kernel] = casadi.Function.load(str(self.folder / f"{kernel}.casadi"))
         return cache[kernel]
+
+    def kernel(self, name: str):
+        """Kernel ``name`` for this backend: the Numba function (checked inside) or a
+        :class:`CheckedFunction` around the ``casadi.Function``."""
+        args = self.arguments(name)
+        if self.backend == "numba":
+            return getattr(self.kernels, name)
+        return CheckedFunction(self.casadi_function(name), args)
 
     @property
     def step_kernel(self):
-        """The observer + law 44 step: a Numba function or a ``casadi.Function``."""
-        return self.kernels.step if self.backend == "numba" else self.function("step")
+        """The observer + law 44 step (see :meth:`kernel`)."""
+        return self.kernel("step")
 
-    # -- NumPy conveniences (allocate; not for the real-time loop) -----------------------------
-    def _call(self, kernel: str, shape: tuple[int, ...], *args: np.ndarray) -> np.ndarray:
-        args = tuple(np.ascontiguousarray(a, dtype=np.float64) for a in args)
+    # -- NumPy conveniences (check, allocate; not for the real-time loop) ----------------------
+    def _call(self, kernel: str, shape: tuple[int, ...], **inputs) -> np.ndarray:
+        args = self.arguments(kernel)
+        vals = [as_vector(f"{kernel}: {a['name']}", inputs[a["name"]], a["size"])
+                for a in args if a["kind"] == "in" and a["name"] != "params"]
         if self.backend == "numba":
             out = np.empty(int(np.prod(shape)))
-            getattr(self.kernels, kernel)(*args, self.params, out)
+            getattr(self.kernels, kernel)(*vals, self.params, out)
             return out.reshape(shape)
-        res = self.function(kernel)(*args, self.params)
+        res = self.casadi_function(kernel)(*vals, self.params)
         return np.asarray(res, dtype=np.float64).reshape(shape)
 
     def mass_matrix(self, q) -> np.ndarray:
-        """B(q) (m×m)."""
-        return self._call("mass_matrix", (self.m, self.m), q)
+        """B(q), eq. 1. q: shape (m,). Returns shape (m, m)."""
+        return self._call("mass_matrix", (self.m, self.m), q=q)
 
     def mass_matrix_inv(self, q) -> np.ndarray:
-        """B(q)⁻¹ (m×m)."""
-        return self._call("mass_matrix_inv", (self.m, self.m), q)
+        """B(q)⁻¹. q: shape (m,). Returns shape (m, m)."""
+        return self._call("mass_matrix_inv", (self.m, self.m), q=q)
 
     def coriolis(self, q, qd) -> np.ndarray:
-        """C(q, q̇) from Christoffel symbols (m×m)."""
-        return self._call("coriolis", (self.m, self.m), q, qd)
+        """C(q, q̇) from Christoffel symbols. q, qd: shape (m,). Returns shape (m, m)."""
+        return self._call("coriolis", (self.m, self.m), q=q, qd=qd)
 
     def gravity(self, q) -> np.ndarray:
-        """g(q) (m)."""
-        return self._call("gravity", (self.m,), q)
+        """g(q). q: shape (m,). Returns shape (m,)."""
+        return self._call("gravity", (self.m,), q=q)
 
     def bias(self, q, qd) -> np.ndarray:
-        """n(q, q̇) = C q̇ + g (m)."""
-        return self._call("bias", (self.m,), q, qd)
+        """n(q, q̇) = C q̇ + g (eq. 4). q, qd: shape (m,). Returns shape (m,)."""
+        return self._call("bias", (self.m,), q=q, qd=qd)
 
     def f(self, q, qd) -> np.ndarray:
-        """f(q, q̇) = −B⁻¹ n (m), eq. 6."""
-        return self._call("f", (self.m,), q, qd)
+        """f(q, q̇) = −B⁻¹ n (eq. 6). q, qd: shape (m,). Returns shape (m,)."""
+        return self._call("f", (self.m,), q=q, qd=qd)
 
     def forward_dynamics(self, q, qd, u) -> np.ndarray:
-        """q̈ = B⁻¹ (u − n) for joint torques u (m)."""
-        return self._call("forward_dynamics", (self.m,), q, qd, u)
+        """q̈ = B⁻¹ (u − n) for joint torques u. q, qd, u: shape (m,). Returns shape (m,)."""
+        return self._call("forward_dynamics", (self.m,), q=q, qd=qd, u=u)
 
     def M0(self, q) -> np.ndarray:
-        """M0 = B⁻¹[active, active] (n×n), eqs. 7–8."""
-        return self._call("M0", (self.n, self.n), q)
+        """M0 = B⁻¹[active, active] (eqs. 7–8). q: shape (m,). Returns shape (n, n)."""
+        return self._call("M0", (self.n, self.n), q=q)
 
     def Mprime(self, q) -> np.ndarray:
-        """M′ = B⁻¹[:, active] (m×n), eq. 51."""
-        return self._call("Mprime", (self.m, self.n), q)
+        """M′ = B⁻¹[:, active] (eq. 51). q: shape (m,). Returns shape (m, n)."""
+        return self._call("Mprime", (self.m, self.n), q=q)
 
 
-def load_model(name: str = "arm3", backend: str = "numba",
+def load_model(model: str | Path = "arm3", backend: str = "numba",
                params: dict[str, float] | None = None) -> Model:
-    """Load generated model ``name`` with ``backend`` ("numba" or "casadi").
+    """Load a generated model with ``backend`` ("numba" or "casadi").
 
-    ``params`` overrides parameter values by flattened name (``m_l1``, ``k_r3``, ``g0``, …);
-    an unknown name or a non-positive mass, length or inertia raises :class:`SpecError`.
+    Parameters
+    ----------
+    model : str or path
+        A built-in model name (``"arm3"``) or a model folder written by
+        ``python -m codegen build --out ROOT`` (``ROOT/<name>``).
+    backend : str
+        ``"numba"`` (njit kernels writing into caller buffers) or ``"casadi"``.
+    params : dict, optional
+        Overrides of parameter values by flattened name (``m_l1``, ``k_r3``, ``g0``, …); an
+        unknown name or a non-positive mass, length or inertia raises :class:`SpecError`.
     """
-    return Model(name, backend, params)
+    return Model(model, backend, params)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.engines import mujoco_xml
-from ftsm_fast.experiments import Run, _gains
+from ftsm_fast.experiments import Run, scenario_gains
 from ftsm_fast.loader import load_model
 from ftsm_fast.scenarios import DEFAULTS, SCENARIOS, unknown_scenario
 
@@ -56,7 +56,7 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
     data.qpos[:] = [sc.q0[j] for j in joints]
     data.qvel[:] = 0.0
-    gains, _ = _gains(model, controller, sc, {})
+    gains, _ = scenario_gains(model, controller, sc)
     step = getattr(model.kernels, controller)
     ref_idx = list(range(model.m)) if sc.free else list(model.active)
     amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
@@ -65,7 +65,8 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     c = np.array([sc.h1_0]) if sc.free else np.concatenate(
         [np.array(sc.qd0)[list(model.active)] + np.array(sc.delta0), np.zeros(n)])
     c_next = c.copy()
-    u, diag = np.zeros(n), np.zeros(3 * model.m if sc.free else 5 * n)
+    u = np.zeros(n)
+    diag = np.zeros(sum(size for _, size in model.controllers[controller]["diag"]))
     fault = np.zeros(1, dtype=np.int64)
     steps = int(round(duration * rate))
     rec = dict(t=np.zeros(steps), q=np.zeros((steps, model.m)), qd=np.zeros((steps, model.m)),

@@ -19,6 +19,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ftsm_fast.numba_cache import ensure_cache_for
+
+ensure_cache_for(__file__)
 PLANTS = ("paper", "locked", "free")
 
 

@@ -18,18 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
-GAINS_A = dict(eps0=2.0, eps1=5.2, alpha1=2.9, k1=1.0, k2=0.4, gamma_p=5 / 3, eta_p=1.0, phi=2.0,
-               delta_dot_mode=0.0)
-H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h)
-GAINS_B = dict(k3=5.0, k4=0.1, gamma_pp=9 / 7, phi=2.0)
-#: Baselines on the braked scenarios (not in the paper), gains comparable to law 44's:
-#: λ = 1/k2 is the slope of σ2's linear part; ω_n = 5 rad/s, ζ = 1 for the PD.
-BASELINE_GAINS = {
-    "baseline_smc": dict(eps0=2.0, eps1=5.2, alpha1=2.9, lam=2.5, delta_dot_mode=0.0),
-    "baseline_ctc": dict(eps0=2.0, eps1=5.2, kp=25.0, kd=10.0, delta_dot_mode=0.0),
-}
+H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h), Section IV-A
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
-DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0, width=0.01)
+DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0)
 
 
 def sine(amp: float = 1.0, omega: float = TWO_PI, phase: float = 0.0, offset: float = 0.0):
@@ -48,7 +39,7 @@ class Scenario:
     q0: tuple[float, ...]
     ref: tuple[tuple[float, float, float, float], ...]
     tau: tuple[float, float, float]  # τ1(t) = amp cos(ω t) + offset
-    gains: dict = field(default_factory=dict)
+    gains: dict = field(default_factory=dict)  # overrides of the registry's defaults (none)
     plant: str = "paper"
     paper_t_bound: float | None = None
     delta0: tuple[float, ...] = (1.0, 1.0)
@@ -67,13 +58,12 @@ class Scenario:
 
 SCENARIOS: dict[str, Scenario] = {
     "A1": Scenario("A1", "braked, law 44, tau1 = 1", "Figs. 2-4", False, (0.5, 0.0, 0.0),
-                   (sine(), sine()), (0.0, 0.0, 1.0), GAINS_A, paper_t_bound=0.62),
+                   (sine(), sine()), (0.0, 0.0, 1.0), paper_t_bound=0.62),
     "A2": Scenario("A2", "braked, law 44, tau1 = cos(0.2 pi t)", "Figs. 5-8", False,
                    (0.5, 0.5, 1.0), (sine(), sine(phase=math.pi / 2)),
-                   (1.0, 0.2 * math.pi, 0.0), GAINS_A, paper_t_bound=0.51),
+                   (1.0, 0.2 * math.pi, 0.0), paper_t_bound=0.51),
     "B": Scenario("B", "no brake, law 58, tau1 = 0.5", "Figs. 9-12", True, (0.5, 0.0, 0.5),
-                  (sine(), sine(), sine(amp=0.0, offset=1.0)), (0.0, 0.0, 0.5), GAINS_B,
-                  plant="free"),
+                  (sine(), sine(), sine(amp=0.0, offset=1.0)), (0.0, 0.0, 0.5), plant="free"),
 }
 
 
@@ -81,9 +71,10 @@ def unknown_scenario(name: str) -> KeyError:
     return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
 
 
-def initial_manifold(sc: Scenario, active: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """σ2(0) and δ(0) as Section IV computes them: s(0) = 0, ṡ(0) = q̇(0) − q̇_d(0) + φ e(0)."""
-    g = sc.gains
+def initial_manifold(sc: Scenario, active: tuple[int, ...],
+                     g: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """σ2(0) and δ(0) as Section IV computes them from law 44's gains ``g`` (phi, k2, eta_p):
+    s(0) = 0, ṡ(0) = q̇(0) − q̇_d(0) + φ e(0)."""
     qd_ref0 = sc.reference(0.0)[1]
     q0, qd0 = np.array(sc.q0)[list(active)], np.array(sc.qd0)[list(active)]
     e0 = q0 - sc.reference(0.0)[0]

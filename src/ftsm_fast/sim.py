@@ -49,7 +49,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     nsteps = int(round(duration * rate))
     m = model.m
     nref = len(ref_idx)
-    n_diag = 5 * model.n if controller != "step_free" else 3 * m
+    n_diag = sum(size for _, size in model.controllers[controller]["diag"])
     rec = dict(t=np.zeros(nsteps), q=np.zeros((nsteps, m)), qd=np.zeros((nsteps, m)),
                q_ref=np.zeros((nsteps, nref)), u=np.zeros((nsteps, model.n)),
                diag=np.zeros((nsteps, n_diag)), cstate=np.zeros((nsteps, len(c0))),

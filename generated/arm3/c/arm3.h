@@ -215,24 +215,6 @@ int arm3_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define arm3_step_SZ_RES 4
 #define arm3_step_SZ_IW 0
 #define arm3_step_SZ_W 0
-int arm3_step_locked(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int arm3_step_locked_checkout(void);
-void arm3_step_locked_release(int mem);
-void arm3_step_locked_incref(void);
-void arm3_step_locked_decref(void);
-casadi_int arm3_step_locked_n_in(void);
-casadi_int arm3_step_locked_n_out(void);
-casadi_real arm3_step_locked_default_in(casadi_int i);
-const char* arm3_step_locked_name_in(casadi_int i);
-const char* arm3_step_locked_name_out(casadi_int i);
-const casadi_int* arm3_step_locked_sparsity_in(casadi_int i);
-const casadi_int* arm3_step_locked_sparsity_out(casadi_int i);
-int arm3_step_locked_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int arm3_step_locked_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define arm3_step_locked_SZ_ARG 11
-#define arm3_step_locked_SZ_RES 4
-#define arm3_step_locked_SZ_IW 0
-#define arm3_step_locked_SZ_W 0
 int arm3_step_sat(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3_step_sat_checkout(void);
 void arm3_step_sat_release(int mem);
@@ -287,6 +269,24 @@ int arm3_step_implicit_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define arm3_step_implicit_SZ_RES 4
 #define arm3_step_implicit_SZ_IW 0
 #define arm3_step_implicit_SZ_W 0
+int arm3_step_locked(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_locked_checkout(void);
+void arm3_step_locked_release(int mem);
+void arm3_step_locked_incref(void);
+void arm3_step_locked_decref(void);
+casadi_int arm3_step_locked_n_in(void);
+casadi_int arm3_step_locked_n_out(void);
+casadi_real arm3_step_locked_default_in(casadi_int i);
+const char* arm3_step_locked_name_in(casadi_int i);
+const char* arm3_step_locked_name_out(casadi_int i);
+const casadi_int* arm3_step_locked_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_locked_sparsity_out(casadi_int i);
+int arm3_step_locked_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_locked_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_locked_SZ_ARG 11
+#define arm3_step_locked_SZ_RES 4
+#define arm3_step_locked_SZ_IW 0
+#define arm3_step_locked_SZ_W 0
 int arm3_law31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3_law31_checkout(void);
 void arm3_law31_release(int mem);
