@@ -7,13 +7,17 @@ import json
 import sys
 
 from benchmarks.harness import IncorrectVariant, markdown, run
+from ftsm_fast.cli import output_file
+from ftsm_fast.cli import run as run_cli
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     parser.add_argument("--quick", action="store_true", help="small counts, m ≤ 4 (< ~60 s)")
-    parser.add_argument("--json", default=None, help="write the results as JSON")
-    parser.add_argument("--md", default=None, help="write the markdown tables")
+    parser.add_argument("--json", default=None, type=output_file,
+                        help="write the results as JSON (folder checked before the run)")
+    parser.add_argument("--md", default=None, type=output_file,
+                        help="write the markdown tables")
     args = parser.parse_args(argv)
     try:
         res = run(args.quick, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -32,4 +36,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_cli(main)

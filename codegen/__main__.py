@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 
+from ftsm_fast.cli import output_folder, run
 from ftsm_fast.spec import SpecError
 
 
@@ -68,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_build)
     p = sub.add_parser("fmu", help="package the generated C controller as an FMI 2.0 CS FMU")
     p.add_argument("--model", default="arm3", help="a model built into generated/")
-    p.add_argument("--out", default=None, help="output folder (default: build/fmu/)")
+    p.add_argument("--out", default=None, type=output_folder,
+                   help="output folder (default: build/fmu/)")
     p.set_defaults(func=_fmu)
     args = parser.parse_args(argv)
     try:
@@ -79,8 +81,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        sys.stderr.close()
-        sys.exit(0)
+    run(main)

@@ -120,3 +120,96 @@ def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
         mod.step(0.1, q, np.zeros(m), np.zeros(2 * nact), np.zeros(nact), np.zeros(nact),
                  np.zeros(nact), np.zeros(nact), gains, params, 1e-3, u, obs, diag, fault)
         assert fault[0] == 0 and np.all(np.isfinite(u))
+
+
+def test_manifest_arguments_are_the_kernels_signatures():
+    import inspect
+
+    from ftsm_fast import load_model
+
+    model = load_model("arm3")
+    for name, info in model.manifest["kernels"].items():
+        params = list(inspect.signature(getattr(model.kernels, name).py_func).parameters)
+        assert [a["name"] for a in info["arguments"]] == params, name
+    assert [a["name"] for a in model.arguments("step")][-4:] == ["u", "obs_next", "diag", "fault"]
+
+
+def _modified_arm3(tmp_path, m_l1: float) -> Path:
+    path = tmp_path / "arm3.toml"
+    text = (REPO / "src/ftsm_fast/robots/arm3.toml").read_text()
+    path.write_text(text.replace("m_l = 10.0", f"m_l = {m_l1!r}", 1))
+    return path
+
+
+def test_a_build_killed_at_any_moment_leaves_a_loadable_model(tmp_path):
+    import os
+    import signal
+    import time
+
+    from ftsm_fast import load_model
+
+    root = tmp_path / "gen"
+    build(_modified_arm3(tmp_path, 11.0), root)
+    seen = set()
+    for delay in (0.3, 0.6, 0.9, 1.2, 1.5):
+        _modified_arm3(tmp_path, 12.0 + delay)
+        proc = subprocess.Popen([sys.executable, "-m", "codegen", "build", "--model",
+                                 str(tmp_path / "arm3.toml"), "--out", str(root)], cwd=REPO,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(delay)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        model = load_model(root / "arm3")  # verified against its manifest, or refused
+        assert model.M0(np.zeros(3)).shape == (2, 2)
+        seen.add(model.params[model.param_names.index("m_l1")])
+    assert len(seen) >= 1
+
+
+@pytest.mark.parametrize("damage", ["truncate", "edit", "delete"])
+def test_loader_refuses_a_model_whose_files_do_not_match_its_manifest(tmp_path, damage):
+    from ftsm_fast import load_model
+    from ftsm_fast.loader import ModelError
+
+    build("arm3", tmp_path)
+    folder = tmp_path / "arm3"
+    target = folder / ("kernels.py" if damage != "delete" else "step.casadi")
+    if damage == "truncate":
+        target.write_bytes(b"")
+    elif damage == "edit":
+        target.write_text(target.read_text().replace("FAULT_BAD_SIZE = 4", "FAULT_BAD_SIZE = 5"))
+    else:
+        target.unlink()
+    with pytest.raises(ModelError, match=f"{target.name} missing or not matching the manifest"):
+        load_model(folder)
+
+
+def test_a_model_folder_built_with_out_loads_with_both_backends(tmp_path):
+    from ftsm_fast import load_model
+
+    build(_modified_arm3(tmp_path, 13.0), tmp_path / "gen")
+    ref = load_model("arm3", params={"m_l1": 13.0})
+    for backend in ("numba", "casadi"):
+        model = load_model(tmp_path / "gen" / "arm3", backend=backend)
+        assert np.allclose(model.mass_matrix([0.1, 0.2, 0.3]), ref.mass_matrix([0.1, 0.2, 0.3]),
+                           rtol=1e-14)
+
+
+def test_a_description_never_silently_replaces_another_model(tmp_path):
+    from ftsm_fast.spec import SpecError
+
+    with pytest.raises(SpecError, match="name of a built-in model.*--replace"):
+        build(_modified_arm3(tmp_path, 11.0))  # into generated/: refused before writing
+    other = tmp_path / "other"
+    other.mkdir()
+    build(_modified_arm3(tmp_path, 11.0), tmp_path / "gen")
+    (other / "arm3.toml").write_text((tmp_path / "arm3.toml").read_text())
+    with pytest.raises(SpecError, match="built from .* would replace it: pass --replace"):
+        build(other / "arm3.toml", tmp_path / "gen")
+    build(other / "arm3.toml", tmp_path / "gen", replace=True)
+
+
+def test_check_names_the_folder_it_checked(tmp_path):
+    build("arm3", tmp_path / "x")
+    proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--check", "--out",
+                           str(tmp_path / "x")], cwd=REPO, capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"{tmp_path / 'x'}/ is up to date"

@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from ftsm_fast.experiments import run_scenario
 
@@ -29,3 +30,32 @@ def test_c_closed_loop_matches_python_simulator(tmp_path):
     assert np.max(np.abs(rows[:, 4:7] - run.traj.qd)) < 1e-9
     u_scale = np.max(np.abs(run.traj.u))
     assert np.max(np.abs(rows[:, 7:9] - run.traj.u)) < 1e-9 * u_scale
+
+
+def _build(tmp_path, *extra) -> Path:
+    exe = tmp_path / "closed_loop_checked"
+    subprocess.run(["gcc", "-std=c99", "-O1", "-g", "-Wall", "-Werror", *extra, f"-I{GEN}",
+                    str(REPO / "examples" / "c" / "closed_loop.c"), str(GEN / "arm3.c"), "-lm",
+                    "-o", str(exe)], check=True, capture_output=True, text=True)
+    return exe
+
+
+@pytest.fixture(scope="module")
+def plain_exe(tmp_path_factory):
+    return _build(tmp_path_factory.mktemp("c"))
+
+
+@pytest.mark.parametrize("arg", ["1e12", "-1", "0", "nan", "inf", "abc", "1x", "1e-9"])
+def test_c_example_refuses_a_bad_duration_before_any_work(plain_exe, arg):
+    proc = subprocess.run([str(plain_exe), arg], capture_output=True, text=True)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert "error: duration_s" in proc.stderr
+
+
+def test_c_example_runs_clean_under_address_leak_and_undefined_behaviour_sanitizers(tmp_path):
+    exe = _build(tmp_path, "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
+    env = {"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1", "PATH": "/usr/bin:/bin"}
+    proc = subprocess.run([str(exe), "0.05"], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Sanitizer" not in proc.stderr and "runtime error" not in proc.stderr
+    assert len(proc.stdout.splitlines()) == 1 + 500

@@ -37,3 +37,28 @@ def test_non_editable_install_loads_and_runs_every_kernel(tmp_path):
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok"
+
+
+def test_read_only_install_without_a_writable_home_falls_back_to_a_temporary_cache(tmp_path):
+    """Numba refuses to compile a cache=True function it cannot cache anywhere; the package then
+    points it at a temporary folder with a warning instead of failing."""
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-build-isolation",
+                    "--no-compile", "-q", "--target", str(target), str(REPO)],
+                   check=True, capture_output=True, text=True)
+    # every package folder unusable for caches, whoever runs this (root ignores permissions):
+    # a *file* named __pycache__ can hold no cache
+    for folder in [target / "ftsm_fast", *(target / "ftsm_fast").rglob("*")]:
+        if folder.is_dir() and folder.name != "__pycache__":
+            cache = folder / "__pycache__"
+            if cache.is_dir():
+                subprocess.run(["rm", "-rf", str(cache)], check=True)
+            cache.write_text("not a folder")
+    (tmp_path / "no_cache").write_text("a file, so no cache folder can be made below it")
+    env = {"PYTHONPATH": str(target), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path / "nohome"),
+           "XDG_CACHE_HOME": str(tmp_path / "no_cache" / "x")}
+    out = subprocess.run([sys.executable, "-W", "always", "-c", PROBE, str(target)],
+                         cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert out.stdout.strip() == "ok"
+    assert "Numba cannot write its cache" in out.stderr and "for this process only" in out.stderr

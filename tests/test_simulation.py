@@ -143,7 +143,7 @@ def test_unknown_scenario_lists_the_known_ones():
     proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "simulate", "C"],
                           capture_output=True, text=True)
     assert proc.returncode == 2
-    assert "unknown scenario 'C'; known: A1, A2, B" in proc.stderr
+    assert "argument scenario: invalid choice: 'C'" in proc.stderr and "A2" in proc.stderr
 
 
 def test_reproduce_writes_summary_and_figures(tmp_path):

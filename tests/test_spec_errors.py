@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import textwrap
 
+import numpy as np
 import pytest
 
 from ftsm_fast.spec import SpecError, load_spec, validate_params
@@ -42,9 +43,16 @@ CASES = [
     ("no links", 'name = "x"\ng0 = 9.81\nf_s = 0\nf_d = 0\nlink = []\n', ["'link'", "at least"]),
     ("brake on active joint", arm([LINK, LINK], 'name = "x"\ng0 = 1\nf_s = 0\nf_d = 0\n'
                                  'brake = [2]\n'), ["'brake'", "joint 2", "not passive"]),
-    ("too many links", arm([LINK] * 7), ["'link'", "7 links"]),
+    ("too many links", arm([LINK] * 11), ["'link'", "11 links"]),
     ("not toml", "name = \n", ["not valid TOML"]),
-]
+    ("deep nesting", "x = " + "[" * 10_000 + "]" * 10_000 + "\n", ["nested too deeply"]),
+] + [(f"model name {name!r}", arm([LINK], f'name = "{name}"\ng0 = 1\nf_s = 0\nf_d = 0\n'),
+      ["'name'", reason]) for name, reason in [
+    ("__init__", "lower-case ASCII letter"), ("arm_", "single underscores"),
+    ("a__b", "single underscores"), ("_arm", "lower-case ASCII letter"),
+    ("Arm", "lower-case ASCII letter"), ("bräm", "ASCII"), ("a" * 5000, "at most 40"),
+    ("null", "reserved"), ("jac", "reserved"), ("class", "reserved"), ("arm-3", "ASCII"),
+]]
 
 
 @pytest.mark.parametrize("label, body, needles", CASES, ids=[c[0] for c in CASES])
@@ -57,6 +65,16 @@ def test_bad_description_names_file_field_and_value(tmp_path, label, body, needl
     for needle in needles:
         assert needle in message, f"{label}: {needle!r} not in {message!r}"
     assert "\n" not in message
+
+
+def test_utf8_byte_order_mark_is_accepted(tmp_path):
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + arm([LINK, LINK]).encode())
+    assert load_spec(path).m == 2
+
+
+def test_ten_links_are_accepted(tmp_path):
+    assert load_spec(write(tmp_path, arm([LINK] * 10))).m == 10
 
 
 def test_unknown_embedded_model_lists_known_ones():
@@ -85,5 +103,15 @@ def test_parameter_override_errors():
         validate_params(names, values, {"m_l1": -1})
     with pytest.raises(SpecError, match="'k_r3' must be finite"):
         validate_params(names, values, {"k_r3": float("nan")})
+    with pytest.raises(SpecError, match="'m_l2' must be a number"):
+        validate_params(names, values, {"m_l2": np.bool_(True)})
     out = validate_params(names, values, {"m_l1": 12.0})
     assert out[names.index("m_l1")] == 12.0
+
+
+def test_numpy_numbers_are_parameter_values():
+    spec = load_spec("arm3")
+    out = validate_params(spec.param_names, spec.param_values,
+                          {"m_l1": np.int64(12), "m_l2": np.float32(11.5)})
+    assert out[spec.param_names.index("m_l1")] == 12.0
+    assert out[spec.param_names.index("m_l2")] == 11.5

@@ -148,7 +148,32 @@ def model_header(programs: list[Program], spec) -> str:
         for block, size in ctrl.diag_layout(m, n):
             lines.append(f"#define {tag}_DIAG_{block.upper()} {offset}  /* {size} entries */")
             offset += size
-    return "\n".join(lines + ["", "#endif", ""])
+    return "\n".join(lines + _scenario_lines(spec) + ["", "#endif", ""])
+
+
+def _scenario_lines(spec) -> list[str]:
+    """The paper's scenarios that fit this model, as constants (their one definition is
+    ``ftsm_fast.scenarios``), so a C closed loop needs no copy of them."""
+    from ftsm_fast.scenarios import SCENARIOS
+
+    up, m, n = spec.name.upper(), spec.m, len(spec.active)
+    lines = []
+    for sc in SCENARIOS.values():
+        if len(sc.q0) != m or len(sc.ref) != (m if sc.free else n):
+            continue
+        tag = f"{up}_SCENARIO_{sc.name}"
+        amp, omega, phase, offset = zip(*sc.ref, strict=True)
+        lines += ["", f"/* Scenario {sc.name}: {sc.title} ({sc.figures}), plant '{sc.plant}'."
+                  " q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2]"
+                  " on every joint. */",
+                  f"#define {tag}_Q0 {_c_array(sc.q0)}", f"#define {tag}_QD0 {_c_array(sc.qd0)}",
+                  f"#define {tag}_AMP {_c_array(amp)}", f"#define {tag}_OMEGA {_c_array(omega)}",
+                  f"#define {tag}_PHASE {_c_array(phase)}",
+                  f"#define {tag}_OFFSET {_c_array(offset)}",
+                  f"#define {tag}_TAU {_c_array(sc.tau)}"]
+        lines.append(f"#define {tag}_H1_0 {sc.h1_0!r}" if sc.free else
+                     f"#define {tag}_DELTA0 {_c_array(sc.delta0)}")
+    return lines
 
 
 def _gain_default_slots(gain) -> tuple[float, ...]:

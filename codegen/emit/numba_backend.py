@@ -120,8 +120,36 @@ def _sign(x):
 
 
 def _decorator(signature: str, config: NumbaConfig) -> str:
-    cache = ", cache=True" if config.cache else ""
-    return f'@njit("{signature}"{cache}, error_model="numpy")'
+    return f'@njit("{signature}", {_options(config)})'
+
+
+def _options(config: NumbaConfig) -> str:
+    return f'cache={config.cache}, error_model="numpy"'
+
+
+FOOTER = '''
+
+#: Each kernel's one signature. The plain-Python kernels are moved out of the module namespace
+#: and compiled on first use (module __getattr__): importing this module compiles nothing, and a
+#: kernel is compiled (or loaded from Numba's cache) once, when first asked for.
+_SIGNATURES = {{
+{signatures}
+}}
+_PYTHON = {{name: globals().pop(name) for name in _SIGNATURES}}
+
+
+def __getattr__(name):
+    try:
+        py_func = _PYTHON[name]
+    except KeyError:
+        raise AttributeError(f"module {{__name__!r}} has no attribute {{name!r}}") from None
+    kernel = globals()[name] = njit(_SIGNATURES[name], {options})(py_func)
+    return kernel
+
+
+def __dir__():
+    return sorted([*globals(), *_PYTHON])
+'''
 
 
 def arguments(program: Program) -> list[tuple[str, int, str]]:
@@ -221,8 +249,7 @@ def print_kernel(program: Program, config: NumbaConfig) -> str:
     """Source of one kernel."""
     k = program.kernel
     args = arguments(program)
-    lines = [_decorator(_signature(args), config),
-             f"def {k.name}({', '.join(name for name, _, _ in args)}):", f'    """{k.doc}"""']
+    lines = [f"def {k.name}({', '.join(name for name, _, _ in args)}):", f'    """{k.doc}"""']
     if config.check_sizes:
         lines += _size_check(program, args)
     if k.guard:
@@ -272,6 +299,9 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
                            f3=FAULT_NONFINITE_OUTPUT, f4=FAULT_BAD_SIZE, rcond=rcond_min)]
     for program in programs:
         parts.append("\n" + print_kernel(program, config))
+    signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p))}",'
+                           for p in programs)
+    parts.append(FOOTER.format(signatures=signatures, options=_options(config)))
     return "\n".join(parts)
 
 

@@ -28,7 +28,6 @@ def _sign(x):
     return x
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def mass_matrix(q, params, out):
     """B(q), eq. 1 (row-major m×m)."""
     if q.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 9:
@@ -84,7 +83,6 @@ def mass_matrix(q, params, out):
     out[8] = x9 + (params_19*(params_20*params_20))
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def mass_matrix_inv(q, params, out):
     """B(q)⁻¹ via LDLᵀ (row-major m×m)."""
     if q.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 9:
@@ -163,7 +161,6 @@ def mass_matrix_inv(q, params, out):
     out[8] = _I2x2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def coriolis(q, qd, params, out):
     """C(q, q̇) from Christoffel symbols (row-major m×m)."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 9:
@@ -216,7 +213,6 @@ def coriolis(q, qd, params, out):
     out[8] = 0.0
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def gravity(q, params, out):
     """g(q)."""
     if q.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 3:
@@ -255,7 +251,6 @@ def gravity(q, params, out):
     out[2] = x4
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def bias(q, qd, params, out):
     """n(q, q̇) = C q̇ + g (eq. 4)."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 3:
@@ -317,7 +312,6 @@ def bias(q, qd, params, out):
     out[2] = ((x24 + (x1*x10)) + (x10*x14)) + (x10*x22)
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def f(q, qd, params, out):
     """f(q, q̇) = −B⁻¹ n (eq. 6)."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 3:
@@ -422,7 +416,6 @@ def f(q, qd, params, out):
     out[2] = -_Fx2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def forward_dynamics(q, qd, u, params, out):
     """q̈ = B⁻¹ (u − n) for joint torques u (m)."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or u.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 3:
@@ -531,7 +524,6 @@ def forward_dynamics(q, qd, u, params, out):
     out[2] = _Fx2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def M0(q, params, out):
     """M0 = B⁻¹[active, active] (eqs. 7–8; row-major n×n)."""
     if q.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 4:
@@ -604,7 +596,6 @@ def M0(q, params, out):
     out[3] = _I1x1
 
 
-@njit("void(float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def Mprime(q, params, out):
     """M′ = B⁻¹[:, active] (eq. 51; row-major m×n)."""
     if q.shape[0] != 3 or params.shape[0] != 24 or out.shape[0] != 6:
@@ -679,7 +670,6 @@ def Mprime(q, params, out):
     out[5] = _I1x2
 
 
-@njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1])", cache=True, error_model="numpy")
 def observer(q, qd, z, u, gains, params, dt, z_next, Dhat, delta):
     """TSM disturbance observer eqs. 16–18, explicit Euler sample."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or z.shape[0] != 2 or u.shape[0] != 2 or gains.shape[0] != 2 or params.shape[0] != 24 or z_next.shape[0] != 2 or Dhat.shape[0] != 2 or delta.shape[0] != 2:
@@ -806,7 +796,6 @@ def observer(q, qd, z, u, gains, params, dt, z_next, Dhat, delta):
     delta[1] = x42
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44; fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -1140,7 +1129,6 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, sat switching; fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -1476,7 +1464,6 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, tanh switching; fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -1812,7 +1799,6 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, implicit (Acary–Brogliato) switching; fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -2154,7 +2140,6 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44 on a physically locked joint (M0⁻¹ = B_aa); fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -2464,7 +2449,6 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 31 with real roots (Remark 1); fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 11 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -2812,7 +2796,6 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer + conventional linear-surface SMC (baseline, not in the paper); fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -3122,7 +3105,6 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
     """One control sample: observer + computed-torque PD (baseline, not in the paper); fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
@@ -3430,7 +3412,6 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     fault[0] = FAULT_OK
 
 
-@njit("void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])", cache=True, error_model="numpy")
 def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, h1_next, diag, fault):
     """One control sample: the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹; fault-guarded."""
     if q.shape[0] != 3 or qd.shape[0] != 3 or h1_hat.shape[0] != 1 or q_ref.shape[0] != 3 or qd_ref.shape[0] != 3 or qdd_ref.shape[0] != 3 or e0.shape[0] != 3 or gains.shape[0] != 4 or params.shape[0] != 24 or u.shape[0] != 2 or h1_next.shape[0] != 1 or diag.shape[0] != 9 or fault.shape[0] != 1:
@@ -3750,3 +3731,44 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     fault[0] = FAULT_OK
+
+
+
+#: Each kernel's one signature. The plain-Python kernels are moved out of the module namespace
+#: and compiled on first use (module __getattr__): importing this module compiles nothing, and a
+#: kernel is compiled (or loaded from Numba's cache) once, when first asked for.
+_SIGNATURES = {
+    "mass_matrix": "void(float64[::1], float64[::1], float64[::1])",
+    "mass_matrix_inv": "void(float64[::1], float64[::1], float64[::1])",
+    "coriolis": "void(float64[::1], float64[::1], float64[::1], float64[::1])",
+    "gravity": "void(float64[::1], float64[::1], float64[::1])",
+    "bias": "void(float64[::1], float64[::1], float64[::1], float64[::1])",
+    "f": "void(float64[::1], float64[::1], float64[::1], float64[::1])",
+    "forward_dynamics": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])",
+    "M0": "void(float64[::1], float64[::1], float64[::1])",
+    "Mprime": "void(float64[::1], float64[::1], float64[::1])",
+    "observer": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1])",
+    "step": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "step_sat": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "step_tanh": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "step_implicit": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "step_locked": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "law31": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "baseline_smc": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "baseline_ctc": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "step_free": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+}
+_PYTHON = {name: globals().pop(name) for name in _SIGNATURES}
+
+
+def __getattr__(name):
+    try:
+        py_func = _PYTHON[name]
+    except KeyError:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
+    kernel = globals()[name] = njit(_SIGNATURES[name], cache=True, error_model="numpy")(py_func)
+    return kernel
+
+
+def __dir__():
+    return sorted([*globals(), *_PYTHON])

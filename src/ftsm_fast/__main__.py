@@ -1,4 +1,4 @@
-"""Command line: ``python -m ftsm_fast {reproduce, simulate, list}``."""
+"""Command line: ``python -m ftsm_fast {reproduce, simulate, mujoco, list}``."""
 
 from __future__ import annotations
 
@@ -7,9 +7,14 @@ import json
 import sys
 import time
 
-from ftsm_fast.scenarios import DEFAULTS, SCENARIOS, SWITCHING
+from ftsm_fast.cli import bounded_float, bounded_int, output_folder, run
+from ftsm_fast.gains import GainError
+from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING
 from ftsm_fast.sim import SimulationError
 from ftsm_fast.spec import SpecError
+
+DURATION = bounded_float(0.0, 1e5, "s")
+RATE = bounded_float(0.0, MAX_RATE, "Hz")
 
 
 def _reproduce(args) -> int:
@@ -26,36 +31,37 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _plant_scale(items: list[str]) -> dict[str, float]:
+    scale = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            scale[key] = float(value)
+        except ValueError:
+            raise SystemExit(f"error: argument --plant-scale: expects NAME=FACTOR, got {item!r}"
+                             ) from None
+    return scale
+
+
 def _simulate(args) -> int:
     from ftsm_fast.experiments import measure, run_scenario
 
-    scale = {}
-    for item in args.plant_scale or []:
-        key, _, value = item.partition("=")
-        try:
-            scale[key] = float(value)
-        except ValueError:
-            raise SystemExit(f"error: --plant-scale expects NAME=FACTOR, got {item!r}") from None
     run = run_scenario(args.scenario, controller=args.controller, switching=args.switching,
                        plant=args.plant, rate=args.rate, substeps=args.substeps,
                        duration=args.duration, width=args.width,
-                       delta_dot_mode=args.delta_dot, plant_scale=scale)
+                       delta_dot_mode=args.delta_dot, plant_scale=_plant_scale(args.plant_scale))
     result = dict(measure(run), settings=run.settings)
     print(json.dumps(result, indent=1, default=float))
     if args.plot:
-        from pathlib import Path
-
         from ftsm_fast.plots import scenario_figures
 
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        print("figures:", ", ".join(scenario_figures(run, out)), "in", out)
+        print("figures:", ", ".join(scenario_figures(run, args.out)), "in", args.out)
     return 0
 
 
 def _mujoco(args) -> int:
-    from pathlib import Path
-
     from ftsm_fast.mujoco_sim import compare
 
     cmp = compare(args.scenario, args.duration, controller=args.controller)
@@ -64,9 +70,21 @@ def _mujoco(args) -> int:
     if args.plot:
         from ftsm_fast.plots import mujoco_figure
 
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        print("figure:", out / mujoco_figure(dict(cmp, run=run), ours, out))
+        print("figure:", args.out / mujoco_figure(dict(cmp, run=run), ours, args.out))
+    return 0
+
+
+def _list(args) -> int:
+    from ftsm_fast.loader import load_model
+
+    print("scenarios:")
+    for k, v in SCENARIOS.items():
+        print(f"  {k}: {v.title} ({v.figures})")
+    model = load_model("arm3")
+    print(f"controllers of {model.name} (gains: name = default):")
+    for name, c in model.controllers.items():
+        gains = ", ".join(f"{g['name']} = {g['default']:.6g}" for g in c["gains"])
+        print(f"  {name}: {c['doc']}; assumes the {c['assumes']} plant\n    {gains}")
     return 0
 
 
@@ -74,53 +92,55 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m ftsm_fast", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="run Section IV's scenarios and studies")
-    p.add_argument("--out", default="out", help="folder for figures and summary.json")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--out", default="out", type=output_folder,
+                   help="folder for figures and summary.json (default out)")
+    p.add_argument("--duration", type=DURATION, default=None,
                    help=f"seconds per run (default {DEFAULTS['duration']:g})")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("simulate", help="run one scenario")
-    p.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)}")
-    p.add_argument("--controller", default=None, help="step kernel (default: the scenario's)")
+    p.add_argument("scenario", choices=list(SCENARIOS))
+    p.add_argument("--controller", default=None, help="step kernel (default: the scenario's;"
+                   " see 'list')")
     p.add_argument("--switching", default="sign", choices=list(SWITCHING))
     p.add_argument("--plant", default=None, choices=["paper", "locked", "free"])
-    p.add_argument("--rate", type=float, default=None,
+    p.add_argument("--rate", type=RATE, default=None,
                    help=f"controller rate, Hz (default {DEFAULTS['rate']:g})")
-    p.add_argument("--substeps", type=int, default=None,
+    p.add_argument("--substeps", type=bounded_int(1, MAX_SUBSTEPS), default=None,
                    help=f"RK4 steps per sample (default {DEFAULTS['substeps']})")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=DURATION, default=None,
                    help=f"seconds (default {DEFAULTS['duration']:g})")
-    p.add_argument("--width", type=float, default=None,
+    p.add_argument("--width", type=bounded_float(0.0, 1e6), default=None,
                    help="sat/tanh boundary-layer width (default: the registry's, see 'list')")
-    p.add_argument("--delta-dot", type=float, default=None, choices=[0.0, 1.0],
+    p.add_argument("--delta-dot", type=int, default=None, choices=[0, 1],
                    help="δ̇ estimate: 0 → δ̇ := 0 (default), 1 → backward difference")
-    p.add_argument("--plant-scale", nargs="*", metavar="NAME=FACTOR",
+    p.add_argument("--plant-scale", nargs="*", metavar="NAME=FACTOR", default=[],
                    help="scale plant parameters, e.g. m_l2=1.2 (controller keeps nominal)")
     p.add_argument("--plot", action="store_true", help="write the figures")
-    p.add_argument("--out", default="out", help="folder for --plot")
+    p.add_argument("--out", default=None, help="folder for --plot (default out/simulate)")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("mujoco", help="run a scenario in MuJoCo with our step as controller")
-    p.add_argument("scenario", help="A1, A2 (brake locked in MuJoCo) or B (no brake)")
+    p.add_argument("scenario", choices=list(SCENARIOS),
+                   help="A1, A2 (brake locked in MuJoCo) or B (no brake)")
     p.add_argument("--controller", default=None,
                    help="step kernel (default: step_locked for A, step_free for B)")
-    p.add_argument("--duration", type=float, default=4.0, help="seconds (default 4)")
+    p.add_argument("--duration", type=DURATION, default=4.0, help="seconds (default 4)")
     p.add_argument("--plot", action="store_true", help="write a PNG of the tracking")
-    p.add_argument("--out", default="out", help="folder for --plot")
+    p.add_argument("--out", default=None, help="folder for --plot (default out/mujoco)")
     p.set_defaults(func=_mujoco)
-    p = sub.add_parser("list", help="list the scenarios")
-    p.set_defaults(func=lambda a: print("\n".join(f"{k}: {v.title} ({v.figures})"
-                                                  for k, v in SCENARIOS.items())) or 0)
+    p = sub.add_parser("list", help="list the scenarios and the controllers with their gains")
+    p.set_defaults(func=_list)
     args = parser.parse_args(argv)
+    if args.command in ("simulate", "mujoco") and args.plot:  # checked before the run
+        try:
+            args.out = output_folder(args.out or f"out/{args.command}")
+        except argparse.ArgumentTypeError as exc:
+            sub.choices[args.command].error(f"argument --out: {exc}")
     try:
         return args.func(args)
-    except (KeyError, ValueError, SpecError, SimulationError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) else str(exc)
-        print(f"error: {msg}", file=sys.stderr)
+    except (ValueError, SpecError, GainError, SimulationError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return 2
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except BrokenPipeError:  # output piped into e.g. `head`: not an error of ours
-        sys.stderr.close()
-        sys.exit(0)
+    run(main)

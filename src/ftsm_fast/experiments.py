@@ -22,9 +22,11 @@ from ftsm_fast.scenarios import (
     Scenario,
     initial_manifold,
     lemma1_bound,
+    run_settings,
     unknown_scenario,
 )
 from ftsm_fast.sim import Trajectory, simulate_loop
+from ftsm_fast.spec import validate_params
 
 #: σ and δ count as converged once they stay inside ±BAND (rad/s-scaled units of the manifolds).
 BAND = 1e-2
@@ -92,14 +94,20 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     ctrl_model = load_model(model)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     plant = plant or sc.plant
+    settings = run_settings(rate, substeps, duration)
     scale = dict(plant_scale or {})
-    for key in scale:
-        if key not in ctrl_model.param_names:
-            raise ValueError(f"plant_scale: unknown parameter {key!r}")
-    plant_params = ctrl_model.params * np.array([scale.get(k, 1.0)
-                                                 for k in ctrl_model.param_names])
-    settings = dict(rate=rate or DEFAULTS["rate"], substeps=substeps or DEFAULTS["substeps"],
-                    duration=duration or DEFAULTS["duration"])
+    nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
+    for key, factor in scale.items():
+        if key not in nominal:
+            raise ValueError(f"plant_scale: unknown parameter {key!r} (known: "
+                             f"{', '.join(ctrl_model.param_names)})")
+        if isinstance(factor, bool) or not isinstance(factor, int | float) or \
+                not math.isfinite(factor):
+            raise ValueError(f"plant_scale: factor of {key!r} must be a finite number, got"
+                             f" {factor!r}")
+    plant_params = np.array(validate_params(
+        ctrl_model.param_names, tuple(nominal.values()),
+        {k: nominal[k] * f for k, f in scale.items()}, source="plant_scale (scaled value)"))
     gains, named = scenario_gains(ctrl_model, controller, sc, {"width": width,
                                                                "delta_dot_mode": delta_dot_mode})
     n = ctrl_model.n

@@ -18,7 +18,7 @@ import numpy as np
 from ftsm_fast.engines import mujoco_xml
 from ftsm_fast.experiments import Run, scenario_gains
 from ftsm_fast.loader import load_model
-from ftsm_fast.scenarios import DEFAULTS, SCENARIOS, unknown_scenario
+from ftsm_fast.scenarios import SCENARIOS, run_settings, unknown_scenario
 
 
 @dataclass
@@ -45,7 +45,9 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     sc = SCENARIOS[name]
     model = load_model("arm3")
     controller = controller or ("step_free" if sc.free else "step_locked")
-    rate = rate or DEFAULTS["rate"]
+    settings = run_settings(rate, 1, duration)
+    gains, _ = scenario_gains(model, controller, sc)
+    rate = settings["rate"]
     dt = 1.0 / rate
     p = dict(zip(model.param_names, model.params, strict=True))
     locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
@@ -56,7 +58,6 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
     data.qpos[:] = [sc.q0[j] for j in joints]
     data.qvel[:] = 0.0
-    gains, _ = scenario_gains(model, controller, sc)
     step = getattr(model.kernels, controller)
     ref_idx = list(range(model.m)) if sc.free else list(model.active)
     amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))

@@ -21,6 +21,38 @@ TWO_PI = 2.0 * math.pi
 H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h), Section IV-A
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
 DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0)
+#: Bounds of a run's settings, checked before any work: a controller rate up to 1 MHz, up to 1000
+#: RK4 steps per sample, and at most MAX_SAMPLES recorded samples (about 2 GB for arm3).
+MAX_RATE = 1e6
+MAX_SUBSTEPS = 1000
+MAX_SAMPLES = 10_000_000
+
+
+def run_settings(rate: float | None = None, substeps: int | None = None,
+                 duration: float | None = None) -> dict:
+    """Validated run settings; None takes the default (0 is refused, never read as "default").
+
+    Raises ValueError naming the setting: rate (Hz) and duration (s) finite and > 0, substeps an
+    integer in 1..MAX_SUBSTEPS, and between 1 and MAX_SAMPLES samples.
+    """
+    rate = DEFAULTS["rate"] if rate is None else rate
+    substeps = DEFAULTS["substeps"] if substeps is None else substeps
+    duration = DEFAULTS["duration"] if duration is None else duration
+    for name, value, high in (("rate", rate, MAX_RATE), ("duration", duration, math.inf)):
+        if isinstance(value, bool) or not isinstance(value, int | float) or \
+                not (math.isfinite(value) and 0.0 < value <= high):
+            raise ValueError(f"{name} = {value!r} must be finite, > 0 and <= {high:g}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or \
+            not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps = {substeps!r} must be an integer in 1..{MAX_SUBSTEPS}")
+    samples = round(duration * rate)
+    if samples < 1:
+        raise ValueError(f"duration = {duration:g} s is shorter than one sample at rate"
+                         f" {rate:g} Hz")
+    if samples > MAX_SAMPLES:
+        raise ValueError(f"duration = {duration:g} s at rate {rate:g} Hz is {samples:.3g} samples;"
+                         f" at most {MAX_SAMPLES:.3g} are recorded in one run")
+    return dict(rate=float(rate), substeps=substeps, duration=float(duration))
 
 
 def sine(amp: float = 1.0, omega: float = TWO_PI, phase: float = 0.0, offset: float = 0.0):

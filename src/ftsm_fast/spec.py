@@ -6,20 +6,30 @@ surfaces as a traceback from inside SymPy.
 
 from __future__ import annotations
 
+import keyword
 import math
+import numbers
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
-#: Per-link fields, in the order of the flattened parameter vector (DESIGN.md conventions).
+#: Per-link fields, in the order of the flattened parameter vector (:class:`LinkSpec`).
 LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
 #: Optional top-level lists of 1-based joint numbers.
 JOINT_LISTS = ("passive", "brake")
 #: Global fields, appended after the per-link ones.
 GLOBAL_FIELDS = ("g0", "f_s", "f_d")
-MAX_LINKS = 6
+#: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores; README).
+MAX_LINKS = 10
+#: A model name becomes a Python package, C identifiers (<name>_step, <NAME>_MODEL_H) and CasADi
+#: function names: lower-case ASCII letters and digits, single underscores between them.
+NAME_PATTERN = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")
+NAME_MAX = 40
+#: Names CasADi's code generator refuses for a whole file.
+RESERVED_NAMES = ("null", "jac", "hess")
 
 
 class SpecError(ValueError):
@@ -90,8 +100,23 @@ def param_names(m: int) -> tuple[str, ...]:
     return tuple(per_link + list(GLOBAL_FIELDS))
 
 
+def check_model_name(name: object, source: str) -> str:
+    """A model name usable as package, C and CasADi identifier, or a SpecError saying why not."""
+    if not isinstance(name, str):
+        raise SpecError(f"{source}: field 'name' must be a string, got {name!r}")
+    shown = name if len(name) <= 60 else name[:57] + "..."
+    if len(name) > NAME_MAX or not NAME_PATTERN.fullmatch(name):
+        raise SpecError(f"{source}: field 'name' = {shown!r} must be at most {NAME_MAX}"
+                        " characters: a lower-case ASCII letter, then letters, digits and single"
+                        " underscores between them (it names a Python package and C symbols)")
+    if keyword.iskeyword(name) or keyword.issoftkeyword(name) or name in RESERVED_NAMES:
+        raise SpecError(f"{source}: field 'name' = {name!r} is reserved (a Python keyword or"
+                        f" one of {', '.join(RESERVED_NAMES)}, which CasADi refuses)")
+    return name
+
+
 def _number(where: str, field: str, value: object, *, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise SpecError(f"{where}: field '{field}' must be a number, got {value!r}")
     x = float(value)
     if not math.isfinite(x):
@@ -127,8 +152,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         if key not in data:
             raise SpecError(f"{source}: missing field '{key}'")
     name = data["name"]
-    if not isinstance(name, str) or not name.isidentifier():
-        raise SpecError(f"{source}: field 'name' must be an identifier, got {name!r}")
+    check_model_name(name, source)
     raw_links = data["link"]
     if not isinstance(raw_links, list) or len(raw_links) < 1:
         raise SpecError(f"{source}: field 'link' must list at least one [[link]], "
@@ -189,13 +213,17 @@ def load_spec(model: str | Path = "arm3") -> ArmSpec:
             raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
                             " or a .toml path)")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is not an error
     except OSError as exc:
         raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise SpecError(f"{path}: not a robot description (nested too deeply to parse)") from None
     return spec_from_dict(data, str(path))
 
 

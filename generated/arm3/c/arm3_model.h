@@ -366,4 +366,34 @@
 #define ARM3_STEP_FREE_DIAG_SD1 3  /* 3 entries */
 #define ARM3_STEP_FREE_DIAG_SIGMA3 6  /* 3 entries */
 
+/* Scenario A1: braked, law 44, tau1 = 1 (Figs. 2-4), plant 'paper'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
+#define ARM3_SCENARIO_A1_Q0 {0.5, 0.0, 0.0}
+#define ARM3_SCENARIO_A1_QD0 {0.0, 0.0, 0.0}
+#define ARM3_SCENARIO_A1_AMP {1.0, 1.0}
+#define ARM3_SCENARIO_A1_OMEGA {6.283185307179586, 6.283185307179586}
+#define ARM3_SCENARIO_A1_PHASE {0.0, 0.0}
+#define ARM3_SCENARIO_A1_OFFSET {0.0, 0.0}
+#define ARM3_SCENARIO_A1_TAU {0.0, 0.0, 1.0}
+#define ARM3_SCENARIO_A1_DELTA0 {1.0, 1.0}
+
+/* Scenario A2: braked, law 44, tau1 = cos(0.2 pi t) (Figs. 5-8), plant 'paper'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
+#define ARM3_SCENARIO_A2_Q0 {0.5, 0.5, 1.0}
+#define ARM3_SCENARIO_A2_QD0 {0.0, 0.0, 0.0}
+#define ARM3_SCENARIO_A2_AMP {1.0, 1.0}
+#define ARM3_SCENARIO_A2_OMEGA {6.283185307179586, 6.283185307179586}
+#define ARM3_SCENARIO_A2_PHASE {0.0, 1.5707963267948966}
+#define ARM3_SCENARIO_A2_OFFSET {0.0, 0.0}
+#define ARM3_SCENARIO_A2_TAU {1.0, 0.6283185307179586, 0.0}
+#define ARM3_SCENARIO_A2_DELTA0 {1.0, 1.0}
+
+/* Scenario B: no brake, law 58, tau1 = 0.5 (Figs. 9-12), plant 'free'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
+#define ARM3_SCENARIO_B_Q0 {0.5, 0.0, 0.5}
+#define ARM3_SCENARIO_B_QD0 {0.0, 0.0, 0.0}
+#define ARM3_SCENARIO_B_AMP {1.0, 1.0, 0.0}
+#define ARM3_SCENARIO_B_OMEGA {6.283185307179586, 6.283185307179586, 6.283185307179586}
+#define ARM3_SCENARIO_B_PHASE {0.0, 0.0, 0.0}
+#define ARM3_SCENARIO_B_OFFSET {0.0, 0.0, 1.0}
+#define ARM3_SCENARIO_B_TAU {0.0, 0.0, 0.5}
+#define ARM3_SCENARIO_B_H1_0 0.0
+
 #endif

@@ -1,0 +1,83 @@
+"""What every command line of the project shares: argument types that validate before any work
+(argparse then prints ``error: argument --rate: …`` with the usage) and a ``main`` runner that
+turns a closed output pipe into a quiet exit."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
+def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number in (low, high]."""
+    def parse(text: str) -> float:
+        x = _number(text)
+        if not (math.isfinite(x) and low < x <= high):
+            raise argparse.ArgumentTypeError(f"{text} must be finite and in ({low:g}, {high:g}]"
+                                             f"{' ' + unit if unit else ''}")
+        return x
+    return parse
+
+
+def bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: an integer in [low, high]."""
+    def parse(text: str) -> int:
+        try:
+            x = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+        if not low <= x <= high:
+            raise argparse.ArgumentTypeError(f"{text} must be in [{low}, {high}]")
+        return x
+    return parse
+
+
+def _writable_folder(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except FileExistsError:
+        raise argparse.ArgumentTypeError(f"{folder} exists and is not a folder") from None
+    except OSError as exc:
+        raise argparse.ArgumentTypeError(f"cannot write into {folder} ({exc.strerror})") from None
+    if not os.access(folder, os.W_OK):
+        raise argparse.ArgumentTypeError(f"cannot write into {folder} (no permission)")
+
+
+def output_folder(text: str) -> Path:
+    """An argparse type: a folder that exists (created if needed) and can be written."""
+    folder = Path(text)
+    if folder.exists() and not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{folder} exists and is not a folder")
+    _writable_folder(folder)
+    return folder
+
+
+def output_file(text: str) -> Path:
+    """An argparse type: a file path whose folder can be written (checked before any work)."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{path} is a folder, not a file")
+    _writable_folder(path.parent if str(path.parent) else Path("."))
+    return path
+
+
+def run(main: Callable[[], int]) -> None:
+    """``sys.exit(main())``, quiet when the output is piped into e.g. ``head`` and closed."""
+    try:
+        sys.exit(main())
+    except BrokenPipeError:  # not an error of ours
+        sys.stderr.close()
+        sys.exit(0)

@@ -1,0 +1,93 @@
+"""Every command line refuses impossible values before any work, with argparse-style errors
+naming the argument; 0 is never read as "default"."""
+
+from __future__ import annotations
+
+import pytest
+
+from ftsm_fast.__main__ import main
+
+REFUSED = [
+    (["simulate", "A1", "--duration", "0"], "argument --duration: 0 must be finite and in (0"),
+    (["simulate", "A1", "--rate", "0"], "argument --rate: 0 must be finite"),
+    (["simulate", "A1", "--substeps", "0"], "argument --substeps: 0 must be in [1, 1000]"),
+    (["simulate", "A1", "--substeps", "-5"], "argument --substeps: -5 must be in [1, 1000]"),
+    (["simulate", "A1", "--substeps", "10000000"], "argument --substeps: 10000000 must be in"),
+    (["simulate", "A1", "--duration", "inf"], "argument --duration: inf must be finite"),
+    (["simulate", "A1", "--rate", "inf"], "argument --rate: inf must be finite"),
+    (["simulate", "A1", "--rate", "1e12"], "argument --rate: 1e12 must be finite and in (0, 1e+0"),
+    (["simulate", "A1", "--rate", "fast"], "argument --rate: not a number: 'fast'"),
+    (["simulate", "A1", "--delta-dot", "0.5"], "argument --delta-dot: invalid int value"),
+    (["simulate", "A1", "--width", "-1"], "argument --width: -1 must be finite"),
+    (["mujoco", "A1", "--duration", "0"], "argument --duration: 0 must be finite"),
+    (["reproduce", "--duration", "nan"], "argument --duration: nan must be finite"),
+]
+
+
+@pytest.mark.parametrize("argv, message", REFUSED, ids=[" ".join(a) for a, _ in REFUSED])
+def test_impossible_values_are_refused_by_the_parser(capsys, argv, message):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+LIBRARY_REFUSED = [
+    (["simulate", "A1", "--duration", "1e-9"], "duration = 1e-09 s is shorter than one sample"),
+    (["simulate", "A1", "--duration", "1e5"], "at most 1e+07 are recorded in one run"),
+    (["simulate", "A1", "--plant-scale", "m_l2=-1"], "'m_l2' must be > 0, got -10.0"),
+    (["simulate", "A1", "--plant-scale", "m_l2=0"], "'m_l2' must be > 0, got 0.0"),
+    (["simulate", "A1", "--plant-scale", "g0=-1"], "'g0' must be >= 0, got -9.81"),
+    (["simulate", "A1", "--plant-scale", "m_l9=2"], "unknown parameter 'm_l9'"),
+    (["simulate", "A1", "--width", "0.1"], "gains ['width'] do not apply to controller 'step'"),
+    (["simulate", "B", "--controller", "step"], "controller 'step' (observer (eqs. 16–18) + law"
+                                                " 44) does not apply to scenario B"),
+    (["simulate", "A1", "--controller", "step_free"], "does not apply to scenario A1"),
+    (["mujoco", "A1", "--controller", "foo"], "unknown controller 'foo' (known: step,"),
+]
+
+
+@pytest.mark.parametrize("argv, message", LIBRARY_REFUSED,
+                         ids=[" ".join(a) for a, _ in LIBRARY_REFUSED])
+def test_values_the_run_cannot_take_are_refused_before_it_starts(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err
+
+
+def test_plant_scale_needs_name_equals_factor(capsys):
+    with pytest.raises(SystemExit, match="expects NAME=FACTOR, got 'm_l2'"):
+        main(["simulate", "A1", "--plant-scale", "m_l2"])
+
+
+def test_an_output_path_that_is_a_file_or_read_only_is_refused_before_the_run(tmp_path, capsys):
+    afile = tmp_path / "file"
+    afile.write_text("x")
+    with pytest.raises(SystemExit):
+        main(["simulate", "A1", "--plot", "--out", str(afile)])
+    assert "argument --out:" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", str(afile)])
+    assert f"argument --out: {afile} exists and is not a folder" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["simulate", "A1", "--plot", "--out", str(afile / "sub")])
+    assert "argument --out: cannot write into" in capsys.readouterr().err
+
+
+def test_benchmarks_check_their_output_files_before_the_run(tmp_path, capsys):
+    from benchmarks.__main__ import main as bench_main
+
+    with pytest.raises(SystemExit):
+        bench_main(["--quick", "--json", str(tmp_path)])
+    assert f"argument --json: {tmp_path} is a folder" in capsys.readouterr().err
+    (tmp_path / "a_file").write_text("x")
+    with pytest.raises(SystemExit):
+        bench_main(["--quick", "--md", str(tmp_path / "a_file" / "x.md")])
+    assert "argument --md:" in capsys.readouterr().err
+
+
+def test_an_unwritable_output_folder_is_refused(capsys):
+    # /proc takes no new files, whoever runs the test (root included)
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", "/proc"])
+    assert "argument --out: cannot write into /proc" in capsys.readouterr().err
