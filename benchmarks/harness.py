@@ -17,7 +17,8 @@ from ftsm_fast import load_model
 
 #: Samples per round for each variant: (quick, full). Compiled variants get ≥ 1e6 in a full run.
 COUNTS = {
-    "numba_py": (4_000, 20_000), "numba_loop": (20_000, 100_000), "c_loop": (20_000, 100_000),
+    "numba_py": (4_000, 20_000), "numba_loop": (20_000, 100_000),
+    "numba_loop_unchecked": (20_000, 100_000), "c_loop": (20_000, 100_000),
     "casadi_numpy": (100, 500), "casadi_buffer": (4_000, 20_000), "lambdify": (200, 1_000),
     "pinocchio_numpy": (200, 1_000),
 }
@@ -107,6 +108,9 @@ def run(quick: bool, progress=print, rounds: int | None = None,
             "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
             "measured_over_bound": {k: stats[k]["median_ns"] / bound
                                     for k in ("numba_loop", "c_loop")},
+            # what the entry length check costs: checked minus unchecked, same loop, same run
+            "size_check_ns": stats["numba_loop"]["median_ns"]
+            - stats["numba_loop_unchecked"]["median_ns"],
             "variants": stats, "median_over_numba_py": ratios,
             "correctness_max_rel_error": errors,
         },
@@ -151,6 +155,8 @@ def markdown(res: dict) -> str:
         lines.append(f"| {name} | {f(v['median_ns'])} | {f(v['p99_ns'])} | {f(v['p999_ns'])} | "
                      f"{f(v['max_ns'])} | {f(v.get('khz_at_median'))} | "
                      f"{f(v.get('khz_at_p999'))} | {st['median_over_numba_py'][name]:.3g} |")
+    lines += ["", f"Entry length check of the step: {st['size_check_ns']:+.0f} ns (numba_loop"
+              " minus numba_loop_unchecked, medians of the same run)"]
     lines += ["", f"Lower bound of the step: {st['lower_bound_ns']:.0f} ns "
               f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); measured ÷ bound: "
               + ", ".join(f"{k} {v:.2f}" for k, v in st["measured_over_bound"].items()), ""]

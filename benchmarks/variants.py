@@ -79,7 +79,13 @@ class NumbaLoop:
 
     def __init__(self) -> None:
         self.model = load_model("arm3")
-        step, now = self.model.kernels.step, _clock()
+        self._compile(self._step())
+
+    def _step(self):
+        return self.model.kernels.step
+
+    def _compile(self, step) -> None:
+        now = _clock()
 
         @njit
         def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, obs, count, lat, U, OBS):
@@ -107,6 +113,35 @@ class NumbaLoop:
         self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, x.params, x.dt,
                   x.obs0.copy(), count, lat, U, OBS)
         return lat, U, OBS
+
+
+class NumbaLoopUnchecked(NumbaLoop):
+    """The same step generated without its entry length check, only to measure what the check
+    costs (generated/ always has it): the same loop, timed side by side with ``numba_loop``."""
+
+    name = "numba_loop_unchecked"
+
+    def _step(self):
+        import importlib.util
+
+        from codegen.controllers import BY_NAME
+        from codegen.emit import numba_backend
+        from codegen.emit.cse import optimize
+        from codegen.kernels import RCOND_MIN, KernelBuilder
+        from codegen.model import derive
+        from ftsm_fast.spec import load_spec
+
+        spec = load_spec("arm3")
+        program = optimize(KernelBuilder(derive(spec)).braked_step_kernel(BY_NAME["step"]))
+        src = numba_backend.source([program], spec.name, spec.param_names, RCOND_MIN,
+                                   numba_backend.NumbaConfig(cache=False, check_sizes=False))
+        self._tmp = tempfile.TemporaryDirectory()
+        path = Path(self._tmp.name) / "unchecked_step.py"
+        path.write_text(src)
+        mspec = importlib.util.spec_from_file_location("unchecked_step", path)
+        module = importlib.util.module_from_spec(mspec)
+        mspec.loader.exec_module(module)
+        return module.step
 
 
 class CLoop:
@@ -236,4 +271,5 @@ class PinocchioNumpy:
                             lambda out: (out["u"], out["obs_next"]))
 
 
-ALL = (NumbaPython, NumbaLoop, CLoop, CasadiNumpy, CasadiBuffer, Lambdify, PinocchioNumpy)
+ALL = (NumbaPython, NumbaLoop, NumbaLoopUnchecked, CLoop, CasadiNumpy, CasadiBuffer, Lambdify,
+       PinocchioNumpy)

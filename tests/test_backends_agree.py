@@ -1,4 +1,5 @@
-"""Numba, CasADi (Function and compiled C) and direct SymPy/NumPy evaluation agree to 1e-12."""
+"""Numba, CasADi (Function and compiled C) agree to the bit (one walker fixes every operation's
+order), and with direct SymPy/NumPy evaluation to 1e-12."""
 
 from __future__ import annotations
 
@@ -88,7 +89,7 @@ def test_step_agrees_with_numpy_reference(models, arm3_symbolic, rng, mode, eta_
         assert a["fault"] == 0 and b["fault"][0] == 0
         for key in ("u", "obs_next", "diag"):
             assert close(a[key], ref[key], 1e-10), key  # vs dense-inverse NumPy
-            assert close(a[key], b[key]), key           # Numba vs CasADi: same DAG
+            assert np.array_equal(a[key], b[key]), key  # Numba vs CasADi: same operations
 
 
 C_MAIN = r"""
@@ -134,7 +135,7 @@ def test_generated_c_compiles_with_werror_and_matches_python(models, rng, tmp_pa
         ref = run_numba_step(nb, x)
         want = np.concatenate([ref["u"], ref["obs_next"], ref["diag"], [ref["fault"]]])
         assert got.shape == want.shape
-        assert close(got, want)
+        assert np.array_equal(got, want)  # %.17g round-trips: the C computes the same bits
 
 
 def test_law31_kernel_agrees_between_backends(models, rng):
@@ -149,5 +150,26 @@ def test_law31_kernel_agrees_between_backends(models, rng):
         assert fault[0] == 0
         res = ca.kernel("law31").call({k: x[k] for k in STEP_INPUTS})
         assert np.all(np.isfinite(u))
-        assert close(u, np.array(res["u"]).ravel())
-        assert close(diag, np.array(res["diag"]).ravel())
+        assert np.array_equal(u, np.array(res["u"]).ravel())
+        assert np.array_equal(diag, np.array(res["diag"]).ravel())
+
+
+@pytest.mark.parametrize("kernel", ["step", "step_implicit", "law31", "step_locked"])
+def test_backends_agree_in_sign_when_the_error_is_below_rounding(models, rng, kernel):
+    """q = q_ref exactly and |e(0)| far below an ulp of q: s = (q − q_d) − e(0)e^(−φt) is a
+    tiny number whose sign decides sign(σ); both backends form e = q − q_d first (as the law
+    defines it) and round the same, so they command the same u."""
+    nb, ca = models
+    for _ in range(20):
+        x = random_step_inputs(rng, nb)
+        x["q"], x["qd"] = x["q"].copy(), x["qd"].copy()
+        x["q"][list(nb.active)] = x["q_ref"]
+        x["qd"][list(nb.active)] = x["qd_ref"]
+        x["e0"] = rng.choice([-1, 1], 2) * 1e-17
+        x["gains"] = gain_vector(nb, kernel)
+        u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
+        fault = np.zeros(1, dtype=np.int64)
+        getattr(nb.kernels, kernel)(*[x[k] for k in STEP_INPUTS], u, obs, diag, fault)
+        res = ca.kernel(kernel).call({k: x[k] for k in STEP_INPUTS})
+        assert np.array_equal(u, np.array(res["u"]).ravel()), kernel
+        assert np.array_equal(np.sign(diag[:2]), -np.sign(x["e0"]))  # s = −e(0)e^(−φt)

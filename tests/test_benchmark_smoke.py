@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from benchmarks.harness import TOLERANCE, markdown, run
 
-VARIANTS = {"numba_py", "numba_loop", "c_loop", "casadi_numpy", "casadi_buffer", "lambdify",
-            "pinocchio_numpy"}
+VARIANTS = {"numba_py", "numba_loop", "numba_loop_unchecked", "c_loop", "casadi_numpy",
+            "casadi_buffer", "lambdify", "pinocchio_numpy"}
 
 
 def test_every_variant_computes_the_same_step_and_json_shape():
@@ -19,6 +19,7 @@ def test_every_variant_computes_the_same_step_and_json_shape():
     for name in VARIANTS:  # pinocchio_cpp is None unless its C++ build is cached
         assert {"median_ns", "p99_ns", "p999_ns", "max_ns"} <= set(step["variants"][name])
     assert step["lower_bound_ns"] > 0
+    assert isinstance(step["size_check_ns"], float)
     assert {"machine", "step", "scaling", "closed_loop"} <= set(res)
     assert res["scaling"] and {"m", "ops", "ns", "build_s"} <= set(res["scaling"][0])
     assert "| numba_loop |" in markdown(res)

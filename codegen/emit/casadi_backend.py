@@ -1,12 +1,14 @@
 """CasADi backend: optimised programs → ``casadi.Function`` (saved ``.casadi``) and C sources.
 
 The SX graph is built from the same optimised :class:`~codegen.emit.cse.Program` the Numba
-backend prints, so both targets evaluate one expression DAG. Guards use ``if_else``, which CasADi
-emits as a C conditional, so a NaN on the unselected branch never leaks into an output.
+backend prints, through the same walker and with CasADi's on-the-fly rewriting off, so both
+targets evaluate one expression DAG with the same IEEE operations. Guards use ``if_else``, which
+CasADi emits as a C conditional, so a NaN on the unselected branch never leaks into an output.
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import casadi as ca
@@ -69,8 +71,26 @@ def _all_finite(x: ca.SX) -> ca.SX:
     return ok
 
 
+@contextmanager
+def exact_operations():
+    """CasADi rewrites expressions as they are built (x·(1/y) → x/y, (x·y)/y → x), which rounds
+    differently from the walker's operations; building with that off keeps every backend on the
+    same IEEE operations, so Numba, CasADi and the C code agree to the bit."""
+    before = ca.GlobalOptions.getSimplificationOnTheFly()
+    ca.GlobalOptions.setSimplificationOnTheFly(False)
+    try:
+        yield
+    finally:
+        ca.GlobalOptions.setSimplificationOnTheFly(before)
+
+
 def to_function(program: Program, model: str) -> ca.Function:
     """A named-input/named-output ``casadi.Function`` ``<model>_<kernel>`` for one program."""
+    with exact_operations():
+        return _to_function(program, model)
+
+
+def _to_function(program: Program, model: str) -> ca.Function:
     k = program.kernel
     env: dict[sp.Symbol, ca.SX] = {}
     args = []
