@@ -1,24 +1,37 @@
-"""Figures matching the paper's Figs. 2–12 (PNG, matplotlib's Agg backend)."""
+"""Figures matching the paper's Figs. 2–12 (PNG, matplotlib's Agg backend).
+
+Every panel states its units; tracking errors are shown as |e| on a log axis (they span 1 rad at
+t = 0 down to 1e-6 rad); legends sit to the right of the axes, never on the data.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+#: |e| below this is drawn at this value on the log axis (an exact 0 has no logarithm).
+LOG_FLOOR = 1e-12
+
+
+def _legend(ax, ncol: int = 1) -> None:
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, ncol=ncol,
+              frameon=False, borderaxespad=0.0)
+
 
 def _save(fig, path: Path) -> str:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path.name
 
 
 def scenario_figures(run, out: Path) -> list[str]:
     """Positions vs reference, tracking errors, manifolds (δ/ĥ1, s, σ) and control inputs."""
+    out = Path(out)
     tr, sc = run.traj, run.scenario
     m, n = run.model.m, run.model.n
     idx = run.ref_idx
@@ -29,42 +42,46 @@ def scenario_figures(run, out: Path) -> list[str]:
         ax.plot(tr.t, tr.q[:, j], label=f"q{j + 1}")
     for k, j in enumerate(idx):
         ax.plot(tr.t, tr.q_ref[:, k], "--", lw=0.9, label=f"q{j + 1},d")
-    ax.set(xlabel="t (s)", ylabel="rad", title=f"{sc.name}: joint positions ({sc.figures})")
-    ax.legend(ncol=3, fontsize=8)
+    ax.set(xlabel="t (s)", ylabel="joint position (rad)",
+           title=f"{sc.name}: joint positions ({sc.figures})")
+    _legend(ax)
     names.append(_save(fig, out / f"{prefix}positions.png"))
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for k, j in enumerate(idx):
-        ax.plot(tr.t, tr.q[:, j] - tr.q_ref[:, k], label=f"e{j + 1}")
-    ax.set(xlabel="t (s)", ylabel="rad", title=f"{sc.name}: tracking errors")
-    ax.legend(fontsize=8)
+        err = np.abs(tr.q[:, j] - tr.q_ref[:, k])
+        ax.semilogy(tr.t, np.maximum(err, LOG_FLOOR), lw=0.8, label=f"|e{j + 1}|")
+    ax.set(xlabel="t (s)", ylabel="|q − q_d| (rad, log)", title=f"{sc.name}: tracking errors")
+    _legend(ax)
     names.append(_save(fig, out / f"{prefix}errors.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     if sc.free:
-        axes[0].plot(tr.t, tr.cstate[:, 0])
-        axes[0].set(ylabel="ĥ1", title=f"{sc.name}: (a) estimate of h1, (b) s1, (c) σ3")
-        blocks = [(1, tr.diag[:, :m], "s1"), (2, tr.diag[:, 2 * m: 3 * m], "σ3")]
+        axes[0].plot(tr.t, tr.cstate[:, 0], label="ĥ1")
+        axes[0].set(ylabel="ĥ1 (rad/s²)", title=f"{sc.name}: (a) estimate of h1, (b) s1, (c) σ3")
+        _legend(axes[0])
+        blocks = [(1, tr.diag[:, :m], "s1", "rad"), (2, tr.diag[:, 2 * m: 3 * m], "σ3", "rad")]
     else:
         delta = tr.diag[:, 3 * n: 4 * n]
         for k in range(n):
             axes[0].plot(tr.t, delta[:, k], label=f"δ{k + 1}")
-        axes[0].set(ylabel="δ", title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
-        axes[0].legend(fontsize=8)
-        blocks = [(1, tr.diag[:, :n], "s"), (2, tr.diag[:, 2 * n: 3 * n], "σ2")]
-    for row, data, label in blocks:
+        axes[0].set(ylabel="δ (rad/s)",
+                    title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
+        _legend(axes[0])
+        blocks = [(1, tr.diag[:, :n], "s", "rad"), (2, tr.diag[:, 2 * n: 3 * n], "σ2", "rad")]
+    for row, data, label, unit in blocks:
         for k in range(data.shape[1]):
             axes[row].plot(tr.t, data[:, k], label=f"{label}, joint {idx[k] + 1}")
-        axes[row].set(ylabel=label)
-        axes[row].legend(fontsize=8)
+        axes[row].set(ylabel=f"{label} ({unit})")
+        _legend(axes[row])
     axes[-1].set(xlabel="t (s)")
     names.append(_save(fig, out / f"{prefix}manifolds.png"))
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     for k in range(n):
         ax.plot(tr.t, tr.u[:, k], lw=0.6, label=f"u{run.model.active[k] + 1}")
-    ax.set(xlabel="t (s)", ylabel="N·m", title=f"{sc.name}: control inputs")
-    ax.legend(fontsize=8)
+    ax.set(xlabel="t (s)", ylabel="joint torque (N·m)", title=f"{sc.name}: control inputs")
+    _legend(ax)
     names.append(_save(fig, out / f"{prefix}control.png"))
     return names
 
@@ -78,10 +95,10 @@ def chattering_figure(sign_run, implicit_run, out: Path) -> str:
         window = (tr.t >= 5.0) & (tr.t < 5.05)
         for k in range(run.model.n):
             ax.plot(tr.t[window], tr.u[window, k], lw=0.8, label=f"u{k + 1}")
-        ax.set(ylabel="N·m", title=f"{run.scenario.name}: control input, {label}")
-        ax.legend(fontsize=8)
+        ax.set(ylabel="joint torque (N·m)", title=f"{run.scenario.name}: control input, {label}")
+        _legend(ax)
     axes[-1].set(xlabel="t (s)")
-    return _save(fig, out / f"{sign_run.scenario.name}_chattering.png")
+    return _save(fig, Path(out) / f"{sign_run.scenario.name}_chattering.png")
 
 
 def mujoco_figure(cmp: dict, ours, out: Path) -> str:
@@ -92,8 +109,9 @@ def mujoco_figure(cmp: dict, ours, out: Path) -> str:
         ax.plot(mj.t, mj.q[:, j], lw=1.6, label=f"q{j + 1} MuJoCo")
         ax.plot(ours.traj.t, ours.traj.q[:, j], "--", lw=0.9, label=f"q{j + 1} ours")
     for k in range(mj.q_ref.shape[1]):
-        ax.plot(mj.t, mj.q_ref[:, k], ":", lw=0.9, color="k")
-    ax.set(xlabel="t (s)", ylabel="rad",
-           title=f"{cmp['scenario']} in MuJoCo, controller {cmp['controller']} (dotted: reference)")
-    ax.legend(ncol=3, fontsize=7)
-    return _save(fig, out / f"{cmp['scenario']}_mujoco.png")
+        ax.plot(mj.t, mj.q_ref[:, k], ":", lw=0.9, color="k",
+                label="reference" if k == 0 else None)
+    ax.set(xlabel="t (s)", ylabel="joint position (rad)",
+           title=f"{cmp['scenario']} in MuJoCo, controller {cmp['controller']}")
+    _legend(ax)
+    return _save(fig, Path(out) / f"{cmp['scenario']}_mujoco.png")
