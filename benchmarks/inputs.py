@@ -9,7 +9,7 @@ import numpy as np
 from ftsm_fast import load_model
 from ftsm_fast.experiments import run_scenario
 
-ORDER = ("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
+ORDER = ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
 
 
 @dataclass
@@ -26,18 +26,18 @@ class Inputs:
     gains: np.ndarray
     params: np.ndarray
     dt: float
-    obs0: np.ndarray
+    state0: np.ndarray
     gain_names: tuple[str, ...]
 
     @property
     def K(self) -> int:
         return len(self.t)
 
-    def sample(self, k: int, obs: np.ndarray) -> dict:
-        """Named inputs of sample k (cycling) with the fed-back observer state ``obs``."""
+    def sample(self, k: int, state: np.ndarray) -> dict:
+        """Named inputs of sample k (cycling) with the fed-back observer state ``state``."""
         k %= self.K
-        return dict(t=float(self.t[k]), q=self.q[k], qd=self.qd[k], obs=obs, q_ref=self.q_ref[k],
-                    qd_ref=self.qd_ref[k], qdd_ref=self.qdd_ref[k], e0=self.e0,
+        return dict(t=float(self.t[k]), q=self.q[k], qd=self.qd[k], state=state,
+                    q_ref=self.q_ref[k], qd_ref=self.qd_ref[k], qdd_ref=self.qdd_ref[k], e0=self.e0,
                     gains=self.gains, params=self.params, dt=self.dt)
 
     def rows(self, obs_rows: np.ndarray) -> np.ndarray:
@@ -60,4 +60,4 @@ def recorded_inputs(duration: float = 1.0) -> Inputs:
         qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),
         e0=np.array(sc.q0)[:2] - (amp * np.sin(phase) + offset),
         gains=np.array([run.settings["gains"][k] for k in names]), params=model.params.copy(),
-        dt=1.0 / run.settings["rate"], obs0=tr.cstate[0].copy(), gain_names=names)
+        dt=1.0 / run.settings["rate"], state0=tr.state[0].copy(), gain_names=names)

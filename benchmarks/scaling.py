@@ -42,11 +42,23 @@ def _time_kernel(fn, args, reps: int) -> float:
     return best
 
 
-def _step_args(m: int, n: int, params: np.ndarray):
+def _step_args(program, params: np.ndarray):
+    """The step's arguments, sized from its own argument list: a mid-range state, the
+    registry's default gains."""
     gains = np.array([g.default for g in BY_NAME["step"].gains])
-    return (0.1, np.linspace(0.1, 0.5, m), np.zeros(m), np.zeros(2 * n), np.full(n, 0.2),
-            np.ones(n), np.ones(n), np.full(n, 0.1), gains, params, 1e-4, np.zeros(n),
-            np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64))
+    fill = {"t": 0.1, "dt": 1e-4, "gains": gains, "params": params, "q_ref": 0.2, "e0": 0.1,
+            "qd": 0.0, "state": 0.0, "qd_ref": 1.0, "qdd_ref": 1.0}
+    args = []
+    for name, size, kind in numba_backend.arguments(program):
+        if name == "q":
+            args.append(np.linspace(0.1, 0.5, size))
+        elif kind == "scalar" or name in ("gains", "params"):
+            args.append(fill[name])
+        elif kind == "fault":
+            args.append(np.zeros(size, dtype=np.int64))
+        else:
+            args.append(np.full(size, fill.get(name, 0.0)))
+    return tuple(args)
 
 
 def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:
@@ -68,21 +80,20 @@ def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None
         sys.modules[path.stem] = mod
         mspec.loader.exec_module(mod)
         params = np.array(spec.param_values)
-        n = len(spec.active)
         q = np.linspace(0.1, 0.5, m)
         ns = {
             "mass_matrix_inv": _time_kernel(mod.mass_matrix_inv, (q, params, np.zeros(m * m)),
                                             reps),
             "f": _time_kernel(mod.f, (q, np.ones(m), params, np.zeros(m)), reps),
         }
-        step_args = _step_args(m, n, params)
+        step_args = _step_args(programs[-1], params)
         step = mod.step
 
         @njit
-        def step_loop(reps, t, q, qd, obs, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
+        def step_loop(reps, t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
             for k in range(reps):
                 q[0] = 0.1 + 1e-9 * k
-                step(t, q, qd, obs, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
+                step(t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
 
         step_loop(2, *step_args)
         if step_args[-1][0] != 0:

@@ -1,6 +1,6 @@
 """The ways to compute one observer + controller sample, each with a correctness run and a timer.
 
-Every variant implements ``run(inputs, count, timed) -> (latencies_ns, u, obs_next)``: ``count``
+Every variant implements ``run(inputs, count, timed) -> (latencies_ns, u, state_next)``: ``count``
 samples with the observer state fed back; latencies are per call (None where only a batch time
 exists). Inputs are prepared outside the timed region; outputs are what the next call needs.
 """
@@ -23,26 +23,22 @@ from ftsm_fast import load_model
 from ftsm_fast.numpy_reference import law44_step
 
 
-def _outputs(n: int):
-    return np.zeros(n), np.zeros(2 * n), np.zeros(5 * n), np.zeros(1, dtype=np.int64)
-
-
 def _python_loop(x: Inputs, count: int, prepare, call, read, n: int = 2):
     """The timing loop of the Python-called variants: ``prepare(inputs) -> args`` untimed, then
-    ``call(*args)`` timed, then ``read(result) -> (u, obs_next)`` untimed; the observer state is
+    ``call(*args)`` timed, then ``read(result) -> (u, state_next)`` untimed; the observer state is
     fed back."""
-    obs = x.obs0.copy()
+    state = x.state0.copy()
     lat = np.empty(count, dtype=np.int64)
     U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
     clock = time.perf_counter_ns
     for k in range(count):
-        args = prepare(x.sample(k, obs))
+        args = prepare(x.sample(k, state))
         t0 = clock()
         result = call(*args)
         lat[k] = clock() - t0
-        u, obs_next = read(result)
-        U[k], OBS[k] = u, obs_next
-        obs = np.array(obs_next, dtype=float)
+        u, state_next = read(result)
+        U[k], OBS[k] = u, state_next
+        state = np.array(state_next, dtype=float)
     return lat, U, OBS
 
 
@@ -56,13 +52,13 @@ class NumbaPython:
         self.step = self.model.kernels.step
 
     def run(self, x: Inputs, count: int):
-        u, obs_next, diag, fault = _outputs(self.model.n)
+        u, state_next, diag, fault = self.model.output_buffers("step")
 
         def prepare(a):
-            return (a["t"], a["q"], a["qd"], a["obs"], a["q_ref"], a["qd_ref"], a["qdd_ref"],
-                    a["e0"], a["gains"], a["params"], a["dt"], u, obs_next, diag, fault)
+            return (a["t"], a["q"], a["qd"], a["state"], a["q_ref"], a["qd_ref"], a["qdd_ref"],
+                    a["e0"], a["gains"], a["params"], a["dt"], u, state_next, diag, fault)
 
-        return _python_loop(x, count, prepare, self.step, lambda _: (u, obs_next), self.model.n)
+        return _python_loop(x, count, prepare, self.step, lambda _: (u, state_next), self.model.n)
 
 
 def _clock():
@@ -88,21 +84,20 @@ class NumbaLoop:
         now = _clock()
 
         @njit
-        def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, obs, count, lat, U, OBS):
-            n = U.shape[1]
-            u, obs_next = np.zeros(n), np.zeros(2 * n)
-            diag, fault = np.zeros(5 * n), np.zeros(1, dtype=np.int64)
+        def loop(T, Q, QD, QR, QDR, QDDR, e0, gains, params, dt, state, count, lat, U, OBS,
+                 outs):
+            u, state_next, diag, fault = outs
             K = T.shape[0]
             for k in range(count):
                 j = k % K
                 q, qd, qr, qdr, qddr = Q[j], QD[j], QR[j], QDR[j], QDDR[j]
                 t0 = now()
-                step(T[j], q, qd, obs, qr, qdr, qddr, e0, gains, params, dt, u, obs_next, diag,
+                step(T[j], q, qd, state, qr, qdr, qddr, e0, gains, params, dt, u, state_next, diag,
                      fault)
                 lat[k] = now() - t0
                 U[k, :] = u
-                OBS[k, :] = obs_next
-                obs[:] = obs_next
+                OBS[k, :] = state_next
+                state[:] = state_next
 
         self.loop = loop
 
@@ -111,7 +106,7 @@ class NumbaLoop:
         lat = np.empty(count, dtype=np.int64)
         U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
         self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, x.params, x.dt,
-                  x.obs0.copy(), count, lat, U, OBS)
+                  x.state0.copy(), count, lat, U, OBS, tuple(self.model.output_buffers("step")))
         return lat, U, OBS
 
 
@@ -154,7 +149,7 @@ class CLoop:
 
     def run(self, x: Inputs, count: int):
         n = 2
-        obs_rows = np.tile(x.obs0, (x.K, 1))
+        obs_rows = np.tile(x.state0, (x.K, 1))
         with tempfile.TemporaryDirectory() as tmp:
             fin, fout = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
             rows = x.rows(obs_rows)
@@ -195,25 +190,25 @@ class CasadiBuffer:
 
     def run(self, x: Inputs, count: int):
         bufs = {name: np.zeros(np.atleast_1d(np.asarray(v, float)).size)
-                for name, v in x.sample(0, x.obs0).items()}
+                for name, v in x.sample(0, x.state0).items()}
         outs = [np.zeros(self.fn.nnz_out(i)) for i in range(self.fn.n_out())]
         buf, trigger = self.fn.buffer()
         for i, name in enumerate(ORDER):
             buf.set_arg(i, memoryview(bufs[name]))
         for i, arr in enumerate(outs):
             buf.set_res(i, memoryview(arr))
-        obs = x.obs0.copy()
+        state = x.state0.copy()
         lat = np.empty(count, dtype=np.int64)
         U, OBS = np.empty((count, 2)), np.empty((count, 4))
         clock = time.perf_counter_ns
         for k in range(count):
-            for name, v in x.sample(k, obs).items():
+            for name, v in x.sample(k, state).items():
                 bufs[name][:] = v
             t0 = clock()
             trigger()
             lat[k] = clock() - t0
             U[k], OBS[k] = outs[0], outs[1]
-            obs = outs[1].copy()
+            state = outs[1].copy()
         return lat, U, OBS
 
 
@@ -233,7 +228,7 @@ class Lambdify:
         for sym, expr in kernel.defs:
             subs[sym] = expr.xreplace(subs)
         outs = dict(kernel.outputs)
-        exprs = [e.xreplace(subs) for e in outs["u"] + outs["obs_next"]]
+        exprs = [e.xreplace(subs) for e in outs["u"] + outs["state_next"]]
         args = [syms[0] if name in ("t", "dt") else syms for name, syms in kernel.inputs]
         self.fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
 
@@ -268,7 +263,7 @@ class PinocchioNumpy:
             return law44_step(Minv, nle, (0, 1), a, g)
 
         return _python_loop(x, count, lambda a: (a,), call,
-                            lambda out: (out["u"], out["obs_next"]))
+                            lambda out: (out["u"], out["state_next"]))
 
 
 ALL = (NumbaPython, NumbaLoop, NumbaLoopUnchecked, CLoop, CasadiNumpy, CasadiBuffer, Lambdify,

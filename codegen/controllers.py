@@ -122,6 +122,28 @@ CTC_GAINS = (EPS0, EPS1,
              Gain("kd", "K_d", 10.0, "1/s", "PD damping; ours: 2ζω_n with ζ = 1"), DELTA_DOT)
 
 
+#: Every diagnostic a step kernel can output: name → (size, meaning). Size "joint" is one entry
+#: per tracked joint (n for the braked laws, m for law 58), "1" a scalar.
+DIAGNOSTICS = {
+    "s": ("joint", "sliding variable: GSMC s = e − e(0)e^(−φt) (eq. 29); ė + λe for the SMC"
+                   " baseline, e for CTC (rad)"),
+    "sd": ("joint", "its derivative ṡ (eq. 32) (rad/s)"),
+    "sigma": ("joint", "manifold: σ2 (eq. 43) for law 44, σ1 (eq. 30) for law 31, s for SMC,"
+                       " 0 for CTC (rad)"),
+    "delta": ("joint", "observer auxiliary variable δ = z − q̇ (eq. 16) (rad/s)"),
+    "Dhat": ("joint", "disturbance estimate D̂ (eq. 18) (rad/s²)"),
+    "v": ("joint", "acceleration the law demands, M0 u (rad/s²)"),
+    "s1": ("joint", "GSMC surface s1 of every joint (eq. 54) (rad)"),
+    "sd1": ("joint", "its derivative ṡ1 (eq. 60) (rad/s)"),
+    "sigma3": ("joint", "manifold σ3 (eq. 55) (rad)"),
+    "w": ("joint", "acceleration law 58 demands of M'u (rad/s²)"),
+    "rcond": ("1", "conditioning of the matrix the law inverts (M0⁻¹; M'ᵀM' for law 58): min"
+                   " LDLᵀ pivot / max diagonal; fault 2 below rcond_min"),
+}
+BRAKED_DIAG = ("s", "sd", "sigma", "delta", "Dhat", "rcond")
+FREE_DIAG = ("s1", "sd1", "sigma3", "rcond")
+
+
 @dataclass(frozen=True)
 class Controller:
     """One step kernel: observer + law, one control sample, fault-guarded.
@@ -130,8 +152,8 @@ class Controller:
     ``"ctc"``; ``switching`` is the switching function of the observer and the reaching law;
     ``assumes`` is the plant model the law is designed on: ``"paper"`` (eqs. 88–91: M0 is a block
     of B⁻¹), ``"locked"`` (a physically locked brake: M0⁻¹ = B_aa) or ``"free"`` (no brake).
-    Braked controllers carry the observer state [z, δ_prev] (2n) and diagnostics
-    [s, ṡ, σ, δ, D̂] (5n); the free controller carries [ĥ1] (1) and [s1, ṡ1, σ3] (3m).
+    Braked controllers carry the state [z, δ_prev] (2n), the free controller [ĥ1] (1); ``diag``
+    names the diagnostics each outputs, in order (:data:`DIAGNOSTICS`).
     """
 
     name: str
@@ -140,6 +162,7 @@ class Controller:
     assumes: str
     gains: tuple[Gain, ...]
     doc: str
+    diag: tuple[str, ...] = BRAKED_DIAG  # names in DIAGNOSTICS, in output order
 
     @property
     def free(self) -> bool:
@@ -152,14 +175,13 @@ class Controller:
         return tuple(slot for g in self.gains for slot in g.slots)
 
     def state_layout(self, m: int, n: int) -> list[tuple[str, int]]:
-        """Controller state (``obs`` in, ``obs_next`` out): name and size of each block."""
+        """Controller state (``state`` in, ``state_next`` out): name and size of each block."""
         return [("h1_hat", 1)] if self.free else [("z", n), ("delta_prev", n)]
 
     def diag_layout(self, m: int, n: int) -> list[tuple[str, int]]:
         """Diagnostics output ``diag``: name and size of each block, in order."""
-        k = m if self.free else n
-        names = ("s1", "sd1", "sigma3") if self.free else ("s", "sd", "sigma", "delta", "Dhat")
-        return [(name, k) for name in names]
+        joint = self.reference_size(m, n)
+        return [(name, joint if DIAGNOSTICS[name][0] == "joint" else 1) for name in self.diag]
 
     def reference_size(self, m: int, n: int) -> int:
         """Length of q_ref, qd_ref, qdd_ref and e0: the tracked joints."""
@@ -171,6 +193,7 @@ class Controller:
                 "gain_vector": list(self.gain_vector),
                 "state": [list(b) for b in self.state_layout(m, n)],
                 "diag": [list(b) for b in self.diag_layout(m, n)],
+                "diag_meaning": {name: DIAGNOSTICS[name][1] for name in self.diag},
                 "reference_size": self.reference_size(m, n)}
 
 
@@ -192,7 +215,8 @@ CONTROLLERS: tuple[Controller, ...] = (
     Controller("baseline_ctc", "ctc", "sign", "paper", CTC_GAINS,
                "observer + computed-torque PD (baseline, not in the paper)"),
     Controller("step_free", "58", "sign", "free", LAW58_GAINS,
-               "the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹"),
+               "the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹",
+               diag=FREE_DIAG),
 )
 BY_NAME = {c.name: c for c in CONTROLLERS}
 #: The observer kernel's gains (not a controller: it is the observer alone).

@@ -1,9 +1,10 @@
 """``python -m codegen fmu``: the generated C controller as an FMI 2.0 Co-Simulation FMU.
 
-Inputs: measured q, q̇ and the reference q_d, q̇_d, q̈_d; outputs: the command u, the diagnostics
-[s, ṡ, σ, δ, D̂] and the fault code; parameters: the gains of law 44, the model parameters and
-δ(0). The FMU compiles here with gcc against the FMI headers shipped by the ``fmpy`` package
-(never downloaded). Its zip is deterministic for fixed inputs (fixed member timestamps).
+Inputs: measured q, q̇ and the reference q_d, q̇_d, q̈_d; outputs: the command u, the step's
+diagnostics (the registry's layout: s, ṡ, σ, δ, D̂, rcond) and the fault code; parameters: the
+gains of law 44 (with the registry's defaults and range checks), the model parameters and δ(0).
+The FMU compiles here with gcc against the FMI headers shipped by the ``fmpy`` package (never
+downloaded). Its zip is deterministic for fixed inputs (fixed member timestamps).
 """
 
 from __future__ import annotations
@@ -65,16 +66,17 @@ def variables(manifest: dict) -> list[dict]:
                              ("qdd_ref", n, "reference acceleration (rad/s2)")):
         for i in range(size):
             add(f"{base}[{i + 1}]", "input", "continuous", 0.0, desc)
-    for base, size, desc in (("u", n, "joint torque command, held over the step (N m)"),
-                             ("s", n, "GSMC surface (eq. 29)"), ("sd", n, "its derivative"),
-                             ("sigma", n, "FTSM manifold sigma2 (eq. 43)"),
-                             ("delta", n, "observer auxiliary variable (eq. 16)"),
-                             ("Dhat", n, "disturbance estimate (eq. 18)")):
+    step = manifest["controllers"]["step"]
+    for i in range(n):
+        add(f"u[{i + 1}]", "output", "discrete", None,
+            "joint torque command, held over the step (N m)")
+    for block, size in step["diag"]:  # the registry's diagnostics, in the kernel's order
         for i in range(size):
-            add(f"{base}[{i + 1}]", "output", "discrete", None, desc)
+            add(f"{block}[{i + 1}]" if size > 1 else block, "output", "discrete", None,
+                step["diag_meaning"][block])
     add("fault", "output", "discrete", None, "; ".join(
         f"{code} {f['meaning']}" for code, f in manifest["faults"].items()))
-    gains = manifest["controllers"]["step"]["gains"]
+    gains = step["gains"]
     index = {g["name"]: len(out) + k for k, g in enumerate(gains)}
     for g in gains:
         add(g["name"], "parameter", "fixed", g["default"],
@@ -87,6 +89,11 @@ def variables(manifest: dict) -> list[dict]:
         add(f"delta0[{i + 1}]", "parameter", "fixed", 1.0, "delta(0): z(0) = qd(0) + delta(0)",
             check="finite")
     return out
+
+
+def _first_output(manifest: dict) -> str:
+    block, size = manifest["controllers"]["step"]["diag"][0]
+    return f"{block}[1]" if size > 1 else block
 
 
 def _c_double(x: float) -> str:
@@ -114,12 +121,14 @@ def config_header(model: str, guid: str, manifest: dict, vs: list[dict]) -> str:
              f'#define MODEL_HEADER "{model}.h"', f"#define STEP {model}_step",
              f"#define STEP_WORK {model}_step_work"]
     lines += [f"#define STEP_SZ_{k} {model}_step_SZ_{k}" for k in ("ARG", "RES", "IW", "W")]
+    sizes = {a["name"]: a["size"] for a in manifest["kernels"]["step"]["arguments"]}
     lines += [f'#define GUID "{guid}"', f"#define NV {len(vs)}", f"#define M {manifest['m']}",
-              f"#define N {len(manifest['active'])}",
-              f"#define FAULT_NONFINITE_INPUT {fault_input}"]
+              f"#define N {len(manifest['active'])}", f"#define STATE_LEN {sizes['state']}",
+              f"#define DIAG_LEN {sizes['diag']}", f"#define FAULT_NONFINITE_INPUT {fault_input}"]
     for macro, var in (("Q", "q[1]"), ("QD", "qd[1]"), ("QREF", "q_ref[1]"),
                        ("QDREF", "qd_ref[1]"), ("QDDREF", "qdd_ref[1]"), ("U", "u[1]"),
-                       ("DIAG", "s[1]"), ("FAULT", "fault"), ("DELTA0", "delta0[1]"),
+                       ("DIAG", _first_output(manifest)), ("FAULT", "fault"),
+                       ("DELTA0", "delta0[1]"),
                        ("GAINS", manifest["controllers"]["step"]["gain_vector"][0]),
                        ("PARAMS", manifest["param_names"][0])):
         lines.append(f"#define VR_{macro} {index[var]}")

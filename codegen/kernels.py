@@ -65,6 +65,10 @@ class Chain:
     def matrix(self, name: str, M: sp.Matrix) -> sp.Matrix:
         return sp.Matrix(M.rows, M.cols, lambda i, j: self.let(f"{name}{i}{j}", M[i, j]))
 
+    def vector(self, name: str, entries) -> sp.Matrix:
+        """A column of named intermediates ``<name>0, <name>1, …``."""
+        return sp.Matrix([self.let(f"{name}{i}", x) for i, x in enumerate(entries)])
+
 
 def ldl(chain: Chain, A: sp.Matrix, tag: str) -> tuple[list[list[sp.Expr]], list[sp.Expr]]:
     """LDLᵀ of symmetric positive definite A (no square roots): L unit lower, D diagonal."""
@@ -202,7 +206,7 @@ class KernelBuilder:
         n = self.n
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
         g = vec("gains", len(ctrl.gain_vector))
-        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("obs", vec("obs", 2 * n)),
+        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("state", vec("state", 2 * n)),
                ("q_ref", vec("q_ref", n)), ("qd_ref", vec("qd_ref", n)),
                ("qdd_ref", vec("qdd_ref", n)), ("e0", vec("e0", n)), ("gains", g),
                ("params", self.params), ("dt", [dt])]
@@ -233,63 +237,42 @@ class KernelBuilder:
     def braked_step_kernel(self, ctrl: Controller) -> Kernel:
         """One sample of observer + braked law ``ctrl``; inputs and outputs are those of ``step``.
 
-        Outputs: u (n), obs_next = [z_next, δ] (2n: δ is kept for the backward difference of δ̇),
-        diag = [s, ṡ, σ, δ, D̂] (5n), fault. The observer state advances by explicit Euler of
-        ż = D̂ + f + M0 u over the sample (M0 u = v).
+        Outputs: u (n), state_next = [z_next, δ] (2n: δ is kept for the backward difference of
+        δ̇), diag in the registry's layout (``ctrl.diag``), fault. The observer state advances by
+        explicit Euler of ż = D̂ + f + M0 u over the sample (M0 u = v).
         """
-        law, kind = ctrl.law, ctrl.switching
+        law = laws.BRAKED_LAWS[ctrl.law]
         ins, gains, t, dt = self._braked_inputs(ctrl)
         arg = dict(ins)
-        n = self.n
-        width = gains.get("width")
+        n, kind, width = self.n, ctrl.switching, gains.get("width")
         c = Chain("_")
         S, f_a = (self._locked_model if ctrl.assumes == "locked" else self._paper_model)(c)
-        z, delta_prev = sp.Matrix(arg["obs"][:n]), sp.Matrix(arg["obs"][n:])
+        z, delta_prev = sp.Matrix(arg["state"][:n]), sp.Matrix(arg["state"][n:])
         qd_a = sp.Matrix([self.qd[i] for i in self.active])
         e, ed = self._errors(c, arg["q_ref"], arg["qd_ref"], self.active)
-        qdd_ref, e0 = sp.Matrix(arg["qdd_ref"]), sp.Matrix(arg["e0"])
         delta, Dhat = laws.observer(z, qd_a, gains["eps0"], gains["eps1"], kind, width, dt)
-        delta = sp.Matrix([c.let(f"delta{i}", x) for i, x in enumerate(delta)])
-        Dhat = sp.Matrix([c.let(f"Dhat{i}", x) for i, x in enumerate(Dhat)])
-        delta_dot = gains["delta_dot_mode"] * (delta - delta_prev) / dt
-        if law in ("31", "44"):
-            s, sd = laws.surface(e, ed, e0, gains["phi"], t)
-        else:
-            s, sd = (e if law == "ctc" else ed + gains["lam"] * e), ed
-        s = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s)])
-        sd = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd)])
-        if law == "31":
-            gains = dict(gains, gamma=(gains["gamma_num"], gains["gamma_den"]),
-                         eta=(gains["eta_num"], gains["eta_den"]))
-            sigma = [laws.sigma1(s[i], sd[i], gains["mu1"], gains["mu2"], gains["gamma"],
-                                 gains["eta"]) for i in range(n)]
-        elif law == "44":
-            sigma = [laws.sigma2(s[i], sd[i], gains["k1"], gains["k2"], gains["gamma_p"],
-                                 gains["eta_p"]) for i in range(n)]
-        else:
-            sigma = list(s) if law == "smc" else [sp.Integer(0)] * n
-        sigma = sp.Matrix([c.let(f"sigma{i}", x) for i, x in enumerate(sigma)])
-        if law == "ctc":
-            v = laws.law_ctc_v(e, ed, f_a, qdd_ref, Dhat, delta_dot, gains["kp"], gains["kd"])
-        else:
-            reach = laws.reaching_law(sigma, gains["eps0"], gains["alpha1"], kind, width, dt)
-            reach = sp.Matrix([c.let(f"reach{i}", x) for i, x in enumerate(reach)])
-            if law == "smc":
-                v = laws.law_smc_v(e, ed, f_a, qdd_ref, Dhat, delta_dot, reach, gains["lam"])
-            else:
-                offset = laws.surface_accel_offset(e0, gains["phi"], t)
-                law_v = laws.law31_v if law == "31" else laws.law44_v
-                v = law_v(s, sd, f_a, qdd_ref, Dhat, delta_dot, offset, reach, gains)
-        v = sp.Matrix([c.let(f"v{i}", x) for i, x in enumerate(v)])
+        delta = c.vector("delta", delta)
+        Dhat = c.vector("Dhat", Dhat)
+        terms = laws.Terms(e=e, ed=ed, e0=sp.Matrix(arg["e0"]), t=t, f=f_a,
+                           qdd_d=sp.Matrix(arg["qdd_ref"]), Dhat=Dhat,
+                           delta_dot=gains["delta_dot_mode"] * (delta - delta_prev) / dt,
+                           gains=gains)
+        s, sd = (c.vector(name, x) for name, x in zip(("s", "sd"), law.surface(terms),
+                                                       strict=True))
+        sigma = c.vector("sigma", law.manifold(s, sd, gains))
+        reach = (c.vector("reach", laws.reaching_law(sigma, gains["eps0"], gains["alpha1"],
+                                                     kind, width, dt)) if law.reaches else None)
+        v = c.vector("v", law.acceleration(terms, s, sd, reach))
         u = S * v
-        z_next = z + dt * (Dhat + f_a + v)
-        diag = list(s) + list(sd) + list(sigma) + list(delta) + list(Dhat)
-        outs = [("u", list(u)), ("obs_next", list(z_next) + list(delta)), ("diag", diag),
-                ("rcond", [self._rcond(c, S, "R")])]
+        rcond = self._rcond(c, S, "R")
+        named = {"s": s, "sd": sd, "sigma": sigma, "delta": delta, "Dhat": Dhat, "v": v,
+                 "rcond": [rcond]}
+        outs = [("u", list(u)), ("state_next", list(z + dt * (Dhat + f_a + v)) + list(delta)),
+                ("diag", [x for block in ctrl.diag for x in named[block]]), ("rcond", [rcond])]
         return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
                       c.defs, scalar_inputs=("t", "dt"), guard=Guard(
                           finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
-                          safe={"u": 0.0, "obs_next": ("obs",), "diag": 0.0}))
+                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0}))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active
@@ -315,9 +298,9 @@ class KernelBuilder:
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
         g = vec("gains", len(ctrl.gain_vector))
         gains = dict(zip(ctrl.gain_vector, g, strict=True))
-        h1 = sp.Symbol("h1_hat_0", real=True)
+        h1 = sp.Symbol("state_0", real=True)  # ĥ1, the controller's one state
         q_ref, qd_ref, qdd_ref, e0 = (vec(x, m) for x in ("q_ref", "qd_ref", "qdd_ref", "e0"))
-        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("h1_hat", [h1]), ("q_ref", q_ref),
+        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("state", [h1]), ("q_ref", q_ref),
                ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("e0", e0), ("gains", g),
                ("params", self.params), ("dt", [dt])]
         c = Chain("_")
@@ -326,30 +309,25 @@ class KernelBuilder:
         Binv = ldl_inverse(c, L, D, "I")
         Mp = c.matrix("Mp", self.model.blocks(Binv)["Mprime"])
         e, ed = self._errors(c, q_ref, qd_ref, range(m))
-        s1, sd1 = laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t)
-        s1 = sp.Matrix([c.let(f"s{i}", x) for i, x in enumerate(s1)])
-        sd1 = sp.Matrix([c.let(f"sd{i}", x) for i, x in enumerate(sd1)])
-        sigma = [laws.sigma3(s1[i], sd1[i], gains["k3"], gains["k4"], gains["gamma_pp"])
-                 for i in range(m)]
-        sigma = sp.Matrix([c.let(f"sigma{i}", x) for i, x in enumerate(sigma)])
+        s1, sd1 = (c.vector(name, x) for name, x in zip(
+            ("s", "sd"), laws.surface(e, ed, sp.Matrix(e0), gains["phi"], t), strict=True))
+        sigma = c.vector("sigma", [laws.sigma3(s1[i], sd1[i], gains["k3"], gains["k4"],
+                                               gains["gamma_pp"]) for i in range(m)])
         offset = laws.surface_accel_offset(sp.Matrix(e0), gains["phi"], t)
-        w = laws.law58_w(s1, sd1, f, sp.Matrix(qdd_ref), offset, sigma, h1, gains)
-        w = sp.Matrix([c.let(f"w{i}", x) for i, x in enumerate(w)])
+        w = c.vector("w", laws.law58_w(s1, sd1, f, sp.Matrix(qdd_ref), offset, sigma, h1, gains))
         # Least-squares u3 = (M′ᵀM′)⁻¹ M′ᵀ w (M′ has full column rank n).
         G = c.matrix("G", Mp.T * Mp)
         Lg, Dg = ldl(c, G, "G")
         u = ldl_solve(c, Lg, Dg, Mp.T * w, "U")
-        h1_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
-        diag = list(s1) + list(sd1) + list(sigma)
+        state_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
         rcond = self._rcond(c, G, "R")
-        kern = Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.",
-                      ins, [("u", list(u)), ("h1_next", [h1_next]), ("diag", diag),
-                            ("rcond", [rcond])], c.defs, scalar_inputs=("t", "dt"))
-        kern.guard = Guard(
-            finite_inputs=tuple(name for name, _ in ins), rcond_output="rcond",
-            safe={"u": 0.0, "h1_next": ("h1_hat",), "diag": 0.0},
-        )
-        return kern
+        named = {"s1": s1, "sd1": sd1, "sigma3": sigma, "w": w, "rcond": [rcond]}
+        outs = [("u", list(u)), ("state_next", [state_next]),
+                ("diag", [x for block in ctrl.diag for x in named[block]]), ("rcond", [rcond])]
+        return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
+                      c.defs, scalar_inputs=("t", "dt"), guard=Guard(
+                          finite_inputs=tuple(name for name, _ in ins), rcond_output="rcond",
+                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0}))
 
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()

@@ -18,6 +18,9 @@ back into σ̇ to recover the reaching law exactly. Deviations from the printed 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import sympy as sp
 
 
@@ -190,6 +193,72 @@ def law_smc_v(e, ed, f, qdd_d, Dhat, delta_dot, reach, lam) -> sp.Matrix:
 def law_ctc_v(e, ed, f, qdd_d, Dhat, delta_dot, kp, kd) -> sp.Matrix:
     """Computed-torque PD with observer: M0 u = q̈_d − K_p e − K_d ė − f − D̂ + δ̇."""
     return qdd_d - kp * e - kd * ed - f - Dhat + delta_dot
+
+
+@dataclass(frozen=True)
+class Terms:
+    """What a braked law is built from, per active joint (n×1 matrices) and its gains by name."""
+
+    e: sp.Matrix
+    ed: sp.Matrix
+    e0: sp.Matrix
+    t: sp.Expr
+    f: sp.Matrix          # f_a, the drift of the active joints
+    qdd_d: sp.Matrix
+    Dhat: sp.Matrix
+    delta_dot: sp.Matrix
+    gains: dict
+
+
+@dataclass(frozen=True)
+class BrakedLaw:
+    """A braked-case law: its sliding variable (s, ṡ), its manifold σ(s, ṡ), whether it has a
+    reaching law σ̇ = reach, and the acceleration v = M0 u it demands."""
+
+    surface: Callable[[Terms], tuple[sp.Matrix, sp.Matrix]]
+    manifold: Callable[[sp.Matrix, sp.Matrix, dict], list]
+    acceleration: Callable[[Terms, sp.Matrix, sp.Matrix, sp.Matrix | None], sp.Matrix]
+    reaches: bool = True
+
+
+def _gsmc(x: Terms):
+    return surface(x.e, x.ed, x.e0, x.gains["phi"], x.t)
+
+
+def _exponents(g: dict) -> dict:
+    """Law 31's gains with γ and η as (num, den) pairs."""
+    return dict(g, gamma=(g["gamma_num"], g["gamma_den"]), eta=(g["eta_num"], g["eta_den"]))
+
+
+def _law31_manifold(s, sd, g):
+    g = _exponents(g)
+    return [sigma1(s[i], sd[i], g["mu1"], g["mu2"], g["gamma"], g["eta"]) for i in range(s.rows)]
+
+
+def _law31_acceleration(x: Terms, s, sd, reach):
+    offset = surface_accel_offset(x.e0, x.gains["phi"], x.t)
+    return law31_v(s, sd, x.f, x.qdd_d, x.Dhat, x.delta_dot, offset, reach, _exponents(x.gains))
+
+
+def _law44_acceleration(x: Terms, s, sd, reach):
+    offset = surface_accel_offset(x.e0, x.gains["phi"], x.t)
+    return law44_v(s, sd, x.f, x.qdd_d, x.Dhat, x.delta_dot, offset, reach, x.gains)
+
+
+#: The braked laws by the registry's ``law`` name (codegen/controllers.py).
+BRAKED_LAWS = {
+    "44": BrakedLaw(_gsmc, lambda s, sd, g: [
+        sigma2(s[i], sd[i], g["k1"], g["k2"], g["gamma_p"], g["eta_p"]) for i in range(s.rows)],
+        _law44_acceleration),
+    "31": BrakedLaw(_gsmc, _law31_manifold, _law31_acceleration),
+    "smc": BrakedLaw(lambda x: (x.ed + x.gains["lam"] * x.e, x.ed), lambda s, sd, g: list(s),
+                     lambda x, s, sd, reach: law_smc_v(x.e, x.ed, x.f, x.qdd_d, x.Dhat,
+                                                       x.delta_dot, reach, x.gains["lam"])),
+    "ctc": BrakedLaw(lambda x: (x.e, x.ed), lambda s, sd, g: [sp.Integer(0)] * s.rows,
+                     lambda x, s, sd, reach: law_ctc_v(x.e, x.ed, x.f, x.qdd_d, x.Dhat,
+                                                       x.delta_dot, x.gains["kp"],
+                                                       x.gains["kd"]), reaches=False),
+}
 
 
 def k5_gain(sigma: sp.Matrix, k4: sp.Expr) -> sp.Expr:

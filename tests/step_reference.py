@@ -17,7 +17,7 @@ def random_step_inputs(rng, model, *, mode: float = 0.0, eta_p: float = 1.0) -> 
     qd = rng.uniform(-3, 3, m)
     qd[list(model.passive)] = 0.0
     return dict(
-        t=float(rng.uniform(0, 2)), q=q, qd=qd, obs=rng.uniform(-2, 2, 2 * n),
+        t=float(rng.uniform(0, 2)), q=q, qd=qd, state=rng.uniform(-2, 2, 2 * n),
         q_ref=rng.uniform(-1, 1, n), qd_ref=rng.uniform(-6, 6, n), qdd_ref=rng.uniform(-40, 40, n),
         e0=rng.uniform(-1, 1, n),
         gains=gain_vector(model, "step", dict(delta_dot_mode=mode, eta_p=eta_p)),
@@ -38,8 +38,12 @@ def symbolic_dynamics(model_sym, params):
     return evaluate
 
 
-def reference_step(dyn, active, x: dict, gain_names) -> dict:
-    """Observer + law 44 in plain NumPy (ftsm_fast.numpy_reference) on SymPy-evaluated B, n."""
+def reference_step(dyn, model, x: dict) -> dict:
+    """Observer + law 44 in plain NumPy (ftsm_fast.numpy_reference) on SymPy-evaluated B, n;
+    ``diag`` concatenated in the layout the model's registry gives for ``step``."""
     B, nb = dyn(x["q"], x["qd"])
-    return law44_step(np.linalg.inv(B), nb, active, x, dict(zip(gain_names, x["gains"],
-                                                               strict=True)))
+    entry = model.controllers["step"]
+    out = law44_step(np.linalg.inv(B), nb, model.active, x,
+                     dict(zip(entry["gain_vector"], x["gains"], strict=True)))
+    out["diag"] = np.concatenate([out["diag"][name] for name, _ in entry["diag"]])
+    return out

@@ -80,7 +80,7 @@ def test_step_with_short_diag_many_times_and_empty_outputs_never_crash(model):
     step(*ins, empty, empty, empty, np.zeros(0, dtype=np.int64))  # nothing to write: no-op
     buf = np.full(4, SENTINEL)
     fault = np.zeros(1, dtype=np.int64)
-    step(*ins, buf[:1], np.zeros(4), np.zeros(10), fault)
+    step(*ins, buf[:1], *model.output_buffers("step")[1:3], fault)
     assert fault[0] == FAULT_BAD_SIZE and np.all(buf == SENTINEL)
 
 
@@ -88,7 +88,8 @@ def test_step_with_empty_q_reports_a_fault(model):
     x = random_step_inputs(np.random.default_rng(2), model)
     x["q"] = np.zeros(0)
     u, fault = np.full(2, 7.0), np.zeros(1, dtype=np.int64)
-    model.kernels.step(*[x[k] for k in STEP_INPUTS], u, np.zeros(4), np.zeros(10), fault)
+    model.kernels.step(*[x[k] for k in STEP_INPUTS], u, *model.output_buffers("step")[1:3],
+                       fault)
     assert fault[0] == FAULT_BAD_SIZE and np.all(u == 0.0)
 
 
@@ -101,8 +102,8 @@ def test_step_with_empty_q_reports_a_fault(model):
 ])
 def test_raw_kernels_refuse_other_dtypes_dimensions_and_layouts(model, which, bad):
     x = random_step_inputs(np.random.default_rng(3), model)
-    outs = dict(u=np.zeros(2), obs_next=np.zeros(4), diag=np.zeros(10),
-                fault=np.zeros(1, dtype=np.int64))
+    outs = dict(zip(("u", "state_next", "diag", "fault"), model.output_buffers("step"),
+                    strict=True))
     (x if which in x else outs)[which] = bad
     with pytest.raises(TypeError, match="No matching definition"):
         model.kernels.step(*[x[k] for k in STEP_INPUTS], *outs.values())

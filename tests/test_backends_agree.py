@@ -18,7 +18,7 @@ from ftsm_fast.gains import gain_vector
 
 RTOL = 1e-12
 GEN = Path(__file__).resolve().parent.parent / "generated" / "arm3"
-STEP_INPUTS = ("t", "q", "qd", "obs", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
+STEP_INPUTS = ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
 
 
 def close(a, b, rtol=RTOL):
@@ -65,10 +65,9 @@ def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
 
 def run_numba_step(model, x):
     k = model.kernels
-    u, obs_next, diag = np.empty(model.n), np.empty(2 * model.n), np.empty(5 * model.n)
-    fault = np.zeros(1, dtype=np.int64)
-    k.step(*[x[name] for name in STEP_INPUTS], u, obs_next, diag, fault)
-    return dict(u=u, obs_next=obs_next, diag=diag, fault=int(fault[0]))
+    u, state_next, diag, fault = model.output_buffers("step")
+    k.step(*[x[name] for name in STEP_INPUTS], u, state_next, diag, fault)
+    return dict(u=u, state_next=state_next, diag=diag, fault=int(fault[0]))
 
 
 def run_casadi_step(model, x):
@@ -81,13 +80,12 @@ def run_casadi_step(model, x):
 def test_step_agrees_with_numpy_reference(models, arm3_symbolic, rng, mode, eta_p):
     nb, ca = models
     dyn = symbolic_dynamics(arm3_symbolic, nb.params)
-    names = nb.controllers["step"]["gain_vector"]
     for _ in range(50):
         x = random_step_inputs(rng, nb, mode=mode, eta_p=eta_p)
-        ref = reference_step(dyn, nb.active, x, names)
+        ref = reference_step(dyn, nb, x)
         a, b = run_numba_step(nb, x), run_casadi_step(ca, x)
         assert a["fault"] == 0 and b["fault"][0] == 0
-        for key in ("u", "obs_next", "diag"):
+        for key in ("u", "state_next", "diag"):
             assert close(a[key], ref[key], 1e-10), key  # vs dense-inverse NumPy
             assert np.array_equal(a[key], b[key]), key  # Numba vs CasADi: same operations
 
@@ -96,7 +94,7 @@ C_MAIN = r"""
 #include <stdio.h>
 #include <stdlib.h>
 #include "arm3.h"
-/* Reads the step's inputs (in order) as doubles from stdin, prints u, obs_next, diag, fault. */
+/* Reads the step's inputs (in order) as doubles from stdin, prints u, state_next, diag, fault. */
 int main(void) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w, i, k;
   double in[64], out[32];
@@ -133,7 +131,7 @@ def test_generated_c_compiles_with_werror_and_matches_python(models, rng, tmp_pa
                              capture_output=True, text=True, check=True).stdout
         got = np.array([float(v) for v in out.split()])
         ref = run_numba_step(nb, x)
-        want = np.concatenate([ref["u"], ref["obs_next"], ref["diag"], [ref["fault"]]])
+        want = np.concatenate([ref["u"], ref["state_next"], ref["diag"], [ref["fault"]]])
         assert got.shape == want.shape
         assert np.array_equal(got, want)  # %.17g round-trips: the C computes the same bits
 
@@ -144,9 +142,8 @@ def test_law31_kernel_agrees_between_backends(models, rng):
     for _ in range(20):
         x = random_step_inputs(rng, nb)
         x["gains"] = gains
-        u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
-        fault = np.zeros(1, dtype=np.int64)
-        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, obs, diag, fault)
+        u, state, diag, fault = nb.output_buffers("law31")
+        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, state, diag, fault)
         assert fault[0] == 0
         res = ca.kernel("law31").call({k: x[k] for k in STEP_INPUTS})
         assert np.all(np.isfinite(u))
@@ -167,9 +164,8 @@ def test_backends_agree_in_sign_when_the_error_is_below_rounding(models, rng, ke
         x["qd"][list(nb.active)] = x["qd_ref"]
         x["e0"] = rng.choice([-1, 1], 2) * 1e-17
         x["gains"] = gain_vector(nb, kernel)
-        u, obs, diag = np.empty(2), np.empty(4), np.empty(10)
-        fault = np.zeros(1, dtype=np.int64)
-        getattr(nb.kernels, kernel)(*[x[k] for k in STEP_INPUTS], u, obs, diag, fault)
+        u, state, diag, fault = nb.output_buffers(kernel)
+        getattr(nb.kernels, kernel)(*[x[k] for k in STEP_INPUTS], u, state, diag, fault)
         res = ca.kernel(kernel).call({k: x[k] for k in STEP_INPUTS})
         assert np.array_equal(u, np.array(res["u"]).ravel()), kernel
         assert np.array_equal(np.sign(diag[:2]), -np.sign(x["e0"]))  # s = −e(0)e^(−φt)

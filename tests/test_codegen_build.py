@@ -3,7 +3,6 @@ faithful to the expressions they print, any m builds."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import subprocess
 import sys
@@ -96,12 +95,11 @@ def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     lists = f"passive = {[i + 1 for i in passive]}\nbrake = {[i + 1 for i in passive]}\n"
     path.write_text(f'name = "{spec.name}"\ng0 = 9.81\nf_s = 0.0\nf_d = 0.0\n{lists}{links}')
     build(path, tmp_path / "gen")
-    mod_path = tmp_path / "gen" / spec.name / "kernels.py"
-    mod_spec = importlib.util.spec_from_file_location(f"k_{spec.name}", mod_path)
-    mod = importlib.util.module_from_spec(mod_spec)
-    mod_spec.loader.exec_module(mod)
+    from ftsm_fast import load_model
+    from ftsm_fast.gains import gain_vector
     from ftsm_fast.spec import load_spec
 
+    model = load_model(tmp_path / "gen" / spec.name)
     sym = derive(load_spec(path))
     params = np.array(sym.spec.param_values)
     rng = np.random.default_rng(m)
@@ -109,16 +107,12 @@ def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     for _ in range(5):
         q = rng.uniform(-3, 3, m)
         B = np.array(fB(*q), dtype=float)
-        out = np.empty(m * m)
-        mod.mass_matrix_inv(q, params, out)
-        assert np.allclose(out.reshape(m, m) @ B, np.eye(m), atol=1e-12)
-        u, obs, diag = np.empty(m - len(passive)), np.empty(2 * (m - len(passive))), \
-            np.empty(5 * (m - len(passive)))
-        nact = m - len(passive)
-        fault = np.zeros(1, dtype=np.int64)
-        gains = np.array([2.0, 5.2, 2.9, 1.0, 0.4, 5 / 3, 1.0, 2.0, 0.0])
-        mod.step(0.1, q, np.zeros(m), np.zeros(2 * nact), np.zeros(nact), np.zeros(nact),
-                 np.zeros(nact), np.zeros(nact), gains, params, 1e-3, u, obs, diag, fault)
+        assert np.allclose(model.mass_matrix_inv(q) @ B, np.eye(m), atol=1e-12)
+        u, state, diag, fault = model.output_buffers("step")
+        n = model.n
+        model.kernels.step(0.1, q, np.zeros(m), np.zeros(2 * n), np.zeros(n), np.zeros(n),
+                           np.zeros(n), np.zeros(n), gain_vector(model, "step"), params, 1e-3,
+                           u, state, diag, fault)
         assert fault[0] == 0 and np.all(np.isfinite(u))
 
 
@@ -131,7 +125,7 @@ def test_manifest_arguments_are_the_kernels_signatures():
     for name, info in model.manifest["kernels"].items():
         params = list(inspect.signature(getattr(model.kernels, name).py_func).parameters)
         assert [a["name"] for a in info["arguments"]] == params, name
-    assert [a["name"] for a in model.arguments("step")][-4:] == ["u", "obs_next", "diag", "fault"]
+    assert [a["name"] for a in model.arguments("step")][-4:] == ["u", "state_next", "diag", "fault"]
 
 
 def _modified_arm3(tmp_path, m_l1: float) -> Path:

@@ -39,11 +39,14 @@ def test_cfunc_step_through_ctypes_equals_python_step(c_step, rng, bad):
             x["q"][1] = np.nan
         ref = run_numba_step(model, x)
         args = [x[k] if k in ("t", "dt") else c_array(x[k]) for k in STEP_INPUTS]
-        u, obs_next, diag = (ctypes.c_double * 2)(), (ctypes.c_double * 4)(), \
-            (ctypes.c_double * 10)()
+        # a C caller sizes its buffers from the manifest (or <model>_model.h): the pointers
+        # carry no length
+        size = {a["name"]: a["size"] for a in model.arguments("step")}
+        u, state_next, diag = (ctypes.c_double * size["u"])(), \
+            (ctypes.c_double * size["state_next"])(), (ctypes.c_double * size["diag"])()
         fault = (ctypes.c_int64 * 1)()
-        fn(*args, u, obs_next, diag, fault)
+        fn(*args, u, state_next, diag, fault)
         assert fault[0] == ref["fault"] == (1 if bad else 0)
         assert np.array_equal(np.array(u[:]), ref["u"])
-        assert np.array_equal(np.array(obs_next[:]), ref["obs_next"])
+        assert np.array_equal(np.array(state_next[:]), ref["state_next"])
         assert np.array_equal(np.array(diag[:]), ref["diag"])

@@ -73,8 +73,8 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     sc = SCENARIOS["A1"]
     gains = gain_vector(model, "step")  # the registry's defaults, as the FMU's parameters
     # the Python controller: our Numba step with the same initialisation as the FMU
-    obs = np.array([1.0, 1.0, 0.0, 0.0])
-    u_py, obs_next, diag, fault = np.zeros(2), np.zeros(4), np.zeros(10), np.zeros(1, np.int64)
+    state = np.array([1.0, 1.0, 0.0, 0.0])
+    u_py, state_next, diag, fault = model.output_buffers("step")
     q_f, qd_f = np.array(sc.q0), np.zeros(3)
     q_p, qd_p = q_f.copy(), qd_f.copy()
     e0 = q_f[:2] - reference(0.0)[0]
@@ -85,9 +85,9 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
         fmu.setReal(ins, list(np.concatenate([q_f, qd_f, qr, qdr, qddr])))
         fmu.doStep(currentCommunicationPoint=t, communicationStepSize=DT)
         u1, u2, f = fmu.getReal(outs)
-        model.kernels.step(t, q_p, qd_p, obs, qr, qdr, qddr, e0, gains, model.params, DT, u_py,
-                           obs_next, diag, fault)
-        obs[:] = obs_next
+        model.kernels.step(t, q_p, qd_p, state, qr, qdr, qddr, e0, gains, model.params, DT, u_py,
+                           state_next, diag, fault)
+        state[:] = state_next
         assert f == 0.0 and fault[0] == 0
         u_f = np.array([u1, u2])
         worst_u = max(worst_u, float(np.max(np.abs(u_f - u_py)) / max(np.max(np.abs(u_py)), 1)))

@@ -76,7 +76,7 @@ def run_both(models, kernel, x):
                                     "baseline_ctc", "step_locked", "step_free"])
 def test_a_step_never_emits_non_finite_values_and_reports_every_fault(models, kernel):
     nb = models[0]
-    state_in = inputs_of(nb, kernel)[3]["name"]  # obs, or h1_hat for the free step
+    state_in = "state"
 
     @PROPERTY
     @given(x=step_inputs(nb, kernel))

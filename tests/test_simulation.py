@@ -16,8 +16,10 @@ import pytest
 from step_reference import reference_step, symbolic_dynamics
 
 from ftsm_fast import load_model
-from ftsm_fast.experiments import measure, reproduce, run_scenario
+from ftsm_fast.experiments import run_scenario
 from ftsm_fast.gains import gain_vector, named_gains
+from ftsm_fast.metrics import measure
+from ftsm_fast.reproduce import reproduce
 from ftsm_fast.scenarios import SCENARIOS, initial_manifold, lemma1_bound
 from ftsm_fast.sim import SimulationError
 
@@ -35,13 +37,12 @@ def test_lemma1_bound_matches_the_papers_numbers(name, paper_v3, paper_t):
 def python_loop(arm3_symbolic, model, sc, plant: str, nsteps: int, rate: float):
     """A slow, independent closed loop for the braked scenarios (paper or locked plant)."""
     dyn = symbolic_dynamics(arm3_symbolic, model.params)
-    names = model.controllers["step"]["gain_vector"]
     p = dict(zip(model.param_names, model.params, strict=True))
     dt = 1.0 / rate
     amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
     q, qd = np.array(sc.q0, float), np.zeros(3)
     e0 = q[:2] - (amp * np.sin(phase) + offset)
-    obs = np.array([1.0, 1.0, 0.0, 0.0])
+    state = np.array([1.0, 1.0, 0.0, 0.0])
     gains = gain_vector(model, "step")
 
     def accel(q, qd, u, tau1):
@@ -58,12 +59,12 @@ def python_loop(arm3_symbolic, model, sc, plant: str, nsteps: int, rate: float):
     for k in range(nsteps):
         t = k * dt
         arg = omega * t + phase
-        x = dict(t=t, q=q, qd=qd, obs=obs, q_ref=amp * np.sin(arg) + offset,
+        x = dict(t=t, q=q, qd=qd, state=state, q_ref=amp * np.sin(arg) + offset,
                  qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),
                  e0=e0, gains=gains, dt=dt)
-        out = reference_step(dyn, (0, 1), x, names)
+        out = reference_step(dyn, model, x)
         qs.append(q.copy())
-        obs = out["obs_next"]
+        state = out["state_next"]
         tau = [sc.tau[0] * np.cos(sc.tau[1] * s) + sc.tau[2] for s in (t, t + dt / 2, t + dt)]
         k1 = np.concatenate([qd, accel(q, qd, out["u"], tau[0])])
         y = np.concatenate([q, qd]) + dt / 2 * k1

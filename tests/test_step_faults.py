@@ -29,13 +29,13 @@ def both(models, x):
 def assert_safe(out, x, code):
     assert out["fault"] == code
     assert np.all(out["u"] == 0.0)
-    held = np.where(np.isfinite(x["obs"]), x["obs"], 0.0)
-    assert np.array_equal(out["obs_next"], held)
+    held = np.where(np.isfinite(x["state"]), x["state"], 0.0)
+    assert np.array_equal(out["state_next"], held)
     assert np.all(np.isfinite(out["diag"]))
 
 
 @pytest.mark.parametrize("field, index, value", [
-    ("q", 0, np.nan), ("qd", 1, np.inf), ("obs", 2, -np.inf), ("q_ref", 1, np.nan),
+    ("q", 0, np.nan), ("qd", 1, np.inf), ("state", 2, -np.inf), ("q_ref", 1, np.nan),
     ("gains", 0, np.nan), ("params", 2, np.inf), ("t", None, np.nan), ("dt", None, np.inf),
 ])
 def test_non_finite_input_gives_fault_and_safe_command(models, rng, field, index, value):
@@ -73,7 +73,7 @@ def test_free_step_fault_and_normal_operation(rng):
     nb = load_model("arm3")
     ca = load_model("arm3", backend="casadi")
     g = gain_vector(nb, "step_free")
-    x = dict(t=0.3, q=rng.uniform(-1, 1, 3), qd=rng.uniform(-1, 1, 3), h1_hat=np.array([0.2]),
+    x = dict(t=0.3, q=rng.uniform(-1, 1, 3), qd=rng.uniform(-1, 1, 3), state=np.array([0.2]),
              q_ref=rng.uniform(-1, 1, 3), qd_ref=rng.uniform(-1, 1, 3),
              qdd_ref=rng.uniform(-1, 1, 3), e0=rng.uniform(-1, 1, 3), gains=g,
              params=nb.params.copy(), dt=1e-3)
@@ -82,12 +82,11 @@ def test_free_step_fault_and_normal_operation(rng):
         y = dict(x)
         if bad:
             y[bad] = np.array([np.nan, 0.0, 0.0])
-        u, h1n, diag = np.empty(2), np.empty(1), np.empty(9)
-        fault = np.zeros(1, dtype=np.int64)
+        u, h1n, diag, fault = nb.output_buffers("step_free")
         nb.kernels.step_free(*[y[k] for k in order], u, h1n, diag, fault)
         res = ca.kernel("step_free").call({k: y[k] for k in order})
         assert int(fault[0]) == int(res["fault"]) == (FAULT_NONFINITE_INPUT if bad else 0)
         assert np.allclose(u, np.array(res["u"]).ravel(), rtol=1e-12, atol=1e-12)
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(diag))
         if not bad:
-            assert h1n[0] > y["h1_hat"][0]  # ĥ̇1 = k4 ‖σ3‖ > 0
+            assert h1n[0] > y["state"][0]  # ĥ̇1 = k4 ‖σ3‖ > 0

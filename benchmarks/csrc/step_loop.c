@@ -1,7 +1,7 @@
 /* Times the generated C step (CasADi codegen) in a C loop: the observer state is fed back, the
  * measured inputs come from a recorded closed-loop run. Usage: step_loop IN OUT N
  * IN: doubles [K, stride, then K rows of the step's flat inputs]; OUT: N latencies (ns, int64)
- * followed by the u and obs_next of the first min(K, N) samples. */
+ * followed by the u and state_next of the first min(K, N) samples. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -34,7 +34,7 @@ int main(int argc, char **argv) {
   long off_in[32], off_out[16], pos = 0, obs_at = -1, obs_len = 0;
   for (i = 0; i < n_in; i++) {
     off_in[i] = pos;
-    if (strcmp(arm3_step_name_in(i), "obs") == 0) { obs_at = pos; obs_len = arm3_step_sparsity_in(i)[0]; }
+    if (strcmp(arm3_step_name_in(i), "state") == 0) { obs_at = pos; obs_len = arm3_step_sparsity_in(i)[0]; }
     pos += arm3_step_sparsity_in(i)[0];
   }
   for (i = 0, pos = 0; i < n_out; i++) { off_out[i] = pos; pos += arm3_step_sparsity_out(i)[0]; }
@@ -45,7 +45,7 @@ int main(int argc, char **argv) {
   double *kept = malloc(sizeof(double) * keep * (n_u + n_obs));
   memcpy(in, rows, sizeof(double) * stride);
   for (k = 0; k < N; k++) {
-    /* new measurement, observer state fed back from the previous sample */
+    /* new measurement, controller state fed back from the previous sample */
     double obs_saved[16];
     memcpy(obs_saved, in + obs_at, sizeof(double) * obs_len);
     memcpy(in, rows + (k % K) * stride, sizeof(double) * stride);

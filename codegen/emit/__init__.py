@@ -6,6 +6,6 @@ files for one model into ``out_dir`` and returns their paths. :data:`BACKENDS` l
 build runs each in turn.
 """
 
-from codegen.emit import casadi_backend, loop_backend, numba_backend
+from codegen.emit import casadi_backend, numba_backend
 
-BACKENDS = (numba_backend, casadi_backend, loop_backend)
+BACKENDS = (numba_backend, casadi_backend)

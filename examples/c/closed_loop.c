@@ -120,8 +120,9 @@ int main(int argc, char **argv) {
     fprintf(stderr, "error: duration_s is shorter than one sample (%g s)\n", dt);
     return 2;
   }
-  double q[M], qd[M], obs[2 * N], e0[N], q_ref[N], qd_ref[N], qdd_ref[N], t_in, dt_in = dt;
-  double u[N], obs_next[2 * N], diag[5 * N], fault;
+  double q[M], qd[M], state[ARM3_STEP_LEN_STATE], e0[N], q_ref[N], qd_ref[N], qdd_ref[N], t_in;
+  double dt_in = dt, u[ARM3_STEP_LEN_U], state_next[ARM3_STEP_LEN_STATE_NEXT];
+  double diag[ARM3_STEP_LEN_DIAG], fault;
   Work st = {0}, fd = {0};
   long long *lat = malloc(sizeof(long long) * steps);
   int status = 0;
@@ -134,13 +135,13 @@ int main(int argc, char **argv) {
   memcpy(qd, QD0, sizeof qd);
   for (int a = 0; a < N; a++) {
     e0[a] = q[ACTIVE[a]] - (AMP[a] * sin(PHASE[a]) + OFFSET[a]); /* e(0) = q(0) - q_d(0) */
-    obs[a] = qd[ACTIVE[a]] + DELTA0[a];                          /* z(0) = qd(0) + delta(0) */
-    obs[N + a] = 0.0;
+    state[a] = qd[ACTIVE[a]] + DELTA0[a];                        /* z(0) = qd(0) + delta(0) */
+    state[N + a] = 0.0;
   }
-  st.arg[0] = &t_in; st.arg[1] = q; st.arg[2] = qd; st.arg[3] = obs; st.arg[4] = q_ref;
+  st.arg[0] = &t_in; st.arg[1] = q; st.arg[2] = qd; st.arg[3] = state; st.arg[4] = q_ref;
   st.arg[5] = qd_ref; st.arg[6] = qdd_ref; st.arg[7] = e0; st.arg[8] = GAINS;
   st.arg[9] = PARAMS; st.arg[10] = &dt_in;
-  st.res[0] = u; st.res[1] = obs_next; st.res[2] = diag; st.res[3] = &fault;
+  st.res[0] = u; st.res[1] = state_next; st.res[2] = diag; st.res[3] = &fault;
   printf("t");
   for (int i = 0; i < M; i++) printf(",q%d", i + 1);
   for (int i = 0; i < M; i++) printf(",qd%d", i + 1);
@@ -168,7 +169,7 @@ int main(int argc, char **argv) {
     for (int i = 0; i < M; i++) printf(",%.17g", qd[i]);
     for (int a = 0; a < N; a++) printf(",%.17g", u[a]);
     printf("\n");
-    memcpy(obs, obs_next, sizeof obs);
+    memcpy(state, state_next, sizeof state);
     /* RK4 over one sample, u held */
     double k1q[M], k1v[M], k2q[M], k2v[M], k3q[M], k3v[M], k4q[M], k4v[M], qs[M], vs[M];
     accel(&fd, q, qd, u, load(t), k1v);

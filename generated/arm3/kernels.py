@@ -796,9 +796,9 @@ def observer(q, qd, z, u, gains, params, dt, z_next, Dhat, delta):
     delta[1] = x42
 
 
-def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -808,9 +808,9 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -865,10 +865,10 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -879,6 +879,7 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -886,10 +887,10 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -1011,10 +1012,10 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
     _Dhat0 = (-(x41*gains_0)) - (gains_1*_sign(x41))
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     _Dhat1 = (-(x42*gains_0)) - (gains_1*_sign(x42))
     x43 = math.exp((-(gains_7*t)))
@@ -1037,17 +1038,18 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     x52 = gains_7*gains_7
     x53 = (-1.0) + gains_6
     x54 = 1.0/(gains_4*gains_6)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x44*x52)) + (x51*(_delta0 - obs_2))) + ((x54*(x46**(-x53)))*((_reach0 - _sd0) - ((x48*_sd0)*gains_5)))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x45*x52)) + (x51*(_delta1 - obs_3))) + ((x54*(x49**(-x53)))*((_reach1 - _sd1) - ((x50*_sd1)*gains_5)))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x44*x52)) + (x51*(_delta0 - state_2))) + ((x54*(x46**(-x53)))*((_reach0 - _sd0) - ((x48*_sd0)*gains_5)))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x45*x52)) + (x51*(_delta1 - state_3))) + ((x54*(x49**(-x53)))*((_reach1 - _sd1) - ((x50*_sd1)*gains_5)))
+    x55 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x55
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1058,13 +1060,14 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -1075,30 +1078,36 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x55
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1109,13 +1118,14 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -1126,12 +1136,13 @@ def step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_ne
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, sat switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1141,9 +1152,9 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -1198,10 +1209,10 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1212,6 +1223,7 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1219,10 +1231,10 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -1345,9 +1357,9 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     x43 = 1.0/gains_9
     _Dhat0 = (-(x41*gains_0)) - (gains_1*max((-1.0), min(1.0, (x41*x43))))
@@ -1372,17 +1384,18 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     x53 = gains_7*gains_7
     x54 = (-1.0) + gains_6
     x55 = 1.0/(gains_4*gains_6)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x45*x53)) + (x52*(_delta0 - obs_2))) + ((x55*(x47**(-x54)))*((_reach0 - _sd0) - ((x49*_sd0)*gains_5)))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x46*x53)) + (x52*(_delta1 - obs_3))) + ((x55*(x50**(-x54)))*((_reach1 - _sd1) - ((x51*_sd1)*gains_5)))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x45*x53)) + (x52*(_delta0 - state_2))) + ((x55*(x47**(-x54)))*((_reach0 - _sd0) - ((x49*_sd0)*gains_5)))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x46*x53)) + (x52*(_delta1 - state_3))) + ((x55*(x50**(-x54)))*((_reach1 - _sd1) - ((x51*_sd1)*gains_5)))
+    x56 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x56
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1393,13 +1406,14 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -1410,30 +1424,36 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x56
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1444,13 +1464,14 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -1461,12 +1482,13 @@ def step_sat(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, ob
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, tanh switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1476,9 +1498,9 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -1533,10 +1555,10 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1547,6 +1569,7 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1554,10 +1577,10 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -1680,9 +1703,9 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     x43 = 1.0/gains_9
     _Dhat0 = (-(x41*gains_0)) - (gains_1*math.tanh((x41*x43)))
@@ -1707,17 +1730,18 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     x53 = gains_7*gains_7
     x54 = (-1.0) + gains_6
     x55 = 1.0/(gains_4*gains_6)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x45*x53)) + (x52*(_delta0 - obs_2))) + ((x55*(x47**(-x54)))*((_reach0 - _sd0) - ((x49*_sd0)*gains_5)))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x46*x53)) + (x52*(_delta1 - obs_3))) + ((x55*(x50**(-x54)))*((_reach1 - _sd1) - ((x51*_sd1)*gains_5)))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x45*x53)) + (x52*(_delta0 - state_2))) + ((x55*(x47**(-x54)))*((_reach0 - _sd0) - ((x49*_sd0)*gains_5)))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x46*x53)) + (x52*(_delta1 - state_3))) + ((x55*(x50**(-x54)))*((_reach1 - _sd1) - ((x51*_sd1)*gains_5)))
+    x56 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x56
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1728,13 +1752,14 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -1745,30 +1770,36 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x56
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1779,13 +1810,14 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -1796,12 +1828,13 @@ def step_tanh(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, o
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, implicit (Acary–Brogliato) switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1811,9 +1844,9 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -1868,10 +1901,10 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -1882,6 +1915,7 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1889,10 +1923,10 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -2014,51 +2048,54 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
-    _delta0 = x41
-    x42 = obs_1 - qd_1
-    _delta1 = x42
-    x43 = 1.0/dt
-    x44 = x43/gains_1
-    x45 = gains_1*max((-1.0), min(1.0, (x41*x44)))
-    x46 = gains_0/(1.0 + (dt*gains_0))
-    _Dhat0 = (-x45) - (x46*((obs_0 - qd_0) - (x45*dt)))
-    x47 = gains_1*max((-1.0), min(1.0, (x42*x44)))
-    _Dhat1 = (-x47) - (x46*((obs_1 - qd_1) - (x47*dt)))
-    x48 = math.exp((-(gains_7*t)))
-    x49 = x48*e0_0
-    _s0 = _e0 - x49
-    _sd0 = _ed0 + (x49*gains_7)
-    x50 = x48*e0_1
-    _s1 = _e1 - x50
-    _sd1 = _ed1 + (x50*gains_7)
-    x51 = abs(_sd0)
-    x52 = (-1.0) + gains_5
-    x53 = gains_3*(abs(_s0)**x52)
-    _sigma0 = (_s0 + (x53*_s0)) + ((gains_4*(x51**gains_6))*_sign(_sd0))
-    x54 = abs(_sd1)
-    x55 = gains_3*(abs(_s1)**x52)
-    _sigma1 = (_s1 + (x55*_s1)) + ((gains_4*(x54**gains_6))*_sign(_sd1))
-    x56 = x43/gains_2
-    x57 = gains_2*max((-1.0), min(1.0, (x56*_sigma0)))
-    _reach0 = (-x57) - (x46*(_sigma0 - (x57*dt)))
-    x58 = gains_2*max((-1.0), min(1.0, (x56*_sigma1)))
-    _reach1 = (-x58) - (x46*(_sigma1 - (x58*dt)))
-    x59 = x43*gains_8
-    x60 = gains_7*gains_7
-    x61 = (-1.0) + gains_6
-    x62 = 1.0/(gains_4*gains_6)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x49*x60)) + (x59*(_delta0 - obs_2))) + ((x62*(x51**(-x61)))*((_reach0 - _sd0) - ((x53*_sd0)*gains_5)))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x50*x60)) + (x59*(_delta1 - obs_3))) + ((x62*(x54**(-x61)))*((_reach1 - _sd1) - ((x55*_sd1)*gains_5)))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    x41 = qd_0 - state_0
+    x42 = -x41
+    _delta0 = x42
+    x43 = qd_1 - state_1
+    x44 = -x43
+    _delta1 = x44
+    x45 = 1.0/dt
+    x46 = x45/gains_1
+    x47 = gains_1*max((-1.0), min(1.0, (x42*x46)))
+    x48 = gains_0/(1.0 + (dt*gains_0))
+    _Dhat0 = (-x47) - (x48*((-x41) - (x47*dt)))
+    x49 = gains_1*max((-1.0), min(1.0, (x44*x46)))
+    _Dhat1 = (-x49) - (x48*((-x43) - (x49*dt)))
+    x50 = math.exp((-(gains_7*t)))
+    x51 = x50*e0_0
+    _s0 = _e0 - x51
+    _sd0 = _ed0 + (x51*gains_7)
+    x52 = x50*e0_1
+    _s1 = _e1 - x52
+    _sd1 = _ed1 + (x52*gains_7)
+    x53 = abs(_sd0)
+    x54 = (-1.0) + gains_5
+    x55 = gains_3*(abs(_s0)**x54)
+    _sigma0 = (_s0 + (x55*_s0)) + ((gains_4*(x53**gains_6))*_sign(_sd0))
+    x56 = abs(_sd1)
+    x57 = gains_3*(abs(_s1)**x54)
+    _sigma1 = (_s1 + (x57*_s1)) + ((gains_4*(x56**gains_6))*_sign(_sd1))
+    x58 = x45/gains_2
+    x59 = gains_2*max((-1.0), min(1.0, (x58*_sigma0)))
+    _reach0 = (-x59) - (x48*(_sigma0 - (x59*dt)))
+    x60 = gains_2*max((-1.0), min(1.0, (x58*_sigma1)))
+    _reach1 = (-x60) - (x48*(_sigma1 - (x60*dt)))
+    x61 = x45*gains_8
+    x62 = gains_7*gains_7
+    x63 = (-1.0) + gains_6
+    x64 = 1.0/(gains_4*gains_6)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x51*x62)) + (x61*(_delta0 - state_2))) + ((x64*(x53**(-x63)))*((_reach0 - _sd0) - ((x55*_sd0)*gains_5)))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x52*x62)) + (x61*(_delta1 - state_3))) + ((x64*(x56**(-x63)))*((_reach1 - _sd1) - ((x57*_sd1)*gains_5)))
+    x65 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x65
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2069,13 +2106,14 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -2086,30 +2124,36 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x65
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2120,13 +2164,14 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -2137,12 +2182,13 @@ def step_implicit(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44 on a physically locked joint (M0⁻¹ = B_aa); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2152,9 +2198,9 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -2209,10 +2255,10 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2223,16 +2269,17 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
     q_2 = q[2]
     qd_0 = qd[0]
     qd_1 = qd[1]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -2331,10 +2378,10 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     _Fx1 = _Fy1/_AD1
     _Fx0 = (x34*_n0) - (_AL10*_Fx1)
     _RD1 = (-x36) - (_b00*(_RL10*_RL10))
-    x37 = obs_0 - qd_0
+    x37 = state_0 - qd_0
     _delta0 = x37
     _Dhat0 = (-(x37*gains_0)) - (gains_1*_sign(x37))
-    x38 = obs_1 - qd_1
+    x38 = state_1 - qd_1
     _delta1 = x38
     _Dhat1 = (-(x38*gains_0)) - (gains_1*_sign(x38))
     x39 = math.exp((-(gains_7*t)))
@@ -2357,17 +2404,18 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     x48 = gains_7*gains_7
     x49 = (-1.0) + gains_6
     x50 = 1.0/(gains_4*gains_6)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x40*x48)) + (x47*(_delta0 - obs_2))) + ((x50*(x42**(-x49)))*((_reach0 - _sd0) - ((x44*_sd0)*gains_5)))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x41*x48)) + (x47*(_delta1 - obs_3))) + ((x50*(x45**(-x49)))*((_reach1 - _sd1) - ((x46*_sd1)*gains_5)))
-    rcond = min(_RD1, _b00)/max(_b00, _b11)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x40*x48)) + (x47*(_delta0 - state_2))) + ((x50*(x42**(-x49)))*((_reach0 - _sd0) - ((x44*_sd0)*gains_5)))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x41*x48)) + (x47*(_delta1 - state_3))) + ((x50*(x45**(-x49)))*((_reach1 - _sd1) - ((x46*_sd1)*gains_5)))
+    x51 = min(_RD1, _b00)/max(_b00, _b11)
+    rcond = x51
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2378,13 +2426,14 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_b00*_v0) + (_b01*_v1)
     _o_u_1 = (_b10*_v0) + (_b11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -2395,30 +2444,36 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x51
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2429,13 +2484,14 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -2446,12 +2502,13 @@ def step_locked(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 31 with real roots (Remark 1); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 11 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 11 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2461,9 +2518,9 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -2519,10 +2576,10 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2533,6 +2590,7 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -2540,10 +2598,10 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -2667,10 +2725,10 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
     _Dhat0 = (-(x41*gains_0)) - (gains_1*_sign(x41))
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     _Dhat1 = (-(x42*gains_0)) - (gains_1*_sign(x42))
     x43 = math.exp((-(gains_9*t)))
@@ -2704,17 +2762,18 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     x63 = x48*x62
     x64 = x49*gains_3
     x65 = gains_8/(gains_4*gains_7)
-    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x44*x59)) + (x58*(_delta0 - obs_2))) + (((x65*(x50**(-x60)))*(x51**x61))*((_reach0 - _sd0) - (((x64*_sd0)*(x46**x62))*(x47**x63))))
-    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x45*x59)) + (x58*(_delta1 - obs_3))) + (((x65*(x56**(-x60)))*(x57**x61))*((_reach1 - _sd1) - (((x64*_sd1)*(x54**x62))*(x55**x63))))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v0 = ((((_Fx0 + qdd_ref_0) - _Dhat0) + (x44*x59)) + (x58*(_delta0 - state_2))) + (((x65*(x50**(-x60)))*(x51**x61))*((_reach0 - _sd0) - (((x64*_sd0)*(x46**x62))*(x47**x63))))
+    _v1 = ((((_Fx1 + qdd_ref_1) - _Dhat1) + (x45*x59)) + (x58*(_delta1 - state_3))) + (((x65*(x56**(-x60)))*(x57**x61))*((_reach1 - _sd1) - (((x64*_sd1)*(x54**x62))*(x55**x63))))
+    x66 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x66
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2725,13 +2784,14 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _sd0
@@ -2742,30 +2802,36 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x66
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2776,13 +2842,14 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -2793,12 +2860,13 @@ def law31(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_n
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer + conventional linear-surface SMC (baseline, not in the paper); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2808,9 +2876,9 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -2862,10 +2930,10 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -2876,6 +2944,7 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -2883,10 +2952,10 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -3006,24 +3075,25 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
     _Dhat0 = (-(x41*gains_0)) - (gains_1*_sign(x41))
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     _Dhat1 = (-(x42*gains_0)) - (gains_1*_sign(x42))
     x43 = gains_4/dt
-    _v0 = ((((_Fx0 + _reach0) + qdd_ref_0) - _Dhat0) + (x43*(_delta0 - obs_2))) - (_ed0*gains_3)
-    _v1 = ((((_Fx1 + _reach1) + qdd_ref_1) - _Dhat1) + (x43*(_delta1 - obs_3))) - (_ed1*gains_3)
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v0 = ((((_Fx0 + _reach0) + qdd_ref_0) - _Dhat0) + (x43*(_delta0 - state_2))) - (_ed0*gains_3)
+    _v1 = ((((_Fx1 + _reach1) + qdd_ref_1) - _Dhat1) + (x43*(_delta1 - state_3))) - (_ed1*gains_3)
+    x44 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x44
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3034,13 +3104,14 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*((_Dhat0 + _v0) - _Fx0))
-    _o_obs_next_1 = obs_1 + (dt*((_Dhat1 + _v1) - _Fx1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*((_Dhat0 + _v0) - _Fx0))
+    _o_state_next_1 = state_1 + (dt*((_Dhat1 + _v1) - _Fx1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _ed0
@@ -3051,30 +3122,36 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x44
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3085,13 +3162,14 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -3102,12 +3180,13 @@ def baseline_smc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag, fault):
+def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer + computed-torque PD (baseline, not in the paper); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or obs.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or obs_next.shape[0] != 4 or diag.shape[0] != 10 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -3117,9 +3196,9 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + obs[0]*0.0
-    _c0_4 = obs[1]*0.0 + obs[2]*0.0
-    _c0_5 = obs[3]*0.0 + q_ref[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
+    _c0_4 = state[1]*0.0 + state[2]*0.0
+    _c0_5 = state[3]*0.0 + q_ref[0]*0.0
     _c0_6 = q_ref[1]*0.0 + qd_ref[0]*0.0
     _c0_7 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
     _c0_8 = qdd_ref[1]*0.0 + e0[0]*0.0
@@ -3171,10 +3250,10 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3185,6 +3264,7 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -3192,10 +3272,10 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    obs_0 = obs[0]
-    obs_1 = obs[1]
-    obs_2 = obs[2]
-    obs_3 = obs[3]
+    state_0 = state[0]
+    state_1 = state[1]
+    state_2 = state[2]
+    state_3 = state[3]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     qd_ref_0 = qd_ref[0]
@@ -3311,26 +3391,27 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _S11 = (-x38) - (_P1x0*_b21)
     _RL10 = _S10/_S00
     _RD1 = _S11 - (_S00*(_RL10*_RL10))
-    x41 = obs_0 - qd_0
+    x41 = state_0 - qd_0
     _delta0 = x41
     _Dhat0 = (-(x41*gains_0)) - (gains_1*_sign(x41))
-    x42 = obs_1 - qd_1
+    x42 = state_1 - qd_1
     _delta1 = x42
     _Dhat1 = (-(x42*gains_0)) - (gains_1*_sign(x42))
     x43 = 1.0/dt
     x44 = _Dhat0 - _Fx0
-    _v0 = (((qdd_ref_0 - x44) - (_e0*gains_2)) - (_ed0*gains_3)) + ((x43*gains_4)*(_delta0 - obs_2))
+    _v0 = (((qdd_ref_0 - x44) - (_e0*gains_2)) - (_ed0*gains_3)) + ((x43*gains_4)*(_delta0 - state_2))
     x45 = _Dhat1 - _Fx1
-    _v1 = (((qdd_ref_1 - x45) - (_e1*gains_2)) - (_ed1*gains_3)) + ((x43*gains_4)*(_delta1 - obs_3))
-    rcond = min(_RD1, _S00)/max(_S00, _S11)
+    _v1 = (((qdd_ref_1 - x45) - (_e1*gains_2)) - (_ed1*gains_3)) + ((x43*gains_4)*(_delta1 - state_3))
+    x46 = min(_RD1, _S00)/max(_S00, _S11)
+    rcond = x46
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3341,13 +3422,14 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
-    _o_obs_next_0 = obs_0 + (dt*(x44 + _v0))
-    _o_obs_next_1 = obs_1 + (dt*(x45 + _v1))
-    _o_obs_next_2 = _delta0
-    _o_obs_next_3 = _delta1
+    _o_state_next_0 = state_0 + (dt*(x44 + _v0))
+    _o_state_next_1 = state_1 + (dt*(x45 + _v1))
+    _o_state_next_2 = _delta0
+    _o_state_next_3 = _delta1
     _o_diag_0 = _e0
     _o_diag_1 = _e1
     _o_diag_2 = _ed0
@@ -3358,30 +3440,36 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
+    _o_diag_10 = x46
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_obs_next_0*0.0 + _o_obs_next_1*0.0
-    _c0_2 = _o_obs_next_2*0.0 + _o_obs_next_3*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
+    _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
     _c0_3 = _o_diag_0*0.0 + _o_diag_1*0.0
     _c0_4 = _o_diag_2*0.0 + _o_diag_3*0.0
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
+    _c0_8 = _o_diag_10*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
+    _c1_4 = _c0_8
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
+    _c2_2 = _c1_4
     _c3_0 = _c2_0 + _c2_1
-    _chk = _c3_0
+    _c3_1 = _c2_2
+    _c4_0 = _c3_0 + _c3_1
+    _chk = _c4_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        obs_next[0] = obs[0] if math.isfinite(obs[0]) else 0.0
-        obs_next[1] = obs[1] if math.isfinite(obs[1]) else 0.0
-        obs_next[2] = obs[2] if math.isfinite(obs[2]) else 0.0
-        obs_next[3] = obs[3] if math.isfinite(obs[3]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3392,13 +3480,14 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[7] = 0.0
         diag[8] = 0.0
         diag[9] = 0.0
+        diag[10] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    obs_next[0] = _o_obs_next_0
-    obs_next[1] = _o_obs_next_1
-    obs_next[2] = _o_obs_next_2
-    obs_next[3] = _o_obs_next_3
+    state_next[0] = _o_state_next_0
+    state_next[1] = _o_state_next_1
+    state_next[2] = _o_state_next_2
+    state_next[3] = _o_state_next_3
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -3409,12 +3498,13 @@ def baseline_ctc(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
+    diag[10] = _o_diag_10
     fault[0] = FAULT_OK
 
 
-def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, h1_next, diag, fault):
+def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or h1_hat.shape[0] != 1 or q_ref.shape[0] != 3 or qd_ref.shape[0] != 3 or qdd_ref.shape[0] != 3 or e0.shape[0] != 3 or gains.shape[0] != 4 or params.shape[0] != 24 or u.shape[0] != 2 or h1_next.shape[0] != 1 or diag.shape[0] != 9 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 1 or q_ref.shape[0] != 3 or qd_ref.shape[0] != 3 or qdd_ref.shape[0] != 3 or e0.shape[0] != 3 or gains.shape[0] != 4 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 1 or diag.shape[0] != 10 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -3424,7 +3514,7 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _c0_0 = t*0.0 + q[0]*0.0
     _c0_1 = q[1]*0.0 + q[2]*0.0
     _c0_2 = qd[0]*0.0 + qd[1]*0.0
-    _c0_3 = qd[2]*0.0 + h1_hat[0]*0.0
+    _c0_3 = qd[2]*0.0 + state[0]*0.0
     _c0_4 = q_ref[0]*0.0 + q_ref[1]*0.0
     _c0_5 = q_ref[2]*0.0 + qd_ref[0]*0.0
     _c0_6 = qd_ref[1]*0.0 + qd_ref[2]*0.0
@@ -3478,7 +3568,7 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         fault[0] = 1
         u[0] = 0.0
         u[1] = 0.0
-        h1_next[0] = h1_hat[0] if math.isfinite(h1_hat[0]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3488,6 +3578,7 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[6] = 0.0
         diag[7] = 0.0
         diag[8] = 0.0
+        diag[9] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -3495,7 +3586,7 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     qd_0 = qd[0]
     qd_1 = qd[1]
     qd_2 = qd[2]
-    h1_hat_0 = h1_hat[0]
+    state_0 = state[0]
     q_ref_0 = q_ref[0]
     q_ref_1 = q_ref[1]
     q_ref_2 = q_ref[2]
@@ -3641,11 +3732,11 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     x53 = _sign(_sigma2)
     x54 = math.sqrt((((_sigma0*_sigma0) + (_sigma1*_sigma1)) + (_sigma2*_sigma2)))
     x55 = (((-x54) + (x50*_sigma0)) + (x52*_sigma1)) + (x53*_sigma2)
-    _w0 = ((_Fx0 + qdd_ref_0) + (x41*x48)) + (x49*((((-_sd0) - (x51*x55)) - (x51*h1_hat_0)) - ((x45*_sd0)*gains_2)))
+    _w0 = ((_Fx0 + qdd_ref_0) + (x41*x48)) + (x49*((((-_sd0) - (x51*x55)) - (x51*state_0)) - ((x45*_sd0)*gains_2)))
     x56 = x52*gains_1
-    _w1 = ((_Fx1 + qdd_ref_1) + (x42*x48)) + (x49*((((-_sd1) - (x55*x56)) - (x56*h1_hat_0)) - ((x46*_sd1)*gains_2)))
+    _w1 = ((_Fx1 + qdd_ref_1) + (x42*x48)) + (x49*((((-_sd1) - (x55*x56)) - (x56*state_0)) - ((x46*_sd1)*gains_2)))
     x57 = x53*gains_1
-    _w2 = ((_Fx2 + qdd_ref_2) + (x43*x48)) + (x49*((((-_sd2) - (x55*x57)) - (x57*h1_hat_0)) - ((x47*_sd2)*gains_2)))
+    _w2 = ((_Fx2 + qdd_ref_2) + (x43*x48)) + (x49*((((-_sd2) - (x55*x57)) - (x57*state_0)) - ((x47*_sd2)*gains_2)))
     _Uy0 = ((_I0x0*_w0) + (_I0x1*_w1)) + (_I0x2*_w2)
     x58 = _I0x1*_I0x1
     _G00 = (x58 + (_I0x0*_I0x0)) + (_I0x2*_I0x2)
@@ -3662,12 +3753,13 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _Ux1 = _Uy1/_GD1
     _Ux0 = (x60*_Uy0) - (_GL10*_Ux1)
     _RD1 = (-x62) - (_G00*(_RL10*_RL10))
-    rcond = min(_G00, _RD1)/max(_G00, _G11)
+    x63 = min(_G00, _RD1)/max(_G00, _G11)
+    rcond = x63
     if not (rcond > RCOND_MIN):
         fault[0] = 2
         u[0] = 0.0
         u[1] = 0.0
-        h1_next[0] = h1_hat[0] if math.isfinite(h1_hat[0]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3677,10 +3769,11 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[6] = 0.0
         diag[7] = 0.0
         diag[8] = 0.0
+        diag[9] = 0.0
         return
     _o_u_0 = _Ux0
     _o_u_1 = _Ux1
-    _o_h1_next_0 = h1_hat_0 + ((x54*dt)*gains_1)
+    _o_state_next_0 = state_0 + ((x54*dt)*gains_1)
     _o_diag_0 = _s0
     _o_diag_1 = _s1
     _o_diag_2 = _s2
@@ -3690,24 +3783,27 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     _o_diag_6 = _sigma0
     _o_diag_7 = _sigma1
     _o_diag_8 = _sigma2
+    _o_diag_9 = x63
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
-    _c0_1 = _o_h1_next_0*0.0 + _o_diag_0*0.0
+    _c0_1 = _o_state_next_0*0.0 + _o_diag_0*0.0
     _c0_2 = _o_diag_1*0.0 + _o_diag_2*0.0
     _c0_3 = _o_diag_3*0.0 + _o_diag_4*0.0
     _c0_4 = _o_diag_5*0.0 + _o_diag_6*0.0
     _c0_5 = _o_diag_7*0.0 + _o_diag_8*0.0
+    _c0_6 = _o_diag_9*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
+    _c1_3 = _c0_6
     _c2_0 = _c1_0 + _c1_1
-    _c2_1 = _c1_2
+    _c2_1 = _c1_2 + _c1_3
     _c3_0 = _c2_0 + _c2_1
     _chk = _c3_0
     if not math.isfinite(_chk):
         fault[0] = 3
         u[0] = 0.0
         u[1] = 0.0
-        h1_next[0] = h1_hat[0] if math.isfinite(h1_hat[0]) else 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
         diag[0] = 0.0
         diag[1] = 0.0
         diag[2] = 0.0
@@ -3717,10 +3813,11 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
         diag[6] = 0.0
         diag[7] = 0.0
         diag[8] = 0.0
+        diag[9] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
-    h1_next[0] = _o_h1_next_0
+    state_next[0] = _o_state_next_0
     diag[0] = _o_diag_0
     diag[1] = _o_diag_1
     diag[2] = _o_diag_2
@@ -3730,6 +3827,7 @@ def step_free(t, q, qd, h1_hat, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u
     diag[6] = _o_diag_6
     diag[7] = _o_diag_7
     diag[8] = _o_diag_8
+    diag[9] = _o_diag_9
     fault[0] = FAULT_OK
 
 

@@ -18,7 +18,7 @@ RATE = bounded_float(0.0, MAX_RATE, "Hz")
 
 
 def _reproduce(args) -> int:
-    from ftsm_fast.experiments import reproduce, summary_table
+    from ftsm_fast.reproduce import reproduce, summary_table
 
     start = time.perf_counter()
     summary = reproduce(args.out, progress=lambda msg: print(msg, flush=True),
@@ -46,7 +46,8 @@ def _plant_scale(items: list[str]) -> dict[str, float]:
 
 
 def _simulate(args) -> int:
-    from ftsm_fast.experiments import measure, run_scenario
+    from ftsm_fast.experiments import run_scenario
+    from ftsm_fast.metrics import measure
 
     run = run_scenario(args.scenario, controller=args.controller, switching=args.switching,
                        plant=args.plant, rate=args.rate, substeps=args.substeps,

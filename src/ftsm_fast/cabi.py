@@ -2,13 +2,13 @@
 
 For a braked step of a model with m joints, n active, P parameters and G gains the C signature is
 
-    void step(double t, const double *q /*m*/, const double *qd /*m*/, const double *obs /*2n*/,
+    void step(double t, const double *q /*m*/, const double *qd /*m*/, const double *state /*2n*/,
               const double *q_ref /*n*/, const double *qd_ref /*n*/, const double *qdd_ref /*n*/,
               const double *e0 /*n*/, const double *gains /*G*/, const double *params /*P*/,
-              double dt, double *u /*n*/, double *obs_next /*2n*/, double *diag /*5n*/,
+              double dt, double *u /*n*/, double *state_next /*2n*/, double *diag /*5n*/,
               int64_t *fault /*1*/);
 
-(``step_free``: obs is [ĥ1] (1), the references have m entries, diag 3m, obs_next 1.) The sizes
+(``step_free``: state is [ĥ1] (1), the references have m entries, diag 3m, state_next 1.) The sizes
 are in ``manifest.json["kernels"][name]``; the function allocates nothing and never raises: a
 fault code is written instead. The address (``.address``) stays valid while the returned object
 lives; give it to any C caller (ctypes, cffi, a simulator's plugin loader).
@@ -38,11 +38,11 @@ def step_cfunc(model: str = "arm3", kernel: str = "step"):
                      types.float64, _PTR, _PTR, _PTR, types.CPointer(types.int64))
 
     @cfunc(sig, nopython=True, error_model="numpy")
-    def c_step(t, q, qd, obs, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, obs_next, diag,
+    def c_step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag,
                fault):
-        fn(t, carray(q, nq), carray(qd, nq), carray(obs, nobs), carray(q_ref, nr),
+        fn(t, carray(q, nq), carray(qd, nq), carray(state, nobs), carray(q_ref, nr),
            carray(qd_ref, nr), carray(qdd_ref, nr), carray(e0, nr), carray(gains, ng),
-           carray(params, npar), dt, carray(u, nu), carray(obs_next, nobs_next),
+           carray(params, npar), dt, carray(u, nu), carray(state_next, nobs_next),
            carray(diag, ndiag), carray(fault, 1))
 
     return c_step

@@ -1,9 +1,6 @@
-"""Runs of the paper's scenarios and what is measured on them (Section IV, and beyond it).
-
-``run_scenario`` simulates one scenario with any controller, plant and switching function;
-``measure`` turns a trajectory into the numbers of the summary (convergence time against
-Lemma 1's bound, tracking error, control effort and chattering); ``reproduce`` runs the whole set.
-"""
+"""Set-up of a run of the paper's scenarios: ``run_scenario`` simulates one scenario with any
+controller, plant and switching function (what is measured on it: :mod:`ftsm_fast.metrics`; the
+whole Section IV set: :mod:`ftsm_fast.reproduce`)."""
 
 from __future__ import annotations
 
@@ -14,25 +11,9 @@ import numpy as np
 
 from ftsm_fast.gains import GainError, gain_vector, named_gains
 from ftsm_fast.loader import Model, load_model
-from ftsm_fast.scenarios import (
-    DEFAULTS,
-    H_A,
-    SCENARIOS,
-    SWITCHING,
-    Scenario,
-    initial_manifold,
-    lemma1_bound,
-    run_settings,
-    unknown_scenario,
-)
+from ftsm_fast.scenarios import SCENARIOS, SWITCHING, Scenario, run_settings, unknown_scenario
 from ftsm_fast.sim import Trajectory, simulate_loop
 from ftsm_fast.spec import validate_params
-
-#: σ and δ count as converged once they stay inside ±BAND (rad/s-scaled units of the manifolds).
-BAND = 1e-2
-LAW44 = ("step", "step_locked", "step_sat", "step_tanh", "step_implicit")
-#: Controllers whose observer and reaching law use the discontinuous sign().
-SIGN_SWITCHING = ("step", "step_locked", "law31", "baseline_smc", "baseline_ctc")
 
 
 @dataclass
@@ -126,152 +107,3 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                                    ("h1_hat" if sc.free else "z"): c0[: (1 if sc.free else n)]
                                    .tolist()}, integrator="RK4, zero-order hold")
     return Run(sc, controller, plant, settings, traj, ctrl_model)
-
-
-def _settle_time(t: np.ndarray, dev: np.ndarray, band: float) -> float | None:
-    """First time after which dev stays ≤ band; None if it is outside at the end."""
-    outside = np.nonzero(dev > band)[0]
-    if len(outside) == 0:
-        return 0.0
-    if outside[-1] == len(t) - 1:
-        return None
-    return float(t[outside[-1] + 1])
-
-
-def measure(run: Run) -> dict:
-    """The summary numbers of one run (see README, "Reproducing Section IV")."""
-    tr, m, n = run.traj, run.model.m, run.model.n
-    e = tr.q[:, run.ref_idx] - tr.q_ref
-    late = tr.t >= tr.t[-1] / 2
-    if run.scenario.free:
-        sigma = tr.diag[:, 2 * m: 3 * m]
-        dev = np.abs(sigma).max(axis=1)
-        delta = None
-    else:
-        sigma, delta = tr.diag[:, 2 * n: 3 * n], tr.diag[:, 3 * n: 4 * n]
-        dev = np.maximum(np.abs(sigma).max(axis=1), np.abs(delta).max(axis=1))
-    out = {
-        "controller": run.controller, "plant": run.plant,
-        "t_bound": None, "t_reach": _settle_time(tr.t, dev, BAND),
-        "rms_error": np.sqrt((e[late] ** 2).mean(axis=0)).tolist(),
-        "max_abs_error_late": np.abs(e[late]).max(axis=0).tolist(),
-        "max_abs_u": np.abs(tr.u).max(axis=0).tolist(),
-        "u_total_variation": np.abs(np.diff(tr.u, axis=0)).sum(axis=0).tolist(),
-        "sigma_rms_late": np.sqrt((sigma[late] ** 2).mean(axis=0)).tolist(),
-        "sigma_max_late": float(np.abs(sigma[late]).max()),
-        "delta_max_late": None if delta is None else float(np.abs(delta[late]).max()),
-        "band": BAND,
-        "notes": [],
-    }
-    g = run.settings["gains"]
-    if not run.scenario.free and run.controller in LAW44:
-        sigma0, delta0 = initial_manifold(run.scenario, run.model.active, g)
-        out["t_bound"] = lemma1_bound(sigma0, delta0, g["eps0"], g["alpha1"])
-        out["t_bound_paper"] = run.scenario.paper_t_bound
-        out["alpha1_equals_eps1_minus_h"] = math.isclose(g["alpha1"], g["eps1"] - H_A)
-    notes = out["notes"]
-    if out["t_bound"] is not None and out["t_reach"] is not None:
-        verdict = "within" if out["t_reach"] <= out["t_bound"] else "EXCEEDS"
-        notes.append(f"measured t_reach {out['t_reach']:.4f} s {verdict} Lemma 1's bound "
-                     f"{out['t_bound']:.4f} s")
-    if run.controller in SIGN_SWITCHING:
-        notes.append(f"sign() sampled at {run.settings['rate']:g} Hz: σ, δ chatter in a band of "
-                     f"{max(out['sigma_max_late'], out['delta_max_late'] or 0):.2g} instead of "
-                     "reaching 0 (Lemma 1 assumes continuous time)")
-    if run.plant == "locked" and run.controller != "step_locked":
-        notes.append("locked plant: true active dynamics use B_aa⁻¹, the controller the paper's "
-                     "M0 (a block of B⁻¹); the mismatch is a disturbance beyond ε1")
-    if run.plant == "paper" and run.controller == "step_locked":
-        notes.append("controller models a locked joint (B_aa) but the plant is eqs. 88-91")
-    if run.scenario.free:
-        notes.append("law 58's (M'M'ᵀ)⁻¹ does not exist (M' is 3×2); with M'⁺ only the part of "
-                     "the required acceleration in range(M') is produced: 2 torques cannot "
-                     "make 3 manifolds σ3 converge")
-    if out["t_reach"] is None:
-        notes.append(f"σ/δ never settle inside ±{BAND:g}")
-    return out
-
-
-#: The extra studies of ``reproduce`` beyond the paper's three runs: (label, scenario, kwargs).
-STUDIES = {
-    "chattering": [(sw, name, {"switching": sw}) for name in ("A1", "A2")
-                   for sw in ("sat", "tanh", "implicit")],
-    "baselines": [(ctrl, name, {"controller": ctrl}) for name in ("A1", "A2")
-                  for ctrl in ("baseline_smc", "baseline_ctc")],
-    "plants": [(f"{plant}/{ctrl}", name, {"plant": plant, "controller": ctrl})
-               for name in ("A1", "A2")
-               for plant, ctrl in (("locked", "step"), ("locked", "step_locked"),
-                                   ("paper", "step_locked"))],
-}
-
-
-def reproduce(out_dir, progress=print, duration: float | None = None) -> dict:
-    """Run the three scenarios and the studies, write figures and ``summary.json``."""
-    import json
-    from pathlib import Path
-
-    from ftsm_fast import plots
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {"settings": dict(DEFAULTS, band=BAND, duration=duration or
-                                      DEFAULTS["duration"]),
-                     "scenarios": {}, **{k: {} for k in STUDIES}}
-    main_runs = {}
-    total = 3 + sum(len(v) for v in STUDIES.values())
-    done = 0
-    for name in SCENARIOS:
-        done += 1
-        progress(f"[{done}/{total}] scenario {name}")
-        run = run_scenario(name, duration=duration)
-        main_runs[name] = run
-        summary["scenarios"][name] = dict(measure(run), settings=run.settings,
-                                          figures=plots.scenario_figures(run, out))
-    for study, items in STUDIES.items():
-        for label, name, kwargs in items:
-            done += 1
-            progress(f"[{done}/{total}] {study}: {name} {label}")
-            run = run_scenario(name, duration=duration, **kwargs)
-            summary[study].setdefault(name, {})[label] = measure(run)
-            if study == "chattering" and label == "implicit":
-                summary[study][name]["figure"] = plots.chattering_figure(
-                    main_runs[name], run, out)
-    for name in ("A1", "A2"):
-        summary["chattering"][name]["sign"] = {
-            k: summary["scenarios"][name][k] for k in
-            ("t_reach", "rms_error", "max_abs_u", "u_total_variation", "sigma_rms_late")}
-        summary["baselines"][name]["step"] = summary["chattering"][name]["sign"]
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
-    return summary
-
-
-def _fmt(x, spec=".3g") -> str:
-    if x is None:
-        return "—"
-    if isinstance(x, list):
-        return ", ".join(format(v, spec) for v in x)
-    return format(x, spec)
-
-
-def summary_table(summary: dict) -> str:
-    """Markdown tables of a ``reproduce`` summary."""
-    lines = ["| scenario | t_bound (ours / paper) s | t_reach s | RMS error, 2nd half (rad) |"
-             " max abs u (N·m) | total variation of u |", "|---|---|---|---|---|---|"]
-    for name, r in summary["scenarios"].items():
-        bound = "—" if r["t_bound"] is None else f"{r['t_bound']:.3f} / {r['t_bound_paper']}"
-        lines.append(f"| {name} | {bound} | {_fmt(r['t_reach'], '.4f')} | "
-                     f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
-                     f"{_fmt(r['u_total_variation'], '.3g')} |")
-    for study, title in (("chattering", "switching"), ("baselines", "controller"),
-                         ("plants", "plant/controller")):
-        lines += ["", f"| scenario | {title} | t_reach s | RMS error (rad) | max abs u |"
-                  " total variation of u | RMS σ, 2nd half |", "|---|---|---|---|---|---|---|"]
-        for name, rows in summary[study].items():
-            for label, r in rows.items():
-                if not isinstance(r, dict):
-                    continue
-                lines.append(f"| {name} | {label} | {_fmt(r['t_reach'], '.4f')} | "
-                             f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
-                             f"{_fmt(r['u_total_variation'], '.3g')} | "
-                             f"{_fmt(r['sigma_rms_late'], '.2g')} |")
-    return "\n".join(lines)

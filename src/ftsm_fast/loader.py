@@ -208,6 +208,12 @@ class Model:
             raise KeyError(f"model {self.name!r} has no kernel {kernel!r} (kernels: "
                            f"{', '.join(self.manifest['kernels'])})") from None
 
+    def output_buffers(self, kernel: str) -> list[np.ndarray]:
+        """Zeroed output arrays of ``kernel`` in call order, sized from the manifest (float64;
+        int64 for ``fault``): for a step, ``u`` (n), ``state_next``, ``diag``, ``fault`` (1)."""
+        return [np.zeros(a["size"], dtype=np.int64 if a["kind"] == "fault" else np.float64)
+                for a in self.arguments(kernel) if a["kind"] in ("out", "fault")]
+
     # -- raw kernels --------------------------------------------------------------------------
     @cached_property
     def kernels(self):

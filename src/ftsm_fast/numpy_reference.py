@@ -7,13 +7,33 @@ from __future__ import annotations
 import numpy as np
 
 
-def law44_step(Binv: np.ndarray, n: np.ndarray, active, x: dict, g: dict) -> dict:
-    """One sample from B⁻¹ and n = C q̇ + g; ``x`` holds the step's named inputs, ``g`` its gains."""
+def law44_step(B_inv: np.ndarray, bias: np.ndarray, active, x: dict, g: dict) -> dict:
+    """One sample of observer + law 44.
+
+    Parameters
+    ----------
+    B_inv : ndarray, shape (m, m)
+        B(q)⁻¹.
+    bias : ndarray, shape (m,)
+        n(q, q̇) = C q̇ + g.
+    active : sequence of int, length n
+    x : dict
+        The step's named inputs (``t``, ``q``, ``qd``, ``state``, ``q_ref``, ``qd_ref``,
+        ``qdd_ref``, ``e0``, ``dt``).
+    g : dict
+        Law 44's gains by name.
+
+    Returns
+    -------
+    dict
+        ``u`` (n,), ``state_next`` (2n,) and ``diag``: the diagnostics by name (``s``, ``sd``,
+        ``sigma``, ``delta``, ``Dhat``: (n,); ``rcond``: (1,)).
+    """
     a = list(active)
     k = len(a)
-    f = -Binv @ n
-    M0 = Binv[np.ix_(a, a)]
-    z, dprev = x["obs"][:k], x["obs"][k:]
+    f = -B_inv @ bias
+    M0 = B_inv[np.ix_(a, a)]
+    z, dprev = x["state"][:k], x["state"][k:]
     delta = z - x["qd"][a]
     Dhat = -g["eps0"] * delta - g["eps1"] * np.sign(delta)
     decay = np.exp(-g["phi"] * x["t"])
@@ -28,5 +48,8 @@ def law44_step(Binv: np.ndarray, n: np.ndarray, active, x: dict, g: dict) -> dic
         + np.abs(sd) ** (1 - g["eta_p"]) / (g["eta_p"] * g["k2"]) * inner
     u = np.linalg.solve(M0, v)
     z_next = z + x["dt"] * (Dhat + f[a] + M0 @ u)
-    return dict(u=u, obs_next=np.concatenate([z_next, delta]),
-                diag=np.concatenate([s, sd, sigma, delta, Dhat]))
+    S = np.linalg.inv(M0)
+    pivots = np.diag(np.linalg.cholesky(S)) ** 2  # LDLᵀ pivots of S = M0⁻¹
+    rcond = pivots.min() / np.diag(S).max() if k > 1 else 1.0
+    return dict(u=u, state_next=np.concatenate([z_next, delta]),
+                diag=dict(s=s, sd=sd, sigma=sigma, delta=delta, Dhat=Dhat, rcond=[rcond]))

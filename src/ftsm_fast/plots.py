@@ -57,18 +57,18 @@ def scenario_figures(run, out: Path) -> list[str]:
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     if sc.free:
-        axes[0].plot(tr.t, tr.cstate[:, 0], label="ĥ1")
+        axes[0].plot(tr.t, tr.state[:, 0], label="ĥ1")
         axes[0].set(ylabel="ĥ1 (rad/s²)", title=f"{sc.name}: (a) estimate of h1, (b) s1, (c) σ3")
         _legend(axes[0])
-        blocks = [(1, tr.diag[:, :m], "s1", "rad"), (2, tr.diag[:, 2 * m: 3 * m], "σ3", "rad")]
+        blocks = [(1, tr.block("s1"), "s1", "rad"), (2, tr.block("sigma3"), "σ3", "rad")]
     else:
-        delta = tr.diag[:, 3 * n: 4 * n]
+        delta = tr.block("delta")
         for k in range(n):
             axes[0].plot(tr.t, delta[:, k], label=f"δ{k + 1}")
         axes[0].set(ylabel="δ (rad/s)",
                     title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
         _legend(axes[0])
-        blocks = [(1, tr.diag[:, :n], "s", "rad"), (2, tr.diag[:, 2 * n: 3 * n], "σ2", "rad")]
+        blocks = [(1, tr.block("s"), "s", "rad"), (2, tr.block("sigma"), "σ2", "rad")]
     for row, data, label, unit in blocks:
         for k in range(data.shape[1]):
             axes[row].plot(tr.t, data[:, k], label=f"{label}, joint {idx[k] + 1}")

@@ -28,13 +28,13 @@ enum { CHECK_FINITE, CHECK_RANGE, CHECK_INTEGER };
 #include MODEL_HEADER
 
 #define MAX_INSTANCES 64
-enum { STATE_FREE, STATE_INSTANTIATED, STATE_INIT, STATE_STEP, STATE_TERMINATED, STATE_ERROR };
+enum { MODE_FREE, MODE_INSTANTIATED, MODE_INIT, MODE_STEP, MODE_TERMINATED, MODE_ERROR };
 
 typedef struct {
-  int state;
+  int mode;
   int started;
   double r[NV];
-  double obs[2 * N], obs_next[2 * N], e0[N], t;
+  double state[STATE_LEN], state_next[STATE_LEN], e0[N], t;
   const double *arg[STEP_SZ_ARG];
   double *res[STEP_SZ_RES];
   casadi_int iw[STEP_SZ_IW + 1];
@@ -51,7 +51,7 @@ static Instance *instance(fmi2Component c) {
   if (c == NULL || at < base || at >= base + sizeof POOL || (at - base) % sizeof(Instance) != 0)
     return NULL;
   Instance *s = &POOL[(at - base) / sizeof(Instance)];
-  return s->state == STATE_FREE ? NULL : s;
+  return s->mode == MODE_FREE ? NULL : s;
 }
 
 /* The message is the logger's format argument (most importers print it as is), so it must hold
@@ -87,9 +87,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     return NULL;
   for (int i = 0; i < MAX_INSTANCES; i++) {
     Instance *s = &POOL[i];
-    if (s->state != STATE_FREE) continue;
+    if (s->mode != MODE_FREE) continue;
     memset(s, 0, sizeof *s);
-    s->state = STATE_INSTANTIATED;
+    s->mode = MODE_INSTANTIATED;
     memcpy(s->r, START, sizeof START);
     if (cb) s->cb = *cb;
     snprintf(s->name, sizeof s->name, "%s", name ? name : "");
@@ -100,7 +100,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 
 void fmi2FreeInstance(fmi2Component c) {
   Instance *s = instance(c);
-  if (s) s->state = STATE_FREE;
+  if (s) s->mode = MODE_FREE;
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_on, fmi2Real tol, fmi2Real t0,
@@ -108,7 +108,7 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_on, fmi2Real tol
   (void)tol_on; (void)tol; (void)stop_on; (void)t1;
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state != STATE_INSTANTIATED) return fail(s, "fmi2SetupExperiment: not instantiated");
+  if (s->mode != MODE_INSTANTIATED) return fail(s, "fmi2SetupExperiment: not instantiated");
   if (!isfinite(t0)) return fail(s, "fmi2SetupExperiment: startTime must be finite");
   s->t = t0;
   return fmi2OK;
@@ -117,8 +117,8 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_on, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state != STATE_INSTANTIATED) return fail(s, "fmi2EnterInitializationMode: wrong state");
-  s->state = STATE_INIT;
+  if (s->mode != MODE_INSTANTIATED) return fail(s, "fmi2EnterInitializationMode: wrong state");
+  s->mode = MODE_INIT;
   return fmi2OK;
 }
 
@@ -136,7 +136,7 @@ static fmi2Status check_parameters(Instance *s) {
       snprintf(msg, sizeof msg, "parameter %s = %g is out of range %s%g, %g%s%s", NAME[i], x,
                LOW_OPEN[i] ? "(" : "[", lo, hi, HIGH_OPEN[i] ? ")" : "]",
                CHECK[i] == CHECK_INTEGER ? " (an integer)" : "");
-      s->state = STATE_ERROR;
+      s->mode = MODE_ERROR;
       return fail(s, msg);
     }
   }
@@ -146,17 +146,17 @@ static fmi2Status check_parameters(Instance *s) {
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state != STATE_INIT) return fail(s, "fmi2ExitInitializationMode: not initialising");
+  if (s->mode != MODE_INIT) return fail(s, "fmi2ExitInitializationMode: not initialising");
   if (check_parameters(s) != fmi2OK) return fmi2Error;
-  s->state = STATE_STEP;
+  s->mode = MODE_STEP;
   return fmi2OK;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state != STATE_STEP) return fail(s, "fmi2Terminate: not simulating");
-  s->state = STATE_TERMINATED;
+  if (s->mode != MODE_STEP) return fail(s, "fmi2Terminate: not simulating");
+  s->mode = MODE_TERMINATED;
   return fmi2OK;
 }
 
@@ -165,7 +165,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
   if (!s) return fmi2Error;
   memcpy(s->r, START, sizeof START);
   s->started = 0;
-  s->state = STATE_INSTANTIATED;
+  s->mode = MODE_INSTANTIATED;
   return fmi2OK;
 }
 
@@ -185,7 +185,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
   char msg[128];
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state == STATE_ERROR || s->state == STATE_TERMINATED)
+  if (s->mode == MODE_ERROR || s->mode == MODE_TERMINATED)
     return fail(s, "fmi2SetReal: instance terminated or in error");
   if (n && (!vr || !v)) return fail(s, "fmi2SetReal: NULL array");
   for (size_t i = 0; i < n; i++) {
@@ -194,7 +194,7 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
       snprintf(msg, sizeof msg, "fmi2SetReal: %s is an output and cannot be set", NAME[vr[i]]);
       return fail(s, msg);
     }
-    if (CAUSALITY[vr[i]] == CAUSALITY_PARAMETER && s->state == STATE_STEP) {
+    if (CAUSALITY[vr[i]] == CAUSALITY_PARAMETER && s->mode == MODE_STEP) {
       snprintf(msg, sizeof msg, "fmi2SetReal: %s is a fixed parameter; set it before"
                " fmi2ExitInitializationMode", NAME[vr[i]]);
       return fail(s, msg);
@@ -214,36 +214,36 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
   (void)no_prior;
   Instance *s = instance(c);
   if (!s) return fmi2Error;
-  if (s->state != STATE_STEP) return fail(s, "fmi2DoStep: not initialised (or terminated)");
+  if (s->mode != MODE_STEP) return fail(s, "fmi2DoStep: not initialised (or terminated)");
   if (!isfinite(t) || !(h > 0.0) || !isfinite(h))
     return fail(s, "fmi2DoStep: currentCommunicationPoint must be finite and the step size > 0");
   double dt = h, fault = 0.0;
   if (!s->started) {
     if (!inputs_finite(s)) { /* e(0) and z(0) would be NaN forever: wait for a finite sample */
       for (int i = 0; i < N; i++) s->r[VR_U + i] = 0.0;
-      for (int i = 0; i < 5 * N; i++) s->r[VR_DIAG + i] = 0.0;
+      for (int i = 0; i < DIAG_LEN; i++) s->r[VR_DIAG + i] = 0.0;
       s->r[VR_FAULT] = FAULT_NONFINITE_INPUT;
       s->t = t + h;
       return fmi2OK;
     }
     for (int i = 0; i < N; i++) {
       s->e0[i] = s->r[VR_Q + ACTIVE[i]] - s->r[VR_QREF + i];
-      s->obs[i] = s->r[VR_QD + ACTIVE[i]] + s->r[VR_DELTA0 + i];
-      s->obs[N + i] = 0.0;
+      s->state[i] = s->r[VR_QD + ACTIVE[i]] + s->r[VR_DELTA0 + i];
+      s->state[N + i] = 0.0;
     }
     s->started = 1;
   }
-  s->arg[0] = &t; s->arg[1] = s->r + VR_Q; s->arg[2] = s->r + VR_QD; s->arg[3] = s->obs;
+  s->arg[0] = &t; s->arg[1] = s->r + VR_Q; s->arg[2] = s->r + VR_QD; s->arg[3] = s->state;
   s->arg[4] = s->r + VR_QREF; s->arg[5] = s->r + VR_QDREF; s->arg[6] = s->r + VR_QDDREF;
   s->arg[7] = s->e0; s->arg[8] = s->r + VR_GAINS; s->arg[9] = s->r + VR_PARAMS;
   s->arg[10] = &dt;
-  s->res[0] = s->r + VR_U; s->res[1] = s->obs_next; s->res[2] = s->r + VR_DIAG; s->res[3] = &fault;
+  s->res[0] = s->r + VR_U; s->res[1] = s->state_next; s->res[2] = s->r + VR_DIAG; s->res[3] = &fault;
   if (STEP(s->arg, s->res, s->iw, s->w, 0)) {
-    s->state = STATE_ERROR;
+    s->mode = MODE_ERROR;
     return fail(s, "fmi2DoStep: the generated step failed");
   }
   s->r[VR_FAULT] = fault;
-  memcpy(s->obs, s->obs_next, sizeof s->obs);
+  memcpy(s->state, s->state_next, sizeof s->state);
   s->t = t + h;
   return fmi2OK;
 }

@@ -1,0 +1,92 @@
+"""``reproduce``: the paper's three runs and the studies beyond them, their figures,
+``summary.json`` and the README's Markdown tables."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ftsm_fast.experiments import run_scenario
+from ftsm_fast.metrics import BAND, measure
+from ftsm_fast.scenarios import DEFAULTS, SCENARIOS
+
+#: The extra studies of ``reproduce`` beyond the paper's three runs: (label, scenario, kwargs).
+STUDIES = {
+    "chattering": [(sw, name, {"switching": sw}) for name in ("A1", "A2")
+                   for sw in ("sat", "tanh", "implicit")],
+    "baselines": [(ctrl, name, {"controller": ctrl}) for name in ("A1", "A2")
+                  for ctrl in ("baseline_smc", "baseline_ctc")],
+    "plants": [(f"{plant}/{ctrl}", name, {"plant": plant, "controller": ctrl})
+               for name in ("A1", "A2")
+               for plant, ctrl in (("locked", "step"), ("locked", "step_locked"),
+                                   ("paper", "step_locked"))],
+}
+
+
+def reproduce(out_dir, progress=print, duration: float | None = None) -> dict:
+    """Run the three scenarios and the studies, write figures and ``summary.json``."""
+    from ftsm_fast import plots
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary: dict = {"settings": dict(DEFAULTS, band=BAND, duration=duration or
+                                      DEFAULTS["duration"]),
+                     "scenarios": {}, **{k: {} for k in STUDIES}}
+    main_runs = {}
+    total = 3 + sum(len(v) for v in STUDIES.values())
+    done = 0
+    for name in SCENARIOS:
+        done += 1
+        progress(f"[{done}/{total}] scenario {name}")
+        run = run_scenario(name, duration=duration)
+        main_runs[name] = run
+        summary["scenarios"][name] = dict(measure(run), settings=run.settings,
+                                          figures=plots.scenario_figures(run, out))
+    for study, items in STUDIES.items():
+        for label, name, kwargs in items:
+            done += 1
+            progress(f"[{done}/{total}] {study}: {name} {label}")
+            run = run_scenario(name, duration=duration, **kwargs)
+            summary[study].setdefault(name, {})[label] = measure(run)
+            if study == "chattering" and label == "implicit":
+                summary[study][name]["figure"] = plots.chattering_figure(
+                    main_runs[name], run, out)
+    for name in ("A1", "A2"):
+        summary["chattering"][name]["sign"] = {
+            k: summary["scenarios"][name][k] for k in
+            ("t_reach", "rms_error", "max_abs_u", "u_total_variation", "sigma_rms_late")}
+        summary["baselines"][name]["step"] = summary["chattering"][name]["sign"]
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
+    return summary
+
+
+def _fmt(x, spec=".3g") -> str:
+    if x is None:
+        return "—"
+    if isinstance(x, list):
+        return ", ".join(format(v, spec) for v in x)
+    return format(x, spec)
+
+
+def summary_table(summary: dict) -> str:
+    """Markdown tables of a ``reproduce`` summary."""
+    lines = ["| scenario | t_bound (ours / paper) s | t_reach s | RMS error, 2nd half (rad) |"
+             " max abs u (N·m) | total variation of u |", "|---|---|---|---|---|---|"]
+    for name, r in summary["scenarios"].items():
+        bound = "—" if r["t_bound"] is None else f"{r['t_bound']:.3f} / {r['t_bound_paper']}"
+        lines.append(f"| {name} | {bound} | {_fmt(r['t_reach'], '.4f')} | "
+                     f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
+                     f"{_fmt(r['u_total_variation'], '.3g')} |")
+    for study, title in (("chattering", "switching"), ("baselines", "controller"),
+                         ("plants", "plant/controller")):
+        lines += ["", f"| scenario | {title} | t_reach s | RMS error (rad) | max abs u |"
+                  " total variation of u | RMS σ, 2nd half |", "|---|---|---|---|---|---|---|"]
+        for name, rows in summary[study].items():
+            for label, r in rows.items():
+                if not isinstance(r, dict):
+                    continue
+                lines.append(f"| {name} | {label} | {_fmt(r['t_reach'], '.4f')} | "
+                             f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
+                             f"{_fmt(r['u_total_variation'], '.3g')} | "
+                             f"{_fmt(r['sigma_rms_late'], '.2g')} |")
+    return "\n".join(lines)
