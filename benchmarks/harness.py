@@ -62,6 +62,68 @@ def check(variant_objs, x) -> dict:
     return errors
 
 
+def time_variants(objs: dict, x, rounds: int, counts: dict[str, int], progress) -> dict:
+    """Per-call latency statistics of every variant, timed interleaved in rounds."""
+    lat: dict[str, list] = {k: [] for k in objs}
+    for r in range(rounds):
+        progress(f"timing round {r + 1}/{rounds} (interleaved)")
+        for name, v in objs.items():
+            lat[name].append(v.run(x, counts[name])[0])
+    return {k: summarize(np.concatenate(v)) for k, v in lat.items()}
+
+
+def pinocchio_cpp(peer, samples: int, progress) -> dict | None:
+    """Pinocchio's C++ computeMinverse + nonLinearEffects on arm3 (no law), or None unbuilt."""
+    if peer is None:
+        progress("pinocchio_cpp skipped: no cached build of benchmarks/csrc/pin_peer.cpp "
+                 "(--quick never compiles it; a full run does, ~100 s) or no pin headers")
+        return None
+    import subprocess
+
+    model = load_model("arm3")
+    out = subprocess.run([str(peer), str(samples), str(model.m),
+                          *map(repr, model.params.tolist())],
+                         capture_output=True, text=True, check=True).stdout
+    vals = dict(line.split() for line in out.splitlines())
+    return {"median_ns": float(vals["minv_nle_ns"]), "p99_ns": None, "p999_ns": None,
+            "max_ns": None, "note": "computeMinverse + nonLinearEffects only (no law), "
+                                    "median of per-sample steady_clock timings"}
+
+
+def step_section(stats: dict, errors: dict) -> dict:
+    """The step's timings against its lower bound, the entry check's cost and the ratios."""
+    costs = lower_bound.op_costs()
+    ops = load_model("arm3").manifest["kernels"]["step"]["ops"]
+    bound = lower_bound.bound_ns(ops, costs)
+    base = stats["numba_py"]["median_ns"]
+    return {
+        "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
+        "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
+        "measured_over_bound": {k: stats[k]["median_ns"] / bound for k in ("numba_loop", "c_loop")},
+        # what the entry length check costs: checked minus unchecked, same loop, same run
+        "size_check_ns": stats["numba_loop"]["median_ns"]
+        - stats["numba_loop_unchecked"]["median_ns"],
+        "variants": stats,
+        "median_over_numba_py": {k: v["median_ns"] / base for k, v in stats.items()
+                                 if v is not None},
+        "correctness_max_rel_error": errors,
+    }
+
+
+def closed_loop_section() -> dict:
+    """10 s of A1 at 10 kHz, best of 3 after a warm-up (plant RK4 and recording included)."""
+    from ftsm_fast.experiments import run_scenario
+
+    run_scenario("A1", duration=0.1)
+    best = np.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run_scenario("A1")
+        best = min(best, time.perf_counter() - t0)
+    return {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0, "wall_s": best,
+            "ns_per_sample": best / 1e5 * 1e9}
+
+
 def run(quick: bool, progress=print, rounds: int | None = None,
         counts: dict[str, int] | None = None, scaling_ms=None, closed_loop: bool = True) -> dict:
     """The whole benchmark; ``counts``/``rounds``/``scaling_ms`` override the sizes (tests)."""
@@ -70,68 +132,20 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     progress("checking every variant against the generated step")
     objs = {V.name: V() for V in variants.ALL}
     errors = check(objs, x)
-    rounds = rounds or (5 if quick else 10)
     counts = counts or {k: v[0 if quick else 1] for k, v in COUNTS.items()}
-    lat: dict[str, list] = {k: [] for k in objs}
-    for r in range(rounds):
-        progress(f"timing round {r + 1}/{rounds} (interleaved)")
-        for name, v in objs.items():
-            lat[name].append(v.run(x, counts[name])[0])
-    stats = {k: summarize(np.concatenate(v)) for k, v in lat.items()}
+    stats = time_variants(objs, x, rounds or (5 if quick else 10), counts, progress)
     peer = cbuild.pinocchio_peer(allow_compile=not quick)
-    if peer is None:
-        progress("pinocchio_cpp skipped: no cached build of benchmarks/csrc/pin_peer.cpp "
-                 "(--quick never compiles it; a full run does, ~100 s) or no pin headers")
-        stats["pinocchio_cpp"] = None
-    else:
-        import subprocess
-
-        model = load_model("arm3")
-        out = subprocess.run([str(peer), str(100_000 if not quick else 20_000), "3",
-                              *map(repr, model.params.tolist())],
-                             capture_output=True, text=True, check=True).stdout
-        vals = dict(line.split() for line in out.splitlines())
-        stats["pinocchio_cpp"] = {"median_ns": float(vals["minv_nle_ns"]), "p99_ns": None,
-                                  "p999_ns": None, "max_ns": None,
-                                  "note": "computeMinverse + nonLinearEffects only (no law), "
-                                          "median of per-sample steady_clock timings"}
-    costs = lower_bound.op_costs()
-    ops = load_model("arm3").manifest["kernels"]["step"]["ops"]
-    bound = lower_bound.bound_ns(ops, costs)
-    base = stats["numba_py"]["median_ns"]
-    ratios = {k: v["median_ns"] / base for k, v in stats.items() if v is not None}
+    stats["pinocchio_cpp"] = pinocchio_cpp(peer, 20_000 if quick else 100_000, progress)
     result = {
         "machine": machine(),
         "command": "python -m benchmarks" + (" --quick" if quick else ""),
-        "step": {
-            "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
-            "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
-            "measured_over_bound": {k: stats[k]["median_ns"] / bound
-                                    for k in ("numba_loop", "c_loop")},
-            # what the entry length check costs: checked minus unchecked, same loop, same run
-            "size_check_ns": stats["numba_loop"]["median_ns"]
-            - stats["numba_loop_unchecked"]["median_ns"],
-            "variants": stats, "median_over_numba_py": ratios,
-            "correctness_max_rel_error": errors,
-        },
+        "step": step_section(stats, errors),
         "real_time": {k: stats[k] for k in ("numba_loop", "c_loop", "numba_py")},
     }
-    progress("scaling m = 2…6" if not quick else "scaling m = 2…4")
     ms = scaling_ms or ((2, 3, 4) if quick else (2, 3, 4, 5, 6))
+    progress(f"scaling m = {ms[0]}…{ms[-1]}")
     result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
-    if closed_loop:
-        from ftsm_fast.experiments import run_scenario
-
-        run_scenario("A1", duration=0.1)
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            run_scenario("A1")
-            best = min(best, time.perf_counter() - t0)
-        result["closed_loop"] = {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0,
-                                 "wall_s": best, "ns_per_sample": best / 1e5 * 1e9}
-    else:
-        result["closed_loop"] = None
+    result["closed_loop"] = closed_loop_section() if closed_loop else None
     result["wall_s"] = time.perf_counter() - t_start
     return result
 

@@ -6,8 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftsm_fast import load_model
-from ftsm_fast.experiments import run_scenario
+from ftsm_fast.experiments import run_scenario, scenario_gains
 
 ORDER = ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "params", "dt")
 
@@ -50,14 +49,11 @@ class Inputs:
 def recorded_inputs(duration: float = 1.0) -> Inputs:
     """Samples of A1 after t = 0: the observer converging, then sliding (both regimes)."""
     run = run_scenario("A1", duration=duration)
-    tr, sc = run.traj, run.scenario
-    amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
-    arg = omega[None, :] * tr.t[:, None] + phase[None, :]
-    model = load_model("arm3")
-    names = tuple(model.controllers["step"]["gain_vector"])
+    tr, sc, model = run.traj, run.scenario, run.model
+    q_ref, qd_ref, qdd_ref = sc.reference(tr.t)
+    gains, _ = scenario_gains(model, run.controller, sc)
     return Inputs(
-        t=tr.t.copy(), q=tr.q.copy(), qd=tr.qd.copy(), q_ref=amp * np.sin(arg) + offset,
-        qd_ref=amp * omega * np.cos(arg), qdd_ref=-amp * omega**2 * np.sin(arg),
-        e0=np.array(sc.q0)[:2] - (amp * np.sin(phase) + offset),
-        gains=np.array([run.settings["gains"][k] for k in names]), params=model.params.copy(),
-        dt=1.0 / run.settings["rate"], state0=tr.state[0].copy(), gain_names=names)
+        t=tr.t.copy(), q=tr.q.copy(), qd=tr.qd.copy(), q_ref=q_ref, qd_ref=qd_ref,
+        qdd_ref=qdd_ref, e0=np.array(sc.q0)[list(model.active)] - sc.reference(0.0)[0],
+        gains=gains, params=model.params.copy(), dt=1.0 / run.settings["rate"],
+        state0=tr.state[0].copy(), gain_names=tuple(model.controllers["step"]["gain_vector"]))

@@ -27,9 +27,9 @@ def _check_paper(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from codegen.build import build, check
+    from codegen.build import build, check, default_root
 
-    root = args.out or "generated"
+    root = args.out or default_root()
     if args.check:
         stale = check(args.model, args.out)
         if stale:
@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model", default=None,
                    help="embedded model name or path to a .toml (default arm3; with --check:"
                         " every model in the output root)")
-    p.add_argument("--out", default=None, help="output root (default: generated/)")
+    p.add_argument("--out", default=None,
+                   help="output root (default: generated/ in a source checkout, else ./models)")
     p.add_argument("--check", action="store_true",
                    help="rebuild into a temporary folder; exit 1 if the output root is stale")
     p.add_argument("--replace", action="store_true",

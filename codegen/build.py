@@ -33,6 +33,16 @@ from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
 REPO = Path(__file__).resolve().parent.parent
 GENERATED = REPO / "generated"
 CODEGEN = Path(__file__).resolve().parent
+#: Where an installed generator (not a source checkout) writes without --out: the working folder.
+USER_MODELS = "models"
+
+
+def default_root() -> Path:
+    """generated/ in a source checkout (the committed, built-in models); elsewhere (an installed
+    generator) ./models in the working folder, never into the installed package."""
+    if (REPO / "pyproject.toml").is_file() and GENERATED.is_dir():
+        return GENERATED
+    return Path.cwd() / USER_MODELS
 PACKAGE_INIT = '"""Committed output of `python -m codegen build` (ftsm_fast.generated)."""\n'
 MANIFEST = "manifest.json"
 
@@ -136,7 +146,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     start = time.perf_counter()
     spec = load_spec(model)  # an embedded name, or a .toml path (relative to the working folder)
     source = _source_ref(model)
-    root = Path(out) if out else GENERATED
+    root = Path(out) if out else default_root()
     target = root / spec.name
     _refuse_shadowing(spec, source, target, replace)
     root.mkdir(parents=True, exist_ok=True)
@@ -190,7 +200,7 @@ def check(model: str | Path | None = None, out: str | Path | None = None) -> lis
     With no model, every model found in the root is rebuilt from the source its manifest
     records (``arm3`` when there is none). Missing, extra and changed files are all reported.
     """
-    root = Path(out) if out else GENERATED
+    root = Path(out) if out else default_root()
     if model is not None:
         sources = [model]
     else:

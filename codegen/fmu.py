@@ -21,7 +21,6 @@ from xml.sax.saxutils import quoteattr
 from ftsm_fast.loader import model_folder, read_manifest
 from ftsm_fast.spec import GLOBAL_FIELDS, load_spec
 
-REPO = Path(__file__).resolve().parent.parent
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
 
 
@@ -190,7 +189,7 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
     guid = f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
     config = config_header(name, guid, manifest, vs)
     ident = f"{name}_controller"
-    out_dir = Path(out) if out else REPO / "build" / "fmu"
+    out_dir = Path(out) if out else Path.cwd() / "build" / "fmu"
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)

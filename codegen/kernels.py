@@ -138,7 +138,7 @@ class KernelBuilder:
         if qd_used is not None:
             sub.update(dict(zip(self.model.qd, qd_used, strict=True)))
         B = chain.matrix("b", self.model.B.xreplace(sub))
-        nb = sp.Matrix([chain.let(f"n{i}", self.model.n[i].xreplace(sub)) for i in range(self.m)])
+        nb = chain.vector("n", [self.model.bias[i].xreplace(sub) for i in range(self.m)])
         L, D = ldl(chain, B, "B")
         return B, nb, L, D
 
@@ -178,7 +178,7 @@ class KernelBuilder:
                           [("out", flat(model.C.xreplace(sub)))]))
         out.append(Kernel("gravity", "g(q).", qp, [("out", list(model.g.xreplace(sub)))]))
         out.append(Kernel("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp,
-                          [("out", list(model.n.xreplace(sub)))]))
+                          [("out", list(model.bias.xreplace(sub)))]))
         c = Chain("_")
         _, nb, L, D = self._dynamics(c)
         out.append(Kernel("f", "f(q, q̇) = −B⁻¹ n (eq. 6).", qqp,

@@ -19,11 +19,13 @@ from ftsm_fast.spec import LINK_FIELDS, ArmSpec
 
 @dataclass
 class ArmModel:
-    """Symbolic model of an :class:`~codegen.spec.ArmSpec`.
+    """Symbolic model of an :class:`~ftsm_fast.spec.ArmSpec`.
 
     Attributes hold SymPy objects: joint positions ``q`` and velocities ``qd`` (m×1), the parameter
-    symbols ``params`` (flattened order), ``B`` (inertia, eq. 1), ``C`` (Christoffel Coriolis
-    matrix), ``g`` (gravity), ``n = C q̇ + g`` (eq. 4), and kinetic/potential energy ``T``, ``U``.
+    symbols ``params`` (flattened order), ``B`` (inertia, eq. 1, m×m), ``C`` (Christoffel Coriolis
+    matrix, m×m), ``g`` (gravity, m×1), ``bias`` = n(q, q̇) = C q̇ + g (eq. 4, m×1), and the kinetic
+    and potential energy ``T``, ``U``. (The paper's n is also the number of active joints; here
+    that is ``len(spec.active)``.)
     """
 
     spec: ArmSpec
@@ -35,10 +37,10 @@ class ArmModel:
     B: sp.Matrix
     C: sp.Matrix
     g: sp.Matrix
-    n: sp.Matrix = field(init=False)
+    bias: sp.Matrix = field(init=False)
 
     def __post_init__(self) -> None:
-        self.n = (self.C * self.qd + self.g).applyfunc(sp.expand)
+        self.bias = (self.C * self.qd + self.g).applyfunc(sp.expand)
 
     @property
     def m(self) -> int:
@@ -47,11 +49,6 @@ class ArmModel:
     def p(self, name: str) -> sp.Symbol:
         """Parameter symbol by flattened name, e.g. ``"m_l2"`` or ``"g0"``."""
         return self.params[self.spec.param_names.index(name)]
-
-    @property
-    def friction_symbols(self) -> tuple[sp.Symbol, sp.Symbol]:
-        """(f_s, f_d): friction is kept out of n and enters the disturbance (eq. 6)."""
-        return self.p("f_s"), self.p("f_d")
 
     def blocks(self, Binv: sp.Matrix) -> dict[str, sp.Matrix]:
         """M0, M1, M2, M3 of B⁻¹ (eqs. 7–8) and M′ (eq. 51) for the spec's active/passive split.

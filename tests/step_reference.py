@@ -29,7 +29,7 @@ def symbolic_dynamics(model_sym, params):
     """(q, qd) → (B, n) by lambdify of the symbolic model (direct SymPy evaluation)."""
     vals = dict(zip(model_sym.params, params, strict=True))
     syms = list(model_sym.q) + list(model_sym.qd)
-    fn = sp.lambdify(syms, [model_sym.B.subs(vals), model_sym.n.subs(vals)], "numpy")
+    fn = sp.lambdify(syms, [model_sym.B.subs(vals), model_sym.bias.subs(vals)], "numpy")
 
     def evaluate(q, qd):
         B, nb = fn(*q, *qd)

@@ -35,7 +35,7 @@ def models():
 def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
     syms = list(arm3_symbolic.q) + list(arm3_symbolic.qd) + list(arm3_symbolic.params)
     exprs = {"mass_matrix": arm3_symbolic.B, "coriolis": arm3_symbolic.C,
-             "gravity": arm3_symbolic.g, "bias": arm3_symbolic.n}
+             "gravity": arm3_symbolic.g, "bias": arm3_symbolic.bias}
     fns = {k: sp.lambdify(syms, v, "numpy") for k, v in exprs.items()}
     for _ in range(5):
         p = random_params(rng, 3)

@@ -47,7 +47,7 @@ def symbolic_B_n(m, params):
     model = derive(uniform_spec(m))
     vals = {s: params[str(s)] for s in model.params}
     syms = list(model.q) + list(model.qd)
-    return sp.lambdify(syms, [model.B.subs(vals), model.n.subs(vals)], "numpy")
+    return sp.lambdify(syms, [model.B.subs(vals), model.bias.subs(vals)], "numpy")
 
 
 def cases(rng):

@@ -141,6 +141,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, SpecError, GainError, SimulationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as exc:  # an optional engine (MuJoCo) that is not installed
+        print(f"error: this command needs the package '{exc.name}', which is not installed"
+              f" (pip install {exc.name})", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftsm_fast.spec import SpecError
+from ftsm_fast.spec import LINK_FIELDS, SpecError
 
 
 def _links(m: int, names: tuple[str, ...], values) -> list[dict[str, float]]:
     p = dict(zip(names, (float(v) for v in values), strict=True))
     links = []
     for i in range(1, m + 1):
-        link = {f: p[f"{f}{i}"] for f in ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")}
+        link = {f: p[f"{f}{i}"] for f in LINK_FIELDS}
         if link["k_r"] != 1.0:
             raise SpecError(
                 f"params: k_r{i} = {link['k_r']!r}; rigid-body engines can only represent"

@@ -11,7 +11,14 @@ import numpy as np
 
 from ftsm_fast.gains import GainError, gain_vector, named_gains
 from ftsm_fast.loader import Model, load_model
-from ftsm_fast.scenarios import SCENARIOS, SWITCHING, Scenario, run_settings, unknown_scenario
+from ftsm_fast.scenarios import (
+    SCENARIOS,
+    SWITCHING,
+    Scenario,
+    initial_state,
+    run_settings,
+    unknown_scenario,
+)
 from ftsm_fast.sim import Trajectory, simulate_loop
 from ftsm_fast.spec import validate_params
 
@@ -92,15 +99,10 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     gains, named = scenario_gains(ctrl_model, controller, sc, {"width": width,
                                                                "delta_dot_mode": delta_dot_mode})
     n = ctrl_model.n
-    if sc.free:
-        c0 = np.array([sc.h1_0])
-        ref_idx = list(range(ctrl_model.m))
-    else:
-        qd_a = np.array(sc.qd0)[list(ctrl_model.active)]
-        c0 = np.concatenate([qd_a + np.array(sc.delta0), np.zeros(n)])  # z(0) = q̇(0) + δ(0)
-        ref_idx = list(ctrl_model.active)
+    c0 = initial_state(sc, ctrl_model.active)
+    ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
     traj = simulate_loop(ctrl_model, controller, plant, q0=sc.q0, qd0=sc.qd0, c0=c0,
-                         ref_idx=ref_idx, ref=np.array(sc.ref, dtype=float).T, tau=sc.tau,
+                         ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau,
                          gains=gains, plant_params=plant_params, **settings)
     settings.update(controller=controller, plant=plant, gains=named, plant_scale=scale,
                     initial_state={"q": list(sc.q0), "qd": list(sc.qd0),

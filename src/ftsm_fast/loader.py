@@ -98,6 +98,15 @@ def _import_user_model(folder: Path, name: str):
     return pkg
 
 
+def _casadi():
+    try:
+        import casadi
+    except ModuleNotFoundError:
+        raise ModelError("backend='casadi' needs CasADi: pip install 'ftsm-fast[casadi]'"
+                         ) from None
+    return casadi
+
+
 def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
     """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
     naming the argument, the expected shape and what was given."""
@@ -183,6 +192,8 @@ class Model:
     def __init__(self, model: str | Path, backend: str, params: dict[str, float] | None) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if backend == "casadi":
+            _casadi()
         self.folder, self.builtin = model_folder(model)
         self.manifest: dict[str, Any] = read_manifest(self.folder)
         self.name, self.backend = self.manifest["model"], backend
@@ -231,7 +242,7 @@ class Model:
     def casadi_function(self, kernel: str):
         """The saved ``casadi.Function`` of ``kernel``, unchecked: CasADi's own argument rules
         apply (a scalar broadcasts, an empty array reads as zeros). :meth:`kernel` checks."""
-        import casadi
+        casadi = _casadi()
 
         self.arguments(kernel)
         cache = self.__dict__.setdefault("_functions", {})

@@ -15,10 +15,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftsm_fast.closed_loop import load, reference
 from ftsm_fast.engines import mujoco_xml
 from ftsm_fast.experiments import Run, scenario_gains
 from ftsm_fast.loader import load_model
-from ftsm_fast.scenarios import SCENARIOS, run_settings, unknown_scenario
+from ftsm_fast.scenarios import SCENARIOS, initial_state, run_settings, unknown_scenario
 
 
 @dataclass
@@ -60,12 +61,12 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     data.qvel[:] = 0.0
     step = getattr(model.kernels, controller)
     ref_idx = list(range(model.m)) if sc.free else list(model.active)
-    amp, omega, phase, offset = (np.array(c) for c in zip(*sc.ref, strict=True))
-    e0 = np.array(sc.q0)[ref_idx] - (amp * np.sin(phase) + offset)
+    table, tau = sc.ref_table, np.array(sc.tau, dtype=float)
+    e0 = np.array(sc.q0)[ref_idx] - sc.reference(0.0)[0]  # e(0) = q(0) − q_d(0)
     n = model.n
-    c = np.array([sc.h1_0]) if sc.free else np.concatenate(
-        [np.array(sc.qd0)[list(model.active)] + np.array(sc.delta0), np.zeros(n)])
+    c = initial_state(sc, model.active)
     c_next = c.copy()
+    qr, qdr, qddr = np.zeros(len(ref_idx)), np.zeros(len(ref_idx)), np.zeros(len(ref_idx))
     u = np.zeros(n)
     diag = np.zeros(sum(size for _, size in model.controllers[controller]["diag"]))
     fault = np.zeros(1, dtype=np.int64)
@@ -78,15 +79,13 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     for k in range(steps):
         t = k * dt
         q[joints], qd[joints] = data.qpos, data.qvel
-        arg = omega * t + phase
-        qr, qdr = amp * np.sin(arg) + offset, amp * omega * np.cos(arg)
-        qddr = -amp * omega**2 * np.sin(arg)
+        reference(t, table, qr, qdr, qddr)
         step(t, q, qd, c, qr, qdr, qddr, e0, gains, model.params, dt, u, c_next, diag, fault)
         if fault[0]:
             raise RuntimeError(f"controller fault {int(fault[0])} at t = {t:g} s in MuJoCo")
         c[:] = c_next
         rec["t"][k], rec["q"][k], rec["qd"][k], rec["q_ref"][k], rec["u"][k] = t, q, qd, qr, u
-        tau1 = sc.tau[0] * np.cos(sc.tau[1] * t) + sc.tau[2]
+        tau1 = load(tau, t)
         data.ctrl[:] = u
         data.qfrc_applied[:] = -(p["f_s"] * np.sign(data.qvel) + tau1)
         if k % 100 == 0:  # MuJoCo's inertia against ours on the joints MuJoCo has

@@ -81,11 +81,22 @@ class Scenario:
     def qd0(self) -> tuple[float, ...]:
         return (0.0,) * len(self.q0)  # all scenarios start at rest
 
-    def reference(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(q_d, q̇_d) at time t."""
-        amp, omega, phase, offset = (np.array(c) for c in zip(*self.ref, strict=True))
-        arg = omega * t + phase
-        return amp * np.sin(arg) + offset, amp * omega * np.cos(arg)
+    @property
+    def ref_table(self) -> np.ndarray:
+        """The reference as the closed loop takes it: shape (4, R), rows amp, ω, phase, offset."""
+        return np.array(self.ref, dtype=float).T
+
+    def reference(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, q̇_d, q̈_d) at time t (float: shapes (R,)) or times t (shape (N,): (N, R)),
+        computed by the closed loop's own :func:`ftsm_fast.closed_loop.reference`."""
+        from ftsm_fast.closed_loop import reference
+
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((3, times.size, len(self.ref)))
+        table = self.ref_table
+        for k, tk in enumerate(times):
+            reference(tk, table, out[0, k], out[1, k], out[2, k])
+        return tuple(o if np.ndim(t) else o[0] for o in out)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -101,6 +112,15 @@ SCENARIOS: dict[str, Scenario] = {
 
 def unknown_scenario(name: str) -> KeyError:
     return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+
+
+def initial_state(sc: Scenario, active: tuple[int, ...]) -> np.ndarray:
+    """The controller state at t = 0: [z(0), δ_prev] = [q̇_a(0) + δ(0), 0] for the braked laws
+    (shape (2n,)), [ĥ1(0)] for law 58 (shape (1,))."""
+    if sc.free:
+        return np.array([sc.h1_0])
+    qd_a = np.array(sc.qd0)[list(active)]
+    return np.concatenate([qd_a + np.array(sc.delta0), np.zeros(len(active))])
 
 
 def initial_manifold(sc: Scenario, active: tuple[int, ...],
