@@ -11,14 +11,19 @@ from ftsm_fast.cli import output_file
 from ftsm_fast.cli import run as run_cli
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (output files checked before the run)."""
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     parser.add_argument("--quick", action="store_true", help="small counts, m ≤ 4 (< ~60 s)")
     parser.add_argument("--json", default=None, type=output_file,
                         help="write the results as JSON (folder checked before the run)")
     parser.add_argument("--md", default=None, type=output_file,
                         help="write the markdown tables")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         res = run(args.quick, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
     except IncorrectVariant as exc:

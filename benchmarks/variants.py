@@ -1,8 +1,9 @@
 """The ways to compute one observer + controller sample, each with a correctness run and a timer.
 
-Every variant implements ``run(inputs, count, timed) -> (latencies_ns, u, state_next)``: ``count``
-samples with the observer state fed back; latencies are per call (None where only a batch time
-exists). Inputs are prepared outside the timed region; outputs are what the next call needs.
+Every variant implements ``run(inputs, count) -> (latencies_ns, u, state_next)``: ``count``
+samples with the controller state fed back; latencies (int64, shape (count,)) are per call, u
+and state_next of shape (k, n) and (k, 2n) for the samples it keeps. Inputs are prepared outside
+the timed region; outputs are what the next call needs.
 """
 
 from __future__ import annotations

@@ -51,7 +51,8 @@ def _fmu(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser."""
     parser = argparse.ArgumentParser(prog="python -m codegen", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("check-paper", help="compare the paper's printed b/h/g with the derivation")
@@ -69,11 +70,16 @@ def main(argv: list[str] | None = None) -> int:
                    help="allow replacing a model of the same name built from another file")
     p.set_defaults(func=_build)
     p = sub.add_parser("fmu", help="package the generated C controller as an FMI 2.0 CS FMU")
-    p.add_argument("--model", default="arm3", help="a model built into generated/")
+    p.add_argument("--model", default="arm3",
+                   help="a built model: a built-in name or a model folder (ROOT/<name>)")
     p.add_argument("--out", default=None, type=output_folder,
                    help="output folder (default: build/fmu/)")
     p.set_defaults(func=_fmu)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except SpecError as exc:

@@ -1,22 +1,99 @@
-"""The README's errata table is the current output of `python -m codegen check-paper`, and its
-test command is the one .ci/run runs."""
+"""The README says what the code does: its tables are the commands' outputs (from committed files
+and registry data only, so no machine's rounding enters), every Python block runs, every command
+it shows parses, and its test command is the one .ci/run runs."""
 
 from __future__ import annotations
 
+import json
+import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parent.parent
+README = (REPO / "README.md").read_text()
+
+
+def blocks(language: str) -> list[str]:
+    return re.findall(rf"```{language}\n(.*?)```", README, flags=re.S)
 
 
 def test_readme_errata_table_is_the_commands_output():
     table = subprocess.run([sys.executable, "-m", "codegen", "check-paper"], cwd=REPO,
                            capture_output=True, text=True, check=True).stdout.strip()
-    assert table in (REPO / "README.md").read_text()
+    assert table in README
+
+
+def test_readme_section_iv_tables_are_the_committed_summary():
+    from ftsm_fast.reproduce import summary_table
+
+    summary = json.loads((REPO / "docs" / "figures" / "summary.json").read_text())
+    assert summary_table(summary) in README
+
+
+def test_readme_benchmark_tables_are_the_committed_results():
+    tables = (REPO / "docs" / "benchmarks.md").read_text().strip()
+    assert tables in README
+
+
+def test_readme_gain_tables_are_the_registry():
+    from ftsm_fast import load_model
+    from ftsm_fast.gains import gain_table
+
+    arm = load_model("arm3")
+    for kernel in ("step", "step_free"):
+        assert gain_table(arm, kernel) in README, kernel
+
+
+@pytest.mark.parametrize("index", range(len(blocks("python"))))
+def test_readme_python_block_runs(index, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exec(compile(blocks("python")[index], f"README python block {index + 1}", "exec"), {})
+
+
+def commands() -> list[str]:
+    """Every `python -m …` the README shows, in code blocks and in inline code."""
+    found = []
+    for block in blocks("bash"):
+        for line in block.splitlines():
+            for part in line.split("#")[0].split("&&"):
+                if part.strip().startswith("python -m"):
+                    found.append(part.strip())
+    found += [c for c in re.findall(r"`(python -m [^`]+)`", README)]
+    # usage lines (placeholders such as DIR or [--out ROOT]) are syntax, not commands
+    placeholder = re.compile(r"\b[A-Z]{3,}\b|\[|\||…")
+    return sorted({c for c in found if not placeholder.search(c)})
+
+
+PARSERS = {"ftsm_fast": "ftsm_fast.__main__", "codegen": "codegen.__main__",
+           "benchmarks": "benchmarks.__main__"}
+
+
+@pytest.mark.parametrize("command", commands())
+def test_readme_command_parses(command, tmp_path, monkeypatch):
+    import importlib
+
+    words = shlex.split(command)
+    words = words[:words.index(">")] if ">" in words else words
+    module = words[2]
+    if module == "pytest":
+        return  # the test command itself: test_ci_runs_the_readme_test_command
+    monkeypatch.chdir(tmp_path)  # --out folders are created (and checked) at parse time
+    importlib.import_module(PARSERS[module]).build_parser().parse_args(words[3:])
+
+
+def test_readme_files_and_folders_it_names_exist():
+    for path in re.findall(r"`((?:src|codegen|generated|examples|benchmarks|tests|docs)/[^`* ]+)`",
+                           README):
+        if "<" in path or "{" in path:
+            continue
+        assert (REPO / path).exists(), path
 
 
 def test_ci_runs_the_readme_test_command():
-    readme = (REPO / "README.md").read_text().splitlines()
+    readme = README.splitlines()
     cmd = next(line.strip() for line in readme if line.strip().startswith("python -m pytest"))
     assert cmd in (REPO / ".ci" / "run").read_text()

@@ -1,9 +1,31 @@
-"""Emitters: one shared optimisation pass (:mod:`codegen.emit.cse`) and one expression walker
-(:mod:`codegen.emit.walker`) feed one module per backend.
+"""Emitters: one shared optimisation pass, one expression walker, one module per backend.
 
-Every backend module implements ``emit(programs, spec, out_dir) -> list[Path]``: it writes its
-files for one model into ``out_dir`` and returns their paths. :data:`BACKENDS` lists them; the
-build runs each in turn.
+The pipeline for every model: the kernel IR (:mod:`codegen.kernels`) → :func:`codegen.emit.cse.
+optimize` (trigonometric reduction + CSE) → one :class:`~codegen.emit.cse.Program` per kernel →
+each backend in :data:`BACKENDS`, which prints the programs through
+:func:`codegen.emit.walker.walk`. The walker alone decides which expression nodes exist and in
+which order every floating-point operation happens, so all backends compute the same bits.
+
+Every backend module implements one function::
+
+    emit(programs: list[Program], spec: ArmSpec, out_dir: Path) -> list[Path]
+
+writing its files for one model into ``out_dir`` (the build's staging folder) and returning
+their paths; the build then hashes every file into the manifest and renames the folder into
+place.
+
+Adding a backend (say, JAX or Rust):
+
+1. Write ``codegen/emit/<name>_backend.py`` with a class implementing the walker's
+   :class:`~codegen.emit.walker.Ops` (one method per operation: ``add``, ``sub``, ``mul``,
+   ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/tanh/exp/abs/sign, ``max``, ``min``,
+   ``symbol``, ``number``) and ``emit`` as above. The argument list of each kernel, with sizes
+   and kinds, is :func:`codegen.emit.numba_backend.arguments`; step kernels carry a
+   :class:`~codegen.kernels.Guard` (finite inputs, the conditioning output, safe values) that the
+   backend implements in its idiom, with the fault codes of :mod:`codegen.controllers`.
+2. Add the module to :data:`BACKENDS` below.
+3. Rebuild (``python -m codegen build``), commit ``generated/``, and add a test that the new
+   backend agrees with the Numba kernels (``tests/test_backends_agree.py`` shows how).
 """
 
 from codegen.emit import casadi_backend, numba_backend

@@ -89,7 +89,8 @@ def _list(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line's parser (argument types validate values before any work)."""
     parser = argparse.ArgumentParser(prog="python -m ftsm_fast", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="run Section IV's scenarios and studies")
@@ -130,12 +131,23 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_mujoco)
     p = sub.add_parser("list", help="list the scenarios and the controllers with their gains")
     p.set_defaults(func=_list)
+    return parser
+
+
+def parse(argv: list[str] | None = None) -> argparse.Namespace:
+    """Parse and check the arguments (the plot folder too, before any run)."""
+    parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command in ("simulate", "mujoco") and args.plot:  # checked before the run
+    if args.command in ("simulate", "mujoco") and args.plot:
         try:
             args.out = output_folder(args.out or f"out/{args.command}")
         except argparse.ArgumentTypeError as exc:
-            sub.choices[args.command].error(f"argument --out: {exc}")
+            parser.error(f"argument --out: {exc}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(argv)
     try:
         return args.func(args)
     except (ValueError, SpecError, GainError, SimulationError) as exc:

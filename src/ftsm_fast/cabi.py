@@ -24,7 +24,21 @@ _PTR = types.CPointer(types.float64)
 
 
 def step_cfunc(model: str = "arm3", kernel: str = "step"):
-    """Compile kernel ``kernel`` of ``model`` as a C function; returns the ``numba.cfunc``."""
+    """Compile step kernel ``kernel`` of ``model`` as a C function.
+
+    Parameters
+    ----------
+    model : str or path
+        A built model (name or folder).
+    kernel : str
+        A step kernel of the model's registry (``model.controllers``).
+
+    Returns
+    -------
+    numba.core.ccallback.CFunc
+        Its ``.address`` is the C function pointer (valid while the object lives); the buffers
+        behind the pointers must have the sizes of ``load_model(model).arguments(kernel)``.
+    """
     mdl = load_model(model)
     if kernel not in mdl.controllers:
         raise KeyError(f"model {mdl.name!r} has no step kernel {kernel!r} (step kernels: "

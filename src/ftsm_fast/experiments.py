@@ -67,12 +67,33 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
                  plant_scale: dict[str, float] | None = None, model: str = "arm3") -> Run:
-    """Simulate scenario ``name`` ("A1", "A2", "B").
+    """Simulate scenario ``name`` of the paper's Section IV.
 
-    ``controller`` is a step kernel name (default: law 44's ``step`` family chosen by
-    ``switching`` ∈ sign/sat/tanh/implicit for A, ``step_free`` for B); ``plant`` one of
-    paper/locked/free (default: the scenario's); ``plant_scale`` multiplies plant parameters by
-    flattened name (the controller keeps the nominal ones).
+    Parameters
+    ----------
+    name : str
+        ``"A1"``, ``"A2"`` (braked, law 44) or ``"B"`` (no brake, law 58).
+    controller : str, optional
+        A step kernel of the model's registry (default: law 44's ``step`` family chosen by
+        ``switching`` for A, ``step_free`` for B); it must apply to the scenario.
+    switching : str
+        ``"sign"`` (the paper), ``"sat"``, ``"tanh"`` or ``"implicit"``.
+    plant : str, optional
+        ``"paper"``, ``"locked"`` or ``"free"`` (default: the scenario's).
+    rate, substeps, duration : optional
+        Controller rate (Hz), RK4 steps per sample, seconds (defaults: 10 kHz, 1, 10 s;
+        validated by :func:`ftsm_fast.scenarios.run_settings`).
+    width, delta_dot_mode : float, optional
+        Gain overrides (sat/tanh width; δ̇ mode 0 or 1), refused where the controller lacks them.
+    plant_scale : dict, optional
+        Plant parameter → factor by flattened name; the controller keeps the nominal values.
+    model : str
+        The built model.
+
+    Returns
+    -------
+    Run
+        The trajectory (``run.traj``: t (N,), q, qd (N, m), u (N, n), diag, state) and settings.
     """
     if name not in SCENARIOS:
         raise unknown_scenario(name)

@@ -151,3 +151,25 @@ def named_gains(model: Model, kernel: str, values: dict | None = None) -> dict[s
         out[name] = (slots[f"{name}_num"] / slots[f"{name}_den"] if g["kind"] == "odd_rational"
                      else slots[name])
     return out
+
+
+def gain_table(model: Model, kernel: str) -> str:
+    """Markdown table of ``kernel``'s gains from the registry: name, symbol, default, unit,
+    admissible range and source (the README's table is this function's output)."""
+    lines = ["| gain | symbol | default | unit | range | meaning and source |",
+             "|---|---|---|---|---|---|"]
+    for g in controller(model, kernel)["gains"]:
+        if g["kind"] == "choice":
+            rng = " or ".join(f"{c:g}" for c in g["choices"])
+        else:
+            lo = "−∞" if g["low"] is None else g["low"]
+            hi = "∞" if g["high"] is None else g["high"]
+            rng = (f"{'(' if g['low_open'] else '['}{lo:g}" if not isinstance(lo, str)
+                   else f"({lo}") + f", {hi if isinstance(hi, str) else format(hi, 'g')}" + (
+                ")" if g["high_open"] else "]")
+            if g["kind"] == "odd_rational":
+                rng += ", odd denominator"
+        doc = g["doc"].replace("|", "\\|")  # |s| inside a Markdown table cell
+        lines.append(f"| `{g['name']}` | {g['symbol']} | {g['default']:.6g} | {g['unit']} |"
+                     f" {rng} | {doc} |")
+    return "\n".join(lines)
