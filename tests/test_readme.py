@@ -97,3 +97,21 @@ def test_ci_runs_the_readme_test_command():
     readme = README.splitlines()
     cmd = next(line.strip() for line in readme if line.strip().startswith("python -m pytest"))
     assert cmd in (REPO / ".ci" / "run").read_text()
+
+
+def inline_calls() -> list[str]:
+    """Inline code of the README that calls our API (placeholders such as <name> excepted)."""
+    spans = re.findall(r"`((?:arm|ftsm_fast|gain_vector)[\w.]*\([^`]*\))`", README)
+    return sorted({s for s in spans if "<" not in s})
+
+
+@pytest.mark.parametrize("call", inline_calls())
+def test_readme_inline_call_runs(call):
+    import numpy as np
+
+    import ftsm_fast
+    from ftsm_fast.gains import gain_vector
+
+    arm = ftsm_fast.load_model("arm3", backend="casadi" if "casadi" in call else "numba")
+    eval(call, {"arm": arm, "ftsm_fast": ftsm_fast, "gain_vector": gain_vector, "np": np,
+                "name": "step"})
