@@ -140,7 +140,7 @@ DIAGNOSTICS = {
     "rcond": ("1", "conditioning of the matrix the law inverts (M0⁻¹; M'ᵀM' for law 58): min"
                    " LDLᵀ pivot / max diagonal; fault 2 below rcond_min"),
 }
-BRAKED_DIAG = ("s", "sd", "sigma", "delta", "Dhat", "rcond")
+BRAKED_DIAG = ("s", "sd", "sigma", "delta", "Dhat", "v", "rcond")
 FREE_DIAG = ("s1", "sd1", "sigma3", "rcond")
 
 

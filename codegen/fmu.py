@@ -1,7 +1,7 @@
 """``python -m codegen fmu``: the generated C controller as an FMI 2.0 Co-Simulation FMU.
 
 Inputs: measured q, q̇ and the reference q_d, q̇_d, q̈_d; outputs: the command u, the step's
-diagnostics (the registry's layout: s, ṡ, σ, δ, D̂, rcond) and the fault code; parameters: the
+diagnostics (the registry's layout: s, ṡ, σ, δ, D̂, v, rcond) and the fault code; parameters: the
 gains of law 44 (with the registry's defaults and range checks), the model parameters and δ(0).
 The FMU compiles here with gcc against the FMI headers shipped by the ``fmpy`` package (never
 downloaded). Its zip is deterministic for fixed inputs (fixed member timestamps).

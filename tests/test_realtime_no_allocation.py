@@ -14,21 +14,17 @@ PROBE = textwrap.dedent("""
     from numba.core.runtime import rtsys
     from ftsm_fast import load_model
     from ftsm_fast.experiments import run_scenario
-    k = load_model("arm3").kernels
+    from ftsm_fast.gains import gain_vector
+    arm = load_model("arm3")
+    k, p = arm.kernels, arm.params
     q, qd = np.array([0.1, 0.2, 0.3]), np.array([0.3, -0.2, 0.0])
-    g = np.array([2, 5.2, 2.9, 1, 0.4, 5 / 3, 1, 2, 0.0])
-    p = load_model("arm3").params
-    args = (0.1, q, qd, np.array([1.0, 1.0, 0, 0]), np.zeros(2), np.ones(2), np.ones(2),
-            np.full(2, 0.5), g, p, 1e-4, np.zeros(2), np.zeros(4), np.zeros(10),
-            np.zeros(1, dtype=np.int64))
     for name in ("step", "step_implicit", "step_free"):
         fn = getattr(k, name)
-        if name == "step_free":
-            a = (0.1, q, qd, np.array([0.0]), np.zeros(3), np.ones(3), np.ones(3),
-                 np.full(3, 0.5), np.array([5.0, 0.1, 9 / 7, 2.0]), p, 1e-4, np.zeros(2),
-                 np.zeros(1), np.zeros(9), np.zeros(1, dtype=np.int64))
-        else:
-            a = args
+        free = name == "step_free"
+        r = 3 if free else 2
+        state = np.array([0.0]) if free else np.array([1.0, 1.0, 0, 0])
+        a = (0.1, q, qd, state, np.zeros(r), np.ones(r), np.ones(r), np.full(r, 0.5),
+             gain_vector(arm, name), p, 1e-4, *arm.output_buffers(name))
         @njit
         def many(count, t, q, qd, c, r, rd, rdd, e0, g, p, dt, u, cn, d, f):
             for _ in range(count):
@@ -43,6 +39,7 @@ PROBE = textwrap.dedent("""
         many(10000, *a)
         s2 = rtsys.get_allocation_stats()
         assert s2.alloc - s1.alloc == s1.alloc - s0.alloc, (name, s0, s1, s2)
+        assert a[-1][0] == 0, (name, a[-1])  # the step ran: no fault (e.g. a wrong size)
     # the closed loop: scratch once per run, nothing per sample
     run_scenario("A1", duration=0.001)
     s0 = rtsys.get_allocation_stats()

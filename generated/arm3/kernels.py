@@ -798,7 +798,7 @@ def observer(q, qd, z, u, gains, params, dt, z_next, Dhat, delta):
 
 def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -880,6 +880,8 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1061,6 +1063,8 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -1078,7 +1082,9 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x55
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x55
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -1087,12 +1093,13 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -1119,6 +1126,8 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -1137,12 +1146,14 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, sat switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1224,6 +1235,8 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1407,6 +1420,8 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -1424,7 +1439,9 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x56
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x56
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -1433,12 +1450,13 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -1465,6 +1483,8 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -1483,12 +1503,14 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, tanh switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 10 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1570,6 +1592,8 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -1753,6 +1777,8 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -1770,7 +1796,9 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x56
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x56
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -1779,12 +1807,13 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -1811,6 +1840,8 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -1829,12 +1860,14 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44, implicit (Acary–Brogliato) switching; fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -1916,6 +1949,8 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -2107,6 +2142,8 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -2124,7 +2161,9 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x65
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x65
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -2133,12 +2172,13 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -2165,6 +2205,8 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -2183,12 +2225,14 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 44 on a physically locked joint (M0⁻¹ = B_aa); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 9 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2270,6 +2314,8 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -2427,6 +2473,8 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_b00*_v0) + (_b01*_v1)
     _o_u_1 = (_b10*_v0) + (_b11*_v1)
@@ -2444,7 +2492,9 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x51
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x51
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -2453,12 +2503,13 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -2485,6 +2536,8 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -2503,12 +2556,14 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer (eqs. 16–18) + law 31 with real roots (Remark 1); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 11 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 11 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2591,6 +2646,8 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -2785,6 +2842,8 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -2802,7 +2861,9 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x66
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x66
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -2811,12 +2872,13 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -2843,6 +2905,8 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -2861,12 +2925,14 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer + conventional linear-surface SMC (baseline, not in the paper); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -2945,6 +3011,8 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -3105,6 +3173,8 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -3122,7 +3192,9 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x44
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x44
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -3131,12 +3203,13 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -3163,6 +3236,8 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -3181,12 +3256,14 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 
 def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault):
     """One control sample: observer + computed-torque PD (baseline, not in the paper); fault-guarded."""
-    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 11 or fault.shape[0] != 1:
+    if q.shape[0] != 3 or qd.shape[0] != 3 or state.shape[0] != 4 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or e0.shape[0] != 2 or gains.shape[0] != 5 or params.shape[0] != 24 or u.shape[0] != 2 or state_next.shape[0] != 4 or diag.shape[0] != 13 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 2:
@@ -3265,6 +3342,8 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     q_0 = q[0]
     q_1 = q[1]
@@ -3423,6 +3502,8 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     _o_u_0 = (_S00*_v0) + (_S01*_v1)
     _o_u_1 = (_S10*_v0) + (_S11*_v1)
@@ -3440,7 +3521,9 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     _o_diag_7 = _delta1
     _o_diag_8 = _Dhat0
     _o_diag_9 = _Dhat1
-    _o_diag_10 = x46
+    _o_diag_10 = _v0
+    _o_diag_11 = _v1
+    _o_diag_12 = x46
     _c0_0 = _o_u_0*0.0 + _o_u_1*0.0
     _c0_1 = _o_state_next_0*0.0 + _o_state_next_1*0.0
     _c0_2 = _o_state_next_2*0.0 + _o_state_next_3*0.0
@@ -3449,12 +3532,13 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     _c0_5 = _o_diag_4*0.0 + _o_diag_5*0.0
     _c0_6 = _o_diag_6*0.0 + _o_diag_7*0.0
     _c0_7 = _o_diag_8*0.0 + _o_diag_9*0.0
-    _c0_8 = _o_diag_10*0.0
+    _c0_8 = _o_diag_10*0.0 + _o_diag_11*0.0
+    _c0_9 = _o_diag_12*0.0
     _c1_0 = _c0_0 + _c0_1
     _c1_1 = _c0_2 + _c0_3
     _c1_2 = _c0_4 + _c0_5
     _c1_3 = _c0_6 + _c0_7
-    _c1_4 = _c0_8
+    _c1_4 = _c0_8 + _c0_9
     _c2_0 = _c1_0 + _c1_1
     _c2_1 = _c1_2 + _c1_3
     _c2_2 = _c1_4
@@ -3481,6 +3565,8 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
         diag[8] = 0.0
         diag[9] = 0.0
         diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
         return
     u[0] = _o_u_0
     u[1] = _o_u_1
@@ -3499,6 +3585,8 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     diag[8] = _o_diag_8
     diag[9] = _o_diag_9
     diag[10] = _o_diag_10
+    diag[11] = _o_diag_11
+    diag[12] = _o_diag_12
     fault[0] = FAULT_OK
 
 

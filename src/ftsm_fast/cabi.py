@@ -1,16 +1,17 @@
 """The Numba step kernels as C-callable function pointers (``numba.cfunc``).
 
-For a braked step of a model with m joints, n active, P parameters and G gains the C signature is
+For a step kernel of a model with m joints, n active, P parameters and G gains the C signature is
 
-    void step(double t, const double *q /*m*/, const double *qd /*m*/, const double *state /*2n*/,
-              const double *q_ref /*n*/, const double *qd_ref /*n*/, const double *qdd_ref /*n*/,
-              const double *e0 /*n*/, const double *gains /*G*/, const double *params /*P*/,
-              double dt, double *u /*n*/, double *state_next /*2n*/, double *diag /*5n*/,
+    void step(double t, const double *q /*m*/, const double *qd /*m*/, const double *state /*S*/,
+              const double *q_ref /*R*/, const double *qd_ref /*R*/, const double *qdd_ref /*R*/,
+              const double *e0 /*R*/, const double *gains /*G*/, const double *params /*P*/,
+              double dt, double *u /*n*/, double *state_next /*S*/, double *diag /*D*/,
               int64_t *fault /*1*/);
 
-(``step_free``: state is [ĥ1] (1), the references have m entries, diag 3m, state_next 1.) The sizes
-are in ``manifest.json["kernels"][name]``; the function allocates nothing and never raises: a
-fault code is written instead. The address (``.address``) stays valid while the returned object
+with S, R and D of the controller (braked laws: S = 2n, R = n; law 58: S = 1, R = m); every size
+is in ``manifest.json["kernels"][name]["arguments"]`` and ``c/<model>_model.h``. A pointer carries
+no length, so the caller must size its buffers from there. The function allocates nothing and
+never raises: a fault code is written instead. The address (``.address``) stays valid while the returned object
 lives; give it to any C caller (ctypes, cffi, a simulator's plugin loader).
 """
 

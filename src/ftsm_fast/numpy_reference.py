@@ -27,7 +27,7 @@ def law44_step(B_inv: np.ndarray, bias: np.ndarray, active, x: dict, g: dict) ->
     -------
     dict
         ``u`` (n,), ``state_next`` (2n,) and ``diag``: the diagnostics by name (``s``, ``sd``,
-        ``sigma``, ``delta``, ``Dhat``: (n,); ``rcond``: (1,)).
+        ``sigma``, ``delta``, ``Dhat``, ``v`` = M0 u: (n,); ``rcond``: (1,)).
     """
     a = list(active)
     k = len(a)
@@ -52,4 +52,4 @@ def law44_step(B_inv: np.ndarray, bias: np.ndarray, active, x: dict, g: dict) ->
     pivots = np.diag(np.linalg.cholesky(S)) ** 2  # LDLᵀ pivots of S = M0⁻¹
     rcond = pivots.min() / np.diag(S).max() if k > 1 else 1.0
     return dict(u=u, state_next=np.concatenate([z_next, delta]),
-                diag=dict(s=s, sd=sd, sigma=sigma, delta=delta, Dhat=Dhat, rcond=[rcond]))
+                diag=dict(s=s, sd=sd, sigma=sigma, delta=delta, Dhat=Dhat, v=v, rcond=[rcond]))

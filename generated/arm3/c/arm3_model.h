@@ -102,7 +102,7 @@
 #define ARM3_STEP_LEN_DT 1
 #define ARM3_STEP_LEN_U 2
 #define ARM3_STEP_LEN_STATE_NEXT 4
-#define ARM3_STEP_LEN_DIAG 11
+#define ARM3_STEP_LEN_DIAG 13
 #define ARM3_STEP_LEN_FAULT 1
 #define ARM3_STEP_N_GAINS 9
 #define ARM3_STEP_G_EPS0 0
@@ -120,7 +120,8 @@
 #define ARM3_STEP_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_STEP_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_STEP_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_STEP_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_STEP_DIAG_V 10  /* 2 entries */
+#define ARM3_STEP_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_STEP_SAT_LEN_T 1
 #define ARM3_STEP_SAT_LEN_Q 3
@@ -135,7 +136,7 @@
 #define ARM3_STEP_SAT_LEN_DT 1
 #define ARM3_STEP_SAT_LEN_U 2
 #define ARM3_STEP_SAT_LEN_STATE_NEXT 4
-#define ARM3_STEP_SAT_LEN_DIAG 11
+#define ARM3_STEP_SAT_LEN_DIAG 13
 #define ARM3_STEP_SAT_LEN_FAULT 1
 #define ARM3_STEP_SAT_N_GAINS 10
 #define ARM3_STEP_SAT_G_EPS0 0
@@ -154,7 +155,8 @@
 #define ARM3_STEP_SAT_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_STEP_SAT_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_STEP_SAT_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_STEP_SAT_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_STEP_SAT_DIAG_V 10  /* 2 entries */
+#define ARM3_STEP_SAT_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_STEP_TANH_LEN_T 1
 #define ARM3_STEP_TANH_LEN_Q 3
@@ -169,7 +171,7 @@
 #define ARM3_STEP_TANH_LEN_DT 1
 #define ARM3_STEP_TANH_LEN_U 2
 #define ARM3_STEP_TANH_LEN_STATE_NEXT 4
-#define ARM3_STEP_TANH_LEN_DIAG 11
+#define ARM3_STEP_TANH_LEN_DIAG 13
 #define ARM3_STEP_TANH_LEN_FAULT 1
 #define ARM3_STEP_TANH_N_GAINS 10
 #define ARM3_STEP_TANH_G_EPS0 0
@@ -188,7 +190,8 @@
 #define ARM3_STEP_TANH_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_STEP_TANH_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_STEP_TANH_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_STEP_TANH_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_STEP_TANH_DIAG_V 10  /* 2 entries */
+#define ARM3_STEP_TANH_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_STEP_IMPLICIT_LEN_T 1
 #define ARM3_STEP_IMPLICIT_LEN_Q 3
@@ -203,7 +206,7 @@
 #define ARM3_STEP_IMPLICIT_LEN_DT 1
 #define ARM3_STEP_IMPLICIT_LEN_U 2
 #define ARM3_STEP_IMPLICIT_LEN_STATE_NEXT 4
-#define ARM3_STEP_IMPLICIT_LEN_DIAG 11
+#define ARM3_STEP_IMPLICIT_LEN_DIAG 13
 #define ARM3_STEP_IMPLICIT_LEN_FAULT 1
 #define ARM3_STEP_IMPLICIT_N_GAINS 9
 #define ARM3_STEP_IMPLICIT_G_EPS0 0
@@ -221,7 +224,8 @@
 #define ARM3_STEP_IMPLICIT_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_STEP_IMPLICIT_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_STEP_IMPLICIT_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_STEP_IMPLICIT_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_STEP_IMPLICIT_DIAG_V 10  /* 2 entries */
+#define ARM3_STEP_IMPLICIT_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_STEP_LOCKED_LEN_T 1
 #define ARM3_STEP_LOCKED_LEN_Q 3
@@ -236,7 +240,7 @@
 #define ARM3_STEP_LOCKED_LEN_DT 1
 #define ARM3_STEP_LOCKED_LEN_U 2
 #define ARM3_STEP_LOCKED_LEN_STATE_NEXT 4
-#define ARM3_STEP_LOCKED_LEN_DIAG 11
+#define ARM3_STEP_LOCKED_LEN_DIAG 13
 #define ARM3_STEP_LOCKED_LEN_FAULT 1
 #define ARM3_STEP_LOCKED_N_GAINS 9
 #define ARM3_STEP_LOCKED_G_EPS0 0
@@ -254,7 +258,8 @@
 #define ARM3_STEP_LOCKED_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_STEP_LOCKED_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_STEP_LOCKED_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_STEP_LOCKED_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_STEP_LOCKED_DIAG_V 10  /* 2 entries */
+#define ARM3_STEP_LOCKED_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_LAW31_LEN_T 1
 #define ARM3_LAW31_LEN_Q 3
@@ -269,7 +274,7 @@
 #define ARM3_LAW31_LEN_DT 1
 #define ARM3_LAW31_LEN_U 2
 #define ARM3_LAW31_LEN_STATE_NEXT 4
-#define ARM3_LAW31_LEN_DIAG 11
+#define ARM3_LAW31_LEN_DIAG 13
 #define ARM3_LAW31_LEN_FAULT 1
 #define ARM3_LAW31_N_GAINS 11
 #define ARM3_LAW31_G_EPS0 0
@@ -289,7 +294,8 @@
 #define ARM3_LAW31_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_LAW31_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_LAW31_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_LAW31_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_LAW31_DIAG_V 10  /* 2 entries */
+#define ARM3_LAW31_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_BASELINE_SMC_LEN_T 1
 #define ARM3_BASELINE_SMC_LEN_Q 3
@@ -304,7 +310,7 @@
 #define ARM3_BASELINE_SMC_LEN_DT 1
 #define ARM3_BASELINE_SMC_LEN_U 2
 #define ARM3_BASELINE_SMC_LEN_STATE_NEXT 4
-#define ARM3_BASELINE_SMC_LEN_DIAG 11
+#define ARM3_BASELINE_SMC_LEN_DIAG 13
 #define ARM3_BASELINE_SMC_LEN_FAULT 1
 #define ARM3_BASELINE_SMC_N_GAINS 5
 #define ARM3_BASELINE_SMC_G_EPS0 0
@@ -318,7 +324,8 @@
 #define ARM3_BASELINE_SMC_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_BASELINE_SMC_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_BASELINE_SMC_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_BASELINE_SMC_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_BASELINE_SMC_DIAG_V 10  /* 2 entries */
+#define ARM3_BASELINE_SMC_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_BASELINE_CTC_LEN_T 1
 #define ARM3_BASELINE_CTC_LEN_Q 3
@@ -333,7 +340,7 @@
 #define ARM3_BASELINE_CTC_LEN_DT 1
 #define ARM3_BASELINE_CTC_LEN_U 2
 #define ARM3_BASELINE_CTC_LEN_STATE_NEXT 4
-#define ARM3_BASELINE_CTC_LEN_DIAG 11
+#define ARM3_BASELINE_CTC_LEN_DIAG 13
 #define ARM3_BASELINE_CTC_LEN_FAULT 1
 #define ARM3_BASELINE_CTC_N_GAINS 5
 #define ARM3_BASELINE_CTC_G_EPS0 0
@@ -347,7 +354,8 @@
 #define ARM3_BASELINE_CTC_DIAG_SIGMA 4  /* 2 entries */
 #define ARM3_BASELINE_CTC_DIAG_DELTA 6  /* 2 entries */
 #define ARM3_BASELINE_CTC_DIAG_DHAT 8  /* 2 entries */
-#define ARM3_BASELINE_CTC_DIAG_RCOND 10  /* 1 entries */
+#define ARM3_BASELINE_CTC_DIAG_V 10  /* 2 entries */
+#define ARM3_BASELINE_CTC_DIAG_RCOND 12  /* 1 entries */
 
 #define ARM3_STEP_FREE_LEN_T 1
 #define ARM3_STEP_FREE_LEN_Q 3
