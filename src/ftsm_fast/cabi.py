@@ -11,8 +11,8 @@ For a step kernel of a model with m joints, n active, P parameters and G gains t
 with S, R and D of the controller (braked laws: S = 2n, R = n; law 58: S = 1, R = m); every size
 is in ``manifest.json["kernels"][name]["arguments"]`` and ``c/<model>_model.h``. A pointer carries
 no length, so the caller must size its buffers from there. The function allocates nothing and
-never raises: a fault code is written instead. The address (``.address``) stays valid while the returned object
-lives; give it to any C caller (ctypes, cffi, a simulator's plugin loader).
+never raises: a fault code is written instead. The address (``.address``) stays valid while the
+returned object lives; give it to any C caller (ctypes, cffi, a simulator's plugin loader).
 """
 
 from __future__ import annotations
