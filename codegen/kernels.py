@@ -19,10 +19,22 @@ import sympy as sp
 from codegen import laws
 from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for
 from codegen.model import ArmModel
+from ftsm_fast.spec import GLOBAL_FIELDS
 
 #: A fault is raised when min pivot / max diagonal of S = M0⁻¹ (an upper bound on 1/cond(S))
 #: falls below RCOND_MIN, i.e. when cond(M0) > 1e12 for certain.
 RCOND_MIN = 1e-12
+
+
+@dataclass
+@dataclass(frozen=True)
+class Check:
+    """One admissible-value condition on a step's inputs: ``value`` ``op`` ``bound`` for op in
+    gt, ge, lt, le; ``integer`` (value is a whole number) and ``odd`` (an odd whole number)."""
+
+    op: str
+    value: sp.Expr
+    bound: sp.Expr | None = None
 
 
 @dataclass
@@ -33,6 +45,37 @@ class Guard:
     rcond_output: str
     safe: dict[str, tuple[str, ...] | float]  # output → input name to hold, or a constant
     fault_output: str = "fault"
+    checks: tuple[Check, ...] = ()  # after the finite check: fault 5 unless all hold
+
+
+def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],
+                 param_names: tuple[str, ...], dt: sp.Symbol) -> tuple[Check, ...]:
+    """The registry's gain ranges, physical parameters and dt > 0 as checks on kernel inputs."""
+    out = []
+
+    def bounds(value, g) -> None:
+        for side, strict, loose in (("low", "gt", "ge"), ("high", "lt", "le")):
+            b = getattr(g, side)
+            if b is None:
+                continue
+            bound = gains[b] if isinstance(b, str) else sp.Float(b)
+            out.append(Check(strict if getattr(g, f"{side}_open") else loose, value, bound))
+
+    for g in ctrl.gains:
+        if g.kind == "odd_rational":
+            num, den = gains[f"{g.name}_num"], gains[f"{g.name}_den"]
+            out += [Check("integer", num), Check("ge", den, sp.Integer(1)), Check("odd", den)]
+            bounds(num / den, g)
+        elif g.kind == "choice":
+            out += [Check("integer", gains[g.name]),
+                    Check("ge", gains[g.name], sp.Float(min(g.choices))),
+                    Check("le", gains[g.name], sp.Float(max(g.choices)))]
+        else:
+            bounds(gains[g.name], g)
+    for sym, name in zip(params, param_names, strict=True):
+        out.append(Check("ge" if name in GLOBAL_FIELDS else "gt", sym, sp.Integer(0)))
+    out.append(Check("gt", dt, sp.Integer(0)))
+    return tuple(out)
 
 
 @dataclass
@@ -272,7 +315,9 @@ class KernelBuilder:
         return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
                       c.defs, scalar_inputs=("t", "dt"), guard=Guard(
                           finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
-                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0}))
+                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
+                          checks=value_checks(ctrl, gains, self.params,
+                                              self.model.spec.param_names, dt)))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active
@@ -327,7 +372,9 @@ class KernelBuilder:
         return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
                       c.defs, scalar_inputs=("t", "dt"), guard=Guard(
                           finite_inputs=tuple(name for name, _ in ins), rcond_output="rcond",
-                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0}))
+                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
+                          checks=value_checks(ctrl, gains, self.params,
+                                              self.model.spec.param_names, dt)))
 
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()

@@ -35,6 +35,7 @@ def test_impossible_values_are_refused_by_the_parser(capsys, argv, message):
 LIBRARY_REFUSED = [
     (["simulate", "A1", "--duration", "1e-9"], "duration = 1e-09 s is shorter than one sample"),
     (["simulate", "A1", "--duration", "1e5"], "at most 1e+07 are recorded in one run"),
+    (["simulate", "A1", "--duration", "1000", "--substeps", "1000"], "1e+10 RK4 steps; at most"),
     (["simulate", "A1", "--plant-scale", "m_l2=-1"], "'m_l2' must be > 0, got -10.0"),
     (["simulate", "A1", "--plant-scale", "m_l2=0"], "'m_l2' must be > 0, got 0.0"),
     (["simulate", "A1", "--plant-scale", "g0=-1"], "'g0' must be >= 0, got -9.81"),

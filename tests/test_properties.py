@@ -1,8 +1,10 @@
 """Property-based (hypothesis) checks of two promises, on inputs no one picked by hand.
 
 * The step kernels: whatever the values (NaN, ±inf, 1e300, subnormals in states, gains and
-  parameters), a step never raises and never emits a non-finite number; it returns fault 0–3, and
-  on a fault u = 0 with the controller state held; Numba and CasADi agree to the bit.
+  parameters), a step never raises and never emits a non-finite number; it returns fault 1 exactly
+  for a non-finite input, fault 5 exactly for a gain, parameter or dt the Python validation
+  refuses, else 0, 2 or 3; on a fault u = 0 with the controller state held; Numba and CasADi
+  agree to the bit.
 * The public wrappers: whatever is passed (any shape, dtype, None, strings, wrong lengths), they
   return a result of the documented shape or raise ValueError / GainError naming the argument,
   and the raw kernels never write outside their buffers.
@@ -20,6 +22,7 @@ from hypothesis.extra import numpy as hnp
 
 from ftsm_fast import load_model
 from ftsm_fast.gains import GainError, gain_vector
+from ftsm_fast.spec import SpecError, validate_params
 
 PROPERTY = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -61,6 +64,18 @@ def step_inputs(draw, model, kernel: str):
     return x
 
 
+def admissible(model, kernel: str, x: dict) -> bool:
+    """The Python-side validation (gain_vector, validate_params) of the gains, params and dt."""
+    entry = model.controllers[kernel]
+    try:
+        gain_vector(model, kernel, dict(zip(entry["gain_vector"], x["gains"], strict=True)))
+        validate_params(model.param_names, tuple(x["params"]),
+                        dict(zip(model.param_names, x["params"], strict=True)))
+    except (GainError, SpecError):
+        return False
+    return x["dt"] > 0
+
+
 def run_both(models, kernel, x):
     """(Numba outputs, CasADi outputs), each [u, state_next, diag, fault]."""
     nb, ca = models
@@ -83,7 +98,11 @@ def test_a_step_never_emits_non_finite_values_and_reports_every_fault(models, ke
     def check(x):
         (u, state_next, diag, fault), casadi = run_both(models, kernel, x)
         code = int(fault[0])
-        assert code in (0, 1, 2, 3)
+        assert code in (0, 1, 2, 3, 5)
+        finite = all(np.all(np.isfinite(x[a["name"]])) for a in inputs_of(nb, kernel))
+        assert (code == 1) == (not finite)
+        if finite:  # fault 5 exactly when the runtime's own validation refuses a value
+            assert (code == 5) == (not admissible(nb, kernel, x)), x
         for out in (u, state_next, diag):
             assert np.all(np.isfinite(out))
         if code:

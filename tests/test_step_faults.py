@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from step_reference import random_step_inputs
-from test_backends_agree import run_casadi_step, run_numba_step
+from test_backends_agree import STEP_INPUTS, run_casadi_step, run_numba_step
 
 from ftsm_fast import load_model
 from ftsm_fast.gains import gain_vector
 
-FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT = 1, 2, 3
+FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT, FAULT_BAD_VALUE = 1, 2, 3, 5
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +62,47 @@ def test_ill_conditioned_M0_gives_fault(models, rng):
 
 
 def test_non_finite_output_gives_fault(models, rng):
-    # δ̇ by backward difference with dt = 0 divides by zero: inf must not leave the step
-    x = random_step_inputs(rng, models[0], mode=1.0)
-    x["dt"] = 0.0
+    # finite inputs whose command overflows: an acceleration demand of 1e308 rad/s² times M0⁻¹
+    x = random_step_inputs(rng, models[0])
+    x["qdd_ref"] = np.full(2, 1e308)
     for out in both(models, x):
         assert_safe(out, x, FAULT_NONFINITE_OUTPUT)
+
+
+@pytest.mark.parametrize("field, index, value", [
+    ("gains", 0, -1.0),        # eps0 > 0
+    ("gains", 2, 50.0),        # alpha1 < eps1
+    ("gains", 5, 0.5),         # 1 < gamma_p <= 2
+    ("gains", 8, 7.0),         # delta_dot_mode 0 or 1
+    ("gains", 8, 0.5),
+    ("params", 2, -10.0),      # m_l1 > 0
+    ("params", 21, -9.81),     # g0 >= 0
+    ("dt", None, 0.0),         # dt > 0
+    ("dt", None, -1e-4),
+])
+def test_a_gain_parameter_or_dt_out_of_range_gives_fault_5(models, rng, field, index, value):
+    x = random_step_inputs(rng, models[0])
+    if index is None:
+        x[field] = value
+    else:
+        x[field] = x[field].copy()
+        x[field][index] = value
+    for out in both(models, x):
+        assert_safe(out, x, FAULT_BAD_VALUE)
+
+
+def test_law31_exponents_must_be_odd_denominator_rationals_in_the_kernel(models, rng):
+    nb = models[0]
+    names = nb.controllers["law31"]["gain_vector"]
+    for slot, value in (("gamma_den", 2.0), ("gamma_num", 5.5), ("eta_den", 0.0),
+                        ("gamma_num", 7.0)):  # 7/3 > 2
+        x = random_step_inputs(rng, nb)
+        x["gains"] = gain_vector(nb, "law31")
+        x["gains"][names.index(slot)] = value
+        u, state, diag, fault = nb.output_buffers("law31")
+        nb.kernels.law31(*[x[k] for k in STEP_INPUTS], u, state, diag, fault)
+        res = models[1].kernel("law31").call({k: x[k] for k in STEP_INPUTS})
+        assert fault[0] == int(np.asarray(res["fault"]).ravel()[0]) == FAULT_BAD_VALUE, slot
 
 
 def test_free_step_fault_and_normal_operation(rng):
@@ -85,7 +121,7 @@ def test_free_step_fault_and_normal_operation(rng):
         u, h1n, diag, fault = nb.output_buffers("step_free")
         nb.kernels.step_free(*[y[k] for k in order], u, h1n, diag, fault)
         res = ca.kernel("step_free").call({k: y[k] for k in order})
-        assert int(fault[0]) == int(res["fault"]) == (FAULT_NONFINITE_INPUT if bad else 0)
+        assert int(fault[0]) == int(res["fault"][0]) == (FAULT_NONFINITE_INPUT if bad else 0)
         assert np.allclose(u, np.array(res["u"]).ravel(), rtol=1e-12, atol=1e-12)
         assert np.all(np.isfinite(u)) and np.all(np.isfinite(diag))
         if not bad:

@@ -14,7 +14,12 @@ from pathlib import Path
 import casadi as ca
 import sympy as sp
 
-from codegen.controllers import FAULT_ILL_CONDITIONED, FAULT_NONFINITE_INPUT, FAULT_NONFINITE_OUTPUT
+from codegen.controllers import (
+    FAULT_BAD_VALUE,
+    FAULT_ILL_CONDITIONED,
+    FAULT_NONFINITE_INPUT,
+    FAULT_NONFINITE_OUTPUT,
+)
 from codegen.emit.cse import Program
 from codegen.emit.walker import walk
 from codegen.kernels import RCOND_MIN
@@ -63,6 +68,17 @@ class CasadiOps:
         return ca.fmin(a, b)
 
 
+def _check(check, ops: CasadiOps, memo: dict) -> ca.SX:
+    """One admissible-value condition (see :class:`codegen.kernels.Check`) as SX, 1 where true."""
+    v = walk(check.value, ops, memo)
+    if check.op == "integer":
+        return ca.fmod(ca.fabs(v), 1.0) == 0
+    if check.op == "odd":
+        return ca.fmod(v, 2.0) == 1
+    b = walk(check.bound, ops, memo)
+    return {"gt": v > b, "ge": v >= b, "lt": v < b, "le": v <= b}[check.op]
+
+
 def _all_finite(x: ca.SX) -> ca.SX:
     """1 where every entry is finite (|x| < inf is false for inf and NaN)."""
     ok = ca.SX(1)
@@ -109,11 +125,16 @@ def _to_function(program: Program, model: str) -> ca.Function:
         g = k.guard
         arg = dict(zip([n for n, _ in k.inputs], args, strict=True))
         ok_in = _all_finite(ca.vertcat(*[arg[n] for n in g.finite_inputs]))
+        ok_values = ca.SX(1)
+        for check in g.checks:
+            ok_values = ca.logic_and(ok_values, _check(check, ops, memo))
         ok_cond = outs.pop(g.rcond_output) > RCOND_MIN
         ok_out = _all_finite(ca.vertcat(*outs.values()))
-        fault = ca.if_else(ca.logic_not(ok_in), FAULT_NONFINITE_INPUT,
-                           ca.if_else(ca.logic_not(ok_cond), FAULT_ILL_CONDITIONED,
-                                      ca.if_else(ca.logic_not(ok_out), FAULT_NONFINITE_OUTPUT, 0)))
+        fault = ca.if_else(
+            ca.logic_not(ok_in), FAULT_NONFINITE_INPUT,
+            ca.if_else(ca.logic_not(ok_values), FAULT_BAD_VALUE,
+                       ca.if_else(ca.logic_not(ok_cond), FAULT_ILL_CONDITIONED,
+                                  ca.if_else(ca.logic_not(ok_out), FAULT_NONFINITE_OUTPUT, 0))))
         good = fault == 0
         for name, rule in g.safe.items():
             if isinstance(rule, tuple):

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from codegen.controllers import (
     FAULT_BAD_SIZE,
+    FAULT_BAD_VALUE,
     FAULT_ILL_CONDITIONED,
     FAULT_NONFINITE_INPUT,
     FAULT_NONFINITE_OUTPUT,
@@ -105,6 +106,7 @@ FAULT_NONFINITE_INPUT = {f1}
 FAULT_ILL_CONDITIONED = {f2}
 FAULT_NONFINITE_OUTPUT = {f3}
 FAULT_BAD_SIZE = {f4}
+FAULT_BAD_VALUE = {f5}
 RCOND_MIN = {rcond!r}
 
 
@@ -190,10 +192,16 @@ def _size_check(program: Program, args) -> list[str]:
     return lines
 
 
+def _checks(program: Program) -> list:
+    return list(program.kernel.guard.checks) if program.kernel.guard else []
+
+
 def _arg_symbols(program: Program) -> list[str]:
     """Lines binding the input array entries to the scalar names used by the program."""
     used = set().union(*[e.free_symbols for _, e in program.assignments],
-                       *[e.free_symbols for _, es in program.outputs for e in es])
+                       *[e.free_symbols for _, es in program.outputs for e in es],
+                       *[c.value.free_symbols | (c.bound.free_symbols if c.bound is not None
+                                                 else set()) for c in _checks(program)])
     lines = []
     for name, syms in program.kernel.inputs:
         if name in program.kernel.scalar_inputs:
@@ -221,6 +229,32 @@ def _safe_lines(program: Program, code: int) -> list[str]:
 def _fault_return(program: Program, code: int) -> list[str]:
     """The body of an ``if <fault>:`` branch: safe outputs, then return."""
     return ["    " + ln for ln in _safe_lines(program, code)] + ["        return"]
+
+
+_COMPARE = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+
+
+def _check_code(check, memo: dict) -> str:
+    """One admissible-value condition as a boolean expression (no branch)."""
+    v = expression(check.value, memo)
+    if check.op == "integer":
+        return f"(abs({v}) % 1.0 == 0.0)"
+    if check.op == "odd":
+        return f"({v} % 2.0 == 1.0)"
+    return f"({v} {_COMPARE[check.op]} {expression(check.bound, memo)})"
+
+
+def _value_check(program: Program, memo: dict) -> list[str]:
+    """``_ok`` is True when every gain, parameter and dt lies in its admissible range; combined
+    with ``&`` (no short-circuit branches), eight conditions a line."""
+    codes = [_check_code(c, memo) for c in _checks(program)]
+    names = []
+    lines = []
+    for i in range(0, len(codes), 8):
+        names.append(f"_ok{i // 8}")
+        lines.append(f"    {names[-1]} = {' & '.join(codes[i:i + 8])}")
+    lines.append(f"    if not ({' & '.join(names)}):")
+    return lines + _fault_return(program, FAULT_BAD_VALUE)
 
 
 def _finite_check(terms: list[str]) -> list[str]:
@@ -261,6 +295,8 @@ def print_kernel(program: Program, config: NumbaConfig) -> str:
         lines += _fault_return(program, FAULT_NONFINITE_INPUT)
     lines += _arg_symbols(program)
     memo: dict = {}
+    if _checks(program):
+        lines += _value_check(program, memo)
     for sym, expr in program.assignments:
         lines.append(f"    {sym} = {expression(expr, memo)}")
     outs = [(name, exprs) for name, exprs in program.outputs
@@ -296,7 +332,8 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
     parts = [HEADER.format(model=model, params=", ".join(param_names),
                            deco_sign=_decorator("float64(float64)", config),
                            f1=FAULT_NONFINITE_INPUT, f2=FAULT_ILL_CONDITIONED,
-                           f3=FAULT_NONFINITE_OUTPUT, f4=FAULT_BAD_SIZE, rcond=rcond_min)]
+                           f3=FAULT_NONFINITE_OUTPUT, f4=FAULT_BAD_SIZE, f5=FAULT_BAD_VALUE,
+                           rcond=rcond_min)]
     for program in programs:
         parts.append("\n" + print_kernel(program, config))
     signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p))}",'

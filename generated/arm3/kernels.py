@@ -15,6 +15,7 @@ FAULT_NONFINITE_INPUT = 1
 FAULT_ILL_CONDITIONED = 2
 FAULT_NONFINITE_OUTPUT = 3
 FAULT_BAD_SIZE = 4
+FAULT_BAD_VALUE = 5
 RCOND_MIN = 1e-12
 
 
@@ -914,6 +915,7 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -923,6 +925,7 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -930,6 +933,35 @@ def step(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, stat
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
+    _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (params_0 > 0.0) & (params_1 > 0.0)
+    _ok2 = (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0)
+    _ok3 = (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0) & (params_17 > 0.0)
+    _ok4 = (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -1270,6 +1302,7 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -1279,6 +1312,7 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -1286,6 +1320,35 @@ def step_sat(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, 
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
+    _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (gains_9 > 0.0) & (params_0 > 0.0)
+    _ok2 = (params_1 > 0.0) & (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0)
+    _ok3 = (params_9 > 0.0) & (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0)
+    _ok4 = (params_17 > 0.0) & (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -1627,6 +1690,7 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -1636,6 +1700,7 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -1643,6 +1708,35 @@ def step_tanh(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
+    _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (gains_9 > 0.0) & (params_0 > 0.0)
+    _ok2 = (params_1 > 0.0) & (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0)
+    _ok3 = (params_9 > 0.0) & (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0)
+    _ok4 = (params_17 > 0.0) & (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -1983,6 +2077,7 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -1992,6 +2087,7 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -1999,6 +2095,35 @@ def step_implicit(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
+    _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (params_0 > 0.0) & (params_1 > 0.0)
+    _ok2 = (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0)
+    _ok3 = (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0) & (params_17 > 0.0)
+    _ok4 = (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -2347,6 +2472,7 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -2356,12 +2482,43 @@ def step_locked(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, 
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
     params_18 = params[18]
     params_19 = params[19]
+    params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
+    _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (params_0 > 0.0) & (params_1 > 0.0)
+    _ok2 = (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0)
+    _ok3 = (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0) & (params_17 > 0.0)
+    _ok4 = (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -2682,6 +2839,7 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -2691,6 +2849,7 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -2698,6 +2857,36 @@ def law31(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u, sta
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_6 >= 1.0)
+    _ok1 = (gains_6 % 2.0 == 1.0) & (gains_5/gains_6 > 1.0) & (gains_5/gains_6 <= 2.0) & (abs(gains_7) % 1.0 == 0.0) & (gains_8 >= 1.0) & (gains_8 % 2.0 == 1.0) & (gains_7/gains_8 > 0.0) & (gains_7/gains_8 <= 1.0)
+    _ok2 = (gains_9 > 0.0) & (abs(gains_10) % 1.0 == 0.0) & (gains_10 >= 0.0) & (gains_10 <= 1.0) & (params_0 > 0.0) & (params_1 > 0.0) & (params_2 > 0.0) & (params_3 > 0.0)
+    _ok3 = (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0) & (params_10 > 0.0) & (params_11 > 0.0)
+    _ok4 = (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0) & (params_17 > 0.0) & (params_18 > 0.0) & (params_19 > 0.0)
+    _ok5 = (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -3039,6 +3228,7 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -3048,6 +3238,7 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -3055,6 +3246,35 @@ def baseline_smc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (abs(gains_4) % 1.0 == 0.0) & (gains_4 >= 0.0) & (gains_4 <= 1.0)
+    _ok1 = (params_0 > 0.0) & (params_1 > 0.0) & (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0)
+    _ok2 = (params_8 > 0.0) & (params_9 > 0.0) & (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0)
+    _ok3 = (params_16 > 0.0) & (params_17 > 0.0) & (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0)
+    _ok4 = (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3 & _ok4):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -3370,6 +3590,7 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -3379,6 +3600,7 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -3386,6 +3608,34 @@ def baseline_ctc(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt,
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_3 > 0.0) & (abs(gains_4) % 1.0 == 0.0) & (gains_4 >= 0.0) & (gains_4 <= 1.0) & (params_0 > 0.0)
+    _ok1 = (params_1 > 0.0) & (params_2 > 0.0) & (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0)
+    _ok2 = (params_9 > 0.0) & (params_10 > 0.0) & (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0)
+    _ok3 = (params_17 > 0.0) & (params_18 > 0.0) & (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        state_next[1] = state[1] if math.isfinite(state[1]) else 0.0
+        state_next[2] = state[2] if math.isfinite(state[2]) else 0.0
+        state_next[3] = state[3] if math.isfinite(state[3]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        diag[10] = 0.0
+        diag[11] = 0.0
+        diag[12] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)
@@ -3695,6 +3945,7 @@ def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_1 = params[1]
     params_2 = params[2]
     params_3 = params[3]
+    params_4 = params[4]
     params_5 = params[5]
     params_6 = params[6]
     params_7 = params[7]
@@ -3704,6 +3955,7 @@ def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_11 = params[11]
     params_12 = params[12]
     params_13 = params[13]
+    params_14 = params[14]
     params_15 = params[15]
     params_16 = params[16]
     params_17 = params[17]
@@ -3711,6 +3963,28 @@ def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     params_19 = params[19]
     params_20 = params[20]
     params_21 = params[21]
+    params_22 = params[22]
+    params_23 = params[23]
+    _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 1.0) & (gains_2 <= 2.0) & (gains_3 > 0.0) & (params_0 > 0.0) & (params_1 > 0.0) & (params_2 > 0.0)
+    _ok1 = (params_3 > 0.0) & (params_4 > 0.0) & (params_5 > 0.0) & (params_6 > 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0) & (params_10 > 0.0)
+    _ok2 = (params_11 > 0.0) & (params_12 > 0.0) & (params_13 > 0.0) & (params_14 > 0.0) & (params_15 > 0.0) & (params_16 > 0.0) & (params_17 > 0.0) & (params_18 > 0.0)
+    _ok3 = (params_19 > 0.0) & (params_20 > 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_23 >= 0.0) & (dt > 0.0)
+    if not (_ok0 & _ok1 & _ok2 & _ok3):
+        fault[0] = 5
+        u[0] = 0.0
+        u[1] = 0.0
+        state_next[0] = state[0] if math.isfinite(state[0]) else 0.0
+        diag[0] = 0.0
+        diag[1] = 0.0
+        diag[2] = 0.0
+        diag[3] = 0.0
+        diag[4] = 0.0
+        diag[5] = 0.0
+        diag[6] = 0.0
+        diag[7] = 0.0
+        diag[8] = 0.0
+        diag[9] = 0.0
+        return
     _c_q_1 = math.cos(q_1)
     _s_q_1 = math.sin(q_1)
     _c_q_2 = math.cos(q_2)

@@ -148,24 +148,32 @@ class CheckedFunction:
         return as_vector(prefix + name, value, size, finite=False)
 
     def call(self, args: dict) -> dict:
+        """Inputs by name → outputs by name, as float64 NumPy vectors."""
+        if not isinstance(args, dict):
+            raise ValueError(f"{self.function.name()}: call() takes a dict of inputs by name,"
+                             f" got {type(args).__name__}")
         known = dict(self.inputs)
         unknown = set(args) - set(known)
         missing = set(known) - set(args)
         if unknown or missing:
             raise ValueError(f"{self.function.name()}: unknown inputs {sorted(unknown)}, missing"
                              f" {sorted(missing)}; expected {list(known)}")
-        return self.function.call({k: self._check(k, known[k], v) for k, v in args.items()})
+        res = self.function.call({k: self._check(k, known[k], v) for k, v in args.items()})
+        return {k: np.asarray(v, dtype=np.float64).ravel() for k, v in res.items()}
 
     def __call__(self, *args, **kwargs):
+        """Inputs positionally (or by name) → the outputs as a tuple of float64 NumPy vectors."""
         if args and kwargs:
             raise ValueError(f"{self.function.name()}: pass inputs positionally or by name")
         if kwargs:
-            return self.call(kwargs)
+            return tuple(self.call(kwargs).values())
         if len(args) != len(self.inputs):
             raise ValueError(f"{self.function.name()}: {len(args)} inputs given, expected"
                              f" {len(self.inputs)}: {[n for n, _ in self.inputs]}")
-        return self.function(*[self._check(n, s, v) for (n, s), v in zip(self.inputs, args,
-                                                                          strict=True)])
+        res = self.function(*[self._check(n, s, v) for (n, s), v in zip(self.inputs, args,
+                                                                         strict=True)])
+        res = res if isinstance(res, tuple) else (res,)
+        return tuple(np.asarray(r, dtype=np.float64).ravel() for r in res)
 
 
 class Model:

@@ -22,10 +22,12 @@ H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h), Section 
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
 DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0)
 #: Bounds of a run's settings, checked before any work: a controller rate up to 1 MHz, up to 1000
-#: RK4 steps per sample, and at most MAX_SAMPLES recorded samples (about 2 GB for arm3).
+#: RK4 steps per sample, at most MAX_SAMPLES recorded samples (about 2 GB for arm3) and at most
+#: MAX_RK4_STEPS plant steps in all (about 2 minutes here): one run is bounded in memory and time.
 MAX_RATE = 1e6
 MAX_SUBSTEPS = 1000
 MAX_SAMPLES = 10_000_000
+MAX_RK4_STEPS = 200_000_000
 
 
 def run_settings(rate: float | None = None, substeps: int | None = None,
@@ -52,6 +54,10 @@ def run_settings(rate: float | None = None, substeps: int | None = None,
     if samples > MAX_SAMPLES:
         raise ValueError(f"duration = {duration:g} s at rate {rate:g} Hz is {samples:.3g} samples;"
                          f" at most {MAX_SAMPLES:.3g} are recorded in one run")
+    if samples * substeps > MAX_RK4_STEPS:
+        raise ValueError(f"{samples:.3g} samples × {substeps} substeps is {samples * substeps:.3g}"
+                         f" RK4 steps; at most {MAX_RK4_STEPS:.3g} in one run (fewer substeps or"
+                         " a shorter run)")
     return dict(rate=float(rate), substeps=substeps, duration=float(duration))
 
 
