@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
-from ftsm_fast.cli import output_folder, run
+from ftsm_fast.cli import nonempty, output_folder, run
 from ftsm_fast.spec import SpecError
 
 
@@ -30,14 +31,15 @@ def _build(args: argparse.Namespace) -> int:
     from codegen.build import build, check, default_root
 
     root = args.out or default_root()
+    shown = os.path.relpath(root) if not os.path.relpath(root).startswith("..") else root
     if args.check:
         stale = check(args.model, args.out)
         if stale:
-            print(f"{root}/ is stale; rerun 'python -m codegen build'. Differing files:")
+            print(f"{shown}/ is stale; rerun 'python -m codegen build'. Differing files:")
             for path in stale:
                 print(f"  {path}")
             return 1
-        print(f"{root}/ is up to date")
+        print(f"{shown}/ is up to date")
         return 0
     summary = build(args.model or "arm3", args.out, replace=args.replace)
     print(summary)
@@ -59,10 +61,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
     p.set_defaults(func=_check_paper)
     p = sub.add_parser("build", help="derive and emit kernels into generated/<model>/")
-    p.add_argument("--model", default=None,
+    p.add_argument("--model", default=None, type=nonempty,
                    help="embedded model name or path to a .toml (default arm3; with --check:"
                         " every model in the output root)")
-    p.add_argument("--out", default=None,
+    p.add_argument("--out", default=None, type=output_folder,
                    help="output root (default: generated/ in a source checkout, else ./models)")
     p.add_argument("--check", action="store_true",
                    help="rebuild into a temporary folder; exit 1 if the output root is stale")
@@ -70,7 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="allow replacing a model of the same name built from another file")
     p.set_defaults(func=_build)
     p = sub.add_parser("fmu", help="package the generated C controller as an FMI 2.0 CS FMU")
-    p.add_argument("--model", default="arm3",
+    p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built model: a built-in name or a model folder (ROOT/<name>)")
     p.add_argument("--out", default=None, type=output_folder,
                    help="output folder (default: build/fmu/)")

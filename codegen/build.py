@@ -12,6 +12,7 @@ loader refuses a folder whose files do not match its manifest.
 
 from __future__ import annotations
 
+import fcntl
 import filecmp
 import hashlib
 import json
@@ -150,33 +151,39 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     target = root / spec.name
     _refuse_shadowing(spec, source, target, replace)
     root.mkdir(parents=True, exist_ok=True)
-    for leftover in root.glob(f".staging-{spec.name}-*"):  # left by a killed build
-        shutil.rmtree(leftover, ignore_errors=True)
-    # (a staging name holding "<model>.c" would confuse CasADi's code generator)
-    staging = Path(tempfile.mkdtemp(prefix=f".staging-{spec.name}-", dir=root))
-    try:
-        staging.chmod(0o755)
-        (staging / "__init__.py").write_text(f'"""Generated kernels of model {spec.name!r}."""\n')
-        t0 = time.perf_counter()
-        sym = derive(spec)
-        t_derive = time.perf_counter() - t0
-        programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
-        for backend in BACKENDS:
-            backend.emit(programs, spec, staging)
-        manifest = manifest_of(spec, source, programs, staging)
-        (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False) + "\n")
-        _write_text_atomic(root / "__init__.py", PACKAGE_INIT)
-        if target.exists():
-            old = root / f".staging-{spec.name}-old"
-            shutil.rmtree(old, ignore_errors=True)
-            os.rename(target, old)
-            os.rename(staging, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(staging, target)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+    # One build of a model at a time in one root: concurrent builds queue on this lock (released
+    # by the kernel if a build is killed), so none removes another's staging folder.
+    with open(root / f".lock-{spec.name}", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for leftover in root.glob(f".staging-{spec.name}-*"):  # left by a killed build
+            shutil.rmtree(leftover, ignore_errors=True)
+        # (a staging name holding "<model>.c" would confuse CasADi's code generator)
+        staging = Path(tempfile.mkdtemp(prefix=f".staging-{spec.name}-", dir=root))
+        try:
+            staging.chmod(0o755)
+            (staging / "__init__.py").write_text(
+                f'"""Generated kernels of model {spec.name!r}."""\n')
+            t0 = time.perf_counter()
+            sym = derive(spec)
+            t_derive = time.perf_counter() - t0
+            programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
+            for backend in BACKENDS:
+                backend.emit(programs, spec, staging)
+            manifest = manifest_of(spec, source, programs, staging)
+            (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
+                                            + "\n")
+            _write_text_atomic(root / "__init__.py", PACKAGE_INIT)
+            if target.exists():
+                old = root / f".staging-{spec.name}-old"
+                shutil.rmtree(old, ignore_errors=True)
+                os.rename(target, old)
+                os.rename(staging, target)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                os.rename(staging, target)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
     total = time.perf_counter() - start
     lines = [f"built {spec.name} (m={spec.m}, active {list(spec.active)}) into {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]

@@ -19,7 +19,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from ftsm_fast.loader import model_folder, read_manifest
-from ftsm_fast.spec import GLOBAL_FIELDS, load_spec
+from ftsm_fast.spec import GLOBAL_FIELDS, SpecError, load_spec
 
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
 
@@ -179,7 +179,14 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
     the .toml a model in ``generated/`` was built from.
     """
     if str(model).endswith(".toml"):
-        model = load_spec(Path(model).resolve()).name
+        from codegen.build import default_root
+
+        name = load_spec(Path(model).resolve()).name
+        built = default_root() / name
+        if not (built / "manifest.json").is_file():
+            raise SpecError(f"{model} describes model '{name}', which is not built into {built};"
+                            f" build it first: python -m codegen build --model {model}")
+        model = built
     folder, _ = model_folder(model)
     manifest = read_manifest(folder)
     name = manifest["model"]

@@ -21,6 +21,20 @@ REFUSED = [
     (["simulate", "A1", "--width", "-1"], "argument --width: -1 must be finite"),
     (["mujoco", "A1", "--duration", "0"], "argument --duration: 0 must be finite"),
     (["reproduce", "--duration", "nan"], "argument --duration: nan must be finite"),
+    (["simulate", "A1", "--plant-scale", "m_l2=-1"], "argument --plant-scale: m_l2=-1: the factor"
+                                                     " must be finite and in [0.001, 1000]"),
+    (["simulate", "A1", "--plant-scale", "m_l2=0"], "m_l2=0: the factor must be finite"),
+    (["simulate", "A1", "--plant-scale", "g0=1e-320"], "g0=1e-320: the factor must be finite"),
+    (["simulate", "A1", "--plant-scale", "m_l2"], "argument --plant-scale: expects NAME=FACTOR,"
+                                                  " got 'm_l2'"),
+    (["simulate", "A1", "--plant-scale", "m_l2=abc"], "not a number: 'abc'"),
+    (["simulate", "A1", "--plant-scale", "m_l2=2", "m_l2=3"], "m_l2 given more than once"),
+    (["simulate", "A1", "--switching", "sat", "--controller", "step_locked"],
+     "argument --switching: picks the law-44 step"),
+    (["simulate", "B", "--switching", "sat"], "argument --switching: picks the law-44 step"),
+    (["simulate", "A1", "--out", "x"], "argument --out: only used with --plot"),
+    (["mujoco", "A1", "--out", "x"], "argument --out: only used with --plot"),
+    (["reproduce", "--out", ""], "argument --out: an empty path is not a path"),
 ]
 
 
@@ -34,11 +48,8 @@ def test_impossible_values_are_refused_by_the_parser(capsys, argv, message):
 
 LIBRARY_REFUSED = [
     (["simulate", "A1", "--duration", "1e-9"], "duration = 1e-09 s is shorter than one sample"),
-    (["simulate", "A1", "--duration", "1e5"], "at most 1e+07 are recorded in one run"),
-    (["simulate", "A1", "--duration", "1000", "--substeps", "1000"], "1e+10 RK4 steps; at most"),
-    (["simulate", "A1", "--plant-scale", "m_l2=-1"], "'m_l2' must be > 0, got -10.0"),
-    (["simulate", "A1", "--plant-scale", "m_l2=0"], "'m_l2' must be > 0, got 0.0"),
-    (["simulate", "A1", "--plant-scale", "g0=-1"], "'g0' must be >= 0, got -9.81"),
+    (["simulate", "A1", "--duration", "1e5"], "at most 2e+06 are recorded in one run"),
+    (["simulate", "A1", "--duration", "100", "--substeps", "1000"], "1e+09 RK4 steps; at most"),
     (["simulate", "A1", "--plant-scale", "m_l9=2"], "unknown parameter 'm_l9'"),
     (["simulate", "A1", "--width", "0.1"], "gains ['width'] do not apply to controller 'step'"),
     (["simulate", "B", "--controller", "step"], "controller 'step' (observer (eqs. 16–18) + law"
@@ -56,9 +67,26 @@ def test_values_the_run_cannot_take_are_refused_before_it_starts(capsys, argv, m
     assert err.startswith("error: ") and message in err
 
 
-def test_plant_scale_needs_name_equals_factor(capsys):
-    with pytest.raises(SystemExit, match="expects NAME=FACTOR, got 'm_l2'"):
-        main(["simulate", "A1", "--plant-scale", "m_l2"])
+def test_the_library_refuses_a_scaled_plant_that_is_not_physical():
+    from ftsm_fast.experiments import run_scenario
+    from ftsm_fast.spec import SpecError
+
+    with pytest.raises(SpecError, match="'m_l2' must be > 0, got -10.0"):
+        run_scenario("A1", duration=0.01, plant_scale={"m_l2": -1.0})
+
+
+def test_the_codegen_command_line_refuses_bad_paths_and_names(tmp_path, capsys):
+    from codegen.__main__ import main as codegen_main
+
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv, message in ((["build", "--out", str(afile)], "exists and is not a folder"),
+                          (["build", "--out", ""], "an empty path is not a path"),
+                          (["build", "--model", ""], "an empty path is not a path"),
+                          (["fmu", "--model", ""], "an empty path is not a path")):
+        with pytest.raises(SystemExit) as info:
+            codegen_main(argv)
+        assert info.value.code == 2 and message in capsys.readouterr().err, argv
 
 
 def test_an_output_path_that_is_a_file_or_read_only_is_refused_before_the_run(tmp_path, capsys):

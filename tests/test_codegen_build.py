@@ -207,3 +207,54 @@ def test_check_names_the_folder_it_checked(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--check", "--out",
                            str(tmp_path / "x")], cwd=REPO, capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stdout.strip() == f"{tmp_path / 'x'}/ is up to date"
+
+
+@pytest.fixture
+def built_copy(tmp_path):
+    build("arm3", tmp_path)
+    return tmp_path / "arm3"
+
+
+def test_a_kernel_edited_after_loading_is_refused_when_first_used(built_copy):
+    from ftsm_fast import load_model
+    from ftsm_fast.loader import ModelError
+
+    model = load_model(built_copy)
+    path = built_copy / "kernels.py"
+    path.write_text(path.read_text().replace("FAULT_OK = 0", "FAULT_OK = 0  # edited"))
+    with pytest.raises(ModelError, match="kernels.py missing or not matching"):
+        model.mass_matrix(np.zeros(3))  # the kernels are read (and checked) on first use
+    with pytest.raises(ModelError, match="kernels.py missing or not matching"):
+        load_model(built_copy)  # and every load checks again
+
+
+def test_a_package_beside_kernels_py_cannot_shadow_the_verified_file(built_copy):
+    from ftsm_fast import load_model
+
+    (built_copy / "kernels").mkdir()
+    (built_copy / "kernels" / "__init__.py").write_text("raise SystemExit('shadow ran')\n")
+    assert load_model(built_copy).mass_matrix(np.zeros(3)).shape == (3, 3)
+
+
+@pytest.mark.parametrize("entry, match", [
+    (None, "lists no kernels.py"),
+    ("../../../etc/passwd", "is not a path inside the model folder"),
+    ("/dev/zero", "is not a path inside the model folder"),
+    ("c", "not a regular file"),
+])
+def test_a_manifest_must_list_the_loaded_files_and_only_files_inside_the_folder(built_copy, entry,
+                                                                               match):
+    import json
+
+    from ftsm_fast import load_model
+    from ftsm_fast.loader import ModelError
+
+    path = built_copy / "manifest.json"
+    manifest = json.loads(path.read_text())
+    if entry is None:
+        del manifest["files"]["kernels.py"]
+    else:
+        manifest["files"][entry] = "0" * 64
+    path.write_text(json.dumps(manifest))
+    with pytest.raises(ModelError, match=match):
+        load_model(built_copy)

@@ -58,7 +58,7 @@ def test_law31_refuses_exponents_without_a_real_power(model, gamma, eta, match):
     ("step_sat", {"width": 0.0}, r"'width' = 0.0 must lie in \(0, ∞\)"),
     ("step", {"width": 0.1}, r"unknown \['width'\]"),
     ("law31", {"gamma": np.nan}, "'gamma' must be finite"),
-    ("law31", {"gamma_num": 5, "gamma_den": 0}, "positive integer denominator"),
+    ("law31", {"gamma_num": 5, "gamma_den": 0}, "integer denominator in 1..1000"),
     ("law31", {"gamma": "5/0"}, "'gamma' must be a fraction"),
     ("law31", {"eta": "abc"}, "'eta' must be a fraction"),
     ("step_free", {"k4": np.inf}, "'k4' must be finite"),
@@ -80,3 +80,21 @@ def test_numpy_numbers_are_gains(model):
 def test_a_bound_may_name_a_gain_given_in_the_same_call(model):
     # α1 < ε1 is checked against the ε1 of this call, not the default
     gain_vector(model, "step", {"eps1": 60.0, "alpha1": 50.0})
+
+
+@pytest.mark.parametrize("values, match", [
+    ({"gamma": 1.6667}, "not a fraction p/q with q <= 1000; give it as a fraction"),
+    ({"gamma": "7/5", "gamma_num": 5, "gamma_den": 3}, "give 'gamma' or 'gamma_num'"),
+    ({"gamma": "1e-1000000"}, "needs a denominator <= 1000"),
+    ({"gamma": "5/3" + " " * 100}, "must be a fraction p/q"),
+    ({"gamma": "3/1001"}, "needs a denominator <= 1000"),
+])
+def test_law31_exponents_are_exact_fractions(model, values, match):
+    with pytest.raises(GainError, match=match):
+        gain_vector(model, "law31", values)
+    assert gain_vector(model, "law31", {"gamma": 5 / 3})[5:7].tolist() == [5.0, 3.0]
+
+
+def test_gain_values_must_be_a_dict(model):
+    with pytest.raises(GainError, match="values must be a dict"):
+        gain_vector(model, "step", "eps0")

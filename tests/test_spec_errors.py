@@ -50,8 +50,9 @@ CASES = [
       ["'name'", reason]) for name, reason in [
     ("__init__", "lower-case ASCII letter"), ("arm_", "single underscores"),
     ("a__b", "single underscores"), ("_arm", "lower-case ASCII letter"),
-    ("Arm", "lower-case ASCII letter"), ("bräm", "ASCII"), ("a" * 5000, "at most 40"),
-    ("null", "reserved"), ("jac", "reserved"), ("class", "reserved"), ("arm-3", "ASCII"),
+    ("Arm", "lower-case ASCII letter"), ("bräm", "lower-case ASCII letter"),
+    ("a" * 5000, "5000 characters; at most 40"), ("null", "reserved"), ("jac", "reserved"),
+    ("class", "reserved"), ("arm-3", "lower-case ASCII letter"),
 ]]
 
 

@@ -7,7 +7,7 @@ import json
 import sys
 import time
 
-from ftsm_fast.cli import bounded_float, bounded_int, output_folder, run
+from ftsm_fast.cli import bounded_float, bounded_int, name_factor, output_folder, run
 from ftsm_fast.gains import GainError
 from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING
 from ftsm_fast.sim import SimulationError
@@ -31,20 +31,6 @@ def _reproduce(args) -> int:
     return 0
 
 
-def _plant_scale(items: list[str]) -> dict[str, float]:
-    scale = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        try:
-            if not sep:
-                raise ValueError
-            scale[key] = float(value)
-        except ValueError:
-            raise SystemExit(f"error: argument --plant-scale: expects NAME=FACTOR, got {item!r}"
-                             ) from None
-    return scale
-
-
 def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
@@ -52,7 +38,7 @@ def _simulate(args) -> int:
     run = run_scenario(args.scenario, controller=args.controller, switching=args.switching,
                        plant=args.plant, rate=args.rate, substeps=args.substeps,
                        duration=args.duration, width=args.width,
-                       delta_dot_mode=args.delta_dot, plant_scale=_plant_scale(args.plant_scale))
+                       delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale))
     result = dict(measure(run), settings=run.settings)
     print(json.dumps(result, indent=1, default=float))
     if args.plot:
@@ -116,7 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delta-dot", type=int, default=None, choices=[0, 1],
                    help="δ̇ estimate: 0 → δ̇ := 0 (default), 1 → backward difference")
     p.add_argument("--plant-scale", nargs="*", metavar="NAME=FACTOR", default=[],
-                   help="scale plant parameters, e.g. m_l2=1.2 (controller keeps nominal)")
+                   type=name_factor(1e-3, 1e3),
+                   help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
+                        " (the controller keeps the nominal ones)")
     p.add_argument("--plot", action="store_true", help="write the figures")
     p.add_argument("--out", default=None, help="folder for --plot (default out/simulate)")
     p.set_defaults(func=_simulate)
@@ -131,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_mujoco)
     p = sub.add_parser("list", help="list the scenarios and the controllers with their gains")
     p.set_defaults(func=_list)
+    parser.subcommands = sub.choices  # for errors raised after parsing, in argparse's form
     return parser
 
 
@@ -138,11 +127,24 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Parse and check the arguments (the plot folder too, before any run)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command in ("simulate", "mujoco") and args.plot:
-        try:
-            args.out = output_folder(args.out or f"out/{args.command}")
-        except argparse.ArgumentTypeError as exc:
-            parser.error(f"argument --out: {exc}")
+    sub = parser.subcommands[args.command]
+    if args.command in ("simulate", "mujoco"):
+        if args.out is not None and not args.plot:
+            sub.error("argument --out: only used with --plot")
+        if args.plot:
+            try:
+                args.out = output_folder(args.out if args.out is not None
+                                         else f"out/{args.command}")
+            except argparse.ArgumentTypeError as exc:
+                sub.error(f"argument --out: {exc}")
+    if args.command == "simulate":
+        names = [name for name, _ in args.plant_scale]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
+        if args.switching != "sign" and (args.controller or SCENARIOS[args.scenario].free):
+            sub.error("argument --switching: picks the law-44 step of a braked scenario; with"
+                      " --controller (or for scenario B) name the kernel itself")
     return args
 
 

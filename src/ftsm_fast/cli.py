@@ -56,9 +56,16 @@ def _writable_folder(folder: Path) -> None:
         raise argparse.ArgumentTypeError(f"cannot write into {folder} (no permission)")
 
 
+def _nonempty(text: str) -> str:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path is not a path (did a variable expand to"
+                                         " nothing?)")
+    return text
+
+
 def output_folder(text: str) -> Path:
     """An argparse type: a folder that exists (created if needed) and can be written."""
-    folder = Path(text)
+    folder = Path(_nonempty(text))
     if folder.exists() and not folder.is_dir():
         raise argparse.ArgumentTypeError(f"{folder} exists and is not a folder")
     _writable_folder(folder)
@@ -67,11 +74,30 @@ def output_folder(text: str) -> Path:
 
 def output_file(text: str) -> Path:
     """An argparse type: a file path whose folder can be written (checked before any work)."""
-    path = Path(text)
+    path = Path(_nonempty(text))
     if path.is_dir():
         raise argparse.ArgumentTypeError(f"{path} is a folder, not a file")
     _writable_folder(path.parent if str(path.parent) else Path("."))
     return path
+
+
+def name_factor(low: float, high: float) -> Callable[[str], tuple[str, float]]:
+    """An argparse type: ``NAME=FACTOR`` with a finite factor in [low, high]."""
+    def parse(text: str) -> tuple[str, float]:
+        name, sep, value = text.partition("=")
+        if not sep or not name:
+            raise argparse.ArgumentTypeError(f"expects NAME=FACTOR, got {text!r}")
+        x = _number(value)
+        if not (math.isfinite(x) and low <= x <= high):
+            raise argparse.ArgumentTypeError(f"{text}: the factor must be finite and in"
+                                             f" [{low:g}, {high:g}]")
+        return name, x
+    return parse
+
+
+def nonempty(text: str) -> str:
+    """An argparse type: a string that is not empty."""
+    return _nonempty(text)
 
 
 def run(main: Callable[[], int]) -> None:

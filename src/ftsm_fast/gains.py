@@ -37,9 +37,19 @@ def defaults(model: Model, kernel: str) -> dict[str, float]:
     return {g["name"]: g["default"] for g in controller(model, kernel)["gains"]}
 
 
+#: Law 31's exponents p/q: denominators up to this (a float must be such a fraction exactly).
+MAX_DENOMINATOR = 1000
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
 def _real(kernel: str, name: str, value) -> float:
     if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise GainError(f"gains of {kernel}: '{name}' must be a real number, got {value!r}")
+        raise GainError(f"gains of {kernel}: '{name}' must be a real number, got"
+                        f" {_shown(value)}")
     x = float(value)
     if not math.isfinite(x):
         raise GainError(f"gains of {kernel}: '{name}' must be finite, got {value!r}")
@@ -47,14 +57,26 @@ def _real(kernel: str, name: str, value) -> float:
 
 
 def _fraction(kernel: str, name: str, value) -> Fraction:
-    """An exponent as a fraction: a Fraction, an int, a "p/q" string or a float (p/q ≤ 1000)."""
+    """An exponent as a fraction p/q (q ≤ MAX_DENOMINATOR): a Fraction, an int, a "p/q" string,
+    or a float that is such a fraction to rounding (5/3 as 1.6666666666666667, not 1.6667)."""
     if not isinstance(value, str | Fraction | numbers.Integral) or isinstance(value, bool):
-        return Fraction(_real(kernel, name, value)).limit_denominator(1000)
+        x = _real(kernel, name, value)
+        frac = Fraction(x).limit_denominator(MAX_DENOMINATOR)
+        if float(frac) != x:
+            raise GainError(f"gains of {kernel}: '{name}' = {x!r} is not a fraction p/q with q"
+                            f" <= {MAX_DENOMINATOR}; give it as a fraction, e.g. '5/3'")
+        return frac
     try:
-        return Fraction(value.strip() if isinstance(value, str) else value)
+        if isinstance(value, str) and len(value) > 40:
+            raise ValueError
+        frac = Fraction(value.strip() if isinstance(value, str) else value)
     except (ValueError, ZeroDivisionError):
-        raise GainError(f"gains of {kernel}: '{name}' must be a fraction p/q, got {value!r}"
-                        ) from None
+        raise GainError(f"gains of {kernel}: '{name}' must be a fraction p/q, got"
+                        f" {_shown(value)}") from None
+    if frac.denominator > MAX_DENOMINATOR or abs(frac.numerator) > 2 * MAX_DENOMINATOR:
+        raise GainError(f"gains of {kernel}: '{name}' = {_shown(value)} needs a denominator"
+                        f" <= {MAX_DENOMINATOR}")
+    return frac
 
 
 def _bound(g: dict, side: str, named: dict[str, float]) -> float | None:
@@ -100,6 +122,9 @@ def gain_vector(model: Model, kernel: str, values: dict | None = None) -> np.nda
     """
     entry = controller(model, kernel)
     gains = entry["gains"]
+    if values is not None and not isinstance(values, dict):
+        raise GainError(f"gains of {kernel}: values must be a dict of gain name → value, got"
+                        f" {type(values).__name__}")
     given = dict(values or {})
     slots = set(entry["gain_vector"])
     unknown = [k for k in given if k not in slots and k not in {g["name"] for g in gains}]
@@ -111,12 +136,16 @@ def gain_vector(model: Model, kernel: str, values: dict | None = None) -> np.nda
     for g in gains:
         name = g["name"]
         if g["kind"] == "odd_rational":
-            if f"{name}_num" in given or f"{name}_den" in given:
+            slots_given = f"{name}_num" in given or f"{name}_den" in given
+            if slots_given and name in given:
+                raise GainError(f"gains of {kernel}: give '{name}' or '{name}_num'/'{name}_den',"
+                                " not both")
+            if slots_given:
                 num = _real(kernel, f"{name}_num", given.get(f"{name}_num"))
                 den = _real(kernel, f"{name}_den", given.get(f"{name}_den"))
-                if num != int(num) or den != int(den) or den <= 0:
+                if num != int(num) or den != int(den) or not 0 < den <= MAX_DENOMINATOR:
                     raise GainError(f"gains of {kernel}: '{name}' = {num}/{den} needs integer"
-                                    " numerator and positive integer denominator")
+                                    f" numerator and integer denominator in 1..{MAX_DENOMINATOR}")
                 frac = Fraction(int(num), int(den))
             else:
                 frac = _fraction(kernel, name, given.get(name, g["default"]))

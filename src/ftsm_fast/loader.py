@@ -12,10 +12,10 @@ checked, NumPy-returning methods. Nothing here imports SymPy.
 from __future__ import annotations
 
 import hashlib
-import importlib
-import importlib.util
 import json
+import os
 import sys
+import types
 from functools import cached_property
 from importlib import resources
 from pathlib import Path
@@ -27,7 +27,6 @@ from ftsm_fast.numba_cache import ensure_cache_for
 from ftsm_fast.spec import SpecError, validate_params
 
 BACKENDS = ("numba", "casadi")
-_VERIFIED: set[str] = set()
 
 
 class ModelError(SpecError):
@@ -46,56 +45,86 @@ def builtin_models() -> list[str]:
 
 def model_folder(model: str | Path) -> tuple[Path, bool]:
     """(folder, built-in?) of a model given by built-in name or by folder path."""
+    if not isinstance(model, str | os.PathLike) or not str(model).strip():
+        raise ModelError(f"model must be a built-in model's name or a model folder, got"
+                         f" {model!r}")
     path = Path(model)
     if (path / "manifest.json").is_file():
         return path.resolve(), False
-    if isinstance(model, str) and model.isidentifier():
-        folder = _builtin_root() / model
+    if str(model).isidentifier():
+        folder = _builtin_root() / str(model)
         if (folder / "manifest.json").is_file():
             return folder, True
+    where = (f"the folder {path} holds no manifest.json" if path.is_dir() else
+             f"no folder {path}")
     raise ModelError(f"unknown model {str(model)!r}: not a built-in model (built in: "
-                     f"{', '.join(builtin_models())}) nor a folder holding a manifest.json written"
-                     " by 'python -m codegen build --out ROOT' (give ROOT/<name>)")
+                     f"{', '.join(builtin_models())}) and {where} (a model folder is"
+                     " ROOT/<name>, written by 'python -m codegen build --out ROOT')")
+
+
+def _listed_file(folder: Path, rel: object) -> Path:
+    """A manifest entry as a regular file inside the folder, or a ModelError."""
+    if not isinstance(rel, str) or not rel or Path(rel).is_absolute() or ".." in Path(rel).parts:
+        raise ModelError(f"{folder}/manifest.json: file entry {str(rel)[:80]!r} is not a path"
+                         " inside the model folder")
+    path = folder / rel
+    if path.is_symlink() or not path.is_file():
+        raise ModelError(f"{folder}: {rel} missing or not matching the manifest (not a regular"
+                         " file); rebuild the model with 'python -m codegen build'")
+    return path
+
+
+def read_verified(folder: Path, manifest: dict, rel: str) -> bytes:
+    """The bytes of a model file, checked against the manifest's SHA-256 (the bytes returned are
+    the bytes checked: nothing can change them between the check and their use)."""
+    digest = manifest["files"].get(rel)
+    if digest is None:
+        raise ModelError(f"{folder}/manifest.json lists no {rel}; rebuild the model with"
+                         " 'python -m codegen build'")
+    data = _listed_file(folder, rel).read_bytes()
+    if hashlib.sha256(data).hexdigest() != digest:
+        raise ModelError(f"{folder}: {rel} missing or not matching the manifest (an interrupted"
+                         " build or an edited file); rebuild the model with"
+                         f" 'python -m codegen build --model {manifest.get('source', '?')}'")
+    return data
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
-    """The verified manifest of a model folder: every file it lists exists with its hash."""
+    """The verified manifest of a model folder: every file it lists, and at least every file the
+    loader uses (kernels.py, each kernel's .casadi), exists as a regular file with its hash."""
     path = folder / "manifest.json"
     try:
         manifest = json.loads(path.read_text(encoding="utf-8"))
-        files = manifest["files"]
+        files, kernels = manifest["files"], manifest["kernels"]
+        if not isinstance(files, dict) or not isinstance(kernels, dict):
+            raise TypeError("files and kernels must be tables")
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ModelError(f"{path}: not a readable build manifest ({exc}); rebuild the model with"
                          " 'python -m codegen build'") from None
-    key = str(folder)
-    if key in _VERIFIED:
-        return manifest
-    bad = []
-    for rel, digest in files.items():
-        try:
-            ok = hashlib.sha256((folder / rel).read_bytes()).hexdigest() == digest
-        except OSError:
-            ok = False
-        if not ok:
-            bad.append(rel)
-    if bad:
-        raise ModelError(f"{folder}: {', '.join(sorted(bad))} missing or not matching the manifest"
-                         " (an interrupted build or an edited file); rebuild the model with"
-                         f" 'python -m codegen build --model {manifest.get('source', '?')}'")
-    _VERIFIED.add(key)
+    needed = ["kernels.py", *(f"{k}.casadi" for k in kernels)]
+    missing = [rel for rel in needed if rel not in files]
+    if missing:
+        raise ModelError(f"{path} lists no {', '.join(missing[:3])}; rebuild the model with"
+                         " 'python -m codegen build'")
+    for rel in files:
+        read_verified(folder, manifest, rel)
     return manifest
 
 
-def _import_user_model(folder: Path, name: str):
-    """Import a model folder outside the package as a uniquely named package."""
-    pkg = f"_ftsm_model_{name}_{hashlib.sha256(str(folder).encode()).hexdigest()[:10]}"
-    if pkg not in sys.modules:
-        spec = importlib.util.spec_from_file_location(
-            pkg, folder / "__init__.py", submodule_search_locations=[str(folder)])
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[pkg] = module
-        spec.loader.exec_module(module)
-    return pkg
+def _kernel_module(folder: Path, manifest: dict, name: str):
+    """Execute the verified bytes of kernels.py as a module (never a file the import system
+    might find first, such as a ``kernels/`` package beside it)."""
+    module = sys.modules.get(name)
+    if module is not None and getattr(module, "__ftsm_sha256__", None) == \
+            manifest["files"]["kernels.py"]:
+        return module
+    source = read_verified(folder, manifest, "kernels.py")
+    module = types.ModuleType(name)
+    module.__file__ = str(folder / "kernels.py")
+    module.__ftsm_sha256__ = manifest["files"]["kernels.py"]
+    exec(compile(source, module.__file__, "exec"), module.__dict__)
+    sys.modules[name] = module
+    return module
 
 
 def _casadi():
@@ -107,11 +136,19 @@ def _casadi():
     return casadi
 
 
+def _shown(value, limit: int = 60) -> str:
+    """repr of a value, shortened for an error message."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
     """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
     naming the argument, the expected shape and what was given."""
     if value is None or isinstance(value, str | bytes | dict):
-        raise ValueError(f"{name} must be an array of {size} numbers, got {value!r}")
+        raise ValueError(f"{name} must be an array of {size} numbers, got {_shown(value)}")
+    if isinstance(value, np.ma.MaskedArray):
+        raise ValueError(f"{name}: masked arrays are not accepted (the mask would be ignored)")
     try:
         arr = np.asarray(value)
     except (TypeError, ValueError) as exc:
@@ -243,9 +280,9 @@ class Model:
         is checked on entry (fault 4 for a step kernel, ValueError otherwise).
         """
         ensure_cache_for(self.folder / "kernels.py")
-        if self.builtin:
-            return importlib.import_module(f"ftsm_fast.generated.{self.name}.kernels")
-        return importlib.import_module(f"{_import_user_model(self.folder, self.name)}.kernels")
+        name = (f"ftsm_fast.generated.{self.name}.kernels" if self.builtin else
+                f"_ftsm_model_{self.name}_{hashlib.sha256(str(self.folder).encode()).hexdigest()[:10]}")
+        return _kernel_module(self.folder, self.manifest, name)
 
     def casadi_function(self, kernel: str):
         """The saved ``casadi.Function`` of ``kernel``, unchecked: CasADi's own argument rules
@@ -254,8 +291,9 @@ class Model:
 
         self.arguments(kernel)
         cache = self.__dict__.setdefault("_functions", {})
-        if kernel not in cache:
-            cache[kernel] = casadi.Function.load(str(self.folder / f"{kernel}.casadi"))
+        if kernel not in cache:  # deserialised from the verified bytes
+            text = read_verified(self.folder, self.manifest, f"{kernel}.casadi").decode()
+            cache[kernel] = casadi.StringDeserializer(text).unpack()
         return cache[kernel]
 
     def kernel(self, name: str):
@@ -279,9 +317,12 @@ class Model:
         if self.backend == "numba":
             out = np.empty(int(np.prod(shape)))
             getattr(self.kernels, kernel)(*vals, self.params, out)
-            return out.reshape(shape)
-        res = self.casadi_function(kernel)(*vals, self.params)
-        return np.asarray(res, dtype=np.float64).reshape(shape)
+        else:
+            out = np.asarray(self.casadi_function(kernel)(*vals, self.params), dtype=np.float64)
+        if not np.all(np.isfinite(out)):  # finite inputs, but beyond what float64 can hold
+            raise ValueError(f"{kernel}: the result is not finite for these inputs and"
+                             " parameters (values too large for float64?)")
+        return out.reshape(shape)
 
     def mass_matrix(self, q) -> np.ndarray:
         """B(q), eq. 1. q: shape (m,). Returns shape (m, m)."""

@@ -19,7 +19,13 @@ from ftsm_fast.closed_loop import load, reference
 from ftsm_fast.engines import mujoco_xml
 from ftsm_fast.experiments import Run, scenario_gains
 from ftsm_fast.loader import load_model
-from ftsm_fast.scenarios import SCENARIOS, initial_state, run_settings, unknown_scenario
+from ftsm_fast.scenarios import (
+    SCENARIOS,
+    initial_state,
+    run_settings,
+    sample_count,
+    unknown_scenario,
+)
 
 
 @dataclass
@@ -70,7 +76,7 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     u = np.zeros(n)
     diag = np.zeros(sum(size for _, size in model.controllers[controller]["diag"]))
     fault = np.zeros(1, dtype=np.int64)
-    steps = int(round(duration * rate))
+    steps = sample_count(duration, rate)
     rec = dict(t=np.zeros(steps), q=np.zeros((steps, model.m)), qd=np.zeros((steps, model.m)),
                q_ref=np.zeros((steps, len(ref_idx))), u=np.zeros((steps, n)))
     q, qd = np.array(sc.q0, dtype=float), np.zeros(model.m)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ftsm_fast.experiments import run_scenario
 from ftsm_fast.metrics import BAND, measure
-from ftsm_fast.scenarios import DEFAULTS, SCENARIOS
+from ftsm_fast.scenarios import SCENARIOS, run_settings
 
 #: The extra studies of ``reproduce`` beyond the paper's three runs: (label, scenario, kwargs).
 STUDIES = {
@@ -27,10 +27,10 @@ def reproduce(out_dir, progress=print, duration: float | None = None) -> dict:
     """Run the three scenarios and the studies, write figures and ``summary.json``."""
     from ftsm_fast import plots
 
+    settings = run_settings(duration=duration)  # refused before any run or output
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {"settings": dict(DEFAULTS, band=BAND, duration=duration or
-                                      DEFAULTS["duration"]),
+    summary: dict = {"settings": dict(settings, band=BAND),
                      "scenarios": {}, **{k: {} for k in STUDIES}}
     main_runs = {}
     total = 3 + sum(len(v) for v in STUDIES.values())

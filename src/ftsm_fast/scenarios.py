@@ -22,12 +22,17 @@ H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h), Section 
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
 DEFAULTS = dict(rate=10_000.0, substeps=1, duration=10.0)
 #: Bounds of a run's settings, checked before any work: a controller rate up to 1 MHz, up to 1000
-#: RK4 steps per sample, at most MAX_SAMPLES recorded samples (about 2 GB for arm3) and at most
+#: RK4 steps per sample, at most MAX_SAMPLES recorded samples (about 0.5 GB for arm3) and at most
 #: MAX_RK4_STEPS plant steps in all (about 2 minutes here): one run is bounded in memory and time.
 MAX_RATE = 1e6
 MAX_SUBSTEPS = 1000
-MAX_SAMPLES = 10_000_000
+MAX_SAMPLES = 2_000_000
 MAX_RK4_STEPS = 200_000_000
+
+
+def sample_count(duration: float, rate: float) -> int:
+    """Samples in ``duration`` s at ``rate`` Hz: duration·rate rounded half up (as C's lround)."""
+    return math.floor(duration * rate + 0.5)
 
 
 def run_settings(rate: float | None = None, substeps: int | None = None,
@@ -47,7 +52,7 @@ def run_settings(rate: float | None = None, substeps: int | None = None,
     if isinstance(substeps, bool) or not isinstance(substeps, int) or \
             not 1 <= substeps <= MAX_SUBSTEPS:
         raise ValueError(f"substeps = {substeps!r} must be an integer in 1..{MAX_SUBSTEPS}")
-    samples = round(duration * rate)
+    samples = sample_count(duration, rate)
     if samples < 1:
         raise ValueError(f"duration = {duration:g} s is shorter than one sample at rate"
                          f" {rate:g} Hz")

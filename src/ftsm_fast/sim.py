@@ -20,6 +20,7 @@ from ftsm_fast.closed_loop import (
     run_loop,
 )
 from ftsm_fast.loader import Model
+from ftsm_fast.scenarios import sample_count
 
 
 class SimulationError(RuntimeError):
@@ -88,7 +89,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
         raise ValueError(f"unknown controller {controller!r} (known: "
                          f"{', '.join(model.controllers)})")
     dt = 1.0 / rate
-    nsteps = int(round(duration * rate))
+    nsteps = sample_count(duration, rate)
     m = model.m
     layout = tuple((name, size) for name, size in entry["diag"])
     n_diag = sum(size for _, size in layout)

@@ -105,10 +105,13 @@ def check_model_name(name: object, source: str) -> str:
     if not isinstance(name, str):
         raise SpecError(f"{source}: field 'name' must be a string, got {name!r}")
     shown = name if len(name) <= 60 else name[:57] + "..."
-    if len(name) > NAME_MAX or not NAME_PATTERN.fullmatch(name):
-        raise SpecError(f"{source}: field 'name' = {shown!r} must be at most {NAME_MAX}"
-                        " characters: a lower-case ASCII letter, then letters, digits and single"
-                        " underscores between them (it names a Python package and C symbols)")
+    if len(name) > NAME_MAX:
+        raise SpecError(f"{source}: field 'name' = {shown!r} is {len(name)} characters; at most"
+                        f" {NAME_MAX}")
+    if not NAME_PATTERN.fullmatch(name):
+        raise SpecError(f"{source}: field 'name' = {shown!r} must be a lower-case ASCII letter,"
+                        " then lower-case letters, digits and single underscores between them"
+                        " (it names a Python package and C symbols)")
     if keyword.iskeyword(name) or keyword.issoftkeyword(name) or name in RESERVED_NAMES:
         raise SpecError(f"{source}: field 'name' = {name!r} is reserved (a Python keyword or"
                         f" one of {', '.join(RESERVED_NAMES)}, which CasADi refuses)")
@@ -117,7 +120,7 @@ def check_model_name(name: object, source: str) -> str:
 
 def _number(where: str, field: str, value: object, *, positive: bool) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SpecError(f"{where}: field '{field}' must be a number, got {value!r}")
+        raise SpecError(f"{where}: field '{field}' must be a number, got {repr(value)[:60]}")
     x = float(value)
     if not math.isfinite(x):
         raise SpecError(f"{where}: field '{field}' must be finite, got {value!r}")
@@ -196,6 +199,9 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
     name lists the known ones.
     """
     out = dict(zip(names, values, strict=True))
+    if overrides is not None and not isinstance(overrides, dict):
+        raise SpecError(f"{source}: must be a dict of parameter name → value, got"
+                        f" {type(overrides).__name__}")
     for key, value in (overrides or {}).items():
         if key not in out:
             raise SpecError(f"{source}: unknown parameter '{key}' (known: {', '.join(names)})")
@@ -205,6 +211,8 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
 
 def load_spec(model: str | Path = "arm3") -> ArmSpec:
     """Load a robot description by embedded name (``"arm3"``) or by path to a TOML file."""
+    if not isinstance(model, str | Path) or not str(model).strip():
+        raise SpecError(f"model must be an embedded model's name or a .toml path, got {model!r}")
     path = Path(model)
     if path.suffix != ".toml":
         path = ROBOTS_DIR / f"{model}.toml"
