@@ -100,8 +100,8 @@ def step_section(stats: dict, errors: dict) -> dict:
         "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
         "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
         "measured_over_bound": {k: stats[k]["median_ns"] / bound for k in ("numba_loop", "c_loop")},
-        # what the entry length check costs: checked minus unchecked, same loop, same run
-        "size_check_ns": stats["numba_loop"]["median_ns"]
+        # what the entry checks (lengths, value ranges) cost: checked minus unchecked, same run
+        "entry_checks_ns": stats["numba_loop"]["median_ns"]
         - stats["numba_loop_unchecked"]["median_ns"],
         "variants": stats,
         "median_over_numba_py": {k: v["median_ns"] / base for k, v in stats.items()
@@ -169,8 +169,9 @@ def markdown(res: dict) -> str:
         lines.append(f"| {name} | {f(v['median_ns'])} | {f(v['p99_ns'])} | {f(v['p999_ns'])} | "
                      f"{f(v['max_ns'])} | {f(v.get('khz_at_median'))} | "
                      f"{f(v.get('khz_at_p999'))} | {st['median_over_numba_py'][name]:.3g} |")
-    lines += ["", f"Entry length check of the step: {st['size_check_ns']:+.0f} ns (numba_loop"
-              " minus numba_loop_unchecked, medians of the same run)"]
+    lines += ["", f"Entry checks of the step (argument lengths, value ranges):"
+              f" {st['entry_checks_ns']:+.0f} ns (numba_loop minus numba_loop_unchecked, medians"
+              " of the same run)"]
     lines += ["", f"Lower bound of the step: {st['lower_bound_ns']:.0f} ns "
               f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); measured ÷ bound: "
               + ", ".join(f"{k} {v:.2f}" for k, v in st["measured_over_bound"].items()), ""]

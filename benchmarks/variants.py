@@ -112,8 +112,9 @@ class NumbaLoop:
 
 
 class NumbaLoopUnchecked(NumbaLoop):
-    """The same step generated without its entry length check, only to measure what the check
-    costs (generated/ always has it): the same loop, timed side by side with ``numba_loop``."""
+    """The same step generated without its entry checks (argument lengths, value ranges), only
+    to measure what they cost (generated/ always has them): the same loop, timed side by side
+    with ``numba_loop``."""
 
     name = "numba_loop_unchecked"
 
@@ -130,7 +131,7 @@ class NumbaLoopUnchecked(NumbaLoop):
         spec = load_spec("arm3")
         program = optimize(KernelBuilder(derive(spec)).braked_step_kernel(BY_NAME["step"]))
         src = numba_backend.source([program], spec.name, spec.param_names, RCOND_MIN,
-                                   numba_backend.NumbaConfig(cache=False, check_sizes=False))
+                                   numba_backend.NumbaConfig(cache=False, entry_checks=False))
         self._tmp = tempfile.TemporaryDirectory()
         path = Path(self._tmp.name) / "unchecked_step.py"
         path.write_text(src)

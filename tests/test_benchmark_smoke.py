@@ -19,7 +19,7 @@ def test_every_variant_computes_the_same_step_and_json_shape():
     for name in VARIANTS:  # pinocchio_cpp is None unless its C++ build is cached
         assert {"median_ns", "p99_ns", "p999_ns", "max_ns"} <= set(step["variants"][name])
     assert step["lower_bound_ns"] > 0
-    assert isinstance(step["size_check_ns"], float)
+    assert isinstance(step["entry_checks_ns"], float)
     assert {"machine", "step", "scaling", "closed_loop"} <= set(res)
     assert res["scaling"] and {"m", "ops", "ns", "build_s"} <= set(res["scaling"][0])
     assert "| numba_loop |" in markdown(res)

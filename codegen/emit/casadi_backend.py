@@ -79,12 +79,19 @@ def _check(check, ops: CasadiOps, memo: dict) -> ca.SX:
     return {"gt": v > b, "ge": v >= b, "lt": v < b, "le": v <= b}[check.op]
 
 
+def _all_true(conditions: list) -> ca.SX:
+    """The conjunction of ``conditions`` as a balanced tree: a dependency chain of log2(n)
+    operations, not n (the checks run on every sample)."""
+    level = list(conditions) or [ca.SX(1)]
+    while len(level) > 1:
+        level = [ca.logic_and(level[i], level[i + 1]) if i + 1 < len(level) else level[i]
+                 for i in range(0, len(level), 2)]
+    return level[0]
+
+
 def _all_finite(x: ca.SX) -> ca.SX:
     """1 where every entry is finite (|x| < inf is false for inf and NaN)."""
-    ok = ca.SX(1)
-    for i in range(x.numel()):
-        ok = ca.logic_and(ok, ca.fabs(x[i]) < ca.inf)
-    return ok
+    return _all_true([ca.fabs(x[i]) < ca.inf for i in range(x.numel())])
 
 
 @contextmanager
@@ -125,9 +132,7 @@ def _to_function(program: Program, model: str) -> ca.Function:
         g = k.guard
         arg = dict(zip([n for n, _ in k.inputs], args, strict=True))
         ok_in = _all_finite(ca.vertcat(*[arg[n] for n in g.finite_inputs]))
-        ok_values = ca.SX(1)
-        for check in g.checks:
-            ok_values = ca.logic_and(ok_values, _check(check, ops, memo))
+        ok_values = _all_true([_check(check, ops, memo) for check in g.checks])
         ok_cond = outs.pop(g.rcond_output) > RCOND_MIN
         ok_out = _all_finite(ca.vertcat(*outs.values()))
         fault = ca.if_else(

@@ -28,11 +28,11 @@ from codegen.kernels import RCOND_MIN
 
 @dataclass(frozen=True)
 class NumbaConfig:
-    """Printer settings. ``check_sizes=False`` exists only for the benchmark that measures what
-    the entry check costs; generated/ is always built with it."""
+    """Printer settings. ``entry_checks=False`` (no length and no value-range checks) exists
+    only for the benchmark that measures what the checks cost; generated/ always has them."""
 
     cache: bool = True
-    check_sizes: bool = True
+    entry_checks: bool = True
 
 
 class NumbaOps:
@@ -284,7 +284,7 @@ def print_kernel(program: Program, config: NumbaConfig) -> str:
     k = program.kernel
     args = arguments(program)
     lines = [f"def {k.name}({', '.join(name for name, _, _ in args)}):", f'    """{k.doc}"""']
-    if config.check_sizes:
+    if config.entry_checks:
         lines += _size_check(program, args)
     if k.guard:
         terms = [n if n in k.scalar_inputs else f"{n}[{i}]"
@@ -295,7 +295,7 @@ def print_kernel(program: Program, config: NumbaConfig) -> str:
         lines += _fault_return(program, FAULT_NONFINITE_INPUT)
     lines += _arg_symbols(program)
     memo: dict = {}
-    if _checks(program):
+    if config.entry_checks and _checks(program):
         lines += _value_check(program, memo)
     for sym, expr in program.assignments:
         lines.append(f"    {sym} = {expression(expr, memo)}")
