@@ -310,10 +310,17 @@ class KernelBuilder:
         rcond = self._rcond(c, S, "R")
         named = {"s": s, "sd": sd, "sigma": sigma, "delta": delta, "Dhat": Dhat, "v": v,
                  "rcond": [rcond]}
-        outs = [("u", list(u)), ("state_next", list(z + dt * (Dhat + f_a + v)) + list(delta)),
+        return self._step(ctrl, ins, c, gains, dt, u, list(z + dt * (Dhat + f_a + v)) +
+                          list(delta), named, rcond)
+
+    def _step(self, ctrl: Controller, ins, chain: Chain, gains, dt, u, state_next,
+              named: dict, rcond) -> Kernel:
+        """A guarded step kernel: outputs u, state_next, the registry's diagnostics (picked by
+        name from ``named``) and the conditioning measure; safe values and value checks."""
+        outs = [("u", list(u)), ("state_next", list(state_next)),
                 ("diag", [x for block in ctrl.diag for x in named[block]]), ("rcond", [rcond])]
         return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
-                      c.defs, scalar_inputs=("t", "dt"), guard=Guard(
+                      chain.defs, scalar_inputs=("t", "dt"), guard=Guard(
                           finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
                           safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
                           checks=value_checks(ctrl, gains, self.params,
@@ -367,14 +374,7 @@ class KernelBuilder:
         state_next = h1 + dt * laws.h1_rate(sigma, gains["k4"])
         rcond = self._rcond(c, G, "R")
         named = {"s1": s1, "sd1": sd1, "sigma3": sigma, "w": w, "rcond": [rcond]}
-        outs = [("u", list(u)), ("state_next", [state_next]),
-                ("diag", [x for block in ctrl.diag for x in named[block]]), ("rcond", [rcond])]
-        return Kernel(ctrl.name, f"One control sample: {ctrl.doc}; fault-guarded.", ins, outs,
-                      c.defs, scalar_inputs=("t", "dt"), guard=Guard(
-                          finite_inputs=tuple(name for name, _ in ins), rcond_output="rcond",
-                          safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
-                          checks=value_checks(ctrl, gains, self.params,
-                                              self.model.spec.param_names, dt)))
+        return self._step(ctrl, ins, c, gains, dt, u, [state_next], named, rcond)
 
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()

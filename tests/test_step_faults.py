@@ -26,6 +26,16 @@ def both(models, x):
     return a, b
 
 
+def with_value(x: dict, field: str, index: int | None, value: float) -> dict:
+    """The inputs with ``x[field]`` (or its entry ``index``) set to ``value``."""
+    if index is None:
+        x[field] = value
+    else:
+        x[field] = x[field].copy()
+        x[field][index] = value
+    return x
+
+
 def assert_safe(out, x, code):
     assert out["fault"] == code
     assert np.all(out["u"] == 0.0)
@@ -39,12 +49,7 @@ def assert_safe(out, x, code):
     ("gains", 0, np.nan), ("params", 2, np.inf), ("t", None, np.nan), ("dt", None, np.inf),
 ])
 def test_non_finite_input_gives_fault_and_safe_command(models, rng, field, index, value):
-    x = random_step_inputs(rng, models[0])
-    if index is None:
-        x[field] = value
-    else:
-        x[field] = x[field].copy()
-        x[field][index] = value
+    x = with_value(random_step_inputs(rng, models[0]), field, index, value)
     for out in both(models, x):
         assert_safe(out, x, FAULT_NONFINITE_INPUT)
 
@@ -81,12 +86,7 @@ def test_non_finite_output_gives_fault(models, rng):
     ("dt", None, -1e-4),
 ])
 def test_a_gain_parameter_or_dt_out_of_range_gives_fault_5(models, rng, field, index, value):
-    x = random_step_inputs(rng, models[0])
-    if index is None:
-        x[field] = value
-    else:
-        x[field] = x[field].copy()
-        x[field][index] = value
+    x = with_value(random_step_inputs(rng, models[0]), field, index, value)
     for out in both(models, x):
         assert_safe(out, x, FAULT_BAD_VALUE)
 
