@@ -59,3 +59,11 @@ def test_c_example_runs_clean_under_address_leak_and_undefined_behaviour_sanitiz
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Sanitizer" not in proc.stderr and "runtime error" not in proc.stderr
     assert len(proc.stdout.splitlines()) == 1 + 500
+
+
+def test_c_and_python_round_a_half_sample_duration_alike(plain_exe):
+    from ftsm_fast.scenarios import run_settings, sample_count
+
+    assert sample_count(0.00005, 10_000.0) == 1 and run_settings(duration=0.00005)
+    proc = subprocess.run([str(plain_exe), "0.00005"], capture_output=True, text=True)
+    assert proc.returncode == 0 and len(proc.stdout.splitlines()) == 1 + 1

@@ -4,6 +4,8 @@ controller commands (1e-9)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -16,6 +18,7 @@ from ftsm_fast.gains import gain_vector
 from ftsm_fast.scenarios import SCENARIOS
 
 DT = 1e-4
+REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="module")
@@ -216,3 +219,13 @@ def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
     # e(0) = 0.5 − q_d1 = 0.5 taken at this first finite sample: s = e(0)(1 − e^(−φ t)), t = DT
     assert slave.getReal([vr["s[1]"]])[0] == pytest.approx(0.5 * (1 - np.exp(-2.0 * DT)),
                                                            rel=1e-12)
+
+
+def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_path):
+    from ftsm_fast.spec import SpecError
+
+    toml = tmp_path / "zz.toml"
+    toml.write_text((REPO / "src/ftsm_fast/robots/arm3.toml").read_text().replace(
+        'name = "arm3"', 'name = "zz"'))
+    with pytest.raises(SpecError, match="describes model 'zz', which is not built.*build it first"):
+        build_fmu(toml)
