@@ -30,7 +30,7 @@ def _check_paper(args: argparse.Namespace) -> int:
 def _build(args: argparse.Namespace) -> int:
     from codegen.build import build, check, default_root
 
-    root = args.out or default_root()
+    root = args.out or default_root(args.model)
     shown = os.path.relpath(root) if not os.path.relpath(root).startswith("..") else root
     if args.check:
         stale = check(args.model, args.out)
@@ -41,7 +41,8 @@ def _build(args: argparse.Namespace) -> int:
             return 1
         print(f"{shown}/ is up to date")
         return 0
-    summary = build(args.model or "arm3", args.out, replace=args.replace)
+    summary = build(args.model or "arm3", args.out, replace=args.replace, name=args.name,
+                    tip=args.tip)
     print(summary)
     return 0
 
@@ -62,10 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_check_paper)
     p = sub.add_parser("build", help="derive and emit kernels into generated/<model>/")
     p.add_argument("--model", default=None, type=nonempty,
-                   help="embedded model name or path to a .toml (default arm3; with --check:"
-                        " every model in the output root)")
+                   help="embedded model name, or path to a planar/robot .toml or a .urdf"
+                        " (default arm3; with --check: every model in the output root)")
     p.add_argument("--out", default=None, type=output_folder,
-                   help="output root (default: generated/ in a source checkout, else ./models)")
+                   help="output root (default: generated/ in a source checkout for an embedded"
+                        " model; ./models for a user's description or an installed generator)")
+    p.add_argument("--name", default=None, type=nonempty,
+                   help="a URDF's model name (default: the file's stem)")
+    p.add_argument("--tip", default=None, type=nonempty,
+                   help="a URDF's tip link: the chain runs from the root to it; joints off it are"
+                        " held at 0 and their bodies lumped in")
     p.add_argument("--check", action="store_true",
                    help="rebuild into a temporary folder; exit 1 if the output root is stale")
     p.add_argument("--replace", action="store_true",

@@ -28,7 +28,7 @@ from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
 from codegen.emit.numba_backend import arguments
 from codegen.kernels import RCOND_MIN, KernelBuilder
-from codegen.model import derive
+from codegen.model import derive_any
 from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -38,12 +38,18 @@ CODEGEN = Path(__file__).resolve().parent
 USER_MODELS = "models"
 
 
-def default_root() -> Path:
-    """generated/ in a source checkout (the committed, built-in models); elsewhere (an installed
-    generator) ./models in the working folder, never into the installed package."""
-    if (REPO / "pyproject.toml").is_file() and GENERATED.is_dir():
+def default_root(model: str | Path | None = None) -> Path:
+    """Where a build goes without ``--out``: an embedded model (or ``None``: the committed,
+    built-in models) into generated/ of a source checkout; a user's description, and anything an
+    installed generator builds, into ./models of the working folder, never into the package."""
+    embedded = model is None or _is_embedded(model)
+    if embedded and (REPO / "pyproject.toml").is_file() and GENERATED.is_dir():
         return GENERATED
     return Path.cwd() / USER_MODELS
+
+
+def _is_embedded(model: str | Path) -> bool:
+    return Path(model).suffix not in (".toml", ".urdf")
 PACKAGE_INIT = '"""Committed output of `python -m codegen build` (ftsm_fast.generated)."""\n'
 MANIFEST = "manifest.json"
 
@@ -60,7 +66,7 @@ def _generator_hash() -> str:
 def _source_ref(model: str | Path) -> str:
     """How the manifest names the model source: embedded name or a repo-relative path."""
     path = Path(model)
-    if path.suffix != ".toml":
+    if _is_embedded(model):
         return str(model)
     path = path.resolve()
     try:
@@ -104,7 +110,7 @@ def _write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def manifest_of(spec, source: str, programs, folder: Path) -> dict:
+def manifest_of(spec, source: str, programs, folder: Path, options: dict | None = None) -> dict:
     """The build manifest: the model, the registry of its controllers, every kernel's
     arguments and operation count, and the hash of every file written."""
     m, n = spec.m, len(spec.active)
@@ -112,15 +118,19 @@ def manifest_of(spec, source: str, programs, folder: Path) -> dict:
     return {
         "model": spec.name,
         "source": source,
-        "input_sha256": hashlib.sha256(Path(spec.source).read_bytes()).hexdigest(),
+        "options": options or {},
+        "input_sha256": hashlib.sha256(b"".join(Path(f).read_bytes()
+                                                for f in spec.inputs)).hexdigest(),
         "generator_sha256": _generator_hash(),
         "tools": {name: metadata.version(name) for name in ("sympy", "casadi")},
         "m": m,
         "active": list(spec.active),
         "passive": list(spec.passive),
-        "brake": [link.brake for link in spec.links],
+        "brake": list(spec.brakes),
+        "joints": _joints(spec),
         "param_names": list(spec.param_names),
         "param_values": list(spec.param_values),
+        "param_kinds": list(spec.param_kinds),
         "rcond_min": RCOND_MIN,
         "faults": {str(code): {"name": name, "meaning": text} for code, name, text in FAULTS},
         "controllers": {c.name: c.to_json(m, n) for c in controllers},
@@ -138,16 +148,29 @@ def manifest_of(spec, source: str, programs, folder: Path) -> dict:
     }
 
 
-def build(model: str | Path = "arm3", out: str | Path | None = None, *,
-          replace: bool = False) -> str:
-    """Build one model into ``<out>/<name>/`` (default ``generated/``); return a summary text.
+def _joints(spec) -> list[dict]:
+    """Per joint: name, kind, torque limit (None: unlimited) and whether it is continuous."""
+    from ftsm_fast.chain import ChainSpec
 
-    ``replace`` allows overwriting a model of the same name built from another description.
+    if not isinstance(spec, ChainSpec):
+        return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True}
+                for i in range(spec.m)]
+    return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
+             else j.effort, "continuous": j.continuous} for j in spec.joints]
+
+
+def build(model: str | Path = "arm3", out: str | Path | None = None, *,
+          replace: bool = False, name: str | None = None, tip: str | None = None) -> str:
+    """Build one model into ``<out>/<name>/`` (default :func:`default_root`); return a summary.
+
+    ``model`` is an embedded name, a planar or robot TOML, or a URDF (``name`` and ``tip`` apply
+    to a URDF). ``replace`` allows overwriting a model of the same name built from another
+    description, or taking a built-in model's name.
     """
     start = time.perf_counter()
-    spec = load_spec(model)  # an embedded name, or a .toml path (relative to the working folder)
+    spec = load_spec(model, name=name, tip=tip)  # paths are relative to the working folder
     source = _source_ref(model)
-    root = Path(out) if out else default_root()
+    root = Path(out) if out else default_root(model)
     target = root / spec.name
     _refuse_shadowing(spec, source, target, replace)
     root.mkdir(parents=True, exist_ok=True)
@@ -164,12 +187,13 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             (staging / "__init__.py").write_text(
                 f'"""Generated kernels of model {spec.name!r}."""\n')
             t0 = time.perf_counter()
-            sym = derive(spec)
+            sym = derive_any(spec)
             t_derive = time.perf_counter() - t0
             programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
-            manifest = manifest_of(spec, source, programs, staging)
+            options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
+            manifest = manifest_of(spec, source, programs, staging, options)
             (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
                                             + "\n")
             _write_text_atomic(root / "__init__.py", PACKAGE_INIT)
@@ -209,14 +233,14 @@ def check(model: str | Path | None = None, out: str | Path | None = None) -> lis
     """
     root = Path(out) if out else default_root()
     if model is not None:
-        sources = [model]
+        sources = [(model, {})]
     else:
-        manifests = sorted(root.glob(f"*/{MANIFEST}"))
-        sources = [json.loads(p.read_text())["source"] for p in manifests] or ["arm3"]
+        manifests = [json.loads(p.read_text()) for p in sorted(root.glob(f"*/{MANIFEST}"))]
+        sources = [(m["source"], m.get("options", {})) for m in manifests] or [("arm3", {})]
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
-        for src in sources:
-            build(REPO / src if str(src).endswith(".toml") else src, fresh, replace=True)
+        for src, options in sources:
+            build(src if _is_embedded(src) else REPO / src, fresh, replace=True, **options)
         want = _files(fresh)
         models = {p.parts[0] for p in want if len(p.parts) > 1}
         have = {p for p in _files(root) if len(p.parts) == 1 or p.parts[0] in models} \

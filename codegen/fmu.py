@@ -19,7 +19,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from ftsm_fast.loader import model_folder, read_manifest
-from ftsm_fast.spec import GLOBAL_FIELDS, SpecError, load_spec
+from ftsm_fast.spec import SpecError, load_spec
 
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
 
@@ -80,10 +80,15 @@ def variables(manifest: dict) -> list[dict]:
     for g in gains:
         add(g["name"], "parameter", "fixed", g["default"],
             f"{g['symbol']} ({g['unit']}): {g['doc']}", **_gain_check(g, index))
-    for name, value in zip(manifest["param_names"], manifest["param_values"], strict=True):
-        add(name, "parameter", "fixed", value, "model parameter (flattened name)",
-            check="range", low=0.0, high=math.inf, low_open=name not in GLOBAL_FIELDS,
-            high_open=True)
+    for name, value, kind in zip(manifest["param_names"], manifest["param_values"],
+                                 manifest["param_kinds"], strict=True):
+        if kind == "real":
+            add(name, "parameter", "fixed", value, "model parameter (flattened name)",
+                check="finite")
+        else:
+            add(name, "parameter", "fixed", value, "model parameter (flattened name)",
+                check="range", low=0.0, high=math.inf, low_open=kind == "positive",
+                high_open=True)
     for i in range(n):
         add(f"delta0[{i + 1}]", "parameter", "fixed", 1.0, "delta(0): z(0) = qd(0) + delta(0)",
             check="finite")
@@ -176,13 +181,13 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
     """Compile and package ``<out>/<model>_controller.fmu``; returns its path.
 
     ``model`` is a built model: a built-in name, a model folder written by ``build --out``, or
-    the .toml a model in ``generated/`` was built from.
+    the .toml or .urdf a model was built from without ``--out``.
     """
-    if str(model).endswith(".toml"):
+    if Path(str(model)).suffix in (".toml", ".urdf"):
         from codegen.build import default_root
 
         name = load_spec(Path(model).resolve()).name
-        built = default_root() / name
+        built = default_root(model) / name
         if not (built / "manifest.json").is_file():
             raise SpecError(f"{model} describes model '{name}', which is not built into {built};"
                             f" build it first: python -m codegen build --model {model}")

@@ -18,8 +18,7 @@ import sympy as sp
 
 from codegen import laws
 from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for
-from codegen.model import ArmModel
-from ftsm_fast.spec import GLOBAL_FIELDS
+from codegen.model import Dynamics
 
 #: A fault is raised when min pivot / max diagonal of S = M0⁻¹ (an upper bound on 1/cond(S))
 #: falls below RCOND_MIN, i.e. when cond(M0) > 1e12 for certain.
@@ -49,8 +48,9 @@ class Guard:
 
 
 def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],
-                 param_names: tuple[str, ...], dt: sp.Symbol) -> tuple[Check, ...]:
-    """The registry's gain ranges, physical parameters and dt > 0 as checks on kernel inputs."""
+                 param_kinds: tuple[str, ...], dt: sp.Symbol) -> tuple[Check, ...]:
+    """The registry's gain ranges, physical parameters (by :data:`~ftsm_fast.spec.PARAM_KINDS`)
+    and dt > 0 as checks on kernel inputs."""
     out = []
 
     def bounds(value, g) -> None:
@@ -72,8 +72,9 @@ def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.
                     Check("le", gains[g.name], sp.Float(max(g.choices)))]
         else:
             bounds(gains[g.name], g)
-    for sym, name in zip(params, param_names, strict=True):
-        out.append(Check("ge" if name in GLOBAL_FIELDS else "gt", sym, sp.Integer(0)))
+    for sym, kind in zip(params, param_kinds, strict=True):
+        if kind != "real":
+            out.append(Check("gt" if kind == "positive" else "ge", sym, sp.Integer(0)))
     out.append(Check("gt", dt, sp.Integer(0)))
     return tuple(out)
 
@@ -107,6 +108,13 @@ class Chain:
 
     def matrix(self, name: str, M: sp.Matrix) -> sp.Matrix:
         return sp.Matrix(M.rows, M.cols, lambda i, j: self.let(f"{name}{i}{j}", M[i, j]))
+
+    def define(self, sym: sp.Symbol, expr: sp.Expr) -> sp.Expr:
+        """Like :meth:`let` for an already named intermediate (a model's own definitions)."""
+        if expr.is_Atom:
+            return expr
+        self.defs.append((sym, expr))
+        return sym
 
     def vector(self, name: str, entries) -> sp.Matrix:
         """A column of named intermediates ``<name>0, <name>1, …``."""
@@ -162,7 +170,7 @@ def flat(M: sp.Matrix) -> list[sp.Expr]:
 class KernelBuilder:
     """Builds every kernel of one model from the symbolic derivation."""
 
-    def __init__(self, model: ArmModel) -> None:
+    def __init__(self, model: Dynamics) -> None:
         self.model = model
         self.m = model.m
         self.active = list(model.spec.active)
@@ -175,13 +183,29 @@ class KernelBuilder:
                                 self.q + self.qd + self.params, strict=True))
 
     # -- shared pieces --------------------------------------------------------------------------
+    def _in_args(self, chain: Chain, *matrices: sp.Matrix, sub: dict | None = None):
+        """``matrices`` of the model in kernel arguments: the model's own intermediates they
+        need (:attr:`Dynamics.defs`) go into ``chain`` first, under ``sub`` (default: the model's
+        symbols → the kernel's argument entries)."""
+        sub = dict(self.to_args if sub is None else sub)
+        needed = {s for M in matrices for e in M for s in e.free_symbols}
+        used = []
+        for sym, expr in reversed(self.model.defs):
+            if sym in needed:
+                used.append((sym, expr))
+                needed |= expr.free_symbols
+        for sym, expr in reversed(used):
+            sub[sym] = chain.define(sym, expr.xreplace(sub))
+        return [M.xreplace(sub) for M in matrices]
+
     def _dynamics(self, chain: Chain, qd_used: list[sp.Symbol] | None = None):
         """B, n = C q̇ + g (with q̇ := qd_used) as chained definitions, and the LDLᵀ of B."""
         sub = dict(self.to_args)
         if qd_used is not None:
             sub.update(dict(zip(self.model.qd, qd_used, strict=True)))
-        B = chain.matrix("b", self.model.B.xreplace(sub))
-        nb = chain.vector("n", [self.model.bias[i].xreplace(sub) for i in range(self.m)])
+        B, bias = self._in_args(chain, self.model.B, self.model.bias, sub=sub)
+        B = chain.matrix("b", B)
+        nb = chain.vector("n", list(bias))
         L, D = ldl(chain, B, "B")
         return B, nb, L, D
 
@@ -208,20 +232,23 @@ class KernelBuilder:
     def dynamics_kernels(self) -> list[Kernel]:
         qp = [("q", self.q), ("params", self.params)]
         qqp = [("q", self.q), ("qd", self.qd), ("params", self.params)]
-        model, sub = self.model, self.to_args
-        out = []
-        out.append(Kernel("mass_matrix", "B(q), eq. 1 (row-major m×m).", qp,
-                          [("out", flat(model.B.xreplace(sub)))]))
+        model = self.model
+
+        def direct(name: str, doc: str, args, M: sp.Matrix) -> Kernel:
+            c = Chain("_")
+            (M,) = self._in_args(c, M)
+            return Kernel(name, doc, args, [("out", flat(M))], c.defs)
+
+        out = [direct("mass_matrix", "B(q), eq. 1 (row-major m×m).", qp, model.B)]
         c = Chain("_")
         B, _, L, D = self._dynamics(c)
         c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
         out.append(Kernel("mass_matrix_inv", "B(q)⁻¹ via LDLᵀ (row-major m×m).", qp,
                           [("out", flat(ldl_inverse(c, L, D, "I")))], c.defs))
-        out.append(Kernel("coriolis", "C(q, q̇) from Christoffel symbols (row-major m×m).", qqp,
-                          [("out", flat(model.C.xreplace(sub)))]))
-        out.append(Kernel("gravity", "g(q).", qp, [("out", list(model.g.xreplace(sub)))]))
-        out.append(Kernel("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp,
-                          [("out", list(model.bias.xreplace(sub)))]))
+        out.append(direct("coriolis", "C(q, q̇) from Christoffel symbols (row-major m×m).", qqp,
+                          model.C))
+        out.append(direct("gravity", "g(q).", qp, model.g))
+        out.append(direct("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp, model.bias))
         c = Chain("_")
         _, nb, L, D = self._dynamics(c)
         out.append(Kernel("f", "f(q, q̇) = −B⁻¹ n (eq. 6).", qqp,
@@ -324,7 +351,7 @@ class KernelBuilder:
                           finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
                           safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
                           checks=value_checks(ctrl, gains, self.params,
-                                              self.model.spec.param_names, dt)))
+                                              self.model.spec.param_kinds, dt)))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active

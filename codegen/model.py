@@ -11,6 +11,7 @@ entries (cosines of sums of relative joint angles), with no ``simplify()`` of wh
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import sympy as sp
 
@@ -18,29 +19,26 @@ from ftsm_fast.spec import LINK_FIELDS, ArmSpec
 
 
 @dataclass
-class ArmModel:
-    """Symbolic model of an :class:`~ftsm_fast.spec.ArmSpec`.
+class Dynamics:
+    """Symbolic dynamics of a model, whatever its description (planar arm or spatial chain).
 
     Attributes hold SymPy objects: joint positions ``q`` and velocities ``qd`` (m×1), the parameter
     symbols ``params`` (flattened order), ``B`` (inertia, eq. 1, m×m), ``C`` (Christoffel Coriolis
-    matrix, m×m), ``g`` (gravity, m×1), ``bias`` = n(q, q̇) = C q̇ + g (eq. 4, m×1), and the kinetic
-    and potential energy ``T``, ``U``. (The paper's n is also the number of active joints; here
-    that is ``len(spec.active)``.)
+    matrix, m×m), ``g`` (gravity, m×1) and ``bias`` = n(q, q̇) = C q̇ + g (eq. 4, m×1). ``defs``
+    lists named intermediates ``(symbol, expression)`` in dependency order that these matrices
+    may refer to (empty for the planar arm, whose entries are closed-form). (The paper's n is also
+    the number of active joints; here that is ``len(spec.active)``.)
     """
 
-    spec: ArmSpec
+    spec: Any
     q: sp.Matrix
     qd: sp.Matrix
     params: tuple[sp.Symbol, ...]
-    T: sp.Expr
-    U: sp.Expr
     B: sp.Matrix
     C: sp.Matrix
     g: sp.Matrix
-    bias: sp.Matrix = field(init=False)
-
-    def __post_init__(self) -> None:
-        self.bias = (self.C * self.qd + self.g).applyfunc(sp.expand)
+    bias: sp.Matrix
+    defs: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
 
     @property
     def m(self) -> int:
@@ -66,6 +64,15 @@ class ArmModel:
             "M3": Binv.extract(p, p) if p else sp.zeros(0, 0),
             "Mprime": Binv.extract(every, a),
         }
+
+
+@dataclass
+class ArmModel(Dynamics):
+    """:class:`Dynamics` of a planar :class:`~ftsm_fast.spec.ArmSpec`, with its kinetic and
+    potential energy ``T``, ``U`` (the Lagrangian the matrices come from)."""
+
+    T: sp.Expr = sp.Integer(0)
+    U: sp.Expr = sp.Integer(0)
 
 
 def param_symbols(spec: ArmSpec) -> tuple[sp.Symbol, ...]:
@@ -137,4 +144,17 @@ def derive(spec: ArmSpec) -> ArmModel:
                 )
             )
     g = sp.Matrix([sp.expand(sp.diff(U, q[i])) for i in range(m)])
-    return ArmModel(spec=spec, q=q, qd=qd, params=params, T=T, U=U, B=B, C=C, g=g)
+    bias = (C * qd + g).applyfunc(sp.expand)
+    return ArmModel(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias, T=T, U=U)
+
+
+def derive_any(spec) -> Dynamics:
+    """The dynamics of any description: planar arms here, spatial chains in
+    :mod:`codegen.spatial`."""
+    from ftsm_fast.chain import ChainSpec
+
+    if isinstance(spec, ChainSpec):
+        from codegen.spatial import derive_chain
+
+        return derive_chain(spec)
+    return derive(spec)

@@ -41,3 +41,19 @@ def random_params(rng: np.random.Generator, m: int, *, unit_gear: bool = False) 
 
 def random_state(rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarray]:
     return rng.uniform(-np.pi, np.pi, m), rng.uniform(-3.0, 3.0, m)
+
+
+@pytest.fixture(scope="session")
+def built_robots(tmp_path_factory):
+    """Spatial robots built with the documented entry point once per test session, into one
+    root: ur5, panda (tip panda_hand), kinova (continuous joints) and ur5_failed_wrist (the
+    example robot TOML: wrist_2_joint passive and braked)."""
+    from spatial_helpers import BUILT, EXAMPLE_WRIST
+
+    from codegen.build import build
+
+    root = tmp_path_factory.mktemp("robots")
+    for name, (path, tip) in BUILT.items():
+        build(path, root, name=name, tip=tip)
+    build(EXAMPLE_WRIST, root)
+    return root

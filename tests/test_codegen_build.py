@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.build import build, check
+from codegen.build import GENERATED, build, check
 from codegen.emit.numba_backend import expression
 
 REPO = Path(__file__).resolve().parent.parent
@@ -192,7 +192,7 @@ def test_a_description_never_silently_replaces_another_model(tmp_path):
     from ftsm_fast.spec import SpecError
 
     with pytest.raises(SpecError, match="name of a built-in model.*--replace"):
-        build(_modified_arm3(tmp_path, 11.0))  # into generated/: refused before writing
+        build(_modified_arm3(tmp_path, 11.0), GENERATED)  # refused before writing
     other = tmp_path / "other"
     other.mkdir()
     build(_modified_arm3(tmp_path, 11.0), tmp_path / "gen")
@@ -200,6 +200,22 @@ def test_a_description_never_silently_replaces_another_model(tmp_path):
     with pytest.raises(SpecError, match="built from .* would replace it: pass --replace"):
         build(other / "arm3.toml", tmp_path / "gen")
     build(other / "arm3.toml", tmp_path / "gen", replace=True)
+
+
+def test_a_users_description_builds_into_models_of_the_working_folder(tmp_path, monkeypatch):
+    """Without --out, a description given by path never lands in generated/ (or an installed
+    package): it goes to ./models, and the summary says where."""
+    path = _modified_arm3(tmp_path, 12.0)
+    text = path.read_text().replace('name = "arm3"', 'name = "arm3_heavy"')
+    path.write_text(text)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    before = sorted(p.name for p in GENERATED.iterdir())
+    summary = build(path)
+    assert f"into {work / 'models' / 'arm3_heavy'}" in summary
+    assert (work / "models" / "arm3_heavy" / "manifest.json").is_file()
+    assert sorted(p.name for p in GENERATED.iterdir()) == before
 
 
 def test_check_names_the_folder_it_checked(tmp_path):

@@ -116,7 +116,8 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                              f" {factor!r}")
     plant_params = np.array(validate_params(
         ctrl_model.param_names, tuple(nominal.values()),
-        {k: nominal[k] * f for k, f in scale.items()}, source="plant_scale (scaled value)"))
+        {k: nominal[k] * f for k, f in scale.items()}, source="plant_scale (scaled value)",
+        kinds=tuple(ctrl_model.manifest["param_kinds"])))
     gains, named = scenario_gains(ctrl_model, controller, sc, {"width": width,
                                                                "delta_dot_mode": delta_dot_mode})
     n = ctrl_model.n

@@ -122,8 +122,14 @@ def _kernel_module(folder: Path, manifest: dict, name: str):
     module = types.ModuleType(name)
     module.__file__ = str(folder / "kernels.py")
     module.__ftsm_sha256__ = manifest["files"]["kernels.py"]
-    exec(compile(source, module.__file__, "exec"), module.__dict__)
+    # Registered before it runs, as the import system does: Numba records the module's name in
+    # its cache and re-imports it by that name when another process loads the cached kernels.
     sys.modules[name] = module
+    try:
+        exec(compile(source, module.__file__, "exec"), module.__dict__)
+    except BaseException:
+        del sys.modules[name]
+        raise
     return module
 
 
@@ -226,7 +232,9 @@ class Model:
     active, passive : tuple of int
         0-based joint indices.
     param_names : tuple of str
-        Flattened parameter names (``a1, l1, m_l1, …, g0, f_s, f_d``), size P.
+        Flattened parameter names, size P: ``a1, l1, m_l1, …, g0, f_s, f_d`` for a planar arm,
+        ``m1, cx1, …, izz1, ia1, …, g0, f_s, f_d`` for a spatial chain
+        (:mod:`ftsm_fast.chain`).
     params : ndarray, shape (P,)
         The parameter vector every method uses (float64, C-contiguous).
     manifest : dict
@@ -248,7 +256,8 @@ class Model:
         self.n = len(self.active)
         self.param_names = tuple(self.manifest["param_names"])
         self.params = np.ascontiguousarray(
-            validate_params(self.param_names, tuple(self.manifest["param_values"]), params),
+            validate_params(self.param_names, tuple(self.manifest["param_values"]), params,
+                            kinds=tuple(self.manifest["param_kinds"])),
             dtype=np.float64)
 
     @property

@@ -22,6 +22,9 @@ LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
 JOINT_LISTS = ("passive", "brake")
 #: Global fields, appended after the per-link ones.
 GLOBAL_FIELDS = ("g0", "f_s", "f_d")
+#: How a parameter's values are checked (build-time kernels, loader, FMU): > 0, >= 0 or any
+#: finite number.
+PARAM_KINDS = ("positive", "nonnegative", "real")
 #: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores; README).
 MAX_LINKS = 10
 #: A model name becomes a Python package, C identifiers (<name>_step, <NAME>_MODEL_H) and CasADi
@@ -93,6 +96,22 @@ class ArmSpec:
         values = [getattr(link, f) for link in self.links for f in LINK_FIELDS]
         return tuple(values + [self.g0, self.f_s, self.f_d])
 
+    @property
+    def param_kinds(self) -> tuple[str, ...]:
+        """Per parameter, one of :data:`PARAM_KINDS`: link fields > 0, global fields >= 0."""
+        return tuple("nonnegative" if n in GLOBAL_FIELDS else "positive"
+                     for n in self.param_names)
+
+    @property
+    def brakes(self) -> tuple[bool, ...]:
+        """Per joint: does it have a holding brake?"""
+        return tuple(link.brake for link in self.links)
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The files the description was read from (hashed into the build manifest)."""
+        return (self.source,)
+
 
 def param_names(m: int) -> tuple[str, ...]:
     """Flattened parameter names of an m-link arm."""
@@ -118,15 +137,16 @@ def check_model_name(name: object, source: str) -> str:
     return name
 
 
-def _number(where: str, field: str, value: object, *, positive: bool) -> float:
+def _number(where: str, field: str, value: object, *, kind: str = "positive") -> float:
+    """A finite number of ``kind`` (:data:`PARAM_KINDS`), or a SpecError naming the field."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise SpecError(f"{where}: field '{field}' must be a number, got {repr(value)[:60]}")
     x = float(value)
     if not math.isfinite(x):
         raise SpecError(f"{where}: field '{field}' must be finite, got {value!r}")
-    if positive and x <= 0.0:
+    if kind == "positive" and x <= 0.0:
         raise SpecError(f"{where}: field '{field}' must be > 0, got {value!r}")
-    if not positive and x < 0.0:
+    if kind == "nonnegative" and x < 0.0:
         raise SpecError(f"{where}: field '{field}' must be >= 0, got {value!r}")
     return x
 
@@ -176,7 +196,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         for field in LINK_FIELDS:
             if field not in raw:
                 raise SpecError(f"{where}: missing field '{field}'")
-            values[field] = _number(where, field, raw[field], positive=True)
+            values[field] = _number(where, field, raw[field])
         links.append(values)
     passive = _joint_list(source, "passive", data.get("passive", []), len(links))
     brake = _joint_list(source, "brake", data.get("brake", []), len(links))
@@ -184,7 +204,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         if j not in passive:
             raise SpecError(f"{source}: field 'brake': joint {j + 1} is not passive")
     links = [LinkSpec(**v, passive=i in passive, brake=i in brake) for i, v in enumerate(links)]
-    globals_ = {f: _number(source, f, data[f], positive=False) for f in GLOBAL_FIELDS}
+    globals_ = {f: _number(source, f, data[f], kind="nonnegative") for f in GLOBAL_FIELDS}
     spec = ArmSpec(name=name, source=source, links=tuple(links), **globals_)
     if not spec.active:
         raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
@@ -192,12 +212,16 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
 
 
 def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides: dict | None,
-                    source: str = "params") -> tuple[float, ...]:
+                    source: str = "params", kinds: tuple[str, ...] | None = None
+                    ) -> tuple[float, ...]:
     """Apply ``overrides`` (flattened name → value) to a parameter vector, validating each.
 
-    Per-link fields must be finite and > 0, ``g0``, ``f_s``, ``f_d`` finite and >= 0. An unknown
-    name lists the known ones.
+    ``kinds`` (one of :data:`PARAM_KINDS` per name) says which values are admissible; without it,
+    the planar rule: per-link fields finite and > 0, ``g0``, ``f_s``, ``f_d`` finite and >= 0.
+    An unknown name lists the known ones.
     """
+    kind = dict(zip(names, kinds, strict=True)) if kinds is not None else {
+        n: "nonnegative" if n in GLOBAL_FIELDS else "positive" for n in names}
     out = dict(zip(names, values, strict=True))
     if overrides is not None and not isinstance(overrides, dict):
         raise SpecError(f"{source}: must be a dict of parameter name → value, got"
@@ -205,21 +229,34 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
     for key, value in (overrides or {}).items():
         if key not in out:
             raise SpecError(f"{source}: unknown parameter '{key}' (known: {', '.join(names)})")
-        out[key] = _number(source, key, value, positive=key not in GLOBAL_FIELDS)
+        out[key] = _number(source, key, value, kind=kind[key])
     return tuple(out[n] for n in names)
 
 
-def load_spec(model: str | Path = "arm3") -> ArmSpec:
-    """Load a robot description by embedded name (``"arm3"``) or by path to a TOML file."""
+def load_spec(model: str | Path = "arm3", *, name: str | None = None,
+              tip: str | None = None):
+    """Load a robot description: an embedded name (``"arm3"``), a planar-arm or robot TOML, or a
+    URDF (``name`` and ``tip`` apply to a URDF only; a robot TOML states them itself).
+
+    Returns an :class:`ArmSpec` (planar TOML) or a :class:`~ftsm_fast.chain.ChainSpec`.
+    """
     if not isinstance(model, str | Path) or not str(model).strip():
-        raise SpecError(f"model must be an embedded model's name or a .toml path, got {model!r}")
+        raise SpecError(f"model must be an embedded model's name, a .toml or a .urdf path,"
+                        f" got {model!r}")
     path = Path(model)
+    if path.suffix == ".urdf":
+        from ftsm_fast.urdf import load_urdf
+
+        return load_urdf(path, name=name, tip=tip)
+    if name is not None or tip is not None:
+        raise SpecError(f"{model}: name and tip are options of a URDF; a TOML states them"
+                        " itself (fields 'name' and 'tip')")
     if path.suffix != ".toml":
         path = ROBOTS_DIR / f"{model}.toml"
         if not path.is_file():
             known = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
             raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
-                            " or a .toml path)")
+                            " or a .toml or .urdf path)")
     try:
         text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is not an error
     except OSError as exc:
@@ -232,6 +269,10 @@ def load_spec(model: str | Path = "arm3") -> ArmSpec:
         raise SpecError(f"{path}: not valid TOML ({exc})") from None
     except RecursionError:
         raise SpecError(f"{path}: not a robot description (nested too deeply to parse)") from None
+    if "urdf" in data:
+        from ftsm_fast.urdf import chain_from_toml
+
+        return chain_from_toml(data, path)
     return spec_from_dict(data, str(path))
 
 

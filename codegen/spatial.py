@@ -1,0 +1,197 @@
+"""Dynamics of a spatial serial chain (:class:`~ftsm_fast.chain.ChainSpec`), recursive on named
+intermediates so that expression size grows polynomially with the number of joints.
+
+* B: the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics Algorithms*, §6.2)
+  in body frames, plus the armature on the diagonal.
+* n(q, q̇) = C q̇ + g: recursive Newton–Euler with q̈ = 0 and the base accelerating at +g0 ẑ
+  (Luh–Walker–Paul; Siciliano §7.5), g(q) the same pass with q̇ = 0.
+* C: Christoffel symbols of B (c_ijk = ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i)), the partial
+  derivatives taken by forward-mode differentiation through the intermediates. C is therefore a
+  third route (from B, not from Newton–Euler): C q̇ + g = n is a test, not a construction.
+
+Body i's frame is its URDF link frame; its inertial parameters (mass m, centre of mass c, inertia
+I_c about c, :mod:`ftsm_fast.chain`) stay symbolic; the geometry is folded in as numbers. The
+recursions use the first moment h = m c and the inertia about the body origin
+I_o = I_c + m(|c|² 1 − c cᵀ).
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from codegen.kernels import Chain
+from codegen.model import Dynamics, state_symbols
+from ftsm_fast.chain import BODY_FIELDS, ChainSpec
+
+ASSUMPTIONS = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True},
+               "real": {"real": True}}
+
+
+def _number(x: float) -> sp.Expr:
+    """A build-time constant: exact 0 and ±1 (structural zeros and unit axes fold away)."""
+    return sp.Integer(int(x)) if x in (0.0, 1.0, -1.0) else sp.Float(x)
+
+
+def _vector(chain: Chain, name: str, v: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([chain.let(f"{name}{k}", sp.expand(v[k])) for k in range(3)])
+
+
+def _axis_rotation(axis: sp.Matrix, c: sp.Expr, s: sp.Expr) -> sp.Matrix:
+    """Rodrigues' rotation about a unit numeric axis by the angle whose cosine/sine are c, s."""
+    x, y, z = axis
+    k = sp.Matrix([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return sp.eye(3) + s * k + (1 - c) * k * k
+
+
+def derive_chain(spec: ChainSpec) -> Dynamics:
+    """B (CRBA), n and g (RNEA), C (Christoffel symbols of B) of a serial chain."""
+    m = spec.m
+    q, qd = state_symbols(m)
+    params = tuple(sp.Symbol(name, **ASSUMPTIONS[kind])
+                   for name, kind in zip(spec.param_names, spec.param_kinds, strict=True))
+    par = dict(zip(spec.param_names, params, strict=True))
+    ch = Chain("_k")
+    R, p, z, rev = [], [], [], []
+    for i, joint in enumerate(spec.joints):
+        E = sp.Matrix([[_number(x) for x in row] for row in joint.rotation])
+        axis = sp.Matrix([_number(a) for a in joint.axis])
+        r0 = sp.Matrix([_number(t) for t in joint.translation])
+        if joint.kind == "revolute":
+            Ri, pi = E * _axis_rotation(axis, sp.cos(q[i]), sp.sin(q[i])), r0
+        else:
+            Ri, pi = E, r0 + E * axis * q[i]
+        R.append(ch.matrix(f"R{i}_", Ri.applyfunc(sp.expand)))
+        p.append(_vector(ch, f"p{i}_", pi))
+        z.append(axis)
+        rev.append(joint.kind == "revolute")
+    # per-body parameters: mass, first moment h = m c, inertia about the origin I_o
+    mass, h, Io = [], [], []
+    for i in range(m):
+        b = {f: par[f"{f}{i + 1}"] for f in BODY_FIELDS}
+        c = sp.Matrix([b["cx"], b["cy"], b["cz"]])
+        Ic = sp.Matrix([[b["ixx"], b["ixy"], b["ixz"]], [b["ixy"], b["iyy"], b["iyz"]],
+                        [b["ixz"], b["iyz"], b["izz"]]])
+        mass.append(b["m"])
+        h.append(_vector(ch, f"h{i}_", b["m"] * c))
+        Io.append(_symmetric(ch, f"Io{i}_", Ic + b["m"] * ((c.T * c)[0] * sp.eye(3) - c * c.T)))
+    B = _crba(ch, spec, R, p, z, rev, mass, h, Io, par)
+    g0 = par["g0"]
+    bias = _rnea(ch, "n", R, p, z, rev, mass, h, Io, qd, g0)
+    g = _rnea(ch, "g", R, p, z, rev, mass, h, Io, sp.zeros(m, 1), g0)
+    C = _christoffel(ch, B, q, qd)
+    return Dynamics(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias,
+                    defs=ch.defs)
+
+
+def _symmetric(ch: Chain, name: str, M: sp.Matrix) -> sp.Matrix:
+    """A symmetric 3×3 matrix as six named entries."""
+    e = {(r, c): ch.let(f"{name}{r}{c}", sp.expand(M[r, c])) for r in range(3)
+         for c in range(r, 3)}
+    return sp.Matrix(3, 3, lambda r, c: e[(min(r, c), max(r, c))])
+
+
+def _crba(ch, spec, R, p, z, rev, mass, h, Io, par) -> sp.Matrix:
+    """Composite-rigid-body algorithm: composite (mass, first moment, inertia) of every subtree
+    at its body origin, then each column's unit-acceleration wrench carried to the base."""
+    m = spec.m
+    Mc, Hc, Jc = [None] * m, [None] * m, [None] * m
+    for i in reversed(range(m)):
+        Mc[i], Hc[i], Jc[i] = mass[i], h[i], Io[i]
+        if i + 1 < m:
+            k = i + 1
+            Hr = R[k] * Hc[k]
+            pk = p[k]
+            moved = (R[k] * Jc[k] * R[k].T + Mc[k] * ((pk.T * pk)[0] * sp.eye(3) - pk * pk.T)
+                     + 2 * (pk.T * Hr)[0] * sp.eye(3) - pk * Hr.T - Hr * pk.T)
+            Mc[i] = ch.let(f"Mc{i}", mass[i] + Mc[k])
+            Hc[i] = _vector(ch, f"Hc{i}_", h[i] + Hr + Mc[k] * pk)
+            Jc[i] = _symmetric(ch, f"Jc{i}_", Io[i] + moved)
+    B = sp.zeros(m, m)
+    for i in range(m):
+        if rev[i]:
+            f, n = z[i].cross(Hc[i]), Jc[i] * z[i]
+        else:
+            f, n = Mc[i] * z[i], Hc[i].cross(z[i])
+        f, n = _vector(ch, f"cf{i}_{i}_", f), _vector(ch, f"cn{i}_{i}_", n)
+        B[i, i] = ch.let(f"B{i}{i}", sp.expand((z[i].T * (n if rev[i] else f))[0]
+                                                + par[f"ia{i + 1}"]))
+        for j in reversed(range(i)):
+            f_j = R[j + 1] * f
+            n = _vector(ch, f"cn{i}_{j}_", R[j + 1] * n + p[j + 1].cross(f_j))
+            f = _vector(ch, f"cf{i}_{j}_", f_j)
+            B[j, i] = B[i, j] = ch.let(f"B{j}{i}", sp.expand((z[j].T * (n if rev[j] else f))[0]))
+    return B
+
+
+def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0) -> sp.Matrix:
+    """Recursive Newton–Euler with q̈ = 0: the joint forces for velocities ``qd`` under gravity
+    (−g0 ẑ of the base, as a base acceleration +g0 ẑ)."""
+    m = len(R)
+    w, wd, a = sp.zeros(3, 1), sp.zeros(3, 1), sp.Matrix([0, 0, g0])
+    forces = []
+    for i in range(m):
+        Rt = R[i].T
+        a_i = Rt * (a + wd.cross(p[i]) + w.cross(w.cross(p[i])))
+        w_in = Rt * w
+        if rev[i]:
+            w_i = w_in + z[i] * qd[i]
+            wd_i = Rt * wd + w_in.cross(z[i] * qd[i])
+        else:
+            w_i, wd_i = w_in, Rt * wd
+            a_i = a_i + 2 * w_in.cross(z[i] * qd[i])
+        w, wd, a = (_vector(ch, f"{tag}{name}{i}_", v)
+                    for name, v in (("w", w_i), ("wd", wd_i), ("a", a_i)))
+        f = mass[i] * a + wd.cross(h[i]) + w.cross(w.cross(h[i]))
+        n = Io[i] * wd + w.cross(Io[i] * w) + h[i].cross(a)
+        forces.append((f, n))
+    out = [sp.Integer(0)] * m
+    F, N = sp.zeros(3, 1), sp.zeros(3, 1)
+    for i in reversed(range(m)):
+        f, n = forces[i]
+        if i + 1 < m:
+            Fk = R[i + 1] * F
+            N, F = n + R[i + 1] * N + p[i + 1].cross(Fk), f + Fk
+        else:
+            N, F = n, f
+        F, N = _vector(ch, f"{tag}F{i}_", F), _vector(ch, f"{tag}N{i}_", N)
+        out[i] = ch.let(f"{tag}{i}", sp.expand((z[i].T * (N if rev[i] else F))[0]))
+    return sp.Matrix(out)
+
+
+def needed_defs(defs: list[tuple[sp.Symbol, sp.Expr]], exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """The definitions ``exprs`` depend on, directly or through other definitions, in order."""
+    need: set[sp.Symbol] = set()
+    for e in exprs:
+        need |= sp.sympify(e).free_symbols
+    kept = []
+    for sym, expr in reversed(defs):
+        if sym in need:
+            kept.append((sym, expr))
+            need |= expr.free_symbols
+    return kept[::-1]
+
+
+def _christoffel(ch: Chain, B: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
+    """C_ij = Σ_k c_ijk q̇_k with ∂B/∂q_k by forward-mode differentiation of the intermediates."""
+    m = B.rows
+    b_defs = needed_defs(ch.defs, list(B))  # only what B depends on is differentiated
+    dB = []
+    for k in range(m):
+        tangent: dict[sp.Symbol, sp.Expr] = {q[k]: sp.Integer(1)}
+        for sym, expr in b_defs:
+            if not any(s in tangent for s in expr.free_symbols):
+                continue
+            d = sum((sp.diff(expr, s) * tangent[s] for s in expr.free_symbols if s in tangent),
+                    sp.Integer(0))
+            d = sp.expand(d)
+            if d != 0:
+                tangent[sym] = ch.let(f"d{k}{sym}", d)
+        dB.append(sp.Matrix([[tangent.get(b, sp.Integer(0)) if b.is_Symbol else sp.diff(b, q[k])
+                              for b in B.row(i)] for i in range(m)]))
+    C = sp.zeros(m, m)
+    for i in range(m):
+        for j in range(m):
+            C[i, j] = ch.let(f"C{i}{j}", sp.expand(sum(
+                ((dB[k][i, j] + dB[j][i, k] - dB[i][j, k]) / 2 * qd[k] for k in range(m)),
+                sp.Integer(0))))
+    return C

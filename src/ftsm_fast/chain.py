@@ -1,0 +1,149 @@
+"""A serial chain of rigid bodies in 3-D: the description every spatial robot file becomes.
+
+A URDF (:mod:`ftsm_fast.urdf`) or a robot TOML around one is read into a :class:`ChainSpec`:
+joints in chain order from base to tip, each with the fixed transform from the previous body's
+frame to the joint frame, its unit axis, and the lumped inertia of the body it moves. Geometry is
+folded into the generated code as numbers; the inertial parameters stay runtime inputs (the
+paper's known/unknown split, eqs. 3–5, needs them), flattened per joint i (1-based) as
+
+    m<i>, cx<i>, cy<i>, cz<i>, ixx<i>, ixy<i>, ixz<i>, iyy<i>, iyz<i>, izz<i>, ia<i>
+
+— mass (kg), centre of mass in the body frame (m), inertia about the centre of mass in body-frame
+axes (kg m²) and the armature (reflected rotor inertia k_r² I_m, kg m² or kg, added to B's
+diagonal) — followed by ``g0, f_s, f_d`` as in the planar model. Gravity is −z of the base frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftsm_fast.spec import GLOBAL_FIELDS
+
+#: Per-joint inertial fields, in the order of the flattened parameter vector.
+BODY_FIELDS = ("m", "cx", "cy", "cz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz", "ia")
+#: The admissible values of each field (see :data:`ftsm_fast.spec.PARAM_KINDS`). A mass may be 0
+#: (a URDF link without <inertial>); a singular B is then the step's fault 2, not a crash.
+BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
+              "ixx": "nonnegative", "ixy": "real", "ixz": "real", "iyy": "nonnegative",
+              "iyz": "real", "izz": "nonnegative", "ia": "nonnegative"}
+#: Joint kinds of a chain (a URDF "continuous" joint is revolute without limits).
+JOINT_KINDS = ("revolute", "prismatic")
+
+
+def _floats(x) -> tuple[float, ...]:
+    return tuple(float(v) for v in x)
+
+
+@dataclass(frozen=True)
+class Body:
+    """Rigid-body inertia: ``mass``, ``com`` (3) and ``inertia`` (3×3 about the centre of mass),
+    both in the axes of the frame the body is attached to."""
+
+    mass: float
+    com: tuple[float, float, float]
+    inertia: tuple[tuple[float, float, float], ...]
+
+    @staticmethod
+    def zero() -> Body:
+        return Body(0.0, (0.0, 0.0, 0.0), ((0.0,) * 3,) * 3)
+
+    def moved(self, rotation: np.ndarray, translation: np.ndarray) -> Body:
+        """The same body seen from a frame in which its frame has pose (rotation, translation)."""
+        R = np.asarray(rotation, float)
+        return Body(self.mass, _floats(R @ np.asarray(self.com) + translation),
+                    tuple(map(_floats, R @ np.asarray(self.inertia) @ R.T)))
+
+    def __add__(self, other: Body) -> Body:
+        """Two bodies in one frame lumped into one (parallel-axis theorem about the new COM)."""
+        mass = self.mass + other.mass
+        if mass == 0.0:
+            return Body(0.0, (0.0, 0.0, 0.0),
+                        tuple(map(_floats, np.asarray(self.inertia) + np.asarray(other.inertia))))
+        c1, c2 = np.asarray(self.com), np.asarray(other.com)
+        com = (self.mass * c1 + other.mass * c2) / mass
+        inertia = np.zeros((3, 3))
+        for b, c in ((self, c1), (other, c2)):
+            d = c - com
+            inertia += np.asarray(b.inertia) + b.mass * (d @ d * np.eye(3) - np.outer(d, d))
+        return Body(mass, _floats(com), tuple(map(_floats, inertia)))
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One joint of the chain and the body it moves.
+
+    ``rotation`` (3×3) and ``translation`` (3) place the joint frame in the previous body's frame
+    (the base frame for the first joint); the body frame is the joint frame moved by q about or
+    along ``axis`` (unit, joint-frame coordinates), as in URDF.
+    """
+
+    name: str
+    kind: str
+    rotation: tuple[tuple[float, float, float], ...]
+    translation: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    body: Body
+    armature: float = 0.0
+    effort: float = float("inf")
+    continuous: bool = False
+    passive: bool = False
+    brake: bool = False
+
+
+@dataclass(frozen=True)
+class ChainSpec:
+    """A validated serial chain (joints base → tip) with its global parameters."""
+
+    name: str
+    source: str
+    joints: tuple[JointSpec, ...]
+    g0: float
+    f_s: float = 0.0
+    f_d: float = 0.0
+    files: tuple[str, ...] = ()
+
+    @property
+    def m(self) -> int:
+        """Number of joints."""
+        return len(self.joints)
+
+    @property
+    def active(self) -> tuple[int, ...]:
+        """0-based indices of the actuated joints."""
+        return tuple(i for i, j in enumerate(self.joints) if not j.passive)
+
+    @property
+    def passive(self) -> tuple[int, ...]:
+        """0-based indices of the passive joints."""
+        return tuple(i for i, j in enumerate(self.joints) if j.passive)
+
+    @property
+    def brakes(self) -> tuple[bool, ...]:
+        return tuple(j.brake for j in self.joints)
+
+    @property
+    def inputs(self) -> tuple[str, ...]:
+        """The files the description was read from (hashed into the build manifest)."""
+        return (self.source, *self.files)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """``m1, cx1, …, ia1, m2, …, ia<m>, g0, f_s, f_d``."""
+        return tuple(f"{f}{i}" for i in range(1, self.m + 1) for f in BODY_FIELDS) + \
+            GLOBAL_FIELDS
+
+    @property
+    def param_values(self) -> tuple[float, ...]:
+        out = []
+        for j in self.joints:
+            b, inertia = j.body, j.body.inertia
+            out += [b.mass, *b.com, inertia[0][0], inertia[0][1], inertia[0][2], inertia[1][1],
+                    inertia[1][2], inertia[2][2], j.armature]
+        return tuple(float(x) for x in out) + (self.g0, self.f_s, self.f_d)
+
+    @property
+    def param_kinds(self) -> tuple[str, ...]:
+        per_joint = tuple(BODY_KINDS[f] for f in BODY_FIELDS)
+        return per_joint * self.m + ("nonnegative",) * len(GLOBAL_FIELDS)

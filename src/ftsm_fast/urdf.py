@@ -1,0 +1,347 @@
+"""URDF (and a robot TOML around one) → a validated :class:`~ftsm_fast.chain.ChainSpec`.
+
+Our own reader (the standard library's XML parser and NumPy), so the dynamics it leads to can be
+checked against engines that parse the same file with their own code (Pinocchio's urdfdom,
+MuJoCo's importer). What it reads: links' ``<inertial>`` (mass, origin xyz/rpy, full inertia
+tensor), joints' type, parent, child, origin, axis, ``<limit effort>`` and ``<mimic>``; geometry
+and meshes are never opened.
+
+* The chain runs from the root link to a tip link: ``tip`` names it; without it the movable joints
+  must lie on one root → leaf path (a tree with movable joints on two branches is refused with
+  its leaf links).
+* Fixed joints, and movable joints off the chain (a gripper's fingers; held at q = 0), merge their
+  child's inertia into the chain body that carries them; everything fixed to the root is the
+  immobile base and drops out.
+* Floating, planar and mimic joints on the chain and closed loops are refused, naming the joint.
+* Rotation entries within 1e-12 of 0 or ±1 are snapped to them (cos(π/2) rounds to 6e-17), so the
+  generated code folds structural zeros and unit axes; the model changes by at most that.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from ftsm_fast.chain import Body, ChainSpec, JointSpec
+from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name
+
+#: URDF joint types and what they become on the chain.
+MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
+REFUSED = ("floating", "planar")
+#: The robot-TOML fields of a URDF-based description.
+TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint")
+JOINT_FIELDS = ("armature", "I_m", "k_r", "effort")
+SNAP = 1e-12
+
+
+def _floats(where: str, text: str | None, n: int, default: tuple[float, ...]) -> np.ndarray:
+    if text is None:
+        return np.array(default, float)
+    parts = text.split()
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise SpecError(f"{where} must be {n} finite numbers, got {text!r}")
+    return np.array(values)
+
+
+def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF's fixed-axis roll-pitch-yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    (cr, cp, cy), (sr, sp_, sy) = np.cos(rpy), np.sin(rpy)
+    return np.array([[cy * cp, cy * sp_ * sr - sy * cr, cy * sp_ * cr + sy * sr],
+                     [sy * cp, sy * sp_ * sr + cy * cr, sy * sp_ * cr - cy * sr],
+                     [-sp_, cp * sr, cp * cr]])
+
+
+def _snap(x: np.ndarray) -> np.ndarray:
+    out = np.array(x, float)
+    for target in (0.0, 1.0, -1.0):
+        out[np.abs(out - target) < SNAP] = target
+    return out
+
+
+def _origin(where: str, element) -> tuple[np.ndarray, np.ndarray]:
+    """(rotation, translation) of an ``<origin>`` child (identity when absent)."""
+    node = element.find("origin")
+    if node is None:
+        return np.eye(3), np.zeros(3)
+    xyz = _floats(f"{where} <origin xyz>", node.get("xyz"), 3, (0.0, 0.0, 0.0))
+    rpy = _floats(f"{where} <origin rpy>", node.get("rpy"), 3, (0.0, 0.0, 0.0))
+    return _snap(rpy_matrix(rpy)), xyz
+
+
+def _inertial(where: str, link) -> Body:
+    node = link.find("inertial")
+    if node is None:
+        return Body.zero()
+    mass_node, inertia_node = node.find("mass"), node.find("inertia")
+    if mass_node is None or inertia_node is None:
+        raise SpecError(f"{where}: <inertial> needs <mass> and <inertia>")
+    mass = _number(where, "inertial/mass", _parse(where, "mass", mass_node.get("value")),
+                   kind="nonnegative")
+    names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    v = {k: _number(where, f"inertial/inertia {k}", _parse(where, k, inertia_node.get(k, "0")),
+                    kind="real") for k in names}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])
+    R, p = _origin(f"{where} <inertial>", node)
+    return Body(mass, tuple(p), tuple(map(tuple, R @ inertia @ R.T)))
+
+
+def _physical(where: str, body: Body) -> None:
+    """A moving link's inertia must be positive semidefinite (|ixy| ≤ … and the triangle
+    inequality follow); a tensor that is not cannot come from any mass distribution."""
+    inertia = np.asarray(body.inertia)
+    if min(np.linalg.eigvalsh(inertia)) < -1e-12 * max(1e-300, abs(inertia).max()):
+        raise SpecError(f"{where}: <inertia> is not positive semidefinite (eigenvalues"
+                        f" {np.linalg.eigvalsh(inertia).tolist()}); no mass distribution has it")
+
+
+def _parse(where: str, field: str, text: str | None) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        raise SpecError(f"{where}: {field} must be a number, got {text!r}") from None
+
+
+def _read_tree(path: Path):
+    try:
+        root = ET.parse(path).getroot()
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
+    except ET.ParseError as exc:
+        raise SpecError(f"{path}: not valid XML ({exc})") from None
+    if root.tag != "robot":
+        raise SpecError(f"{path}: the root element is <{root.tag}>, not <robot>")
+    return root
+
+
+def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = None,
+              source: str | None = None) -> ChainSpec:
+    """Read a URDF into a chain with every joint active (see the module docstring).
+
+    ``name`` defaults to the file's stem (made a valid model name); ``source`` is what errors and
+    the spec call the description (default: the path).
+    """
+    path = Path(path)
+    where = source or str(path)
+    root = _read_tree(path)
+    links = {}
+    for link in root.findall("link"):
+        lname = link.get("name")
+        if not lname:
+            raise SpecError(f"{path}: a <link> has no name")
+        if lname in links:
+            raise SpecError(f"{path}: link '{lname}' is defined twice")
+        links[lname] = _inertial(f"{path}: link '{lname}'", link)
+    joints, parent_of = {}, {}
+    for joint in root.findall("joint"):
+        jname = joint.get("name")
+        jw = f"{path}: joint '{jname}'"
+        if not jname or jname in joints:
+            raise SpecError(f"{path}: a <joint> has no name or a repeated one ({jname!r})")
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is None or child is None:
+            raise SpecError(f"{jw}: needs <parent link> and <child link>")
+        p, c = parent.get("link"), child.get("link")
+        for role, lk in (("parent", p), ("child", c)):
+            if lk not in links:
+                raise SpecError(f"{jw}: {role} link {lk!r} is not defined")
+        if c in parent_of:
+            raise SpecError(f"{jw}: link '{c}' already has parent joint '{parent_of[c]}'"
+                            " (a closed loop; only trees are supported)")
+        parent_of[c] = jname
+        joints[jname] = joint
+    roots = [lk for lk in links if lk not in parent_of]
+    if not links:
+        raise SpecError(f"{path}: the <robot> has no <link> (an unexpanded xacro stub?)")
+    if len(roots) != 1:
+        raise SpecError(f"{path}: expected one root link, found {len(roots)}: {roots[:10]}")
+    base = roots[0]
+    children: dict[str, list[str]] = {lk: [] for lk in links}
+    for jname, joint in joints.items():
+        children[joint.find("parent").get("link")].append(jname)
+
+    def child(jname: str) -> str:
+        return joints[jname].find("child").get("link")
+
+    def movable(jname: str) -> bool:
+        return joints[jname].get("type") != "fixed"
+
+    def path_to(link: str) -> list[str]:
+        out = []
+        while link != base:
+            out.append(parent_of[link])
+            link = joints[parent_of[link]].find("parent").get("link")
+        return out[::-1]
+
+    if tip is not None:
+        if tip not in links:
+            raise SpecError(f"{where}: tip link {tip!r} is not in the URDF")
+        route = path_to(tip)
+    else:
+        leaves = [lk for lk in links if not children[lk]]
+        routes = [path_to(lk) for lk in leaves]
+        moving = [[j for j in r if movable(j)] for r in routes]
+        longest = max(moving, key=len)
+        if any(mv[: len(longest)] != longest[: len(mv)] for mv in moving):
+            branched = sorted(lk for lk, mv in zip(leaves, moving, strict=True) if mv)
+            raise SpecError(f"{where}: the URDF is a tree with movable joints on more than one"
+                            f" branch; pick the chain with --tip (or 'tip =') one of the leaf"
+                            f" links {branched}")
+        route = path_to(child(longest[-1])) if longest else []
+    chain = [j for j in route if movable(j)]
+    if not chain:
+        raise SpecError(f"{where}: no movable joint between the root '{base}' and the tip")
+    if len(chain) > MAX_LINKS:
+        raise SpecError(f"{where}: the chain has {len(chain)} joints; at most {MAX_LINKS}")
+    for jname in chain:
+        kind = joints[jname].get("type")
+        if kind in REFUSED or kind not in MOVABLE:
+            raise SpecError(f"{path}: joint '{jname}' has type {kind!r}; a chain joint must be"
+                            f" revolute, continuous or prismatic")
+        if joints[jname].find("mimic") is not None:
+            raise SpecError(f"{path}: joint '{jname}' mimics another joint; mimic joints on the"
+                            " chain are not supported")
+    on_chain = set(chain)
+
+    # Lump every link into the chain body that carries it (pose at q = 0 of off-chain joints).
+    lumped = {jname: Body.zero() for jname in chain}
+    frames = {}  # link → (carrier joint or None for the base, R, p) relative to the carrier frame
+
+    def visit(link: str, carrier: str | None, R: np.ndarray, p: np.ndarray) -> None:
+        frames[link] = (carrier, R, p)
+        if carrier is not None:  # (links fixed to the base drop out, whatever they hold)
+            _physical(f"{path}: link '{link}'", links[link])
+            lumped[carrier] = lumped[carrier] + links[link].moved(R, p)
+        for jname in children[link]:
+            Rj, pj = _origin(f"{path}: joint '{jname}'", joints[jname])
+            if jname in on_chain:
+                visit(child(jname), jname, np.eye(3), np.zeros(3))
+            else:
+                visit(child(jname), carrier, R @ Rj, R @ pj + p)
+
+    visit(base, None, np.eye(3), np.zeros(3))
+    out = []
+    for jname in chain:
+        joint = joints[jname]
+        jw = f"{path}: joint '{jname}'"
+        parent_link = joint.find("parent").get("link")
+        _, Rp, pp = frames[parent_link]
+        Rj, pj = _origin(jw, joint)
+        axis_node = joint.find("axis")
+        axis = _floats(f"{jw} <axis xyz>", None if axis_node is None else axis_node.get("xyz"),
+                       3, (1.0, 0.0, 0.0))
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-9:
+            raise SpecError(f"{jw}: <axis xyz> is zero")
+        limit = joint.find("limit")
+        effort = math.inf
+        if limit is not None and limit.get("effort") is not None:
+            effort = _number(jw, "limit effort", _parse(jw, "limit effort", limit.get("effort")),
+                             kind="nonnegative") or math.inf  # effort="0": unset in URDFs
+        out.append(JointSpec(
+            name=jname, kind=MOVABLE[joint.get("type")],
+            rotation=_tuple(_snap(Rp @ Rj)), translation=_tuple(Rp @ pj + pp),
+            axis=_tuple(_snap(axis / norm)), body=lumped[jname], effort=effort,
+            continuous=joint.get("type") == "continuous"))
+    model_name = name if name is not None else _stem_name(path)
+    check_model_name(model_name, where)
+    return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
+
+
+def _tuple(x: np.ndarray) -> tuple:
+    """Nested tuples of Python floats (a spec holds plain numbers)."""
+    return tuple(_tuple(r) for r in x) if np.ndim(x) > 1 else tuple(float(v) for v in x)
+
+
+def _stem_name(path: Path) -> str:
+    """A model name from a file stem: lower case, other characters as single underscores."""
+    text = "".join(ch if ch.isalnum() and ch.isascii() else "_" for ch in path.stem.lower())
+    text = "_".join(part for part in text.split("_") if part)
+    return text if text[:1].isalpha() else f"robot_{text}"
+
+
+def _names(source: str, field: str, value: object, chain: ChainSpec) -> set[str]:
+    known = [j.name for j in chain.joints]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"{source}: field '{field}' must be a list of joint names, got"
+                        f" {value!r}")
+    for v in value:
+        if v not in known:
+            raise SpecError(f"{source}: field '{field}': {v!r} is not a joint of the chain"
+                            f" (joints: {', '.join(known)})")
+    if len(set(value)) != len(value):
+        raise SpecError(f"{source}: field '{field}' repeats a joint: {value!r}")
+    return set(value)
+
+
+def chain_from_toml(data: dict, path: Path) -> ChainSpec:
+    """A robot TOML around a URDF (``urdf = "file.urdf"``, relative to the TOML): name, tip,
+    passive and braked joints by name, g0/f_s/f_d, and per-joint ``[joint.<name>]`` rotor data
+    (``armature``, or ``I_m`` and ``k_r``: armature = k_r² I_m) and ``effort`` (N m or N)."""
+    source = str(path)
+    for key in data:
+        if key not in TOML_FIELDS:
+            raise SpecError(f"{source}: unknown field '{key}' (known: {', '.join(TOML_FIELDS)})")
+    urdf = data.get("urdf")
+    if not isinstance(urdf, str) or not urdf:
+        raise SpecError(f"{source}: field 'urdf' must name a URDF file, got {urdf!r}")
+    urdf_path = (path.parent / urdf).resolve()
+    if not urdf_path.is_file():
+        raise SpecError(f"{source}: field 'urdf' = {urdf!r}: no file {urdf_path}")
+    tip = data.get("tip")
+    if tip is not None and not isinstance(tip, str):
+        raise SpecError(f"{source}: field 'tip' must be a link name, got {tip!r}")
+    name = data.get("name", path.stem)
+    check_model_name(name, source)
+    chain = load_urdf(urdf_path, name=name, tip=tip, source=f"{source} (urdf {urdf})")
+    passive = _names(source, "passive", data.get("passive", []), chain)
+    brake = _names(source, "brake", data.get("brake", []), chain)
+    for j in sorted(brake - passive):
+        raise SpecError(f"{source}: field 'brake': joint {j!r} is not passive")
+    if passive == {j.name for j in chain.joints}:
+        raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
+    rotor = data.get("joint", {})
+    if not isinstance(rotor, dict):
+        raise SpecError(f"{source}: field 'joint' must be tables [joint.<name>], got {rotor!r}")
+    _names(source, "joint", list(rotor), chain)
+    joints = []
+    for j in chain.joints:
+        extra = rotor.get(j.name, {})
+        where = f"{source}: [joint.{j.name}]"
+        if not isinstance(extra, dict):
+            raise SpecError(f"{where} must be a table, got {extra!r}")
+        for key in extra:
+            if key not in JOINT_FIELDS:
+                raise SpecError(f"{where}: unknown field '{key}' (known:"
+                                f" {', '.join(JOINT_FIELDS)})")
+        armature = j.armature
+        if "armature" in extra and ({"I_m", "k_r"} & set(extra)):
+            raise SpecError(f"{where}: give 'armature' or 'I_m' and 'k_r', not both")
+        if "armature" in extra:
+            armature = _number(where, "armature", extra["armature"], kind="nonnegative")
+        elif {"I_m", "k_r"} & set(extra):
+            if not {"I_m", "k_r"} <= set(extra):
+                raise SpecError(f"{where}: 'I_m' and 'k_r' come together")
+            armature = (_number(where, "k_r", extra["k_r"]) ** 2
+                        * _number(where, "I_m", extra["I_m"], kind="nonnegative"))
+        effort = (_number(where, "effort", extra["effort"]) if "effort" in extra else j.effort)
+        joints.append(JointSpec(**{**j.__dict__, "armature": armature, "effort": effort,
+                                   "passive": j.name in passive, "brake": j.name in brake}))
+    globals_ = {f: _number(source, f, data.get(f, d), kind="nonnegative")
+                for f, d in (("g0", 9.81), ("f_s", 0.0), ("f_d", 0.0))}
+    return ChainSpec(name=name, source=source, joints=tuple(joints), files=(str(urdf_path),),
+                     **globals_)
+
+
+def load_robot_toml(path: Path) -> ChainSpec:
+    """Read a robot TOML that wraps a URDF (see :func:`chain_from_toml`)."""
+    with open(path, "rb") as fh:
+        return chain_from_toml(tomllib.load(fh), path)
