@@ -41,9 +41,10 @@ def _build(args: argparse.Namespace) -> int:
             return 1
         print(f"{shown}/ is up to date")
         return 0
-    summary = build(args.model or "arm3", args.out, replace=args.replace, name=args.name,
-                    tip=args.tip)
-    print(summary)
+    from ftsm_fast.spec import embedded_models
+
+    for model in [args.model] if args.model else embedded_models():
+        print(build(model, args.out, replace=args.replace, name=args.name, tip=args.tip))
     return 0
 
 
@@ -64,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("build", help="derive and emit kernels into generated/<model>/")
     p.add_argument("--model", default=None, type=nonempty,
                    help="embedded model name, or path to a planar/robot .toml or a .urdf"
-                        " (default arm3; with --check: every model in the output root)")
+                        " (default: every embedded model; with --check: every model in the"
+                        " output root)")
     p.add_argument("--out", default=None, type=output_folder,
                    help="output root (default: generated/ in a source checkout for an embedded"
                         " model; ./models for a user's description or an installed generator)")

@@ -45,15 +45,17 @@ def random_state(rng: np.random.Generator, m: int) -> tuple[np.ndarray, np.ndarr
 
 @pytest.fixture(scope="session")
 def built_robots(tmp_path_factory):
-    """Spatial robots built with the documented entry point once per test session, into one
-    root: ur5, panda (tip panda_hand), kinova (continuous joints) and ur5_failed_wrist (the
-    example robot TOML: wrist_2_joint passive and braked)."""
-    from spatial_helpers import BUILT, EXAMPLE_WRIST
+    """Spatial robots that are not built-in, built with the documented entry point once per test
+    session into one root: kinova (a URDF with continuous joints), ur5_failed_wrist (the
+    example robot TOML: wrist_2_joint passive and braked) and puma560 (the example DH table)."""
+    from spatial_helpers import BUILTIN, EXAMPLE_PUMA, EXAMPLE_WRIST, ROBOT_FILES
 
     from codegen.build import build
 
     root = tmp_path_factory.mktemp("robots")
-    for name, (path, tip) in BUILT.items():
-        build(path, root, name=name, tip=tip)
+    for name, (path, tip) in ROBOT_FILES.items():
+        if name not in BUILTIN:
+            build(path, root, name=name, tip=tip)
     build(EXAMPLE_WRIST, root)
+    build(EXAMPLE_PUMA, root)
     return root

@@ -22,10 +22,21 @@ ROBOTS = Path(metadata.distribution("example-robot-data").locate_file(
 UR5 = ROBOTS / "ur_description/urdf/ur5_robot.urdf"
 PANDA = ROBOTS / "panda_description/urdf/panda.urdf"
 KINOVA = ROBOTS / "kinova_description/robots/kinova.urdf"  # three continuous joints
-#: Built once per session by the ``built_robots`` fixture: name → (URDF, tip).
-BUILT = {"ur5": (UR5, None), "panda": (PANDA, "panda_hand"), "kinova": (KINOVA, None)}
+#: Robot → (the example-robot-data URDF that Pinocchio reads, tip link). ur5 and panda are
+#: built-in models (generated/, from the embedded copies of these files); the others are built
+#: once per session by the ``built_robots`` fixture.
+ROBOT_FILES = {"ur5": (UR5, None), "panda": (PANDA, "panda_hand"), "kinova": (KINOVA, None)}
+BUILTIN = ("ur5", "panda")
 #: The README's robot TOML: the UR5 with wrist_2_joint passive and braked.
-EXAMPLE_WRIST = Path(__file__).resolve().parent.parent / "examples/robots/ur5_failed_wrist.toml"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples/robots"
+EXAMPLE_WRIST = EXAMPLES / "ur5_failed_wrist.toml"
+#: The PUMA 560 as a standard DH table with its classic dynamic parameters.
+EXAMPLE_PUMA = EXAMPLES / "puma560.toml"
+
+
+def model_location(robot: str, built_robots: Path) -> str | Path:
+    """What ``load_model`` takes for a robot of the tests: a built-in name or a built folder."""
+    return robot if robot in BUILTIN else built_robots / robot
 
 
 def pinocchio_model(path: Path, spec):

@@ -6,17 +6,24 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from spatial_helpers import BUILT, EXAMPLE_WRIST, potential_energy
+from spatial_helpers import (
+    EXAMPLE_PUMA,
+    EXAMPLE_WRIST,
+    ROBOT_FILES,
+    model_location,
+    potential_energy,
+)
 
 from ftsm_fast.spec import load_spec
 
-ROBOTS = sorted(BUILT) + ["ur5_failed_wrist"]
+ROBOTS = sorted(ROBOT_FILES) + ["ur5_failed_wrist", "puma560"]
+EXAMPLE_FILES = {"ur5_failed_wrist": EXAMPLE_WRIST, "puma560": EXAMPLE_PUMA}
 
 
 def _spec(robot: str):
-    if robot == "ur5_failed_wrist":
-        return load_spec(EXAMPLE_WRIST)
-    path, tip = BUILT[robot]
+    if robot in EXAMPLE_FILES:
+        return load_spec(EXAMPLE_FILES[robot])
+    path, tip = ROBOT_FILES[robot]
     return load_spec(path, name=robot, tip=tip)
 
 
@@ -24,7 +31,7 @@ def _spec(robot: str):
 def test_mass_matrix_is_spd_and_bdot_minus_2c_is_skew(robot, built_robots):
     from ftsm_fast import load_model
 
-    model = load_model(built_robots / robot)
+    model = load_model(model_location(robot, built_robots))
     rng = np.random.default_rng(5)
     h = 1e-6
     for _ in range(20):
@@ -48,7 +55,7 @@ def test_unforced_motion_conserves_energy(robot, built_robots):
     (U from our own forward kinematics of the description, not from the kernels)."""
     from ftsm_fast import load_model
 
-    model, spec = load_model(built_robots / robot), _spec(robot)
+    model, spec = load_model(model_location(robot, built_robots)), _spec(robot)
     params = model.params
     zero = np.zeros(model.m)
 

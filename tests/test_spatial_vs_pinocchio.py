@@ -13,12 +13,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from spatial_helpers import (
-    BUILT,
     KINOVA,
     PANDA,
+    ROBOT_FILES,
     ROBOTS,
     UR5,
     evaluator,
+    model_location,
     pinocchio_model,
     pinocchio_q,
     random_inertial_params,
@@ -39,13 +40,13 @@ def _states(rng, m, count=20):
         yield rng.uniform(-np.pi, np.pi, m), rng.uniform(-2.0, 2.0, m), rng.uniform(-20, 20, m)
 
 
-@pytest.mark.parametrize("robot", sorted(BUILT))
+@pytest.mark.parametrize("robot", sorted(ROBOT_FILES))
 def test_built_kernels_agree_with_pinocchio_at_random_states_and_parameters(robot, built_robots):
     from ftsm_fast import load_model
 
-    path, tip = BUILT[robot]
+    path, tip = ROBOT_FILES[robot]
     spec = load_spec(path, name=robot, tip=tip)
-    model = load_model(built_robots / robot)
+    model = load_model(model_location(robot, built_robots))
     pm = pinocchio_model(path, spec)
     rng = np.random.default_rng(7)
     for trial, (q, qd, tau) in enumerate(_states(rng, spec.m)):
@@ -124,7 +125,7 @@ def test_every_urdf_in_example_robot_data_is_read_or_refused_with_a_named_reason
             assert str(path) in str(exc)
 
 
-def test_ur5_mass_matrix_agrees_with_mujocos_urdf_import(built_robots):
+def test_ur5_mass_matrix_agrees_with_mujocos_urdf_import():
     import xml.etree.ElementTree as ET
 
     import mujoco
@@ -141,7 +142,7 @@ def test_ur5_mass_matrix_agrees_with_mujocos_urdf_import(built_robots):
     mj = mujoco.MjModel.from_xml_string(ET.tostring(tree, encoding="unicode"))
     data = mujoco.MjData(mj)
     assert [mj.joint(i).name for i in range(mj.njnt)] == [j.name for j in load_spec(UR5).joints]
-    model = load_model(built_robots / "ur5")
+    model = load_model("ur5")
     rng = np.random.default_rng(11)
     for q, _, _ in _states(rng, 6):
         data.qpos[:] = q

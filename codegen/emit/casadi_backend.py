@@ -198,16 +198,17 @@ def model_header(programs: list[Program], spec) -> str:
 
 
 def _scenario_lines(spec) -> list[str]:
-    """The paper's scenarios that fit this model, as constants (their one definition is
-    ``ftsm_fast.scenarios``), so a C closed loop needs no copy of them."""
-    from ftsm_fast.scenarios import SCENARIOS
+    """The paper's scenarios that fit this model and its ``track`` scenario with the default
+    options, as constants (their one definition is ``ftsm_fast.scenarios``), so a C closed loop
+    needs no copy of them."""
+    from ftsm_fast.scenarios import SCENARIOS, fits, track
 
     up, m, n = spec.name.upper(), spec.m, len(spec.active)
     lines = []
-    for sc in SCENARIOS.values():
-        if len(sc.q0) != m or len(sc.ref) != (m if sc.free else n):
+    for sc in [*SCENARIOS.values(), track(m, spec.active, spec.brakes)]:
+        if not fits(sc, m, n):
             continue
-        tag = f"{up}_SCENARIO_{sc.name}"
+        tag = f"{up}_SCENARIO_{sc.name.upper()}"
         amp, omega, phase, offset = zip(*sc.ref, strict=True)
         lines += ["", f"/* Scenario {sc.name}: {sc.title} ({sc.figures}), plant '{sc.plant}'."
                   " q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2]"

@@ -1,10 +1,13 @@
-/* Scenario A1 closed entirely in C, no Python: the generated step (observer + law 44) as the
+/* A scenario closed entirely in C, no Python: the generated step (observer + law 44) as the
  * controller at 10 kHz with zero-order hold, the generated forward dynamics + RK4 as the plant
- * (eqs. 88-91: the passive joint held, the load tau1 and the friction of eq. 69). Same settings
- * as `python -m ftsm_fast simulate A1`. Sizes, default parameters and gains (the controller
- * registry's) and the scenario's constants all come from the generated arm3_model.h.
+ * (eqs. 88-91: the passive joints held, the load tau1 and the friction of eq. 69). Same settings
+ * as `python -m ftsm_fast simulate A1` (arm3, the default) or `simulate track --model NAME` for
+ * any other model with braked or no passive joints. Sizes, default parameters and gains (the
+ * controller registry's) and the scenario's constants all come from the generated
+ * <model>_model.h; MODEL, MODEL_UP and SCENARIO pick them at compile time (see the Makefile).
  *
  *   make && ./closed_loop [duration_s] > a1.csv
+ *   make MODEL=ur5 && ./closed_loop 4 > ur5.csv
  *
  * duration_s: seconds to simulate, 0 < duration_s <= 600 (default 10).
  * stdout: CSV t,q1..qM,qd1..qdM,u1..uN (one row per control sample);
@@ -18,20 +21,35 @@
 #include <string.h>
 #include <time.h>
 
-#include "arm3.h"
-#include "arm3_model.h"
+#ifndef MODEL
+#define MODEL arm3
+#define MODEL_UP ARM3
+#endif
+#ifndef SCENARIO
+#define SCENARIO A1
+#endif
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#define STR_(x) #x
+#define STR(x) STR_(x)
+#define UP(name) CAT(MODEL_UP, CAT(_, name))                  /* ARM3_M */
+#define FN(name) CAT(MODEL, CAT(_, name))                     /* arm3_step */
+#define SC(name) UP(CAT(SCENARIO_, CAT(SCENARIO, CAT(_, name)))) /* ARM3_SCENARIO_A1_Q0 */
 
-#define M ARM3_M
-#define N ARM3_N
+#include STR(MODEL.h)
+#include STR(CAT(MODEL, _model).h)
+
+#define M UP(M)
+#define N UP(N)
 #define MAX_DURATION 600.0
 
-static const int ACTIVE[N] = ARM3_ACTIVE;
-static const double PARAMS[ARM3_N_PARAMS] = ARM3_PARAMS_DEFAULT;
-static const double GAINS[ARM3_STEP_N_GAINS] = ARM3_STEP_GAINS_DEFAULT;
-static const double Q0[M] = ARM3_SCENARIO_A1_Q0, QD0[M] = ARM3_SCENARIO_A1_QD0;
-static const double AMP[N] = ARM3_SCENARIO_A1_AMP, OMEGA[N] = ARM3_SCENARIO_A1_OMEGA;
-static const double PHASE[N] = ARM3_SCENARIO_A1_PHASE, OFFSET[N] = ARM3_SCENARIO_A1_OFFSET;
-static const double TAU[3] = ARM3_SCENARIO_A1_TAU, DELTA0[N] = ARM3_SCENARIO_A1_DELTA0;
+static const int ACTIVE[N] = UP(ACTIVE);
+static const double PARAMS[UP(N_PARAMS)] = UP(PARAMS_DEFAULT);
+static const double GAINS[UP(STEP_N_GAINS)] = UP(STEP_GAINS_DEFAULT);
+static const double Q0[M] = SC(Q0), QD0[M] = SC(QD0);
+static const double AMP[N] = SC(AMP), OMEGA[N] = SC(OMEGA);
+static const double PHASE[N] = SC(PHASE), OFFSET[N] = SC(OFFSET);
+static const double TAU[3] = SC(TAU), DELTA0[N] = SC(DELTA0);
 
 /* One CasADi call: arg/res pointer tables plus work arrays sized by <name>_work. */
 typedef struct {
@@ -67,7 +85,7 @@ static int is_active(int j) {
 static void accel(Work *fd, const double *q, const double *qd, const double *u, double tau1,
                   double *qdd) {
   double qd_used[M], torque[M];
-  const double fs = PARAMS[ARM3_P_F_S], fdv = PARAMS[ARM3_P_F_D];
+  const double fs = PARAMS[UP(P_F_S)], fdv = PARAMS[UP(P_F_D)];
   for (int i = 0; i < M; i++) {
     qd_used[i] = is_active(i) ? qd[i] : 0.0;
     torque[i] = -(fdv * qd_used[i] + fs * sgn(qd_used[i]) + tau1);
@@ -75,7 +93,7 @@ static void accel(Work *fd, const double *q, const double *qd, const double *u, 
   for (int a = 0; a < N; a++) torque[ACTIVE[a]] += u[a];
   fd->arg[0] = q; fd->arg[1] = qd_used; fd->arg[2] = torque; fd->arg[3] = PARAMS;
   fd->res[0] = qdd;
-  arm3_forward_dynamics(fd->arg, fd->res, fd->iw, fd->w, 0);
+  FN(forward_dynamics)(fd->arg, fd->res, fd->iw, fd->w, 0);
   for (int i = 0; i < M; i++)
     if (!is_active(i)) qdd[i] = 0.0;
 }
@@ -120,13 +138,13 @@ int main(int argc, char **argv) {
     fprintf(stderr, "error: duration_s is shorter than one sample (%g s)\n", dt);
     return 2;
   }
-  double q[M], qd[M], state[ARM3_STEP_LEN_STATE], e0[N], q_ref[N], qd_ref[N], qdd_ref[N], t_in;
-  double dt_in = dt, u[ARM3_STEP_LEN_U], state_next[ARM3_STEP_LEN_STATE_NEXT];
-  double diag[ARM3_STEP_LEN_DIAG], fault;
+  double q[M], qd[M], state[UP(STEP_LEN_STATE)], e0[N], q_ref[N], qd_ref[N], qdd_ref[N], t_in;
+  double dt_in = dt, u[UP(STEP_LEN_U)], state_next[UP(STEP_LEN_STATE_NEXT)];
+  double diag[UP(STEP_LEN_DIAG)], fault;
   Work st = {0}, fd = {0};
   long long *lat = malloc(sizeof(long long) * steps);
   int status = 0;
-  if (work_new(&st, arm3_step_work) | work_new(&fd, arm3_forward_dynamics_work) || !lat) {
+  if (work_new(&st, FN(step_work)) | work_new(&fd, FN(forward_dynamics_work)) || !lat) {
     fprintf(stderr, "error: out of memory\n");
     status = 1;
     goto done;
@@ -157,7 +175,7 @@ int main(int argc, char **argv) {
     }
     t_in = t;
     long long t0 = now_ns();
-    arm3_step(st.arg, st.res, st.iw, st.w, 0);
+    FN(step)(st.arg, st.res, st.iw, st.w, 0);
     lat[k] = now_ns() - t0;
     if (fault != 0.0) {
       fprintf(stderr, "controller fault %g at t = %g\n", fault, t);

@@ -7,9 +7,17 @@ import json
 import sys
 import time
 
-from ftsm_fast.cli import bounded_float, bounded_int, name_factor, output_folder, run
+from ftsm_fast.cli import (
+    bounded_float,
+    bounded_int,
+    finite_float,
+    name_factor,
+    nonempty,
+    output_folder,
+    run,
+)
 from ftsm_fast.gains import GainError
-from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING
+from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
 from ftsm_fast.sim import SimulationError
 from ftsm_fast.spec import SpecError
 
@@ -35,10 +43,16 @@ def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
 
+    track = {k: v for k, v in (("amp", args.amp), ("omega", args.omega),
+                               ("home", args.home)) if v is not None}
+    duration = args.duration
+    if duration is None and args.scenario == "track":
+        duration = TRACK["duration"]
     run = run_scenario(args.scenario, controller=args.controller, switching=args.switching,
                        plant=args.plant, rate=args.rate, substeps=args.substeps,
-                       duration=args.duration, width=args.width,
-                       delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale))
+                       duration=duration, width=args.width,
+                       delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale),
+                       model=args.model, track_options=track)
     result = dict(measure(run), settings=run.settings)
     print(json.dumps(result, indent=1, default=float))
     if args.plot:
@@ -63,11 +77,18 @@ def _mujoco(args) -> int:
 
 def _list(args) -> int:
     from ftsm_fast.loader import load_model
+    from ftsm_fast.scenarios import fits, track
 
-    print("scenarios:")
+    model = load_model(args.model)
+    print(f"scenarios of {model.name} (m = {model.m}, active joints"
+          f" {[i + 1 for i in model.active]}):")
     for k, v in SCENARIOS.items():
-        print(f"  {k}: {v.title} ({v.figures})")
-    model = load_model("arm3")
+        if fits(v, model.m, model.n):
+            print(f"  {k}: {v.title} ({v.figures})")
+    sc = track(model.m, model.active, tuple(model.manifest["brake"]))
+    law = "law 58 (step_free)" if sc.free else "law 44 (step)"
+    print(f"  track: {sc.title} from rest at home = 0; {law} on the {sc.plant} plant;"
+          f" options --amp, --omega, --home; {TRACK['duration']:g} s")
     print(f"controllers of {model.name} (gains: name = default):")
     for name, c in model.controllers.items():
         gains = ", ".join(f"{g['name']} = {g['default']:.6g}" for g in c["gains"])
@@ -86,7 +107,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"seconds per run (default {DEFAULTS['duration']:g})")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("simulate", help="run one scenario")
-    p.add_argument("scenario", choices=list(SCENARIOS))
+    p.add_argument("scenario", choices=[*SCENARIOS, "track"],
+                   help="A1, A2, B (the paper's arm) or track (any model)")
+    p.add_argument("--model", default="arm3", type=nonempty,
+                   help="a built-in model or a model folder (default arm3)")
+    p.add_argument("--amp", type=bounded_float(0.0, 1e3, inclusive_low=True), default=None,
+                   help=f"track: amplitude, rad or m (default {TRACK['amp']:g})")
+    p.add_argument("--omega", type=bounded_float(0.0, 1e4, inclusive_low=True), default=None,
+                   help=f"track: angular frequency, rad/s (default {TRACK['omega']:.4g})")
+    p.add_argument("--home", type=finite_float, nargs="+", default=None,
+                   help="track: home posture, one value per joint (default 0)")
     p.add_argument("--controller", default=None, help="step kernel (default: the scenario's;"
                    " see 'list')")
     p.add_argument("--switching", default="sign", choices=list(SWITCHING))
@@ -96,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--substeps", type=bounded_int(1, MAX_SUBSTEPS), default=None,
                    help=f"RK4 steps per sample (default {DEFAULTS['substeps']})")
     p.add_argument("--duration", type=DURATION, default=None,
-                   help=f"seconds (default {DEFAULTS['duration']:g})")
+                   help=f"seconds (default {DEFAULTS['duration']:g}; track"
+                        f" {TRACK['duration']:g})")
     p.add_argument("--width", type=bounded_float(0.0, 1e6), default=None,
                    help="sat/tanh boundary-layer width (default: the registry's, see 'list')")
     p.add_argument("--delta-dot", type=int, default=None, choices=[0, 1],
@@ -118,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder for --plot (default out/mujoco)")
     p.set_defaults(func=_mujoco)
     p = sub.add_parser("list", help="list the scenarios and the controllers with their gains")
+    p.add_argument("--model", default="arm3", type=nonempty,
+                   help="a built-in model or a model folder (default arm3)")
     p.set_defaults(func=_list)
     parser.subcommands = sub.choices  # for errors raised after parsing, in argparse's form
     return parser
@@ -142,7 +175,11 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
-        if args.switching != "sign" and (args.controller or SCENARIOS[args.scenario].free):
+        track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
+        if track_only and args.scenario != "track":
+            sub.error(f"argument {track_only[0]}: only used with scenario 'track'")
+        if args.switching != "sign" and (args.controller or (
+                args.scenario in SCENARIOS and SCENARIOS[args.scenario].free)):
             sub.error("argument --switching: picks the law-44 step of a braked scenario; with"
                       " --controller (or for scenario B) name the kernel itself")
     return args

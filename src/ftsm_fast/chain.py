@@ -15,11 +15,11 @@ diagonal) — followed by ``g0, f_s, f_d`` as in the planar model. Gravity is �
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ftsm_fast.spec import GLOBAL_FIELDS
+from ftsm_fast.spec import GLOBAL_FIELDS, SpecError, _number
 
 #: Per-joint inertial fields, in the order of the flattened parameter vector.
 BODY_FIELDS = ("m", "cx", "cy", "cz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz", "ia")
@@ -147,3 +147,53 @@ class ChainSpec:
     def param_kinds(self) -> tuple[str, ...]:
         per_joint = tuple(BODY_KINDS[f] for f in BODY_FIELDS)
         return per_joint * self.m + ("nonnegative",) * len(GLOBAL_FIELDS)
+
+
+# -- fields every spatial robot TOML shares (URDF-based and DH) --------------------------------
+def joint_names(source: str, field: str, value: object, chain: ChainSpec) -> set[str]:
+    """A list of distinct joint names of ``chain``, or a SpecError naming the field."""
+    known = [j.name for j in chain.joints]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"{source}: field '{field}' must be a list of joint names, got"
+                        f" {value!r}")
+    for v in value:
+        if v not in known:
+            raise SpecError(f"{source}: field '{field}': {v!r} is not a joint of the chain"
+                            f" (joints: {', '.join(known)})")
+    if len(set(value)) != len(value):
+        raise SpecError(f"{source}: field '{field}' repeats a joint: {value!r}")
+    return set(value)
+
+
+def rotor_data(where: str, table: dict, armature: float, effort: float) -> tuple[float, float]:
+    """(armature, effort) from a table's ``armature`` or ``I_m`` and ``k_r`` (armature =
+    k_r² I_m, the rotor's inertia reflected through the gear) and ``effort``; defaults else."""
+    if "armature" in table and ({"I_m", "k_r"} & set(table)):
+        raise SpecError(f"{where}: give 'armature' or 'I_m' and 'k_r', not both")
+    if "armature" in table:
+        armature = _number(where, "armature", table["armature"], kind="nonnegative")
+    elif {"I_m", "k_r"} & set(table):
+        if not {"I_m", "k_r"} <= set(table):
+            raise SpecError(f"{where}: 'I_m' and 'k_r' come together")
+        armature = (_number(where, "k_r", table["k_r"]) ** 2
+                    * _number(where, "I_m", table["I_m"], kind="nonnegative"))
+    if "effort" in table:
+        effort = _number(where, "effort", table["effort"])
+    return armature, effort
+
+
+def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:
+    """``chain`` with the TOML's ``passive`` and ``brake`` joints (by name) and its global
+    parameters ``g0`` (default 9.81), ``f_s`` and ``f_d`` (default 0)."""
+    source = chain.source
+    passive = joint_names(source, "passive", data.get("passive", []), chain)
+    brake = joint_names(source, "brake", data.get("brake", []), chain)
+    for j in sorted(brake - passive):
+        raise SpecError(f"{source}: field 'brake': joint {j!r} is not passive")
+    if passive == {j.name for j in chain.joints}:
+        raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
+    joints = tuple(replace(j, passive=j.name in passive, brake=j.name in brake)
+                   for j in chain.joints)
+    globals_ = {f: _number(source, f, data.get(f, default), kind="nonnegative")
+                for f, default in (("g0", 9.81), ("f_s", 0.0), ("f_d", 0.0))}
+    return replace(chain, joints=joints, **globals_)

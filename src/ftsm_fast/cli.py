@@ -20,15 +20,26 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
 
 
-def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], float]:
-    """An argparse type: a finite number in (low, high]."""
+def bounded_float(low: float, high: float, unit: str = "", *,
+                  inclusive_low: bool = False) -> Callable[[str], float]:
+    """An argparse type: a finite number in (low, high] (or [low, high])."""
     def parse(text: str) -> float:
         x = _number(text)
-        if not (math.isfinite(x) and low < x <= high):
-            raise argparse.ArgumentTypeError(f"{text} must be finite and in ({low:g}, {high:g}]"
-                                             f"{' ' + unit if unit else ''}")
+        above = low <= x if inclusive_low else low < x
+        if not (math.isfinite(x) and above and x <= high):
+            raise argparse.ArgumentTypeError(
+                f"{text} must be finite and in {'[' if inclusive_low else '('}{low:g}, {high:g}]"
+                f"{' ' + unit if unit else ''}")
         return x
     return parse
+
+
+def finite_float(text: str) -> float:
+    """An argparse type: any finite number."""
+    x = _number(text)
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"{text} must be finite")
+    return x
 
 
 def bounded_int(low: int, high: int) -> Callable[[str], int]:

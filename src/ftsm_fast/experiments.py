@@ -15,8 +15,10 @@ from ftsm_fast.scenarios import (
     SCENARIOS,
     SWITCHING,
     Scenario,
+    fits,
     initial_state,
     run_settings,
+    track,
     unknown_scenario,
 )
 from ftsm_fast.sim import Trajectory, simulate_loop
@@ -37,6 +39,23 @@ class Run:
     @property
     def ref_idx(self) -> list[int]:
         return list(range(self.model.m)) if self.scenario.free else list(self.model.active)
+
+
+def scenario_for(model: Model, name: str, track_options: dict | None = None) -> Scenario:
+    """Scenario ``name`` for ``model``: one of the paper's (if written for its joints) or
+    ``track`` with ``track_options``."""
+    if name == "track":
+        return track(model.m, model.active, tuple(model.manifest["brake"]),
+                     **(track_options or {}))
+    if track_options:
+        raise ValueError(f"track options {sorted(track_options)} apply to scenario 'track' only")
+    if name not in SCENARIOS:
+        raise unknown_scenario(name)
+    sc = SCENARIOS[name]
+    if not fits(sc, model.m, model.n):
+        raise ValueError(f"scenario {name} is written for the paper's arm (m = {len(sc.q0)});"
+                         f" model {model.name} has m = {model.m}, n = {model.n}: use 'track'")
+    return sc
 
 
 def scenario_gains(model: Model, controller: str, sc: Scenario,
@@ -66,13 +85,15 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                  plant: str | None = None, rate: float | None = None,
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
-                 plant_scale: dict[str, float] | None = None, model: str = "arm3") -> Run:
+                 plant_scale: dict[str, float] | None = None, model: str = "arm3",
+                 track_options: dict | None = None) -> Run:
     """Simulate scenario ``name`` of the paper's Section IV.
 
     Parameters
     ----------
     name : str
-        ``"A1"``, ``"A2"`` (braked, law 44) or ``"B"`` (no brake, law 58).
+        ``"A1"``, ``"A2"`` (braked, law 44) or ``"B"`` (no brake, law 58) — written for arm3 —
+        or ``"track"`` for any model (:func:`ftsm_fast.scenarios.track`).
     controller : str, optional
         A step kernel of the model's registry (default: law 44's ``step`` family chosen by
         ``switching`` for A, ``step_free`` for B); it must apply to the scenario.
@@ -87,20 +108,20 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         Gain overrides (sat/tanh width; δ̇ mode 0 or 1), refused where the controller lacks them.
     plant_scale : dict, optional
         Plant parameter → factor by flattened name; the controller keeps the nominal values.
-    model : str
-        The built model.
+    model : str or path
+        A built-in model or a model folder.
+    track_options : dict, optional
+        ``amp``, ``omega``, ``home`` of the ``track`` scenario.
 
     Returns
     -------
     Run
         The trajectory (``run.traj``: t (N,), q, qd (N, m), u (N, n), diag, state) and settings.
     """
-    if name not in SCENARIOS:
-        raise unknown_scenario(name)
-    sc = SCENARIOS[name]
     if switching not in SWITCHING:
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
     ctrl_model = load_model(model)
+    sc = scenario_for(ctrl_model, name, track_options)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     plant = plant or sc.plant
     settings = run_settings(rate, substeps, duration)

@@ -329,8 +329,9 @@ class Model:
         else:
             out = np.asarray(self.casadi_function(kernel)(*vals, self.params), dtype=np.float64)
         if not np.all(np.isfinite(out)):  # finite inputs, but beyond what float64 can hold
-            raise ValueError(f"{kernel}: the result is not finite for these inputs and"
-                             " parameters (values too large for float64?)")
+            names = ", ".join(a["name"] for a in args if a["kind"] == "in")
+            raise ValueError(f"{kernel}: the result is not finite for these inputs: {names}"
+                             " (values too large for float64?)")
         return out.reshape(shape)
 
     def mass_matrix(self, q) -> np.ndarray:

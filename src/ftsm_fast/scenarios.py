@@ -121,8 +121,46 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+#: Defaults of the ``track`` scenario of any model: amplitude (rad, or m for a prismatic joint),
+#: angular frequency (rad/s: a period of 4 s) and seconds per run; the home posture is q = 0.
+TRACK = dict(amp=0.2, omega=0.5 * math.pi, duration=4.0)
+
+
+def track(m: int, active: tuple[int, ...], brakes: tuple[bool, ...], *,
+          amp: float | None = None, omega: float | None = None,
+          home: tuple[float, ...] | None = None) -> Scenario:
+    """Scenario ``track`` of any model: every active joint follows home_i + amp sin(ω t) from rest
+    at home, no load τ1. With every passive joint braked (or none passive) it is an A-type run
+    (law 44 on the paper's plant, as A1); with a passive joint that has no brake, a B-type run
+    (law 58 on the free plant, tracking every joint: the passive ones hold home).
+    """
+    amp = TRACK["amp"] if amp is None else amp
+    omega = TRACK["omega"] if omega is None else omega
+    home = (0.0,) * m if home is None else tuple(float(h) for h in home)
+    for label, value in (("amp", amp), ("omega", omega)):
+        if isinstance(value, bool) or not isinstance(value, int | float) or \
+                not math.isfinite(value) or value < 0:
+            raise ValueError(f"track: {label} = {value!r} must be a finite number >= 0")
+    if len(home) != m or not all(math.isfinite(h) for h in home):
+        raise ValueError(f"track: home must hold {m} finite joint positions, got {home!r}")
+    free = any(not brakes[i] for i in range(m) if i not in active)
+    tracked = range(m) if free else active
+    ref = tuple(sine(amp, omega, 0.0, home[i]) if i in active else sine(0.0, 0.0, 0.0, home[i])
+                for i in tracked)
+    return Scenario("track", f"every active joint tracks home + {amp:g} sin({omega:.4g} t)",
+                    "no paper figure", free, home, ref, (0.0, 0.0, 0.0),
+                    plant="free" if free else "paper",
+                    delta0=(1.0,) * len(active))
+
+
+def fits(sc: Scenario, m: int, n: int) -> bool:
+    """Is scenario ``sc`` written for a model with m joints, n of them active?"""
+    return len(sc.q0) == m and len(sc.ref) == (m if sc.free else n) and \
+        (sc.free or len(sc.delta0) == n)
+
+
 def unknown_scenario(name: str) -> KeyError:
-    return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}, track")
 
 
 def initial_state(sc: Scenario, active: tuple[int, ...]) -> np.ndarray:

@@ -233,6 +233,11 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
     return tuple(out[n] for n in names)
 
 
+def embedded_models() -> list[str]:
+    """Names of the embedded descriptions (``robots/*.toml``), sorted."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
+
+
 def load_spec(model: str | Path = "arm3", *, name: str | None = None,
               tip: str | None = None):
     """Load a robot description: an embedded name (``"arm3"``), a planar-arm or robot TOML, or a
@@ -254,7 +259,7 @@ def load_spec(model: str | Path = "arm3", *, name: str | None = None,
     if path.suffix != ".toml":
         path = ROBOTS_DIR / f"{model}.toml"
         if not path.is_file():
-            known = sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
+            known = embedded_models()
             raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
                             " or a .toml or .urdf path)")
     try:
@@ -273,6 +278,10 @@ def load_spec(model: str | Path = "arm3", *, name: str | None = None,
         from ftsm_fast.urdf import chain_from_toml
 
         return chain_from_toml(data, path)
+    if "dh" in data:
+        from ftsm_fast.dh import chain_from_dh
+
+        return chain_from_dh(data, path)
     return spec_from_dict(data, str(path))
 
 

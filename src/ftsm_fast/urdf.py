@@ -20,13 +20,13 @@ and meshes are never opened.
 from __future__ import annotations
 
 import math
-import tomllib
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.chain import Body, ChainSpec, JointSpec
+from ftsm_fast.chain import Body, ChainSpec, JointSpec, joint_names, rotor_data, with_roles
 from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name
 
 #: URDF joint types and what they become on the chain.
@@ -268,20 +268,6 @@ def _stem_name(path: Path) -> str:
     return text if text[:1].isalpha() else f"robot_{text}"
 
 
-def _names(source: str, field: str, value: object, chain: ChainSpec) -> set[str]:
-    known = [j.name for j in chain.joints]
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise SpecError(f"{source}: field '{field}' must be a list of joint names, got"
-                        f" {value!r}")
-    for v in value:
-        if v not in known:
-            raise SpecError(f"{source}: field '{field}': {v!r} is not a joint of the chain"
-                            f" (joints: {', '.join(known)})")
-    if len(set(value)) != len(value):
-        raise SpecError(f"{source}: field '{field}' repeats a joint: {value!r}")
-    return set(value)
-
-
 def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     """A robot TOML around a URDF (``urdf = "file.urdf"``, relative to the TOML): name, tip,
     passive and braked joints by name, g0/f_s/f_d, and per-joint ``[joint.<name>]`` rotor data
@@ -302,16 +288,10 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     name = data.get("name", path.stem)
     check_model_name(name, source)
     chain = load_urdf(urdf_path, name=name, tip=tip, source=f"{source} (urdf {urdf})")
-    passive = _names(source, "passive", data.get("passive", []), chain)
-    brake = _names(source, "brake", data.get("brake", []), chain)
-    for j in sorted(brake - passive):
-        raise SpecError(f"{source}: field 'brake': joint {j!r} is not passive")
-    if passive == {j.name for j in chain.joints}:
-        raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
     rotor = data.get("joint", {})
     if not isinstance(rotor, dict):
         raise SpecError(f"{source}: field 'joint' must be tables [joint.<name>], got {rotor!r}")
-    _names(source, "joint", list(rotor), chain)
+    joint_names(source, "joint", list(rotor), chain)
     joints = []
     for j in chain.joints:
         extra = rotor.get(j.name, {})
@@ -322,26 +302,7 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
             if key not in JOINT_FIELDS:
                 raise SpecError(f"{where}: unknown field '{key}' (known:"
                                 f" {', '.join(JOINT_FIELDS)})")
-        armature = j.armature
-        if "armature" in extra and ({"I_m", "k_r"} & set(extra)):
-            raise SpecError(f"{where}: give 'armature' or 'I_m' and 'k_r', not both")
-        if "armature" in extra:
-            armature = _number(where, "armature", extra["armature"], kind="nonnegative")
-        elif {"I_m", "k_r"} & set(extra):
-            if not {"I_m", "k_r"} <= set(extra):
-                raise SpecError(f"{where}: 'I_m' and 'k_r' come together")
-            armature = (_number(where, "k_r", extra["k_r"]) ** 2
-                        * _number(where, "I_m", extra["I_m"], kind="nonnegative"))
-        effort = (_number(where, "effort", extra["effort"]) if "effort" in extra else j.effort)
-        joints.append(JointSpec(**{**j.__dict__, "armature": armature, "effort": effort,
-                                   "passive": j.name in passive, "brake": j.name in brake}))
-    globals_ = {f: _number(source, f, data.get(f, d), kind="nonnegative")
-                for f, d in (("g0", 9.81), ("f_s", 0.0), ("f_d", 0.0))}
-    return ChainSpec(name=name, source=source, joints=tuple(joints), files=(str(urdf_path),),
-                     **globals_)
-
-
-def load_robot_toml(path: Path) -> ChainSpec:
-    """Read a robot TOML that wraps a URDF (see :func:`chain_from_toml`)."""
-    with open(path, "rb") as fh:
-        return chain_from_toml(tomllib.load(fh), path)
+        armature, effort = rotor_data(where, extra, j.armature, j.effort)
+        joints.append(replace(j, armature=armature, effort=effort))
+    return with_roles(replace(chain, source=source, files=(str(urdf_path),),
+                              joints=tuple(joints)), data)

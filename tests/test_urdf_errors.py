@@ -1,0 +1,135 @@
+"""A bad URDF or robot TOML is refused with a message naming the file, the element or field and
+the value; a tree needs --tip; what a chain cannot hold is refused by the joint's name."""
+
+from __future__ import annotations
+
+import pytest
+
+from ftsm_fast.spec import SpecError, load_spec
+
+LINK = '<link name="{name}"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1"/>' \
+       '</inertial></link>'
+
+
+def joint(name, parent, child, kind="revolute", extra=""):
+    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="0 0 0.5"/><axis xyz="0 1 0"/>{extra}</joint>')
+
+
+def urdf(tmp_path, body: str, name: str = "robot.urdf"):
+    path = tmp_path / name
+    path.write_text(f'<?xml version="1.0"?><robot name="r">{body}</robot>')
+    return path
+
+
+def links(*names):
+    return "".join(LINK.format(name=n) for n in names)
+
+
+def test_a_two_link_chain_is_read_with_every_joint_active(tmp_path):
+    spec = load_spec(urdf(tmp_path, links("base", "a", "b") + joint("j1", "base", "a")
+                          + joint("j2", "a", "b", "prismatic")))
+    assert [j.name for j in spec.joints] == ["j1", "j2"] and spec.active == (0, 1)
+    assert [j.kind for j in spec.joints] == ["revolute", "prismatic"] and spec.name == "robot"
+
+
+def test_a_tree_without_tip_lists_its_leaves_and_a_tip_picks_the_chain(tmp_path):
+    body = (links("base", "a", "left", "right") + joint("j1", "base", "a")
+            + joint("jl", "a", "left", "prismatic") + joint("jr", "a", "right", "prismatic"))
+    path = urdf(tmp_path, body)
+    with pytest.raises(SpecError, match=r"robot.urdf.*--tip.*\['left', 'right'\]"):
+        load_spec(path)
+    spec = load_spec(path, tip="left")
+    assert [j.name for j in spec.joints] == ["j1", "jl"]
+    assert spec.joints[0].body.mass == 2.0  # link a and the off-chain finger "right", lumped
+    with pytest.raises(SpecError, match="tip link 'nowhere' is not in the URDF"):
+        load_spec(path, tip="nowhere")
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar"])
+def test_floating_and_planar_joints_on_the_chain_are_refused_by_name(tmp_path, kind):
+    path = urdf(tmp_path, links("base", "a") + joint("free_joint", "base", "a", kind))
+    with pytest.raises(SpecError, match=f"joint 'free_joint' has type '{kind}'"):
+        load_spec(path)
+
+
+def test_a_mimic_joint_on_the_chain_is_refused_by_name(tmp_path):
+    path = urdf(tmp_path, links("base", "a", "b") + joint("j1", "base", "a")
+                + joint("j2", "a", "b", extra='<mimic joint="j1"/>'))
+    with pytest.raises(SpecError, match="joint 'j2' mimics another joint"):
+        load_spec(path)
+
+
+def test_a_closed_loop_is_refused_naming_the_joint(tmp_path):
+    path = urdf(tmp_path, links("base", "a", "b") + joint("j1", "base", "a")
+                + joint("j2", "a", "b") + joint("j3", "base", "b"))
+    with pytest.raises(SpecError, match="joint 'j3': link 'b' already has parent joint 'j2'"):
+        load_spec(path)
+
+
+@pytest.mark.parametrize("body, message", [
+    (links("base", "a") + joint("j1", "base", "ghost"), "child link 'ghost' is not defined"),
+    (links("base", "a").replace('value="1"', 'value="heavy"') + joint("j1", "base", "a"),
+     "mass must be a number, got 'heavy'"),
+    (links("base", "a").replace('value="1"', 'value="-1"', 2) + joint("j1", "base", "a"),
+     "inertial/mass' must be >= 0"),
+    (links("base", "a") + joint("j1", "base", "a").replace('xyz="0 0 0.5"', 'xyz="0 0"'),
+     r"joint 'j1' <origin xyz> must be 3 finite numbers, got '0 0'"),
+    (links("base", "a") + joint("j1", "base", "a").replace('<axis xyz="0 1 0"/>',
+                                                           '<axis xyz="0 0 0"/>'),
+     "joint 'j1': <axis xyz> is zero"),
+    (links("base") + LINK.format(name="a").replace('ixx="0.1"', 'ixx="0.1" ixy="5"')
+     + joint("j1", "base", "a"), "link 'a': <inertia> is not positive semidefinite"),
+    (links("base", "a") + joint("j1", "base", "a", "fixed"),
+     "no movable joint between the root 'base' and the tip"),
+    (links("base", "a"), r"expected one root link, found 2: \['base', 'a'\]"),
+    ("", "has no <link>"),
+])
+def test_bad_elements_are_named(tmp_path, body, message):
+    with pytest.raises(SpecError, match=message):
+        load_spec(urdf(tmp_path, body))
+
+
+def test_not_xml_is_a_clear_error(tmp_path):
+    path = tmp_path / "broken.urdf"
+    path.write_text("<robot><link></robot>")
+    with pytest.raises(SpecError, match="broken.urdf: not valid XML"):
+        load_spec(path)
+
+
+def _toml(tmp_path, text: str):
+    urdf(tmp_path, links("base", "a", "b") + joint("j1", "base", "a") + joint("j2", "a", "b"),
+         "two.urdf")
+    path = tmp_path / "robot.toml"
+    path.write_text('name = "two"\nurdf = "two.urdf"\n' + text)
+    return path
+
+
+def test_a_robot_toml_sets_passive_brake_and_rotor_data_by_joint_name(tmp_path):
+    spec = load_spec(_toml(tmp_path, 'passive = ["j2"]\nbrake = ["j2"]\ng0 = 9.8\n'
+                                     '[joint.j1]\nI_m = 0.001\nk_r = 100\neffort = 50\n'))
+    assert spec.active == (0,) and spec.passive == (1,) and spec.brakes == (False, True)
+    assert spec.joints[0].armature == pytest.approx(10.0) and spec.joints[0].effort == 50
+    assert spec.g0 == 9.8 and spec.param_names[10] == "ia1"
+
+
+@pytest.mark.parametrize("text, message", [
+    ('passive = ["j9"]\n', r"field 'passive': 'j9' is not a joint of the chain \(joints: j1, j2\)"),
+    ('brake = ["j2"]\n', "field 'brake': joint 'j2' is not passive"),
+    ('passive = ["j1", "j2"]\n', "every joint is passive"),
+    ('[joint.j1]\narmature = 0.1\nI_m = 0.1\nk_r = 2\n', "give 'armature' or 'I_m' and 'k_r'"),
+    ('[joint.j1]\nk_r = 2\n', "'I_m' and 'k_r' come together"),
+    ('[joint.j1]\nspeed = 2\n', r"\[joint.j1\]: unknown field 'speed'"),
+    ('[joint.j1]\narmature = -1\n', "field 'armature' must be >= 0"),
+    ('colour = "red"\n', "unknown field 'colour'"),
+])
+def test_robot_toml_errors_name_file_field_and_value(tmp_path, text, message):
+    with pytest.raises(SpecError, match=message):
+        load_spec(_toml(tmp_path, text))
+
+
+def test_a_robot_toml_naming_a_missing_urdf_says_which(tmp_path):
+    path = tmp_path / "robot.toml"
+    path.write_text('urdf = "absent.urdf"\n')
+    with pytest.raises(SpecError, match=r"robot.toml: field 'urdf' = 'absent.urdf': no file"):
+        load_spec(path)
