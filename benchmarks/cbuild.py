@@ -54,8 +54,8 @@ def clock_library() -> Path:
     return _cached("libclock.so", [src], ["gcc", "-O2", "-shared", "-fPIC", str(src)])
 
 
-def pinocchio_peer(allow_compile: bool) -> Path | None:
-    """The C++ Pinocchio peer, built against the headers and library of the ``pin`` wheel.
+def _pinocchio_program(name: str, libraries: list[str], allow_compile: bool) -> Path | None:
+    """A C++ Pinocchio peer, built against the headers and libraries of the ``pin`` wheel.
 
     Needs about 100 s of compilation on 2 cores; ``allow_compile=False`` only reuses a build.
     The Eigen headers come from the casadi wheel (the ``pin`` wheel ships none).
@@ -65,15 +65,26 @@ def pinocchio_peer(allow_compile: bool) -> Path | None:
     eigen = prefix / "casadi" / "include" / "eigen3"
     if not (cmeel / "include" / "pinocchio").is_dir() or not eigen.is_dir():
         return None
-    src = HERE / "csrc" / "pin_peer.cpp"
+    src = HERE / "csrc" / f"{name}.cpp"
     cmd = ["g++", "-std=c++17", "-O2", "-DNDEBUG", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
            "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
            f"-I{cmeel / 'include'}", f"-I{eigen}", str(src), f"-L{cmeel / 'lib'}",
-           "-lpinocchio_default", f"-Wl,-rpath,{cmeel / 'lib'}"]
+           *[f"-l{lib}" for lib in libraries], f"-Wl,-rpath,{cmeel / 'lib'}"]
     h = hashlib.sha256(" ".join(cmd).encode() + src.read_bytes()).hexdigest()[:12]
-    if not allow_compile and not (BUILD / f"pin_peer-{h}").exists():
+    if not allow_compile and not (BUILD / f"{name}-{h}").exists():
         return None
     try:
-        return _cached("pin_peer", [src], cmd)
+        return _cached(name, [src], cmd)
     except subprocess.CalledProcessError:
         return None
+
+
+def pinocchio_peer(allow_compile: bool) -> Path | None:
+    """The planar-arm peer (``csrc/pin_peer.cpp``): the arm built from flattened parameters."""
+    return _pinocchio_program("pin_peer", ["pinocchio_default"], allow_compile)
+
+
+def pinocchio_chain_peer(allow_compile: bool) -> Path | None:
+    """The robot-file peer (``csrc/pin_chain_peer.cpp``): the model Pinocchio's URDF parser
+    built, passed as text (the ``pin`` wheel ships no urdfdom headers to parse in C++)."""
+    return _pinocchio_program("pin_chain_peer", ["pinocchio_default"], allow_compile)

@@ -11,6 +11,7 @@ import numpy as np
 
 from benchmarks import cbuild, lower_bound, variants
 from benchmarks.inputs import recorded_inputs
+from benchmarks.robots import robots
 from benchmarks.scaling import scaling
 from benchmarks.stats import summarize
 from ftsm_fast import load_model
@@ -125,7 +126,8 @@ def closed_loop_section() -> dict:
 
 
 def run(quick: bool, progress=print, rounds: int | None = None,
-        counts: dict[str, int] | None = None, scaling_ms=None, closed_loop: bool = True) -> dict:
+        counts: dict[str, int] | None = None, scaling_ms=None, closed_loop: bool = True,
+        with_robots: bool = True) -> dict:
     """The whole benchmark; ``counts``/``rounds``/``scaling_ms`` override the sizes (tests)."""
     t_start = time.perf_counter()
     x = recorded_inputs(1.0)
@@ -146,6 +148,10 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     progress(f"scaling m = {ms[0]}…{ms[-1]}")
     result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
     result["closed_loop"] = closed_loop_section() if closed_loop else None
+    if with_robots:
+        progress("robots: ur5, panda")
+        result["robots"] = robots(20_000 if quick else 100_000,
+                                  cbuild.pinocchio_chain_peer(allow_compile=not quick), progress)
     result["wall_s"] = time.perf_counter() - t_start
     return result
 
@@ -192,6 +198,22 @@ def markdown(res: dict) -> str:
                      f"{r['ns']['mass_matrix_inv']:.0f} | {r['ns']['f']:.0f} | "
                      f"{r['ns']['step']:.0f} | {f(r['pinocchio_aba_ns'])} | "
                      f"{f(r['pinocchio_minv_nle_ns'])} |")
+    if res.get("robots"):
+        lines += ["", "| robot | dof | build s | build MiB | ops fd / B⁻¹ / step / step (1 passive)"
+                  " | ns fd | ns B⁻¹ | ns step | ns step (1 passive) | Pinocchio aba ns |"
+                  " Pinocchio Minv+nle ns | fd ÷ aba | step (1 passive) ÷ fd |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, r in res["robots"].items():
+            o = r["ops"]
+            ratio = r["forward_dynamics_over_aba"]
+            lines.append(
+                f"| {name} | {r['dof']} | {r['build_s']:.1f} | {r['build_peak_mib']:.0f} |"
+                f" {o['forward_dynamics']} / {o['mass_matrix_inv']} / {o['step']} /"
+                f" {o['step_passive']} | {r['ns_forward_dynamics']:.0f} |"
+                f" {r['ns_mass_matrix_inv']:.0f} | {r['ns_step']:.0f} |"
+                f" {r['ns_step_passive']:.0f} | {f(r['ns_pinocchio_aba'])} |"
+                f" {f(r['ns_pinocchio_minv_nle'])} | {'—' if ratio is None else f'{ratio:.2f}'} |"
+                f" {r['step_passive_over_forward_dynamics']:.2f} |")
     if res["closed_loop"]:
         c = res["closed_loop"]
         lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "

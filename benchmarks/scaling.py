@@ -24,7 +24,7 @@ from ftsm_fast.spec import uniform_spec
 KERNELS = ("mass_matrix_inv", "f", "step")
 
 
-def _time_kernel(fn, args, reps: int) -> float:
+def time_kernel(fn, args, reps: int) -> float:
     """ns per call of a kernel in a compiled loop (batch time: no per-call clock)."""
 
     @njit
@@ -42,14 +42,14 @@ def _time_kernel(fn, args, reps: int) -> float:
     return best
 
 
-def _step_args(program, params: np.ndarray):
-    """The step's arguments, sized from its own argument list: a mid-range state, the
-    registry's default gains."""
+def step_args(arguments, params: np.ndarray):
+    """The step's arguments, sized from its argument list ``(name, size, kind)``: a mid-range
+    state, the registry's default gains."""
     gains = np.array([g.default for g in BY_NAME["step"].gains])
     fill = {"t": 0.1, "dt": 1e-4, "gains": gains, "params": params, "q_ref": 0.2, "e0": 0.1,
             "qd": 0.0, "state": 0.0, "qd_ref": 1.0, "qdd_ref": 1.0}
     args = []
-    for name, size, kind in numba_backend.arguments(program):
+    for name, size, kind in arguments:
         if name == "q":
             args.append(np.linspace(0.1, 0.5, size))
         elif kind == "scalar" or name in ("gains", "params"):
@@ -59,6 +59,24 @@ def _step_args(program, params: np.ndarray):
         else:
             args.append(np.full(size, fill.get(name, 0.0)))
     return tuple(args)
+
+
+def time_step(step, args, reps: int, what: str) -> float:
+    """ns per call of a step kernel in a compiled loop; refuses a step that faults."""
+
+    @njit
+    def step_loop(reps, t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
+        for k in range(reps):
+            q[0] = 0.1 + 1e-9 * k
+            step(t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
+
+    step_loop(2, *args)
+    if args[-1][0] != 0:
+        raise RuntimeError(f"{what}: the step reports fault {args[-1][0]}; timing a faulting"
+                           " step would be worthless")
+    t0 = time.perf_counter()
+    step_loop(reps, *args)
+    return (time.perf_counter() - t0) / reps * 1e9
 
 
 def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:
@@ -82,26 +100,12 @@ def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None
         params = np.array(spec.param_values)
         q = np.linspace(0.1, 0.5, m)
         ns = {
-            "mass_matrix_inv": _time_kernel(mod.mass_matrix_inv, (q, params, np.zeros(m * m)),
-                                            reps),
-            "f": _time_kernel(mod.f, (q, np.ones(m), params, np.zeros(m)), reps),
+            "mass_matrix_inv": time_kernel(mod.mass_matrix_inv, (q, params, np.zeros(m * m)),
+                                           reps),
+            "f": time_kernel(mod.f, (q, np.ones(m), params, np.zeros(m)), reps),
+            "step": time_step(mod.step, step_args(numba_backend.arguments(programs[-1]),
+                                                  params), reps, f"m={m}"),
         }
-        step_args = _step_args(programs[-1], params)
-        step = mod.step
-
-        @njit
-        def step_loop(reps, t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
-            for k in range(reps):
-                q[0] = 0.1 + 1e-9 * k
-                step(t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl)
-
-        step_loop(2, *step_args)
-        if step_args[-1][0] != 0:
-            raise RuntimeError(f"m={m}: the step reports fault {step_args[-1][0]}; "
-                               "timing a faulting step would be worthless")
-        t1 = time.perf_counter()
-        step_loop(reps, *step_args)
-        ns["step"] = (time.perf_counter() - t1) / reps * 1e9
     row = {"m": m, "passive": list(passive), "derive_s": derive_s, "build_s": build_s,
            "ops": {p.kernel.name: sum(op_counts(p).values()) for p in programs},
            "ns": ns, "pinocchio_aba_ns": None, "pinocchio_minv_nle_ns": None}

@@ -29,6 +29,7 @@ from codegen.emit.cse import op_counts, optimize
 from codegen.emit.numba_backend import arguments
 from codegen.kernels import RCOND_MIN, KernelBuilder
 from codegen.model import derive_any
+from ftsm_fast.chain import ChainSpec
 from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -123,6 +124,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
                                                 for f in spec.inputs)).hexdigest(),
         "generator_sha256": _generator_hash(),
         "tools": {name: metadata.version(name) for name in ("sympy", "casadi")},
+        "family": "chain" if isinstance(spec, ChainSpec) else "planar",
         "m": m,
         "active": list(spec.active),
         "passive": list(spec.passive),
@@ -150,13 +152,14 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
 
 def _joints(spec) -> list[dict]:
     """Per joint: name, kind, torque limit (None: unlimited) and whether it is continuous."""
-    from ftsm_fast.chain import ChainSpec
-
     if not isinstance(spec, ChainSpec):
         return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True}
                 for i in range(spec.m)]
+    # a chain's geometry too (folded into the kernels as numbers): what an engine of the same
+    # arm (MuJoCo, ftsm_fast.engines) needs besides the parameter vector
     return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
-             else j.effort, "continuous": j.continuous} for j in spec.joints]
+             else j.effort, "continuous": j.continuous, "rotation": [list(r) for r in j.rotation],
+             "translation": list(j.translation), "axis": list(j.axis)} for j in spec.joints]
 
 
 def build(model: str | Path = "arm3", out: str | Path | None = None, *,

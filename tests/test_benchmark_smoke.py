@@ -11,7 +11,7 @@ VARIANTS = {"numba_py", "numba_loop", "numba_loop_unchecked", "c_loop", "casadi_
 
 def test_every_variant_computes_the_same_step_and_json_shape():
     res = run(quick=True, progress=lambda _: None, rounds=1, counts={k: 20 for k in VARIANTS},
-              scaling_ms=(2,), closed_loop=False)
+              scaling_ms=(2,), closed_loop=False, with_robots=False)
     step = res["step"]
     assert VARIANTS <= set(step["variants"])
     for name, err in step["correctness_max_rel_error"].items():
@@ -23,3 +23,51 @@ def test_every_variant_computes_the_same_step_and_json_shape():
     assert {"machine", "step", "scaling", "closed_loop"} <= set(res)
     assert res["scaling"] and {"m", "ops", "ns", "build_s"} <= set(res["scaling"][0])
     assert "| numba_loop |" in markdown(res)
+
+
+def test_the_robots_section_builds_times_and_reports_every_documented_key():
+    from benchmarks.robots import robots
+
+    res = robots(10, None, progress=lambda _: None, names=("ur5",))
+    row = res["ur5"]
+    assert row["dof"] == 6 and row["passive_joint"] == "wrist_2_joint"
+    assert {"build_s", "build_peak_mib", "ops", "ns_forward_dynamics", "ns_mass_matrix_inv",
+            "ns_step", "ns_step_passive", "ns_pinocchio_aba", "ns_pinocchio_minv_nle"} <= set(row)
+    assert row["ops"]["step_passive"] > 0 and row["ns_pinocchio_aba"] is None  # no peer given
+
+
+def test_the_pinocchio_peer_gets_pinocchios_own_model_of_the_urdf():
+    """The text the C++ peer reads is Pinocchio's model of the same file: rebuilt in Python from
+    that text, its aba equals pin.aba of the parsed URDF."""
+    import numpy as np
+    import pinocchio as pin
+
+    from benchmarks.robots import pinocchio_text
+
+    for robot in ("ur5", "panda"):
+        model = pin.Model()
+        parent = 0
+        for k, line in enumerate(pinocchio_text(robot).splitlines()):
+            kind, *v = line.split()
+            v = [float(x) for x in v]
+            joint = {"RX": pin.JointModelRX, "RY": pin.JointModelRY, "RZ": pin.JointModelRZ,
+                     "PX": pin.JointModelPX, "PY": pin.JointModelPY, "PZ": pin.JointModelPZ
+                     }[kind]() if kind not in ("RU", "PU") else \
+                {"RU": pin.JointModelRevoluteUnaligned,
+                 "PU": pin.JointModelPrismaticUnaligned}[kind](np.array(v[:3]))
+            place = pin.SE3(np.array(v[3:12]).reshape(3, 3), np.array(v[12:15]))
+            parent = model.addJoint(parent, joint, place, f"j{k}")
+            six = v[19:25]
+            tensor = np.array([[six[0], six[1], six[2]], [six[1], six[3], six[4]],
+                               [six[2], six[4], six[5]]])
+            model.appendBodyToJoint(parent, pin.Inertia(v[15], np.array(v[16:19]), tensor),
+                                    pin.SE3.Identity())
+            model.armature[k] = v[25]
+            if k == 0:
+                model.gravity.linear = np.array(v[26:29])
+        from ftsm_fast import load_model
+
+        ours = load_model(robot)
+        q, qd, tau = np.full(ours.m, 0.3), np.full(ours.m, -0.2), np.ones(ours.m)
+        a = pin.aba(model, model.createData(), q, qd, tau)
+        assert np.allclose(a, ours.forward_dynamics(q, qd, tau), rtol=1e-10, atol=1e-10)

@@ -102,6 +102,15 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     assert worst_u < 1e-9 and worst_q < 1e-9
 
 
+def test_the_fmu_of_a_spatial_arm_passes_fmpy_validation(tmp_path):
+    """`python -m codegen fmu --model ur5`: the same FMU source serves any built model."""
+    path = build_fmu("ur5", tmp_path)
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    names = {v.name for v in md.modelVariables}
+    assert {"q[6]", "qd[6]", "q_ref[6]", "u[6]", "fault", "m1", "ixy6", "ia3"} <= names
+
+
 def test_fmu_of_an_unbuilt_model_is_a_clear_error():
     from ftsm_fast.spec import SpecError
 

@@ -35,3 +35,20 @@ def test_geared_rotors_are_refused_for_mujoco():
     model = load_model("arm3", params={"k_r2": 50.0})
     with pytest.raises(SpecError, match="k_r2"):
         mujoco_xml(3, model.param_names, model.params)
+
+
+def test_a_spatial_chain_in_mujoco_matches_our_simulator():
+    """The UR5's MJCF written from its build manifest (geometry) and parameter vector: MuJoCo's
+    mass matrix equals ours and scenario track in MuJoCo matches our simulator."""
+    cmp = compare("track", 1.0, model="ur5")
+    assert cmp["mass_matrix_max_rel_error"] < 1e-12
+    assert cmp["max_abs_q_difference"] < 1e-9  # no friction, no load: the same RK4 plant
+    assert np.allclose(cmp["rms_error_mujoco"], cmp["rms_error_ours"], rtol=1e-6)
+
+
+def test_a_failed_braked_wrist_is_locked_in_mujoco_and_the_arm_still_tracks(built_robots):
+    mj = run_mujoco("track", duration=2.0, model=built_robots / "ur5_failed_wrist")
+    assert mj.mass_matrix_error < 1e-12
+    assert np.all(mj.q[:, 4] == 0.0)  # wrist_2_joint holds home (MuJoCo has no joint there)
+    late = mj.t >= 1.0
+    assert np.max(np.abs(mj.q[late][:, [0, 1, 2, 3, 5]] - mj.q_ref[late])) < 1e-3

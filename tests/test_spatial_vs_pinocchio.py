@@ -90,13 +90,13 @@ def _serial_chains():
 
 
 def test_every_serial_chain_in_example_robot_data_agrees_with_pinocchio():
-    """Every URDF of the package that our reader accepts as a chain (no --tip: at least 17, UR3
+    """Every URDF of the package that our reader accepts as a chain (no --tip: 21 in 6.0.0, UR3
     to z1 and the Talos arm) — B, n, g from the derivation vs crba, nonLinearEffects and
     computeGeneralizedGravity; C q̇ + g = n (Christoffel symbols of B vs Newton–Euler)."""
     from codegen.spatial import derive_chain
 
     chains = _serial_chains()
-    assert len(chains) >= 17
+    assert len(chains) >= 21
     rng = np.random.default_rng(3)
     for path in chains:
         spec = load_spec(path)

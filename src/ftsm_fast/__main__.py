@@ -65,7 +65,7 @@ def _simulate(args) -> int:
 def _mujoco(args) -> int:
     from ftsm_fast.mujoco_sim import compare
 
-    cmp = compare(args.scenario, args.duration, controller=args.controller)
+    cmp = compare(args.scenario, args.duration, controller=args.controller, model=args.model)
     run, ours = cmp.pop("run"), cmp.pop("ours")
     print(json.dumps(cmp, indent=1))
     if args.plot:
@@ -140,8 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="folder for --plot (default out/simulate)")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("mujoco", help="run a scenario in MuJoCo with our step as controller")
-    p.add_argument("scenario", choices=list(SCENARIOS),
-                   help="A1, A2 (brake locked in MuJoCo) or B (no brake)")
+    p.add_argument("scenario", choices=[*SCENARIOS, "track"],
+                   help="A1, A2 (brake locked in MuJoCo) or B (no brake) of arm3, or track of any"
+                        " model")
+    p.add_argument("--model", default="arm3", type=nonempty,
+                   help="a built-in model or a model folder (default arm3)")
     p.add_argument("--controller", default=None,
                    help="step kernel (default: step_locked for A, step_free for B)")
     p.add_argument("--duration", type=DURATION, default=4.0, help="seconds (default 4)")

@@ -100,3 +100,70 @@ def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
         f"  <actuator>\n{motors}  </actuator>\n"
         "</mujoco>\n"
     )
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    q = np.array([w, x, y, z])
+    return q / np.linalg.norm(q)
+
+
+def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
+                     timestep: float = 1e-4, locked: dict[int, float] | None = None,
+                     damping: float = 0.0) -> str:
+    """MJCF of a spatial chain from its build manifest (geometry) and a parameter vector.
+
+    Bodies are placed as the chain's joints (``rotation``, ``translation``), carry explicit full
+    inertias (no geoms), hinge or slide joints along ``axis`` with the armature ``ia`` and the
+    viscous friction ``damping``; gravity −g0 ẑ; every active joint gets a torque motor.
+    ``locked`` maps 0-based joints to a fixed position: the joint is removed and its body fixed
+    there (a locked brake; MuJoCo computes the reaction itself).
+    """
+    from ftsm_fast.chain import BODY_FIELDS
+
+    joints, m = manifest["joints"], int(manifest["m"])
+    p = dict(zip(manifest["param_names"], (float(v) for v in values), strict=True))
+    locked = {int(j): float(a) for j, a in (locked or {}).items()}
+    active = set(manifest["active"])
+
+    def body(i: int, indent: str) -> str:
+        j = joints[i]
+        b = {f: p[f"{f}{i + 1}"] for f in BODY_FIELDS}
+        R, pos, axis = np.array(j["rotation"]), np.array(j["translation"]), np.array(j["axis"])
+        if i in locked and j["kind"] == "revolute":
+            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            R = R @ (np.eye(3) + np.sin(locked[i]) * k + (1 - np.cos(locked[i])) * k @ k)
+        elif i in locked:
+            pos = pos + R @ axis * locked[i]
+        fmt = " ".join
+        head = (f'{indent}<body name="{j["name"]}_body" pos="{fmt(map(repr, pos.tolist()))}"'
+                f' quat="{fmt(map(repr, _quat(R).tolist()))}">\n')
+        if i not in locked:
+            head += (f'{indent}  <joint name="{j["name"]}" type="'
+                     f'{"hinge" if j["kind"] == "revolute" else "slide"}"'
+                     f' axis="{fmt(map(repr, axis.tolist()))}" armature="{b["ia"]!r}"'
+                     f' damping="{float(damping)!r}" limited="false"/>\n')
+        full = [b["ixx"], b["iyy"], b["izz"], b["ixy"], b["ixz"], b["iyz"]]
+        inner = body(i + 1, indent + "  ") if i + 1 < m else ""
+        return (head + f'{indent}  <inertial pos="{b["cx"]!r} {b["cy"]!r} {b["cz"]!r}"'
+                f' mass="{b["m"]!r}" fullinertia="{fmt(map(repr, full))}"/>\n'
+                f"{inner}{indent}</body>\n")
+
+    motors = "".join(f'    <motor name="u_{joints[i]["name"]}" joint="{joints[i]["name"]}"'
+                     ' gear="1"/>\n' for i in range(m) if i in active and i not in locked)
+    return (
+        f'<mujoco model="{name or manifest["model"]}">\n'
+        '  <compiler angle="radian" balanceinertia="false"/>\n'
+        f'  <option gravity="0 0 {-p["g0"]!r}" timestep="{timestep!r}" integrator="RK4">\n'
+        '    <flag contact="disable"/>\n'
+        "  </option>\n"
+        "  <worldbody>\n"
+        f"{body(0, '    ')}"
+        "  </worldbody>\n"
+        f"  <actuator>\n{motors}  </actuator>\n"
+        "</mujoco>\n"
+    )

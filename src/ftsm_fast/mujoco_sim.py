@@ -16,16 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.closed_loop import load, reference
-from ftsm_fast.engines import mujoco_xml
-from ftsm_fast.experiments import Run, scenario_gains
+from ftsm_fast.engines import chain_mujoco_xml, mujoco_xml
+from ftsm_fast.experiments import Run, scenario_for, scenario_gains
 from ftsm_fast.loader import load_model
-from ftsm_fast.scenarios import (
-    SCENARIOS,
-    initial_state,
-    run_settings,
-    sample_count,
-    unknown_scenario,
-)
+from ftsm_fast.scenarios import initial_state, run_settings, sample_count
 
 
 @dataclass
@@ -43,14 +37,14 @@ class MujocoRun:
 
 
 def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10.0,
-               rate: float | None = None) -> MujocoRun:
-    """Run scenario ``name`` in MuJoCo with our step kernel as the controller."""
+               rate: float | None = None, model: str = "arm3") -> MujocoRun:
+    """Run scenario ``name`` of ``model`` (a built-in name or a model folder) in MuJoCo with our
+    step kernel as the controller. The MJCF comes from the model's own description: the planar
+    parameters (arm3) or a chain's geometry in the manifest and its parameter vector."""
     import mujoco
 
-    if name not in SCENARIOS:
-        raise unknown_scenario(name)
-    sc = SCENARIOS[name]
-    model = load_model("arm3")
+    model = load_model(model)
+    sc = scenario_for(model, name)
     controller = controller or ("step_free" if sc.free else "step_locked")
     settings = run_settings(rate, 1, duration)
     gains, _ = scenario_gains(model, controller, sc)
@@ -58,8 +52,13 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     dt = 1.0 / rate
     p = dict(zip(model.param_names, model.params, strict=True))
     locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
-    xml = mujoco_xml(model.m, model.param_names, model.params, name=f"arm3_{name}",
-                     timestep=dt, locked=locked, damping=p["f_d"], actuated=tuple(model.active))
+    if model.manifest["family"] == "chain":
+        xml = chain_mujoco_xml(model.manifest, model.params, name=f"{model.name}_{name}",
+                               timestep=dt, locked=locked, damping=p["f_d"])
+    else:
+        xml = mujoco_xml(model.m, model.param_names, model.params, name=f"{model.name}_{name}",
+                         timestep=dt, locked=locked, damping=p["f_d"],
+                         actuated=tuple(model.active))
     mj = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(mj)
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
@@ -103,13 +102,16 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     return MujocoRun(**rec, mass_matrix_error=mass_err, xml=xml, controller=controller)
 
 
-def compare(name: str, duration: float, controller: str | None = None) -> dict:
-    """MuJoCo against our simulator (``locked`` plant for A, ``free`` for B), same controller."""
+def compare(name: str, duration: float, controller: str | None = None,
+            model: str = "arm3") -> dict:
+    """MuJoCo against our simulator (``locked`` plant for a braked scenario, ``free`` without a
+    brake), same controller."""
     from ftsm_fast.experiments import run_scenario
 
-    mj = run_mujoco(name, controller=controller, duration=duration)
-    ours: Run = run_scenario(name, controller=mj.controller, duration=duration,
-                             plant="free" if SCENARIOS[name].free else "locked")
+    mj = run_mujoco(name, controller=controller, duration=duration, model=model)
+    free = scenario_for(load_model(model), name).free
+    ours: Run = run_scenario(name, controller=mj.controller, duration=duration, model=model,
+                             plant="free" if free else "locked")
     idx = ours.ref_idx
     e_mj = mj.q[:, idx] - mj.q_ref
     e_ours = ours.traj.q[:, idx] - ours.traj.q_ref
