@@ -103,3 +103,34 @@ def test_the_failed_wrist_ur5_steps_fault_free_with_the_braked_law(built_robots)
         step(0.01, q, qd, np.zeros(10), q[active] * 0.9, np.zeros(5), np.zeros(5),
              q[active] * 0.1, gains, model.params, 1e-3, u, state_next, diag, fault)
         assert fault[0] == 0 and np.isfinite(u).all() and np.abs(u).max() > 0
+
+
+def test_the_failed_wrist_step_equals_law_44_in_numpy_on_pinocchios_dynamics(built_robots):
+    """The generated step of the braked-wrist UR5 (Numba and CasADi) against the plain NumPy
+    observer + law 44 of the tests, fed with Pinocchio's crba and nonLinearEffects of the
+    example-robot-data file: an independent route from the URDF to u."""
+    import pinocchio as pin
+    from spatial_helpers import UR5, pinocchio_model
+    from step_reference import random_step_inputs, reference_step
+    from test_backends_agree import close, run_casadi_step, run_numba_step
+
+    from ftsm_fast import load_model
+
+    folder = built_robots / "ur5_failed_wrist"
+    nb, ca = load_model(folder), load_model(folder, backend="casadi")
+    pm = pinocchio_model(UR5, load_spec(EXAMPLE_WRIST))
+    data = pm.createData()
+
+    def dyn(q, qd):
+        B = pin.crba(pm, data, q)
+        return np.triu(B) + np.triu(B, 1).T, pin.nonLinearEffects(pm, data, q, qd).copy()
+
+    rng = np.random.default_rng(13)
+    for _ in range(20):
+        x = random_step_inputs(rng, nb)
+        ref = reference_step(dyn, nb, x)
+        a, b = run_numba_step(nb, x), run_casadi_step(ca, x)
+        assert a["fault"] == 0 and b["fault"][0] == 0
+        for key in ("u", "state_next", "diag"):
+            assert close(a[key], ref[key], 1e-9), key
+            assert np.array_equal(a[key], b[key]), key

@@ -18,7 +18,6 @@ from spatial_helpers import (
     ROBOT_FILES,
     ROBOTS,
     UR5,
-    evaluator,
     model_location,
     pinocchio_model,
     pinocchio_q,
@@ -89,31 +88,36 @@ def _serial_chains():
     return out
 
 
-def test_every_serial_chain_in_example_robot_data_agrees_with_pinocchio():
+def test_every_serial_chain_in_example_robot_data_builds_and_agrees_with_pinocchio(tmp_path):
     """Every URDF of the package that our reader accepts as a chain (no --tip: 21 in 6.0.0, UR3
-    to z1 and the Talos arm) — B, n, g from the derivation vs crba, nonLinearEffects and
-    computeGeneralizedGravity; C q̇ + g = n (Christoffel symbols of B vs Newton–Euler)."""
-    from codegen.spatial import derive_chain
+    to z1 and the Talos arm), built with the documented entry point and loaded with the CasADi
+    backend: B, n, g, aba against crba, nonLinearEffects, computeGeneralizedGravity and aba, and
+    C q̇ + g = n (Christoffel symbols of B against Newton–Euler)."""
+    from codegen.build import build
+    from ftsm_fast import load_model
 
     chains = _serial_chains()
     assert len(chains) >= 21
     rng = np.random.default_rng(3)
-    for path in chains:
+    for k, path in enumerate(chains):
         spec = load_spec(path)
-        dyn = derive_chain(spec)
-        evaluate = evaluator(dyn)
+        name = f"robot{k}"
+        build(path, tmp_path, name=name)
+        model = load_model(tmp_path / name, backend="casadi")
         pm = pinocchio_model(path, spec)
         data = pm.createData()
-        for q, qd, _ in _states(rng, spec.m, count=5):
-            B, n, g, C = evaluate(q, qd, spec.param_values)
+        where = path.relative_to(ROBOTS)
+        for q, qd, tau in _states(rng, spec.m, count=5):
             qp = pinocchio_q(pm, q)
             Bp = pin.crba(pm, data, qp)
             Bp = np.triu(Bp) + np.triu(Bp, 1).T
-            where = path.relative_to(ROBOTS)
-            assert rel(B, Bp) < TOL, where
+            n = model.bias(q, qd)
+            assert rel(model.mass_matrix(q), Bp) < TOL, where
             assert rel(n, pin.nonLinearEffects(pm, data, qp, qd)) < TOL, where
-            assert rel(g, pin.computeGeneralizedGravity(pm, data, qp)) < TOL, where
-            assert rel(C @ qd + g, n) < TOL, where
+            assert rel(model.gravity(q), pin.computeGeneralizedGravity(pm, data, qp)) < TOL, where
+            assert rel(model.forward_dynamics(q, qd, tau), pin.aba(pm, data, qp, qd, tau)) \
+                < 1e-9, where
+            assert rel(model.coriolis(q, qd) @ qd + model.gravity(q), n) < TOL, where
 
 
 def test_every_urdf_in_example_robot_data_is_read_or_refused_with_a_named_reason():
