@@ -5,7 +5,6 @@ passive braked wrist joint), beside Pinocchio's C++ ``aba`` and ``computeMinvers
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import tempfile
@@ -23,17 +22,23 @@ from ftsm_fast.spec import ROBOTS_DIR, load_spec
 ROBOTS = {"ur5": "wrist_2_joint", "panda": "panda_joint6"}
 
 
+#: Runs ``python -m codegen build`` and reports the process's own peak memory (VmHWM belongs to
+#: the address space exec created; the rusage maxrss would include the forking parent's image).
+_BUILD = ("import sys; from codegen.__main__ import main; code = main(sys.argv[1:]); "
+          "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]; "
+          "print(hwm[0].split()[1] if hwm else 'nan', file=sys.stderr); sys.exit(code)")
+
+
 def _build(source: str | Path, out: Path) -> tuple[float, float]:
     """(wall s, peak resident MiB) of ``python -m codegen build`` in a child process."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen([sys.executable, "-m", "codegen", "build", "--model", str(source),
-                             "--out", str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
+    proc = subprocess.run([sys.executable, "-c", _BUILD, "build", "--model", str(source),
+                           "--out", str(out)], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
-    if status != 0:
-        raise RuntimeError(f"build of {source} failed: {proc.stderr.read().decode()[-2000:]}")
-    return wall, usage.ru_maxrss / 1024  # kB on Linux
+    if proc.returncode != 0:
+        raise RuntimeError(f"build of {source} failed: {proc.stderr[-2000:]}")
+    return wall, float(proc.stderr.split()[-1]) / 1024  # kB
 
 
 def _passive_variant(robot: str, joint: str, folder: Path) -> Path:

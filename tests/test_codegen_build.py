@@ -188,6 +188,20 @@ def test_a_model_folder_built_with_out_loads_with_both_backends(tmp_path):
                            rtol=1e-14)
 
 
+def test_a_model_built_with_out_loads_with_numba_in_later_processes_from_its_cache(tmp_path):
+    """Numba records the kernel module's name in its cache; a second process loading the same
+    folder must find that module (it is registered before its code runs), not fail on import."""
+    build("arm3", tmp_path)
+    code = ("import numpy as np; from ftsm_fast import load_model; "
+            f"m = load_model({str(tmp_path / 'arm3')!r}); "
+            "print(m.forward_dynamics(np.zeros(3), np.zeros(3), np.ones(3)).tolist())")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           cwd=tmp_path) for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), runs[-1].stderr[-2000:]
+    assert runs[0].stdout == runs[1].stdout
+    assert any(p.suffix == ".nbi" for p in (tmp_path / "arm3" / "__pycache__").iterdir())
+
+
 def test_a_description_never_silently_replaces_another_model(tmp_path):
     from ftsm_fast.spec import SpecError
 
