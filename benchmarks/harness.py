@@ -18,7 +18,7 @@ from ftsm_fast import load_model
 
 #: Samples per round for each variant: (quick, full). Compiled variants get ≥ 1e6 in a full run.
 COUNTS = {
-    "numba_py": (4_000, 20_000), "numba_loop": (20_000, 100_000),
+    "numba_py": (4_000, 20_000), "py_call": (4_000, 20_000), "numba_loop": (20_000, 100_000),
     "numba_loop_unchecked": (20_000, 100_000), "c_loop": (20_000, 100_000),
     "casadi_numpy": (100, 500), "casadi_buffer": (4_000, 20_000), "lambdify": (200, 1_000),
     "pinocchio_numpy": (200, 1_000),
@@ -101,6 +101,10 @@ def step_section(stats: dict, errors: dict) -> dict:
         "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
         "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
         "measured_over_bound": {k: stats[k]["median_ns"] / bound for k in ("numba_loop", "c_loop")},
+        # the Python call against the C step it wraps (target ≤ 2) and the CasADi buffer route
+        "py_call_over_c_loop": stats["py_call"]["median_ns"] / stats["c_loop"]["median_ns"],
+        "py_call_over_casadi_buffer": stats["py_call"]["median_ns"]
+        / stats["casadi_buffer"]["median_ns"],
         # what the entry checks (lengths, value ranges) cost: checked minus unchecked, same run
         "entry_checks_ns": stats["numba_loop"]["median_ns"]
         - stats["numba_loop_unchecked"]["median_ns"],
@@ -178,6 +182,9 @@ def markdown(res: dict) -> str:
     lines += ["", f"Entry checks of the step (argument lengths, value ranges):"
               f" {st['entry_checks_ns']:+.0f} ns (numba_loop minus numba_loop_unchecked, medians"
               " of the same run)"]
+    lines += ["", f"Python call (`py_call`) ÷ C step (`c_loop`): {st['py_call_over_c_loop']:.2f};"
+              f" ÷ `casadi_buffer`: {st['py_call_over_casadi_buffer']:.2f} (medians of the same"
+              " run)"]
     lines += ["", f"Lower bound of the step: {st['lower_bound_ns']:.0f} ns "
               f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); measured ÷ bound: "
               + ", ".join(f"{k} {v:.2f}" for k, v in st["measured_over_bound"].items()), ""]

@@ -62,6 +62,30 @@ class NumbaPython:
         return _python_loop(x, count, prepare, self.step, lambda _: (u, state_next), self.model.n)
 
 
+class PyCall:
+    """The recommended Python call (``Model.py_call``): the generated C step as a CPython
+    extension bound to packed buffers; inputs written into views of its input buffer (untimed),
+    ``run()`` timed."""
+
+    name = "py_call"
+
+    def __init__(self) -> None:
+        self.model = load_model("arm3")
+        self.step = self.model.py_call("step")
+
+    def run(self, x: Inputs, count: int):
+        step = self.step
+
+        def prepare(a):
+            for key in ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains",
+                        "params", "dt"):
+                getattr(step, key)[:] = a[key]
+            return ()
+
+        return _python_loop(x, count, prepare, step.run, lambda _: (step.u, step.state_next),
+                            self.model.n)
+
+
 def _clock():
     lib = ctypes.CDLL(str(cbuild.clock_library()))
     lib.now_ns.restype = ctypes.c_longlong
@@ -268,5 +292,5 @@ class PinocchioNumpy:
                             lambda out: (out["u"], out["state_next"]))
 
 
-ALL = (NumbaPython, NumbaLoop, NumbaLoopUnchecked, CLoop, CasadiNumpy, CasadiBuffer, Lambdify,
-       PinocchioNumpy)
+ALL = (NumbaPython, PyCall, NumbaLoop, NumbaLoopUnchecked, CLoop, CasadiNumpy, CasadiBuffer,
+       Lambdify, PinocchioNumpy)

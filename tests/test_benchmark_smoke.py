@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from benchmarks.harness import TOLERANCE, markdown, run
 
-VARIANTS = {"numba_py", "numba_loop", "numba_loop_unchecked", "c_loop", "casadi_numpy",
+VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "c_loop", "casadi_numpy",
             "casadi_buffer", "lambdify", "pinocchio_numpy"}
 
 

@@ -313,6 +313,14 @@ class Model:
             return getattr(self.kernels, name)
         return CheckedFunction(self.casadi_function(name), args)
 
+    def py_call(self, kernel: str = "step"):
+        """Step kernel ``kernel`` as a :class:`ftsm_fast.pycall.PyStep`: packed buffers bound
+        once, ``run()`` at almost the cost of the C step (compiled once with the system C
+        compiler; see :mod:`ftsm_fast.pycall`)."""
+        from ftsm_fast.pycall import PyStep
+
+        return PyStep(self, kernel)
+
     @property
     def step_kernel(self):
         """The observer + law 44 step (see :meth:`kernel`)."""

@@ -1,0 +1,134 @@
+"""A step kernel called from Python at almost the cost of the C step: ``Model.py_call(kernel)``.
+
+The model's generated C (CasADi codegen, the same operations as the Numba kernels) and
+``pycall.c`` are compiled once per model and kernel with the system C compiler into a CPython
+extension, cached beside the model (``__pycache__``) or in the user's cache folder. The returned
+:class:`PyStep` holds NumPy views of the compiled step's own packed input and output buffers,
+sized (and checked against the manifest) once, when it is made: ``step.q[:] = …`` writes into
+the input buffer, ``step.run()`` runs one sample (no argument: nothing is converted, checked or
+allocated per call; a fault is the ``fault`` output, never an exception), ``step.u`` reads the
+output buffer.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+SOURCE = Path(__file__).resolve().parent / "pycall.c"
+
+
+class CompilerError(RuntimeError):
+    """The extension cannot be compiled here (no C compiler, no Python headers)."""
+
+
+def _cache_folder(model_folder: Path) -> Path:
+    for folder in (model_folder / "__pycache__",
+                   Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ftsm_fast"):
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=folder).close()
+            return folder
+        except OSError:
+            continue
+    return Path(tempfile.mkdtemp(prefix="ftsm-fast-pycall-"))
+
+
+def _compile(model, kernel: str):
+    """The compiled extension module of ``kernel`` (cached; rebuilt when any input changes)."""
+    from ftsm_fast.loader import read_verified
+
+    name, folder = model.name, model.folder
+    c_name, h_name = f"c/{name}.c", f"c/{name}.h"
+    c_src, h_src = read_verified(folder, model.manifest, c_name), \
+        read_verified(folder, model.manifest, h_name)
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    cc = cc.split()[0]
+    include = sysconfig.get_paths()["include"]
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    key = hashlib.sha256(c_src + h_src + SOURCE.read_bytes() + kernel.encode()
+                         + f"{cc} {include} {sys.version} {suffix}".encode()).hexdigest()[:16]
+    modname = f"_ftsm_pycall_{name}_{kernel}_{key}"
+    target = _cache_folder(folder) / f"{modname}{suffix}"
+    if not target.is_file():
+        if shutil.which(cc) is None:
+            raise CompilerError(f"py_call compiles the generated C of {name!r} once and needs a C"
+                                f" compiler: {cc!r} is not on PATH (set CC)")
+        if not (Path(include) / "Python.h").is_file():
+            raise CompilerError(f"py_call needs Python's C headers (Python.h), not found in"
+                                f" {include} (install the python3-dev package)")
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)  # compile the verified bytes, never files that changed since
+            (tmp / f"{name}.c").write_bytes(c_src)
+            (tmp / f"{name}.h").write_bytes(h_src)
+            out = tmp / target.name
+            cmd = [cc, "-std=c99", "-O2", "-shared", "-fPIC", f"-I{include}", f"-I{tmp}",
+                   f"-DMODEL={name}", f"-DKERNEL={kernel}", f"-DMODNAME={modname}",
+                   str(SOURCE), str(tmp / f"{name}.c"), "-lm", "-o", str(out)]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise CompilerError(f"compiling the py_call extension of {name}.{kernel} failed"
+                                    f" ({cc}):\n{proc.stderr[-3000:]}")
+            os.replace(out, target)  # atomic: a concurrent process sees none or all of it
+    if modname in sys.modules:
+        return sys.modules[modname]
+    spec = importlib.util.spec_from_file_location(modname, target)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    sys.modules[modname] = module
+    return module
+
+
+class PyStep:
+    """A step kernel bound to packed buffers (see the module docstring).
+
+    Attributes
+    ----------
+    run : callable
+        ``run()`` computes one sample from the input buffer into the output buffer.
+    inputs, outputs : ndarray
+        The packed float64 buffers, in the kernel's argument order (``Model.arguments``):
+        views of the extension's memory (they cannot be resized; writes go straight to C).
+    t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt : ndarray
+        Views of ``inputs`` (``t`` and ``dt`` have shape (1,)); ``params`` starts as the model's
+        parameters, ``gains`` as the registry's defaults.
+    u, state_next, diag, fault : ndarray
+        Views of ``outputs``; ``fault[0]`` is the fault code as a float (0.0: no fault).
+    """
+
+    def __init__(self, model, kernel: str) -> None:
+        from ftsm_fast.gains import gain_vector
+
+        if kernel not in model.controllers:
+            raise KeyError(f"model {model.name!r} has no step kernel {kernel!r} (step kernels:"
+                           f" {', '.join(model.controllers)})")
+        args = model.arguments(kernel)
+        ins = [a for a in args if a["kind"] in ("scalar", "in")]
+        outs = [a for a in args if a["kind"] in ("out", "fault")]
+        self.kernel = kernel
+        self.run = _compile(model, kernel).Stepper()
+        n_in, n_out = sum(a["size"] for a in ins), sum(a["size"] for a in outs)
+        if (self.run.n_inputs, self.run.n_outputs) != (n_in, n_out):  # checked once, here
+            raise RuntimeError(f"{model.name}.{kernel}: the compiled step has"
+                               f" {self.run.n_inputs} + {self.run.n_outputs} entries, the"
+                               f" manifest {n_in} + {n_out}")
+        # views of the extension's own memory: they keep it alive and cannot be resized
+        block = np.frombuffer(self.run, dtype=np.float64)
+        self.inputs, self.outputs = block[:n_in], block[n_in:]
+        for buffer, group in ((self.inputs, ins), (self.outputs, outs)):
+            offset = 0
+            for a in group:
+                setattr(self, a["name"], buffer[offset:offset + a["size"]])
+                offset += a["size"]
+        self.params[:] = model.params
+        self.gains[:] = gain_vector(model, kernel)
