@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from benchmarks.harness import IncorrectVariant, markdown, run
-from ftsm_fast.cli import output_file
+from ftsm_fast.cli import output_file, output_folder
 from ftsm_fast.cli import run as run_cli
 
 
@@ -19,13 +20,18 @@ def build_parser() -> argparse.ArgumentParser:
                         help="write the results as JSON (folder checked before the run)")
     parser.add_argument("--md", default=None, type=output_file,
                         help="write the markdown tables")
+    parser.add_argument("--figures", default=None, type=output_folder,
+                        help="write latency.png and scaling.png into this folder (default: the"
+                             " folder of --json, if given)")
     return parser
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    latencies: dict = {}
     try:
-        res = run(args.quick, progress=lambda msg: print(msg, file=sys.stderr, flush=True))
+        res = run(args.quick, progress=lambda msg: print(msg, file=sys.stderr, flush=True),
+                  latencies=latencies)
     except IncorrectVariant as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
@@ -37,6 +43,13 @@ def main(argv=None) -> int:
     if args.md:
         with open(args.md, "w") as fh:
             fh.write(table + "\n")
+    folder = args.figures or (Path(args.json).parent if args.json else None)
+    if folder is not None:
+        from benchmarks.figures import latency_figure, scaling_figure
+
+        for path in (latency_figure(latencies, Path(folder) / "latency.png"),
+                     scaling_figure(res, Path(folder) / "scaling.png")):
+            print(f"wrote {path}", file=sys.stderr)
     return 0
 
 

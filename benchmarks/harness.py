@@ -63,14 +63,19 @@ def check(variant_objs, x) -> dict:
     return errors
 
 
-def time_variants(objs: dict, x, rounds: int, counts: dict[str, int], progress) -> dict:
-    """Per-call latency statistics of every variant, timed interleaved in rounds."""
+def time_variants(objs: dict, x, rounds: int, counts: dict[str, int], progress,
+                  keep: dict | None = None) -> dict:
+    """Per-call latency statistics of every variant, timed interleaved in rounds; ``keep``
+    receives the raw latencies (ns) by variant."""
     lat: dict[str, list] = {k: [] for k in objs}
     for r in range(rounds):
-        progress(f"timing round {r + 1}/{rounds} (interleaved)")
+        progress(f"timing round {r + 1}/{rounds} (interleaved): {', '.join(objs)}")
         for name, v in objs.items():
             lat[name].append(v.run(x, counts[name])[0])
-    return {k: summarize(np.concatenate(v)) for k, v in lat.items()}
+    raw = {k: np.concatenate(v) for k, v in lat.items()}
+    if keep is not None:
+        keep.update(raw)
+    return {k: summarize(v) for k, v in raw.items()}
 
 
 def pinocchio_cpp(peer, samples: int, progress) -> dict | None:
@@ -129,17 +134,73 @@ def closed_loop_section() -> dict:
             "ns_per_sample": best / 1e5 * 1e9}
 
 
+def _busy(n):
+    """A compiled loop that releases the GIL: what the machine gives two threads at all."""
+    s = 0.0
+    for j in range(n):
+        s += np.sin(j * 1e-9)
+    return s
+
+
+def parallel_capacity(cores: int, n: int = 20_000_000) -> float:
+    """Throughput of ``cores`` threads over one thread on a plain compiled loop (best of 3)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba import njit
+
+    busy = njit(nogil=True)(_busy)
+    busy(10)
+    rates = {}
+    for threads in (1, cores):
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(busy, [n // threads] * threads))
+            best = min(best, time.perf_counter() - t0)
+        rates[threads] = 1.0 / best
+    return rates[cores] / rates[1]
+
+
+def batch_section(runs: int = 16, duration: float = 1.0) -> dict:
+    """``ftsm_fast.simulate_batch``: ``runs`` runs of A1 (plant masses spread ±20 %), one thread
+    against one per core, best of 3 after a warm-up; beside what the machine gives a plain
+    compiled loop on as many threads."""
+    import ftsm_fast
+
+    arm = load_model("arm3")
+    rng = np.random.default_rng(0)
+    P = np.tile(arm.params, (runs, 1))
+    for k, name in enumerate(arm.param_names):
+        if name.startswith(("m_l", "m_m")):
+            P[:, k] *= rng.uniform(0.8, 1.2, runs)
+    cores = os.cpu_count() or 1
+    ftsm_fast.simulate_batch("A1", plant_params=P[:2], duration=0.01)
+    out = {"scenario": "A1", "runs": runs, "duration_s": duration, "cores": cores}
+    for threads, key in ((1, "runs_per_s_1"), (cores, "runs_per_s_all")):
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            ftsm_fast.simulate_batch("A1", plant_params=P, duration=duration, threads=threads)
+            best = min(best, time.perf_counter() - t0)
+        out[key] = runs / best
+    out["speedup_all_over_1"] = out["runs_per_s_all"] / out["runs_per_s_1"]
+    out["machine_parallel_capacity"] = parallel_capacity(cores)
+    return out
+
+
 def run(quick: bool, progress=print, rounds: int | None = None,
         counts: dict[str, int] | None = None, scaling_ms=None, closed_loop: bool = True,
-        with_robots: bool = True) -> dict:
-    """The whole benchmark; ``counts``/``rounds``/``scaling_ms`` override the sizes (tests)."""
+        with_robots: bool = True, latencies: dict | None = None) -> dict:
+    """The whole benchmark; ``counts``/``rounds``/``scaling_ms`` override the sizes (tests);
+    ``latencies`` receives every variant's raw per-call times (for the figures)."""
     t_start = time.perf_counter()
     x = recorded_inputs(1.0)
     progress("checking every variant against the generated step")
     objs = {V.name: V() for V in variants.ALL}
     errors = check(objs, x)
     counts = counts or {k: v[0 if quick else 1] for k, v in COUNTS.items()}
-    stats = time_variants(objs, x, rounds or (5 if quick else 10), counts, progress)
+    stats = time_variants(objs, x, rounds or (5 if quick else 10), counts, progress, latencies)
     peer = cbuild.pinocchio_peer(allow_compile=not quick)
     stats["pinocchio_cpp"] = pinocchio_cpp(peer, 20_000 if quick else 100_000, progress)
     result = {
@@ -152,6 +213,9 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     progress(f"scaling m = {ms[0]}…{ms[-1]}")
     result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
     result["closed_loop"] = closed_loop_section() if closed_loop else None
+    if closed_loop:
+        progress("batch: simulate_batch on 1 thread and on every core")
+        result["batch"] = batch_section(8 if quick else 16)
     if with_robots:
         progress("robots: ur5, panda")
         result["robots"] = robots(20_000 if quick else 100_000,
@@ -226,4 +290,11 @@ def markdown(res: dict) -> str:
         lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "
                   f"{c['rate_hz'] / 1000:g} kHz in {c['wall_s']:.3f} s "
                   f"({c['ns_per_sample']:.0f} ns per sample, plant RK4 included)."]
+    if res.get("batch"):
+        b = res["batch"]
+        lines += ["", f"Batch (`ftsm_fast.simulate_batch`, {b['runs']} runs of {b['scenario']},"
+                  f" {b['duration_s']:g} s each): {b['runs_per_s_1']:.1f} runs/s on 1 thread,"
+                  f" {b['runs_per_s_all']:.1f} runs/s on {b['cores']} threads"
+                  f" ({b['speedup_all_over_1']:.2f}×; a plain compiled loop gets"
+                  f" {b['machine_parallel_capacity']:.2f}× from {b['cores']} threads here)."]
     return "\n".join(lines)

@@ -9,9 +9,17 @@ VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "c_loop
             "casadi_buffer", "lambdify", "pinocchio_numpy"}
 
 
-def test_every_variant_computes_the_same_step_and_json_shape():
+def test_every_variant_computes_the_same_step_and_json_shape(tmp_path):
+    from benchmarks.figures import latency_figure, scaling_figure
+
+    latencies: dict = {}
     res = run(quick=True, progress=lambda _: None, rounds=1, counts={k: 20 for k in VARIANTS},
-              scaling_ms=(2,), closed_loop=False, with_robots=False)
+              scaling_ms=(2,), closed_loop=False, with_robots=False, latencies=latencies)
+    assert set(latencies) == VARIANTS and all(len(v) == 20 for v in latencies.values())
+    for path in (latency_figure(latencies, tmp_path / "latency.png"),
+                 scaling_figure(res, tmp_path / "scaling.png")):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert 0 < res["step"]["py_call_over_c_loop"]
     step = res["step"]
     assert VARIANTS <= set(step["variants"])
     for name, err in step["correctness_max_rel_error"].items():

@@ -159,3 +159,50 @@ def test_reproduce_writes_summary_and_figures(tmp_path):
             assert (tmp_path / fig).stat().st_size > 10_000
     assert data["scenarios"]["B"]["t_bound"] is None
     assert summary["chattering"]["A1"]["implicit"]["t_reach"] is not None
+
+
+def test_recording_every_kth_sample_keeps_exactly_those_samples_of_the_full_run():
+    full = run_scenario("A1", duration=0.05)
+    for every in (1, 7, 100):
+        part = run_scenario("A1", duration=0.05, record_every=every)
+        rows = -(-len(full.traj.t) // every)
+        assert part.traj.q.shape == (rows, 3)
+        for name in ("t", "q", "qd", "q_ref", "u", "diag", "state", "fault"):
+            assert np.array_equal(getattr(part.traj, name), getattr(full.traj, name)[::every])
+    with pytest.raises(ValueError, match="record_every = 0 must be an integer >= 1"):
+        run_scenario("A1", duration=0.05, record_every=0)
+
+
+def test_simulate_batch_gives_each_runs_metrics_in_parallel_and_flags_divergence():
+    """Runs with other plant masses and start positions in one call: each row equals the metrics
+    of the same run simulated alone; 1 thread and 2 threads give identical rows; a diverging run
+    is a row with its flag (its second half never came: NaN RMS), not an exception."""
+    import ftsm_fast
+    from ftsm_fast.metrics import measure
+
+    arm = ftsm_fast.load_model("arm3")
+    scale = [1.0, 1.2, 0.8, 1e-3]
+    P = np.tile(arm.params, (4, 1))
+    for k, name in enumerate(arm.param_names):
+        if name.startswith(("m_l", "I_l", "m_m", "I_m")):
+            P[:, k] *= scale
+    q0 = np.tile([0.5, 0.0, 0.0], (4, 1))
+    q0[1, 0] = 0.3
+    res = ftsm_fast.simulate_batch("A1", plant_params=P, q0=q0, duration=0.5, threads=2)
+    one = ftsm_fast.simulate_batch("A1", plant_params=P, q0=q0, duration=0.5, threads=1)
+    for field in ("reason", "samples", "fault", "rms_error", "max_abs_u", "u_total_variation"):
+        assert np.array_equal(getattr(res, field), getattr(one, field), equal_nan=True), field
+    assert list(res.reason) == [1, 1, 1, 2] and res.diverged[3] and not res.faulted.any()
+    assert np.isnan(res.rms_error[3]).all()
+    inertial = [n for n in arm.param_names if n.startswith(("m_l", "I_l", "m_m", "I_m"))]
+    for r in (0, 2):  # (run 1 starts elsewhere, which run_scenario cannot say)
+        alone = run_scenario("A1", duration=0.5,
+                             plant_scale={n: scale[r] for n in inertial} if r else None)
+        m = measure(alone)
+        assert np.allclose(res.rms_error[r], m["rms_error"], rtol=1e-12, atol=0)
+        assert np.array_equal(res.max_abs_u[r], m["max_abs_u"])
+        assert np.allclose(res.u_total_variation[r], m["u_total_variation"], rtol=1e-12)
+    with pytest.raises(ValueError, match=r"plant_params\[0\]: field 'm_l1' must be > 0"):
+        bad = P[:1].copy()
+        bad[0, 2] = -1.0
+        ftsm_fast.simulate_batch("A1", plant_params=bad, duration=0.1)

@@ -59,7 +59,8 @@ class Control(NamedTuple):
 
 
 class Recording(NamedTuple):
-    """Caller-owned outputs, one row per control sample (row k at t_k)."""
+    """Caller-owned outputs, one row per recorded control sample: row r holds sample r·every
+    (``every`` = 1: every sample); a run that stops on a fault records its last sample too."""
 
     t: np.ndarray         # (N,)
     q: np.ndarray         # (N, m) measured at the sample
@@ -70,6 +71,7 @@ class Recording(NamedTuple):
     state: np.ndarray     # (N, S) controller state at the sample
     fault: np.ndarray     # int64 (N,)
     x_end: np.ndarray     # (2m,): [q, q̇] where the run stopped
+    every: int = 1        # record every ``every``-th sample
 
 
 @njit(cache=True)
@@ -154,16 +156,30 @@ def accel(dyn, plant, is_active, q, qd, u_a, tau1, qdd, work):
                 qdd[i] = 0.0
 
 
+#: Layout of a run's metrics vector (``run(..., met)``): stop reason, samples done, last fault
+#: code, then per tracked joint the RMS tracking error over the second half of the run
+#: (t ≥ t_end / 2, as :func:`ftsm_fast.metrics.measure`), per active joint max |u| and the total
+#: variation Σ|u_k − u_(k−1)|.
+MET_REASON, MET_SAMPLES, MET_FAULT, MET_FIXED = 0, 1, 2, 3
+
+
+def metrics_size(n_ref: int, n: int) -> int:
+    """Length of the metrics vector of a run tracking ``n_ref`` joints with ``n`` torques."""
+    return MET_FIXED + n_ref + 2 * n
+
+
 @njit(cache=True)
-def run(step, dyn, plant, control, x0, dt, substeps, rec):
-    """Sample k: measure, run the controller, hold u over [t_k, t_k + dt) while RK4 substeps
-    integrate the plant with its own parameters. Returns (samples done, stop reason).
+def run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met):
+    """Sample k of ``nsteps``: measure, run the controller, hold u over [t_k, t_k + dt) while
+    RK4 substeps integrate the plant with its own parameters; samples k with k % rec.every == 0
+    are recorded into row k // rec.every, and ``met`` accumulates the run's metrics (layout
+    above). Returns (samples done, stop reason).
 
     step = (controller kernel,); dyn = ((mass_matrix,), (bias,), (forward_dynamics,)). All
     scratch is allocated once here; the per-sample path creates no arrays or views.
     """
     ctrl = step[0]
-    nsteps = rec.t.shape[0]
+    every = rec.every
     m = x0.shape[0] // 2
     n = plant.active.shape[0]
     nref = control.ref.shape[1]
@@ -181,6 +197,7 @@ def run(step, dyn, plant, control, x0, dt, substeps, rec):
     c_next = control.state0.copy()
     qr, qdr, qddr, e0 = np.zeros(nref), np.zeros(nref), np.zeros(nref), np.zeros(nref)
     u = np.zeros(rec.u.shape[1])
+    u_prev = np.zeros(rec.u.shape[1])
     diag = np.zeros(rec.diag.shape[1])
     fault = np.zeros(1, dtype=np.int64)
     h = dt / substeps
@@ -188,20 +205,38 @@ def run(step, dyn, plant, control, x0, dt, substeps, rec):
     reference(0.0, control.ref, qr, qdr, qddr)
     for i in range(nref):
         e0[i] = x0[control.ref_idx[i]] - qr[i]
+    for i in range(met.shape[0]):
+        met[i] = 0.0
+    n_late = 0
     for k in range(nsteps):
         t = k * dt
         reference(t, control.ref, qr, qdr, qddr)
         ctrl(t, q, qd, c, qr, qdr, qddr, e0, control.gains, control.params, dt, u, c_next,
              diag, fault)
-        rec.t[k] = t
-        rec.q[k, :] = q
-        rec.qd[k, :] = qd
-        rec.q_ref[k, :] = qr
-        rec.u[k, :] = u
-        rec.diag[k, :] = diag
-        rec.state[k, :] = c
-        rec.fault[k] = fault[0]
+        met[MET_SAMPLES] = k + 1
+        met[MET_FAULT] = fault[0]
+        if 2 * k >= nsteps - 1:  # the second half: t_k >= t_end / 2
+            n_late += 1
+            for i in range(nref):
+                e = q[control.ref_idx[i]] - qr[i]
+                met[MET_FIXED + i] += e * e
+        for a in range(n):
+            met[MET_FIXED + nref + a] = max(met[MET_FIXED + nref + a], abs(u[a]))
+            if k > 0:
+                met[MET_FIXED + nref + n + a] += abs(u[a] - u_prev[a])
+            u_prev[a] = u[a]
+        if k % every == 0 or fault[0] != 0:
+            r = k // every
+            rec.t[r] = t
+            rec.q[r, :] = q
+            rec.qd[r, :] = qd
+            rec.q_ref[r, :] = qr
+            rec.u[r, :] = u
+            rec.diag[r, :] = diag
+            rec.state[r, :] = c
+            rec.fault[r] = fault[0]
         if fault[0] != 0:
+            _finish(met, n_late, nref, CONTROLLER_FAULT)
             return k, CONTROLLER_FAULT
         c[:] = c_next
         for j in range(substeps):
@@ -234,8 +269,36 @@ def run(step, dyn, plant, control, x0, dt, substeps, rec):
             rec.x_end[m + i] = qd[i]
         for i in range(2 * m):
             if not (abs(rec.x_end[i]) < DIVERGENCE_LIMIT):  # also catches NaN
+                _finish(met, n_late, nref, DIVERGED)
                 return k + 1, DIVERGED
+    _finish(met, n_late, nref, DONE)
     return nsteps, DONE
+
+
+@njit(cache=True)
+def _finish(met, n_late, nref, reason):
+    """Mean squares → RMS (NaN when the run stopped before its second half), stop reason."""
+    met[MET_REASON] = reason
+    for i in range(nref):
+        met[MET_FIXED + i] = np.sqrt(met[MET_FIXED + i] / n_late) if n_late else np.nan
+
+
+@njit(cache=True, nogil=True)
+def run_many(step, dyn, plant, control, x0s, plant_params, dt, substeps, nsteps, n_diag, mets,
+             start, stop):
+    """Runs r = start…stop−1 of :func:`run`, run r from state ``x0s[r]`` with the plant's
+    parameters ``plant_params[r]``; nothing is recorded but each run's metrics ``mets[r]``.
+    Without the GIL, so threads run chunks of a batch on all cores (Numba's prange cannot take
+    the kernels, first-class functions, into its parallel region)."""
+    m = x0s.shape[1] // 2
+    rec = Recording(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)),
+                    np.zeros((1, control.ref.shape[1])), np.zeros((1, plant.active.shape[0])),
+                    np.zeros((1, n_diag)), np.zeros((1, control.state0.shape[0])),
+                    np.zeros(1, dtype=np.int64), np.zeros(2 * m), nsteps)
+    for r in range(start, stop):
+        mine = Plant(plant.kind, plant.active, plant_params[r], plant.tau, plant.i_fs,
+                     plant.i_fd)
+        run(step, dyn, mine, control, x0s[r], dt, substeps, rec, nsteps, mets[r])
 
 
 def plant_code(kind: str) -> int:
@@ -252,10 +315,33 @@ def kernels_for(model, controller: str):
 
 
 def run_loop(model, controller: str, plant: Plant, control: Control, x0: np.ndarray,
-             dt: float, substeps: int, rec: Recording) -> tuple[int, int]:
+             dt: float, substeps: int, rec: Recording, nsteps: int,
+             met: np.ndarray) -> tuple[int, int]:
     """:func:`run` with the kernels of ``model`` (first-class functions are experimental in
     Numba, stable in the version range we pin; the warning is silenced here only)."""
     step, dyn = kernels_for(model, controller)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        return run(step, dyn, plant, control, x0, dt, substeps, rec)
+        return run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met)
+
+
+def run_batch_loop(model, controller: str, plant: Plant, control: Control, x0s: np.ndarray,
+                   plant_params: np.ndarray, dt: float, substeps: int, nsteps: int,
+                   mets: np.ndarray, threads: int) -> None:
+    """:func:`run_many` with the kernels of ``model``, the runs split into ``threads``
+    contiguous chunks run by as many threads (each chunk one compiled call)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    step, dyn = kernels_for(model, controller)
+    n_diag = sum(size for _, size in model.controllers[controller]["diag"])
+    runs = x0s.shape[0]
+    bounds = np.linspace(0, runs, min(threads, runs) + 1).astype(int)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        # compile (or load from cache) once, before threads race for it
+        run_many(step, dyn, plant, control, x0s, plant_params, dt, substeps, nsteps, n_diag,
+                 mets, 0, 0)
+        with ThreadPoolExecutor(len(bounds) - 1) as pool:
+            list(pool.map(lambda ab: run_many(step, dyn, plant, control, x0s, plant_params, dt,
+                                              substeps, nsteps, n_diag, mets, ab[0], ab[1]),
+                          zip(bounds[:-1], bounds[1:], strict=True)))

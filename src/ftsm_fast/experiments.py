@@ -21,7 +21,7 @@ from ftsm_fast.scenarios import (
     track,
     unknown_scenario,
 )
-from ftsm_fast.sim import Trajectory, simulate_loop
+from ftsm_fast.sim import Trajectory, simulate_loop, simulate_runs
 from ftsm_fast.spec import validate_params
 
 
@@ -86,7 +86,7 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
                  plant_scale: dict[str, float] | None = None, model: str = "arm3",
-                 track_options: dict | None = None) -> Run:
+                 track_options: dict | None = None, record_every: int = 1) -> Run:
     """Simulate scenario ``name`` of the paper's Section IV.
 
     Parameters
@@ -112,6 +112,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         A built-in model or a model folder.
     track_options : dict, optional
         ``amp``, ``omega``, ``home`` of the ``track`` scenario.
+    record_every : int
+        Record every ``record_every``-th control sample (default 1: all); the metrics then see
+        the recorded samples only.
 
     Returns
     -------
@@ -146,9 +149,63 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
     traj = simulate_loop(ctrl_model, controller, plant, q0=sc.q0, qd0=sc.qd0, c0=c0,
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau,
-                         gains=gains, plant_params=plant_params, **settings)
+                         gains=gains, plant_params=plant_params, record_every=record_every,
+                         **settings)
     settings.update(controller=controller, plant=plant, gains=named, plant_scale=scale,
                     initial_state={"q": list(sc.q0), "qd": list(sc.qd0),
                                    ("h1_hat" if sc.free else "z"): c0[: (1 if sc.free else n)]
                                    .tolist()}, integrator="RK4, zero-order hold")
     return Run(sc, controller, plant, settings, traj, ctrl_model)
+
+
+def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = None,
+                   model: str = "arm3", controller: str | None = None,
+                   switching: str = "sign", plant: str | None = None, rate: float | None = None,
+                   substeps: int | None = None, duration: float | None = None,
+                   threads: int | None = None, track_options: dict | None = None):
+    """Many runs of scenario ``name`` in one compiled call, parallel over cores: per-run
+    metrics (:class:`ftsm_fast.sim.BatchResult`), no trajectories.
+
+    Parameters
+    ----------
+    name, model, controller, switching, plant, rate, substeps, duration, track_options
+        As :func:`run_scenario`.
+    plant_params : array, shape (R, P), optional
+        The plant's parameters of each run (flattened order ``Model.param_names``); each row
+        is validated as a parameter vector. Default: the model's, for every run.
+    q0 : array, shape (R, m), optional
+        Initial joint positions of each run (default: the scenario's); runs start at rest.
+    runs : int, optional
+        R when neither array gives it.
+    threads : int, optional
+        Numba threads for this call (default: all cores).
+    """
+    if switching not in SWITCHING:
+        raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
+    ctrl_model = load_model(model)
+    sc = scenario_for(ctrl_model, name, track_options)
+    controller = controller or ("step_free" if sc.free else SWITCHING[switching])
+    settings = run_settings(rate, substeps, duration)
+    sizes = [len(a) for a in (plant_params, q0) if a is not None] + ([runs] if runs else [])
+    if not sizes or len(set(sizes)) != 1 or sizes[0] < 1:
+        raise ValueError(f"the number of runs must be given once and be >= 1 (plant_params,"
+                         f" q0 and runs give {sizes})")
+    count = sizes[0]
+    if plant_params is None:
+        plant_params = np.tile(ctrl_model.params, (count, 1))
+    kinds = tuple(ctrl_model.manifest["param_kinds"])
+    names = ctrl_model.param_names
+    rows = np.atleast_2d(np.asarray(plant_params, dtype=float))
+    if rows.shape != (count, len(names)):
+        raise ValueError(f"plant_params must have shape ({count}, {len(names)}), got {rows.shape}")
+    # every value validated (as overrides of the nominal vector), naming the run and parameter
+    plant_params = np.array([validate_params(
+        names, tuple(ctrl_model.params), dict(zip(names, row.tolist(), strict=True)),
+        source=f"plant_params[{r}]", kinds=kinds) for r, row in enumerate(rows)])
+    q0 = np.tile(sc.q0, (count, 1)) if q0 is None else np.asarray(q0, float)
+    gains, _ = scenario_gains(ctrl_model, controller, sc)
+    ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
+    return simulate_runs(ctrl_model, controller, plant or sc.plant, q0=q0,
+                         qd0=np.zeros_like(q0), c0=initial_state(sc, ctrl_model.active),
+                         ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gains,
+                         plant_params=plant_params, threads=threads, **settings)

@@ -5,6 +5,7 @@ the controller's nominal ones). The loop itself is compiled (:mod:`ftsm_fast.clo
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,10 +14,16 @@ from ftsm_fast.closed_loop import (
     CONTROLLER_FAULT,
     DIVERGED,
     DIVERGENCE_LIMIT,
+    MET_FAULT,
+    MET_FIXED,
+    MET_REASON,
+    MET_SAMPLES,
     Control,
     Plant,
     Recording,
+    metrics_size,
     plant_code,
+    run_batch_loop,
     run_loop,
 )
 from ftsm_fast.loader import Model
@@ -61,8 +68,21 @@ def fault_legend(model: Model) -> str:
     return ", ".join(f"{code} {f['meaning']}" for code, f in model.manifest["faults"].items())
 
 
+def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref):
+    """The loop's Plant and Control tuples (contiguous float64 / int64 arrays)."""
+    names = model.param_names
+    plant_setup = Plant(plant_code(plant), np.asarray(model.active, np.int64),
+                        np.ascontiguousarray(plant_params, float),
+                        np.ascontiguousarray(tau, float), names.index("f_s"), names.index("f_d"))
+    control = Control(model.params, np.ascontiguousarray(gains, float),
+                      np.ascontiguousarray(c0, float), np.asarray(ref_idx, np.int64),
+                      np.ascontiguousarray(ref, float))
+    return plant_setup, control
+
+
 def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
-                  gains, plant_params, rate: float, substeps: int, duration: float) -> Trajectory:
+                  gains, plant_params, rate: float, substeps: int, duration: float,
+                  record_every: int = 1) -> Trajectory:
     """Run the compiled loop and return the recorded trajectory; raise on divergence/fault.
 
     Parameters
@@ -83,7 +103,12 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     gains : array, shape (G,); plant_params : array, shape (P,)
     rate, substeps, duration
         Controller rate (Hz), RK4 steps per sample, seconds (validated by the caller).
+    record_every : int
+        Record every ``record_every``-th sample (1: all; the trajectory then has
+        ceil(samples / record_every) rows). The loop runs every sample regardless.
     """
+    if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
+        raise ValueError(f"record_every = {record_every!r} must be an integer >= 1")
     entry = model.controllers.get(controller)
     if entry is None:
         raise ValueError(f"unknown controller {controller!r} (known: "
@@ -93,19 +118,17 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     m = model.m
     layout = tuple((name, size) for name, size in entry["diag"])
     n_diag = sum(size for _, size in layout)
-    rec = Recording(t=np.zeros(nsteps), q=np.zeros((nsteps, m)), qd=np.zeros((nsteps, m)),
-                    q_ref=np.zeros((nsteps, len(ref_idx))), u=np.zeros((nsteps, model.n)),
-                    diag=np.zeros((nsteps, n_diag)), state=np.zeros((nsteps, len(c0))),
-                    fault=np.zeros(nsteps, dtype=np.int64), x_end=np.zeros(2 * m))
-    names = model.param_names
-    plant_setup = Plant(plant_code(plant), np.asarray(model.active, np.int64),
-                        np.ascontiguousarray(plant_params, float),
-                        np.ascontiguousarray(tau, float), names.index("f_s"), names.index("f_d"))
-    control = Control(model.params, np.ascontiguousarray(gains, float),
-                      np.ascontiguousarray(c0, float), np.asarray(ref_idx, np.int64),
-                      np.ascontiguousarray(ref, float))
+    rows = -(-nsteps // record_every)
+    rec = Recording(t=np.zeros(rows), q=np.zeros((rows, m)), qd=np.zeros((rows, m)),
+                    q_ref=np.zeros((rows, len(ref_idx))), u=np.zeros((rows, model.n)),
+                    diag=np.zeros((rows, n_diag)), state=np.zeros((rows, len(c0))),
+                    fault=np.zeros(rows, dtype=np.int64), x_end=np.zeros(2 * m),
+                    every=record_every)
+    plant_setup, control = _setup(model, plant, plant_params, tau, gains, c0, ref_idx, ref)
     x0 = np.concatenate([np.asarray(q0, float), np.asarray(qd0, float)])
-    count, reason = run_loop(model, controller, plant_setup, control, x0, dt, int(substeps), rec)
+    met = np.zeros(metrics_size(len(ref_idx), model.n))
+    count, reason = run_loop(model, controller, plant_setup, control, x0, dt, int(substeps), rec,
+                             nsteps, met)
     if reason == DIVERGED:
         q, qd = rec.x_end[:m], rec.x_end[m:]
         bad = [f"{name}{i + 1}" for name, v in (("q", q), ("qd", qd)) for i in range(m)
@@ -115,9 +138,78 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
             f"{DIVERGENCE_LIMIT:g} (q = {np.array2string(q, precision=4)}, "
             f"qd = {np.array2string(qd, precision=4)})")
     if reason == CONTROLLER_FAULT:
-        k = count
+        k, r = count, count // record_every
         raise SimulationError(
-            f"controller fault {int(rec.fault[k])} at t = {k * dt:.6g} s ({fault_legend(model)});"
-            f" q = {np.array2string(rec.q[k], precision=4)}")
+            f"controller fault {int(rec.fault[r])} at t = {k * dt:.6g} s ({fault_legend(model)});"
+            f" q = {np.array2string(rec.q[r], precision=4)}")
     return Trajectory(rec.t, rec.q, rec.qd, rec.q_ref, rec.u, rec.diag, rec.state, rec.fault,
                       layout)
+
+
+@dataclass
+class BatchResult:
+    """Per-run metrics of :func:`simulate_runs` (R runs; no trajectories are kept).
+
+    ``reason`` is 1 (ran to the end), 2 (diverged) or 3 (controller fault); ``samples`` the
+    samples done, ``fault`` the last fault code; ``rms_error`` (R, R_ref) the RMS tracking error
+    over the second half (NaN if the run stopped before), ``max_abs_u`` and ``u_total_variation``
+    (R, n) per active joint.
+    """
+
+    reason: np.ndarray
+    samples: np.ndarray
+    fault: np.ndarray
+    rms_error: np.ndarray
+    max_abs_u: np.ndarray
+    u_total_variation: np.ndarray
+
+    @property
+    def diverged(self) -> np.ndarray:
+        return self.reason == DIVERGED
+
+    @property
+    def faulted(self) -> np.ndarray:
+        return self.reason == CONTROLLER_FAULT
+
+
+def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
+                  gains, plant_params, rate: float, substeps: int, duration: float,
+                  threads: int | None = None) -> BatchResult:
+    """R closed-loop runs in one compiled call, parallel over cores; metrics only.
+
+    Parameters as :func:`simulate_loop`, except ``q0``, ``qd0`` of shape (R, m) and
+    ``plant_params`` of shape (R, P): run r starts at (q0[r], qd0[r]) on a plant with
+    parameters plant_params[r] (validated by the caller), the controller keeping the model's.
+    ``threads`` threads run contiguous chunks of the runs (default: one per core). A run that
+    diverges or faults is a row with its ``reason``, never an exception.
+    """
+    if controller not in model.controllers:
+        raise ValueError(f"unknown controller {controller!r} (known: "
+                         f"{', '.join(model.controllers)})")
+    q0, qd0 = np.atleast_2d(np.asarray(q0, float)), np.atleast_2d(np.asarray(qd0, float))
+    plant_params = np.ascontiguousarray(np.atleast_2d(plant_params), float)
+    runs = plant_params.shape[0]
+    m, P = model.m, len(model.param_names)
+    for label, arr, width in (("q0", q0, m), ("qd0", qd0, m), ("plant_params", plant_params, P)):
+        if arr.shape != (runs, width) or not np.all(np.isfinite(arr)):
+            raise ValueError(f"{label} must be a finite array of shape ({runs}, {width}), got"
+                             f" shape {arr.shape}")
+    cores = os.cpu_count() or 1
+    threads = cores if threads is None else threads
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 1024:
+        raise ValueError(f"threads = {threads!r} must be an integer in 1..1024")
+    dt = 1.0 / rate
+    nsteps = sample_count(duration, rate)
+    plant_setup, control = _setup(model, plant, model.params, tau, gains, c0, ref_idx, ref)
+    x0s = np.ascontiguousarray(np.hstack([q0, qd0]))
+    n_ref, n = len(ref_idx), model.n
+    mets = np.zeros((runs, metrics_size(n_ref, n)))
+    run_batch_loop(model, controller, plant_setup, control, x0s, plant_params, dt,
+                   int(substeps), nsteps, mets, threads)
+    base = MET_FIXED
+    return BatchResult(reason=mets[:, MET_REASON].astype(np.int64),
+                       samples=mets[:, MET_SAMPLES].astype(np.int64),
+                       fault=mets[:, MET_FAULT].astype(np.int64),
+                       rms_error=mets[:, base:base + n_ref],
+                       max_abs_u=mets[:, base + n_ref:base + n_ref + n],
+                       u_total_variation=mets[:, base + n_ref + n:])
