@@ -51,7 +51,11 @@ def default_root(model: str | Path | None = None) -> Path:
 
 def _is_embedded(model: str | Path) -> bool:
     return Path(model).suffix not in (".toml", ".urdf")
+
+
 PACKAGE_INIT = '"""Committed output of `python -m codegen build` (ftsm_fast.generated)."""\n'
+USER_INIT = ('"""Models built by `python -m codegen build`; load one with'
+             ' ftsm_fast.load_model(<this folder>/<name>)."""\n')
 MANIFEST = "manifest.json"
 
 
@@ -103,6 +107,29 @@ def _refuse_shadowing(spec, source: str, target: Path, replace: bool) -> None:
             raise SpecError(f"{target} holds model '{spec.name}' built from {built_from!r};"
                             f" building it from {source!r} would replace it: pass --replace,"
                             " or rename the model")
+
+
+def _refuse_singular_mass_matrix(spec, staging: Path) -> None:
+    """B must be positive definite: evaluated (the emitted CasADi function, the description's
+    parameters) at a generic posture, so a chain body that moves no mass or inertia about its
+    joint is refused at build time, naming the joints, instead of faulting at run time."""
+    import casadi as ca
+    import numpy as np
+
+    fn = ca.Function.load(str(staging / "mass_matrix.casadi"))
+    q = 0.3 + 0.1 * np.arange(spec.m)
+    B = np.array(fn(q, np.array(spec.param_values))).reshape(spec.m, spec.m)
+    eig = np.linalg.eigvalsh(B) if np.all(np.isfinite(B)) else np.array([np.nan])
+    if np.all(np.isfinite(eig)) and eig.min() > 1e-12 * max(eig.max(), 1e-300):
+        return
+    names = [j.name for j in spec.joints] if hasattr(spec, "joints") else \
+        [f"joint{i + 1}" for i in range(spec.m)]
+    idle = [names[i] for i in range(spec.m) if not B[i, i] > 1e-12 * max(abs(B).max(), 1e-300)]
+    detail = (f"joints {idle} move no mass or inertia about their axes" if idle else
+              "the chain's inertias are degenerate")
+    raise SpecError(f"{spec.source}: the mass matrix B is singular (eigenvalues"
+                    f" {eig.round(15).tolist()} at q = {q.round(3).tolist()}): {detail}; give"
+                    " the links an <inertial> (or a mass and inertia in the table) or an armature")
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
@@ -162,13 +189,20 @@ def _joints(spec) -> list[dict]:
              "translation": list(j.translation), "axis": list(j.axis)} for j in spec.joints]
 
 
+def _init_text(root: Path) -> str:
+    """The root's __init__.py: the committed package's, or a user folder's."""
+    return PACKAGE_INIT if root.resolve() == GENERATED.resolve() else USER_INIT
+
+
 def build(model: str | Path = "arm3", out: str | Path | None = None, *,
-          replace: bool = False, name: str | None = None, tip: str | None = None) -> str:
+          replace: bool = False, name: str | None = None, tip: str | None = None,
+          init_text: str | None = None) -> str:
     """Build one model into ``<out>/<name>/`` (default :func:`default_root`); return a summary.
 
     ``model`` is an embedded name, a planar or robot TOML, or a URDF (``name`` and ``tip`` apply
     to a URDF). ``replace`` allows overwriting a model of the same name built from another
-    description, or taking a built-in model's name.
+    description, or taking a built-in model's name. ``init_text`` is the root's __init__.py
+    (default: by the root, see :func:`_init_text`; ``check`` passes the checked root's).
     """
     start = time.perf_counter()
     spec = load_spec(model, name=name, tip=tip)  # paths are relative to the working folder
@@ -195,11 +229,12 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
+            _refuse_singular_mass_matrix(spec, staging)
             options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
             manifest = manifest_of(spec, source, programs, staging, options)
             (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
                                             + "\n")
-            _write_text_atomic(root / "__init__.py", PACKAGE_INIT)
+            _write_text_atomic(root / "__init__.py", init_text or _init_text(root))
             if target.exists():
                 old = root / f".staging-{spec.name}-old"
                 shutil.rmtree(old, ignore_errors=True)
@@ -212,7 +247,11 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             shutil.rmtree(staging, ignore_errors=True)
             raise
     total = time.perf_counter() - start
-    lines = [f"built {spec.name} (m={spec.m}, active {list(spec.active)}) into {target}",
+    names = [j.name for j in spec.joints] if isinstance(spec, ChainSpec) else \
+        [f"joint{i + 1}" for i in range(spec.m)]
+    passive = ", ".join(f"{i + 1} ({names[i]}{', braked' if spec.brakes[i] else ''})"
+                        for i in spec.passive) or "none"
+    lines = [f"built {spec.name} (m = {spec.m} joints; passive: {passive}) into {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
     for p in programs:
         ops = op_counts(p)
@@ -243,7 +282,8 @@ def check(model: str | Path | None = None, out: str | Path | None = None) -> lis
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         for src, options in sources:
-            build(src if _is_embedded(src) else REPO / src, fresh, replace=True, **options)
+            build(src if _is_embedded(src) else REPO / src, fresh, replace=True,
+                  init_text=_init_text(root), **options)
         want = _files(fresh)
         models = {p.parts[0] for p in want if len(p.parts) > 1}
         have = {p for p in _files(root) if len(p.parts) == 1 or p.parts[0] in models} \

@@ -95,6 +95,16 @@ def evaluator(dyn):
     return evaluate
 
 
+def random_inertia(rng: np.random.Generator, scale: float) -> np.ndarray:
+    """The rotational inertia (about its centre of mass) of a few random point masses: always
+    one a rigid body has (positive semidefinite, triangle inequality), generic otherwise."""
+    masses, points = rng.uniform(0.5, 1.5, 5), rng.normal(size=(5, 3))
+    points -= masses @ points / masses.sum()
+    inertia = sum(mk * (r @ r * np.eye(3) - np.outer(r, r)) for mk, r in zip(masses, points,
+                                                                               strict=True))
+    return scale * (inertia + 0.05 * np.eye(3))
+
+
 def random_inertial_params(rng: np.random.Generator, spec) -> np.ndarray:
     """Physically valid random inertial parameters (and armature) around the file's values."""
     p = np.array(spec.param_values, float)
@@ -102,8 +112,7 @@ def random_inertial_params(rng: np.random.Generator, spec) -> np.ndarray:
         base = K * i
         p[base] = p[base] * rng.uniform(0.5, 1.5) + rng.uniform(0.1, 1.0)
         p[base + 1: base + 4] += rng.uniform(-0.05, 0.05, 3)
-        A = rng.normal(size=(3, 3))
-        inertia = 0.01 * (A @ A.T + 0.1 * np.eye(3))  # symmetric positive definite
+        inertia = random_inertia(rng, 0.01)
         p[base + 4: base + 10] = inertia[np.triu_indices(3)]
         p[base + 10] = rng.uniform(0.0, 0.5)
     return p

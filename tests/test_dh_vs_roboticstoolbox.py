@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import roboticstoolbox as rtb
-from spatial_helpers import EXAMPLE_PUMA, evaluator
+from spatial_helpers import EXAMPLE_PUMA, evaluator, random_inertia
 
 from ftsm_fast.spec import load_spec
 
@@ -46,8 +46,7 @@ def test_random_dh_tables_with_prismatic_joints_agree_with_roboticstoolbox(conve
         a, alpha, d, offset = rng.uniform(-0.5, 0.5), rng.uniform(-np.pi, np.pi), \
             rng.uniform(-0.5, 0.5), rng.uniform(-np.pi, np.pi)
         mass, com = rng.uniform(0.5, 3), rng.uniform(-0.2, 0.2, 3)
-        A = rng.normal(size=(3, 3))
-        inertia = 0.05 * (A @ A.T + 0.1 * np.eye(3))
+        inertia = random_inertia(rng, 0.05)
         I_m, k_r = rng.uniform(1e-5, 1e-3), rng.uniform(10, 100)
         six = [inertia[0, 0], inertia[0, 1], inertia[0, 2], inertia[1, 1], inertia[1, 2],
                inertia[2, 2]]

@@ -52,3 +52,52 @@ def test_a_failed_braked_wrist_is_locked_in_mujoco_and_the_arm_still_tracks(buil
     assert np.all(mj.q[:, 4] == 0.0)  # wrist_2_joint holds home (MuJoCo has no joint there)
     late = mj.t >= 1.0
     assert np.max(np.abs(mj.q[late][:, [0, 1, 2, 3, 5]] - mj.q_ref[late])) < 1e-3
+
+
+def test_rotation_to_quaternion_agrees_with_scipy_including_half_turns():
+    from scipy.spatial.transform import Rotation
+
+    from ftsm_fast.engines import _quat
+
+    rng = np.random.default_rng(0)
+    half_turns = [np.array(R, float) for R in (
+        [[0, -1, 0], [-1, 0, 0], [0, 0, -1]], [[-1, 0, 0], [0, -1, 0], [0, 0, 1]],
+        [[1, 0, 0], [0, -1, 0], [0, 0, -1]], [[-1, 0, 0], [0, 1, 0], [0, 0, -1]])]
+    for R in half_turns + [Rotation.random(random_state=rng).as_matrix() for _ in range(200)]:
+        x, y, z, w = Rotation.from_matrix(R).as_quat()
+        ours = _quat(R)
+        assert min(np.abs(ours - [w, x, y, z]).max(), np.abs(ours + [w, x, y, z]).max()) < 1e-12
+
+
+def test_a_body_mujoco_cannot_hold_is_a_clear_error(built_robots):
+    """The PUMA 560's link 1 has no published mass and only I_yy: MuJoCo refuses such a body,
+    and so does our MJCF writer, naming it."""
+    from ftsm_fast import load_model
+    from ftsm_fast.engines import chain_mujoco_xml
+
+    model = load_model(built_robots / "puma560")
+    with pytest.raises(SpecError, match="body 1 \\(joint 'joint1'\\) has m1 = 0.0"):
+        chain_mujoco_xml(model.manifest, model.params)
+
+
+@pytest.mark.parametrize("robot", ["ur5", "panda", "kinova"])
+def test_the_mjcf_of_every_built_chain_has_our_mass_matrix(robot, built_robots):
+    """The MJCF written from a chain's manifest, for robots whose joint frames include half
+    turns (Kinova)."""
+    import mujoco
+
+    from ftsm_fast import load_model
+    from ftsm_fast.engines import chain_mujoco_xml
+
+    model = load_model(robot if robot in ("ur5", "panda") else built_robots / robot)
+    mj = mujoco.MjModel.from_xml_string(chain_mujoco_xml(model.manifest, model.params))
+    data = mujoco.MjData(mj)
+    rng = np.random.default_rng(4)
+    for _ in range(10):
+        q = rng.uniform(-np.pi, np.pi, model.m)
+        data.qpos[:] = q
+        mujoco.mj_forward(mj, data)
+        M = np.zeros((model.m, model.m))
+        mujoco.mj_fullM(mj, data, M)
+        B = model.mass_matrix(q)
+        assert np.abs(M - B).max() < 1e-12 * np.abs(B).max()

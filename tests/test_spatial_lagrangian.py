@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sympy as sp
-from spatial_helpers import evaluator
+from spatial_helpers import evaluator, random_inertia
 
 from codegen.spatial import derive_chain
 from ftsm_fast.chain import Body, ChainSpec, JointSpec
@@ -26,9 +26,8 @@ def random_chain(rng, m: int) -> ChainSpec:
         axis = rng.normal(size=3)
         if i == 0:
             axis = np.array([0.0, 0.0, 1.0])  # one unit axis too: structural zeros fold
-        A = rng.normal(size=(3, 3))
         body = Body(float(rng.uniform(0.5, 3)), tuple(rng.uniform(-0.3, 0.3, 3)),
-                    tuple(map(tuple, 0.1 * (A @ A.T + 0.1 * np.eye(3)))))
+                    tuple(map(tuple, random_inertia(rng, 0.1))))
         joints.append(JointSpec(
             name=f"j{i + 1}", kind="prismatic" if i == 1 else "revolute",
             rotation=tuple(map(tuple, _rotation(rng))),

@@ -133,3 +133,62 @@ def test_a_robot_toml_naming_a_missing_urdf_says_which(tmp_path):
     path.write_text('urdf = "absent.urdf"\n')
     with pytest.raises(SpecError, match=r"robot.toml: field 'urdf' = 'absent.urdf': no file"):
         load_spec(path)
+
+
+def test_a_loop_of_joints_off_the_root_is_refused_with_or_without_tip(tmp_path):
+    body = (links("base", "l1", "a", "b") + joint("j0", "base", "l1") + joint("j1", "a", "b")
+            + joint("j2", "b", "a"))
+    path = urdf(tmp_path, body)
+    for tip in (None, "a"):
+        with pytest.raises(SpecError, match=r"joints \['j1', 'j2'\] form a closed loop"):
+            load_spec(path, tip=tip)
+    selfish = urdf(tmp_path, links("base", "l1", "l2") + joint("j0", "base", "l1")
+                   + joint("j2", "l2", "l2"), "self.urdf")
+    with pytest.raises(SpecError, match=r"joints \['j2'\] form a closed loop"):
+        load_spec(selfish, tip="l2")
+
+
+def test_an_unknown_xml_encoding_is_a_clear_error(tmp_path):
+    path = tmp_path / "robot.urdf"
+    path.write_text('<?xml version="1.0" encoding="klingon"?><robot name="r"></robot>')
+    with pytest.raises(SpecError, match="robot.urdf: not valid XML"):
+        load_spec(path)
+
+
+def test_thousands_of_fixed_links_are_lumped_without_recursion(tmp_path):
+    names = [f"f{k}" for k in range(3000)]
+    body = links("base", "a", *names) + joint("j1", "base", "a") + "".join(
+        joint(f"x{k}", "a" if k == 0 else names[k - 1], names[k], "fixed") for k in range(3000))
+    spec = load_spec(urdf(tmp_path, body))
+    assert spec.m == 1 and spec.joints[0].body.mass == pytest.approx(3001.0)
+
+
+def test_an_inertia_that_overflows_when_lumped_is_refused_by_link(tmp_path):
+    far = LINK.format(name="b").replace("<mass", '<origin xyz="1e300 0 0"/><mass')
+    path = urdf(tmp_path, links("base", "a") + far + joint("j1", "base", "a")
+                + joint("x", "a", "b", "fixed"))
+    with pytest.raises(SpecError, match="link 'b'.*(overflows|not finite)"):
+        load_spec(path)
+
+
+def test_an_inertia_breaking_the_triangle_inequality_is_kept_with_a_warning(tmp_path):
+    from ftsm_fast.chain import InertiaWarning
+
+    odd = LINK.format(name="a").replace('izz="0.1"', 'izz="5"')
+    path = urdf(tmp_path, links("base") + odd + joint("j1", "base", "a"))
+    with pytest.warns(InertiaWarning, match="link 'a'.*triangle inequality"):
+        spec = load_spec(path)
+    assert spec.joints[0].body.inertia[2][2] == 5.0
+
+
+def test_a_chain_whose_mass_matrix_is_singular_is_refused_at_build(tmp_path):
+    """A joint that moves no mass or inertia (a massless last link) would fault at run time:
+    the build refuses it, naming the joint."""
+    from codegen.build import build
+
+    massless = '<link name="b"/>'
+    path = urdf(tmp_path, links("base", "a") + massless + joint("j1", "base", "a")
+                + joint("j2", "a", "b"))
+    with pytest.raises(SpecError, match=r"mass matrix B is singular.*joints \['j2'\]"):
+        build(path, tmp_path / "out")
+    assert not (tmp_path / "out" / "robot").exists()

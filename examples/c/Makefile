@@ -8,11 +8,18 @@ GEN ?= ../../generated/$(MODEL)/c
 MODEL_UP := $(shell echo $(MODEL) | tr a-z A-Z)
 CFLAGS = -std=c99 -O2 -Wall -Werror
 
-closed_loop: closed_loop.c $(GEN)/$(MODEL).c $(GEN)/$(MODEL).h $(GEN)/$(MODEL)_model.h
+# a stamp per model: switching MODEL (or SCENARIO, GEN) rebuilds closed_loop
+STAMP = .built-$(MODEL)-$(SCENARIO)-$(subst /,_,$(GEN))
+
+closed_loop: closed_loop.c $(GEN)/$(MODEL).c $(GEN)/$(MODEL).h $(GEN)/$(MODEL)_model.h $(STAMP)
 	$(CC) $(CFLAGS) -I$(GEN) -DMODEL=$(MODEL) -DMODEL_UP=$(MODEL_UP) -DSCENARIO=$(SCENARIO) \
 		closed_loop.c $(GEN)/$(MODEL).c -lm -o $@
 
+$(STAMP):
+	rm -f .built-*
+	touch $@
+
 clean:
-	rm -f closed_loop
+	rm -f closed_loop .built-*
 
 .PHONY: clean

@@ -39,12 +39,25 @@ def _reproduce(args) -> int:
     return 0
 
 
+def _track_options(args) -> dict:
+    """The track scenario's options given on the command line."""
+    return {k: getattr(args, k) for k in ("amp", "omega", "home") if getattr(args, k) is not None}
+
+
+def _track_arguments(p) -> None:
+    p.add_argument("--amp", type=bounded_float(0.0, 1e3, inclusive_low=True), default=None,
+                   help=f"track: amplitude, rad or m (default {TRACK['amp']:g})")
+    p.add_argument("--omega", type=bounded_float(0.0, 1e4, inclusive_low=True), default=None,
+                   help=f"track: angular frequency, rad/s (default {TRACK['omega']:.4g})")
+    p.add_argument("--home", type=finite_float, nargs="+", default=None,
+                   help="track: home posture, one value per joint (default 0)")
+
+
 def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
 
-    track = {k: v for k, v in (("amp", args.amp), ("omega", args.omega),
-                               ("home", args.home)) if v is not None}
+    track = _track_options(args)
     duration = args.duration
     if duration is None and args.scenario == "track":
         duration = TRACK["duration"]
@@ -58,14 +71,16 @@ def _simulate(args) -> int:
     if args.plot:
         from ftsm_fast.plots import scenario_figures
 
-        print("figures:", ", ".join(scenario_figures(run, args.out)), "in", args.out)
+        print("figures:", ", ".join(scenario_figures(run, args.out)), "in", args.out,
+              file=sys.stderr)  # stdout stays one JSON document
     return 0
 
 
 def _mujoco(args) -> int:
     from ftsm_fast.mujoco_sim import compare
 
-    cmp = compare(args.scenario, args.duration, controller=args.controller, model=args.model)
+    cmp = compare(args.scenario, args.duration, controller=args.controller, model=args.model,
+                  track_options=_track_options(args))
     run, ours = cmp.pop("run"), cmp.pop("ours")
     print(json.dumps(cmp, indent=1))
     if args.plot:
@@ -111,12 +126,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="A1, A2, B (the paper's arm) or track (any model)")
     p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built-in model or a model folder (default arm3)")
-    p.add_argument("--amp", type=bounded_float(0.0, 1e3, inclusive_low=True), default=None,
-                   help=f"track: amplitude, rad or m (default {TRACK['amp']:g})")
-    p.add_argument("--omega", type=bounded_float(0.0, 1e4, inclusive_low=True), default=None,
-                   help=f"track: angular frequency, rad/s (default {TRACK['omega']:.4g})")
-    p.add_argument("--home", type=finite_float, nargs="+", default=None,
-                   help="track: home posture, one value per joint (default 0)")
+    _track_arguments(p)
     p.add_argument("--controller", default=None, help="step kernel (default: the scenario's;"
                    " see 'list')")
     p.add_argument("--switching", default="sign", choices=list(SWITCHING))
@@ -145,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
                         " model")
     p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built-in model or a model folder (default arm3)")
+    _track_arguments(p)
     p.add_argument("--controller", default=None,
                    help="step kernel (default: step_locked for A, step_free for B)")
     p.add_argument("--duration", type=DURATION, default=4.0, help="seconds (default 4)")
@@ -173,14 +184,15 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                                          else f"out/{args.command}")
             except argparse.ArgumentTypeError as exc:
                 sub.error(f"argument --out: {exc}")
+    if args.command in ("simulate", "mujoco"):
+        track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
+        if track_only and args.scenario != "track":
+            sub.error(f"argument {track_only[0]}: only used with scenario 'track'")
     if args.command == "simulate":
         names = [name for name, _ in args.plant_scale]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
-        track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
-        if track_only and args.scenario != "track":
-            sub.error(f"argument {track_only[0]}: only used with scenario 'track'")
         if args.switching != "sign" and (args.controller or (
                 args.scenario in SCENARIOS and SCENARIOS[args.scenario].free)):
             sub.error("argument --switching: picks the law-44 step of a braked scenario; with"

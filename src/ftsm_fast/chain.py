@@ -15,6 +15,7 @@ diagonal) â€” followed by ``g0, f_s, f_d`` as in the planar model. Gravity is âˆ
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -52,11 +53,19 @@ class Body:
     def moved(self, rotation: np.ndarray, translation: np.ndarray) -> Body:
         """The same body seen from a frame in which its frame has pose (rotation, translation)."""
         R = np.asarray(rotation, float)
+        with np.errstate(all="ignore"):  # an overflow is refused by the reader, by name
+            return self._moved(R, translation)
+
+    def _moved(self, R: np.ndarray, translation: np.ndarray) -> Body:
         return Body(self.mass, _floats(R @ np.asarray(self.com) + translation),
                     tuple(map(_floats, R @ np.asarray(self.inertia) @ R.T)))
 
     def __add__(self, other: Body) -> Body:
         """Two bodies in one frame lumped into one (parallel-axis theorem about the new COM)."""
+        with np.errstate(all="ignore"):  # an overflow is refused by the reader, by name
+            return self._lumped(other)
+
+    def _lumped(self, other: Body) -> Body:
         mass = self.mass + other.mass
         if mass == 0.0:
             return Body(0.0, (0.0, 0.0, 0.0),
@@ -147,6 +156,31 @@ class ChainSpec:
     def param_kinds(self) -> tuple[str, ...]:
         per_joint = tuple(BODY_KINDS[f] for f in BODY_FIELDS)
         return per_joint * self.m + ("nonnegative",) * len(GLOBAL_FIELDS)
+
+
+class InertiaWarning(UserWarning):
+    """An inertia tensor that no rigid body has, kept as the description gives it."""
+
+
+def physical_inertia(where: str, field: str, inertia: np.ndarray) -> None:
+    """Refuse a rotational inertia that is not finite or has a principal moment < 0; warn
+    (:class:`InertiaWarning`) when one moment exceeds the sum of the other two (the triangle
+    inequality, which positive semidefiniteness alone does not give; tolerance 1e-9)."""
+    if not np.all(np.isfinite(inertia)):
+        raise SpecError(f"{where}: {field} is not finite")
+    moments = np.linalg.eigvalsh(inertia)
+    tol = 1e-9 * max(float(np.abs(moments).max()), 1e-300)
+    if moments.min() < -tol:
+        raise SpecError(f"{where}: {field} is not positive semidefinite (principal moments"
+                        f" {moments.tolist()}); no mass distribution has it")
+    a, b, c = moments
+    if c > a + b + tol:
+        # Published models do this on purpose (the PUMA 560's link 1: only the inertia about
+        # its axis, the one that acts): the dynamics are well defined, but MuJoCo refuses it.
+        warnings.warn(f"{where}: {field} violates the triangle inequality (principal moments"
+                      f" {moments.tolist()}: {c:g} > {a:g} + {b:g}): no rigid body has it; it is"
+                      " kept as given (an effective inertia?), MuJoCo will refuse it",
+                      InertiaWarning, stacklevel=3)
 
 
 # -- fields every spatial robot TOML shares (URDF-based and DH) --------------------------------

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.chain import Body, ChainSpec, JointSpec, rotor_data, with_roles
+from ftsm_fast.chain import Body, ChainSpec, JointSpec, physical_inertia, rotor_data, with_roles
 from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name
 
 TOML_FIELDS = ("name", "convention", "dh", "passive", "brake", "g0", "f_s", "f_d")
@@ -114,8 +114,7 @@ def chain_from_dh(data: dict, path: Path) -> ChainSpec:
         com = _vector(where, "com", row["com"], 3)
         ixx, ixy, ixz, iyy, iyz, izz = _vector(where, "inertia", row["inertia"], 6)
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-        if np.linalg.eigvalsh(inertia).min() < -1e-12 * max(abs(inertia).max(), 1e-300):
-            raise SpecError(f"{where}: field 'inertia' is not positive semidefinite")
+        physical_inertia(where, "field 'inertia'", inertia)
         before, after = _split(convention, kind, a, alpha, d, offset)
         at = after_prev @ before
         body = Body(mass, tuple(com), _tuple(inertia)).moved(after.R, after.p)

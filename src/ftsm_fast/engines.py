@@ -103,12 +103,30 @@ def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    w = np.sqrt(max(0.0, 1.0 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = np.copysign(np.sqrt(max(0.0, 1.0 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = np.copysign(np.sqrt(max(0.0, 1.0 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    q = np.array([w, x, y, z])
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method: the largest of
+    w², x², y², z² is taken from the diagonal, the others from off-diagonal sums, so rotations
+    by 180° come out right)."""
+    R = np.asarray(R, float)
+    t = np.trace(R)
+    cases = [t, R[0, 0], R[1, 1], R[2, 2]]
+    k = int(np.argmax(cases))
+    if k == 0:
+        w = np.sqrt(1.0 + t) / 2
+        q = [w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w),
+             (R[1, 0] - R[0, 1]) / (4 * w)]
+    elif k == 1:
+        x = np.sqrt(1.0 + 2 * R[0, 0] - t) / 2
+        q = [(R[2, 1] - R[1, 2]) / (4 * x), x, (R[0, 1] + R[1, 0]) / (4 * x),
+             (R[0, 2] + R[2, 0]) / (4 * x)]
+    elif k == 2:
+        y = np.sqrt(1.0 + 2 * R[1, 1] - t) / 2
+        q = [(R[0, 2] - R[2, 0]) / (4 * y), (R[0, 1] + R[1, 0]) / (4 * y), y,
+             (R[1, 2] + R[2, 1]) / (4 * y)]
+    else:
+        z = np.sqrt(1.0 + 2 * R[2, 2] - t) / 2
+        q = [(R[1, 0] - R[0, 1]) / (4 * z), (R[0, 2] + R[2, 0]) / (4 * z),
+             (R[1, 2] + R[2, 1]) / (4 * z), z]
+    q = np.array(q)
     return q / np.linalg.norm(q)
 
 
@@ -140,23 +158,31 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
         elif i in locked:
             pos = pos + R @ axis * locked[i]
         fmt = " ".join
-        head = (f'{indent}<body name="{j["name"]}_body" pos="{fmt(map(repr, pos.tolist()))}"'
+        # (MJCF names are ours, link<i>/joint<i>: a URDF name may hold any character)
+        head = (f'{indent}<body name="link{i + 1}" pos="{fmt(map(repr, pos.tolist()))}"'
                 f' quat="{fmt(map(repr, _quat(R).tolist()))}">\n')
         if i not in locked:
-            head += (f'{indent}  <joint name="{j["name"]}" type="'
+            head += (f'{indent}  <joint name="joint{i + 1}" type="'
                      f'{"hinge" if j["kind"] == "revolute" else "slide"}"'
                      f' axis="{fmt(map(repr, axis.tolist()))}" armature="{b["ia"]!r}"'
                      f' damping="{float(damping)!r}" limited="false"/>\n')
         full = [b["ixx"], b["iyy"], b["izz"], b["ixy"], b["ixz"], b["iyz"]]
+        tensor = np.array([[b["ixx"], b["ixy"], b["ixz"]], [b["ixy"], b["iyy"], b["iyz"]],
+                           [b["ixz"], b["iyz"], b["izz"]]])
+        if not (b["m"] > 0 and np.linalg.eigvalsh(tensor).min() > 0):
+            raise SpecError(f"params: MuJoCo needs a positive mass and a positive definite"
+                            f" inertia for every moving body; body {i + 1} (joint"
+                            f" {j['name']!r}) has m{i + 1} = {b['m']!r} and inertia eigenvalues"
+                            f" {np.linalg.eigvalsh(tensor).round(12).tolist()}")
         inner = body(i + 1, indent + "  ") if i + 1 < m else ""
         return (head + f'{indent}  <inertial pos="{b["cx"]!r} {b["cy"]!r} {b["cz"]!r}"'
                 f' mass="{b["m"]!r}" fullinertia="{fmt(map(repr, full))}"/>\n'
                 f"{inner}{indent}</body>\n")
 
-    motors = "".join(f'    <motor name="u_{joints[i]["name"]}" joint="{joints[i]["name"]}"'
-                     ' gear="1"/>\n' for i in range(m) if i in active and i not in locked)
+    motors = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
+                     for i in range(m) if i in active and i not in locked)
     return (
-        f'<mujoco model="{name or manifest["model"]}">\n'
+        f'<mujoco model="{name or manifest["model"]}">\n'  # model names are identifiers
         '  <compiler angle="radian" balanceinertia="false"/>\n'
         f'  <option gravity="0 0 {-p["g0"]!r}" timestep="{timestep!r}" integrator="RK4">\n'
         '    <flag contact="disable"/>\n'

@@ -57,6 +57,9 @@ def model_folder(model: str | Path) -> tuple[Path, bool]:
             return folder, True
     where = (f"the folder {path} holds no manifest.json" if path.is_dir() else
              f"no folder {path}")
+    if path.suffix in (".toml", ".urdf"):
+        where += (f"; {path.name} is a description: build it first (python -m codegen build"
+                  f" --model {path}) and load the folder it writes")
     raise ModelError(f"unknown model {str(model)!r}: not a built-in model (built in: "
                      f"{', '.join(builtin_models())}) and {where} (a model folder is"
                      " ROOT/<name>, written by 'python -m codegen build --out ROOT')")

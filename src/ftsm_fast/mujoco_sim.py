@@ -20,6 +20,7 @@ from ftsm_fast.engines import chain_mujoco_xml, mujoco_xml
 from ftsm_fast.experiments import Run, scenario_for, scenario_gains
 from ftsm_fast.loader import load_model
 from ftsm_fast.scenarios import initial_state, run_settings, sample_count
+from ftsm_fast.sim import SimulationError, fault_meaning
 
 
 @dataclass
@@ -37,14 +38,15 @@ class MujocoRun:
 
 
 def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10.0,
-               rate: float | None = None, model: str = "arm3") -> MujocoRun:
+               rate: float | None = None, model: str = "arm3",
+               track_options: dict | None = None) -> MujocoRun:
     """Run scenario ``name`` of ``model`` (a built-in name or a model folder) in MuJoCo with our
     step kernel as the controller. The MJCF comes from the model's own description: the planar
     parameters (arm3) or a chain's geometry in the manifest and its parameter vector."""
     import mujoco
 
     model = load_model(model)
-    sc = scenario_for(model, name)
+    sc = scenario_for(model, name, track_options)
     controller = controller or ("step_free" if sc.free else "step_locked")
     settings = run_settings(rate, 1, duration)
     gains, _ = scenario_gains(model, controller, sc)
@@ -87,7 +89,8 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
         reference(t, table, qr, qdr, qddr)
         step(t, q, qd, c, qr, qdr, qddr, e0, gains, model.params, dt, u, c_next, diag, fault)
         if fault[0]:
-            raise RuntimeError(f"controller fault {int(fault[0])} at t = {t:g} s in MuJoCo")
+            raise SimulationError(f"controller fault {int(fault[0])}"
+                                  f" ({fault_meaning(model, fault[0])}) at t = {t:g} s in MuJoCo")
         c[:] = c_next
         rec["t"][k], rec["q"][k], rec["qd"][k], rec["q_ref"][k], rec["u"][k] = t, q, qd, qr, u
         tau1 = load(tau, t)
@@ -103,15 +106,16 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
 
 
 def compare(name: str, duration: float, controller: str | None = None,
-            model: str = "arm3") -> dict:
+            model: str = "arm3", track_options: dict | None = None) -> dict:
     """MuJoCo against our simulator (``locked`` plant for a braked scenario, ``free`` without a
     brake), same controller."""
     from ftsm_fast.experiments import run_scenario
 
-    mj = run_mujoco(name, controller=controller, duration=duration, model=model)
-    free = scenario_for(load_model(model), name).free
+    mj = run_mujoco(name, controller=controller, duration=duration, model=model,
+                    track_options=track_options)
+    free = scenario_for(load_model(model), name, track_options).free
     ours: Run = run_scenario(name, controller=mj.controller, duration=duration, model=model,
-                             plant="free" if free else "locked")
+                             plant="free" if free else "locked", track_options=track_options)
     idx = ours.ref_idx
     e_mj = mj.q[:, idx] - mj.q_ref
     e_ours = ours.traj.q[:, idx] - ours.traj.q_ref

@@ -63,9 +63,10 @@ class Trajectory:
                        f"{', '.join(b for b, _ in self.diag_layout)})")
 
 
-def fault_legend(model: Model) -> str:
-    """"0 ok, 1 non-finite input, …": the fault codes of the model's manifest."""
-    return ", ".join(f"{code} {f['meaning']}" for code, f in model.manifest["faults"].items())
+def fault_meaning(model: Model, code: int) -> str:
+    """What fault ``code`` means, from the model's manifest."""
+    entry = model.manifest["faults"].get(str(int(code)))
+    return entry["meaning"] if entry else "unknown fault code"
 
 
 def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref):
@@ -140,7 +141,8 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     if reason == CONTROLLER_FAULT:
         k, r = count, count // record_every
         raise SimulationError(
-            f"controller fault {int(rec.fault[r])} at t = {k * dt:.6g} s ({fault_legend(model)});"
+            f"controller fault {int(rec.fault[r])} ({fault_meaning(model, rec.fault[r])}) at"
+            f" t = {k * dt:.6g} s;"
             f" q = {np.array2string(rec.q[r], precision=4)}")
     return Trajectory(rec.t, rec.q, rec.qd, rec.q_ref, rec.u, rec.diag, rec.state, rec.fault,
                       layout)

@@ -26,8 +26,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.chain import Body, ChainSpec, JointSpec, joint_names, rotor_data, with_roles
-from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name
+from ftsm_fast.chain import (
+    Body,
+    ChainSpec,
+    JointSpec,
+    joint_names,
+    physical_inertia,
+    rotor_data,
+    with_roles,
+)
+from ftsm_fast.spec import MAX_LINKS, NAME_PATTERN, SpecError, _number, check_model_name
 
 #: URDF joint types and what they become on the chain.
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
@@ -95,12 +103,9 @@ def _inertial(where: str, link) -> Body:
 
 
 def _physical(where: str, body: Body) -> None:
-    """A moving link's inertia must be positive semidefinite (|ixy| ≤ … and the triangle
-    inequality follow); a tensor that is not cannot come from any mass distribution."""
-    inertia = np.asarray(body.inertia)
-    if min(np.linalg.eigvalsh(inertia)) < -1e-12 * max(1e-300, abs(inertia).max()):
-        raise SpecError(f"{where}: <inertia> is not positive semidefinite (eigenvalues"
-                        f" {np.linalg.eigvalsh(inertia).tolist()}); no mass distribution has it")
+    """A moving link's inertia must be finite with principal moments ≥ 0; one that breaks the
+    triangle inequality is kept with a warning (:func:`ftsm_fast.chain.physical_inertia`)."""
+    physical_inertia(where, "<inertia>", np.asarray(body.inertia, float))
 
 
 def _parse(where: str, field: str, text: str | None) -> float:
@@ -115,8 +120,10 @@ def _read_tree(path: Path):
         root = ET.parse(path).getroot()
     except OSError as exc:
         raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
-    except ET.ParseError as exc:
+    except (ET.ParseError, LookupError, ValueError) as exc:  # (LookupError: unknown encoding)
         raise SpecError(f"{path}: not valid XML ({exc})") from None
+    except RecursionError:
+        raise SpecError(f"{path}: not a robot description (nested too deeply)") from None
     if root.tag != "robot":
         raise SpecError(f"{path}: the root element is <{root.tag}>, not <robot>")
     return root
@@ -167,6 +174,17 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
     children: dict[str, list[str]] = {lk: [] for lk in links}
     for jname, joint in joints.items():
         children[joint.find("parent").get("link")].append(jname)
+    reached, todo = {base}, [base]
+    while todo:  # every link must hang from the root: anything else sits on a closed loop
+        for jname in children[todo.pop()]:
+            child_link = joints[jname].find("child").get("link")
+            if child_link not in reached:
+                reached.add(child_link)
+                todo.append(child_link)
+    if len(reached) != len(links):
+        loop = sorted(parent_of[lk] for lk in links if lk not in reached)
+        raise SpecError(f"{path}: joints {loop} form a closed loop not connected to the root"
+                        f" '{base}' (only trees are supported)")
 
     def child(jname: str) -> str:
         return joints[jname].find("child").get("link")
@@ -215,19 +233,23 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
     lumped = {jname: Body.zero() for jname in chain}
     frames = {}  # link → (carrier joint or None for the base, R, p) relative to the carrier frame
 
-    def visit(link: str, carrier: str | None, R: np.ndarray, p: np.ndarray) -> None:
+    todo = [(base, None, np.eye(3), np.zeros(3))]  # depth first, without recursion
+    while todo:
+        link, carrier, R, p = todo.pop()
         frames[link] = (carrier, R, p)
         if carrier is not None:  # (links fixed to the base drop out, whatever they hold)
             _physical(f"{path}: link '{link}'", links[link])
             lumped[carrier] = lumped[carrier] + links[link].moved(R, p)
+            if not all(np.isfinite(x).all() for x in (lumped[carrier].com,
+                                                       lumped[carrier].inertia)):
+                raise SpecError(f"{path}: link '{link}': its inertia, lumped into joint"
+                                f" '{carrier}', overflows (positions or masses too large)")
         for jname in children[link]:
             Rj, pj = _origin(f"{path}: joint '{jname}'", joints[jname])
             if jname in on_chain:
-                visit(child(jname), jname, np.eye(3), np.zeros(3))
+                todo.append((child(jname), jname, np.eye(3), np.zeros(3)))
             else:
-                visit(child(jname), carrier, R @ Rj, R @ pj + p)
-
-    visit(base, None, np.eye(3), np.zeros(3))
+                todo.append((child(jname), carrier, R @ Rj, R @ pj + p))
     out = []
     for jname in chain:
         joint = joints[jname]
@@ -252,7 +274,7 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             axis=_tuple(_snap(axis / norm)), body=lumped[jname], effort=effort,
             continuous=joint.get("type") == "continuous"))
     model_name = name if name is not None else _stem_name(path)
-    check_model_name(model_name, where)
+    check_model_name(model_name, where if name is None or source else f"{where} (--name)")
     return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
 
 
@@ -286,6 +308,9 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     if tip is not None and not isinstance(tip, str):
         raise SpecError(f"{source}: field 'tip' must be a link name, got {tip!r}")
     name = data.get("name", path.stem)
+    if "name" not in data and not NAME_PATTERN.fullmatch(name):
+        raise SpecError(f"{source}: no field 'name', and the file's stem {name!r} is not a model"
+                        " name (lower-case letters, digits, single underscores): add name = ...")
     check_model_name(name, source)
     chain = load_urdf(urdf_path, name=name, tip=tip, source=f"{source} (urdf {urdf})")
     rotor = data.get("joint", {})
