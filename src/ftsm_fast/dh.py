@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast.chain import Body, ChainSpec, JointSpec, physical_inertia, rotor_data, with_roles
-from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name
+from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name, check_table
 
 TOML_FIELDS = ("name", "convention", "dh", "passive", "brake", "g0", "f_s", "f_d")
 ROW_FIELDS = ("name", "a", "alpha", "d", "offset", "type", "mass", "com", "inertia", "armature",
@@ -96,11 +96,7 @@ def chain_from_dh(data: dict, path: Path) -> ChainSpec:
     joints, after_prev = [], _Pose()
     for i, row in enumerate(rows, start=1):
         where = f"{source}: [[dh]] row {i}"
-        if not isinstance(row, dict):
-            raise SpecError(f"{where}: must be a table, got {row!r}")
-        for key in row:
-            if key not in ROW_FIELDS:
-                raise SpecError(f"{where}: unknown field '{key}' (known: {', '.join(ROW_FIELDS)})")
+        check_table(where, row, ROW_FIELDS)
         for key in ("a", "alpha", "d", "type", "mass", "com", "inertia"):
             if key not in row:
                 raise SpecError(f"{where}: missing field '{key}'")

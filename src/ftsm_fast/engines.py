@@ -86,16 +86,23 @@ def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
             f"{indent}</body>\n"
         )
 
+    return _mjcf(name, "", f"0 {-float(p['g0'])!r} 0", timestep, body(0, "    "), actuated)
+
+
+def _mjcf(name: str, compiler: str, gravity: str, timestep: float, bodies: str,
+          actuated) -> str:
+    """The MJCF document around a kinematic tree: RK4 at ``timestep``, no contacts, a torque
+    motor u<i> on joint<i> for every 0-based joint in ``actuated``."""
     motors = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
                      for i in actuated)
     return (
-        f'<mujoco model="{name}">\n'
-        '  <compiler angle="radian"/>\n'
-        f'  <option gravity="0 {-float(p["g0"])!r} 0" timestep="{timestep!r}" integrator="RK4">\n'
+        f'<mujoco model="{name}">\n'  # (model names are identifiers)
+        f'  <compiler angle="radian"{compiler}/>\n'
+        f'  <option gravity="{gravity}" timestep="{timestep!r}" integrator="RK4">\n'
         '    <flag contact="disable"/>\n'
         "  </option>\n"
         "  <worldbody>\n"
-        f"{body(0, '    ')}"
+        f"{bodies}"
         "  </worldbody>\n"
         f"  <actuator>\n{motors}  </actuator>\n"
         "</mujoco>\n"
@@ -179,17 +186,6 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
                 f' mass="{b["m"]!r}" fullinertia="{fmt(map(repr, full))}"/>\n'
                 f"{inner}{indent}</body>\n")
 
-    motors = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
-                     for i in range(m) if i in active and i not in locked)
-    return (
-        f'<mujoco model="{name or manifest["model"]}">\n'  # model names are identifiers
-        '  <compiler angle="radian" balanceinertia="false"/>\n'
-        f'  <option gravity="0 0 {-p["g0"]!r}" timestep="{timestep!r}" integrator="RK4">\n'
-        '    <flag contact="disable"/>\n'
-        "  </option>\n"
-        "  <worldbody>\n"
-        f"{body(0, '    ')}"
-        "  </worldbody>\n"
-        f"  <actuator>\n{motors}  </actuator>\n"
-        "</mujoco>\n"
-    )
+    return _mjcf(name or manifest["model"], ' balanceinertia="false"', f"0 0 {-p['g0']!r}",
+                 timestep, body(0, "    "),
+                 [i for i in range(m) if i in active and i not in locked])

@@ -165,6 +165,15 @@ def _joint_list(source: str, field: str, value: object, m: int) -> tuple[int, ..
     return tuple(sorted(j - 1 for j in value))
 
 
+def check_table(where: str, raw: object, known: tuple[str, ...]) -> None:
+    """``raw`` must be a TOML table whose keys are all in ``known``."""
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: must be a table, got {repr(raw)[:60]}")
+    for key in raw:
+        if key not in known:
+            raise SpecError(f"{where}: unknown field '{key}' (known: {', '.join(known)})")
+
+
 def spec_from_dict(data: dict, source: str) -> ArmSpec:
     """Validate a parsed description; ``source`` names the file in error messages."""
     known = {"name", "link", *GLOBAL_FIELDS, *JOINT_LISTS}
@@ -187,11 +196,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
     links = []
     for i, raw in enumerate(raw_links, start=1):
         where = f"{source}: link {i}"
-        if not isinstance(raw, dict):
-            raise SpecError(f"{where}: must be a table, got {raw!r}")
-        for key in raw:
-            if key not in LINK_FIELDS:
-                raise SpecError(f"{where}: unknown field '{key}' (known: {', '.join(LINK_FIELDS)})")
+        check_table(where, raw, LINK_FIELDS)
         values = {}
         for field in LINK_FIELDS:
             if field not in raw:

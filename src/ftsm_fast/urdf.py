@@ -35,7 +35,14 @@ from ftsm_fast.chain import (
     rotor_data,
     with_roles,
 )
-from ftsm_fast.spec import MAX_LINKS, NAME_PATTERN, SpecError, _number, check_model_name
+from ftsm_fast.spec import (
+    MAX_LINKS,
+    NAME_PATTERN,
+    SpecError,
+    _number,
+    check_model_name,
+    check_table,
+)
 
 #: URDF joint types and what they become on the chain.
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
@@ -321,12 +328,7 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     for j in chain.joints:
         extra = rotor.get(j.name, {})
         where = f"{source}: [joint.{j.name}]"
-        if not isinstance(extra, dict):
-            raise SpecError(f"{where} must be a table, got {extra!r}")
-        for key in extra:
-            if key not in JOINT_FIELDS:
-                raise SpecError(f"{where}: unknown field '{key}' (known:"
-                                f" {', '.join(JOINT_FIELDS)})")
+        check_table(where, extra, JOINT_FIELDS)
         armature, effort = rotor_data(where, extra, j.armature, j.effort)
         joints.append(replace(j, armature=armature, effort=effort))
     return with_roles(replace(chain, source=source, files=(str(urdf_path),),
