@@ -95,6 +95,15 @@ def evaluator(dyn):
     return evaluate
 
 
+def rk4(rate, x: np.ndarray, dt: float) -> np.ndarray:
+    """One classical Runge–Kutta step of ẋ = rate(x)."""
+    k1 = rate(x)
+    k2 = rate(x + dt / 2 * k1)
+    k3 = rate(x + dt / 2 * k2)
+    k4 = rate(x + dt * k3)
+    return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def random_inertia(rng: np.random.Generator, scale: float) -> np.ndarray:
     """The rotational inertia (about its centre of mass) of a few random point masses: always
     one a rigid body has (positive semidefinite, triangle inequality), generic otherwise."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 from conftest import random_params, random_state
+from spatial_helpers import rk4
 
 from codegen.model import derive
 from codegen.paper import equal
@@ -82,11 +83,7 @@ def test_free_motion_conserves_energy(arm3_symbolic, rng):
     dt = 1e-3
     drift = 0.0
     for _ in range(2000):
-        k1 = rhs(x)
-        k2 = rhs(x + dt / 2 * k1)
-        k3 = rhs(x + dt / 2 * k2)
-        k4 = rhs(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4(rhs, x, dt)
         drift = max(drift, abs(energy(*x, *pv) - E0))
     scale = abs(E0) + abs(energy(*np.zeros(6), *pv))
     assert drift / scale < 1e-8

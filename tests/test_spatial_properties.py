@@ -12,6 +12,7 @@ from spatial_helpers import (
     ROBOT_FILES,
     model_location,
     potential_energy,
+    rk4,
 )
 
 from ftsm_fast.spec import load_spec
@@ -72,11 +73,7 @@ def test_unforced_motion_conserves_energy(robot, built_robots):
     scale = 0.5 * qd0 @ model.mass_matrix(q0) @ qd0 + abs(potential_energy(spec, q0, params))
     dt, e0, drift = 5e-5, energy(q0, qd0), 0.0  # (the Kinova's wrist reaches 14 rad/s)
     for k in range(20000):
-        k1 = rate(x)
-        k2 = rate(x + dt / 2 * k1)
-        k3 = rate(x + dt / 2 * k2)
-        k4 = rate(x + dt * k3)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4(rate, x, dt)
         if k % 10 == 9:
             drift = max(drift, abs(energy(x[: model.m], x[model.m:]) - e0))
     assert drift < 1e-8 * scale
