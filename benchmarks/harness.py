@@ -10,6 +10,7 @@ from importlib import metadata
 import numpy as np
 
 from benchmarks import cbuild, lower_bound, variants
+from benchmarks.campaign import campaign_section
 from benchmarks.inputs import recorded_inputs
 from benchmarks.robots import robots
 from benchmarks.scaling import scaling
@@ -216,6 +217,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     if closed_loop:
         progress("batch: simulate_batch on 1 thread and on every core")
         result["batch"] = batch_section(8 if quick else 16)
+        result["campaign"] = campaign_section(200 if quick else 1000, progress)
     if with_robots:
         progress("robots: ur5, panda")
         result["robots"] = robots(20_000 if quick else 100_000,
@@ -297,4 +299,18 @@ def markdown(res: dict) -> str:
                   f" {b['runs_per_s_all']:.1f} runs/s on {b['cores']} threads"
                   f" ({b['speedup_all_over_1']:.2f}×; a plain compiled loop gets"
                   f" {b['machine_parallel_capacity']:.2f}× from {b['cores']} threads here)."]
+    if res.get("campaign"):
+        c = res["campaign"]
+        w1, wn = c["workers_1"], c[f"workers_{c['cores']}"]
+        sp = c["spec"]
+        lines += ["", f"Campaign (`python -m ftsm_fast campaign`, {sp['runs']} runs of"
+                  f" {sp['scenario']}, {sp['duration']:g} s at {sp['rate'] / 1000:g} kHz, local"
+                  f" cluster): {c['runs_per_s_1']:.0f} runs/s on 1 worker,"
+                  f" {c['runs_per_s_all']:.0f} runs/s on {c['cores']} (scaling efficiency"
+                  f" {c['scaling_efficiency']:.2f}); per run {100 * c['overhead_1']:+.1f} % over"
+                  f" the plain compiled loop of the same plants"
+                  f" ({1000 * c['plain_loop_s_per_run']:.2f} ms per run). Not counted: the"
+                  f" workers' one-time load of the compiled loop ({w1['warm_workers_s']:.2f} s"
+                  f" / {wn['warm_workers_s']:.2f} s) and writing runs.parquet, summary.json and"
+                  f" the figures ({w1['finish_s']:.2f} s / {wn['finish_s']:.2f} s)."]
     return "\n".join(lines)

@@ -154,9 +154,10 @@ class Controller:
     ``law`` is ``"44"``, ``"31"``, ``"58"`` (the paper's equations) or a baseline ``"smc"`` /
     ``"ctc"``; ``switching`` is the switching function of the observer and the reaching law;
     ``assumes`` is the plant model the law is designed on: ``"paper"`` (eqs. 88–91: M0 is a block
-    of B⁻¹), ``"locked"`` (a physically locked brake: M0⁻¹ = B_aa) or ``"free"`` (no brake).
-    Braked controllers carry the state [z, δ_prev] (2n), the free controller [ĥ1] (1); ``diag``
-    names the diagnostics each outputs, in order (:data:`DIAGNOSTICS`).
+    of B⁻¹), ``"locked"`` (a physically locked brake: M0⁻¹ = B_aa), ``"free"`` (no brake) or
+    ``"full"`` (every joint driven, M0 = B⁻¹: the arm before an actuator fails).
+    Braked controllers carry the state [z, δ_prev] (2n; 2m for ``"full"``), the free controller
+    [ĥ1] (1); ``diag`` names the diagnostics each outputs, in order (:data:`DIAGNOSTICS`).
     """
 
     name: str
@@ -177,9 +178,17 @@ class Controller:
         """The kernel's gain vector, in order."""
         return tuple(slot for g in self.gains for slot in g.slots)
 
+    @property
+    def full(self) -> bool:
+        """True for the fully actuated law: every joint driven and tracked."""
+        return self.assumes == "full"
+
     def state_layout(self, m: int, n: int) -> list[tuple[str, int]]:
         """Controller state (``state`` in, ``state_next`` out): name and size of each block."""
-        return [("h1_hat", 1)] if self.free else [("z", n), ("delta_prev", n)]
+        if self.free:
+            return [("h1_hat", 1)]
+        driven = m if self.full else n
+        return [("z", driven), ("delta_prev", driven)]
 
     def diag_layout(self, m: int, n: int) -> list[tuple[str, int]]:
         """Diagnostics output ``diag``: name and size of each block, in order."""
@@ -188,7 +197,7 @@ class Controller:
 
     def reference_size(self, m: int, n: int) -> int:
         """Length of q_ref, qd_ref, qdd_ref and e0: the tracked joints."""
-        return m if self.free else n
+        return m if self.free or self.full else n
 
     def to_json(self, m: int, n: int) -> dict:
         return {"law": self.law, "switching": self.switching, "assumes": self.assumes,
@@ -217,6 +226,9 @@ CONTROLLERS: tuple[Controller, ...] = (
                "observer + conventional linear-surface SMC (baseline, not in the paper)"),
     Controller("baseline_ctc", "ctc", "sign", "paper", CTC_GAINS,
                "observer + computed-torque PD (baseline, not in the paper)"),
+    Controller("step_full", "44", "sign", "full", LAW44_GAINS,
+               f"{_OBS} + law 44 on the fully actuated arm (every joint driven and tracked,"
+               " M0 = B⁻¹): the controller before an actuator fails"),
     Controller("step_free", "58", "sign", "free", LAW58_GAINS,
                "the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹",
                diag=FREE_DIAG),
@@ -228,5 +240,6 @@ OBSERVER_GAINS = (EPS0, EPS1)
 
 def controllers_for(passive: tuple[int, ...]) -> tuple[Controller, ...]:
     """The controllers a model gets: the braked ones always (with no passive joint they are the
-    fully actuated laws, M0 = B⁻¹), the free one only when a joint is passive."""
-    return tuple(c for c in CONTROLLERS if not c.free or passive)
+    fully actuated laws, M0 = B⁻¹), the free one and the fully actuated law 44 (the arm before
+    its passive joints' actuators failed) only when a joint is passive."""
+    return tuple(c for c in CONTROLLERS if not (c.free or c.full) or passive)

@@ -12,6 +12,7 @@ implements the guard in its own idiom (branches in Numba, ``if_else`` in CasADi)
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import sympy as sp
@@ -403,9 +404,23 @@ class KernelBuilder:
         named = {"s1": s1, "sd1": sd1, "sigma3": sigma, "w": w, "rcond": [rcond]}
         return self._step(ctrl, ins, c, gains, dt, u, [state_next], named, rcond)
 
+    def fully_actuated(self) -> KernelBuilder:
+        """This builder with every joint active: the same arm before an actuator failed."""
+        full = copy.copy(self)
+        full.active, full.passive, full.n = list(range(self.m)), [], self.m
+        return full
+
+    def step_kernel(self, ctrl: Controller) -> Kernel:
+        """The step kernel of ``ctrl``: law 58, or a braked law on this partition (on every
+        joint for the fully actuated law, whose model is then the paper's with M0 = B⁻¹)."""
+        if ctrl.free:
+            return self.free_step_kernel(ctrl)
+        if ctrl.full:
+            return self.fully_actuated().braked_step_kernel(ctrl)
+        return self.braked_step_kernel(ctrl)
+
     def all_kernels(self) -> list[Kernel]:
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
-        out += [(self.free_step_kernel if ctrl.free else self.braked_step_kernel)(ctrl)
-                for ctrl in controllers_for(tuple(self.passive))]
+        out += [self.step_kernel(ctrl) for ctrl in controllers_for(tuple(self.passive))]
         return out

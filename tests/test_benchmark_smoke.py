@@ -79,3 +79,12 @@ def test_the_pinocchio_peer_gets_pinocchios_own_model_of_the_urdf():
         q, qd, tau = np.full(ours.m, 0.3), np.full(ours.m, -0.2), np.ones(ours.m)
         a = pin.aba(model, model.createData(), q, qd, tau)
         assert np.allclose(a, ours.forward_dynamics(q, qd, tau), rtol=1e-10, atol=1e-10)
+
+
+def test_the_campaign_section_reports_every_documented_key():
+    from benchmarks.campaign import campaign_section
+
+    res = campaign_section(4, progress=lambda _: None)
+    assert {"runs_per_s_1", "runs_per_s_all", "overhead_1", "scaling_efficiency",
+            "plain_loop_s_per_run", "workers_1"} <= set(res)
+    assert res["runs_per_s_1"] > 0 and res["plain_loop_s_per_run"] > 0

@@ -1,4 +1,4 @@
-"""Command line: ``python -m ftsm_fast {reproduce, simulate, mujoco, list}``."""
+"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, mujoco, list}``."""
 
 from __future__ import annotations
 
@@ -53,19 +53,80 @@ def _track_arguments(p) -> None:
                    help="track: home posture, one value per joint (default 0)")
 
 
+def _torque_limit(text: str):
+    """--torque-limit: one number for every active joint, or 'effort' (the robot file's)."""
+    if text == "effort":
+        return text
+    return bounded_float(0.0, 1e6, "N·m")(text)
+
+
+def _realism_arguments(p) -> None:
+    """The realism flags of ``simulate`` (:func:`ftsm_fast.realism.realism`; all off by default)."""
+    from ftsm_fast.realism import MAX_DELAY, VELOCITY
+
+    g = p.add_argument_group("realism (sensors and actuators; all off by default)")
+    g.add_argument("--torque-limit", type=_torque_limit, default=None, metavar="N|effort",
+                   help="saturate every active joint's torque at ±N, or at the robot file's"
+                        " effort limits")
+    g.add_argument("--lag", type=bounded_float(0.0, 10.0, "s", inclusive_low=True),
+                   default=0.0, help="first-order actuator time constant, s")
+    g.add_argument("--noise-q", type=bounded_float(0.0, 10.0, "rad", inclusive_low=True),
+                   default=0.0, help="σ of the Gaussian noise on the measured q, rad")
+    g.add_argument("--noise-qd", type=bounded_float(0.0, 100.0, "rad/s", inclusive_low=True),
+                   default=0.0, help="σ of the Gaussian noise on the measured q̇, rad/s")
+    g.add_argument("--quantization", type=bounded_float(0.0, 1.0, "rad", inclusive_low=True),
+                   default=0.0, help="encoder resolution, rad")
+    g.add_argument("--delay", type=bounded_int(0, MAX_DELAY), default=0,
+                   help="measurement delay, samples")
+    g.add_argument("--velocity", choices=VELOCITY, default="direct",
+                   help="q̇ measured directly or by backward difference of the measured q")
+    g.add_argument("--seed", type=bounded_int(0, 2**32 - 1), default=0,
+                   help="seed of the noise")
+    g.add_argument("--failure-joint", type=bounded_int(1, 1000), default=None,
+                   help="the model's passive joint (1-based) driven until --failure-time, then"
+                        " its actuator fails (locked by its brake, if it has one)")
+    g.add_argument("--failure-time", type=bounded_float(0.0, 1e5, "s"), default=None,
+                   help="when the actuator fails, s")
+    g.add_argument("--detection-delay", type=bounded_float(0.0, 1e5, "s", inclusive_low=True),
+                   default=None, help="from the failure until the run's controller takes over"
+                                      " from the fully actuated law, s (default 0)")
+
+
+REALISM_FLAGS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", "delay",
+                 "velocity", "seed", "failure_joint", "failure_time", "detection_delay")
+
+
+def _replay(args):
+    """The run ``args.replay`` = (DIR, RUN_ID) of a campaign, exactly as the campaign ran it."""
+    from ftsm_fast.campaign import replay_settings
+    from ftsm_fast.experiments import run_scenario
+
+    folder, run_id = args.replay
+    c, controller, level, params, real = replay_settings(folder, run_id)
+    return run_scenario(c.scenario, controller=controller, plant=c.plant, rate=c.rate,
+                        substeps=c.substeps, duration=c.duration, model=c.model,
+                        track_options=c.track or None, realism=real, plant_params=params,
+                        gains=c.gains.get(controller))
+
+
 def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
 
-    track = _track_options(args)
-    duration = args.duration
-    if duration is None and args.scenario == "track":
-        duration = TRACK["duration"]
-    run = run_scenario(args.scenario, controller=args.controller, switching=args.switching,
-                       plant=args.plant, rate=args.rate, substeps=args.substeps,
-                       duration=duration, width=args.width,
-                       delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale),
-                       model=args.model, track_options=track)
+    if args.replay:
+        run = _replay(args)
+    else:
+        track = _track_options(args)
+        duration = args.duration
+        if duration is None and args.scenario == "track":
+            duration = TRACK["duration"]
+        run = run_scenario(args.scenario, controller=args.controller,
+                           switching=args.switching, plant=args.plant, rate=args.rate,
+                           substeps=args.substeps, duration=duration, width=args.width,
+                           delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale),
+                           model=args.model, track_options=track,
+                           realism={k: getattr(args, k) for k in REALISM_FLAGS
+                                    if getattr(args, k) is not None})
     result = dict(measure(run), settings=run.settings)
     print(json.dumps(result, indent=1, default=float))
     if args.plot:
@@ -73,6 +134,24 @@ def _simulate(args) -> int:
 
         print("figures:", ", ".join(scenario_figures(run, args.out)), "in", args.out,
               file=sys.stderr)  # stdout stays one JSON document
+    return 0
+
+
+def _campaign(args) -> int:
+    from ftsm_fast.campaign import load_campaign, run_campaign
+
+    start = time.perf_counter()
+    c = load_campaign(args.spec)
+    summary = run_campaign(c, args.out, workers=args.workers, scheduler=args.scheduler,
+                           batch_size=args.batch_size)
+    for g in summary["groups"]:
+        level = "" if g["level"] is None else f" {c.sweep_field} = {g['level']:g}:"
+        lo, hi = g["wilson95"]
+        print(f"{g['controller']}:{level} success {g['successes']}/{g['runs']}"
+              f" ({100 * g['success_rate']:.1f} %, 95 % CI {100 * lo:.1f}–{100 * hi:.1f} %),"
+              f" median RMS {g['metrics']['rms_error']['p50'] or float('nan'):.3g} rad")
+    print(f"wrote {args.out}/runs.parquet, summary.json and"
+          f" {', '.join(summary['figures'])} in {time.perf_counter() - start:.1f} s")
     return 0
 
 
@@ -122,8 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"seconds per run (default {DEFAULTS['duration']:g})")
     p.set_defaults(func=_reproduce)
     p = sub.add_parser("simulate", help="run one scenario")
-    p.add_argument("scenario", choices=[*SCENARIOS, "track"],
+    p.add_argument("scenario", choices=[*SCENARIOS, "track"], nargs="?",
                    help="A1, A2, B (the paper's arm) or track (any model)")
+    p.add_argument("--replay", nargs=2, metavar=("DIR", "RUN_ID"), default=None,
+                   help="re-run run RUN_ID (CONTROLLER/LEVEL/RUN, as in summary.json) of the"
+                        " campaign in DIR exactly; no other run option applies")
     p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built-in model or a model folder (default arm3)")
     _track_arguments(p)
@@ -146,9 +228,21 @@ def build_parser() -> argparse.ArgumentParser:
                    type=name_factor(1e-3, 1e3),
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
+    _realism_arguments(p)
     p.add_argument("--plot", action="store_true", help="write the figures")
     p.add_argument("--out", default=None, help="folder for --plot (default out/simulate)")
     p.set_defaults(func=_simulate)
+    p = sub.add_parser("campaign", help="run a Monte-Carlo robustness campaign on Dask")
+    p.add_argument("spec", type=nonempty, help="the campaign spec (TOML; README 'Campaigns')")
+    p.add_argument("--out", required=True, type=output_folder,
+                   help="folder of the results; rerunning into it resumes")
+    p.add_argument("--workers", type=bounded_int(1, 1024), default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler, tcp://HOST:PORT (instead of a local cluster)")
+    p.add_argument("--batch-size", type=bounded_int(1, 10**6), default=None,
+                   help="runs per task (default: about 2 s of work, from a measured run)")
+    p.set_defaults(func=_campaign)
     p = sub.add_parser("mujoco", help="run a scenario in MuJoCo with our step as controller")
     p.add_argument("scenario", choices=[*SCENARIOS, "track"],
                    help="A1, A2 (brake locked in MuJoCo) or B (no brake) of arm3, or track of any"
@@ -188,12 +282,27 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
         if track_only and args.scenario != "track":
             sub.error(f"argument {track_only[0]}: only used with scenario 'track'")
+    if args.command == "campaign" and args.workers and args.scheduler:
+        sub.error("argument --workers: the workers of --scheduler are started by hand")
     if args.command == "simulate":
+        if args.replay is not None:
+            given = [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
+                     if k not in ("command", "func", "replay", "plot", "out", "switching",
+                                  "model", "plant_scale", *REALISM_FLAGS) and v is not None]
+            given += [f"--{k.replace('_', '-')}" for k in REALISM_FLAGS
+                      if getattr(args, k) != sub.get_default(k)]
+            if args.plant_scale or args.model != "arm3" or args.switching != "sign":
+                given.append("--plant-scale/--model/--switching")
+            if given:
+                sub.error(f"argument --replay: takes every setting from the campaign; drop"
+                          f" {', '.join(given)}")
+        elif args.scenario is None:
+            sub.error("the following arguments are required: scenario (or --replay DIR RUN_ID)")
         names = [name for name, _ in args.plant_scale]
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
-        if args.switching != "sign" and (args.controller or (
+        if args.switching != "sign" and (args.controller or args.scenario is None or (
                 args.scenario in SCENARIOS and SCENARIOS[args.scenario].free)):
             sub.error("argument --switching: picks the law-44 step of a braked scenario; with"
                       " --controller (or for scenario B) name the kernel itself")

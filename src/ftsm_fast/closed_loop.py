@@ -14,6 +14,10 @@ Plants (the joint accelerations for the active torques u_a held by the zero-orde
   B_aa q̈_a + n_a(q, [q̇_a, 0]) + friction_a + τ1 = u_a. The paper's M0 in the controller then
   differs from the plant (B_aa⁻¹ ≠ M0): the mismatch is a disturbance.
 * ``free``   — no brake: the passive joint moves, u_p = 0: q̈ = B⁻¹(u − n − friction − τ1 1).
+
+Between plant and controller sit the realism options of :class:`Realism` (all off by default, so
+the ideal loop is unchanged): sensor noise, encoder quantisation, a measurement delay, q̇ by
+backward difference, torque saturation and a first-order actuator lag.
 """
 
 from __future__ import annotations
@@ -58,15 +62,60 @@ class Control(NamedTuple):
     ref: np.ndarray       # (4, R): rows amp, ω, phase, offset of q_d = amp sin(ω t + phase) + off
 
 
+class Realism(NamedTuple):
+    """What separates the loop from the ideal one (every field at its "off" value: ideal).
+
+    At sample k the controller sees y = (ỹ_q, ỹ_q̇) measured d = ``delay`` samples earlier:
+    ỹ_q = Δ round((q + σ_q ν) / Δ) (Δ = ``quantum``, 0: no quantisation), and either
+    ỹ_q̇ = q̇ + σ_q̇ ν (``velocity`` 0) or the backward difference (ỹ_q,k − ỹ_q,k−1) / dt
+    (``velocity`` 1; at k = 0 the known initial q̇), ν standard normal draws of Numba's generator,
+    seeded with ``seed`` when the run starts. The commanded torque is saturated at
+    ±``u_limit`` and passed through a first-order lag of time constant ``lag`` (s) sampled
+    exactly at the controller rate, u_k = u_(k−1) + (1 − e^(−dt/lag)) (sat(u_cmd) − u_(k−1)),
+    u_(−1) = 0; that torque is held over the sample.
+    """
+
+    u_limit: np.ndarray   # (m,): |u| <= u_limit per joint (inf: none)
+    lag: float            # actuator time constant, s (0: none)
+    noise: np.ndarray     # (2,): σ of the noise on q (rad) and on q̇ (rad/s)
+    quantum: float        # encoder resolution, rad (0: none)
+    delay: int            # measurement delay, samples (0: none)
+    velocity: int         # 0: q̇ measured directly, 1: backward difference of the measured q
+    seed: int             # seed of the noise generator (per run)
+
+
+def ideal(m: int) -> Realism:
+    """The ideal loop's :class:`Realism` for an arm of m joints (every option off)."""
+    return Realism(np.full(m, np.inf), 0.0, np.zeros(2), 0.0, 0, 0, 0)
+
+
+class Failure(NamedTuple):
+    """An actuator failure mid-run: before sample ``k_fail`` every joint is driven (``plant``,
+    kind free, every joint active) by the fully actuated law (``control``, kernel ``step[1]``);
+    from sample ``k_fail`` on the passive joints of the run's plant give no torque, and with
+    ``brake`` their brakes lock them (q̇_p := 0 at that sample, the locked plant from then on);
+    from sample ``k_switch`` (after the detection delay) the run's own controller takes over,
+    its e(0), time origin and observer state z(0) = q̇_a + δ(0) taken at that sample. Without a
+    failure k_fail = k_switch = 0 (the run's plant and controller from the start)."""
+
+    k_fail: int
+    k_switch: int
+    brake: bool
+    plant: Plant          # the arm before the failure
+    control: Control      # the fully actuated law's gains, state, reference (every joint)
+
+
 class Recording(NamedTuple):
     """Caller-owned outputs, one row per recorded control sample: row r holds sample r·every
     (``every`` = 1: every sample); a run that stops on a fault records its last sample too."""
 
     t: np.ndarray         # (N,)
-    q: np.ndarray         # (N, m) measured at the sample
+    q: np.ndarray         # (N, m) the plant's q at the sample
     qd: np.ndarray        # (N, m)
+    y: np.ndarray         # (N, 2m): [q, q̇] as the controller saw them (Realism)
     q_ref: np.ndarray     # (N, R)
-    u: np.ndarray         # (N, n) held over [t_k, t_k + dt)
+    u_cmd: np.ndarray     # (N, n) the controller's torque
+    u: np.ndarray         # (N, n) the actuators' torque, held over [t_k, t_k + dt)
     diag: np.ndarray      # (N, D)
     state: np.ndarray     # (N, S) controller state at the sample
     fault: np.ndarray     # int64 (N,)
@@ -157,10 +206,11 @@ def accel(dyn, plant, is_active, q, qd, u_a, tau1, qdd, work):
 
 
 #: Layout of a run's metrics vector (``run(..., met)``): stop reason, samples done, last fault
-#: code, then per tracked joint the RMS tracking error over the second half of the run
-#: (t ≥ t_end / 2, as :func:`ftsm_fast.metrics.measure`), per active joint max |u| and the total
-#: variation Σ|u_k − u_(k−1)|.
-MET_REASON, MET_SAMPLES, MET_FAULT, MET_FIXED = 0, 1, 2, 3
+#: code, the reaching time (the time from which max_i |e_i| stays below ``reach_tol`` to the end;
+#: NaN when it is still above at the last sample), then per tracked joint the RMS tracking error
+#: over the second half of the run (t ≥ t_end / 2, as :func:`ftsm_fast.metrics.measure`), per
+#: active joint max |u| and the total variation Σ|u_k − u_(k−1)| of the actuators' torque.
+MET_REASON, MET_SAMPLES, MET_FAULT, MET_T_REACH, MET_FIXED = 0, 1, 2, 3, 4
 
 
 def metrics_size(n_ref: int, n: int) -> int:
@@ -169,16 +219,79 @@ def metrics_size(n_ref: int, n: int) -> int:
 
 
 @njit(cache=True)
-def run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met):
-    """Sample k of ``nsteps``: measure, run the controller, hold u over [t_k, t_k + dt) while
-    RK4 substeps integrate the plant with its own parameters; samples k with k % rec.every == 0
-    are recorded into row k // rec.every, and ``met`` accumulates the run's metrics (layout
-    above). Returns (samples done, stop reason).
+def measure(real, k, q, qd, dt, ybuf):
+    """Write the measurement of sample k into row k % (delay + 1) of ybuf ((delay + 1, 2m)) and
+    return the row the controller reads now: sample max(k − delay, 0) (:class:`Realism`)."""
+    m = q.shape[0]
+    rows = ybuf.shape[0]
+    row, prev = k % rows, (k - 1) % rows
+    for i in range(m):
+        y = q[i]
+        if real.noise[0] > 0.0:
+            y += real.noise[0] * np.random.standard_normal()
+        if real.quantum > 0.0:
+            y = real.quantum * np.round(y / real.quantum)
+        if real.velocity == 1:
+            # the previous sample's measured q is still in ybuf[prev] (rows >= 2 then)
+            yd = qd[i] if k == 0 else (y - ybuf[prev, i]) / dt
+        else:
+            yd = qd[i]
+            if real.noise[1] > 0.0:
+                yd += real.noise[1] * np.random.standard_normal()
+        ybuf[row, i] = y
+        ybuf[row, m + i] = yd
+    return max(k - real.delay, 0) % rows
 
-    step = (controller kernel,); dyn = ((mass_matrix,), (bias,), (forward_dynamics,)). All
-    scratch is allocated once here; the per-sample path creates no arrays or views.
+
+@njit(cache=True)
+def rk4_sample(dyn, plant, is_active, q, qd, u, t, h, substeps, scratch, work):
+    """Integrate the plant over one sample (``substeps`` RK4 steps of h) under the held
+    torques u of its active joints; τ1 at the RK4 stage times. scratch = (qs, qds, kq1…kq4,
+    ka1…ka4), caller-owned."""
+    qs, qds, kq1, kq2, kq3, kq4, ka1, ka2, ka3, ka4 = scratch
+    m = q.shape[0]
+    for j in range(substeps):
+        ts = t + j * h
+        tau_a, tau_b = load(plant.tau, ts), load(plant.tau, ts + 0.5 * h)
+        tau_c = load(plant.tau, ts + h)
+        kq1[:] = qd
+        accel(dyn, plant, is_active, q, qd, u, tau_a, ka1, work)
+        for i in range(m):
+            qs[i] = q[i] + 0.5 * h * kq1[i]
+            qds[i] = qd[i] + 0.5 * h * ka1[i]
+        kq2[:] = qds
+        accel(dyn, plant, is_active, qs, qds, u, tau_b, ka2, work)
+        for i in range(m):
+            qs[i] = q[i] + 0.5 * h * kq2[i]
+            qds[i] = qd[i] + 0.5 * h * ka2[i]
+        kq3[:] = qds
+        accel(dyn, plant, is_active, qs, qds, u, tau_b, ka3, work)
+        for i in range(m):
+            qs[i] = q[i] + h * kq3[i]
+            qds[i] = qd[i] + h * ka3[i]
+        kq4[:] = qds
+        accel(dyn, plant, is_active, qs, qds, u, tau_c, ka4, work)
+        for i in range(m):
+            q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
+            qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
+
+
+@njit(cache=True)
+def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met, reach_tol):
+    """Sample k of ``nsteps``: measure (``real``: noise, quantisation, delay), run the
+    controller, saturate and lag its torque, hold it over [t_k, t_k + dt) while RK4 substeps
+    integrate the plant with its own parameters; samples k with k % rec.every == 0 are recorded
+    into row k // rec.every, and ``met`` accumulates the run's metrics (layout above). With a
+    failure (``fail``, :class:`Failure`), the fully actuated arm and law come first. Returns
+    (samples done, stop reason).
+
+    step = (controller kernel, fully actuated kernel (any step kernel without a failure));
+    dyn = ((mass_matrix,), (bias,), (forward_dynamics,)). All scratch is allocated once here;
+    the per-sample path creates no arrays or views. ``rec.u``, ``rec.u_cmd`` and the metrics
+    hold the torques of the run's plant's active joints; ``rec.diag`` and ``rec.state`` the
+    run's controller's (before it takes over: zero diagnostics, its initial state).
     """
-    ctrl = step[0]
+    ctrl, ctrl_full = step[0], step[1]
     every = rec.every
     m = x0.shape[0] // 2
     n = plant.active.shape[0]
@@ -186,40 +299,96 @@ def run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met):
     is_active = np.zeros(m, dtype=np.bool_)
     for j in range(n):
         is_active[plant.active[j]] = True
+    all_active = np.ones(m, dtype=np.bool_)
     q, qd = x0[:m].copy(), x0[m:].copy()
-    qs, qds = np.zeros(m), np.zeros(m)
-    # RK4 stages: velocity parts kq*, acceleration parts ka*
-    kq1, kq2, kq3, kq4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
-    ka1, ka2, ka3, ka4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+    scratch = (np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m),
+               np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m))
     work = (np.zeros(m), np.zeros(m), np.zeros(m * m), np.zeros(m), np.zeros((n, n)),
             np.zeros(n))
+    # measurements of the last delay + 1 samples (two at least: the backward difference)
+    ybuf = np.zeros((max(real.delay + 1, 2), 2 * m))
+    yq, yqd = np.zeros(m), np.zeros(m)
     c = control.state0.copy()
     c_next = control.state0.copy()
     qr, qdr, qddr, e0 = np.zeros(nref), np.zeros(nref), np.zeros(nref), np.zeros(nref)
-    u = np.zeros(rec.u.shape[1])
-    u_prev = np.zeros(rec.u.shape[1])
+    # the fully actuated law (used before k_switch only)
+    full = fail.control
+    c_full, c_full_next = full.state0.copy(), full.state0.copy()
+    nfull = full.ref.shape[1]
+    qr_f, qdr_f, qddr_f, e0_f = np.zeros(nfull), np.zeros(nfull), np.zeros(nfull), \
+        np.zeros(nfull)
+    u_full = np.zeros(nfull)
+    diag_full = np.zeros(6 * nfull + 1)
+    u_ctrl = np.zeros(n)
+    cmd = np.zeros(m)        # commanded torque per joint
+    u_joint = np.zeros(m)    # actuators' torque per joint (after limit and lag)
+    u = np.zeros(n)          # the active joints' torques, held over the sample
+    u_prev = np.zeros(n)
     diag = np.zeros(rec.diag.shape[1])
     fault = np.zeros(1, dtype=np.int64)
     h = dt / substeps
-    # e(0) = q(0) − q_d(0) (eqs. 29, 54)
-    reference(0.0, control.ref, qr, qdr, qddr)
-    for i in range(nref):
-        e0[i] = x0[control.ref_idx[i]] - qr[i]
+    lag_gain = 1.0 - np.exp(-dt / real.lag) if real.lag > 0.0 else 1.0
+    np.random.seed(real.seed)
     for i in range(met.shape[0]):
         met[i] = 0.0
     n_late = 0
+    k_bad = -1
     for k in range(nsteps):
         t = k * dt
+        if k == fail.k_fail and k > 0 and fail.brake:
+            for i in range(m):
+                if not is_active[i]:
+                    qd[i] = 0.0  # the brake locks the failed joint: its velocity stops
         reference(t, control.ref, qr, qdr, qddr)
-        ctrl(t, q, qd, c, qr, qdr, qddr, e0, control.gains, control.params, dt, u, c_next,
-             diag, fault)
+        r_y = measure(real, k, q, qd, dt, ybuf)
+        for i in range(m):
+            yq[i] = ybuf[r_y, i]
+            yqd[i] = ybuf[r_y, m + i]
+        if k < fail.k_switch:
+            reference(t, full.ref, qr_f, qdr_f, qddr_f)
+            if k == 0:
+                for i in range(nfull):
+                    e0_f[i] = yq[full.ref_idx[i]] - qr_f[i]
+            ctrl_full(t, yq, yqd, c_full, qr_f, qdr_f, qddr_f, e0_f, full.gains, full.params,
+                      dt, u_full, c_full_next, diag_full, fault)
+            c_full[:] = c_full_next
+            for i in range(m):
+                cmd[i] = u_full[i]
+        else:
+            if k == fail.k_switch:
+                # e(0) = y_q − q_d at the controller's first sample (eqs. 29, 54), and after a
+                # failure z(0) = q̇_a + δ(0) measured then (braked laws: state [z, δ_prev])
+                for i in range(nref):
+                    e0[i] = yq[control.ref_idx[i]] - qr[i]
+                if k > 0 and c.shape[0] == 2 * n:
+                    for a in range(n):
+                        c[a] = control.state0[a] + yqd[plant.active[a]]
+            ctrl(t - fail.k_switch * dt, yq, yqd, c, qr, qdr, qddr, e0, control.gains,
+                 control.params, dt, u_ctrl, c_next, diag, fault)
+            for i in range(m):
+                cmd[i] = 0.0
+            for a in range(n):
+                cmd[plant.active[a]] = u_ctrl[a]
+        for i in range(m):
+            lim = real.u_limit[i]
+            target = min(max(cmd[i], -lim), lim)
+            # without lag the torque is the saturated command itself (bit for bit)
+            u_joint[i] = target if lag_gain == 1.0 else \
+                u_joint[i] + lag_gain * (target - u_joint[i])
+        for a in range(n):
+            u[a] = u_joint[plant.active[a]]
         met[MET_SAMPLES] = k + 1
         met[MET_FAULT] = fault[0]
-        if 2 * k >= nsteps - 1:  # the second half: t_k >= t_end / 2
-            n_late += 1
-            for i in range(nref):
-                e = q[control.ref_idx[i]] - qr[i]
+        e_max = 0.0
+        for i in range(nref):
+            e = q[control.ref_idx[i]] - qr[i]
+            e_max = max(e_max, abs(e))
+            if 2 * k >= nsteps - 1:  # the second half: t_k >= t_end / 2
                 met[MET_FIXED + i] += e * e
+        if 2 * k >= nsteps - 1:
+            n_late += 1
+        if not e_max < reach_tol:
+            k_bad = k
         for a in range(n):
             met[MET_FIXED + nref + a] = max(met[MET_FIXED + nref + a], abs(u[a]))
             if k > 0:
@@ -230,75 +399,73 @@ def run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met):
             rec.t[r] = t
             rec.q[r, :] = q
             rec.qd[r, :] = qd
+            rec.y[r, :m] = yq
+            rec.y[r, m:] = yqd
             rec.q_ref[r, :] = qr
+            for a in range(n):
+                rec.u_cmd[r, a] = cmd[plant.active[a]]
             rec.u[r, :] = u
             rec.diag[r, :] = diag
             rec.state[r, :] = c
             rec.fault[r] = fault[0]
         if fault[0] != 0:
-            _finish(met, n_late, nref, CONTROLLER_FAULT)
+            _finish(met, n_late, nref, CONTROLLER_FAULT, k_bad, nsteps, dt)
             return k, CONTROLLER_FAULT
-        c[:] = c_next
-        for j in range(substeps):
-            ts = t + j * h
-            # τ1 at the RK4 stage times
-            tau_a, tau_b = load(plant.tau, ts), load(plant.tau, ts + 0.5 * h)
-            tau_c = load(plant.tau, ts + h)
-            kq1[:] = qd
-            accel(dyn, plant, is_active, q, qd, u, tau_a, ka1, work)
-            for i in range(m):
-                qs[i] = q[i] + 0.5 * h * kq1[i]
-                qds[i] = qd[i] + 0.5 * h * ka1[i]
-            kq2[:] = qds
-            accel(dyn, plant, is_active, qs, qds, u, tau_b, ka2, work)
-            for i in range(m):
-                qs[i] = q[i] + 0.5 * h * kq2[i]
-                qds[i] = qd[i] + 0.5 * h * ka2[i]
-            kq3[:] = qds
-            accel(dyn, plant, is_active, qs, qds, u, tau_b, ka3, work)
-            for i in range(m):
-                qs[i] = q[i] + h * kq3[i]
-                qds[i] = qd[i] + h * ka3[i]
-            kq4[:] = qds
-            accel(dyn, plant, is_active, qs, qds, u, tau_c, ka4, work)
-            for i in range(m):
-                q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
-                qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
+        if k >= fail.k_switch:
+            c[:] = c_next
+        if k < fail.k_fail:  # the fully actuated arm: every joint's actuator drives it
+            rk4_sample(dyn, fail.plant, all_active, q, qd, u_joint, t, h, substeps, scratch,
+                       work)
+        else:
+            rk4_sample(dyn, plant, is_active, q, qd, u, t, h, substeps, scratch, work)
         for i in range(m):
             rec.x_end[i] = q[i]
             rec.x_end[m + i] = qd[i]
         for i in range(2 * m):
             if not (abs(rec.x_end[i]) < DIVERGENCE_LIMIT):  # also catches NaN
-                _finish(met, n_late, nref, DIVERGED)
+                _finish(met, n_late, nref, DIVERGED, nsteps - 1, nsteps, dt)
                 return k + 1, DIVERGED
-    _finish(met, n_late, nref, DONE)
+    _finish(met, n_late, nref, DONE, k_bad, nsteps, dt)
     return nsteps, DONE
 
 
 @njit(cache=True)
-def _finish(met, n_late, nref, reason):
-    """Mean squares → RMS (NaN when the run stopped before its second half), stop reason."""
+def _finish(met, n_late, nref, reason, k_bad, nsteps, dt):
+    """Mean squares → RMS (NaN when the run stopped before its second half), stop reason, the
+    reaching time from the last sample k_bad whose error was not below the tolerance (NaN when
+    that is the run's last sample or the run stopped early)."""
     met[MET_REASON] = reason
+    met[MET_T_REACH] = (k_bad + 1) * dt if reason == DONE and k_bad < nsteps - 1 else np.nan
     for i in range(nref):
         met[MET_FIXED + i] = np.sqrt(met[MET_FIXED + i] / n_late) if n_late else np.nan
 
 
 @njit(cache=True, nogil=True)
-def run_many(step, dyn, plant, control, x0s, plant_params, dt, substeps, nsteps, n_diag, mets,
-             start, stop):
+def run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt, substeps,
+             nsteps, n_diag, mets, reach_tol, start, stop):
     """Runs r = start…stop−1 of :func:`run`, run r from state ``x0s[r]`` with the plant's
-    parameters ``plant_params[r]``; nothing is recorded but each run's metrics ``mets[r]``.
-    Without the GIL, so threads run chunks of a batch on all cores (Numba's prange cannot take
-    the kernels, first-class functions, into its parallel region)."""
+    parameters ``plant_params[r]`` (before and after a failure) and the noise seed
+    ``seeds[r]``; nothing is recorded but each run's metrics ``mets[r]``. Without the GIL, so
+    threads run chunks of a batch on all cores (Numba's prange cannot take the kernels,
+    first-class functions, into its parallel region); Numba's generator is per thread, and
+    every run seeds it, so a run's noise does not depend on the thread or the chunk."""
     m = x0s.shape[1] // 2
-    rec = Recording(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)),
-                    np.zeros((1, control.ref.shape[1])), np.zeros((1, plant.active.shape[0])),
+    n = plant.active.shape[0]
+    nref = control.ref.shape[1]
+    rec = Recording(np.zeros(1), np.zeros((1, m)), np.zeros((1, m)), np.zeros((1, 2 * m)),
+                    np.zeros((1, nref)), np.zeros((1, n)), np.zeros((1, n)),
                     np.zeros((1, n_diag)), np.zeros((1, control.state0.shape[0])),
                     np.zeros(1, dtype=np.int64), np.zeros(2 * m), nsteps)
     for r in range(start, stop):
         mine = Plant(plant.kind, plant.active, plant_params[r], plant.tau, plant.i_fs,
                      plant.i_fd)
-        run(step, dyn, mine, control, x0s[r], dt, substeps, rec, nsteps, mets[r])
+        before = Plant(fail.plant.kind, fail.plant.active, plant_params[r], fail.plant.tau,
+                       fail.plant.i_fs, fail.plant.i_fd)
+        noise = Realism(real.u_limit, real.lag, real.noise, real.quantum, real.delay,
+                        real.velocity, seeds[r])
+        run(step, dyn, mine, control, noise,
+            Failure(fail.k_fail, fail.k_switch, fail.brake, before, fail.control), x0s[r], dt,
+            substeps, rec, nsteps, mets[r], reach_tol)
 
 
 def plant_code(kind: str) -> int:
@@ -308,40 +475,54 @@ def plant_code(kind: str) -> int:
     return PLANTS.index(kind)
 
 
-def kernels_for(model, controller: str):
-    """(step, dyn): the kernels :func:`run` calls, as Numba first-class functions."""
+def kernels_for(model, controller: str, before: str | None = None):
+    """(step, dyn): the kernels :func:`run` calls, as Numba first-class functions; ``before``
+    is the fully actuated law of a failure run (default: ``controller`` again, never called)."""
     k = model.kernels
-    return (getattr(k, controller),), ((k.mass_matrix,), (k.bias,), (k.forward_dynamics,))
+    return ((getattr(k, controller), getattr(k, before or controller)),
+            ((k.mass_matrix,), (k.bias,), (k.forward_dynamics,)))
 
 
-def run_loop(model, controller: str, plant: Plant, control: Control, x0: np.ndarray,
-             dt: float, substeps: int, rec: Recording, nsteps: int,
-             met: np.ndarray) -> tuple[int, int]:
+def no_failure(plant: Plant, control: Control) -> Failure:
+    """The :class:`Failure` of a run without one."""
+    return Failure(0, 0, False, plant, control)
+
+
+def run_loop(model, controller: str, plant: Plant, control: Control, real: Realism,
+             fail: Failure, x0: np.ndarray, dt: float, substeps: int, rec: Recording,
+             nsteps: int, met: np.ndarray, reach_tol: float,
+             before: str | None = None) -> tuple[int, int]:
     """:func:`run` with the kernels of ``model`` (first-class functions are experimental in
     Numba, stable in the version range we pin; the warning is silenced here only)."""
-    step, dyn = kernels_for(model, controller)
+    step, dyn = kernels_for(model, controller, before)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        return run(step, dyn, plant, control, x0, dt, substeps, rec, nsteps, met)
+        return run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met,
+                   reach_tol)
 
 
-def run_batch_loop(model, controller: str, plant: Plant, control: Control, x0s: np.ndarray,
-                   plant_params: np.ndarray, dt: float, substeps: int, nsteps: int,
-                   mets: np.ndarray, threads: int) -> None:
+def run_batch_loop(model, controller: str, plant: Plant, control: Control, real: Realism,
+                   fail: Failure, x0s: np.ndarray, plant_params: np.ndarray, seeds: np.ndarray,
+                   dt: float, substeps: int, nsteps: int, mets: np.ndarray, reach_tol: float,
+                   threads: int, before: str | None = None) -> None:
     """:func:`run_many` with the kernels of ``model``, the runs split into ``threads``
     contiguous chunks run by as many threads (each chunk one compiled call)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    step, dyn = kernels_for(model, controller)
+    step, dyn = kernels_for(model, controller, before)
     n_diag = sum(size for _, size in model.controllers[controller]["diag"])
     runs = x0s.shape[0]
     bounds = np.linspace(0, runs, min(threads, runs) + 1).astype(int)
+
+    def chunk(start: int, stop: int) -> None:
+        run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt,
+                 substeps, nsteps, n_diag, mets, reach_tol, start, stop)
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        # compile (or load from cache) once, before threads race for it
-        run_many(step, dyn, plant, control, x0s, plant_params, dt, substeps, nsteps, n_diag,
-                 mets, 0, 0)
+        chunk(0, 0)  # compile (or load from cache) once, before threads race for it
+        if len(bounds) == 2:
+            chunk(0, runs)
+            return
         with ThreadPoolExecutor(len(bounds) - 1) as pool:
-            list(pool.map(lambda ab: run_many(step, dyn, plant, control, x0s, plant_params, dt,
-                                              substeps, nsteps, n_diag, mets, ab[0], ab[1]),
-                          zip(bounds[:-1], bounds[1:], strict=True)))
+            list(pool.map(chunk, bounds[:-1], bounds[1:]))

@@ -11,6 +11,8 @@ import numpy as np
 
 from ftsm_fast.gains import GainError, gain_vector, named_gains
 from ftsm_fast.loader import Model, load_model
+from ftsm_fast.realism import RealismError
+from ftsm_fast.realism import realism as make_realism
 from ftsm_fast.scenarios import (
     SCENARIOS,
     SWITCHING,
@@ -21,7 +23,7 @@ from ftsm_fast.scenarios import (
     track,
     unknown_scenario,
 )
-from ftsm_fast.sim import Trajectory, simulate_loop, simulate_runs
+from ftsm_fast.sim import REACH_TOL, FailurePlan, Trajectory, simulate_loop, simulate_runs
 from ftsm_fast.spec import validate_params
 
 
@@ -58,6 +60,71 @@ def scenario_for(model: Model, name: str, track_options: dict | None = None) -> 
     return sc
 
 
+#: The realism options that describe an actuator failure mid-run (:func:`failure_plan`).
+FAILURE_OPTIONS = ("failure_joint", "failure_time", "detection_delay")
+
+
+def failure_plan(model: Model, sc: Scenario, options: dict, duration: float) -> FailurePlan | None:
+    """The actuator failure that ``options`` (``failure_joint`` (1-based), ``failure_time``
+    (s), ``detection_delay`` (s, default 0)) describe for scenario ``sc``, or None.
+
+    The failing joint must be the model's passive joint: its build holds the fully actuated
+    law ``step_full`` (every joint driven) for before the failure and the underactuated laws
+    for after it. Before the failure that joint holds its initial position; its brake (if the
+    model has one and the scenario does not release it) locks it when it fails.
+    """
+    given = {k: options[k] for k in FAILURE_OPTIONS if k in options}
+    if not given:
+        return None
+    joint, t_f = given.get("failure_joint"), given.get("failure_time")
+    delay = given.get("detection_delay", 0.0)
+    passive = [i + 1 for i in range(model.m) if i not in model.active]
+    if joint is None or t_f is None:
+        raise RealismError("an actuator failure needs failure_joint and failure_time")
+    if isinstance(joint, bool) or not isinstance(joint, int) or [joint] != passive:
+        raise RealismError(f"failure_joint = {joint!r}: model {model.name} is built with"
+                           f" passive joint(s) {passive}; the failing joint must be its one"
+                           " passive joint (build the model with that joint passive)")
+    for label, value, low, high in (("failure_time", t_f, 0.0, duration),
+                                    ("detection_delay", delay, 0.0, duration)):
+        if isinstance(value, bool) or not isinstance(value, int | float) or \
+                not (math.isfinite(value) and low <= value < high) or \
+                (label == "failure_time" and value == 0):
+            raise RealismError(f"{label} = {value!r} must be a time in"
+                               f" {'(' if label == 'failure_time' else '['}{low:g},"
+                               f" {high:g}) s (the run lasts {high:g} s)")
+    if "step_full" not in model.controllers:
+        raise RealismError(f"model {model.name} has no fully actuated law step_full (rebuild"
+                           " it with python -m codegen build)")
+    m = model.m
+    q0, qd0 = np.array(sc.q0, float), np.array(sc.qd0, float)
+    rows = iter(sc.ref_table.T)
+    ref = np.array([next(rows) if (sc.free or i in model.active) else (0.0, 0.0, 0.0, q0[i])
+                    for i in range(m)]).T
+    return FailurePlan(time=float(t_f), detection_delay=float(delay),
+                       brake=bool(model.manifest["brake"][joint - 1]) and not sc.free,
+                       gains=gain_vector(model, "step_full"),
+                       state0=np.concatenate([qd0 + 1.0, np.zeros(m)]), ref=ref)
+
+
+def split_realism(model: Model, sc: Scenario, realism: dict | None, duration: float,
+                   plant: str | None):
+    """(sensor/actuator options, failure plan, plant) of a run's realism options; with a
+    failure the default plant is the locked one (a brake) or the free one (none)."""
+    options = dict(realism or {})
+    plan = failure_plan(model, sc, {k: options.pop(k) for k in FAILURE_OPTIONS
+                                    if k in options}, duration)
+    if plant is None:
+        plant = sc.plant if plan is None else ("locked" if plan.brake else "free")
+    return options, plan, plant
+
+
+def post_failure_state(sc: Scenario, c0: np.ndarray, n: int) -> np.ndarray:
+    """The controller state to take over with after a failure: [δ(0), 0] (the loop adds the
+    q̇_a measured then to z), ĥ1(0) for law 58."""
+    return c0 if sc.free else np.concatenate([np.array(sc.delta0, float), np.zeros(n)])
+
+
 def scenario_gains(model: Model, controller: str, sc: Scenario,
                    overrides: dict | None = None) -> tuple[np.ndarray, dict]:
     """(gain vector, gains by name) of ``controller`` on scenario ``sc``: the registry's
@@ -66,6 +133,10 @@ def scenario_gains(model: Model, controller: str, sc: Scenario,
     if entry is None:
         raise ValueError(f"unknown controller {controller!r} (known: "
                          f"{', '.join(model.controllers)})")
+    if entry["assumes"] == "full":
+        raise ValueError(f"controller {controller!r} is the fully actuated law that runs"
+                         " before an actuator fails; name the law for after the failure and"
+                         " give the failure options (failure_joint, failure_time)")
     if (entry["assumes"] == "free") != sc.free:
         fits = [k for k, v in model.controllers.items() if (v["assumes"] == "free") == sc.free]
         raise ValueError(f"controller {controller!r} ({entry['doc']}) does not apply to scenario"
@@ -86,7 +157,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
                  plant_scale: dict[str, float] | None = None, model: str = "arm3",
-                 track_options: dict | None = None, record_every: int = 1) -> Run:
+                 track_options: dict | None = None, record_every: int = 1,
+                 realism: dict | None = None, plant_params=None,
+                 gains: dict | None = None) -> Run:
     """Simulate scenario ``name`` of the paper's Section IV.
 
     Parameters
@@ -106,8 +179,12 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         validated by :func:`ftsm_fast.scenarios.run_settings`).
     width, delta_dot_mode : float, optional
         Gain overrides (sat/tanh width; δ̇ mode 0 or 1), refused where the controller lacks them.
+    gains : dict, optional
+        Further gain overrides by name (``width`` and ``delta_dot_mode`` win over these).
     plant_scale : dict, optional
         Plant parameter → factor by flattened name; the controller keeps the nominal values.
+    plant_params : array, shape (P,), optional
+        The plant's whole parameter vector instead (validated; not with ``plant_scale``).
     model : str or path
         A built-in model or a model folder.
     track_options : dict, optional
@@ -115,6 +192,12 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     record_every : int
         Record every ``record_every``-th control sample (default 1: all); the metrics then see
         the recorded samples only.
+    realism : dict, optional
+        Sensors and actuators: the keyword arguments of :func:`ftsm_fast.realism.realism`
+        (torque_limit, lag, noise_q, noise_qd, quantization, delay, velocity, seed), and an
+        actuator failure mid-run (:func:`failure_plan`: failure_joint, failure_time,
+        detection_delay; the default plant is then the locked one, or the free one without a
+        brake).
 
     Returns
     -------
@@ -126,8 +209,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     ctrl_model = load_model(model)
     sc = scenario_for(ctrl_model, name, track_options)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
-    plant = plant or sc.plant
     settings = run_settings(rate, substeps, duration)
+    real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
+                                               plant)
     scale = dict(plant_scale or {})
     nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
     for key, factor in scale.items():
@@ -138,20 +222,36 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                 not math.isfinite(factor):
             raise ValueError(f"plant_scale: factor of {key!r} must be a finite number, got"
                              f" {factor!r}")
+    if plant_params is not None:
+        if scale:
+            raise ValueError("give plant_scale or plant_params, not both")
+        values = np.asarray(plant_params, float)
+        if values.shape != (len(nominal),):
+            raise ValueError(f"plant_params must have shape ({len(nominal)},), got"
+                             f" {values.shape}")
+        overrides = dict(zip(nominal, values.tolist(), strict=True))
+        source = "plant_params"
+    else:
+        overrides = {k: nominal[k] * f for k, f in scale.items()}
+        source = "plant_scale (scaled value)"
     plant_params = np.array(validate_params(
-        ctrl_model.param_names, tuple(nominal.values()),
-        {k: nominal[k] * f for k, f in scale.items()}, source="plant_scale (scaled value)",
+        ctrl_model.param_names, tuple(nominal.values()), overrides, source=source,
         kinds=tuple(ctrl_model.manifest["param_kinds"])))
-    gains, named = scenario_gains(ctrl_model, controller, sc, {"width": width,
-                                                               "delta_dot_mode": delta_dot_mode})
+    overrides = dict(gains or {})
+    overrides.update({k: v for k, v in (("width", width), ("delta_dot_mode", delta_dot_mode))
+                      if v is not None})
+    gains, named = scenario_gains(ctrl_model, controller, sc, overrides)
     n = ctrl_model.n
     c0 = initial_state(sc, ctrl_model.active)
     ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
-    traj = simulate_loop(ctrl_model, controller, plant, q0=sc.q0, qd0=sc.qd0, c0=c0,
+    real = make_realism(ctrl_model, **real_options)
+    traj = simulate_loop(ctrl_model, controller, plant, q0=sc.q0, qd0=sc.qd0,
+                         c0=c0 if plan is None else post_failure_state(sc, c0, n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau,
                          gains=gains, plant_params=plant_params, record_every=record_every,
-                         **settings)
+                         realism=real, failure=plan, **settings)
     settings.update(controller=controller, plant=plant, gains=named, plant_scale=scale,
+                    realism=dict(realism or {}),
                     initial_state={"q": list(sc.q0), "qd": list(sc.qd0),
                                    ("h1_hat" if sc.free else "z"): c0[: (1 if sc.free else n)]
                                    .tolist()}, integrator="RK4, zero-order hold")
@@ -162,7 +262,9 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                    model: str = "arm3", controller: str | None = None,
                    switching: str = "sign", plant: str | None = None, rate: float | None = None,
                    substeps: int | None = None, duration: float | None = None,
-                   threads: int | None = None, track_options: dict | None = None):
+                   threads: int | None = None, track_options: dict | None = None,
+                   realism: dict | None = None, seeds=None, gains: dict | None = None,
+                   reach_tol: float | None = None):
     """Many runs of scenario ``name`` in one compiled call, parallel over cores: per-run
     metrics (:class:`ftsm_fast.sim.BatchResult`), no trajectories.
 
@@ -179,6 +281,14 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
         R when neither array gives it.
     threads : int, optional
         Numba threads for this call (default: all cores).
+    realism : dict, optional
+        As :func:`run_scenario` (its ``seed`` is replaced by ``seeds``).
+    seeds : array of int, shape (R,), optional
+        Noise seed of each run (default 0…R−1).
+    gains : dict, optional
+        Gain overrides by name (validated against the controller's ranges).
+    reach_tol : float, optional
+        Tolerance of the reaching time, rad (default :data:`ftsm_fast.sim.REACH_TOL`).
     """
     if switching not in SWITCHING:
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
@@ -186,6 +296,9 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
     sc = scenario_for(ctrl_model, name, track_options)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     settings = run_settings(rate, substeps, duration)
+    real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
+                                               plant)
+    real_options.pop("seed", None)  # each run's own: ``seeds``
     sizes = [len(a) for a in (plant_params, q0) if a is not None] + ([runs] if runs else [])
     if not sizes or len(set(sizes)) != 1 or sizes[0] < 1:
         raise ValueError(f"the number of runs must be given once and be >= 1 (plant_params,"
@@ -203,9 +316,13 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
         names, tuple(ctrl_model.params), dict(zip(names, row.tolist(), strict=True)),
         source=f"plant_params[{r}]", kinds=kinds) for r, row in enumerate(rows)])
     q0 = np.tile(sc.q0, (count, 1)) if q0 is None else np.asarray(q0, float)
-    gains, _ = scenario_gains(ctrl_model, controller, sc)
+    gain_values, _ = scenario_gains(ctrl_model, controller, sc, gains)
     ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
-    return simulate_runs(ctrl_model, controller, plant or sc.plant, q0=q0,
-                         qd0=np.zeros_like(q0), c0=initial_state(sc, ctrl_model.active),
-                         ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gains,
-                         plant_params=plant_params, threads=threads, **settings)
+    real = make_realism(ctrl_model, **real_options)
+    c0 = initial_state(sc, ctrl_model.active)
+    return simulate_runs(ctrl_model, controller, plant, q0=q0, qd0=np.zeros_like(q0),
+                         c0=c0 if plan is None else post_failure_state(sc, c0, ctrl_model.n),
+                         ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gain_values,
+                         plant_params=plant_params, threads=threads, realism=real,
+                         seeds=seeds, reach_tol=REACH_TOL if reach_tol is None else reach_tol,
+                         failure=plan, **settings)

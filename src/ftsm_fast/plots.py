@@ -115,3 +115,46 @@ def mujoco_figure(cmp: dict, ours, out: Path) -> str:
            title=f"{cmp['scenario']} in MuJoCo, controller {cmp['controller']}")
     _legend(ax)
     return _save(fig, Path(out) / f"{cmp['scenario']}_mujoco.png")
+
+
+def campaign_figures(summary: dict, table, out: Path) -> list[str]:
+    """A campaign's figures: success rate vs sweep level per controller (95 % Wilson intervals
+    as error bars), and histograms of the RMS tracking error and of max |u| per controller."""
+    out = Path(out)
+    spec = summary["campaign"]
+    names = []
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    swept = spec["sweep_field"] is not None
+    for ctrl in spec["controllers"]:
+        rows = [g for g in summary["groups"] if g["controller"] == ctrl]
+        x = [g["level"] if swept else 0.0 for g in rows]
+        p = np.array([g["success_rate"] for g in rows])
+        lo = np.array([g["wilson95"][0] for g in rows])
+        hi = np.array([g["wilson95"][1] for g in rows])
+        ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=ctrl)
+    ax.set_xlabel(spec["sweep_field"] if swept else "(no sweep)")
+    ax.set_ylabel("success rate (95 % Wilson interval)")
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_title(f"{spec['scenario']} on {spec['model']}: {spec['runs']} runs per point,"
+                 f" success = RMS error < {spec['success_rms']:g} rad")
+    _legend(ax)
+    names.append(_save(fig, out / "success_rate.png"))
+    controller = table["controller"].to_numpy(zero_copy_only=False)
+    for metric, label, log in (("rms_error", "RMS tracking error over the second half (rad)",
+                                True), ("max_abs_u", "max |u| (N·m)", False)):
+        values = table[metric].to_numpy(zero_copy_only=False)
+        fig, ax = plt.subplots(figsize=(7, 3.6))
+        finite = values[np.isfinite(values) & (values > 0)]
+        if finite.size:
+            lo, hi = finite.min(), finite.max()
+            bins = np.geomspace(lo, hi * 1.0001, 40) if log and hi > lo else 40
+            for ctrl in spec["controllers"]:
+                v = values[(controller == ctrl) & np.isfinite(values)]
+                ax.hist(v, bins=bins, histtype="step", label=f"{ctrl} ({v.size} finite)")
+            if log:
+                ax.set_xscale("log")
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs (all levels)")
+        _legend(ax)
+        names.append(_save(fig, out / f"hist_{metric}.png"))
+    return names

@@ -5,6 +5,7 @@ the controller's nominal ones). The loop itself is compiled (:mod:`ftsm_fast.clo
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 
@@ -14,14 +15,20 @@ from ftsm_fast.closed_loop import (
     CONTROLLER_FAULT,
     DIVERGED,
     DIVERGENCE_LIMIT,
+    FREE,
     MET_FAULT,
     MET_FIXED,
     MET_REASON,
     MET_SAMPLES,
+    MET_T_REACH,
     Control,
+    Failure,
     Plant,
+    Realism,
     Recording,
+    ideal,
     metrics_size,
+    no_failure,
     plant_code,
     run_batch_loop,
     run_loop,
@@ -43,14 +50,16 @@ class Trajectory:
     """
 
     t: np.ndarray          # (N,)
-    q: np.ndarray          # (N, m) measured at the sample
+    q: np.ndarray          # (N, m) the plant's q at the sample
     qd: np.ndarray         # (N, m)
     q_ref: np.ndarray      # (N, R): the tracked joints' references
-    u: np.ndarray          # (N, n) held over [t_k, t_k + T)
+    u: np.ndarray          # (N, n) the actuators' torque, held over [t_k, t_k + T)
     diag: np.ndarray       # (N, D)
     state: np.ndarray      # (N, S)
     fault: np.ndarray      # (N,) step fault codes
     diag_layout: tuple[tuple[str, int], ...] = ()
+    y: np.ndarray | None = None      # (N, 2m): [q, q̇] as the controller measured them
+    u_cmd: np.ndarray | None = None  # (N, n): the controller's torque (before limit and lag)
 
     def block(self, name: str) -> np.ndarray:
         """Diagnostics block ``name`` (e.g. ``"sigma"``): shape (N, size)."""
@@ -61,6 +70,46 @@ class Trajectory:
             start += size
         raise KeyError(f"no diagnostics block {name!r} (blocks: "
                        f"{', '.join(b for b, _ in self.diag_layout)})")
+
+
+@dataclass(frozen=True)
+class FailurePlan:
+    """An actuator failure of a run: the passive joints of the model are driven until ``time``
+    (s), by the fully actuated law ``controller`` with ``gains``, initial state ``state0`` (2m)
+    and reference ``ref`` (4, m) of every joint; at ``time`` their actuators give no torque
+    (locked by their brakes if ``brake``), and ``detection_delay`` s later the run's controller
+    takes over (:class:`ftsm_fast.closed_loop.Failure`). Both instants fall on the first
+    control sample at or after them."""
+
+    time: float
+    detection_delay: float
+    brake: bool
+    gains: np.ndarray
+    state0: np.ndarray
+    ref: np.ndarray
+    controller: str = "step_full"
+
+    def failure(self, model: Model, plant: Plant, dt: float) -> Failure:
+        """The loop's :class:`Failure` for ``plant`` (the arm after the failure)."""
+        m = model.m
+        every = np.arange(m, dtype=np.int64)
+        before = Plant(FREE, every, plant.params, plant.tau, plant.i_fs, plant.i_fd)
+        control = Control(model.params, np.ascontiguousarray(self.gains, float),
+                          np.ascontiguousarray(self.state0, float), every,
+                          np.ascontiguousarray(self.ref, float))
+        def first(s: float) -> int:
+            """The first control sample at or after s (not sample 0: t_f > 0)."""
+            return max(1, math.ceil(s / dt - 1e-9))
+
+        return Failure(first(self.time), first(self.time + self.detection_delay),
+                       bool(self.brake), before, control)
+
+
+def _failure(model: Model, plan: FailurePlan | None, plant: Plant, control: Control,
+             dt: float) -> tuple[Failure, str | None]:
+    if plan is None:
+        return no_failure(plant, control), None
+    return plan.failure(model, plant, dt), plan.controller
 
 
 def fault_meaning(model: Model, code: int) -> str:
@@ -81,9 +130,14 @@ def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref)
     return plant_setup, control
 
 
+#: Default reaching tolerance of the metrics (rad): max_i |e_i| below it from t_reach on.
+REACH_TOL = 1e-3
+
+
 def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
-                  record_every: int = 1) -> Trajectory:
+                  record_every: int = 1, realism: Realism | None = None,
+                  failure: FailurePlan | None = None) -> Trajectory:
     """Run the compiled loop and return the recorded trajectory; raise on divergence/fault.
 
     Parameters
@@ -107,6 +161,10 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     record_every : int
         Record every ``record_every``-th sample (1: all; the trajectory then has
         ceil(samples / record_every) rows). The loop runs every sample regardless.
+    realism : Realism, optional
+        Sensors and actuators (:func:`ftsm_fast.realism.realism`; default: ideal).
+    failure : FailurePlan, optional
+        An actuator failure mid-run (``plant`` is then the arm after it).
     """
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise ValueError(f"record_every = {record_every!r} must be an integer >= 1")
@@ -121,15 +179,18 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     n_diag = sum(size for _, size in layout)
     rows = -(-nsteps // record_every)
     rec = Recording(t=np.zeros(rows), q=np.zeros((rows, m)), qd=np.zeros((rows, m)),
-                    q_ref=np.zeros((rows, len(ref_idx))), u=np.zeros((rows, model.n)),
+                    y=np.zeros((rows, 2 * m)), q_ref=np.zeros((rows, len(ref_idx))),
+                    u_cmd=np.zeros((rows, model.n)), u=np.zeros((rows, model.n)),
                     diag=np.zeros((rows, n_diag)), state=np.zeros((rows, len(c0))),
                     fault=np.zeros(rows, dtype=np.int64), x_end=np.zeros(2 * m),
                     every=record_every)
     plant_setup, control = _setup(model, plant, plant_params, tau, gains, c0, ref_idx, ref)
     x0 = np.concatenate([np.asarray(q0, float), np.asarray(qd0, float)])
     met = np.zeros(metrics_size(len(ref_idx), model.n))
-    count, reason = run_loop(model, controller, plant_setup, control, x0, dt, int(substeps), rec,
-                             nsteps, met)
+    real = ideal(model.m) if realism is None else realism
+    fail, before = _failure(model, failure, plant_setup, control, dt)
+    count, reason = run_loop(model, controller, plant_setup, control, real, fail, x0, dt,
+                             int(substeps), rec, nsteps, met, REACH_TOL, before)
     if reason == DIVERGED:
         q, qd = rec.x_end[:m], rec.x_end[m:]
         bad = [f"{name}{i + 1}" for name, v in (("q", q), ("qd", qd)) for i in range(m)
@@ -145,7 +206,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
             f" t = {k * dt:.6g} s;"
             f" q = {np.array2string(rec.q[r], precision=4)}")
     return Trajectory(rec.t, rec.q, rec.qd, rec.q_ref, rec.u, rec.diag, rec.state, rec.fault,
-                      layout)
+                      layout, rec.y, rec.u_cmd)
 
 
 @dataclass
@@ -153,14 +214,17 @@ class BatchResult:
     """Per-run metrics of :func:`simulate_runs` (R runs; no trajectories are kept).
 
     ``reason`` is 1 (ran to the end), 2 (diverged) or 3 (controller fault); ``samples`` the
-    samples done, ``fault`` the last fault code; ``rms_error`` (R, R_ref) the RMS tracking error
-    over the second half (NaN if the run stopped before), ``max_abs_u`` and ``u_total_variation``
-    (R, n) per active joint.
+    samples done, ``fault`` the last fault code; ``t_reach`` (R,) the time from which the
+    largest tracking error stays below the reaching tolerance (NaN: not reached);
+    ``rms_error`` (R, R_ref) the RMS tracking error over the second half (NaN if the run
+    stopped before), ``max_abs_u`` and ``u_total_variation`` (R, n) of the actuators' torque
+    per active joint.
     """
 
     reason: np.ndarray
     samples: np.ndarray
     fault: np.ndarray
+    t_reach: np.ndarray
     rms_error: np.ndarray
     max_abs_u: np.ndarray
     u_total_variation: np.ndarray
@@ -176,14 +240,18 @@ class BatchResult:
 
 def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
-                  threads: int | None = None) -> BatchResult:
+                  threads: int | None = None, realism: Realism | None = None,
+                  seeds=None, reach_tol: float = REACH_TOL,
+                  failure: FailurePlan | None = None) -> BatchResult:
     """R closed-loop runs in one compiled call, parallel over cores; metrics only.
 
     Parameters as :func:`simulate_loop`, except ``q0``, ``qd0`` of shape (R, m) and
     ``plant_params`` of shape (R, P): run r starts at (q0[r], qd0[r]) on a plant with
     parameters plant_params[r] (validated by the caller), the controller keeping the model's.
     ``threads`` threads run contiguous chunks of the runs (default: one per core). A run that
-    diverges or faults is a row with its ``reason``, never an exception.
+    diverges or faults is a row with its ``reason``, never an exception. ``realism`` applies to
+    every run, run r drawing its noise from ``seeds[r]`` (int, shape (R,); default 0…R−1);
+    ``reach_tol`` (rad) defines ``t_reach``; ``failure`` as :func:`simulate_loop`.
     """
     if controller not in model.controllers:
         raise ValueError(f"unknown controller {controller!r} (known: "
@@ -200,18 +268,27 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     threads = cores if threads is None else threads
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 1024:
         raise ValueError(f"threads = {threads!r} must be an integer in 1..1024")
+    seeds = np.arange(runs, dtype=np.int64) if seeds is None else \
+        np.ascontiguousarray(seeds, np.int64)
+    if seeds.shape != (runs,) or np.any(seeds < 0) or np.any(seeds >= 2**32):
+        raise ValueError(f"seeds must be {runs} integers in [0, 2**32), got shape {seeds.shape}")
+    if not (isinstance(reach_tol, int | float) and math.isfinite(reach_tol) and reach_tol > 0):
+        raise ValueError(f"reach_tol = {reach_tol!r} must be a finite number > 0")
     dt = 1.0 / rate
     nsteps = sample_count(duration, rate)
     plant_setup, control = _setup(model, plant, model.params, tau, gains, c0, ref_idx, ref)
     x0s = np.ascontiguousarray(np.hstack([q0, qd0]))
     n_ref, n = len(ref_idx), model.n
     mets = np.zeros((runs, metrics_size(n_ref, n)))
-    run_batch_loop(model, controller, plant_setup, control, x0s, plant_params, dt,
-                   int(substeps), nsteps, mets, threads)
+    real = ideal(model.m) if realism is None else realism
+    fail, before = _failure(model, failure, plant_setup, control, dt)
+    run_batch_loop(model, controller, plant_setup, control, real, fail, x0s, plant_params,
+                   seeds, dt, int(substeps), nsteps, mets, float(reach_tol), threads, before)
     base = MET_FIXED
     return BatchResult(reason=mets[:, MET_REASON].astype(np.int64),
                        samples=mets[:, MET_SAMPLES].astype(np.int64),
                        fault=mets[:, MET_FAULT].astype(np.int64),
+                       t_reach=mets[:, MET_T_REACH].copy(),
                        rms_error=mets[:, base:base + n_ref],
                        max_abs_u=mets[:, base + n_ref:base + n_ref + n],
                        u_total_variation=mets[:, base + n_ref + n:])

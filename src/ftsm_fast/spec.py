@@ -243,6 +243,24 @@ def embedded_models() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
 
 
+def read_toml(path: Path, what: str) -> dict:
+    """The TOML document at ``path`` (``what`` it should be, for errors), or a SpecError naming
+    the file: unreadable, not UTF-8 (a byte-order mark is accepted), not TOML, nested too
+    deeply."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is not an error
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"{path}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise SpecError(f"{path}: not {what} (nested too deeply to parse)") from None
+
+
 def load_spec(model: str | Path = "arm3", *, name: str | None = None,
               tip: str | None = None):
     """Load a robot description: an embedded name (``"arm3"``), a planar-arm or robot TOML, or a
@@ -267,18 +285,7 @@ def load_spec(model: str | Path = "arm3", *, name: str | None = None,
             known = embedded_models()
             raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
                             " or a .toml or .urdf path)")
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is not an error
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise SpecError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise SpecError(f"{path}: not a robot description (nested too deeply to parse)") from None
+    data = read_toml(path, "a robot description")
     if "urdf" in data:
         from ftsm_fast.urdf import chain_from_toml
 

@@ -341,6 +341,24 @@ int arm3_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define arm3_baseline_ctc_SZ_RES 4
 #define arm3_baseline_ctc_SZ_IW 0
 #define arm3_baseline_ctc_SZ_W 0
+int arm3_step_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_full_checkout(void);
+void arm3_step_full_release(int mem);
+void arm3_step_full_incref(void);
+void arm3_step_full_decref(void);
+casadi_int arm3_step_full_n_in(void);
+casadi_int arm3_step_full_n_out(void);
+casadi_real arm3_step_full_default_in(casadi_int i);
+const char* arm3_step_full_name_in(casadi_int i);
+const char* arm3_step_full_name_out(casadi_int i);
+const casadi_int* arm3_step_full_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_full_sparsity_out(casadi_int i);
+int arm3_step_full_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_full_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_full_SZ_ARG 11
+#define arm3_step_full_SZ_RES 4
+#define arm3_step_full_SZ_IW 0
+#define arm3_step_full_SZ_W 0
 int arm3_step_free(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int arm3_step_free_checkout(void);
 void arm3_step_free_release(int mem);

@@ -1,0 +1,667 @@
+"""Monte-Carlo robustness campaigns: a spec (TOML) of controllers × sweep levels × runs, executed
+as batches of compiled runs on Dask, streamed to Parquet, summarised with confidence intervals.
+
+* Spec: :func:`load_campaign` validates every field before any work (README "Campaigns").
+* Randomness: run i of level l draws its plant and its noise from (seed, l, i) alone
+  (:func:`ftsm_fast.realism.run_seeds`), the same for every controller, so the controllers meet
+  the same plants, and the table does not depend on workers, batch sizes or resumption.
+* Engine: Dask distributed, a ``LocalCluster`` (one single-threaded worker process per core)
+  unless a scheduler address is given. A task is a batch of runs inside one compiled call; the
+  batch size comes from a measured run. The client warms Numba's cache before it fans out, and
+  each worker process loads it under a machine-wide file lock, since several processes writing
+  one cache at once can crash Numba (numba issues 4807, 10128).
+* Nothing lost: each finished batch is written (atomically) to ``DIR/batches/`` as it completes;
+  a rerun of the same spec into the same folder skips the runs already written. Tasks of a
+  killed worker are recomputed by Dask.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from statistics import NormalDist
+
+import numpy as np
+
+from ftsm_fast.closed_loop import DIVERGED, DONE
+from ftsm_fast.realism import (
+    DISTRIBUTIONS,
+    RealismError,
+    draw_parameters,
+    realism,
+    run_seeds,
+    spread_table,
+)
+from ftsm_fast.scenarios import SCENARIOS, run_settings
+from ftsm_fast.spec import SpecError, check_table, read_toml
+
+FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
+          "substeps", "success_rms", "reach_tol", "uncertainty", "realism", "sweep", "gains",
+          "track")
+REALISM_FIELDS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", "delay",
+                  "velocity", "failure_joint", "failure_time", "detection_delay")
+#: Realism options a sweep cannot take (not numbers on a scale).
+NOT_SWEPT = ("distribution", "torque_limit", "velocity", "failure_joint")
+#: Realism options that are integers.
+INTEGER_OPTIONS = ("delay", "failure_joint")
+#: Defaults of the optional fields (a campaign's runs are 5 s at 1 kHz unless it says).
+DEFAULTS = dict(model="arm3", plant=None, seed=0, duration=5.0, rate=1000.0, substeps=1)
+MAX_RUNS = 10_000_000
+#: Target seconds of compute per task (Dask's own cost per task is 0.2–1 ms).
+TASK_SECONDS = 2.0
+#: The number of worst runs listed per controller and level.
+WORST = 5
+PERCENTILES = (5, 50, 95)
+#: z of a two-sided 95 % interval.
+Z95 = NormalDist().inv_cdf(0.975)
+
+
+class CampaignError(SpecError):
+    """A campaign spec or folder that cannot be run (the message names the file and field)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Campaign:
+    """A validated campaign spec (:func:`load_campaign`); JSON-able by :meth:`to_dict`."""
+
+    model: str
+    scenario: str
+    plant: str | None
+    controllers: tuple[str, ...]
+    runs: int
+    seed: int
+    duration: float
+    rate: float
+    substeps: int
+    success_rms: float
+    reach_tol: float
+    uncertainty: dict           # parameter (or "masses") → spread; "distribution", "payload"
+    realism: dict               # REALISM_FIELDS given
+    sweep_field: str | None     # "uncertainty.<name>" or "realism.<option>"
+    levels: tuple[float, ...]   # the swept values ((nan,) without a sweep)
+    gains: dict                 # controller → gain overrides
+    track: dict                 # amp, omega, home of scenario track
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["levels"] = [None if math.isnan(v) else v for v in self.levels]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Campaign:
+        d = dict(d)
+        d["controllers"] = tuple(d["controllers"])
+        d["levels"] = tuple(math.nan if v is None else float(v) for v in d["levels"])
+        return cls(**d)
+
+    def at_level(self, level: int) -> tuple[dict, dict]:
+        """(uncertainty, realism) of sweep level ``level`` (index into ``levels``)."""
+        unc, real = dict(self.uncertainty), dict(self.realism)
+        if self.sweep_field is not None:
+            table, key = self.sweep_field.split(".", 1)
+            value = self.levels[level]
+            (unc if table == "uncertainty" else real)[key] = \
+                int(value) if key in INTEGER_OPTIONS else value
+        return unc, real
+
+    @property
+    def total_runs(self) -> int:
+        return len(self.controllers) * len(self.levels) * self.runs
+
+
+def _where(source: str, field: str) -> str:
+    return f"{source}: field '{field}'"
+
+
+def _int(source: str, field: str, value, low: int, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise CampaignError(f"{_where(source, field)} must be an integer in {low}..{high}, got"
+                            f" {value!r}")
+    return value
+
+
+def _positive(source: str, field: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not (math.isfinite(value) and value > 0):
+        raise CampaignError(f"{_where(source, field)} must be a finite number > 0, got"
+                            f" {value!r}")
+    return float(value)
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and validate a campaign spec (TOML); every error names the file and the field."""
+    path = Path(path)
+    if not path.is_file():
+        raise CampaignError(f"{path}: no such campaign spec")
+    return campaign_from_dict(read_toml(path, "a campaign spec"), str(path))
+
+
+def campaign_from_dict(data: dict, source: str) -> Campaign:
+    """Validate a parsed spec (``source`` names it in errors), the model's side included: its
+    controllers apply to the scenario, its parameters, every level's realism and spreads."""
+    from ftsm_fast.experiments import scenario_for, scenario_gains, split_realism
+    from ftsm_fast.loader import load_model
+
+    check_table(source, data, FIELDS)
+    for field in ("scenario", "controllers", "runs", "success_rms"):
+        if field not in data:
+            raise CampaignError(f"{_where(source, field)} is required")
+    d = {**DEFAULTS, **data}
+    if not isinstance(d["model"], str) or not d["model"]:
+        raise CampaignError(f"{_where(source, 'model')} must be a model name or folder")
+    scenario = d["scenario"]
+    if scenario not in (*SCENARIOS, "track"):
+        raise CampaignError(f"{_where(source, 'scenario')} = {scenario!r}: one of"
+                            f" {', '.join(SCENARIOS)}, track")
+    if d["plant"] is not None and d["plant"] not in ("paper", "locked", "free"):
+        raise CampaignError(f"{_where(source, 'plant')} = {d['plant']!r}: paper, locked or free")
+    ctrls = d["controllers"]
+    if not isinstance(ctrls, list) or not ctrls or not all(isinstance(c, str) for c in ctrls) \
+            or len(set(ctrls)) != len(ctrls):
+        raise CampaignError(f"{_where(source, 'controllers')} must be a non-empty list of"
+                            f" distinct step kernel names, got {ctrls!r}")
+    runs = _int(source, "runs", d["runs"], 1, MAX_RUNS)
+    seed = _int(source, "seed", d["seed"], 0, 2**32 - 1)
+    try:
+        settings = run_settings(d["rate"], d["substeps"], d["duration"])
+    except ValueError as exc:
+        raise CampaignError(f"{source}: {exc}") from None
+    success = _positive(source, "success_rms", d["success_rms"])
+    reach = _positive(source, "reach_tol", d.get("reach_tol", success))
+    unc = d.get("uncertainty", {})
+    check_table(f"{source}: table [uncertainty]", unc, tuple(unc) if isinstance(unc, dict)
+                else ())
+    unc = dict(unc)
+    unc.setdefault("distribution", "uniform")
+    unc.setdefault("payload", 0.0)
+    real = d.get("realism", {})
+    check_table(f"{source}: table [realism]", real, REALISM_FIELDS)
+    gains = d.get("gains", {})
+    check_table(f"{source}: table [gains]", gains, tuple(ctrls))
+    for c, g in gains.items():
+        check_table(f"{source}: table [gains.{c}]", g, tuple(g) if isinstance(g, dict) else ())
+    track = d.get("track", {})
+    check_table(f"{source}: table [track]", track, ("amp", "omega", "home"))
+    if track and scenario != "track":
+        raise CampaignError(f"{source}: table [track] applies to scenario 'track' only")
+    sweep_field, levels = None, (math.nan,)
+    if "sweep" in d:
+        sweep = d["sweep"]
+        check_table(f"{source}: table [sweep]", sweep, ("field", "levels"))
+        sweep_field = sweep.get("field")
+        table, _, key = str(sweep_field).partition(".")
+        if table not in ("uncertainty", "realism") or not key or \
+                (table == "realism" and key not in REALISM_FIELDS) or key in NOT_SWEPT:
+            swept = ", ".join(k for k in REALISM_FIELDS if k not in NOT_SWEPT)
+            raise CampaignError(f"{source}: table [sweep]: field 'field' = {sweep_field!r}:"
+                                " 'uncertainty.<parameter>', 'uncertainty.masses',"
+                                f" 'uncertainty.payload' or 'realism.<{swept}>'")
+        raw = sweep.get("levels")
+        if not isinstance(raw, list) or not raw or any(
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                for v in raw) or len(set(raw)) != len(raw):
+            raise CampaignError(f"{source}: table [sweep]: field 'levels' must be a non-empty"
+                                f" list of distinct finite numbers, got {raw!r}")
+        levels = tuple(float(v) for v in raw)
+    campaign = Campaign(
+        model=d["model"], scenario=scenario, plant=d["plant"], controllers=tuple(ctrls),
+        runs=runs, seed=seed, duration=settings["duration"], rate=settings["rate"],
+        substeps=settings["substeps"], success_rms=success, reach_tol=reach, uncertainty=unc,
+        realism=dict(real), sweep_field=sweep_field, levels=levels,
+        gains={c: dict(g) for c, g in gains.items()}, track=dict(track))
+    # the model's side: everything a task would meet, checked once here
+    try:
+        model = load_model(campaign.model)
+        sc = scenario_for(model, scenario, campaign.track or None)
+        for c in campaign.controllers:
+            scenario_gains(model, c, sc, campaign.gains.get(c))
+        for i in range(len(levels)):
+            u, r = campaign.at_level(i)
+            where = f"{source}: level {i + 1} ({_level_text(campaign, i)})"
+            try:
+                _plant_table(model, u, where)
+                sensors, _, _ = split_realism(model, sc, r, campaign.duration, campaign.plant)
+                realism(model, **sensors)
+            except RealismError as exc:
+                raise CampaignError(f"{where}: {exc}") from None
+    except (ValueError, KeyError) as exc:
+        if isinstance(exc, CampaignError):
+            raise
+        raise CampaignError(f"{source}: {exc}") from None
+    return campaign
+
+
+def _level_text(c: Campaign, level: int) -> str:
+    return "no sweep" if c.sweep_field is None else f"{c.sweep_field} = {c.levels[level]:g}"
+
+
+def _plant_table(model, unc: dict, source: str) -> tuple[dict, str, float]:
+    """(spread table, distribution, payload) of an uncertainty table."""
+    dist = unc.get("distribution", "uniform")
+    if dist not in DISTRIBUTIONS:
+        raise RealismError(f"[uncertainty] distribution = {dist!r} must be one of"
+                           f" {', '.join(DISTRIBUTIONS)}")
+    payload = unc.get("payload", 0.0)
+    if isinstance(payload, bool) or not isinstance(payload, int | float) or \
+            not (math.isfinite(payload) and 0 <= payload <= 1e4):
+        raise RealismError(f"[uncertainty] payload = {payload!r} must be a mass in [0, 1e4] kg")
+    spreads = {k: v for k, v in unc.items() if k not in ("distribution", "payload")}
+    return spread_table(model, spreads, dist, "[uncertainty]"), dist, float(payload)
+
+
+# ---------------------------------------------------------------- one batch (runs on a worker)
+
+@functools.lru_cache(maxsize=8)
+def _model(name: str):
+    from ftsm_fast.loader import load_model
+
+    return load_model(name)
+
+
+def draw_plants(c: Campaign, level: int, runs: range) -> tuple[np.ndarray, np.ndarray]:
+    """(plant parameters (R, P), noise seeds (R,)) of the runs ``runs`` of level ``level``."""
+    model = _model(c.model)
+    unc, _ = c.at_level(level)
+    table, dist, payload = _plant_table(model, unc, "[uncertainty]")
+    params, seeds = [], []
+    for i in runs:
+        rng, noise_seed = run_seeds(c.seed, level, i)
+        params.append(draw_parameters(model, table, dist, rng, payload))
+        seeds.append(noise_seed)
+    return np.array(params).reshape(len(runs), len(model.param_names)), \
+        np.array(seeds, np.int64)
+
+
+_WARM: list[bool] = []
+
+
+def _warm_numba(c: Campaign) -> None:
+    """Compile (or load from Numba's cache) this process's loop once, under a machine-wide
+    file lock, so that no two processes write the cache at once."""
+    if _WARM:
+        return
+    lock_path = Path(tempfile.gettempdir()) / "ftsm-fast-numba.lock"
+    with open(lock_path, "a") as lock:
+        try:
+            import fcntl
+
+            fcntl.flock(lock, fcntl.LOCK_EX)
+        except ImportError:  # no POSIX locks (Windows): warm without one
+            pass
+        _simulate(c, 0, c.controllers[0], range(1), duration=1.0 / c.rate)
+    _WARM.append(True)
+
+
+def _simulate(c: Campaign, level: int, controller: str, runs: range,
+              duration: float | None = None):
+    from ftsm_fast.experiments import simulate_batch
+
+    params, seeds = draw_plants(c, level, runs)
+    _, real = c.at_level(level)
+    result = simulate_batch(
+        c.scenario, plant_params=params, model=c.model, controller=controller,
+        plant=c.plant, rate=c.rate, substeps=c.substeps,
+        duration=c.duration if duration is None else duration, threads=1,
+        track_options=c.track or None, realism=real, seeds=seeds,
+        gains=c.gains.get(controller), reach_tol=c.reach_tol)
+    return params, seeds, result
+
+
+def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
+    """Runs start…stop−1 of controller ``ci`` at sweep level ``level``: one row per run (the
+    columns of README "Campaigns"), as a dict of NumPy arrays. Runs on a Dask worker."""
+    c = Campaign.from_dict(spec)
+    _warm_numba(c)
+    model = _model(c.model)
+    controller = c.controllers[ci]
+    t0 = time.perf_counter()
+    params, seeds, res = _simulate(c, level, controller, range(start, stop))
+    wall = (time.perf_counter() - t0) / max(stop - start, 1)
+    count = stop - start
+    rms = np.sqrt(np.mean(res.rms_error ** 2, axis=1))
+    success = (res.reason == DONE) & (rms < c.success_rms)
+    cols = {
+        "controller": np.array([controller] * count, dtype=object),
+        "level_index": np.full(count, level, np.int32),
+        "level": np.full(count, c.levels[level]),
+        "run": np.arange(start, stop, dtype=np.int64),
+        "noise_seed": seeds,
+        "success": success,
+        "diverged": res.reason == DIVERGED,
+        "fault": res.fault.astype(np.int16),
+        "reason": res.reason.astype(np.int8),
+        "samples": res.samples,
+        "rms_error": rms,
+    }
+    from ftsm_fast.experiments import scenario_for
+
+    sc = scenario_for(model, c.scenario, c.track or None)
+    ref = range(model.m) if sc.free else model.active
+    for j, joint in enumerate(ref):
+        cols[f"rms_error_q{joint + 1}"] = res.rms_error[:, j]
+    cols["max_abs_u"] = res.max_abs_u.max(axis=1)
+    cols["t_reach"] = res.t_reach
+    cols["u_total_variation"] = res.u_total_variation.sum(axis=1)
+    cols["wall_s"] = np.full(count, wall)
+    for p, name in enumerate(model.param_names):
+        cols[f"param_{name}"] = params[:, p]
+    return cols
+
+
+# ---------------------------------------------------------------- the campaign (client side)
+
+def _batch_name(ci: int, level: int, start: int, stop: int) -> str:
+    return f"c{ci:03d}-l{level:03d}-r{start:09d}-{stop:09d}.parquet"
+
+
+def _done_runs(batches: Path) -> dict[tuple[int, int], set[int]]:
+    """Runs already written, by (controller index, level index)."""
+    done: dict[tuple[int, int], set[int]] = {}
+    for f in batches.glob("c*-l*-r*-*.parquet"):
+        ci, lv, start, stop = (int(x.lstrip("clr")) for x in f.stem.split("-"))
+        done.setdefault((ci, lv), set()).update(range(start, stop))
+    return done
+
+
+def _pending(c: Campaign, done: dict, batch: int) -> list[tuple[int, int, int, int]]:
+    """(controller, level, start, stop) of every batch still to run: the missing runs of each
+    (controller, level), in contiguous pieces of at most ``batch`` runs."""
+    tasks = []
+    for ci in range(len(c.controllers)):
+        for lv in range(len(c.levels)):
+            have = done.get((ci, lv), set())
+            i = 0
+            while i < c.runs:
+                if i in have:
+                    i += 1
+                    continue
+                j = i
+                while j < c.runs and j not in have and j - i < batch:
+                    j += 1
+                tasks.append((ci, lv, i, j))
+                i = j
+    return tasks
+
+
+def _write_table(cols: dict, path: Path) -> None:
+    """Write one batch's rows atomically (a crash leaves no half-written file)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tmp = path.with_suffix(".tmp")
+    pq.write_table(pa.table(cols), tmp)
+    os.replace(tmp, path)
+
+
+class Progress:
+    """Runs done / total, runs per second and ETA on stderr; quiet when it is not a terminal."""
+
+    def __init__(self, total: int, done: int, stream=None):
+        self.total, self.done, self.new = total, done, 0
+        self.stream = sys.stderr if stream is None else stream
+        self.on = getattr(self.stream, "isatty", lambda: False)()
+        self.t0 = time.perf_counter()
+
+    def add(self, runs: int) -> None:
+        self.done += runs
+        self.new += runs
+        if not self.on:
+            return
+        rate = self.new / max(time.perf_counter() - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        self.stream.write(f"\rcampaign: {self.done}/{self.total} runs, {rate:.1f} runs/s,"
+                          f" ETA {eta:.0f} s   ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.on:
+            self.stream.write("\n")
+
+
+def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
+                 scheduler: str | None = None, batch_size: int | None = None,
+                 progress: bool = True,
+                 on_batch: Callable[[int], None] | None = None) -> dict:
+    """Run (or resume) campaign ``c`` into folder ``out``; returns the summary.
+
+    Parameters
+    ----------
+    c : Campaign
+    out : path
+        ``out/spec.json`` (the campaign), ``out/batches/*.parquet`` (written as batches finish),
+        then ``runs.parquet``, ``summary.json`` and the figures. A folder holding another
+        campaign is refused.
+    workers : int, optional
+        Worker processes of the local cluster (default: one per core).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://HOST:PORT``) instead of a local cluster.
+    batch_size : int, optional
+        Runs per task (default: from a measured run, about TASK_SECONDS of work per task, and
+        at least 4 tasks per worker).
+    on_batch : callable, optional
+        Called with the number of batches written so far after each one (tests interrupt a
+        campaign with it).
+    """
+    out = Path(out)
+    batches = out / "batches"
+    batches.mkdir(parents=True, exist_ok=True)
+    spec_file = out / "spec.json"
+    spec = c.to_dict()
+    if spec_file.exists():
+        if json.loads(spec_file.read_text()) != json.loads(json.dumps(spec)):
+            raise CampaignError(f"{out} holds another campaign (its spec.json differs); give"
+                                " another --out or remove the folder")
+    else:
+        spec_file.write_text(json.dumps(spec, indent=1) + "\n")
+    done = _done_runs(batches)
+    written = sum(len(v) for v in done.values())
+    bar = Progress(c.total_runs, written, None if progress else open(os.devnull, "w"))
+    t0 = time.perf_counter()
+    timing = {"runs_executed": c.total_runs - written, "warm_workers_s": 0.0}
+    if written < c.total_runs:
+        _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
+                 timing)
+    bar.close()
+    t1 = time.perf_counter()
+    summary = finish(c, out)
+    # measured here, not part of summary.json: what this call cost
+    summary["timing"] = dict(timing, execute_s=t1 - t0, finish_s=time.perf_counter() - t1)
+    return summary
+
+
+def _warm_worker(spec: dict) -> None:
+    _warm_numba(Campaign.from_dict(spec))
+
+
+def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
+             timing) -> None:
+    from distributed import Client, LocalCluster, as_completed
+
+    _warm_numba(c)  # the client compiles first: the workers then only read the cache
+    t0 = time.perf_counter()
+    _simulate(c, 0, c.controllers[0], range(1))
+    per_run = time.perf_counter() - t0
+    cluster = None
+    if scheduler is None:
+        workers = workers or os.cpu_count() or 1
+        import logging
+
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    try:
+        with Client(cluster if cluster is not None else scheduler) as client:
+            t0 = time.perf_counter()
+            # every worker loads the compiled loop once, now (one at a time per machine)
+            client.run(_warm_worker, spec)
+            timing["warm_workers_s"] = time.perf_counter() - t0
+            slots = max(sum(client.nthreads().values()), 1)
+            todo = c.total_runs - sum(len(v) for v in done.values())
+            batch = batch_size or max(1, min(math.ceil(TASK_SECONDS / max(per_run, 1e-6)),
+                                             math.ceil(todo / (4 * slots))))
+            tasks = iter(_pending(c, done, batch))
+            pending = as_completed()
+            keys = {}
+
+            def submit() -> bool:
+                task = next(tasks, None)
+                if task is None:
+                    return False
+                fut = client.submit(run_batch, spec, *task, pure=False)
+                keys[fut.key] = task
+                pending.add(fut)
+                return True
+
+            for _ in range(4 * slots):  # large campaigns go in pieces, not all at once
+                if not submit():
+                    break
+            count = 0
+            for fut in pending:
+                task = keys.pop(fut.key)
+                cols = fut.result()
+                _write_table(cols, batches / _batch_name(*task))
+                fut.release()
+                count += 1
+                bar.add(task[3] - task[2])
+                if on_batch is not None:
+                    on_batch(count)
+                submit()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+# ---------------------------------------------------------------- results
+
+def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (two-sided, z = 1.96 for 95 %)."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def read_runs(out: str | Path):
+    """All rows written so far, sorted by controller, level and run (a pyarrow Table)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    files = sorted((Path(out) / "batches").glob("c*-l*-r*-*.parquet"))
+    if not files:
+        raise CampaignError(f"{out}: no finished batches")
+    table = pa.concat_tables([pq.read_table(f) for f in files])
+    order = sorted(range(table.num_rows), key=lambda r: (
+        table["controller"][r].as_py(), table["level_index"][r].as_py(), table["run"][r].as_py()))
+    return table.take(order)
+
+
+def finish(c: Campaign, out: Path) -> dict:
+    """runs.parquet, summary.json and the figures from the batches in ``out``."""
+    import pyarrow.parquet as pq
+
+    table = read_runs(out)
+    if table.num_rows != c.total_runs:
+        raise CampaignError(f"{out}: {table.num_rows} of {c.total_runs} runs are written")
+    tmp = out / "runs.parquet.tmp"
+    pq.write_table(table, tmp)
+    os.replace(tmp, out / "runs.parquet")
+    summary = summarise(c, table)
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    (out / "summary.md").write_text(summary_markdown(summary) + "\n")
+    from ftsm_fast.plots import campaign_figures
+
+    summary["figures"] = campaign_figures(summary, table, out)
+    return summary
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def summarise(c: Campaign, table) -> dict:
+    """Per controller and level: success rate with its 95 % Wilson interval, percentiles of
+    each metric, the worst runs with their seeds."""
+    col = {name: table[name].to_numpy(zero_copy_only=False) for name in
+           ("controller", "level_index", "run", "noise_seed", "success", "diverged", "reason",
+            "fault", "rms_error", "max_abs_u", "t_reach", "u_total_variation")}
+    groups = []
+    for ctrl in c.controllers:
+        for lv in range(len(c.levels)):
+            sel = (col["controller"] == ctrl) & (col["level_index"] == lv)
+            n, k = int(sel.sum()), int(col["success"][sel].sum())
+            lo, hi = wilson(k, n)
+            entry = {"controller": ctrl, "level_index": lv,
+                     "level": _finite(c.levels[lv]), "runs": n, "successes": k,
+                     "success_rate": k / n if n else None, "wilson95": [lo, hi],
+                     "diverged": int(col["diverged"][sel].sum()),
+                     "faulted": int((col["reason"][sel] == 3).sum()), "metrics": {}}
+            for metric in ("rms_error", "max_abs_u", "t_reach", "u_total_variation"):
+                v = col[metric][sel]
+                v = v[np.isfinite(v)]
+                entry["metrics"][metric] = {
+                    "finite": int(v.size),
+                    **{f"p{p}": (float(np.percentile(v, p)) if v.size else None)
+                       for p in PERCENTILES},
+                    "max": float(v.max()) if v.size else None}
+            rms = np.where(np.isfinite(col["rms_error"][sel]), col["rms_error"][sel], np.inf)
+            worst = np.argsort(-rms, kind="stable")[:WORST]
+            idx = np.nonzero(sel)[0][worst]
+            entry["worst"] = [{"run_id": f"{ctrl}/{lv}/{int(col['run'][i])}",
+                               "noise_seed": int(col["noise_seed"][i]),
+                               "rms_error": _finite(col["rms_error"][i]),
+                               "reason": int(col["reason"][i]), "fault": int(col["fault"][i])}
+                              for i in idx]
+            groups.append(entry)
+    return {"campaign": c.to_dict(), "total_runs": int(table.num_rows),
+            "success": "reason = 1 (ran to the end) and rms_error < success_rms", "groups": groups}
+
+
+def summary_markdown(summary: dict) -> str:
+    """The summary as a Markdown table: one row per controller and level."""
+    c = summary["campaign"]
+    level = c["sweep_field"] or "level"
+
+    def g3(x) -> str:
+        return "—" if x is None else f"{x:.3g}"
+
+    lines = [f"| controller | {level} | successes | success rate (95 % CI) | RMS error p50 / p95"
+             " (rad) | max \\|u\\| p50 (N·m) | diverged | faulted |",
+             "|---|---|---|---|---|---|---|---|"]
+    for g in summary["groups"]:
+        lo, hi = g["wilson95"]
+        rms, umax = g["metrics"]["rms_error"], g["metrics"]["max_abs_u"]
+        lines.append(f"| {g['controller']} | {g3(g['level'])} | {g['successes']}/{g['runs']} |"
+                     f" {100 * g['success_rate']:.0f} % ({100 * lo:.0f}–{100 * hi:.0f} %) |"
+                     f" {g3(rms['p50'])} / {g3(rms['p95'])} | {g3(umax['p50'])} |"
+                     f" {g['diverged']} | {g['faulted']} |")
+    return "\n".join(lines)
+
+
+def replay_settings(out: str | Path, run_id: str) -> tuple[Campaign, str, int, np.ndarray, dict]:
+    """(campaign, controller, level, plant parameters (P,), realism options with the run's
+    noise seed) of run ``run_id`` = ``CONTROLLER/LEVEL/RUN`` of the campaign in ``out``."""
+    spec_file = Path(out) / "spec.json"
+    if not spec_file.is_file():
+        raise CampaignError(f"{out}: no campaign here (no spec.json)")
+    c = Campaign.from_dict(json.loads(spec_file.read_text()))
+    parts = run_id.split("/")
+    if len(parts) != 3 or parts[0] not in c.controllers or not all(
+            p.isdigit() for p in parts[1:]):
+        raise CampaignError(f"run id {run_id!r} must be CONTROLLER/LEVEL/RUN with a controller"
+                            f" of {', '.join(c.controllers)}")
+    level, run = int(parts[1]), int(parts[2])
+    if level >= len(c.levels) or run >= c.runs:
+        raise CampaignError(f"run id {run_id!r}: level < {len(c.levels)} and run < {c.runs}")
+    params, seeds = draw_plants(c, level, range(run, run + 1))
+    _, real = c.at_level(level)
+    return c, parts[0], level, params[0], dict(real, seed=int(seeds[0]))
+
