@@ -15,9 +15,10 @@ SPEC = dict(scenario="A1", controllers=["step"], seed=0, duration=5.0, rate=1000
             success_rms=0.01, uncertainty={"masses": 0.2})
 
 
-def campaign_section(runs: int, progress=print) -> dict:
-    """Time a ``runs``-run campaign on local clusters of 1 and of all cores (started before the
-    clock, as a long-lived cluster would be) and the plain loop on the same plants."""
+def campaign_section(runs: int, progress=print, cores: int | None = None) -> dict:
+    """Time a ``runs``-run campaign on local clusters of 1 and of ``cores`` workers (default:
+    one per core; started before the clock, as a long-lived cluster would be) and the plain
+    loop on the same plants."""
     from distributed import Client, LocalCluster
 
     from ftsm_fast.campaign import _simulate, campaign_from_dict, run_campaign
@@ -27,7 +28,7 @@ def campaign_section(runs: int, progress=print) -> dict:
     t0 = time.perf_counter()
     _simulate(c, 0, "step", range(runs))
     plain = (time.perf_counter() - t0) / runs
-    cores = os.cpu_count() or 1
+    cores = cores or os.cpu_count() or 1
     out = {"spec": dict(SPEC, runs=runs), "cores": cores, "plain_loop_s_per_run": plain}
     for workers in sorted({1, cores}):
         progress(f"campaign: {runs} runs on {workers} worker(s)")

@@ -303,7 +303,7 @@ def markdown(res: dict) -> str:
         c = res["campaign"]
         w1, wn = c["workers_1"], c[f"workers_{c['cores']}"]
         sp = c["spec"]
-        lines += ["", f"Campaign (`python -m ftsm_fast campaign`, {sp['runs']} runs of"
+        lines += ["", f"Campaign (`ftsm_fast.campaign.run_campaign`, {sp['runs']} runs of"
                   f" {sp['scenario']}, {sp['duration']:g} s at {sp['rate'] / 1000:g} kHz, local"
                   f" cluster): {c['runs_per_s_1']:.0f} runs/s on 1 worker,"
                   f" {c['runs_per_s_all']:.0f} runs/s on {c['cores']} (scaling efficiency"

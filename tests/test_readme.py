@@ -115,3 +115,40 @@ def test_readme_inline_call_runs(call):
     arm = ftsm_fast.load_model("arm3", backend="casadi" if "casadi" in call else "numba")
     eval(call, {"arm": arm, "ftsm_fast": ftsm_fast, "gain_vector": gain_vector, "np": np,
                 "name": "step"})
+
+
+def _campaigns() -> list[Path]:
+    return sorted(p.parent for p in (REPO / "docs" / "campaigns").glob("*/summary.json"))
+
+
+def test_readme_campaign_tables_are_the_committed_summaries():
+    from ftsm_fast.campaign import summary_markdown
+
+    assert _campaigns()
+    for folder in _campaigns():
+        summary = json.loads((folder / "summary.json").read_text())
+        table = summary_markdown(summary)
+        assert (folder / "summary.md").read_text().strip() == table, folder.name
+        assert table in README, folder.name
+
+
+@pytest.mark.parametrize("folder", _campaigns(), ids=lambda p: p.name)
+def test_committed_campaign_results_come_from_the_example_spec(folder):
+    """Every field the example spec gives is what the committed campaign ran (the model's own
+    checks need its build, which a user's robot has only after its build command)."""
+    import tomllib
+
+    spec = tomllib.loads((REPO / "examples" / "campaigns" / f"{folder.name}.toml").read_text())
+    ran = json.loads((folder / "spec.json").read_text())
+    sweep = spec.pop("sweep", None)
+    assert ran["sweep_field"] == (sweep["field"] if sweep else None)
+    if sweep:
+        assert ran["levels"] == [float(v) for v in sweep["levels"]]
+    for key, value in spec.items():
+        if isinstance(value, dict) and key in ("uncertainty", "realism", "gains", "track"):
+            for k, v in value.items():
+                assert ran[key][k] == v, (folder.name, key, k)
+        elif key == "controllers":
+            assert ran[key] == value
+        else:
+            assert ran[key] == value, (folder.name, key)

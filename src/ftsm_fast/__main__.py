@@ -150,8 +150,12 @@ def _campaign(args) -> int:
         print(f"{g['controller']}:{level} success {g['successes']}/{g['runs']}"
               f" ({100 * g['success_rate']:.1f} %, 95 % CI {100 * lo:.1f}–{100 * hi:.1f} %),"
               f" median RMS {g['metrics']['rms_error']['p50'] or float('nan'):.3g} rad")
-    print(f"wrote {args.out}/runs.parquet, summary.json and"
-          f" {', '.join(summary['figures'])} in {time.perf_counter() - start:.1f} s")
+    t = summary["timing"]
+    memory = (f"; peak memory of a worker {t['worker_max_rss_mib']:.0f} MiB"
+              if "worker_max_rss_mib" in t else "")
+    print(f"wrote {args.out}/runs.parquet, summary.json, summary.md and"
+          f" {', '.join(summary['figures'])} in {time.perf_counter() - start:.1f} s"
+          f" ({t['runs_executed']} runs executed{memory})")
     return 0
 
 

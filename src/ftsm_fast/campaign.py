@@ -296,12 +296,11 @@ def _warm_numba(c: Campaign) -> None:
             fcntl.flock(lock, fcntl.LOCK_EX)
         except ImportError:  # no POSIX locks (Windows): warm without one
             pass
-        _simulate(c, 0, c.controllers[0], range(1), duration=1.0 / c.rate)
+        _simulate(c, 0, c.controllers[0], range(1))  # one whole run: its types are the task's
     _WARM.append(True)
 
 
-def _simulate(c: Campaign, level: int, controller: str, runs: range,
-              duration: float | None = None):
+def _simulate(c: Campaign, level: int, controller: str, runs: range):
     from ftsm_fast.experiments import simulate_batch
 
     params, seeds = draw_plants(c, level, runs)
@@ -309,7 +308,7 @@ def _simulate(c: Campaign, level: int, controller: str, runs: range,
     result = simulate_batch(
         c.scenario, plant_params=params, model=c.model, controller=controller,
         plant=c.plant, rate=c.rate, substeps=c.substeps,
-        duration=c.duration if duration is None else duration, threads=1,
+        duration=c.duration, threads=1,
         track_options=c.track or None, realism=real, seeds=seeds,
         gains=c.gains.get(controller), reach_tol=c.reach_tol)
     return params, seeds, result
@@ -477,6 +476,14 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     return summary
 
 
+def _max_rss_mib() -> float:
+    """This process's peak resident memory, MiB (Linux reports KiB, macOS bytes)."""
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (2**20 if sys.platform == "darwin" else 2**10)
+
+
 def _warm_worker(spec: dict) -> None:
     _warm_numba(Campaign.from_dict(spec))
 
@@ -533,6 +540,7 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
                 if on_batch is not None:
                     on_batch(count)
                 submit()
+            timing["worker_max_rss_mib"] = max(client.run(_max_rss_mib).values())
     finally:
         if cluster is not None:
             cluster.close()
@@ -634,15 +642,17 @@ def summary_markdown(summary: dict) -> str:
         return "—" if x is None else f"{x:.3g}"
 
     lines = [f"| controller | {level} | successes | success rate (95 % CI) | RMS error p50 / p95"
-             " (rad) | max \\|u\\| p50 (N·m) | diverged | faulted |",
-             "|---|---|---|---|---|---|---|---|"]
+             " (rad) | max \\|u\\| p50 (N·m) | total variation of u p50 (N·m) | diverged |"
+             " faulted |", "|---|---|---|---|---|---|---|---|---|"]
     for g in summary["groups"]:
         lo, hi = g["wilson95"]
-        rms, umax = g["metrics"]["rms_error"], g["metrics"]["max_abs_u"]
+        met = g["metrics"]
+        rms = met["rms_error"]
         lines.append(f"| {g['controller']} | {g3(g['level'])} | {g['successes']}/{g['runs']} |"
-                     f" {100 * g['success_rate']:.0f} % ({100 * lo:.0f}–{100 * hi:.0f} %) |"
-                     f" {g3(rms['p50'])} / {g3(rms['p95'])} | {g3(umax['p50'])} |"
-                     f" {g['diverged']} | {g['faulted']} |")
+                     f" {100 * g['success_rate']:.1f} % ({100 * lo:.1f}–{100 * hi:.1f} %) |"
+                     f" {g3(rms['p50'])} / {g3(rms['p95'])} | {g3(met['max_abs_u']['p50'])} |"
+                     f" {g3(met['u_total_variation']['p50'])} | {g['diverged']} |"
+                     f" {g['faulted']} |")
     return "\n".join(lines)
 
 

@@ -244,39 +244,6 @@ def measure(real, k, q, qd, dt, ybuf):
 
 
 @njit(cache=True)
-def rk4_sample(dyn, plant, is_active, q, qd, u, t, h, substeps, scratch, work):
-    """Integrate the plant over one sample (``substeps`` RK4 steps of h) under the held
-    torques u of its active joints; τ1 at the RK4 stage times. scratch = (qs, qds, kq1…kq4,
-    ka1…ka4), caller-owned."""
-    qs, qds, kq1, kq2, kq3, kq4, ka1, ka2, ka3, ka4 = scratch
-    m = q.shape[0]
-    for j in range(substeps):
-        ts = t + j * h
-        tau_a, tau_b = load(plant.tau, ts), load(plant.tau, ts + 0.5 * h)
-        tau_c = load(plant.tau, ts + h)
-        kq1[:] = qd
-        accel(dyn, plant, is_active, q, qd, u, tau_a, ka1, work)
-        for i in range(m):
-            qs[i] = q[i] + 0.5 * h * kq1[i]
-            qds[i] = qd[i] + 0.5 * h * ka1[i]
-        kq2[:] = qds
-        accel(dyn, plant, is_active, qs, qds, u, tau_b, ka2, work)
-        for i in range(m):
-            qs[i] = q[i] + 0.5 * h * kq2[i]
-            qds[i] = qd[i] + 0.5 * h * ka2[i]
-        kq3[:] = qds
-        accel(dyn, plant, is_active, qs, qds, u, tau_b, ka3, work)
-        for i in range(m):
-            qs[i] = q[i] + h * kq3[i]
-            qds[i] = qd[i] + h * ka3[i]
-        kq4[:] = qds
-        accel(dyn, plant, is_active, qs, qds, u, tau_c, ka4, work)
-        for i in range(m):
-            q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
-            qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
-
-
-@njit(cache=True)
 def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met, reach_tol):
     """Sample k of ``nsteps``: measure (``real``: noise, quantisation, delay), run the
     controller, saturate and lag its torque, hold it over [t_k, t_k + dt) while RK4 substeps
@@ -301,8 +268,10 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
         is_active[plant.active[j]] = True
     all_active = np.ones(m, dtype=np.bool_)
     q, qd = x0[:m].copy(), x0[m:].copy()
-    scratch = (np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m),
-               np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m))
+    qs, qds = np.zeros(m), np.zeros(m)
+    # RK4 stages: velocity parts kq*, acceleration parts ka*
+    kq1, kq2, kq3, kq4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+    ka1, ka2, ka3, ka4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
     work = (np.zeros(m), np.zeros(m), np.zeros(m * m), np.zeros(m), np.zeros((n, n)),
             np.zeros(n))
     # measurements of the last delay + 1 samples (two at least: the backward difference)
@@ -329,6 +298,8 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     h = dt / substeps
     lag_gain = 1.0 - np.exp(-dt / real.lag) if real.lag > 0.0 else 1.0
     np.random.seed(real.seed)
+    ideal_sensors = real.noise[0] == 0.0 and real.noise[1] == 0.0 and real.quantum == 0.0 and \
+        real.delay == 0 and real.velocity == 0
     for i in range(met.shape[0]):
         met[i] = 0.0
     n_late = 0
@@ -340,10 +311,15 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                 if not is_active[i]:
                     qd[i] = 0.0  # the brake locks the failed joint: its velocity stops
         reference(t, control.ref, qr, qdr, qddr)
-        r_y = measure(real, k, q, qd, dt, ybuf)
-        for i in range(m):
-            yq[i] = ybuf[r_y, i]
-            yqd[i] = ybuf[r_y, m + i]
+        if ideal_sensors:
+            for i in range(m):
+                yq[i] = q[i]
+                yqd[i] = qd[i]
+        else:
+            r_y = measure(real, k, q, qd, dt, ybuf)
+            for i in range(m):
+                yq[i] = ybuf[r_y, i]
+                yqd[i] = ybuf[r_y, m + i]
         if k < fail.k_switch:
             reference(t, full.ref, qr_f, qdr_f, qddr_f)
             if k == 0:
@@ -413,11 +389,37 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
             return k, CONTROLLER_FAULT
         if k >= fail.k_switch:
             c[:] = c_next
-        if k < fail.k_fail:  # the fully actuated arm: every joint's actuator drives it
-            rk4_sample(dyn, fail.plant, all_active, q, qd, u_joint, t, h, substeps, scratch,
-                       work)
-        else:
-            rk4_sample(dyn, plant, is_active, q, qd, u, t, h, substeps, scratch, work)
+        # RK4 over the sample; before the failure the fully actuated arm, every joint driven
+        # (one copy of the integrator, and its scratch as plain locals: both measurably faster)
+        before = k < fail.k_fail
+        pl = fail.plant if before else plant
+        act = all_active if before else is_active
+        ua = u_joint if before else u
+        for j in range(substeps):
+            ts = t + j * h
+            # τ1 at the RK4 stage times
+            tau_a, tau_b = load(pl.tau, ts), load(pl.tau, ts + 0.5 * h)
+            tau_c = load(pl.tau, ts + h)
+            kq1[:] = qd
+            accel(dyn, pl, act, q, qd, ua, tau_a, ka1, work)
+            for i in range(m):
+                qs[i] = q[i] + 0.5 * h * kq1[i]
+                qds[i] = qd[i] + 0.5 * h * ka1[i]
+            kq2[:] = qds
+            accel(dyn, pl, act, qs, qds, ua, tau_b, ka2, work)
+            for i in range(m):
+                qs[i] = q[i] + 0.5 * h * kq2[i]
+                qds[i] = qd[i] + 0.5 * h * ka2[i]
+            kq3[:] = qds
+            accel(dyn, pl, act, qs, qds, ua, tau_b, ka3, work)
+            for i in range(m):
+                qs[i] = q[i] + h * kq3[i]
+                qds[i] = qd[i] + h * ka3[i]
+            kq4[:] = qds
+            accel(dyn, pl, act, qs, qds, ua, tau_c, ka4, work)
+            for i in range(m):
+                q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
+                qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
         for i in range(m):
             rec.x_end[i] = q[i]
             rec.x_end[m + i] = qd[i]

@@ -153,6 +153,9 @@ def campaign_figures(summary: dict, table, out: Path) -> list[str]:
                 ax.hist(v, bins=bins, histtype="step", label=f"{ctrl} ({v.size} finite)")
             if log:
                 ax.set_xscale("log")
+        if metric == "rms_error":
+            ax.axvline(spec["success_rms"], color="k", lw=0.8, ls="--",
+                       label=f"success_rms = {spec['success_rms']:g}")
         ax.set_xlabel(label)
         ax.set_ylabel("runs (all levels)")
         _legend(ax)
