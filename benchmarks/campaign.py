@@ -33,7 +33,7 @@ def campaign_section(runs: int, progress=print, cores: int | None = None) -> dic
     for workers in sorted({1, cores}):
         progress(f"campaign: {runs} runs on {workers} worker(s)")
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+                          dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
                 Client(cluster), tempfile.TemporaryDirectory() as tmp:
             summary = run_campaign(c, Path(tmp) / "out", scheduler=cluster.scheduler_address,
                                    progress=False)

@@ -114,7 +114,7 @@ def test_a_killed_worker_costs_only_its_batches(reference, tmp_path):
 
     c = campaign_from_dict(SPEC, "spec")
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=":0") as cluster, Client(cluster) as client:
         pids = list(client.run(os.getpid).values())
         killed = []
 
@@ -269,13 +269,31 @@ def test_command_line_campaign_runs_a_spec_file(tmp_path, capsys):
     assert pq.read_table(tmp_path / "out" / "runs.parquet").num_rows == 3
 
 
-def test_examples_are_valid_specs():
+def test_examples_are_valid_specs(built_robots, tmp_path, monkeypatch):
+    """Every example spec validates, the UR5 one against the example robot built as its comment
+    says (into ./models of the folder the command runs in)."""
     from pathlib import Path
 
     folder = Path(__file__).resolve().parents[1] / "examples" / "campaigns"
     specs = sorted(folder.glob("*.toml"))
-    assert specs
+    assert len(specs) >= 6
+    (tmp_path / "models").symlink_to(built_robots, target_is_directory=True)
+    monkeypatch.chdir(tmp_path)
     for path in specs:
         c = load_campaign(path)
-        assert c.total_runs >= 1
+        assert c.total_runs >= 1, path.name
 
+
+@pytest.mark.parametrize("argv, words", [
+    (["campaign", "x.toml", "--out", "o", "--workers", "2", "--scheduler", "tcp://h:1"],
+     "--workers"),
+    (["simulate", "--replay", "d", "step/0/0", "--rate", "100"], "--rate"),
+    (["simulate"], "scenario (or --replay DIR RUN_ID)"),
+])
+def test_conflicting_command_line_options_are_refused(argv, words, tmp_path, monkeypatch,
+                                                      capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert words in capsys.readouterr().err

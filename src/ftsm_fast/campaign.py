@@ -502,7 +502,7 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
         import logging
 
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
     try:
         with Client(cluster if cluster is not None else scheduler) as client:
             t0 = time.perf_counter()
