@@ -27,7 +27,7 @@ from ftsm_fast.spec import SpecError
 
 SPEC = dict(scenario="A2", controllers=["step", "baseline_ctc"], runs=6, seed=3,
             duration=0.5, rate=1000.0, success_rms=0.05,
-            uncertainty={"masses": 0.2, "payload": 1.0},
+            uncertainty={"payload": 1.0},
             realism={"noise_q": 2e-4, "delay": 1, "torque_limit": 2000.0},
             sweep={"field": "uncertainty.masses", "levels": [0.0, 0.3]})
 
@@ -165,6 +165,14 @@ def test_replay_from_the_command_line(reference, capsys):
            and r["level_index"] == 1 and r["run"] == 2][0]
     np.testing.assert_allclose(out["rms_error"], [row["rms_error_q1"], row["rms_error_q2"]],
                                rtol=1e-9)
+    replayed = out["campaign_row"]  # the table's own metrics, recomputed from the replay
+    assert replayed["success"] == row["success"]
+    for key in ("rms_error", "rms_error_q1", "rms_error_q2", "u_total_variation"):
+        np.testing.assert_allclose(replayed[key], row[key], rtol=1e-9, err_msg=key)
+    assert replayed["max_abs_u"] == row["max_abs_u"]
+    assert (replayed["t_reach"] is None and np.isnan(row["t_reach"])) or \
+        replayed["t_reach"] == pytest.approx(row["t_reach"], abs=1e-12)
+    assert out["settings"]["plant_params"]["m_l1"] == row["param_m_l1"]
     assert main(["simulate", "--replay", str(reference), "baseline_ctc/9/2"]) == 2
     assert "level < 2" in capsys.readouterr().err
 
@@ -183,6 +191,14 @@ def test_summary_has_intervals_percentiles_and_worst_runs(reference):
         assert rms == sorted(rms, reverse=True)
     for name in ("success_rate.png", "hist_rms_error.png", "hist_max_abs_u.png"):
         assert (reference / name).stat().st_size > 0
+
+
+def test_wilson_interval_ends_exactly_at_0_and_1():
+    for n in range(1, 3000):
+        lo, hi = wilson(n, n)
+        assert hi == 1.0 and lo <= 1.0
+        lo, hi = wilson(0, n)
+        assert lo == 0.0 and hi >= 0.0
 
 
 def test_wilson_interval_matches_published_values():
@@ -235,6 +251,11 @@ def test_progress_is_quiet_unless_a_terminal():
     (dict(gains={"step": {"k9": 1.0}}), ["k9"]),
     (dict(gains={"other": {}}), ["[gains]", "other"]),
     (dict(track={"amp": 0.1}), ["[track]", "scenario 'track' only"]),
+    (dict(sweep={"field": "realism.delay", "levels": [0.5, 1.5]}), ["levels", "integers"]),
+    (dict(uncertainty={"masses": 0.2}), ["[uncertainty]", "'masses' is swept"]),
+    (dict(duration=0.005), ["5 samples", "at least 10"]),
+    (dict(realism={"failure_joint": 3, "failure_time": 0.4, "detection_delay": 0.1}),
+     ["take over at or after the last"]),
 ])
 def test_spec_errors_name_their_field(change, words):
     spec = {k: v for k, v in SPEC.items() if k not in change}
@@ -297,3 +318,38 @@ def test_conflicting_command_line_options_are_refused(argv, words, tmp_path, mon
         main(argv)
     assert exc.value.code == 2
     assert words in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("address", ["foo", "", "tcp://127.0.0.1:99999", "tcp://host",
+                                     "http://h:80"])
+def test_bad_scheduler_addresses_are_refused_before_any_work(address):
+    from ftsm_fast.campaign import check_scheduler_address
+
+    with pytest.raises(CampaignError, match="--scheduler"):
+        check_scheduler_address(address)
+
+
+def test_unreachable_scheduler_is_a_clear_error(reference, tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port where nothing listens
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(CampaignError, match="cannot connect"):
+        run_campaign(campaign_from_dict(SPEC, "spec"), tmp_path,
+                     scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+
+
+def test_a_damaged_or_other_campaign_folder_is_named(reference, tmp_path):
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(reference, folder)
+    with pytest.raises(CampaignError, match="differs in seed"):
+        run_campaign(campaign_from_dict(dict(SPEC, seed=4), "spec"), folder, workers=1)
+    (folder / "spec.json").write_text("{not json")
+    with pytest.raises(CampaignError, match="spec.json: not a campaign's spec.json"):
+        replay_settings(folder, "step/0/0")
+    (folder / "spec.json").write_text("{}")
+    with pytest.raises(CampaignError, match="fields missing: controllers"):
+        run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)

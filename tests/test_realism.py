@@ -184,7 +184,7 @@ def test_draws_are_within_the_spread_and_shared_by_every_controller():
     table = spread_table(model, {"masses": 0.3, "m_l3": 0.1}, "uniform")
     assert set(table) == set(mass_parameters(model))
     assert table["m_l3"] == 0.1 and table["m_l1"] == 0.3
-    draws = np.array([draw_parameters(model, table, "uniform", run_seeds(5, 0, i)[0])
+    draws = np.array([draw_parameters(model, table, "uniform", run_seeds(5, i)[0])
                       for i in range(200)])
     ratio = draws / model.params
     for p, name in enumerate(model.param_names):
@@ -192,10 +192,15 @@ def test_draws_are_within_the_spread_and_shared_by_every_controller():
         assert np.all(np.abs(ratio[:, p] - 1) <= spread + 1e-15), name
         if spread:
             assert np.ptp(ratio[:, p]) > spread  # the draws do spread
-    # the generator of run i depends on (seed, level, i) only
-    again = draw_parameters(model, table, "uniform", run_seeds(5, 0, 17)[0])
+    # the generator of run i depends on (seed, i) only
+    again = draw_parameters(model, table, "uniform", run_seeds(5, 17)[0])
     np.testing.assert_array_equal(again, draws[17])
-    assert run_seeds(5, 0, 17)[1] != run_seeds(5, 1, 17)[1]
+    assert run_seeds(5, 17)[1] != run_seeds(5, 18)[1] != run_seeds(6, 18)[1]
+    # at another spread the same run draws the same ν: its deviations scale with the spread
+    half = spread_table(model, {"masses": 0.15, "m_l3": 0.05}, "uniform")
+    drawn = draw_parameters(model, half, "uniform", run_seeds(5, 17)[0])
+    np.testing.assert_allclose(drawn / model.params - 1, (draws[17] / model.params - 1) / 2,
+                               rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.parametrize("spreads, dist, words", [

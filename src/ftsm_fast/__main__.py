@@ -65,9 +65,11 @@ def _realism_arguments(p) -> None:
     from ftsm_fast.realism import MAX_DELAY, VELOCITY
 
     g = p.add_argument_group("realism (sensors and actuators; all off by default)")
-    g.add_argument("--torque-limit", type=_torque_limit, default=None, metavar="N|effort",
-                   help="saturate every active joint's torque at ±N, or at the robot file's"
-                        " effort limits")
+    g.add_argument("--torque-limit", type=_torque_limit, nargs="+", default=None,
+                   metavar="N|effort",
+                   help="saturate the joint torques at ±N: one number for every joint's"
+                        " actuator (the passive joint's too, before a failure), one per active"
+                        " joint or one per joint; or 'effort' (the robot file's limits)")
     g.add_argument("--lag", type=bounded_float(0.0, 10.0, "s", inclusive_low=True),
                    default=0.0, help="first-order actuator time constant, s")
     g.add_argument("--noise-q", type=bounded_float(0.0, 10.0, "rad", inclusive_low=True),
@@ -96,6 +98,18 @@ REALISM_FLAGS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", "
                  "velocity", "seed", "failure_joint", "failure_time", "detection_delay")
 
 
+def _realism_options(args) -> dict:
+    """The realism options given on the command line (``--torque-limit``: one value or 'effort'
+    as itself, several as a list)."""
+    options = {k: getattr(args, k) for k in REALISM_FLAGS if getattr(args, k) is not None}
+    limit = options.get("torque_limit")
+    if limit is not None:
+        if "effort" in limit and len(limit) > 1:
+            raise ValueError("--torque-limit: 'effort' stands alone (the robot file's limits)")
+        options["torque_limit"] = limit[0] if len(limit) == 1 else limit
+    return options
+
+
 def _replay(args):
     """The run ``args.replay`` = (DIR, RUN_ID) of a campaign, exactly as the campaign ran it."""
     from ftsm_fast.campaign import replay_settings
@@ -103,18 +117,25 @@ def _replay(args):
 
     folder, run_id = args.replay
     c, controller, level, params, real = replay_settings(folder, run_id)
-    return run_scenario(c.scenario, controller=controller, plant=c.plant, rate=c.rate,
-                        substeps=c.substeps, duration=c.duration, model=c.model,
-                        track_options=c.track or None, realism=real, plant_params=params,
-                        gains=c.gains.get(controller))
+    run = run_scenario(c.scenario, controller=controller, plant=c.plant, rate=c.rate,
+                       substeps=c.substeps, duration=c.duration, model=c.model,
+                       track_options=c.track or None, realism=real, plant_params=params,
+                       gains=c.gains.get(controller))
+    run.settings.update(replay=run_id, plant_params=dict(zip(run.model.param_names,
+                                                            params.tolist(), strict=True)))
+    return c, run
 
 
 def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
 
+    row = None
     if args.replay:
-        run = _replay(args)
+        from ftsm_fast.campaign import trajectory_row
+
+        c, run = _replay(args)
+        row = trajectory_row(c, run)
     else:
         track = _track_options(args)
         duration = args.duration
@@ -125,9 +146,10 @@ def _simulate(args) -> int:
                            substeps=args.substeps, duration=duration, width=args.width,
                            delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale),
                            model=args.model, track_options=track,
-                           realism={k: getattr(args, k) for k in REALISM_FLAGS
-                                    if getattr(args, k) is not None})
+                           realism=_realism_options(args))
     result = dict(measure(run), settings=run.settings)
+    if row is not None:
+        result["campaign_row"] = row  # the campaign table's metrics, from this replay
     print(json.dumps(result, indent=1, default=float))
     if args.plot:
         from ftsm_fast.plots import scenario_figures
@@ -320,6 +342,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, SpecError, GainError, SimulationError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        hint = (f"; the finished batches are in {args.out}/batches: rerun the same command to"
+                " resume") if args.command == "campaign" else ""
+        print(f"interrupted{hint}", file=sys.stderr)
+        return 130
     except ModuleNotFoundError as exc:  # an optional engine (MuJoCo) that is not installed
         print(f"error: this command needs the package '{exc.name}', which is not installed"
               f" (pip install {exc.name})", file=sys.stderr)

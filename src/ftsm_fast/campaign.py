@@ -2,9 +2,10 @@
 as batches of compiled runs on Dask, streamed to Parquet, summarised with confidence intervals.
 
 * Spec: :func:`load_campaign` validates every field before any work (README "Campaigns").
-* Randomness: run i of level l draws its plant and its noise from (seed, l, i) alone
-  (:func:`ftsm_fast.realism.run_seeds`), the same for every controller, so the controllers meet
-  the same plants, and the table does not depend on workers, batch sizes or resumption.
+* Randomness: run i draws its plant and its noise from (seed, i) alone
+  (:func:`ftsm_fast.realism.run_seeds`), the same for every controller and sweep level, so the
+  controllers and the levels meet the same draws, and the table does not depend on workers,
+  batch sizes or resumption.
 * Engine: Dask distributed, a ``LocalCluster`` (one single-threaded worker process per core)
   unless a scheduler address is given. A task is a batch of runs inside one compiled call; the
   batch size comes from a measured run. The client warms Numba's cache before it fans out, and
@@ -40,7 +41,7 @@ from ftsm_fast.realism import (
     run_seeds,
     spread_table,
 )
-from ftsm_fast.scenarios import SCENARIOS, run_settings
+from ftsm_fast.scenarios import SCENARIOS, run_settings, sample_count
 from ftsm_fast.spec import SpecError, check_table, read_toml
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
@@ -55,6 +56,8 @@ INTEGER_OPTIONS = ("delay", "failure_joint")
 #: Defaults of the optional fields (a campaign's runs are 5 s at 1 kHz unless it says).
 DEFAULTS = dict(model="arm3", plant=None, seed=0, duration=5.0, rate=1000.0, substeps=1)
 MAX_RUNS = 10_000_000
+#: The fewest samples per run a campaign accepts (its metrics are over the second half).
+MIN_SAMPLES = 10
 #: Target seconds of compute per task (Dask's own cost per task is 0.2–1 ms).
 TASK_SECONDS = 2.0
 #: The number of worst runs listed per controller and level.
@@ -89,6 +92,7 @@ class Campaign:
     levels: tuple[float, ...]   # the swept values ((nan,) without a sweep)
     gains: dict                 # controller → gain overrides
     track: dict                 # amp, omega, home of scenario track
+    model_sha256: str = ""      # of the model's manifest.json: a rebuilt model is another one
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -139,6 +143,8 @@ def _positive(source: str, field: str, value) -> float:
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign spec (TOML); every error names the file and the field."""
     path = Path(path)
+    if path.is_dir():
+        raise CampaignError(f"{path}: is a folder, not a campaign spec (a .toml file)")
     if not path.is_file():
         raise CampaignError(f"{path}: no such campaign spec")
     return campaign_from_dict(read_toml(path, "a campaign spec"), str(path))
@@ -174,6 +180,11 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
         settings = run_settings(d["rate"], d["substeps"], d["duration"])
     except ValueError as exc:
         raise CampaignError(f"{source}: {exc}") from None
+    samples = sample_count(settings["duration"], settings["rate"])
+    if samples < MIN_SAMPLES:
+        raise CampaignError(f"{source}: fields 'duration' and 'rate': {samples} samples per run;"
+                            f" a run's metrics (RMS error over its second half) need at least"
+                            f" {MIN_SAMPLES}")
     success = _positive(source, "success_rms", d["success_rms"])
     reach = _positive(source, "reach_tol", d.get("reach_tol", success))
     unc = d.get("uncertainty", {})
@@ -210,6 +221,13 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
                 for v in raw) or len(set(raw)) != len(raw):
             raise CampaignError(f"{source}: table [sweep]: field 'levels' must be a non-empty"
                                 f" list of distinct finite numbers, got {raw!r}")
+        if key in INTEGER_OPTIONS and any(float(v) != int(v) for v in raw):
+            raise CampaignError(f"{source}: table [sweep]: field 'levels' of {sweep_field}"
+                                f" must be integers, got {raw!r}")
+        given = d.get(table, {})
+        if isinstance(given, dict) and key in given:
+            raise CampaignError(f"{source}: table [{table}]: field '{key}' is swept by [sweep];"
+                                " give it in one place only")
         levels = tuple(float(v) for v in raw)
     campaign = Campaign(
         model=d["model"], scenario=scenario, plant=d["plant"], controllers=tuple(ctrls),
@@ -220,6 +238,7 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
     # the model's side: everything a task would meet, checked once here
     try:
         model = load_model(campaign.model)
+        campaign = dataclasses.replace(campaign, model_sha256=manifest_sha256(model))
         sc = scenario_for(model, scenario, campaign.track or None)
         for c in campaign.controllers:
             scenario_gains(model, c, sc, campaign.gains.get(c))
@@ -228,7 +247,8 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
             where = f"{source}: level {i + 1} ({_level_text(campaign, i)})"
             try:
                 _plant_table(model, u, where)
-                sensors, _, _ = split_realism(model, sc, r, campaign.duration, campaign.plant)
+                sensors, _, _ = split_realism(model, sc, r, campaign.duration, campaign.plant,
+                                              campaign.rate)
                 realism(model, **sensors)
             except RealismError as exc:
                 raise CampaignError(f"{where}: {exc}") from None
@@ -237,6 +257,13 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
             raise
         raise CampaignError(f"{source}: {exc}") from None
     return campaign
+
+
+def manifest_sha256(model) -> str:
+    """The hash of a loaded model's manifest.json (which hashes every generated file)."""
+    import hashlib
+
+    return hashlib.sha256((model.folder / "manifest.json").read_bytes()).hexdigest()
 
 
 def _level_text(c: Campaign, level: int) -> str:
@@ -273,7 +300,7 @@ def draw_plants(c: Campaign, level: int, runs: range) -> tuple[np.ndarray, np.nd
     table, dist, payload = _plant_table(model, unc, "[uncertainty]")
     params, seeds = [], []
     for i in runs:
-        rng, noise_seed = run_seeds(c.seed, level, i)
+        rng, noise_seed = run_seeds(c.seed, i)
         params.append(draw_parameters(model, table, dist, rng, payload))
         seeds.append(noise_seed)
     return np.array(params).reshape(len(runs), len(model.param_names)), \
@@ -361,33 +388,32 @@ def _batch_name(ci: int, level: int, start: int, stop: int) -> str:
     return f"c{ci:03d}-l{level:03d}-r{start:09d}-{stop:09d}.parquet"
 
 
-def _done_runs(batches: Path) -> dict[tuple[int, int], set[int]]:
-    """Runs already written, by (controller index, level index)."""
-    done: dict[tuple[int, int], set[int]] = {}
+def _done_runs(batches: Path) -> dict[tuple[int, int], list[tuple[int, int]]]:
+    """Runs already written, by (controller index, level index): sorted [start, stop) ranges
+    (ranges, not sets of runs: the client's memory does not grow with the campaign)."""
+    done: dict[tuple[int, int], list[tuple[int, int]]] = {}
     for f in batches.glob("c*-l*-r*-*.parquet"):
         ci, lv, start, stop = (int(x.lstrip("clr")) for x in f.stem.split("-"))
-        done.setdefault((ci, lv), set()).update(range(start, stop))
+        done.setdefault((ci, lv), []).append((start, stop))
+    for ranges in done.values():
+        ranges.sort()
     return done
 
 
-def _pending(c: Campaign, done: dict, batch: int) -> list[tuple[int, int, int, int]]:
-    """(controller, level, start, stop) of every batch still to run: the missing runs of each
-    (controller, level), in contiguous pieces of at most ``batch`` runs."""
-    tasks = []
+def _count(done: dict) -> int:
+    return sum(stop - start for ranges in done.values() for start, stop in ranges)
+
+
+def _pending(c: Campaign, done: dict, batch: int):
+    """(controller, level, start, stop) of every batch still to run, lazily: the gaps between
+    the written ranges of each (controller, level), in pieces of at most ``batch`` runs."""
     for ci in range(len(c.controllers)):
         for lv in range(len(c.levels)):
-            have = done.get((ci, lv), set())
-            i = 0
-            while i < c.runs:
-                if i in have:
-                    i += 1
-                    continue
-                j = i
-                while j < c.runs and j not in have and j - i < batch:
-                    j += 1
-                tasks.append((ci, lv, i, j))
-                i = j
-    return tasks
+            edge = 0
+            for start, stop in [*done.get((ci, lv), []), (c.runs, c.runs)]:
+                for i in range(edge, start, batch):
+                    yield ci, lv, i, min(i + batch, start)
+                edge = max(edge, stop)
 
 
 def _write_table(cols: dict, path: Path) -> None:
@@ -455,13 +481,17 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     spec_file = out / "spec.json"
     spec = c.to_dict()
     if spec_file.exists():
-        if json.loads(spec_file.read_text()) != json.loads(json.dumps(spec)):
-            raise CampaignError(f"{out} holds another campaign (its spec.json differs); give"
-                                " another --out or remove the folder")
+        before = read_spec(out)
+        now = json.loads(json.dumps(spec))
+        changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+        if changed:
+            raise CampaignError(f"{out} holds another campaign (its spec.json differs in"
+                                f" {', '.join(changed)}); give another --out or remove the"
+                                " folder")
     else:
         spec_file.write_text(json.dumps(spec, indent=1) + "\n")
     done = _done_runs(batches)
-    written = sum(len(v) for v in done.values())
+    written = _count(done)
     bar = Progress(c.total_runs, written, None if progress else open(os.devnull, "w"))
     t0 = time.perf_counter()
     timing = {"runs_executed": c.total_runs - written, "warm_workers_s": 0.0}
@@ -474,6 +504,20 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     # measured here, not part of summary.json: what this call cost
     summary["timing"] = dict(timing, execute_s=t1 - t0, finish_s=time.perf_counter() - t1)
     return summary
+
+
+#: Seconds to connect to a scheduler, and to wait for its first worker.
+CONNECT_TIMEOUT, WORKER_TIMEOUT = 10.0, 60.0
+
+
+def check_scheduler_address(address: str) -> None:
+    """A scheduler address must read PROTOCOL://HOST:PORT (tcp, tls), PORT in 1..65535."""
+    import re
+
+    m = re.fullmatch(r"(tcp|tls)://([^\s:/]+|\[[0-9a-fA-F:]+\]):(\d+)", address or "")
+    if not m or not 1 <= int(m.group(3)) <= 65535:
+        raise CampaignError(f"--scheduler {address!r}: expected tcp://HOST:PORT with PORT in"
+                            " 1..65535 (the address 'dask scheduler' prints)")
 
 
 def _max_rss_mib() -> float:
@@ -492,10 +536,15 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
              timing) -> None:
     from distributed import Client, LocalCluster, as_completed
 
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
     _warm_numba(c)  # the client compiles first: the workers then only read the cache
     t0 = time.perf_counter()
     _simulate(c, 0, c.controllers[0], range(1))
     per_run = time.perf_counter() - t0
+    # the workers get the model's folder as an absolute path: they may run elsewhere
+    spec = dict(spec, model=str(_model(c.model).folder.resolve())) \
+        if not _model(c.model).builtin else spec
     cluster = None
     if scheduler is None:
         workers = workers or os.cpu_count() or 1
@@ -504,16 +553,28 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.ERROR)
     try:
-        with Client(cluster if cluster is not None else scheduler) as client:
+        try:
+            client = Client(cluster if cluster is not None else scheduler,
+                            timeout=CONNECT_TIMEOUT)
+        except OSError as exc:
+            raise CampaignError(f"--scheduler {scheduler}: cannot connect"
+                                f" ({str(exc).splitlines()[0]})") from None
+        with client:
+            try:
+                client.wait_for_workers(1, timeout=WORKER_TIMEOUT)
+            except TimeoutError:
+                raise CampaignError(f"--scheduler {scheduler}: no worker joined within"
+                                    f" {WORKER_TIMEOUT:g} s (start one: dask worker"
+                                    f" {scheduler})") from None
             t0 = time.perf_counter()
             # every worker loads the compiled loop once, now (one at a time per machine)
             client.run(_warm_worker, spec)
             timing["warm_workers_s"] = time.perf_counter() - t0
             slots = max(sum(client.nthreads().values()), 1)
-            todo = c.total_runs - sum(len(v) for v in done.values())
+            todo = c.total_runs - _count(done)
             batch = batch_size or max(1, min(math.ceil(TASK_SECONDS / max(per_run, 1e-6)),
                                              math.ceil(todo / (4 * slots))))
-            tasks = iter(_pending(c, done, batch))
+            tasks = _pending(c, done, batch)
             pending = as_completed()
             keys = {}
 
@@ -555,7 +616,10 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # at 0 and n successes the interval ends exactly at 0 or 1 (rounding would miss it)
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (min(lo, p), max(hi, p))
 
 
 def read_runs(out: str | Path):
@@ -567,9 +631,8 @@ def read_runs(out: str | Path):
     if not files:
         raise CampaignError(f"{out}: no finished batches")
     table = pa.concat_tables([pq.read_table(f) for f in files])
-    order = sorted(range(table.num_rows), key=lambda r: (
-        table["controller"][r].as_py(), table["level_index"][r].as_py(), table["run"][r].as_py()))
-    return table.take(order)
+    return table.sort_by([("controller", "ascending"), ("level_index", "ascending"),
+                          ("run", "ascending")])
 
 
 def finish(c: Campaign, out: Path) -> dict:
@@ -656,13 +719,51 @@ def summary_markdown(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def replay_settings(out: str | Path, run_id: str) -> tuple[Campaign, str, int, np.ndarray, dict]:
-    """(campaign, controller, level, plant parameters (P,), realism options with the run's
-    noise seed) of run ``run_id`` = ``CONTROLLER/LEVEL/RUN`` of the campaign in ``out``."""
+def read_spec(out: str | Path) -> dict:
+    """The campaign spec.json of folder ``out``, or a CampaignError naming the file."""
     spec_file = Path(out) / "spec.json"
     if not spec_file.is_file():
         raise CampaignError(f"{out}: no campaign here (no spec.json)")
-    c = Campaign.from_dict(json.loads(spec_file.read_text()))
+    try:
+        spec = json.loads(spec_file.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CampaignError(f"{spec_file}: not a campaign's spec.json ({exc})") from None
+    fields = {f.name for f in dataclasses.fields(Campaign)}
+    if not isinstance(spec, dict) or set(spec) != fields:
+        missing = sorted(fields - set(spec)) if isinstance(spec, dict) else sorted(fields)
+        raise CampaignError(f"{spec_file}: not a campaign's spec.json (fields missing:"
+                            f" {', '.join(missing) or 'none'}; written by another version?)")
+    return spec
+
+
+def trajectory_row(c: Campaign, run) -> dict:
+    """The campaign table's metrics of a replayed run (:class:`ftsm_fast.experiments.Run`),
+    computed from its recorded trajectory as the compiled loop accumulates them."""
+    tr = run.traj
+    e = tr.q[:, run.ref_idx] - tr.q_ref
+    k = np.arange(len(tr.t))
+    late = 2 * k >= len(k) - 1  # the second half: t_k >= t_end / 2
+    rms_joint = np.sqrt(np.mean(e[late] ** 2, axis=0))
+    rms = float(np.sqrt(np.mean(rms_joint ** 2)))
+    bad = np.nonzero(~(np.abs(e).max(axis=1) < c.reach_tol))[0]
+    t_reach = 0.0 if bad.size == 0 else (math.nan if bad[-1] == len(k) - 1
+                                         else float((bad[-1] + 1) / c.rate))
+    row = {"success": rms < c.success_rms, "rms_error": rms}
+    row.update({f"rms_error_q{j + 1}": float(v) for j, v in zip(run.ref_idx, rms_joint,
+                                                                strict=True)})
+    row.update(max_abs_u=float(np.abs(tr.u).max()), t_reach=_finite(t_reach),
+               u_total_variation=float(np.abs(np.diff(tr.u, axis=0)).sum()))
+    return row
+
+
+def replay_settings(out: str | Path, run_id: str) -> tuple[Campaign, str, int, np.ndarray, dict]:
+    """(campaign, controller, level, plant parameters (P,), realism options with the run's
+    noise seed) of run ``run_id`` = ``CONTROLLER/LEVEL/RUN`` of the campaign in ``out``."""
+    c = Campaign.from_dict(read_spec(out))
+    model = _model(c.model)
+    if manifest_sha256(model) != c.model_sha256:
+        raise CampaignError(f"{out}: model {c.model} is not the one the campaign ran (its"
+                            " manifest.json changed: rebuilt or another folder)")
     parts = run_id.split("/")
     if len(parts) != 3 or parts[0] not in c.controllers or not all(
             p.isdigit() for p in parts[1:]):

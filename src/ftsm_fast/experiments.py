@@ -20,6 +20,7 @@ from ftsm_fast.scenarios import (
     fits,
     initial_state,
     run_settings,
+    sample_count,
     track,
     unknown_scenario,
 )
@@ -64,7 +65,8 @@ def scenario_for(model: Model, name: str, track_options: dict | None = None) -> 
 FAILURE_OPTIONS = ("failure_joint", "failure_time", "detection_delay")
 
 
-def failure_plan(model: Model, sc: Scenario, options: dict, duration: float) -> FailurePlan | None:
+def failure_plan(model: Model, sc: Scenario, options: dict, duration: float,
+                 rate: float) -> FailurePlan | None:
     """The actuator failure that ``options`` (``failure_joint`` (1-based), ``failure_time``
     (s), ``detection_delay`` (s, default 0)) describe for scenario ``sc``, or None.
 
@@ -93,6 +95,11 @@ def failure_plan(model: Model, sc: Scenario, options: dict, duration: float) -> 
             raise RealismError(f"{label} = {value!r} must be a time in"
                                f" {'(' if label == 'failure_time' else '['}{low:g},"
                                f" {high:g}) s (the run lasts {high:g} s)")
+    samples = sample_count(duration, rate)
+    if math.ceil((t_f + delay) * rate - 1e-9) > samples - 1:
+        raise RealismError(f"failure_time + detection_delay = {t_f + delay:g} s: the controller"
+                           f" would take over at or after the last of the run's {samples}"
+                           f" samples ({duration:g} s at {rate:g} Hz)")
     if "step_full" not in model.controllers:
         raise RealismError(f"model {model.name} has no fully actuated law step_full (rebuild"
                            " it with python -m codegen build)")
@@ -108,12 +115,12 @@ def failure_plan(model: Model, sc: Scenario, options: dict, duration: float) -> 
 
 
 def split_realism(model: Model, sc: Scenario, realism: dict | None, duration: float,
-                   plant: str | None):
+                  plant: str | None, rate: float):
     """(sensor/actuator options, failure plan, plant) of a run's realism options; with a
     failure the default plant is the locked one (a brake) or the free one (none)."""
     options = dict(realism or {})
     plan = failure_plan(model, sc, {k: options.pop(k) for k in FAILURE_OPTIONS
-                                    if k in options}, duration)
+                                    if k in options}, duration, rate)
     if plant is None:
         plant = sc.plant if plan is None else ("locked" if plan.brake else "free")
     return options, plan, plant
@@ -211,7 +218,7 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     settings = run_settings(rate, substeps, duration)
     real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
-                                               plant)
+                                              plant, settings["rate"])
     scale = dict(plant_scale or {})
     nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
     for key, factor in scale.items():
@@ -297,7 +304,7 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     settings = run_settings(rate, substeps, duration)
     real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
-                                               plant)
+                                              plant, settings["rate"])
     real_options.pop("seed", None)  # each run's own: ``seeds``
     sizes = [len(a) for a in (plant_params, q0) if a is not None] + ([runs] if runs else [])
     if not sizes or len(set(sizes)) != 1 or sizes[0] < 1:

@@ -131,7 +131,8 @@ def campaign_figures(summary: dict, table, out: Path) -> list[str]:
         p = np.array([g["success_rate"] for g in rows])
         lo = np.array([g["wilson95"][0] for g in rows])
         hi = np.array([g["wilson95"][1] for g in rows])
-        ax.errorbar(x, p, yerr=[p - lo, hi - p], marker="o", capsize=3, label=ctrl)
+        ax.errorbar(x, p, yerr=[np.maximum(p - lo, 0.0), np.maximum(hi - p, 0.0)], marker="o",
+                    capsize=3, label=ctrl)
     ax.set_xlabel(spec["sweep_field"] if swept else "(no sweep)")
     ax.set_ylabel("success rate (95 % Wilson interval)")
     ax.set_ylim(-0.03, 1.03)

@@ -4,7 +4,7 @@ nominal model (the controller keeps the nominal parameters).
 Sensors and actuators become a :class:`ftsm_fast.closed_loop.Realism` through
 :func:`realism`; :func:`draw_parameters` draws a plant's parameter vector for one run from its
 relative spreads, with an optional payload at the tip; :func:`run_seeds` derives every random
-stream of a run from (seed, level, run) alone.
+stream of a run from (seed, run) alone.
 """
 
 from __future__ import annotations
@@ -152,11 +152,12 @@ def spread_table(model: Model, spreads: Mapping[str, float], distribution: str,
     return table
 
 
-def run_seeds(seed: int, level: int, run: int) -> tuple[np.random.Generator, int]:
-    """(generator of run ``run``'s plant draw, its noise seed), from (seed, level, run) only:
-    the same for every controller (the controllers meet the same plants and noise), every
-    worker count and batch size."""
-    plant_seq, noise_seq = np.random.SeedSequence([seed, level, run]).spawn(2)
+def run_seeds(seed: int, run: int) -> tuple[np.random.Generator, int]:
+    """(generator of run ``run``'s plant draw, its noise seed), from (seed, run) only: the same
+    for every controller and every sweep level (common random numbers: the controllers, and the
+    levels of a sweep, meet the same draws, scaled by each level's spreads), every worker count
+    and batch size."""
+    plant_seq, noise_seq = np.random.SeedSequence([seed, run]).spawn(2)
     return np.random.default_rng(plant_seq), int(noise_seq.generate_state(1, np.uint32)[0])
 
 
@@ -164,9 +165,9 @@ def draw_parameters(model: Model, table: Mapping[str, float], distribution: str,
                     rng: np.random.Generator, payload: float = 0.0) -> np.ndarray:
     """One plant's parameter vector (P,): each parameter p of ``table`` scaled by
     1 + spread·ν (ν uniform on [−1, 1], or standard normal truncated at ±NORMAL_CUTOFF), in the
-    order of ``model.param_names``, then a payload of mass uniform on [0, ``payload``] kg at the
-    tip (:func:`add_payload`). The draws are made for every parameter in that order, so a
-    parameter's draw does not depend on which others vary."""
+    order of ``model.param_names``, then a payload of mass ``payload``·w (w uniform on [0, 1])
+    at the tip (:func:`add_payload`). Every ν and w is drawn whatever varies, so a run's draws
+    are the same at every spread and payload: only their scale changes."""
     params = model.params.copy()
     for i, p in enumerate(model.param_names):
         if distribution == "uniform":
@@ -177,7 +178,7 @@ def draw_parameters(model: Model, table: Mapping[str, float], distribution: str,
                 nu = rng.standard_normal()
         if p in table:
             params[i] *= 1.0 + table[p] * nu
-    mass = rng.uniform(0.0, payload) if payload > 0 else 0.0
+    mass = payload * rng.uniform(0.0, 1.0)
     return add_payload(model, params, mass) if mass > 0 else params
 
 
