@@ -132,6 +132,21 @@ def post_failure_state(sc: Scenario, c0: np.ndarray, n: int) -> np.ndarray:
     return c0 if sc.free else np.concatenate([np.array(sc.delta0, float), np.zeros(n)])
 
 
+def _prepare(name, model, controller, switching, plant, rate, substeps, duration,
+             track_options, realism):
+    """What every run of scenario ``name`` needs first: (model, scenario, controller, run
+    settings, sensor/actuator options, failure plan, plant), each validated."""
+    if switching not in SWITCHING:
+        raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
+    ctrl_model = load_model(model)
+    sc = scenario_for(ctrl_model, name, track_options)
+    controller = controller or ("step_free" if sc.free else SWITCHING[switching])
+    settings = run_settings(rate, substeps, duration)
+    real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
+                                              plant, settings["rate"])
+    return ctrl_model, sc, controller, settings, real_options, plan, plant
+
+
 def scenario_gains(model: Model, controller: str, sc: Scenario,
                    overrides: dict | None = None) -> tuple[np.ndarray, dict]:
     """(gain vector, gains by name) of ``controller`` on scenario ``sc``: the registry's
@@ -211,14 +226,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     Run
         The trajectory (``run.traj``: t (N,), q, qd (N, m), u (N, n), diag, state) and settings.
     """
-    if switching not in SWITCHING:
-        raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
-    ctrl_model = load_model(model)
-    sc = scenario_for(ctrl_model, name, track_options)
-    controller = controller or ("step_free" if sc.free else SWITCHING[switching])
-    settings = run_settings(rate, substeps, duration)
-    real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
-                                              plant, settings["rate"])
+    ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
+        name, model, controller, switching, plant, rate, substeps, duration, track_options,
+        realism)
     scale = dict(plant_scale or {})
     nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
     for key, factor in scale.items():
@@ -297,14 +307,9 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
     reach_tol : float, optional
         Tolerance of the reaching time, rad (default :data:`ftsm_fast.sim.REACH_TOL`).
     """
-    if switching not in SWITCHING:
-        raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
-    ctrl_model = load_model(model)
-    sc = scenario_for(ctrl_model, name, track_options)
-    controller = controller or ("step_free" if sc.free else SWITCHING[switching])
-    settings = run_settings(rate, substeps, duration)
-    real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
-                                              plant, settings["rate"])
+    ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
+        name, model, controller, switching, plant, rate, substeps, duration, track_options,
+        realism)
     real_options.pop("seed", None)  # each run's own: ``seeds``
     sizes = [len(a) for a in (plant_params, q0) if a is not None] + ([runs] if runs else [])
     if not sizes or len(set(sizes)) != 1 or sizes[0] < 1:
