@@ -154,56 +154,27 @@ def reference(t, ref, qr, qdr, qddr):
     """q_d = amp sin(ω t + phase) + offset, q̇_d and q̈_d at t: the one definition of every
     scenario's reference (ref: (4, R), rows amp, ω, phase, offset; outputs (R,))."""
     for i in range(ref.shape[1]):
-        arg = ref[1, i] * t + ref[2, i]
-        s = np.sin(arg)
-        qr[i] = ref[0, i] * s + ref[3, i]
-        qdr[i] = ref[0, i] * ref[1, i] * np.cos(arg)
-        qddr[i] = -ref[0, i] * ref[1, i] * ref[1, i] * s
+        qr[i], qdr[i], qddr[i] = reference_at(ref[0, i], ref[1, i], ref[2, i], ref[3, i], t)
+
+
+@njit(cache=True)
+def reference_at(amp, omega, phase, offset, t):
+    """(q_d, q̇_d, q̈_d) of one joint at t (scalars: what the loop calls, see :func:`run`)."""
+    arg = omega * t + phase
+    s = np.sin(arg)
+    return amp * s + offset, amp * omega * np.cos(arg), -amp * omega * omega * s
 
 
 @njit(cache=True)
 def load(tau, t):
     """τ1(t) = tau[0] cos(tau[1] t) + tau[2]."""
-    return tau[0] * np.cos(tau[1] * t) + tau[2]
+    return load_at(tau[0], tau[1], tau[2], t)
 
 
-# inlined into the loop: a call passes a dozen arrays and costs ~6 % of a sample (measured)
-@njit(cache=True, inline="always")
-def accel(dyn, plant, is_active, q, qd, u_a, tau1, qdd, work):
-    """Joint accelerations (m) of ``plant`` for the held active torques u_a (n).
-
-    dyn = ((mass_matrix,), (bias,), (forward_dynamics,)); work = (torque, qd_used, bflat, nb,
-    baa, rhs) is caller-owned scratch.
-    """
-    mass_matrix, bias, forward_dynamics = dyn[0][0], dyn[1][0], dyn[2][0]
-    torque, qd_used, bflat, nb, baa, rhs = work
-    active, params = plant.active, plant.params
-    m, n = q.shape[0], active.shape[0]
-    fs, fd = params[plant.i_fs], params[plant.i_fd]
-    for i in range(m):
-        qd_used[i] = qd[i] if (plant.kind == FREE or is_active[i]) else 0.0
-        # friction f_d q̇ + f_s sgn(q̇) and the load τ1 on every joint (eq. 69), moved right
-        torque[i] = -(fd * qd_used[i] + fs * np.sign(qd_used[i]) + tau1)
-    for j in range(n):
-        torque[active[j]] += u_a[j]
-    if plant.kind == LOCKED:
-        mass_matrix(q, params, bflat)
-        bias(q, qd_used, params, nb)
-        for a in range(n):
-            rhs[a] = torque[active[a]] - nb[active[a]]
-            for b in range(n):
-                baa[a, b] = bflat[active[a] * m + active[b]]
-        solve_spd_inplace(baa, rhs, n)
-        for i in range(m):
-            qdd[i] = 0.0
-        for a in range(n):
-            qdd[active[a]] = rhs[a]
-        return
-    forward_dynamics(q, qd_used, torque, params, qdd)
-    if plant.kind == PAPER:
-        for i in range(m):
-            if not is_active[i]:
-                qdd[i] = 0.0
+@njit(cache=True)
+def load_at(amp, omega, offset, t):
+    """τ1(t) = amp cos(ω t) + offset (scalars: what the loop calls, see :func:`run`)."""
+    return amp * np.cos(omega * t) + offset
 
 
 #: Layout of a run's metrics vector (``run(..., met)``): stop reason, samples done, last fault
@@ -255,36 +226,61 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
 
     step = (controller kernel, fully actuated kernel (any step kernel without a failure));
     dyn = ((mass_matrix,), (bias,), (forward_dynamics,)). All scratch is allocated once here;
-    the per-sample path creates no arrays or views. ``rec.u``, ``rec.u_cmd`` and the metrics
-    hold the torques of the run's plant's active joints; ``rec.diag`` and ``rec.state`` the
-    run's controller's (before it takes over: zero diagnostics, its initial state).
+    the per-sample path creates no arrays or views.
+
+    Plant (the joint accelerations for the torques held): friction f_d q̇ + f_s sgn(q̇) and the
+    load τ1 on every joint (eq. 69) with q̇_p := 0 for a held or locked joint, then q̈ =
+    B⁻¹(torque − n) (``paper``: q̈_p := 0), or for ``locked`` B_aa q̈_a = (torque − n)_a.
+    Written out here, not in helpers: every array that reaches a Numba helper or is read from a
+    tuple inside the loop costs a reference-count round trip (~10–17 ns each, measured), which
+    was two thirds of the plant's time; the arrays are therefore taken out of the tuples once.
+
+    ``rec.u``, ``rec.u_cmd`` and the metrics hold the torques of the run's plant's active
+    joints; ``rec.diag`` and ``rec.state`` the run's controller's (before it takes over: zero
+    diagnostics, its initial state).
     """
     ctrl, ctrl_full = step[0], step[1]
+    mass_matrix, bias, forward_dynamics = dyn[0][0], dyn[1][0], dyn[2][0]
     every = rec.every
     m = x0.shape[0] // 2
-    n = plant.active.shape[0]
-    nref = control.ref.shape[1]
+    # the run's plant and the arm before a failure (kind free, every joint driven)
+    active, params, kind = plant.active, plant.params, plant.kind
+    n = active.shape[0]
+    fs, fdc = params[plant.i_fs], params[plant.i_fd]
+    tau_amp, tau_w, tau_off = plant.tau[0], plant.tau[1], plant.tau[2]
+    params_b = fail.plant.params
+    fs_b, fdc_b = params_b[fail.plant.i_fs], params_b[fail.plant.i_fd]
+    tau_amp_b, tau_w_b, tau_off_b = fail.plant.tau[0], fail.plant.tau[1], fail.plant.tau[2]
+    # the controller
+    gains, params_c, ref, ref_idx, state0 = control.gains, control.params, control.ref, \
+        control.ref_idx, control.state0
+    nref = ref.shape[1]
+    full = fail.control
+    gains_f, params_f, ref_f, ref_idx_f = full.gains, full.params, full.ref, full.ref_idx
+    u_limit = real.u_limit
+    rec_t, rec_q, rec_qd, rec_y, rec_q_ref = rec.t, rec.q, rec.qd, rec.y, rec.q_ref
+    rec_u_cmd, rec_u, rec_diag, rec_state, rec_fault = rec.u_cmd, rec.u, rec.diag, rec.state, \
+        rec.fault
+    x_end = rec.x_end
+    k_fail, k_switch = fail.k_fail, fail.k_switch
     is_active = np.zeros(m, dtype=np.bool_)
     for j in range(n):
-        is_active[plant.active[j]] = True
-    all_active = np.ones(m, dtype=np.bool_)
+        is_active[active[j]] = True
     q, qd = x0[:m].copy(), x0[m:].copy()
+    # RK4 stage inputs (qs, qds), derivatives kq[s] = q̇ and ka[s] = q̈ of stage s
     qs, qds = np.zeros(m), np.zeros(m)
-    # RK4 stages: velocity parts kq*, acceleration parts ka*
-    kq1, kq2, kq3, kq4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
-    ka1, ka2, ka3, ka4 = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
-    work = (np.zeros(m), np.zeros(m), np.zeros(m * m), np.zeros(m), np.zeros((n, n)),
-            np.zeros(n))
+    kq, ka = np.zeros((4, m)), np.zeros((4, m))
+    torque, qd_used, acc = np.zeros(m), np.zeros(m), np.zeros(m)
+    bflat, nb, baa, rhs = np.zeros(m * m), np.zeros(m), np.zeros((n, n)), np.zeros(n)
     # measurements of the last delay + 1 samples (two at least: the backward difference)
     ybuf = np.zeros((max(real.delay + 1, 2), 2 * m))
     yq, yqd = np.zeros(m), np.zeros(m)
-    c = control.state0.copy()
-    c_next = control.state0.copy()
+    c = state0.copy()
+    c_next = state0.copy()
     qr, qdr, qddr, e0 = np.zeros(nref), np.zeros(nref), np.zeros(nref), np.zeros(nref)
     # the fully actuated law (used before k_switch only)
-    full = fail.control
     c_full, c_full_next = full.state0.copy(), full.state0.copy()
-    nfull = full.ref.shape[1]
+    nfull = ref_f.shape[1]
     qr_f, qdr_f, qddr_f, e0_f = np.zeros(nfull), np.zeros(nfull), np.zeros(nfull), \
         np.zeros(nfull)
     u_full = np.zeros(nfull)
@@ -294,7 +290,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     u_joint = np.zeros(m)    # actuators' torque per joint (after limit and lag)
     u = np.zeros(n)          # the active joints' torques, held over the sample
     u_prev = np.zeros(n)
-    diag = np.zeros(rec.diag.shape[1])
+    diag = np.zeros(rec_diag.shape[1])
     fault = np.zeros(1, dtype=np.int64)
     h = dt / substeps
     lag_gain = 1.0 - np.exp(-dt / real.lag) if real.lag > 0.0 else 1.0
@@ -307,11 +303,12 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     k_bad = -1
     for k in range(nsteps):
         t = k * dt
-        if k == fail.k_fail and k > 0 and fail.brake:
+        if k == k_fail and k > 0 and fail.brake:
             for i in range(m):
                 if not is_active[i]:
                     qd[i] = 0.0  # the brake locks the failed joint: its velocity stops
-        reference(t, control.ref, qr, qdr, qddr)
+        for i in range(nref):
+            qr[i], qdr[i], qddr[i] = reference_at(ref[0, i], ref[1, i], ref[2, i], ref[3, i], t)
         if ideal_sensors:
             for i in range(m):
                 yq[i] = q[i]
@@ -321,44 +318,45 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
             for i in range(m):
                 yq[i] = ybuf[r_y, i]
                 yqd[i] = ybuf[r_y, m + i]
-        if k < fail.k_switch:
-            reference(t, full.ref, qr_f, qdr_f, qddr_f)
+        if k < k_switch:
+            reference(t, ref_f, qr_f, qdr_f, qddr_f)
             if k == 0:
                 for i in range(nfull):
-                    e0_f[i] = yq[full.ref_idx[i]] - qr_f[i]
-            ctrl_full(t, yq, yqd, c_full, qr_f, qdr_f, qddr_f, e0_f, full.gains, full.params,
-                      dt, u_full, c_full_next, diag_full, fault)
-            c_full[:] = c_full_next
+                    e0_f[i] = yq[ref_idx_f[i]] - qr_f[i]
+            ctrl_full(t, yq, yqd, c_full, qr_f, qdr_f, qddr_f, e0_f, gains_f, params_f, dt,
+                      u_full, c_full_next, diag_full, fault)
+            for i in range(c_full.shape[0]):
+                c_full[i] = c_full_next[i]
             for i in range(m):
                 cmd[i] = u_full[i]
         else:
-            if k == fail.k_switch:
+            if k == k_switch:
                 # e(0) = y_q − q_d at the controller's first sample (eqs. 29, 54), and after a
                 # failure z(0) = q̇_a + δ(0) measured then (braked laws: state [z, δ_prev])
                 for i in range(nref):
-                    e0[i] = yq[control.ref_idx[i]] - qr[i]
+                    e0[i] = yq[ref_idx[i]] - qr[i]
                 if k > 0 and c.shape[0] == 2 * n:
                     for a in range(n):
-                        c[a] = control.state0[a] + yqd[plant.active[a]]
-            ctrl(t - fail.k_switch * dt, yq, yqd, c, qr, qdr, qddr, e0, control.gains,
-                 control.params, dt, u_ctrl, c_next, diag, fault)
+                        c[a] = state0[a] + yqd[active[a]]
+            ctrl(t - k_switch * dt, yq, yqd, c, qr, qdr, qddr, e0, gains, params_c, dt, u_ctrl,
+                 c_next, diag, fault)
             for i in range(m):
                 cmd[i] = 0.0
             for a in range(n):
-                cmd[plant.active[a]] = u_ctrl[a]
+                cmd[active[a]] = u_ctrl[a]
         for i in range(m):
-            lim = real.u_limit[i]
+            lim = u_limit[i]
             target = min(max(cmd[i], -lim), lim)
             # without lag the torque is the saturated command itself (bit for bit)
             u_joint[i] = target if lag_gain == 1.0 else \
                 u_joint[i] + lag_gain * (target - u_joint[i])
         for a in range(n):
-            u[a] = u_joint[plant.active[a]]
+            u[a] = u_joint[active[a]]
         met[MET_SAMPLES] = k + 1
         met[MET_FAULT] = fault[0]
         e_max = 0.0
         for i in range(nref):
-            e = q[control.ref_idx[i]] - qr[i]
+            e = q[ref_idx[i]] - qr[i]
             e_max = max(e_max, abs(e))
             if 2 * k >= nsteps - 1:  # the second half: t_k >= t_end / 2
                 met[MET_FIXED + i] += e * e
@@ -373,59 +371,87 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
             u_prev[a] = u[a]
         if k % every == 0 or fault[0] != 0:
             r = k // every
-            rec.t[r] = t
-            rec.q[r, :] = q
-            rec.qd[r, :] = qd
-            rec.y[r, :m] = yq
-            rec.y[r, m:] = yqd
-            rec.q_ref[r, :] = qr
+            rec_t[r] = t
+            for i in range(m):
+                rec_q[r, i] = q[i]
+                rec_qd[r, i] = qd[i]
+                rec_y[r, i] = yq[i]
+                rec_y[r, m + i] = yqd[i]
+            for i in range(nref):
+                rec_q_ref[r, i] = qr[i]
             for a in range(n):
-                rec.u_cmd[r, a] = cmd[plant.active[a]]
-            rec.u[r, :] = u
-            rec.diag[r, :] = diag
-            rec.state[r, :] = c
-            rec.fault[r] = fault[0]
+                rec_u_cmd[r, a] = cmd[active[a]]
+                rec_u[r, a] = u[a]
+            for i in range(diag.shape[0]):
+                rec_diag[r, i] = diag[i]
+            for i in range(c.shape[0]):
+                rec_state[r, i] = c[i]
+            rec_fault[r] = fault[0]
         if fault[0] != 0:
             _finish(met, n_late, nref, CONTROLLER_FAULT, k_bad, nsteps, dt)
             return k, CONTROLLER_FAULT
-        if k >= fail.k_switch:
-            c[:] = c_next
+        if k >= k_switch:
+            for i in range(c.shape[0]):
+                c[i] = c_next[i]
         # RK4 over the sample; before the failure the fully actuated arm, every joint driven
-        # (one copy of the integrator, and its scratch as plain locals: both measurably faster)
-        before = k < fail.k_fail
-        pl = fail.plant if before else plant
-        act = all_active if before else is_active
-        ua = u_joint if before else u
+        before = k < k_fail
+        kind_s = FREE if before else kind
+        params_s = params_b if before else params
+        fs_s, fdc_s = (fs_b, fdc_b) if before else (fs, fdc)
+        amp_s, w_s, off_s = (tau_amp_b, tau_w_b, tau_off_b) if before else \
+            (tau_amp, tau_w, tau_off)
+        tau1 = 0.0
         for j in range(substeps):
             ts = t + j * h
-            # τ1 at the RK4 stage times
-            tau_a, tau_b = load(pl.tau, ts), load(pl.tau, ts + 0.5 * h)
-            tau_c = load(pl.tau, ts + h)
-            kq1[:] = qd
-            accel(dyn, pl, act, q, qd, ua, tau_a, ka1, work)
+            for s in range(4):
+                # stage s at (q, q̇) + step · (derivatives of stage s − 1), time ts + offset
+                if s == 0:
+                    for i in range(m):
+                        qs[i] = q[i]
+                        qds[i] = qd[i]
+                    tau1 = load_at(amp_s, w_s, off_s, ts)
+                else:
+                    step_s = h if s == 3 else 0.5 * h
+                    for i in range(m):
+                        qs[i] = q[i] + step_s * kq[s - 1, i]
+                        qds[i] = qd[i] + step_s * ka[s - 1, i]
+                    if s != 2:
+                        tau1 = load_at(amp_s, w_s, off_s, ts + step_s)
+                for i in range(m):
+                    kq[s, i] = qds[i]
+                    qd_used[i] = qds[i] if (kind_s == FREE or is_active[i]) else 0.0
+                    # friction and the load moved to the right-hand side, then the torques
+                    torque[i] = -(fdc_s * qd_used[i] + fs_s * np.sign(qd_used[i]) + tau1)
+                if before:
+                    for i in range(m):
+                        torque[i] += u_joint[i]
+                else:
+                    for a in range(n):
+                        torque[active[a]] += u[a]
+                if kind_s == LOCKED:
+                    mass_matrix(qs, params_s, bflat)
+                    bias(qs, qd_used, params_s, nb)
+                    for a in range(n):
+                        rhs[a] = torque[active[a]] - nb[active[a]]
+                        for b in range(n):
+                            baa[a, b] = bflat[active[a] * m + active[b]]
+                    solve_spd_inplace(baa, rhs, n)
+                    for i in range(m):
+                        ka[s, i] = 0.0
+                    for a in range(n):
+                        ka[s, active[a]] = rhs[a]
+                else:
+                    forward_dynamics(qs, qd_used, torque, params_s, acc)
+                    for i in range(m):
+                        ka[s, i] = 0.0 if (kind_s == PAPER and not is_active[i]) else acc[i]
             for i in range(m):
-                qs[i] = q[i] + 0.5 * h * kq1[i]
-                qds[i] = qd[i] + 0.5 * h * ka1[i]
-            kq2[:] = qds
-            accel(dyn, pl, act, qs, qds, ua, tau_b, ka2, work)
-            for i in range(m):
-                qs[i] = q[i] + 0.5 * h * kq2[i]
-                qds[i] = qd[i] + 0.5 * h * ka2[i]
-            kq3[:] = qds
-            accel(dyn, pl, act, qs, qds, ua, tau_b, ka3, work)
-            for i in range(m):
-                qs[i] = q[i] + h * kq3[i]
-                qds[i] = qd[i] + h * ka3[i]
-            kq4[:] = qds
-            accel(dyn, pl, act, qs, qds, ua, tau_c, ka4, work)
-            for i in range(m):
-                q[i] += h / 6.0 * (kq1[i] + 2.0 * kq2[i] + 2.0 * kq3[i] + kq4[i])
-                qd[i] += h / 6.0 * (ka1[i] + 2.0 * ka2[i] + 2.0 * ka3[i] + ka4[i])
+                q[i] += h / 6.0 * (kq[0, i] + 2.0 * kq[1, i] + 2.0 * kq[2, i] + kq[3, i])
+                qd[i] += h / 6.0 * (ka[0, i] + 2.0 * ka[1, i] + 2.0 * ka[2, i] + ka[3, i])
         for i in range(m):
-            rec.x_end[i] = q[i]
-            rec.x_end[m + i] = qd[i]
+            x_end[i] = q[i]
+            x_end[m + i] = qd[i]
         for i in range(2 * m):
-            if not (abs(rec.x_end[i]) < DIVERGENCE_LIMIT):  # also catches NaN
+            if not (abs(x_end[i]) < DIVERGENCE_LIMIT):  # also catches NaN
                 _finish(met, n_late, nref, DIVERGED, nsteps - 1, nsteps, dt)
                 return k + 1, DIVERGED
     _finish(met, n_late, nref, DONE, k_bad, nsteps, dt)
