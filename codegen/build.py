@@ -28,6 +28,7 @@ from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
 from codegen.emit.numba_backend import arguments
 from codegen.kernels import RCOND_MIN, KernelBuilder
+from codegen.lumping import LUMP_KERNEL, SUFFIX
 from codegen.model import derive_any
 from ftsm_fast.chain import ChainSpec
 from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
@@ -173,8 +174,23 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
             }
             for p in programs
         },
+        "lumped": lumped_section(programs, spec),
         "files": file_hashes(folder),
     }
+
+
+def lumped_section(programs, spec) -> dict:
+    """The lumped vector: its size, each entry as an expression of the parameter names, and
+    the twin of every kernel that reads ``params`` (:mod:`codegen.lumping`)."""
+    import sympy as sp
+
+    by_name = {p.kernel.name: p.kernel for p in programs}
+    lump = by_name[LUMP_KERNEL]
+    (_, params), = lump.inputs
+    names = {s: sp.Symbol(n) for s, n in zip(params, spec.param_names, strict=True)}
+    (_, entries), = lump.outputs
+    return {"size": len(entries), "entries": [str(e.xreplace(names)) for e in entries],
+            "twins": {name: name + SUFFIX for name in by_name if name + SUFFIX in by_name}}
 
 
 def _joints(spec) -> list[dict]:

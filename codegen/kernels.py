@@ -420,7 +420,11 @@ class KernelBuilder:
         return self.braked_step_kernel(ctrl)
 
     def all_kernels(self) -> list[Kernel]:
+        """Every kernel of the model: dynamics, observer, the registry's steps, then the lumped
+        vector's kernel and each kernel's lumped twin (:mod:`codegen.lumping`)."""
+        from codegen.lumping import lump
+
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
         out += [self.step_kernel(ctrl) for ctrl in controllers_for(tuple(self.passive))]
-        return out
+        return out + lump(out, self.params)

@@ -34,6 +34,8 @@ def buffers(model, kernel: str) -> list:
             out.append(np.zeros(a["size"], dtype=np.int64))
         elif a["name"] == "params":
             out.append(model.params.copy())
+        elif a["name"] == "lumped":
+            out.append(model.lumped.copy())
         else:
             out.append(np.full(a["size"], 0.3))
     return out
@@ -52,7 +54,7 @@ def test_every_kernel_refuses_every_array_of_the_wrong_length(model, delta):
         a = model.arguments(kernel)[i]
         big = np.full(a["size"] + 8, SENTINEL, dtype=args[i].dtype)
         args[i] = big[: a["size"] + delta]  # a view into a larger buffer: overruns would show
-        is_step = kernel in model.controllers
+        is_step = any(x["kind"] == "fault" for x in model.arguments(kernel))  # and its twin
         if is_step:
             getattr(fn_of, kernel)(*args)
             fault = args[-1]

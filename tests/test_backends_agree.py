@@ -63,10 +63,12 @@ def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
                     assert close(v, ref[k], tol), (model.backend, k)
 
 
-def run_numba_step(model, x):
-    k = model.kernels
-    u, state_next, diag, fault = model.output_buffers("step")
-    k.step(*[x[name] for name in STEP_INPUTS], u, state_next, diag, fault)
+def run_numba_step(model, x, lumped: bool = False):
+    """The Numba ``step`` (``lumped``: its twin, fed ``model.lump(x["params"])``) on ``x``."""
+    name = model.lumped_twin("step") if lumped else "step"
+    u, state_next, diag, fault = model.output_buffers(name)
+    args = [model.lump(x[k]) if lumped and k == "params" else x[k] for k in STEP_INPUTS]
+    getattr(model.kernels, name)(*args, u, state_next, diag, fault)
     return dict(u=u, state_next=state_next, diag=diag, fault=int(fault[0]))
 
 

@@ -20,9 +20,12 @@ def bound(request):
     return model, model.py_call("step")
 
 
-def _write(step, x: dict) -> None:
+def _write(model, step, x: dict) -> None:
     for key in STEP_INPUTS:
-        getattr(step, key)[:] = x[key]
+        if key == "params":
+            step.lumped[:] = model.lump(x[key])
+        else:
+            getattr(step, key)[:] = x[key]
 
 
 @pytest.mark.parametrize("bad", [None, "nan_q", "bad_gain"])
@@ -37,8 +40,8 @@ def test_py_call_equals_the_numba_step_bit_for_bit(bound, bad):
         elif bad == "bad_gain":
             x["gains"] = x["gains"].copy()
             x["gains"][0] = -1.0  # eps0 > 0 is required: fault 5
-        ref = run_numba_step(model, x)
-        _write(step, x)
+        ref = run_numba_step(model, x, lumped=True)
+        _write(model, step, x)
         assert step.run() is None
         assert step.fault[0] == ref["fault"] == {None: 0, "nan_q": 1, "bad_gain": 5}[bad]
         for key in ("u", "state_next", "diag"):

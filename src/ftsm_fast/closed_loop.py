@@ -224,9 +224,11 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     failure (``fail``, :class:`Failure`), the fully actuated arm and law come first. Returns
     (samples done, stop reason).
 
-    step = (controller kernel, fully actuated kernel (any step kernel without a failure));
-    dyn = ((mass_matrix,), (bias,), (forward_dynamics,)). All scratch is allocated once here;
-    the per-sample path creates no arrays or views.
+    step = (controller kernel, fully actuated kernel (any step kernel without a failure)) and
+    dyn = ((mass_matrix,), (bias,), (forward_dynamics,), (lumped,), size of the lumped vector):
+    the lumped twins (:mod:`codegen.lumping`), so the plant's and the controller's parameter
+    vectors are each lumped once, when the run starts. All scratch is allocated once here; the
+    per-sample path creates no arrays or views.
 
     Plant (the joint accelerations for the torques held): friction f_d q̇ + f_s sgn(q̇) and the
     load τ1 on every joint (eq. 69) with q̇_p := 0 for a held or locked joint, then q̈ =
@@ -240,7 +242,8 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     diagnostics, its initial state).
     """
     ctrl, ctrl_full = step[0], step[1]
-    mass_matrix, bias, forward_dynamics = dyn[0][0], dyn[1][0], dyn[2][0]
+    mass_matrix, bias, forward_dynamics, lump = dyn[0][0], dyn[1][0], dyn[2][0], dyn[3][0]
+    n_lumped = dyn[4]
     every = rec.every
     m = x0.shape[0] // 2
     # the run's plant and the arm before a failure (kind free, every joint driven)
@@ -250,13 +253,20 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     tau_amp, tau_w, tau_off = plant.tau[0], plant.tau[1], plant.tau[2]
     params_b = fail.plant.params
     fs_b, fdc_b = params_b[fail.plant.i_fs], params_b[fail.plant.i_fd]
+    # the lumped vectors of the plant (after and before a failure) and of both laws
+    lumped, lumped_b = np.zeros(n_lumped), np.zeros(n_lumped)
+    lump(params, lumped)
+    lump(params_b, lumped_b)
     tau_amp_b, tau_w_b, tau_off_b = fail.plant.tau[0], fail.plant.tau[1], fail.plant.tau[2]
     # the controller
     gains, params_c, ref, ref_idx, state0 = control.gains, control.params, control.ref, \
         control.ref_idx, control.state0
     nref = ref.shape[1]
     full = fail.control
-    gains_f, params_f, ref_f, ref_idx_f = full.gains, full.params, full.ref, full.ref_idx
+    gains_f, ref_f, ref_idx_f = full.gains, full.ref, full.ref_idx
+    lumped_c, lumped_f = np.zeros(n_lumped), np.zeros(n_lumped)
+    lump(params_c, lumped_c)
+    lump(full.params, lumped_f)
     u_limit = real.u_limit
     rec_t, rec_q, rec_qd, rec_y, rec_q_ref = rec.t, rec.q, rec.qd, rec.y, rec.q_ref
     rec_u_cmd, rec_u, rec_diag, rec_state, rec_fault = rec.u_cmd, rec.u, rec.diag, rec.state, \
@@ -323,7 +333,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
             if k == 0:
                 for i in range(nfull):
                     e0_f[i] = yq[ref_idx_f[i]] - qr_f[i]
-            ctrl_full(t, yq, yqd, c_full, qr_f, qdr_f, qddr_f, e0_f, gains_f, params_f, dt,
+            ctrl_full(t, yq, yqd, c_full, qr_f, qdr_f, qddr_f, e0_f, gains_f, lumped_f, dt,
                       u_full, c_full_next, diag_full, fault)
             for i in range(c_full.shape[0]):
                 c_full[i] = c_full_next[i]
@@ -338,7 +348,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                 if k > 0 and c.shape[0] == 2 * n:
                     for a in range(n):
                         c[a] = state0[a] + yqd[active[a]]
-            ctrl(t - k_switch * dt, yq, yqd, c, qr, qdr, qddr, e0, gains, params_c, dt, u_ctrl,
+            ctrl(t - k_switch * dt, yq, yqd, c, qr, qdr, qddr, e0, gains, lumped_c, dt, u_ctrl,
                  c_next, diag, fault)
             for i in range(m):
                 cmd[i] = 0.0
@@ -396,7 +406,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
         # RK4 over the sample; before the failure the fully actuated arm, every joint driven
         before = k < k_fail
         kind_s = FREE if before else kind
-        params_s = params_b if before else params
+        lumped_s = lumped_b if before else lumped
         fs_s, fdc_s = (fs_b, fdc_b) if before else (fs, fdc)
         amp_s, w_s, off_s = (tau_amp_b, tau_w_b, tau_off_b) if before else \
             (tau_amp, tau_w, tau_off)
@@ -429,8 +439,8 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                     for a in range(n):
                         torque[active[a]] += u[a]
                 if kind_s == LOCKED:
-                    mass_matrix(qs, params_s, bflat)
-                    bias(qs, qd_used, params_s, nb)
+                    mass_matrix(qs, lumped_s, bflat)
+                    bias(qs, qd_used, lumped_s, nb)
                     for a in range(n):
                         rhs[a] = torque[active[a]] - nb[active[a]]
                         for b in range(n):
@@ -441,7 +451,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                     for a in range(n):
                         ka[s, active[a]] = rhs[a]
                 else:
-                    forward_dynamics(qs, qd_used, torque, params_s, acc)
+                    forward_dynamics(qs, qd_used, torque, lumped_s, acc)
                     for i in range(m):
                         ka[s, i] = 0.0 if (kind_s == PAPER and not is_active[i]) else acc[i]
             for i in range(m):
@@ -505,11 +515,14 @@ def plant_code(kind: str) -> int:
 
 
 def kernels_for(model, controller: str, before: str | None = None):
-    """(step, dyn): the kernels :func:`run` calls, as Numba first-class functions; ``before``
-    is the fully actuated law of a failure run (default: ``controller`` again, never called)."""
+    """(step, dyn): the kernels :func:`run` calls, as Numba first-class functions (the lumped
+    twins); ``before`` is the fully actuated law of a failure run (default: ``controller``
+    again, never called)."""
     k = model.kernels
-    return ((getattr(k, controller), getattr(k, before or controller)),
-            ((k.mass_matrix,), (k.bias,), (k.forward_dynamics,)))
+    twin = model.lumped_twin
+    return ((getattr(k, twin(controller)), getattr(k, twin(before or controller))),
+            ((getattr(k, twin("mass_matrix")),), (getattr(k, twin("bias")),),
+             (getattr(k, twin("forward_dynamics")),), (k.lumped,), model.lumped.shape[0]))
 
 
 def no_failure(plant: Plant, control: Control) -> Failure:

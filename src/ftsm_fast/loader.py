@@ -316,13 +316,48 @@ class Model:
             return getattr(self.kernels, name)
         return CheckedFunction(self.casadi_function(name), args)
 
-    def py_call(self, kernel: str = "step"):
+    # -- lumped parameters ----------------------------------------------------------------------
+    def lumped_twin(self, kernel: str) -> str:
+        """The name of ``kernel``'s twin that reads the lumped vector in place of ``params``
+        (:meth:`lump`); a model built before lumped parameters existed is refused, naming it."""
+        self.arguments(kernel)  # an unknown kernel: its own error
+        if "lumped" not in self.manifest:
+            raise ModelError(f"model {self.name!r} ({self.folder}) has no lumped kernels (built"
+                             " by an older generator): rebuild it with `python -m codegen build`")
+        try:
+            return self.manifest["lumped"]["twins"][kernel]
+        except KeyError:
+            raise KeyError(f"kernel {kernel!r} of model {self.name!r} reads no parameters and"
+                           " has no lumped twin") from None
+
+    def lump(self, params=None) -> np.ndarray:
+        """The lumped vector of ``params`` (shape (P,); default: this model's), shape (L,):
+        the parameter-only part of every kernel, computed once and read by each twin
+        ``<kernel>_lumped`` in place of ``params``. Entry k is the expression
+        ``manifest["lumped"]["entries"][k]`` of the raw parameters."""
+        self.lumped_twin("f")
+        values = self.params if params is None else as_vector("params", params, len(
+            self.param_names))
+        out = np.empty(self.manifest["lumped"]["size"])
+        if self.backend == "numba":
+            self.kernels.lumped(values, out)
+        else:
+            out[:] = np.asarray(self.casadi_function("lumped")(values), dtype=np.float64).ravel()
+        return out
+
+    @cached_property
+    def lumped(self) -> np.ndarray:
+        """The lumped vector of :attr:`params` (see :meth:`lump`), shape (L,)."""
+        return self.lump()
+
+    def py_call(self, kernel: str = "step", lumped: bool = True):
         """Step kernel ``kernel`` as a :class:`ftsm_fast.pycall.PyStep`: packed buffers bound
         once, ``run()`` at almost the cost of the C step (compiled once with the system C
-        compiler; see :mod:`ftsm_fast.pycall`)."""
+        compiler; see :mod:`ftsm_fast.pycall`); by default its lumped twin, bound to
+        :attr:`lumped` (``lumped=False``: the raw step, bound to :attr:`params`)."""
         from ftsm_fast.pycall import PyStep
 
-        return PyStep(self, kernel)
+        return PyStep(self, kernel, lumped)
 
     @property
     def step_kernel(self):

@@ -99,27 +99,30 @@ class PyStep:
     inputs, outputs : ndarray
         The packed float64 buffers, in the kernel's argument order (``Model.arguments``):
         views of the extension's memory (they cannot be resized; writes go straight to C).
-    t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt : ndarray
-        Views of ``inputs`` (``t`` and ``dt`` have shape (1,)); ``params`` starts as the model's
-        parameters, ``gains`` as the registry's defaults.
+    t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, lumped, dt : ndarray
+        Views of ``inputs`` (``t`` and ``dt`` have shape (1,)); ``lumped`` (L,) starts as the
+        model's lumped vector (``Model.lumped``; for other parameters write
+        ``model.lump(params)`` into it), ``gains`` as the registry's defaults. Made with
+        ``lumped=False``, the raw step: ``params`` (P,) in place of ``lumped``.
     u, state_next, diag, fault : ndarray
         Views of ``outputs``; ``fault[0]`` is the fault code as a float (0.0: no fault).
     """
 
-    def __init__(self, model, kernel: str) -> None:
+    def __init__(self, model, kernel: str, lumped: bool = True) -> None:
         from ftsm_fast.gains import gain_vector
 
         if kernel not in model.controllers:
             raise KeyError(f"model {model.name!r} has no step kernel {kernel!r} (step kernels:"
                            f" {', '.join(model.controllers)})")
-        args = model.arguments(kernel)
+        compiled = model.lumped_twin(kernel) if lumped else kernel
+        args = model.arguments(compiled)
         ins = [a for a in args if a["kind"] in ("scalar", "in")]
         outs = [a for a in args if a["kind"] in ("out", "fault")]
-        self.kernel = kernel
-        self.run = _compile(model, kernel).Stepper()
+        self.kernel = compiled
+        self.run = _compile(model, compiled).Stepper()
         n_in, n_out = sum(a["size"] for a in ins), sum(a["size"] for a in outs)
         if (self.run.n_inputs, self.run.n_outputs) != (n_in, n_out):  # checked once, here
-            raise RuntimeError(f"{model.name}.{kernel}: the compiled step has"
+            raise RuntimeError(f"{model.name}.{compiled}: the compiled step has"
                                f" {self.run.n_inputs} + {self.run.n_outputs} entries, the"
                                f" manifest {n_in} + {n_out}")
         # views of the extension's own memory: they keep it alive and cannot be resized
@@ -130,5 +133,8 @@ class PyStep:
             for a in group:
                 setattr(self, a["name"], buffer[offset:offset + a["size"]])
                 offset += a["size"]
-        self.params[:] = model.params
+        if lumped:
+            self.lumped[:] = model.lumped
+        else:
+            self.params[:] = model.params
         self.gains[:] = gain_vector(model, kernel)

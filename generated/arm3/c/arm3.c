@@ -42,8 +42,29 @@ extern "C" {
 #define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f19 CASADI_PREFIX(f19)
 #define casadi_f2 CASADI_PREFIX(f2)
+#define casadi_f20 CASADI_PREFIX(f20)
+#define casadi_f21 CASADI_PREFIX(f21)
+#define casadi_f22 CASADI_PREFIX(f22)
+#define casadi_f23 CASADI_PREFIX(f23)
+#define casadi_f24 CASADI_PREFIX(f24)
+#define casadi_f25 CASADI_PREFIX(f25)
+#define casadi_f26 CASADI_PREFIX(f26)
+#define casadi_f27 CASADI_PREFIX(f27)
+#define casadi_f28 CASADI_PREFIX(f28)
+#define casadi_f29 CASADI_PREFIX(f29)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f30 CASADI_PREFIX(f30)
+#define casadi_f31 CASADI_PREFIX(f31)
+#define casadi_f32 CASADI_PREFIX(f32)
+#define casadi_f33 CASADI_PREFIX(f33)
+#define casadi_f34 CASADI_PREFIX(f34)
+#define casadi_f35 CASADI_PREFIX(f35)
+#define casadi_f36 CASADI_PREFIX(f36)
+#define casadi_f37 CASADI_PREFIX(f37)
+#define casadi_f38 CASADI_PREFIX(f38)
+#define casadi_f39 CASADI_PREFIX(f39)
 #define casadi_f4 CASADI_PREFIX(f4)
+#define casadi_f40 CASADI_PREFIX(f40)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
@@ -56,6 +77,7 @@ extern "C" {
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -135,6 +157,7 @@ static const casadi_int casadi_s8[3] = {10, 1, 1};
 static const casadi_int casadi_s9[3] = {11, 1, 1};
 static const casadi_int casadi_s10[3] = {5, 1, 1};
 static const casadi_int casadi_s11[3] = {19, 1, 1};
+static const casadi_int casadi_s12[3] = {20, 1, 1};
 
 /* arm3_mass_matrix:(q[3],params[24])->(out[9]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -12085,6 +12108,9836 @@ CASADI_SYMBOL_EXPORT int arm3_step_free_work(casadi_int *sz_arg, casadi_int* sz_
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_lumped:(params[24])->(out[20]) */
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26;
+  a00=arg[0]? arg[0][17] : 0;
+  a01=arg[0]? arg[0][16] : 0;
+  a02=arg[0]? arg[0][15] : 0;
+  a03=(a02*a02);
+  a03=(a01*a03);
+  a00=(a00+a03);
+  a03=arg[0]? arg[0][10] : 0;
+  a03=(a00+a03);
+  a04=arg[0]? arg[0][19] : 0;
+  a03=(a03+a04);
+  a05=arg[0]? arg[0][7] : 0;
+  a06=(a05*a05);
+  a07=(a06*a01);
+  a03=(a03+a07);
+  a07=arg[0]? arg[0][18] : 0;
+  a06=(a06*a07);
+  a03=(a03+a06);
+  a06=arg[0]? arg[0][9] : 0;
+  a08=arg[0]? arg[0][8] : 0;
+  a09=(a08*a08);
+  a09=(a06*a09);
+  a03=(a03+a09);
+  a09=arg[0]? arg[0][12] : 0;
+  a10=(a03+a09);
+  a11=arg[0]? arg[0][3] : 0;
+  a10=(a10+a11);
+  a11=arg[0]? arg[0][0] : 0;
+  a12=(a11*a11);
+  a13=arg[0]? arg[0][11] : 0;
+  a14=(a12*a13);
+  a10=(a10+a14);
+  a14=(a12*a01);
+  a10=(a10+a14);
+  a14=(a12*a07);
+  a10=(a10+a14);
+  a12=(a12*a06);
+  a10=(a10+a12);
+  a12=arg[0]? arg[0][2] : 0;
+  a14=arg[0]? arg[0][1] : 0;
+  a15=(a14*a14);
+  a15=(a12*a15);
+  a10=(a10+a15);
+  a15=arg[0]? arg[0][5] : 0;
+  a16=arg[0]? arg[0][6] : 0;
+  a16=(a16*a16);
+  a15=(a15*a16);
+  a10=(a10+a15);
+  if (res[0]!=0) res[0][0]=a10;
+  a10=2.;
+  a15=(a11*a01);
+  a16=(a15*a02);
+  a17=(a10*a16);
+  if (res[0]!=0) res[0][1]=a17;
+  a18=(a11*a06);
+  a19=(a18*a08);
+  a20=(a10*a19);
+  a21=(a15*a05);
+  a22=(a10*a21);
+  a20=(a20+a22);
+  a22=(a11*a07);
+  a23=(a22*a05);
+  a24=(a10*a23);
+  a20=(a20+a24);
+  if (res[0]!=0) res[0][2]=a20;
+  a02=(a02*a01);
+  a24=(a02*a05);
+  a10=(a10*a24);
+  if (res[0]!=0) res[0][3]=a10;
+  a25=arg[0]? arg[0][13] : 0;
+  a26=(a09*a25);
+  a26=(a03+a26);
+  if (res[0]!=0) res[0][4]=a26;
+  if (res[0]!=0) res[0][5]=a16;
+  a19=(a19+a21);
+  a19=(a19+a23);
+  if (res[0]!=0) res[0][6]=a19;
+  a23=arg[0]? arg[0][20] : 0;
+  a21=(a04*a23);
+  a21=(a00+a21);
+  if (res[0]!=0) res[0][7]=a21;
+  if (res[0]!=0) res[0][8]=a24;
+  a25=(a25*a25);
+  a09=(a09*a25);
+  a03=(a03+a09);
+  if (res[0]!=0) res[0][9]=a03;
+  a23=(a23*a23);
+  a04=(a04*a23);
+  a00=(a00+a04);
+  if (res[0]!=0) res[0][10]=a00;
+  a16=(-a16);
+  if (res[0]!=0) res[0][11]=a16;
+  a19=(-a19);
+  if (res[0]!=0) res[0][12]=a19;
+  a24=(-a24);
+  if (res[0]!=0) res[0][13]=a24;
+  a24=arg[0]? arg[0][21] : 0;
+  a18=(a18*a24);
+  a15=(a15*a24);
+  a18=(a18+a15);
+  a22=(a22*a24);
+  a18=(a18+a22);
+  a11=(a11*a13);
+  a11=(a11*a24);
+  a18=(a18+a11);
+  a14=(a14*a12);
+  a14=(a14*a24);
+  a18=(a18+a14);
+  if (res[0]!=0) res[0][14]=a18;
+  a02=(a02*a24);
+  if (res[0]!=0) res[0][15]=a02;
+  a05=(a24*a05);
+  a01=(a05*a01);
+  a05=(a05*a07);
+  a01=(a01+a05);
+  a24=(a24*a08);
+  a24=(a24*a06);
+  a01=(a01+a24);
+  if (res[0]!=0) res[0][16]=a01;
+  a17=(-a17);
+  if (res[0]!=0) res[0][17]=a17;
+  a20=(-a20);
+  if (res[0]!=0) res[0][18]=a20;
+  a10=(-a10);
+  if (res[0]!=0) res[0][19]=a10;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f20(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_lumped_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "params";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_mass_matrix_lumped:(q[3],lumped[20])->(out[9]) */
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[0]? arg[0][2] : 0;
+  a1=cos(a0);
+  a2=arg[1]? arg[1][3] : 0;
+  a2=(a1*a2);
+  a3=arg[1]? arg[1][0] : 0;
+  a3=(a2+a3);
+  a4=arg[0]? arg[0][1] : 0;
+  a5=cos(a4);
+  a6=arg[1]? arg[1][2] : 0;
+  a6=(a5*a6);
+  a3=(a3+a6);
+  a6=(a5*a1);
+  a4=sin(a4);
+  a0=sin(a0);
+  a4=(a4*a0);
+  a6=(a6-a4);
+  a4=arg[1]? arg[1][1] : 0;
+  a4=(a6*a4);
+  a3=(a3+a4);
+  if (res[0]!=0) res[0][0]=a3;
+  a3=arg[1]? arg[1][5] : 0;
+  a6=(a6*a3);
+  a3=(a2+a6);
+  a4=arg[1]? arg[1][4] : 0;
+  a3=(a3+a4);
+  a4=arg[1]? arg[1][6] : 0;
+  a5=(a5*a4);
+  a3=(a3+a5);
+  if (res[0]!=0) res[0][1]=a3;
+  a5=arg[1]? arg[1][7] : 0;
+  a4=arg[1]? arg[1][8] : 0;
+  a1=(a1*a4);
+  a5=(a5+a1);
+  a6=(a6+a5);
+  if (res[0]!=0) res[0][2]=a6;
+  if (res[0]!=0) res[0][3]=a3;
+  a3=arg[1]? arg[1][9] : 0;
+  a2=(a2+a3);
+  if (res[0]!=0) res[0][4]=a2;
+  if (res[0]!=0) res[0][5]=a5;
+  if (res[0]!=0) res[0][6]=a6;
+  if (res[0]!=0) res[0][7]=a5;
+  a5=arg[1]? arg[1][10] : 0;
+  if (res[0]!=0) res[0][8]=a5;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_mass_matrix_lumped_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_mass_matrix_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_mass_matrix_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_mass_matrix_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_mass_matrix_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_mass_matrix_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_mass_matrix_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_mass_matrix_inv_lumped:(q[3],lumped[20])->(out[9]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=1.;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[1]? arg[1][3] : 0;
+  a03=(a02*a03);
+  a04=arg[1]? arg[1][0] : 0;
+  a04=(a03+a04);
+  a05=arg[0]? arg[0][1] : 0;
+  a06=cos(a05);
+  a07=arg[1]? arg[1][2] : 0;
+  a07=(a06*a07);
+  a04=(a04+a07);
+  a07=(a06*a02);
+  a05=sin(a05);
+  a01=sin(a01);
+  a05=(a05*a01);
+  a07=(a07-a05);
+  a05=arg[1]? arg[1][1] : 0;
+  a05=(a07*a05);
+  a04=(a04+a05);
+  a05=(a00/a04);
+  a01=arg[1]? arg[1][5] : 0;
+  a07=(a07*a01);
+  a01=(a03+a07);
+  a08=arg[1]? arg[1][4] : 0;
+  a01=(a01+a08);
+  a08=arg[1]? arg[1][6] : 0;
+  a06=(a06*a08);
+  a01=(a01+a06);
+  a01=(a05*a01);
+  a06=arg[1]? arg[1][9] : 0;
+  a03=(a03+a06);
+  a06=(a01*a01);
+  a06=(a04*a06);
+  a03=(a03-a06);
+  a06=(a00/a03);
+  a08=(-a01);
+  a09=(a06*a08);
+  a10=arg[1]? arg[1][7] : 0;
+  a11=arg[1]? arg[1][8] : 0;
+  a02=(a02*a11);
+  a10=(a10+a02);
+  a07=(a07+a10);
+  a07=(a05*a07);
+  a02=(a01*a07);
+  a02=(a02*a04);
+  a10=(a10-a02);
+  a10=(a06*a10);
+  a02=arg[1]? arg[1][10] : 0;
+  a11=(a10*a10);
+  a03=(a03*a11);
+  a02=(a02-a03);
+  a03=(a07*a07);
+  a04=(a04*a03);
+  a02=(a02-a04);
+  a00=(a00/a02);
+  a02=(-a07);
+  a08=(a10*a08);
+  a02=(a02-a08);
+  a02=(a00*a02);
+  a08=(a10*a02);
+  a09=(a09-a08);
+  a01=(a01*a09);
+  a05=(a05-a01);
+  a07=(a07*a02);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][0]=a05;
+  if (res[0]!=0) res[0][1]=a09;
+  if (res[0]!=0) res[0][2]=a02;
+  if (res[0]!=0) res[0][3]=a09;
+  a09=(-a10);
+  a09=(a00*a09);
+  a10=(a10*a09);
+  a06=(a06-a10);
+  if (res[0]!=0) res[0][4]=a06;
+  if (res[0]!=0) res[0][5]=a09;
+  if (res[0]!=0) res[0][6]=a02;
+  if (res[0]!=0) res[0][7]=a09;
+  if (res[0]!=0) res[0][8]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f22(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_inv_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_inv_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_mass_matrix_inv_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_mass_matrix_inv_lumped_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_mass_matrix_inv_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_mass_matrix_inv_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_mass_matrix_inv_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_mass_matrix_inv_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_mass_matrix_inv_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_mass_matrix_inv_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_coriolis_lumped:(q[3],qd[3],lumped[20])->(out[9]) */
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
+  a00=arg[0]? arg[0][2] : 0;
+  a01=sin(a00);
+  a02=arg[2]? arg[2][13] : 0;
+  a02=(a01*a02);
+  a03=arg[1]? arg[1][2] : 0;
+  a04=(a02*a03);
+  a05=arg[0]? arg[0][1] : 0;
+  a06=cos(a05);
+  a06=(a06*a01);
+  a00=cos(a00);
+  a05=sin(a05);
+  a00=(a00*a05);
+  a06=(a06+a00);
+  a00=arg[2]? arg[2][11] : 0;
+  a00=(a06*a00);
+  a07=arg[1]? arg[1][1] : 0;
+  a08=(a00*a07);
+  a03=(a00*a03);
+  a08=(a08+a03);
+  a03=(a04+a08);
+  a09=arg[2]? arg[2][12] : 0;
+  a09=(a05*a09);
+  a10=(a09*a07);
+  a03=(a03+a10);
+  if (res[0]!=0) res[0][0]=a03;
+  a10=arg[1]? arg[1][0] : 0;
+  a00=(a00*a10);
+  a03=(a03+a00);
+  a09=(a09*a10);
+  a03=(a03+a09);
+  if (res[0]!=0) res[0][1]=a03;
+  a08=(a08+a00);
+  a00=(a02*a10);
+  a00=(a04+a00);
+  a02=(a02*a07);
+  a00=(a00+a02);
+  a08=(a08+a00);
+  if (res[0]!=0) res[0][2]=a08;
+  a08=arg[2]? arg[2][5] : 0;
+  a06=(a06*a08);
+  a06=(a06*a10);
+  a08=(a04+a06);
+  a02=arg[2]? arg[2][6] : 0;
+  a05=(a05*a02);
+  a05=(a05*a10);
+  a08=(a08+a05);
+  if (res[0]!=0) res[0][3]=a08;
+  if (res[0]!=0) res[0][4]=a04;
+  if (res[0]!=0) res[0][5]=a00;
+  a00=arg[2]? arg[2][8] : 0;
+  a01=(a01*a00);
+  a10=(a01*a10);
+  a01=(a01*a07);
+  a10=(a10+a01);
+  a06=(a10+a06);
+  if (res[0]!=0) res[0][6]=a06;
+  if (res[0]!=0) res[0][7]=a10;
+  a10=0.;
+  if (res[0]!=0) res[0][8]=a10;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f23(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_coriolis_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_coriolis_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_coriolis_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_coriolis_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_coriolis_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_coriolis_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_coriolis_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_coriolis_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_coriolis_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_coriolis_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_gravity_lumped:(q[3],lumped[20])->(out[3]) */
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=cos(a0);
+  a2=arg[0]? arg[0][1] : 0;
+  a3=cos(a2);
+  a4=(a1*a3);
+  a0=sin(a0);
+  a2=sin(a2);
+  a5=(a0*a2);
+  a4=(a4-a5);
+  a5=arg[0]? arg[0][2] : 0;
+  a6=cos(a5);
+  a6=(a4*a6);
+  a2=(a1*a2);
+  a3=(a3*a0);
+  a2=(a2+a3);
+  a5=sin(a5);
+  a2=(a2*a5);
+  a6=(a6-a2);
+  a2=arg[1]? arg[1][15] : 0;
+  a6=(a6*a2);
+  a2=arg[1]? arg[1][16] : 0;
+  a4=(a4*a2);
+  a4=(a6+a4);
+  a2=arg[1]? arg[1][14] : 0;
+  a1=(a1*a2);
+  a1=(a4+a1);
+  if (res[0]!=0) res[0][0]=a1;
+  if (res[0]!=0) res[0][1]=a4;
+  if (res[0]!=0) res[0][2]=a6;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f24(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_gravity_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_gravity_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_gravity_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_gravity_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_gravity_lumped_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_gravity_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_gravity_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_gravity_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_gravity_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_gravity_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_gravity_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_gravity_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_gravity_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_bias_lumped:(q[3],qd[3],lumped[20])->(out[3]) */
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a02=arg[0]? arg[0][1] : 0;
+  a03=cos(a02);
+  a04=(a01*a03);
+  a00=sin(a00);
+  a02=sin(a02);
+  a05=(a00*a02);
+  a04=(a04-a05);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=cos(a05);
+  a07=(a04*a06);
+  a08=(a01*a02);
+  a00=(a03*a00);
+  a08=(a08+a00);
+  a05=sin(a05);
+  a08=(a08*a05);
+  a07=(a07-a08);
+  a08=arg[2]? arg[2][15] : 0;
+  a07=(a07*a08);
+  a08=arg[2]? arg[2][19] : 0;
+  a08=(a05*a08);
+  a00=arg[1]? arg[1][2] : 0;
+  a08=(a08*a00);
+  a09=arg[1]? arg[1][0] : 0;
+  a10=(a08*a09);
+  a11=arg[1]? arg[1][1] : 0;
+  a08=(a08*a11);
+  a10=(a10+a08);
+  a08=arg[2]? arg[2][16] : 0;
+  a04=(a04*a08);
+  a10=(a10+a04);
+  a04=(a00*a00);
+  a08=(a04*a05);
+  a12=arg[2]? arg[2][13] : 0;
+  a08=(a08*a12);
+  a10=(a10+a08);
+  a08=(a07+a10);
+  a12=(a11*a11);
+  a03=(a03*a05);
+  a06=(a06*a02);
+  a03=(a03+a06);
+  a06=arg[2]? arg[2][11] : 0;
+  a06=(a03*a06);
+  a13=(a12*a06);
+  a08=(a08+a13);
+  a06=(a06*a04);
+  a08=(a08+a06);
+  a06=(a09*a11);
+  a04=arg[2]? arg[2][17] : 0;
+  a04=(a03*a04);
+  a13=(a06*a04);
+  a08=(a08+a13);
+  a04=(a04*a00);
+  a00=(a04*a09);
+  a08=(a08+a00);
+  a04=(a04*a11);
+  a08=(a08+a04);
+  a04=arg[2]? arg[2][14] : 0;
+  a01=(a01*a04);
+  a08=(a08+a01);
+  a01=(a12*a02);
+  a04=arg[2]? arg[2][12] : 0;
+  a01=(a01*a04);
+  a08=(a08+a01);
+  a01=(a06*a02);
+  a04=arg[2]? arg[2][18] : 0;
+  a01=(a01*a04);
+  a08=(a08+a01);
+  if (res[0]!=0) res[0][0]=a08;
+  a09=(a09*a09);
+  a03=(a09*a03);
+  a08=arg[2]? arg[2][5] : 0;
+  a03=(a03*a08);
+  a07=(a07+a03);
+  a10=(a07+a10);
+  a02=(a09*a02);
+  a03=arg[2]? arg[2][6] : 0;
+  a02=(a02*a03);
+  a10=(a10+a02);
+  if (res[0]!=0) res[0][1]=a10;
+  a10=arg[2]? arg[2][8] : 0;
+  a10=(a05*a10);
+  a12=(a12*a10);
+  a07=(a07+a12);
+  a10=(a10*a09);
+  a07=(a07+a10);
+  a06=(a06*a05);
+  a05=arg[2]? arg[2][3] : 0;
+  a06=(a06*a05);
+  a07=(a07+a06);
+  if (res[0]!=0) res[0][2]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f25(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_bias_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_bias_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_bias_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_bias_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_bias_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_bias_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_bias_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_bias_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_bias_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_bias_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_bias_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_bias_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_bias_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_f_lumped:(q[3],qd[3],lumped[20])->(out[3]) */
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  a00=1.;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[2]? arg[2][3] : 0;
+  a04=(a02*a03);
+  a05=arg[2]? arg[2][0] : 0;
+  a05=(a04+a05);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=arg[2]? arg[2][2] : 0;
+  a08=(a07*a08);
+  a05=(a05+a08);
+  a08=(a07*a02);
+  a06=sin(a06);
+  a01=sin(a01);
+  a09=(a06*a01);
+  a08=(a08-a09);
+  a09=arg[2]? arg[2][1] : 0;
+  a09=(a08*a09);
+  a05=(a05+a09);
+  a09=(a00/a05);
+  a10=arg[2]? arg[2][19] : 0;
+  a10=(a01*a10);
+  a11=arg[1]? arg[1][2] : 0;
+  a10=(a10*a11);
+  a12=arg[1]? arg[1][0] : 0;
+  a13=(a10*a12);
+  a14=arg[1]? arg[1][1] : 0;
+  a10=(a10*a14);
+  a13=(a13+a10);
+  a10=arg[0]? arg[0][0] : 0;
+  a15=cos(a10);
+  a16=(a15*a07);
+  a10=sin(a10);
+  a17=(a10*a06);
+  a16=(a16-a17);
+  a17=arg[2]? arg[2][16] : 0;
+  a17=(a16*a17);
+  a13=(a13+a17);
+  a17=(a11*a11);
+  a18=(a17*a01);
+  a19=arg[2]? arg[2][13] : 0;
+  a18=(a18*a19);
+  a13=(a13+a18);
+  a16=(a16*a02);
+  a18=(a15*a06);
+  a10=(a07*a10);
+  a18=(a18+a10);
+  a18=(a18*a01);
+  a16=(a16-a18);
+  a18=arg[2]? arg[2][15] : 0;
+  a16=(a16*a18);
+  a18=(a13+a16);
+  a10=(a07*a01);
+  a19=(a02*a06);
+  a10=(a10+a19);
+  a19=arg[2]? arg[2][17] : 0;
+  a19=(a10*a19);
+  a20=(a12*a14);
+  a21=(a19*a20);
+  a18=(a18+a21);
+  a19=(a19*a11);
+  a11=(a19*a12);
+  a18=(a18+a11);
+  a19=(a19*a14);
+  a18=(a18+a19);
+  a14=(a14*a14);
+  a19=arg[2]? arg[2][11] : 0;
+  a19=(a10*a19);
+  a11=(a14*a19);
+  a18=(a18+a11);
+  a19=(a19*a17);
+  a18=(a18+a19);
+  a19=arg[2]? arg[2][14] : 0;
+  a15=(a15*a19);
+  a18=(a18+a15);
+  a15=(a14*a06);
+  a19=arg[2]? arg[2][12] : 0;
+  a15=(a15*a19);
+  a18=(a18+a15);
+  a15=(a20*a06);
+  a19=arg[2]? arg[2][18] : 0;
+  a15=(a15*a19);
+  a18=(a18+a15);
+  a15=(a09*a18);
+  a19=arg[2]? arg[2][5] : 0;
+  a08=(a08*a19);
+  a17=(a04+a08);
+  a11=arg[2]? arg[2][4] : 0;
+  a17=(a17+a11);
+  a11=arg[2]? arg[2][6] : 0;
+  a07=(a07*a11);
+  a17=(a17+a07);
+  a17=(a09*a17);
+  a07=arg[2]? arg[2][9] : 0;
+  a04=(a04+a07);
+  a07=(a17*a17);
+  a07=(a05*a07);
+  a04=(a04-a07);
+  a00=(a00/a04);
+  a12=(a12*a12);
+  a10=(a12*a10);
+  a10=(a10*a19);
+  a16=(a16+a10);
+  a13=(a13+a16);
+  a06=(a12*a06);
+  a06=(a06*a11);
+  a13=(a13+a06);
+  a06=(a17*a18);
+  a13=(a13-a06);
+  a06=(a00*a13);
+  a11=arg[2]? arg[2][7] : 0;
+  a10=arg[2]? arg[2][8] : 0;
+  a02=(a02*a10);
+  a11=(a11+a02);
+  a08=(a08+a11);
+  a09=(a09*a08);
+  a08=(a17*a09);
+  a08=(a08*a05);
+  a11=(a11-a08);
+  a00=(a00*a11);
+  a10=(a01*a10);
+  a12=(a12*a10);
+  a16=(a16+a12);
+  a10=(a10*a14);
+  a16=(a16+a10);
+  a20=(a20*a01);
+  a20=(a20*a03);
+  a16=(a16+a20);
+  a18=(a09*a18);
+  a16=(a16-a18);
+  a13=(a00*a13);
+  a16=(a16-a13);
+  a13=arg[2]? arg[2][10] : 0;
+  a18=(a00*a00);
+  a04=(a04*a18);
+  a13=(a13-a04);
+  a04=(a09*a09);
+  a05=(a05*a04);
+  a13=(a13-a05);
+  a16=(a16/a13);
+  a00=(a00*a16);
+  a06=(a06-a00);
+  a17=(a17*a06);
+  a15=(a15-a17);
+  a09=(a09*a16);
+  a15=(a15-a09);
+  a15=(-a15);
+  if (res[0]!=0) res[0][0]=a15;
+  a06=(-a06);
+  if (res[0]!=0) res[0][1]=a06;
+  a16=(-a16);
+  if (res[0]!=0) res[0][2]=a16;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f26(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_f_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_f_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_f_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_f_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_f_lumped_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_f_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_f_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_f_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_f_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_f_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_f_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_f_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_f_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_forward_dynamics_lumped:(q[3],qd[3],u[3],lumped[20])->(out[3]) */
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
+  a00=1.;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[3]? arg[3][3] : 0;
+  a04=(a02*a03);
+  a05=arg[3]? arg[3][0] : 0;
+  a05=(a04+a05);
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=arg[3]? arg[3][2] : 0;
+  a08=(a07*a08);
+  a05=(a05+a08);
+  a08=(a07*a02);
+  a06=sin(a06);
+  a01=sin(a01);
+  a09=(a06*a01);
+  a08=(a08-a09);
+  a09=arg[3]? arg[3][1] : 0;
+  a09=(a08*a09);
+  a05=(a05+a09);
+  a09=(a00/a05);
+  a10=arg[2]? arg[2][0] : 0;
+  a11=arg[3]? arg[3][19] : 0;
+  a11=(a01*a11);
+  a12=arg[1]? arg[1][2] : 0;
+  a11=(a11*a12);
+  a13=arg[1]? arg[1][0] : 0;
+  a14=(a11*a13);
+  a15=arg[1]? arg[1][1] : 0;
+  a11=(a11*a15);
+  a14=(a14+a11);
+  a11=arg[0]? arg[0][0] : 0;
+  a16=cos(a11);
+  a17=(a16*a07);
+  a11=sin(a11);
+  a18=(a11*a06);
+  a17=(a17-a18);
+  a18=arg[3]? arg[3][16] : 0;
+  a18=(a17*a18);
+  a14=(a14+a18);
+  a18=(a12*a12);
+  a19=(a18*a01);
+  a20=arg[3]? arg[3][13] : 0;
+  a19=(a19*a20);
+  a14=(a14+a19);
+  a17=(a17*a02);
+  a19=(a16*a06);
+  a11=(a07*a11);
+  a19=(a19+a11);
+  a19=(a19*a01);
+  a17=(a17-a19);
+  a19=arg[3]? arg[3][15] : 0;
+  a17=(a17*a19);
+  a19=(a14+a17);
+  a11=(a07*a01);
+  a20=(a02*a06);
+  a11=(a11+a20);
+  a20=arg[3]? arg[3][17] : 0;
+  a20=(a11*a20);
+  a21=(a13*a15);
+  a22=(a20*a21);
+  a19=(a19+a22);
+  a20=(a20*a12);
+  a12=(a20*a13);
+  a19=(a19+a12);
+  a20=(a20*a15);
+  a19=(a19+a20);
+  a15=(a15*a15);
+  a20=arg[3]? arg[3][11] : 0;
+  a20=(a11*a20);
+  a12=(a15*a20);
+  a19=(a19+a12);
+  a20=(a20*a18);
+  a19=(a19+a20);
+  a20=arg[3]? arg[3][14] : 0;
+  a16=(a16*a20);
+  a19=(a19+a16);
+  a16=(a15*a06);
+  a20=arg[3]? arg[3][12] : 0;
+  a16=(a16*a20);
+  a19=(a19+a16);
+  a16=(a21*a06);
+  a20=arg[3]? arg[3][18] : 0;
+  a16=(a16*a20);
+  a19=(a19+a16);
+  a10=(a10-a19);
+  a19=(a09*a10);
+  a16=arg[3]? arg[3][5] : 0;
+  a08=(a08*a16);
+  a20=(a04+a08);
+  a18=arg[3]? arg[3][4] : 0;
+  a20=(a20+a18);
+  a18=arg[3]? arg[3][6] : 0;
+  a07=(a07*a18);
+  a20=(a20+a07);
+  a20=(a09*a20);
+  a07=arg[3]? arg[3][9] : 0;
+  a04=(a04+a07);
+  a07=(a20*a20);
+  a07=(a05*a07);
+  a04=(a04-a07);
+  a00=(a00/a04);
+  a07=arg[2]? arg[2][1] : 0;
+  a13=(a13*a13);
+  a11=(a13*a11);
+  a11=(a11*a16);
+  a17=(a17+a11);
+  a14=(a14+a17);
+  a06=(a13*a06);
+  a06=(a06*a18);
+  a14=(a14+a06);
+  a07=(a07-a14);
+  a14=(a20*a10);
+  a07=(a07-a14);
+  a14=(a00*a07);
+  a06=arg[3]? arg[3][7] : 0;
+  a18=arg[3]? arg[3][8] : 0;
+  a02=(a02*a18);
+  a06=(a06+a02);
+  a08=(a08+a06);
+  a09=(a09*a08);
+  a08=(a20*a09);
+  a08=(a08*a05);
+  a06=(a06-a08);
+  a00=(a00*a06);
+  a06=arg[2]? arg[2][2] : 0;
+  a18=(a01*a18);
+  a13=(a13*a18);
+  a17=(a17+a13);
+  a18=(a18*a15);
+  a17=(a17+a18);
+  a21=(a21*a01);
+  a21=(a21*a03);
+  a17=(a17+a21);
+  a06=(a06-a17);
+  a10=(a09*a10);
+  a06=(a06-a10);
+  a07=(a00*a07);
+  a06=(a06-a07);
+  a07=arg[3]? arg[3][10] : 0;
+  a10=(a00*a00);
+  a04=(a04*a10);
+  a07=(a07-a04);
+  a04=(a09*a09);
+  a05=(a05*a04);
+  a07=(a07-a05);
+  a06=(a06/a07);
+  a00=(a00*a06);
+  a14=(a14-a00);
+  a20=(a20*a14);
+  a19=(a19-a20);
+  a09=(a09*a06);
+  a19=(a19-a09);
+  if (res[0]!=0) res[0][0]=a19;
+  if (res[0]!=0) res[0][1]=a14;
+  if (res[0]!=0) res[0][2]=a06;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f27(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_forward_dynamics_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_forward_dynamics_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_forward_dynamics_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_forward_dynamics_lumped_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_forward_dynamics_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_forward_dynamics_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_forward_dynamics_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "u";
+    case 3: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_forward_dynamics_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_forward_dynamics_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_forward_dynamics_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_M0_lumped:(q[3],lumped[20])->(out[4]) */
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=1.;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[1]? arg[1][3] : 0;
+  a03=(a02*a03);
+  a04=arg[1]? arg[1][0] : 0;
+  a04=(a03+a04);
+  a05=arg[0]? arg[0][1] : 0;
+  a06=cos(a05);
+  a07=arg[1]? arg[1][2] : 0;
+  a07=(a06*a07);
+  a04=(a04+a07);
+  a07=(a06*a02);
+  a05=sin(a05);
+  a01=sin(a01);
+  a05=(a05*a01);
+  a07=(a07-a05);
+  a05=arg[1]? arg[1][1] : 0;
+  a05=(a07*a05);
+  a04=(a04+a05);
+  a05=(a00/a04);
+  a01=arg[1]? arg[1][5] : 0;
+  a07=(a07*a01);
+  a01=(a03+a07);
+  a08=arg[1]? arg[1][4] : 0;
+  a01=(a01+a08);
+  a08=arg[1]? arg[1][6] : 0;
+  a06=(a06*a08);
+  a01=(a01+a06);
+  a01=(a05*a01);
+  a06=arg[1]? arg[1][9] : 0;
+  a03=(a03+a06);
+  a06=(a01*a01);
+  a06=(a04*a06);
+  a03=(a03-a06);
+  a06=(a00/a03);
+  a08=(-a01);
+  a09=(a06*a08);
+  a10=arg[1]? arg[1][7] : 0;
+  a11=arg[1]? arg[1][8] : 0;
+  a02=(a02*a11);
+  a10=(a10+a02);
+  a07=(a07+a10);
+  a07=(a05*a07);
+  a02=(a01*a07);
+  a02=(a02*a04);
+  a10=(a10-a02);
+  a10=(a06*a10);
+  a02=arg[1]? arg[1][10] : 0;
+  a11=(a10*a10);
+  a03=(a03*a11);
+  a02=(a02-a03);
+  a03=(a07*a07);
+  a04=(a04*a03);
+  a02=(a02-a04);
+  a00=(a00/a02);
+  a02=(-a07);
+  a08=(a10*a08);
+  a02=(a02-a08);
+  a02=(a00*a02);
+  a08=(a10*a02);
+  a09=(a09-a08);
+  a01=(a01*a09);
+  a05=(a05-a01);
+  a07=(a07*a02);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][0]=a05;
+  if (res[0]!=0) res[0][1]=a09;
+  if (res[0]!=0) res[0][2]=a09;
+  a09=(-a10);
+  a00=(a00*a09);
+  a10=(a10*a00);
+  a06=(a06-a10);
+  if (res[0]!=0) res[0][3]=a06;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f28(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_M0_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_M0_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_M0_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_M0_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_M0_lumped_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_M0_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_M0_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_M0_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_M0_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_M0_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_M0_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_M0_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_M0_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_Mprime_lumped:(q[3],lumped[20])->(out[6]) */
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  a00=1.;
+  a01=arg[0]? arg[0][2] : 0;
+  a02=cos(a01);
+  a03=arg[1]? arg[1][3] : 0;
+  a03=(a02*a03);
+  a04=arg[1]? arg[1][0] : 0;
+  a04=(a03+a04);
+  a05=arg[0]? arg[0][1] : 0;
+  a06=cos(a05);
+  a07=arg[1]? arg[1][2] : 0;
+  a07=(a06*a07);
+  a04=(a04+a07);
+  a07=(a06*a02);
+  a05=sin(a05);
+  a01=sin(a01);
+  a05=(a05*a01);
+  a07=(a07-a05);
+  a05=arg[1]? arg[1][1] : 0;
+  a05=(a07*a05);
+  a04=(a04+a05);
+  a05=(a00/a04);
+  a01=arg[1]? arg[1][5] : 0;
+  a07=(a07*a01);
+  a01=(a03+a07);
+  a08=arg[1]? arg[1][4] : 0;
+  a01=(a01+a08);
+  a08=arg[1]? arg[1][6] : 0;
+  a06=(a06*a08);
+  a01=(a01+a06);
+  a01=(a05*a01);
+  a06=arg[1]? arg[1][9] : 0;
+  a03=(a03+a06);
+  a06=(a01*a01);
+  a06=(a04*a06);
+  a03=(a03-a06);
+  a06=(a00/a03);
+  a08=(-a01);
+  a09=(a06*a08);
+  a10=arg[1]? arg[1][7] : 0;
+  a11=arg[1]? arg[1][8] : 0;
+  a02=(a02*a11);
+  a10=(a10+a02);
+  a07=(a07+a10);
+  a07=(a05*a07);
+  a02=(a01*a07);
+  a02=(a02*a04);
+  a10=(a10-a02);
+  a10=(a06*a10);
+  a02=arg[1]? arg[1][10] : 0;
+  a11=(a10*a10);
+  a03=(a03*a11);
+  a02=(a02-a03);
+  a03=(a07*a07);
+  a04=(a04*a03);
+  a02=(a02-a04);
+  a00=(a00/a02);
+  a02=(-a07);
+  a08=(a10*a08);
+  a02=(a02-a08);
+  a02=(a00*a02);
+  a08=(a10*a02);
+  a09=(a09-a08);
+  a01=(a01*a09);
+  a05=(a05-a01);
+  a07=(a07*a02);
+  a05=(a05-a07);
+  if (res[0]!=0) res[0][0]=a05;
+  if (res[0]!=0) res[0][1]=a09;
+  if (res[0]!=0) res[0][2]=a09;
+  a09=(-a10);
+  a00=(a00*a09);
+  a10=(a10*a00);
+  a06=(a06-a10);
+  if (res[0]!=0) res[0][3]=a06;
+  if (res[0]!=0) res[0][4]=a02;
+  if (res[0]!=0) res[0][5]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f29(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_Mprime_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_Mprime_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_Mprime_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_Mprime_lumped_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_Mprime_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_Mprime_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_Mprime_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_Mprime_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_Mprime_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_Mprime_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_observer_lumped:(q[3],qd[3],z[2],u[2],gains[2],lumped[20],dt)->(z_next[2],Dhat[2],delta[2]) */
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27;
+  a00=arg[2]? arg[2][0] : 0;
+  a01=arg[6]? arg[6][0] : 0;
+  a02=arg[1]? arg[1][0] : 0;
+  a03=(a00-a02);
+  a04=arg[4]? arg[4][0] : 0;
+  a05=(a03*a04);
+  a06=arg[4]? arg[4][1] : 0;
+  a07=casadi_sign(a03);
+  a07=(a06*a07);
+  a05=(a05+a07);
+  a05=(-a05);
+  a07=1.;
+  a08=arg[0]? arg[0][2] : 0;
+  a09=cos(a08);
+  a10=arg[5]? arg[5][3] : 0;
+  a11=(a09*a10);
+  a12=arg[5]? arg[5][0] : 0;
+  a12=(a11+a12);
+  a13=arg[0]? arg[0][1] : 0;
+  a14=cos(a13);
+  a15=arg[5]? arg[5][2] : 0;
+  a15=(a14*a15);
+  a12=(a12+a15);
+  a15=(a14*a09);
+  a13=sin(a13);
+  a08=sin(a08);
+  a16=(a13*a08);
+  a15=(a15-a16);
+  a16=arg[5]? arg[5][1] : 0;
+  a16=(a15*a16);
+  a12=(a12+a16);
+  a16=(a07/a12);
+  a17=arg[5]? arg[5][19] : 0;
+  a17=(a08*a17);
+  a18=arg[1]? arg[1][2] : 0;
+  a17=(a17*a18);
+  a19=(a17*a02);
+  a20=arg[1]? arg[1][1] : 0;
+  a17=(a17*a20);
+  a19=(a19+a17);
+  a17=arg[0]? arg[0][0] : 0;
+  a21=cos(a17);
+  a22=(a21*a14);
+  a17=sin(a17);
+  a23=(a17*a13);
+  a22=(a22-a23);
+  a23=arg[5]? arg[5][16] : 0;
+  a23=(a22*a23);
+  a19=(a19+a23);
+  a23=(a18*a18);
+  a24=(a23*a08);
+  a25=arg[5]? arg[5][13] : 0;
+  a24=(a24*a25);
+  a19=(a19+a24);
+  a22=(a22*a09);
+  a24=(a21*a13);
+  a17=(a14*a17);
+  a24=(a24+a17);
+  a24=(a24*a08);
+  a22=(a22-a24);
+  a24=arg[5]? arg[5][15] : 0;
+  a22=(a22*a24);
+  a24=(a19+a22);
+  a17=(a14*a08);
+  a25=(a09*a13);
+  a17=(a17+a25);
+  a25=arg[5]? arg[5][17] : 0;
+  a25=(a17*a25);
+  a26=(a02*a20);
+  a27=(a25*a26);
+  a24=(a24+a27);
+  a25=(a25*a18);
+  a18=(a25*a02);
+  a24=(a24+a18);
+  a25=(a25*a20);
+  a24=(a24+a25);
+  a25=(a20*a20);
+  a18=arg[5]? arg[5][11] : 0;
+  a18=(a17*a18);
+  a27=(a25*a18);
+  a24=(a24+a27);
+  a18=(a18*a23);
+  a24=(a24+a18);
+  a18=arg[5]? arg[5][14] : 0;
+  a21=(a21*a18);
+  a24=(a24+a21);
+  a21=(a25*a13);
+  a18=arg[5]? arg[5][12] : 0;
+  a21=(a21*a18);
+  a24=(a24+a21);
+  a21=(a26*a13);
+  a18=arg[5]? arg[5][18] : 0;
+  a21=(a21*a18);
+  a24=(a24+a21);
+  a21=(a16*a24);
+  a18=arg[5]? arg[5][5] : 0;
+  a15=(a15*a18);
+  a23=(a11+a15);
+  a27=arg[5]? arg[5][4] : 0;
+  a23=(a23+a27);
+  a27=arg[5]? arg[5][6] : 0;
+  a14=(a14*a27);
+  a23=(a23+a14);
+  a23=(a16*a23);
+  a14=arg[5]? arg[5][9] : 0;
+  a11=(a11+a14);
+  a14=(a23*a23);
+  a14=(a12*a14);
+  a11=(a11-a14);
+  a14=(a07/a11);
+  a02=(a02*a02);
+  a17=(a02*a17);
+  a17=(a17*a18);
+  a22=(a22+a17);
+  a19=(a19+a22);
+  a13=(a02*a13);
+  a13=(a13*a27);
+  a19=(a19+a13);
+  a13=(a23*a24);
+  a19=(a19-a13);
+  a13=(a14*a19);
+  a27=arg[5]? arg[5][7] : 0;
+  a17=arg[5]? arg[5][8] : 0;
+  a09=(a09*a17);
+  a27=(a27+a09);
+  a15=(a15+a27);
+  a15=(a16*a15);
+  a09=(a23*a15);
+  a09=(a09*a12);
+  a27=(a27-a09);
+  a27=(a14*a27);
+  a09=arg[5]? arg[5][10] : 0;
+  a18=(a27*a27);
+  a11=(a11*a18);
+  a09=(a09-a11);
+  a11=(a15*a15);
+  a12=(a12*a11);
+  a09=(a09-a12);
+  a07=(a07/a09);
+  a17=(a08*a17);
+  a02=(a02*a17);
+  a22=(a22+a02);
+  a17=(a17*a25);
+  a22=(a22+a17);
+  a26=(a26*a08);
+  a26=(a26*a10);
+  a22=(a22+a26);
+  a24=(a15*a24);
+  a22=(a22-a24);
+  a19=(a27*a19);
+  a22=(a22-a19);
+  a22=(a07*a22);
+  a19=(a27*a22);
+  a13=(a13-a19);
+  a19=(a23*a13);
+  a21=(a21-a19);
+  a22=(a15*a22);
+  a21=(a21-a22);
+  a21=(a05-a21);
+  a22=(-a23);
+  a19=(a14*a22);
+  a24=(-a15);
+  a22=(a27*a22);
+  a24=(a24-a22);
+  a24=(a07*a24);
+  a22=(a27*a24);
+  a19=(a19-a22);
+  a23=(a23*a19);
+  a16=(a16-a23);
+  a15=(a15*a24);
+  a16=(a16-a15);
+  a15=arg[3]? arg[3][0] : 0;
+  a16=(a16*a15);
+  a21=(a21+a16);
+  a16=arg[3]? arg[3][1] : 0;
+  a24=(a19*a16);
+  a21=(a21+a24);
+  a21=(a01*a21);
+  a00=(a00+a21);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[2]? arg[2][1] : 0;
+  a20=(a00-a20);
+  a04=(a20*a04);
+  a21=casadi_sign(a20);
+  a06=(a06*a21);
+  a04=(a04+a06);
+  a04=(-a04);
+  a13=(a04-a13);
+  a19=(a19*a15);
+  a13=(a13+a19);
+  a19=(-a27);
+  a07=(a07*a19);
+  a27=(a27*a07);
+  a14=(a14-a27);
+  a14=(a14*a16);
+  a13=(a13+a14);
+  a01=(a01*a13);
+  a00=(a00+a01);
+  if (res[0]!=0) res[0][1]=a00;
+  if (res[1]!=0) res[1][0]=a05;
+  if (res[1]!=0) res[1][1]=a04;
+  if (res[2]!=0) res[2][0]=a03;
+  if (res[2]!=0) res[2][1]=a20;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f30(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_observer_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_observer_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_observer_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_observer_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_observer_lumped_n_in(void) { return 7;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_observer_lumped_n_out(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_observer_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_observer_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "z";
+    case 3: return "u";
+    case 4: return "gains";
+    case 5: return "lumped";
+    case 6: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_observer_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "z_next";
+    case 1: return "Dhat";
+    case 2: return "delta";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_observer_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s5;
+    case 3: return casadi_s5;
+    case 4: return casadi_s5;
+    case 5: return casadi_s12;
+    case 6: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_observer_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s5;
+    case 2: return casadi_s5;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_observer_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_observer_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 7*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[4]? arg[4][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[5]? arg[5][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][3] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][4] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][6] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][7] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][8] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][0] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][1] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][2] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][3] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][4] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][5] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][6] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][7] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][8] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][9] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][10] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][11] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][12] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][13] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][14] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][15] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][16] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][17] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][18] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][19] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[10]? arg[10][0] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a52=0.;
+  a54=(a52<a23);
+  a55=(a52<a22);
+  a54=(a54&&a55);
+  a55=(a52<a25);
+  a56=(a25<a22);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a55=(a52<a26);
+  a56=(a52<a28);
+  a55=(a55&&a56);
+  a56=(a27<a24);
+  a57=2.;
+  a58=(a24<=a57);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a55=(a52<a29);
+  a56=(a29<=a27);
+  a55=(a55&&a56);
+  a56=(a52<a30);
+  a58=casadi_fabs(a32);
+  a58=fmod(a58,a27);
+  a58=(a58==a52);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a56=(a52<=a32);
+  a58=(a32<=a27);
+  a56=(a56&&a58);
+  a58=(a52<a43);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a54=(!a54);
+  a55=5.;
+  a55=(a54?a55:0);
+  a54=(!a54);
+  a56=9.9999999999999998e-13;
+  a58=cos(a06);
+  a59=(a58*a37);
+  a41=(a59+a41);
+  a60=(a27/a42);
+  a61=(a58*a38);
+  a39=(a39+a61);
+  a61=(a60*a39);
+  a62=(a61*a39);
+  a62=(a41-a62);
+  a31=(a59+a31);
+  a63=cos(a04);
+  a35=(a63*a35);
+  a31=(a31+a35);
+  a35=(a63*a58);
+  a64=sin(a04);
+  a06=sin(a06);
+  a65=(a64*a06);
+  a35=(a35-a65);
+  a34=(a35*a34);
+  a31=(a31+a34);
+  a35=(a35*a33);
+  a34=(a35+a39);
+  a60=(a60*a34);
+  a65=(a60*a34);
+  a65=(a31-a65);
+  a59=(a59+a35);
+  a59=(a59+a16);
+  a16=(a63*a36);
+  a59=(a59+a16);
+  a60=(a60*a39);
+  a60=(a59-a60);
+  a16=(a60/a65);
+  a16=(a16*a16);
+  a16=(a65*a16);
+  a16=(a62-a16);
+  a16=casadi_fmin(a16,a65);
+  a35=casadi_fmax(a65,a62);
+  a16=(a16/a35);
+  a56=(a56<a16);
+  a56=(!a56);
+  a57=(a56?a57:0);
+  a56=(!a56);
+  a35=(a27/a31);
+  a53=(a06*a53);
+  a53=(a53*a09);
+  a66=(a53*a05);
+  a53=(a53*a08);
+  a66=(a66+a53);
+  a53=cos(a03);
+  a67=(a53*a63);
+  a68=sin(a03);
+  a69=(a68*a64);
+  a67=(a67-a69);
+  a47=(a67*a47);
+  a66=(a66+a47);
+  a47=(a09*a09);
+  a69=(a47*a06);
+  a69=(a69*a45);
+  a66=(a66+a69);
+  a67=(a67*a58);
+  a69=(a53*a64);
+  a68=(a63*a68);
+  a69=(a69+a68);
+  a69=(a69*a06);
+  a67=(a67-a69);
+  a67=(a67*a48);
+  a48=(a66+a67);
+  a63=(a63*a06);
+  a58=(a58*a64);
+  a63=(a63+a58);
+  a50=(a63*a50);
+  a58=(a05*a08);
+  a69=(a50*a58);
+  a48=(a48+a69);
+  a50=(a50*a09);
+  a09=(a50*a05);
+  a48=(a48+a09);
+  a50=(a50*a08);
+  a48=(a48+a50);
+  a50=(a08*a08);
+  a44=(a63*a44);
+  a09=(a50*a44);
+  a48=(a48+a09);
+  a44=(a44*a47);
+  a48=(a48+a44);
+  a53=(a53*a46);
+  a48=(a48+a53);
+  a53=(a50*a64);
+  a53=(a53*a40);
+  a48=(a48+a53);
+  a53=(a58*a64);
+  a53=(a53*a51);
+  a48=(a48+a53);
+  a53=(a35*a48);
+  a51=(a35*a59);
+  a40=(a51*a51);
+  a40=(a31*a40);
+  a41=(a41-a40);
+  a40=(a27/a41);
+  a46=(a05*a05);
+  a63=(a46*a63);
+  a63=(a63*a33);
+  a67=(a67+a63);
+  a66=(a66+a67);
+  a64=(a46*a64);
+  a64=(a64*a36);
+  a66=(a66+a64);
+  a64=(a51*a48);
+  a66=(a66-a64);
+  a64=(a40*a66);
+  a35=(a35*a34);
+  a36=(a51*a35);
+  a36=(a36*a31);
+  a39=(a39-a36);
+  a40=(a40*a39);
+  a38=(a06*a38);
+  a46=(a46*a38);
+  a67=(a67+a46);
+  a38=(a38*a50);
+  a67=(a67+a38);
+  a58=(a58*a06);
+  a58=(a58*a37);
+  a67=(a67+a58);
+  a48=(a35*a48);
+  a67=(a67-a48);
+  a66=(a40*a66);
+  a67=(a67-a66);
+  a66=(a40*a40);
+  a41=(a41*a66);
+  a42=(a42-a41);
+  a41=(a35*a35);
+  a31=(a31*a41);
+  a42=(a42-a31);
+  a67=(a67/a42);
+  a40=(a40*a67);
+  a64=(a64-a40);
+  a51=(a51*a64);
+  a53=(a53-a51);
+  a35=(a35*a67);
+  a53=(a53-a35);
+  a20=(a53+a20);
+  a35=(a11-a05);
+  a67=(a35*a23);
+  a67=(-a67);
+  a51=casadi_sign(a35);
+  a51=(a22*a51);
+  a67=(a67-a51);
+  a20=(a20-a67);
+  a00=(a30*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a51=(a30*a30);
+  a40=(a19*a51);
+  a20=(a20+a40);
+  a32=(a32/a43);
+  a40=(a35-a12);
+  a40=(a32*a40);
+  a20=(a20+a40);
+  a40=(a28*a29);
+  a27=(a27/a40);
+  a05=(a05-a17);
+  a17=(a19*a30);
+  a05=(a05+a17);
+  a17=casadi_fabs(a05);
+  a40=-1.;
+  a42=(a40+a29);
+  a42=(-a42);
+  a31=pow(a17,a42);
+  a31=(a27*a31);
+  a03=(a03-a15);
+  a03=(a03-a19);
+  a19=casadi_fabs(a03);
+  a40=(a40+a24);
+  a19=pow(a19,a40);
+  a19=(a26*a19);
+  a15=(a19*a03);
+  a15=(a03+a15);
+  a17=pow(a17,a29);
+  a17=(a28*a17);
+  a41=casadi_sign(a05);
+  a17=(a17*a41);
+  a15=(a15+a17);
+  a17=(a15*a23);
+  a17=(-a17);
+  a41=casadi_sign(a15);
+  a41=(a25*a41);
+  a17=(a17-a41);
+  a17=(a17-a05);
+  a19=(a19*a05);
+  a19=(a19*a24);
+  a17=(a17-a19);
+  a31=(a31*a17);
+  a20=(a20+a31);
+  a65=(a65*a20);
+  a61=(a61*a34);
+  a59=(a59-a61);
+  a10=(a64+a10);
+  a61=(a07-a08);
+  a34=(a61*a23);
+  a34=(-a34);
+  a31=casadi_sign(a61);
+  a22=(a22*a31);
+  a34=(a34-a22);
+  a10=(a10-a34);
+  a00=(a00*a21);
+  a51=(a00*a51);
+  a10=(a10+a51);
+  a51=(a61-a13);
+  a32=(a32*a51);
+  a10=(a10+a32);
+  a08=(a08-a18);
+  a30=(a00*a30);
+  a08=(a08+a30);
+  a30=casadi_fabs(a08);
+  a42=pow(a30,a42);
+  a27=(a27*a42);
+  a04=(a04-a14);
+  a04=(a04-a00);
+  a00=casadi_fabs(a04);
+  a00=pow(a00,a40);
+  a26=(a26*a00);
+  a00=(a26*a04);
+  a00=(a04+a00);
+  a30=pow(a30,a29);
+  a28=(a28*a30);
+  a30=casadi_sign(a08);
+  a28=(a28*a30);
+  a00=(a00+a28);
+  a23=(a00*a23);
+  a23=(-a23);
+  a28=casadi_sign(a00);
+  a25=(a25*a28);
+  a23=(a23-a25);
+  a23=(a23-a08);
+  a26=(a26*a08);
+  a26=(a26*a24);
+  a23=(a23-a26);
+  a27=(a27*a23);
+  a10=(a10+a27);
+  a59=(a59*a10);
+  a65=(a65+a59);
+  a59=casadi_fabs(a65);
+  a59=(a59<a02);
+  a60=(a60*a20);
+  a62=(a62*a10);
+  a60=(a60+a62);
+  a62=casadi_fabs(a60);
+  a62=(a62<a02);
+  a59=(a59&&a62);
+  a62=(a67+a20);
+  a62=(a62-a53);
+  a62=(a43*a62);
+  a62=(a11+a62);
+  a53=casadi_fabs(a62);
+  a53=(a53<a02);
+  a27=(a34+a10);
+  a27=(a27-a64);
+  a43=(a43*a27);
+  a43=(a07+a43);
+  a27=casadi_fabs(a43);
+  a27=(a27<a02);
+  a53=(a53&&a27);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a35);
+  a53=(a53<a02);
+  a27=casadi_fabs(a61);
+  a27=(a27<a02);
+  a53=(a53&&a27);
+  a27=casadi_fabs(a03);
+  a27=(a27<a02);
+  a64=casadi_fabs(a04);
+  a64=(a64<a02);
+  a27=(a27&&a64);
+  a53=(a53&&a27);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a05);
+  a53=(a53<a02);
+  a27=casadi_fabs(a08);
+  a27=(a27<a02);
+  a53=(a53&&a27);
+  a27=casadi_fabs(a15);
+  a27=(a27<a02);
+  a64=casadi_fabs(a00);
+  a64=(a64<a02);
+  a27=(a27&&a64);
+  a53=(a53&&a27);
+  a27=casadi_fabs(a35);
+  a27=(a27<a02);
+  a64=casadi_fabs(a61);
+  a64=(a64<a02);
+  a27=(a27&&a64);
+  a64=casadi_fabs(a67);
+  a64=(a64<a02);
+  a23=casadi_fabs(a34);
+  a23=(a23<a02);
+  a64=(a64&&a23);
+  a27=(a27&&a64);
+  a53=(a53&&a27);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a20);
+  a53=(a53<a02);
+  a27=casadi_fabs(a10);
+  a27=(a27<a02);
+  a53=(a53&&a27);
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a53=(a53&&a27);
+  a59=(a59&&a53);
+  a59=(!a59);
+  a53=3.;
+  a53=(a59?a53:0);
+  a59=(!a59);
+  a59=(a59?a52:0);
+  a53=(a53+a59);
+  a56=(a56?a53:0);
+  a57=(a57+a56);
+  a54=(a54?a57:0);
+  a55=(a55+a54);
+  a01=(a01?a55:0);
+  a49=(a49+a01);
+  a01=(a49==a52);
+  a65=(a01?a65:0);
+  a55=(!a01);
+  a55=(a55?a52:0);
+  a65=(a65+a55);
+  if (res[0]!=0) res[0][0]=a65;
+  a60=(a01?a60:0);
+  a65=(!a01);
+  a65=(a65?a52:0);
+  a60=(a60+a65);
+  if (res[0]!=0) res[0][1]=a60;
+  a62=(a01?a62:0);
+  a60=(!a01);
+  a65=casadi_fabs(a11);
+  a65=(a65<a02);
+  a11=(a65?a11:0);
+  a65=(!a65);
+  a65=(a65?a52:0);
+  a11=(a11+a65);
+  a60=(a60?a11:0);
+  a62=(a62+a60);
+  if (res[1]!=0) res[1][0]=a62;
+  a43=(a01?a43:0);
+  a62=(!a01);
+  a60=casadi_fabs(a07);
+  a60=(a60<a02);
+  a07=(a60?a07:0);
+  a60=(!a60);
+  a60=(a60?a52:0);
+  a07=(a07+a60);
+  a62=(a62?a07:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][1]=a43;
+  a43=(a01?a35:0);
+  a62=(!a01);
+  a07=casadi_fabs(a12);
+  a07=(a07<a02);
+  a12=(a07?a12:0);
+  a07=(!a07);
+  a07=(a07?a52:0);
+  a12=(a12+a07);
+  a62=(a62?a12:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][2]=a43;
+  a43=(a01?a61:0);
+  a62=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a52:0);
+  a13=(a13+a12);
+  a62=(a62?a13:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][3]=a43;
+  a03=(a01?a03:0);
+  a43=(!a01);
+  a43=(a43?a52:0);
+  a03=(a03+a43);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a52:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a52:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a52:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a15=(a01?a15:0);
+  a08=(!a01);
+  a08=(a08?a52:0);
+  a15=(a15+a08);
+  if (res[2]!=0) res[2][4]=a15;
+  a00=(a01?a00:0);
+  a15=(!a01);
+  a15=(a15?a52:0);
+  a00=(a00+a15);
+  if (res[2]!=0) res[2][5]=a00;
+  a35=(a01?a35:0);
+  a00=(!a01);
+  a00=(a00?a52:0);
+  a35=(a35+a00);
+  if (res[2]!=0) res[2][6]=a35;
+  a61=(a01?a61:0);
+  a35=(!a01);
+  a35=(a35?a52:0);
+  a61=(a61+a35);
+  if (res[2]!=0) res[2][7]=a61;
+  a67=(a01?a67:0);
+  a61=(!a01);
+  a61=(a61?a52:0);
+  a67=(a67+a61);
+  if (res[2]!=0) res[2][8]=a67;
+  a34=(a01?a34:0);
+  a67=(!a01);
+  a67=(a67?a52:0);
+  a34=(a34+a67);
+  if (res[2]!=0) res[2][9]=a34;
+  a20=(a01?a20:0);
+  a34=(!a01);
+  a34=(a34?a52:0);
+  a20=(a20+a34);
+  if (res[2]!=0) res[2][10]=a20;
+  a10=(a01?a10:0);
+  a20=(!a01);
+  a20=(a20?a52:0);
+  a10=(a10+a20);
+  if (res[2]!=0) res[2][11]=a10;
+  a16=(a01?a16:0);
+  a01=(!a01);
+  a01=(a01?a52:0);
+  a16=(a16+a01);
+  if (res[2]!=0) res[2][12]=a16;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f31(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s2;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_sat_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[4]? arg[4][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[5]? arg[5][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][3] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][4] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][6] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][7] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][8] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[8]? arg[8][9] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][0] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][1] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][2] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][3] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][6] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][7] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][8] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][9] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][10] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][11] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][12] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][13] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][14] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][15] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][16] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][17] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][18] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[9]? arg[9][19] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a52=arg[10]? arg[10][0] : 0;
+  a54=casadi_fabs(a52);
+  a54=(a54<a02);
+  a49=(a49&&a54);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a54=0.;
+  a55=(a54<a23);
+  a56=(a54<a22);
+  a55=(a55&&a56);
+  a56=(a54<a25);
+  a57=(a25<a22);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a56=(a54<a26);
+  a57=(a54<a28);
+  a56=(a56&&a57);
+  a57=(a27<a24);
+  a58=2.;
+  a59=(a24<=a58);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a56=(a54<a29);
+  a57=(a29<=a27);
+  a56=(a56&&a57);
+  a57=(a54<a30);
+  a59=casadi_fabs(a32);
+  a59=fmod(a59,a27);
+  a59=(a59==a54);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a57=(a54<=a32);
+  a59=(a32<=a27);
+  a57=(a57&&a59);
+  a59=(a54<a31);
+  a60=(a54<a52);
+  a59=(a59&&a60);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a55=(!a55);
+  a56=5.;
+  a56=(a55?a56:0);
+  a55=(!a55);
+  a57=9.9999999999999998e-13;
+  a59=cos(a06);
+  a60=(a59*a16);
+  a42=(a60+a42);
+  a61=(a27/a44);
+  a62=(a59*a41);
+  a38=(a38+a62);
+  a62=(a61*a38);
+  a63=(a62*a38);
+  a63=(a42-a63);
+  a34=(a60+a34);
+  a64=cos(a04);
+  a37=(a64*a37);
+  a34=(a34+a37);
+  a37=(a64*a59);
+  a65=sin(a04);
+  a06=sin(a06);
+  a66=(a65*a06);
+  a37=(a37-a66);
+  a35=(a37*a35);
+  a34=(a34+a35);
+  a37=(a37*a36);
+  a35=(a37+a38);
+  a61=(a61*a35);
+  a66=(a61*a35);
+  a66=(a34-a66);
+  a60=(a60+a37);
+  a60=(a60+a33);
+  a33=(a64*a39);
+  a60=(a60+a33);
+  a61=(a61*a38);
+  a61=(a60-a61);
+  a33=(a61/a66);
+  a33=(a33*a33);
+  a33=(a66*a33);
+  a33=(a63-a33);
+  a33=casadi_fmin(a33,a66);
+  a37=casadi_fmax(a66,a63);
+  a33=(a33/a37);
+  a57=(a57<a33);
+  a57=(!a57);
+  a58=(a57?a58:0);
+  a57=(!a57);
+  a37=(a27/a34);
+  a43=(a06*a43);
+  a43=(a43*a09);
+  a67=(a43*a05);
+  a43=(a43*a08);
+  a67=(a67+a43);
+  a43=cos(a03);
+  a68=(a43*a64);
+  a69=sin(a03);
+  a70=(a69*a65);
+  a68=(a68-a70);
+  a50=(a68*a50);
+  a67=(a67+a50);
+  a50=(a09*a09);
+  a70=(a50*a06);
+  a70=(a70*a46);
+  a67=(a67+a70);
+  a68=(a68*a59);
+  a70=(a43*a65);
+  a69=(a64*a69);
+  a70=(a70+a69);
+  a70=(a70*a06);
+  a68=(a68-a70);
+  a68=(a68*a47);
+  a47=(a67+a68);
+  a64=(a64*a06);
+  a59=(a59*a65);
+  a64=(a64+a59);
+  a51=(a64*a51);
+  a59=(a05*a08);
+  a70=(a51*a59);
+  a47=(a47+a70);
+  a51=(a51*a09);
+  a09=(a51*a05);
+  a47=(a47+a09);
+  a51=(a51*a08);
+  a47=(a47+a51);
+  a51=(a08*a08);
+  a40=(a64*a40);
+  a09=(a51*a40);
+  a47=(a47+a09);
+  a40=(a40*a50);
+  a47=(a47+a40);
+  a43=(a43*a48);
+  a47=(a47+a43);
+  a43=(a51*a65);
+  a43=(a43*a45);
+  a47=(a47+a43);
+  a43=(a59*a65);
+  a43=(a43*a53);
+  a47=(a47+a43);
+  a43=(a37*a47);
+  a53=(a37*a60);
+  a45=(a53*a53);
+  a45=(a34*a45);
+  a42=(a42-a45);
+  a45=(a27/a42);
+  a48=(a05*a05);
+  a64=(a48*a64);
+  a64=(a64*a36);
+  a68=(a68+a64);
+  a67=(a67+a68);
+  a65=(a48*a65);
+  a65=(a65*a39);
+  a67=(a67+a65);
+  a65=(a53*a47);
+  a67=(a67-a65);
+  a65=(a45*a67);
+  a37=(a37*a35);
+  a39=(a53*a37);
+  a39=(a39*a34);
+  a38=(a38-a39);
+  a45=(a45*a38);
+  a41=(a06*a41);
+  a48=(a48*a41);
+  a68=(a68+a48);
+  a41=(a41*a51);
+  a68=(a68+a41);
+  a59=(a59*a06);
+  a59=(a59*a16);
+  a68=(a68+a59);
+  a47=(a37*a47);
+  a68=(a68-a47);
+  a67=(a45*a67);
+  a68=(a68-a67);
+  a67=(a45*a45);
+  a42=(a42*a67);
+  a44=(a44-a42);
+  a42=(a37*a37);
+  a34=(a34*a42);
+  a44=(a44-a34);
+  a68=(a68/a44);
+  a45=(a45*a68);
+  a65=(a65-a45);
+  a53=(a53*a65);
+  a43=(a43-a53);
+  a37=(a37*a68);
+  a43=(a43-a37);
+  a20=(a43+a20);
+  a37=(a11-a05);
+  a68=(a37*a23);
+  a68=(-a68);
+  a53=-1.;
+  a31=(a27/a31);
+  a45=(a37*a31);
+  a45=casadi_fmin(a27,a45);
+  a45=casadi_fmax(a53,a45);
+  a45=(a22*a45);
+  a68=(a68-a45);
+  a20=(a20-a68);
+  a00=(a30*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a45=(a30*a30);
+  a44=(a19*a45);
+  a20=(a20+a44);
+  a32=(a32/a52);
+  a44=(a37-a12);
+  a44=(a32*a44);
+  a20=(a20+a44);
+  a44=(a28*a29);
+  a44=(a27/a44);
+  a05=(a05-a17);
+  a17=(a19*a30);
+  a05=(a05+a17);
+  a17=casadi_fabs(a05);
+  a34=(a53+a29);
+  a34=(-a34);
+  a42=pow(a17,a34);
+  a42=(a44*a42);
+  a03=(a03-a15);
+  a03=(a03-a19);
+  a19=casadi_fabs(a03);
+  a15=(a53+a24);
+  a19=pow(a19,a15);
+  a19=(a26*a19);
+  a67=(a19*a03);
+  a67=(a03+a67);
+  a17=pow(a17,a29);
+  a17=(a28*a17);
+  a47=casadi_sign(a05);
+  a17=(a17*a47);
+  a67=(a67+a17);
+  a17=(a67*a23);
+  a17=(-a17);
+  a47=(a31*a67);
+  a47=casadi_fmin(a27,a47);
+  a47=casadi_fmax(a53,a47);
+  a47=(a25*a47);
+  a17=(a17-a47);
+  a17=(a17-a05);
+  a19=(a19*a05);
+  a19=(a19*a24);
+  a17=(a17-a19);
+  a42=(a42*a17);
+  a20=(a20+a42);
+  a66=(a66*a20);
+  a62=(a62*a35);
+  a60=(a60-a62);
+  a10=(a65+a10);
+  a62=(a07-a08);
+  a35=(a62*a23);
+  a35=(-a35);
+  a42=(a62*a31);
+  a42=casadi_fmin(a27,a42);
+  a42=casadi_fmax(a53,a42);
+  a22=(a22*a42);
+  a35=(a35-a22);
+  a10=(a10-a35);
+  a00=(a00*a21);
+  a45=(a00*a45);
+  a10=(a10+a45);
+  a45=(a62-a13);
+  a32=(a32*a45);
+  a10=(a10+a32);
+  a08=(a08-a18);
+  a30=(a00*a30);
+  a08=(a08+a30);
+  a30=casadi_fabs(a08);
+  a34=pow(a30,a34);
+  a44=(a44*a34);
+  a04=(a04-a14);
+  a04=(a04-a00);
+  a00=casadi_fabs(a04);
+  a00=pow(a00,a15);
+  a26=(a26*a00);
+  a00=(a26*a04);
+  a00=(a04+a00);
+  a30=pow(a30,a29);
+  a28=(a28*a30);
+  a30=casadi_sign(a08);
+  a28=(a28*a30);
+  a00=(a00+a28);
+  a23=(a00*a23);
+  a23=(-a23);
+  a31=(a31*a00);
+  a27=casadi_fmin(a27,a31);
+  a53=casadi_fmax(a53,a27);
+  a25=(a25*a53);
+  a23=(a23-a25);
+  a23=(a23-a08);
+  a26=(a26*a08);
+  a26=(a26*a24);
+  a23=(a23-a26);
+  a44=(a44*a23);
+  a10=(a10+a44);
+  a60=(a60*a10);
+  a66=(a66+a60);
+  a60=casadi_fabs(a66);
+  a60=(a60<a02);
+  a61=(a61*a20);
+  a63=(a63*a10);
+  a61=(a61+a63);
+  a63=casadi_fabs(a61);
+  a63=(a63<a02);
+  a60=(a60&&a63);
+  a63=(a68+a20);
+  a63=(a63-a43);
+  a63=(a52*a63);
+  a63=(a11+a63);
+  a43=casadi_fabs(a63);
+  a43=(a43<a02);
+  a44=(a35+a10);
+  a44=(a44-a65);
+  a52=(a52*a44);
+  a52=(a07+a52);
+  a44=casadi_fabs(a52);
+  a44=(a44<a02);
+  a43=(a43&&a44);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a37);
+  a43=(a43<a02);
+  a44=casadi_fabs(a62);
+  a44=(a44<a02);
+  a43=(a43&&a44);
+  a44=casadi_fabs(a03);
+  a44=(a44<a02);
+  a65=casadi_fabs(a04);
+  a65=(a65<a02);
+  a44=(a44&&a65);
+  a43=(a43&&a44);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a05);
+  a43=(a43<a02);
+  a44=casadi_fabs(a08);
+  a44=(a44<a02);
+  a43=(a43&&a44);
+  a44=casadi_fabs(a67);
+  a44=(a44<a02);
+  a65=casadi_fabs(a00);
+  a65=(a65<a02);
+  a44=(a44&&a65);
+  a43=(a43&&a44);
+  a44=casadi_fabs(a37);
+  a44=(a44<a02);
+  a65=casadi_fabs(a62);
+  a65=(a65<a02);
+  a44=(a44&&a65);
+  a65=casadi_fabs(a68);
+  a65=(a65<a02);
+  a23=casadi_fabs(a35);
+  a23=(a23<a02);
+  a65=(a65&&a23);
+  a44=(a44&&a65);
+  a43=(a43&&a44);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a20);
+  a43=(a43<a02);
+  a44=casadi_fabs(a10);
+  a44=(a44<a02);
+  a43=(a43&&a44);
+  a44=casadi_fabs(a33);
+  a44=(a44<a02);
+  a43=(a43&&a44);
+  a60=(a60&&a43);
+  a60=(!a60);
+  a43=3.;
+  a43=(a60?a43:0);
+  a60=(!a60);
+  a60=(a60?a54:0);
+  a43=(a43+a60);
+  a57=(a57?a43:0);
+  a58=(a58+a57);
+  a55=(a55?a58:0);
+  a56=(a56+a55);
+  a01=(a01?a56:0);
+  a49=(a49+a01);
+  a01=(a49==a54);
+  a66=(a01?a66:0);
+  a56=(!a01);
+  a56=(a56?a54:0);
+  a66=(a66+a56);
+  if (res[0]!=0) res[0][0]=a66;
+  a61=(a01?a61:0);
+  a66=(!a01);
+  a66=(a66?a54:0);
+  a61=(a61+a66);
+  if (res[0]!=0) res[0][1]=a61;
+  a63=(a01?a63:0);
+  a61=(!a01);
+  a66=casadi_fabs(a11);
+  a66=(a66<a02);
+  a11=(a66?a11:0);
+  a66=(!a66);
+  a66=(a66?a54:0);
+  a11=(a11+a66);
+  a61=(a61?a11:0);
+  a63=(a63+a61);
+  if (res[1]!=0) res[1][0]=a63;
+  a52=(a01?a52:0);
+  a63=(!a01);
+  a61=casadi_fabs(a07);
+  a61=(a61<a02);
+  a07=(a61?a07:0);
+  a61=(!a61);
+  a61=(a61?a54:0);
+  a07=(a07+a61);
+  a63=(a63?a07:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][1]=a52;
+  a52=(a01?a37:0);
+  a63=(!a01);
+  a07=casadi_fabs(a12);
+  a07=(a07<a02);
+  a12=(a07?a12:0);
+  a07=(!a07);
+  a07=(a07?a54:0);
+  a12=(a12+a07);
+  a63=(a63?a12:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][2]=a52;
+  a52=(a01?a62:0);
+  a63=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a54:0);
+  a13=(a13+a12);
+  a63=(a63?a13:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][3]=a52;
+  a03=(a01?a03:0);
+  a52=(!a01);
+  a52=(a52?a54:0);
+  a03=(a03+a52);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a54:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a54:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a54:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a67=(a01?a67:0);
+  a08=(!a01);
+  a08=(a08?a54:0);
+  a67=(a67+a08);
+  if (res[2]!=0) res[2][4]=a67;
+  a00=(a01?a00:0);
+  a67=(!a01);
+  a67=(a67?a54:0);
+  a00=(a00+a67);
+  if (res[2]!=0) res[2][5]=a00;
+  a37=(a01?a37:0);
+  a00=(!a01);
+  a00=(a00?a54:0);
+  a37=(a37+a00);
+  if (res[2]!=0) res[2][6]=a37;
+  a62=(a01?a62:0);
+  a37=(!a01);
+  a37=(a37?a54:0);
+  a62=(a62+a37);
+  if (res[2]!=0) res[2][7]=a62;
+  a68=(a01?a68:0);
+  a62=(!a01);
+  a62=(a62?a54:0);
+  a68=(a68+a62);
+  if (res[2]!=0) res[2][8]=a68;
+  a35=(a01?a35:0);
+  a68=(!a01);
+  a68=(a68?a54:0);
+  a35=(a35+a68);
+  if (res[2]!=0) res[2][9]=a35;
+  a20=(a01?a20:0);
+  a35=(!a01);
+  a35=(a35?a54:0);
+  a20=(a20+a35);
+  if (res[2]!=0) res[2][10]=a20;
+  a10=(a01?a10:0);
+  a20=(!a01);
+  a20=(a20?a54:0);
+  a10=(a10+a20);
+  if (res[2]!=0) res[2][11]=a10;
+  a33=(a01?a33:0);
+  a01=(!a01);
+  a01=(a01?a54:0);
+  a33=(a33+a01);
+  if (res[2]!=0) res[2][12]=a33;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f32(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_sat_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_sat_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_sat_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_sat_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_sat_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_sat_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_sat_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_sat_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_sat_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s8;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_sat_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_tanh_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[4]? arg[4][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[5]? arg[5][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][3] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][4] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][6] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][7] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][8] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[8]? arg[8][9] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][0] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][1] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][2] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][3] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][6] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][7] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][8] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][9] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][10] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][11] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][12] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][13] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][14] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][15] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][16] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][17] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][18] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[9]? arg[9][19] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a52=arg[10]? arg[10][0] : 0;
+  a54=casadi_fabs(a52);
+  a54=(a54<a02);
+  a49=(a49&&a54);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a54=0.;
+  a55=(a54<a23);
+  a56=(a54<a22);
+  a55=(a55&&a56);
+  a56=(a54<a25);
+  a57=(a25<a22);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a56=(a54<a26);
+  a57=(a54<a28);
+  a56=(a56&&a57);
+  a57=(a27<a24);
+  a58=2.;
+  a59=(a24<=a58);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a56=(a54<a29);
+  a57=(a29<=a27);
+  a56=(a56&&a57);
+  a57=(a54<a30);
+  a59=casadi_fabs(a32);
+  a59=fmod(a59,a27);
+  a59=(a59==a54);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a57=(a54<=a32);
+  a59=(a32<=a27);
+  a57=(a57&&a59);
+  a59=(a54<a31);
+  a60=(a54<a52);
+  a59=(a59&&a60);
+  a57=(a57&&a59);
+  a56=(a56&&a57);
+  a55=(a55&&a56);
+  a55=(!a55);
+  a56=5.;
+  a56=(a55?a56:0);
+  a55=(!a55);
+  a57=9.9999999999999998e-13;
+  a59=cos(a06);
+  a60=(a59*a16);
+  a42=(a60+a42);
+  a61=(a27/a44);
+  a62=(a59*a41);
+  a38=(a38+a62);
+  a62=(a61*a38);
+  a63=(a62*a38);
+  a63=(a42-a63);
+  a34=(a60+a34);
+  a64=cos(a04);
+  a37=(a64*a37);
+  a34=(a34+a37);
+  a37=(a64*a59);
+  a65=sin(a04);
+  a06=sin(a06);
+  a66=(a65*a06);
+  a37=(a37-a66);
+  a35=(a37*a35);
+  a34=(a34+a35);
+  a37=(a37*a36);
+  a35=(a37+a38);
+  a61=(a61*a35);
+  a66=(a61*a35);
+  a66=(a34-a66);
+  a60=(a60+a37);
+  a60=(a60+a33);
+  a33=(a64*a39);
+  a60=(a60+a33);
+  a61=(a61*a38);
+  a61=(a60-a61);
+  a33=(a61/a66);
+  a33=(a33*a33);
+  a33=(a66*a33);
+  a33=(a63-a33);
+  a33=casadi_fmin(a33,a66);
+  a37=casadi_fmax(a66,a63);
+  a33=(a33/a37);
+  a57=(a57<a33);
+  a57=(!a57);
+  a58=(a57?a58:0);
+  a57=(!a57);
+  a37=(a27/a34);
+  a43=(a06*a43);
+  a43=(a43*a09);
+  a67=(a43*a05);
+  a43=(a43*a08);
+  a67=(a67+a43);
+  a43=cos(a03);
+  a68=(a43*a64);
+  a69=sin(a03);
+  a70=(a69*a65);
+  a68=(a68-a70);
+  a50=(a68*a50);
+  a67=(a67+a50);
+  a50=(a09*a09);
+  a70=(a50*a06);
+  a70=(a70*a46);
+  a67=(a67+a70);
+  a68=(a68*a59);
+  a70=(a43*a65);
+  a69=(a64*a69);
+  a70=(a70+a69);
+  a70=(a70*a06);
+  a68=(a68-a70);
+  a68=(a68*a47);
+  a47=(a67+a68);
+  a64=(a64*a06);
+  a59=(a59*a65);
+  a64=(a64+a59);
+  a51=(a64*a51);
+  a59=(a05*a08);
+  a70=(a51*a59);
+  a47=(a47+a70);
+  a51=(a51*a09);
+  a09=(a51*a05);
+  a47=(a47+a09);
+  a51=(a51*a08);
+  a47=(a47+a51);
+  a51=(a08*a08);
+  a40=(a64*a40);
+  a09=(a51*a40);
+  a47=(a47+a09);
+  a40=(a40*a50);
+  a47=(a47+a40);
+  a43=(a43*a48);
+  a47=(a47+a43);
+  a43=(a51*a65);
+  a43=(a43*a45);
+  a47=(a47+a43);
+  a43=(a59*a65);
+  a43=(a43*a53);
+  a47=(a47+a43);
+  a43=(a37*a47);
+  a53=(a37*a60);
+  a45=(a53*a53);
+  a45=(a34*a45);
+  a42=(a42-a45);
+  a45=(a27/a42);
+  a48=(a05*a05);
+  a64=(a48*a64);
+  a64=(a64*a36);
+  a68=(a68+a64);
+  a67=(a67+a68);
+  a65=(a48*a65);
+  a65=(a65*a39);
+  a67=(a67+a65);
+  a65=(a53*a47);
+  a67=(a67-a65);
+  a65=(a45*a67);
+  a37=(a37*a35);
+  a39=(a53*a37);
+  a39=(a39*a34);
+  a38=(a38-a39);
+  a45=(a45*a38);
+  a41=(a06*a41);
+  a48=(a48*a41);
+  a68=(a68+a48);
+  a41=(a41*a51);
+  a68=(a68+a41);
+  a59=(a59*a06);
+  a59=(a59*a16);
+  a68=(a68+a59);
+  a47=(a37*a47);
+  a68=(a68-a47);
+  a67=(a45*a67);
+  a68=(a68-a67);
+  a67=(a45*a45);
+  a42=(a42*a67);
+  a44=(a44-a42);
+  a42=(a37*a37);
+  a34=(a34*a42);
+  a44=(a44-a34);
+  a68=(a68/a44);
+  a45=(a45*a68);
+  a65=(a65-a45);
+  a53=(a53*a65);
+  a43=(a43-a53);
+  a37=(a37*a68);
+  a43=(a43-a37);
+  a20=(a43+a20);
+  a37=(a11-a05);
+  a68=(a37*a23);
+  a68=(-a68);
+  a31=(a27/a31);
+  a53=(a37*a31);
+  a53=tanh(a53);
+  a53=(a22*a53);
+  a68=(a68-a53);
+  a20=(a20-a68);
+  a00=(a30*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a53=(a30*a30);
+  a45=(a19*a53);
+  a20=(a20+a45);
+  a32=(a32/a52);
+  a45=(a37-a12);
+  a45=(a32*a45);
+  a20=(a20+a45);
+  a45=(a28*a29);
+  a27=(a27/a45);
+  a05=(a05-a17);
+  a17=(a19*a30);
+  a05=(a05+a17);
+  a17=casadi_fabs(a05);
+  a45=-1.;
+  a44=(a45+a29);
+  a44=(-a44);
+  a34=pow(a17,a44);
+  a34=(a27*a34);
+  a03=(a03-a15);
+  a03=(a03-a19);
+  a19=casadi_fabs(a03);
+  a45=(a45+a24);
+  a19=pow(a19,a45);
+  a19=(a26*a19);
+  a15=(a19*a03);
+  a15=(a03+a15);
+  a17=pow(a17,a29);
+  a17=(a28*a17);
+  a42=casadi_sign(a05);
+  a17=(a17*a42);
+  a15=(a15+a17);
+  a17=(a15*a23);
+  a17=(-a17);
+  a42=(a31*a15);
+  a42=tanh(a42);
+  a42=(a25*a42);
+  a17=(a17-a42);
+  a17=(a17-a05);
+  a19=(a19*a05);
+  a19=(a19*a24);
+  a17=(a17-a19);
+  a34=(a34*a17);
+  a20=(a20+a34);
+  a66=(a66*a20);
+  a62=(a62*a35);
+  a60=(a60-a62);
+  a10=(a65+a10);
+  a62=(a07-a08);
+  a35=(a62*a23);
+  a35=(-a35);
+  a34=(a62*a31);
+  a34=tanh(a34);
+  a22=(a22*a34);
+  a35=(a35-a22);
+  a10=(a10-a35);
+  a00=(a00*a21);
+  a53=(a00*a53);
+  a10=(a10+a53);
+  a53=(a62-a13);
+  a32=(a32*a53);
+  a10=(a10+a32);
+  a08=(a08-a18);
+  a30=(a00*a30);
+  a08=(a08+a30);
+  a30=casadi_fabs(a08);
+  a44=pow(a30,a44);
+  a27=(a27*a44);
+  a04=(a04-a14);
+  a04=(a04-a00);
+  a00=casadi_fabs(a04);
+  a00=pow(a00,a45);
+  a26=(a26*a00);
+  a00=(a26*a04);
+  a00=(a04+a00);
+  a30=pow(a30,a29);
+  a28=(a28*a30);
+  a30=casadi_sign(a08);
+  a28=(a28*a30);
+  a00=(a00+a28);
+  a23=(a00*a23);
+  a23=(-a23);
+  a31=(a31*a00);
+  a31=tanh(a31);
+  a25=(a25*a31);
+  a23=(a23-a25);
+  a23=(a23-a08);
+  a26=(a26*a08);
+  a26=(a26*a24);
+  a23=(a23-a26);
+  a27=(a27*a23);
+  a10=(a10+a27);
+  a60=(a60*a10);
+  a66=(a66+a60);
+  a60=casadi_fabs(a66);
+  a60=(a60<a02);
+  a61=(a61*a20);
+  a63=(a63*a10);
+  a61=(a61+a63);
+  a63=casadi_fabs(a61);
+  a63=(a63<a02);
+  a60=(a60&&a63);
+  a63=(a68+a20);
+  a63=(a63-a43);
+  a63=(a52*a63);
+  a63=(a11+a63);
+  a43=casadi_fabs(a63);
+  a43=(a43<a02);
+  a27=(a35+a10);
+  a27=(a27-a65);
+  a52=(a52*a27);
+  a52=(a07+a52);
+  a27=casadi_fabs(a52);
+  a27=(a27<a02);
+  a43=(a43&&a27);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a37);
+  a43=(a43<a02);
+  a27=casadi_fabs(a62);
+  a27=(a27<a02);
+  a43=(a43&&a27);
+  a27=casadi_fabs(a03);
+  a27=(a27<a02);
+  a65=casadi_fabs(a04);
+  a65=(a65<a02);
+  a27=(a27&&a65);
+  a43=(a43&&a27);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a05);
+  a43=(a43<a02);
+  a27=casadi_fabs(a08);
+  a27=(a27<a02);
+  a43=(a43&&a27);
+  a27=casadi_fabs(a15);
+  a27=(a27<a02);
+  a65=casadi_fabs(a00);
+  a65=(a65<a02);
+  a27=(a27&&a65);
+  a43=(a43&&a27);
+  a27=casadi_fabs(a37);
+  a27=(a27<a02);
+  a65=casadi_fabs(a62);
+  a65=(a65<a02);
+  a27=(a27&&a65);
+  a65=casadi_fabs(a68);
+  a65=(a65<a02);
+  a23=casadi_fabs(a35);
+  a23=(a23<a02);
+  a65=(a65&&a23);
+  a27=(a27&&a65);
+  a43=(a43&&a27);
+  a60=(a60&&a43);
+  a43=casadi_fabs(a20);
+  a43=(a43<a02);
+  a27=casadi_fabs(a10);
+  a27=(a27<a02);
+  a43=(a43&&a27);
+  a27=casadi_fabs(a33);
+  a27=(a27<a02);
+  a43=(a43&&a27);
+  a60=(a60&&a43);
+  a60=(!a60);
+  a43=3.;
+  a43=(a60?a43:0);
+  a60=(!a60);
+  a60=(a60?a54:0);
+  a43=(a43+a60);
+  a57=(a57?a43:0);
+  a58=(a58+a57);
+  a55=(a55?a58:0);
+  a56=(a56+a55);
+  a01=(a01?a56:0);
+  a49=(a49+a01);
+  a01=(a49==a54);
+  a66=(a01?a66:0);
+  a56=(!a01);
+  a56=(a56?a54:0);
+  a66=(a66+a56);
+  if (res[0]!=0) res[0][0]=a66;
+  a61=(a01?a61:0);
+  a66=(!a01);
+  a66=(a66?a54:0);
+  a61=(a61+a66);
+  if (res[0]!=0) res[0][1]=a61;
+  a63=(a01?a63:0);
+  a61=(!a01);
+  a66=casadi_fabs(a11);
+  a66=(a66<a02);
+  a11=(a66?a11:0);
+  a66=(!a66);
+  a66=(a66?a54:0);
+  a11=(a11+a66);
+  a61=(a61?a11:0);
+  a63=(a63+a61);
+  if (res[1]!=0) res[1][0]=a63;
+  a52=(a01?a52:0);
+  a63=(!a01);
+  a61=casadi_fabs(a07);
+  a61=(a61<a02);
+  a07=(a61?a07:0);
+  a61=(!a61);
+  a61=(a61?a54:0);
+  a07=(a07+a61);
+  a63=(a63?a07:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][1]=a52;
+  a52=(a01?a37:0);
+  a63=(!a01);
+  a07=casadi_fabs(a12);
+  a07=(a07<a02);
+  a12=(a07?a12:0);
+  a07=(!a07);
+  a07=(a07?a54:0);
+  a12=(a12+a07);
+  a63=(a63?a12:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][2]=a52;
+  a52=(a01?a62:0);
+  a63=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a54:0);
+  a13=(a13+a12);
+  a63=(a63?a13:0);
+  a52=(a52+a63);
+  if (res[1]!=0) res[1][3]=a52;
+  a03=(a01?a03:0);
+  a52=(!a01);
+  a52=(a52?a54:0);
+  a03=(a03+a52);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a54:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a54:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a54:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a15=(a01?a15:0);
+  a08=(!a01);
+  a08=(a08?a54:0);
+  a15=(a15+a08);
+  if (res[2]!=0) res[2][4]=a15;
+  a00=(a01?a00:0);
+  a15=(!a01);
+  a15=(a15?a54:0);
+  a00=(a00+a15);
+  if (res[2]!=0) res[2][5]=a00;
+  a37=(a01?a37:0);
+  a00=(!a01);
+  a00=(a00?a54:0);
+  a37=(a37+a00);
+  if (res[2]!=0) res[2][6]=a37;
+  a62=(a01?a62:0);
+  a37=(!a01);
+  a37=(a37?a54:0);
+  a62=(a62+a37);
+  if (res[2]!=0) res[2][7]=a62;
+  a68=(a01?a68:0);
+  a62=(!a01);
+  a62=(a62?a54:0);
+  a68=(a68+a62);
+  if (res[2]!=0) res[2][8]=a68;
+  a35=(a01?a35:0);
+  a68=(!a01);
+  a68=(a68?a54:0);
+  a35=(a35+a68);
+  if (res[2]!=0) res[2][9]=a35;
+  a20=(a01?a20:0);
+  a35=(!a01);
+  a35=(a35?a54:0);
+  a20=(a20+a35);
+  if (res[2]!=0) res[2][10]=a20;
+  a10=(a01?a10:0);
+  a20=(!a01);
+  a20=(a20?a54:0);
+  a10=(a10+a20);
+  if (res[2]!=0) res[2][11]=a10;
+  a33=(a01?a33:0);
+  a01=(!a01);
+  a01=(a01?a54:0);
+  a33=(a33+a01);
+  if (res[2]!=0) res[2][12]=a33;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f33(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_tanh_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_tanh_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_tanh_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_tanh_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_tanh_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_tanh_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_tanh_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_tanh_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_tanh_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s8;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_tanh_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_implicit_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[4]? arg[4][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[5]? arg[5][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][3] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][4] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][6] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][7] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][8] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][0] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][1] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][2] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][3] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][4] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][5] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][6] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][7] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][8] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][9] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][10] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][11] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][12] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][13] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][14] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][15] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][16] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][17] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][18] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][19] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[10]? arg[10][0] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a52=0.;
+  a54=(a52<a23);
+  a55=(a52<a22);
+  a54=(a54&&a55);
+  a55=(a52<a25);
+  a56=(a25<a22);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a55=(a52<a26);
+  a56=(a52<a28);
+  a55=(a55&&a56);
+  a56=(a27<a24);
+  a57=2.;
+  a58=(a24<=a57);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a55=(a52<a29);
+  a56=(a29<=a27);
+  a55=(a55&&a56);
+  a56=(a52<a30);
+  a58=casadi_fabs(a32);
+  a58=fmod(a58,a27);
+  a58=(a58==a52);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a56=(a52<=a32);
+  a58=(a32<=a27);
+  a56=(a56&&a58);
+  a58=(a52<a43);
+  a56=(a56&&a58);
+  a55=(a55&&a56);
+  a54=(a54&&a55);
+  a54=(!a54);
+  a55=5.;
+  a55=(a54?a55:0);
+  a54=(!a54);
+  a56=9.9999999999999998e-13;
+  a58=cos(a06);
+  a59=(a58*a37);
+  a41=(a59+a41);
+  a60=(a27/a42);
+  a61=(a58*a38);
+  a39=(a39+a61);
+  a61=(a60*a39);
+  a62=(a61*a39);
+  a62=(a41-a62);
+  a31=(a59+a31);
+  a63=cos(a04);
+  a35=(a63*a35);
+  a31=(a31+a35);
+  a35=(a63*a58);
+  a64=sin(a04);
+  a06=sin(a06);
+  a65=(a64*a06);
+  a35=(a35-a65);
+  a34=(a35*a34);
+  a31=(a31+a34);
+  a35=(a35*a33);
+  a34=(a35+a39);
+  a60=(a60*a34);
+  a65=(a60*a34);
+  a65=(a31-a65);
+  a59=(a59+a35);
+  a59=(a59+a16);
+  a16=(a63*a36);
+  a59=(a59+a16);
+  a60=(a60*a39);
+  a60=(a59-a60);
+  a16=(a60/a65);
+  a16=(a16*a16);
+  a16=(a65*a16);
+  a16=(a62-a16);
+  a16=casadi_fmin(a16,a65);
+  a35=casadi_fmax(a65,a62);
+  a16=(a16/a35);
+  a56=(a56<a16);
+  a56=(!a56);
+  a57=(a56?a57:0);
+  a56=(!a56);
+  a35=(a27/a31);
+  a53=(a06*a53);
+  a53=(a53*a09);
+  a66=(a53*a05);
+  a53=(a53*a08);
+  a66=(a66+a53);
+  a53=cos(a03);
+  a67=(a53*a63);
+  a68=sin(a03);
+  a69=(a68*a64);
+  a67=(a67-a69);
+  a47=(a67*a47);
+  a66=(a66+a47);
+  a47=(a09*a09);
+  a69=(a47*a06);
+  a69=(a69*a45);
+  a66=(a66+a69);
+  a67=(a67*a58);
+  a69=(a53*a64);
+  a68=(a63*a68);
+  a69=(a69+a68);
+  a69=(a69*a06);
+  a67=(a67-a69);
+  a67=(a67*a48);
+  a48=(a66+a67);
+  a63=(a63*a06);
+  a58=(a58*a64);
+  a63=(a63+a58);
+  a50=(a63*a50);
+  a58=(a05*a08);
+  a69=(a50*a58);
+  a48=(a48+a69);
+  a50=(a50*a09);
+  a09=(a50*a05);
+  a48=(a48+a09);
+  a50=(a50*a08);
+  a48=(a48+a50);
+  a50=(a08*a08);
+  a44=(a63*a44);
+  a09=(a50*a44);
+  a48=(a48+a09);
+  a44=(a44*a47);
+  a48=(a48+a44);
+  a53=(a53*a46);
+  a48=(a48+a53);
+  a53=(a50*a64);
+  a53=(a53*a40);
+  a48=(a48+a53);
+  a53=(a58*a64);
+  a53=(a53*a51);
+  a48=(a48+a53);
+  a53=(a35*a48);
+  a51=(a35*a59);
+  a40=(a51*a51);
+  a40=(a31*a40);
+  a41=(a41-a40);
+  a40=(a27/a41);
+  a46=(a05*a05);
+  a63=(a46*a63);
+  a63=(a63*a33);
+  a67=(a67+a63);
+  a66=(a66+a67);
+  a64=(a46*a64);
+  a64=(a64*a36);
+  a66=(a66+a64);
+  a64=(a51*a48);
+  a66=(a66-a64);
+  a64=(a40*a66);
+  a35=(a35*a34);
+  a36=(a51*a35);
+  a36=(a36*a31);
+  a39=(a39-a36);
+  a40=(a40*a39);
+  a38=(a06*a38);
+  a46=(a46*a38);
+  a67=(a67+a46);
+  a38=(a38*a50);
+  a67=(a67+a38);
+  a58=(a58*a06);
+  a58=(a58*a37);
+  a67=(a67+a58);
+  a48=(a35*a48);
+  a67=(a67-a48);
+  a66=(a40*a66);
+  a67=(a67-a66);
+  a66=(a40*a40);
+  a41=(a41*a66);
+  a42=(a42-a41);
+  a41=(a35*a35);
+  a31=(a31*a41);
+  a42=(a42-a31);
+  a67=(a67/a42);
+  a40=(a40*a67);
+  a64=(a64-a40);
+  a51=(a51*a64);
+  a53=(a53-a51);
+  a35=(a35*a67);
+  a53=(a53-a35);
+  a20=(a53+a20);
+  a35=-1.;
+  a67=(a05-a11);
+  a67=(-a67);
+  a51=(a27/a43);
+  a40=(a51/a22);
+  a42=(a67*a40);
+  a42=casadi_fmin(a27,a42);
+  a42=casadi_fmax(a35,a42);
+  a42=(a22*a42);
+  a31=(-a42);
+  a41=(a43*a23);
+  a41=(a27+a41);
+  a23=(a23/a41);
+  a42=(a42*a43);
+  a42=(a67-a42);
+  a42=(a23*a42);
+  a31=(a31-a42);
+  a20=(a20-a31);
+  a00=(a30*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a42=(a30*a30);
+  a41=(a19*a42);
+  a20=(a20+a41);
+  a32=(a51*a32);
+  a41=(a67-a12);
+  a41=(a32*a41);
+  a20=(a20+a41);
+  a41=(a28*a29);
+  a41=(a27/a41);
+  a05=(a05-a17);
+  a17=(a19*a30);
+  a05=(a05+a17);
+  a17=casadi_fabs(a05);
+  a66=(a35+a29);
+  a66=(-a66);
+  a48=pow(a17,a66);
+  a48=(a41*a48);
+  a51=(a51/a25);
+  a03=(a03-a15);
+  a03=(a03-a19);
+  a19=casadi_fabs(a03);
+  a15=(a35+a24);
+  a19=pow(a19,a15);
+  a19=(a26*a19);
+  a58=(a19*a03);
+  a58=(a03+a58);
+  a17=pow(a17,a29);
+  a17=(a28*a17);
+  a37=casadi_sign(a05);
+  a17=(a17*a37);
+  a58=(a58+a17);
+  a17=(a51*a58);
+  a17=casadi_fmin(a27,a17);
+  a17=casadi_fmax(a35,a17);
+  a17=(a25*a17);
+  a37=(-a17);
+  a17=(a17*a43);
+  a17=(a58-a17);
+  a17=(a23*a17);
+  a37=(a37-a17);
+  a37=(a37-a05);
+  a19=(a19*a05);
+  a19=(a19*a24);
+  a37=(a37-a19);
+  a48=(a48*a37);
+  a20=(a20+a48);
+  a65=(a65*a20);
+  a61=(a61*a34);
+  a59=(a59-a61);
+  a10=(a64+a10);
+  a61=(a08-a07);
+  a61=(-a61);
+  a40=(a61*a40);
+  a40=casadi_fmin(a27,a40);
+  a40=casadi_fmax(a35,a40);
+  a22=(a22*a40);
+  a40=(-a22);
+  a22=(a22*a43);
+  a22=(a61-a22);
+  a22=(a23*a22);
+  a40=(a40-a22);
+  a10=(a10-a40);
+  a00=(a00*a21);
+  a42=(a00*a42);
+  a10=(a10+a42);
+  a42=(a61-a13);
+  a32=(a32*a42);
+  a10=(a10+a32);
+  a08=(a08-a18);
+  a30=(a00*a30);
+  a08=(a08+a30);
+  a30=casadi_fabs(a08);
+  a66=pow(a30,a66);
+  a41=(a41*a66);
+  a04=(a04-a14);
+  a04=(a04-a00);
+  a00=casadi_fabs(a04);
+  a00=pow(a00,a15);
+  a26=(a26*a00);
+  a00=(a26*a04);
+  a00=(a04+a00);
+  a30=pow(a30,a29);
+  a28=(a28*a30);
+  a30=casadi_sign(a08);
+  a28=(a28*a30);
+  a00=(a00+a28);
+  a51=(a51*a00);
+  a27=casadi_fmin(a27,a51);
+  a35=casadi_fmax(a35,a27);
+  a25=(a25*a35);
+  a35=(-a25);
+  a25=(a25*a43);
+  a25=(a00-a25);
+  a23=(a23*a25);
+  a35=(a35-a23);
+  a35=(a35-a08);
+  a26=(a26*a08);
+  a26=(a26*a24);
+  a35=(a35-a26);
+  a41=(a41*a35);
+  a10=(a10+a41);
+  a59=(a59*a10);
+  a65=(a65+a59);
+  a59=casadi_fabs(a65);
+  a59=(a59<a02);
+  a60=(a60*a20);
+  a62=(a62*a10);
+  a60=(a60+a62);
+  a62=casadi_fabs(a60);
+  a62=(a62<a02);
+  a59=(a59&&a62);
+  a62=(a31+a20);
+  a62=(a62-a53);
+  a62=(a43*a62);
+  a62=(a11+a62);
+  a53=casadi_fabs(a62);
+  a53=(a53<a02);
+  a41=(a40+a10);
+  a41=(a41-a64);
+  a43=(a43*a41);
+  a43=(a07+a43);
+  a41=casadi_fabs(a43);
+  a41=(a41<a02);
+  a53=(a53&&a41);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a67);
+  a53=(a53<a02);
+  a41=casadi_fabs(a61);
+  a41=(a41<a02);
+  a53=(a53&&a41);
+  a41=casadi_fabs(a03);
+  a41=(a41<a02);
+  a64=casadi_fabs(a04);
+  a64=(a64<a02);
+  a41=(a41&&a64);
+  a53=(a53&&a41);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a05);
+  a53=(a53<a02);
+  a41=casadi_fabs(a08);
+  a41=(a41<a02);
+  a53=(a53&&a41);
+  a41=casadi_fabs(a58);
+  a41=(a41<a02);
+  a64=casadi_fabs(a00);
+  a64=(a64<a02);
+  a41=(a41&&a64);
+  a53=(a53&&a41);
+  a41=casadi_fabs(a67);
+  a41=(a41<a02);
+  a64=casadi_fabs(a61);
+  a64=(a64<a02);
+  a41=(a41&&a64);
+  a64=casadi_fabs(a31);
+  a64=(a64<a02);
+  a35=casadi_fabs(a40);
+  a35=(a35<a02);
+  a64=(a64&&a35);
+  a41=(a41&&a64);
+  a53=(a53&&a41);
+  a59=(a59&&a53);
+  a53=casadi_fabs(a20);
+  a53=(a53<a02);
+  a41=casadi_fabs(a10);
+  a41=(a41<a02);
+  a53=(a53&&a41);
+  a41=casadi_fabs(a16);
+  a41=(a41<a02);
+  a53=(a53&&a41);
+  a59=(a59&&a53);
+  a59=(!a59);
+  a53=3.;
+  a53=(a59?a53:0);
+  a59=(!a59);
+  a59=(a59?a52:0);
+  a53=(a53+a59);
+  a56=(a56?a53:0);
+  a57=(a57+a56);
+  a54=(a54?a57:0);
+  a55=(a55+a54);
+  a01=(a01?a55:0);
+  a49=(a49+a01);
+  a01=(a49==a52);
+  a65=(a01?a65:0);
+  a55=(!a01);
+  a55=(a55?a52:0);
+  a65=(a65+a55);
+  if (res[0]!=0) res[0][0]=a65;
+  a60=(a01?a60:0);
+  a65=(!a01);
+  a65=(a65?a52:0);
+  a60=(a60+a65);
+  if (res[0]!=0) res[0][1]=a60;
+  a62=(a01?a62:0);
+  a60=(!a01);
+  a65=casadi_fabs(a11);
+  a65=(a65<a02);
+  a11=(a65?a11:0);
+  a65=(!a65);
+  a65=(a65?a52:0);
+  a11=(a11+a65);
+  a60=(a60?a11:0);
+  a62=(a62+a60);
+  if (res[1]!=0) res[1][0]=a62;
+  a43=(a01?a43:0);
+  a62=(!a01);
+  a60=casadi_fabs(a07);
+  a60=(a60<a02);
+  a07=(a60?a07:0);
+  a60=(!a60);
+  a60=(a60?a52:0);
+  a07=(a07+a60);
+  a62=(a62?a07:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][1]=a43;
+  a43=(a01?a67:0);
+  a62=(!a01);
+  a07=casadi_fabs(a12);
+  a07=(a07<a02);
+  a12=(a07?a12:0);
+  a07=(!a07);
+  a07=(a07?a52:0);
+  a12=(a12+a07);
+  a62=(a62?a12:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][2]=a43;
+  a43=(a01?a61:0);
+  a62=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a52:0);
+  a13=(a13+a12);
+  a62=(a62?a13:0);
+  a43=(a43+a62);
+  if (res[1]!=0) res[1][3]=a43;
+  a03=(a01?a03:0);
+  a43=(!a01);
+  a43=(a43?a52:0);
+  a03=(a03+a43);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a52:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a52:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a52:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a58=(a01?a58:0);
+  a08=(!a01);
+  a08=(a08?a52:0);
+  a58=(a58+a08);
+  if (res[2]!=0) res[2][4]=a58;
+  a00=(a01?a00:0);
+  a58=(!a01);
+  a58=(a58?a52:0);
+  a00=(a00+a58);
+  if (res[2]!=0) res[2][5]=a00;
+  a67=(a01?a67:0);
+  a00=(!a01);
+  a00=(a00?a52:0);
+  a67=(a67+a00);
+  if (res[2]!=0) res[2][6]=a67;
+  a61=(a01?a61:0);
+  a67=(!a01);
+  a67=(a67?a52:0);
+  a61=(a61+a67);
+  if (res[2]!=0) res[2][7]=a61;
+  a31=(a01?a31:0);
+  a61=(!a01);
+  a61=(a61?a52:0);
+  a31=(a31+a61);
+  if (res[2]!=0) res[2][8]=a31;
+  a40=(a01?a40:0);
+  a31=(!a01);
+  a31=(a31?a52:0);
+  a40=(a40+a31);
+  if (res[2]!=0) res[2][9]=a40;
+  a20=(a01?a20:0);
+  a40=(!a01);
+  a40=(a40?a52:0);
+  a20=(a20+a40);
+  if (res[2]!=0) res[2][10]=a20;
+  a10=(a01?a10:0);
+  a20=(!a01);
+  a20=(a20?a52:0);
+  a10=(a10+a20);
+  if (res[2]!=0) res[2][11]=a10;
+  a16=(a01?a16:0);
+  a01=(!a01);
+  a01=(a01?a52:0);
+  a16=(a16+a01);
+  if (res[2]!=0) res[2][12]=a16;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f34(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_implicit_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_implicit_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_implicit_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_implicit_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_implicit_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_implicit_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_implicit_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_implicit_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_implicit_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s2;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_implicit_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_locked_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a09=casadi_fabs(a09);
+  a09=(a09<a02);
+  a10=arg[3]? arg[3][0] : 0;
+  a11=casadi_fabs(a10);
+  a11=(a11<a02);
+  a09=(a09&&a11);
+  a07=(a07&&a09);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a09=casadi_fabs(a07);
+  a09=(a09<a02);
+  a11=arg[3]? arg[3][2] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a09=(a09&&a12);
+  a12=arg[3]? arg[3][3] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a14=arg[4]? arg[4][0] : 0;
+  a15=casadi_fabs(a14);
+  a15=(a15<a02);
+  a13=(a13&&a15);
+  a09=(a09&&a13);
+  a13=arg[4]? arg[4][1] : 0;
+  a15=casadi_fabs(a13);
+  a15=(a15<a02);
+  a16=arg[5]? arg[5][0] : 0;
+  a17=casadi_fabs(a16);
+  a17=(a17<a02);
+  a15=(a15&&a17);
+  a17=arg[5]? arg[5][1] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a19=arg[6]? arg[6][0] : 0;
+  a20=casadi_fabs(a19);
+  a20=(a20<a02);
+  a18=(a18&&a20);
+  a15=(a15&&a18);
+  a09=(a09&&a15);
+  a01=(a01&&a09);
+  a09=arg[6]? arg[6][1] : 0;
+  a15=casadi_fabs(a09);
+  a15=(a15<a02);
+  a18=arg[7]? arg[7][0] : 0;
+  a20=casadi_fabs(a18);
+  a20=(a20<a02);
+  a15=(a15&&a20);
+  a20=arg[7]? arg[7][1] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a22=arg[8]? arg[8][0] : 0;
+  a23=casadi_fabs(a22);
+  a23=(a23<a02);
+  a21=(a21&&a23);
+  a15=(a15&&a21);
+  a21=arg[8]? arg[8][1] : 0;
+  a23=casadi_fabs(a21);
+  a23=(a23<a02);
+  a24=arg[8]? arg[8][2] : 0;
+  a25=casadi_fabs(a24);
+  a25=(a25<a02);
+  a23=(a23&&a25);
+  a25=arg[8]? arg[8][3] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a27=arg[8]? arg[8][4] : 0;
+  a28=casadi_fabs(a27);
+  a28=(a28<a02);
+  a26=(a26&&a28);
+  a23=(a23&&a26);
+  a15=(a15&&a23);
+  a23=arg[8]? arg[8][5] : 0;
+  a26=casadi_fabs(a23);
+  a26=(a26<a02);
+  a28=arg[8]? arg[8][6] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a26=(a26&&a29);
+  a29=arg[8]? arg[8][7] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a31=arg[8]? arg[8][8] : 0;
+  a32=casadi_fabs(a31);
+  a32=(a32<a02);
+  a30=(a30&&a32);
+  a26=(a26&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a32=casadi_fabs(a30);
+  a32=(a32<a02);
+  a33=arg[9]? arg[9][1] : 0;
+  a34=casadi_fabs(a33);
+  a34=(a34<a02);
+  a32=(a32&&a34);
+  a34=arg[9]? arg[9][2] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a36=arg[9]? arg[9][3] : 0;
+  a37=casadi_fabs(a36);
+  a37=(a37<a02);
+  a35=(a35&&a37);
+  a32=(a32&&a35);
+  a26=(a26&&a32);
+  a15=(a15&&a26);
+  a01=(a01&&a15);
+  a15=arg[9]? arg[9][4] : 0;
+  a26=casadi_fabs(a15);
+  a26=(a26<a02);
+  a32=arg[9]? arg[9][5] : 0;
+  a35=casadi_fabs(a32);
+  a35=(a35<a02);
+  a26=(a26&&a35);
+  a35=arg[9]? arg[9][6] : 0;
+  a37=casadi_fabs(a35);
+  a37=(a37<a02);
+  a38=arg[9]? arg[9][7] : 0;
+  a38=casadi_fabs(a38);
+  a38=(a38<a02);
+  a37=(a37&&a38);
+  a26=(a26&&a37);
+  a37=arg[9]? arg[9][8] : 0;
+  a37=casadi_fabs(a37);
+  a37=(a37<a02);
+  a38=arg[9]? arg[9][9] : 0;
+  a39=casadi_fabs(a38);
+  a39=(a39<a02);
+  a37=(a37&&a39);
+  a39=arg[9]? arg[9][10] : 0;
+  a39=casadi_fabs(a39);
+  a39=(a39<a02);
+  a40=arg[9]? arg[9][11] : 0;
+  a41=casadi_fabs(a40);
+  a41=(a41<a02);
+  a39=(a39&&a41);
+  a37=(a37&&a39);
+  a26=(a26&&a37);
+  a37=arg[9]? arg[9][12] : 0;
+  a39=casadi_fabs(a37);
+  a39=(a39<a02);
+  a41=arg[9]? arg[9][13] : 0;
+  a41=casadi_fabs(a41);
+  a41=(a41<a02);
+  a39=(a39&&a41);
+  a41=arg[9]? arg[9][14] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a43=arg[9]? arg[9][15] : 0;
+  a44=casadi_fabs(a43);
+  a44=(a44<a02);
+  a42=(a42&&a44);
+  a39=(a39&&a42);
+  a42=arg[9]? arg[9][16] : 0;
+  a44=casadi_fabs(a42);
+  a44=(a44<a02);
+  a45=arg[9]? arg[9][17] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a44=(a44&&a46);
+  a46=arg[9]? arg[9][18] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][19] : 0;
+  a48=casadi_fabs(a48);
+  a48=(a48<a02);
+  a47=(a47&&a48);
+  a44=(a44&&a47);
+  a39=(a39&&a44);
+  a26=(a26&&a39);
+  a39=arg[10]? arg[10][0] : 0;
+  a44=casadi_fabs(a39);
+  a44=(a44<a02);
+  a26=(a26&&a44);
+  a01=(a01&&a26);
+  a01=(!a01);
+  a26=1.;
+  a44=(a01?a26:0);
+  a01=(!a01);
+  a47=0.;
+  a48=(a47<a22);
+  a49=(a47<a21);
+  a48=(a48&&a49);
+  a49=(a47<a24);
+  a50=(a24<a21);
+  a49=(a49&&a50);
+  a48=(a48&&a49);
+  a49=(a47<a25);
+  a50=(a47<a27);
+  a49=(a49&&a50);
+  a50=(a26<a23);
+  a51=2.;
+  a52=(a23<=a51);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a48=(a48&&a49);
+  a49=(a47<a28);
+  a50=(a28<=a26);
+  a49=(a49&&a50);
+  a50=(a47<a29);
+  a52=casadi_fabs(a31);
+  a52=fmod(a52,a26);
+  a52=(a52==a47);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a50=(a47<=a31);
+  a52=(a31<=a26);
+  a50=(a50&&a52);
+  a52=(a47<a39);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a48=(a48&&a49);
+  a48=(!a48);
+  a49=5.;
+  a49=(a48?a49:0);
+  a48=(!a48);
+  a50=9.9999999999999998e-13;
+  a52=cos(a06);
+  a36=(a52*a36);
+  a38=(a36+a38);
+  a30=(a36+a30);
+  a53=cos(a04);
+  a34=(a53*a34);
+  a30=(a30+a34);
+  a34=(a53*a52);
+  a54=sin(a04);
+  a06=sin(a06);
+  a55=(a54*a06);
+  a34=(a34-a55);
+  a33=(a34*a33);
+  a30=(a30+a33);
+  a33=(a26/a30);
+  a34=(a34*a32);
+  a36=(a36+a34);
+  a36=(a36+a15);
+  a15=(a53*a35);
+  a36=(a36+a15);
+  a15=(a33*a36);
+  a34=(a15*a15);
+  a34=(a30*a34);
+  a34=(a38-a34);
+  a34=casadi_fmin(a34,a30);
+  a55=casadi_fmax(a30,a38);
+  a34=(a34/a55);
+  a50=(a50<a34);
+  a50=(!a50);
+  a51=(a50?a51:0);
+  a50=(!a50);
+  a55=cos(a03);
+  a56=(a55*a53);
+  a57=sin(a03);
+  a58=(a57*a54);
+  a56=(a56-a58);
+  a42=(a56*a42);
+  a56=(a56*a52);
+  a58=(a55*a54);
+  a57=(a53*a57);
+  a58=(a58+a57);
+  a58=(a58*a06);
+  a56=(a56-a58);
+  a56=(a56*a43);
+  a43=(a42+a56);
+  a55=(a55*a41);
+  a43=(a43+a55);
+  a55=(a05*a08);
+  a41=(a55*a54);
+  a41=(a41*a46);
+  a43=(a43+a41);
+  a53=(a53*a06);
+  a52=(a52*a54);
+  a53=(a53+a52);
+  a55=(a55*a53);
+  a55=(a55*a45);
+  a43=(a43+a55);
+  a55=(a08*a08);
+  a45=(a55*a54);
+  a45=(a45*a37);
+  a43=(a43+a45);
+  a55=(a55*a53);
+  a55=(a55*a40);
+  a43=(a43+a55);
+  a33=(a33*a43);
+  a55=(a05*a05);
+  a53=(a55*a53);
+  a53=(a53*a32);
+  a56=(a56+a53);
+  a56=(a56+a42);
+  a55=(a55*a54);
+  a55=(a55*a35);
+  a56=(a56+a55);
+  a43=(a15*a43);
+  a56=(a56-a43);
+  a43=(a15*a15);
+  a43=(a30*a43);
+  a43=(a38-a43);
+  a56=(a56/a43);
+  a15=(a15*a56);
+  a33=(a33-a15);
+  a19=(a33+a19);
+  a15=(a10-a05);
+  a43=(a15*a22);
+  a43=(-a43);
+  a55=casadi_sign(a15);
+  a55=(a21*a55);
+  a43=(a43-a55);
+  a19=(a19-a43);
+  a00=(a29*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a18=(a00*a18);
+  a55=(a29*a29);
+  a35=(a18*a55);
+  a19=(a19+a35);
+  a31=(a31/a39);
+  a35=(a15-a11);
+  a35=(a31*a35);
+  a19=(a19+a35);
+  a35=(a27*a28);
+  a26=(a26/a35);
+  a05=(a05-a16);
+  a16=(a18*a29);
+  a05=(a05+a16);
+  a16=casadi_fabs(a05);
+  a35=-1.;
+  a54=(a35+a28);
+  a54=(-a54);
+  a42=pow(a16,a54);
+  a42=(a26*a42);
+  a03=(a03-a14);
+  a03=(a03-a18);
+  a18=casadi_fabs(a03);
+  a35=(a35+a23);
+  a18=pow(a18,a35);
+  a18=(a25*a18);
+  a14=(a18*a03);
+  a14=(a03+a14);
+  a16=pow(a16,a28);
+  a16=(a27*a16);
+  a53=casadi_sign(a05);
+  a16=(a16*a53);
+  a14=(a14+a16);
+  a16=(a14*a22);
+  a16=(-a16);
+  a53=casadi_sign(a14);
+  a53=(a24*a53);
+  a16=(a16-a53);
+  a16=(a16-a05);
+  a18=(a18*a05);
+  a18=(a18*a23);
+  a16=(a16-a18);
+  a42=(a42*a16);
+  a19=(a19+a42);
+  a30=(a30*a19);
+  a09=(a56+a09);
+  a42=(a07-a08);
+  a16=(a42*a22);
+  a16=(-a16);
+  a18=casadi_sign(a42);
+  a21=(a21*a18);
+  a16=(a16-a21);
+  a09=(a09-a16);
+  a00=(a00*a20);
+  a55=(a00*a55);
+  a09=(a09+a55);
+  a55=(a42-a12);
+  a31=(a31*a55);
+  a09=(a09+a31);
+  a08=(a08-a17);
+  a29=(a00*a29);
+  a08=(a08+a29);
+  a29=casadi_fabs(a08);
+  a54=pow(a29,a54);
+  a26=(a26*a54);
+  a04=(a04-a13);
+  a04=(a04-a00);
+  a00=casadi_fabs(a04);
+  a00=pow(a00,a35);
+  a25=(a25*a00);
+  a00=(a25*a04);
+  a00=(a04+a00);
+  a29=pow(a29,a28);
+  a27=(a27*a29);
+  a29=casadi_sign(a08);
+  a27=(a27*a29);
+  a00=(a00+a27);
+  a22=(a00*a22);
+  a22=(-a22);
+  a27=casadi_sign(a00);
+  a24=(a24*a27);
+  a22=(a22-a24);
+  a22=(a22-a08);
+  a25=(a25*a08);
+  a25=(a25*a23);
+  a22=(a22-a25);
+  a26=(a26*a22);
+  a09=(a09+a26);
+  a26=(a36*a09);
+  a30=(a30+a26);
+  a26=casadi_fabs(a30);
+  a26=(a26<a02);
+  a36=(a36*a19);
+  a38=(a38*a09);
+  a36=(a36+a38);
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a26=(a26&&a38);
+  a38=(a43+a19);
+  a38=(a38-a33);
+  a38=(a39*a38);
+  a38=(a10+a38);
+  a33=casadi_fabs(a38);
+  a33=(a33<a02);
+  a22=(a16+a09);
+  a22=(a22-a56);
+  a39=(a39*a22);
+  a39=(a07+a39);
+  a22=casadi_fabs(a39);
+  a22=(a22<a02);
+  a33=(a33&&a22);
+  a26=(a26&&a33);
+  a33=casadi_fabs(a15);
+  a33=(a33<a02);
+  a22=casadi_fabs(a42);
+  a22=(a22<a02);
+  a33=(a33&&a22);
+  a22=casadi_fabs(a03);
+  a22=(a22<a02);
+  a56=casadi_fabs(a04);
+  a56=(a56<a02);
+  a22=(a22&&a56);
+  a33=(a33&&a22);
+  a26=(a26&&a33);
+  a33=casadi_fabs(a05);
+  a33=(a33<a02);
+  a22=casadi_fabs(a08);
+  a22=(a22<a02);
+  a33=(a33&&a22);
+  a22=casadi_fabs(a14);
+  a22=(a22<a02);
+  a56=casadi_fabs(a00);
+  a56=(a56<a02);
+  a22=(a22&&a56);
+  a33=(a33&&a22);
+  a22=casadi_fabs(a15);
+  a22=(a22<a02);
+  a56=casadi_fabs(a42);
+  a56=(a56<a02);
+  a22=(a22&&a56);
+  a56=casadi_fabs(a43);
+  a56=(a56<a02);
+  a25=casadi_fabs(a16);
+  a25=(a25<a02);
+  a56=(a56&&a25);
+  a22=(a22&&a56);
+  a33=(a33&&a22);
+  a26=(a26&&a33);
+  a33=casadi_fabs(a19);
+  a33=(a33<a02);
+  a22=casadi_fabs(a09);
+  a22=(a22<a02);
+  a33=(a33&&a22);
+  a22=casadi_fabs(a34);
+  a22=(a22<a02);
+  a33=(a33&&a22);
+  a26=(a26&&a33);
+  a26=(!a26);
+  a33=3.;
+  a33=(a26?a33:0);
+  a26=(!a26);
+  a26=(a26?a47:0);
+  a33=(a33+a26);
+  a50=(a50?a33:0);
+  a51=(a51+a50);
+  a48=(a48?a51:0);
+  a49=(a49+a48);
+  a01=(a01?a49:0);
+  a44=(a44+a01);
+  a01=(a44==a47);
+  a30=(a01?a30:0);
+  a49=(!a01);
+  a49=(a49?a47:0);
+  a30=(a30+a49);
+  if (res[0]!=0) res[0][0]=a30;
+  a36=(a01?a36:0);
+  a30=(!a01);
+  a30=(a30?a47:0);
+  a36=(a36+a30);
+  if (res[0]!=0) res[0][1]=a36;
+  a38=(a01?a38:0);
+  a36=(!a01);
+  a30=casadi_fabs(a10);
+  a30=(a30<a02);
+  a10=(a30?a10:0);
+  a30=(!a30);
+  a30=(a30?a47:0);
+  a10=(a10+a30);
+  a36=(a36?a10:0);
+  a38=(a38+a36);
+  if (res[1]!=0) res[1][0]=a38;
+  a39=(a01?a39:0);
+  a38=(!a01);
+  a36=casadi_fabs(a07);
+  a36=(a36<a02);
+  a07=(a36?a07:0);
+  a36=(!a36);
+  a36=(a36?a47:0);
+  a07=(a07+a36);
+  a38=(a38?a07:0);
+  a39=(a39+a38);
+  if (res[1]!=0) res[1][1]=a39;
+  a39=(a01?a15:0);
+  a38=(!a01);
+  a07=casadi_fabs(a11);
+  a07=(a07<a02);
+  a11=(a07?a11:0);
+  a07=(!a07);
+  a07=(a07?a47:0);
+  a11=(a11+a07);
+  a38=(a38?a11:0);
+  a39=(a39+a38);
+  if (res[1]!=0) res[1][2]=a39;
+  a39=(a01?a42:0);
+  a38=(!a01);
+  a11=casadi_fabs(a12);
+  a11=(a11<a02);
+  a12=(a11?a12:0);
+  a11=(!a11);
+  a11=(a11?a47:0);
+  a12=(a12+a11);
+  a38=(a38?a12:0);
+  a39=(a39+a38);
+  if (res[1]!=0) res[1][3]=a39;
+  a03=(a01?a03:0);
+  a39=(!a01);
+  a39=(a39?a47:0);
+  a03=(a03+a39);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a47:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a47:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a47:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a14=(a01?a14:0);
+  a08=(!a01);
+  a08=(a08?a47:0);
+  a14=(a14+a08);
+  if (res[2]!=0) res[2][4]=a14;
+  a00=(a01?a00:0);
+  a14=(!a01);
+  a14=(a14?a47:0);
+  a00=(a00+a14);
+  if (res[2]!=0) res[2][5]=a00;
+  a15=(a01?a15:0);
+  a00=(!a01);
+  a00=(a00?a47:0);
+  a15=(a15+a00);
+  if (res[2]!=0) res[2][6]=a15;
+  a42=(a01?a42:0);
+  a15=(!a01);
+  a15=(a15?a47:0);
+  a42=(a42+a15);
+  if (res[2]!=0) res[2][7]=a42;
+  a43=(a01?a43:0);
+  a42=(!a01);
+  a42=(a42?a47:0);
+  a43=(a43+a42);
+  if (res[2]!=0) res[2][8]=a43;
+  a16=(a01?a16:0);
+  a43=(!a01);
+  a43=(a43?a47:0);
+  a16=(a16+a43);
+  if (res[2]!=0) res[2][9]=a16;
+  a19=(a01?a19:0);
+  a16=(!a01);
+  a16=(a16?a47:0);
+  a19=(a19+a16);
+  if (res[2]!=0) res[2][10]=a19;
+  a09=(a01?a09:0);
+  a19=(!a01);
+  a19=(a19?a47:0);
+  a09=(a09+a19);
+  if (res[2]!=0) res[2][11]=a09;
+  a34=(a01?a34:0);
+  a01=(!a01);
+  a01=(a01?a47:0);
+  a34=(a34+a01);
+  if (res[2]!=0) res[2][12]=a34;
+  if (res[3]!=0) res[3][0]=a44;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f35(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_locked_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_locked_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_locked_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_locked_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_locked_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_locked_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_locked_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s2;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_locked_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_law31_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[11],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[4]? arg[4][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[4]? arg[4][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[5]? arg[5][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][3] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][4] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][6] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][7] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][8] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[8]? arg[8][9] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[8]? arg[8][10] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][0] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][1] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][2] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][3] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][4] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][5] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][6] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][7] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][8] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][9] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][10] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][11] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][12] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][13] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][14] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][15] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][16] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][17] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[9]? arg[9][18] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a52=arg[9]? arg[9][19] : 0;
+  a54=casadi_fabs(a52);
+  a54=(a54<a02);
+  a49=(a49&&a54);
+  a54=arg[10]? arg[10][0] : 0;
+  a55=casadi_fabs(a54);
+  a55=(a55<a02);
+  a49=(a49&&a55);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a55=0.;
+  a56=(a55<a23);
+  a57=(a55<a22);
+  a56=(a56&&a57);
+  a57=(a55<a25);
+  a58=(a25<a22);
+  a57=(a57&&a58);
+  a56=(a56&&a57);
+  a57=(a55<a26);
+  a58=(a55<a28);
+  a57=(a57&&a58);
+  a58=casadi_fabs(a24);
+  a58=fmod(a58,a27);
+  a58=(a58==a55);
+  a59=(a27<=a29);
+  a58=(a58&&a59);
+  a57=(a57&&a58);
+  a56=(a56&&a57);
+  a57=2.;
+  a58=fmod(a29,a57);
+  a58=(a58==a27);
+  a59=(a24/a29);
+  a60=(a27<a59);
+  a58=(a58&&a60);
+  a59=(a59<=a57);
+  a60=casadi_fabs(a30);
+  a60=fmod(a60,a27);
+  a60=(a60==a55);
+  a59=(a59&&a60);
+  a58=(a58&&a59);
+  a59=(a27<=a32);
+  a60=fmod(a32,a57);
+  a60=(a60==a27);
+  a59=(a59&&a60);
+  a60=(a30/a32);
+  a61=(a55<a60);
+  a60=(a60<=a27);
+  a61=(a61&&a60);
+  a59=(a59&&a61);
+  a58=(a58&&a59);
+  a56=(a56&&a58);
+  a58=(a55<a31);
+  a59=casadi_fabs(a34);
+  a59=fmod(a59,a27);
+  a59=(a59==a55);
+  a58=(a58&&a59);
+  a59=(a55<=a34);
+  a61=(a34<=a27);
+  a59=(a59&&a61);
+  a58=(a58&&a59);
+  a59=(a55<a54);
+  a58=(a58&&a59);
+  a56=(a56&&a58);
+  a56=(!a56);
+  a58=5.;
+  a58=(a56?a58:0);
+  a56=(!a56);
+  a59=9.9999999999999998e-13;
+  a61=cos(a06);
+  a60=(a61*a33);
+  a44=(a60+a44);
+  a62=(a27/a40);
+  a63=(a61*a42);
+  a41=(a41+a63);
+  a63=(a62*a41);
+  a64=(a63*a41);
+  a64=(a44-a64);
+  a35=(a60+a35);
+  a65=cos(a04);
+  a16=(a65*a16);
+  a35=(a35+a16);
+  a16=(a65*a61);
+  a66=sin(a04);
+  a06=sin(a06);
+  a67=(a66*a06);
+  a16=(a16-a67);
+  a37=(a16*a37);
+  a35=(a35+a37);
+  a16=(a16*a39);
+  a37=(a16+a41);
+  a62=(a62*a37);
+  a67=(a62*a37);
+  a67=(a35-a67);
+  a60=(a60+a16);
+  a60=(a60+a36);
+  a36=(a65*a38);
+  a60=(a60+a36);
+  a62=(a62*a41);
+  a62=(a60-a62);
+  a36=(a62/a67);
+  a36=(a36*a36);
+  a36=(a67*a36);
+  a36=(a64-a36);
+  a36=casadi_fmin(a36,a67);
+  a16=casadi_fmax(a67,a64);
+  a36=(a36/a16);
+  a59=(a59<a36);
+  a59=(!a59);
+  a57=(a59?a57:0);
+  a59=(!a59);
+  a16=(a27/a35);
+  a52=(a06*a52);
+  a52=(a52*a09);
+  a68=(a52*a05);
+  a52=(a52*a08);
+  a68=(a68+a52);
+  a52=cos(a03);
+  a69=(a52*a65);
+  a70=sin(a03);
+  a71=(a70*a66);
+  a69=(a69-a71);
+  a51=(a69*a51);
+  a68=(a68+a51);
+  a51=(a09*a09);
+  a71=(a51*a06);
+  a71=(a71*a48);
+  a68=(a68+a71);
+  a69=(a69*a61);
+  a71=(a52*a66);
+  a70=(a65*a70);
+  a71=(a71+a70);
+  a71=(a71*a06);
+  a69=(a69-a71);
+  a69=(a69*a50);
+  a50=(a68+a69);
+  a65=(a65*a06);
+  a61=(a61*a66);
+  a65=(a65+a61);
+  a53=(a65*a53);
+  a61=(a05*a08);
+  a71=(a53*a61);
+  a50=(a50+a71);
+  a53=(a53*a09);
+  a09=(a53*a05);
+  a50=(a50+a09);
+  a53=(a53*a08);
+  a50=(a50+a53);
+  a53=(a08*a08);
+  a45=(a65*a45);
+  a09=(a53*a45);
+  a50=(a50+a09);
+  a45=(a45*a51);
+  a50=(a50+a45);
+  a52=(a52*a47);
+  a50=(a50+a52);
+  a52=(a53*a66);
+  a52=(a52*a46);
+  a50=(a50+a52);
+  a52=(a61*a66);
+  a52=(a52*a43);
+  a50=(a50+a52);
+  a52=(a16*a50);
+  a43=(a16*a60);
+  a46=(a43*a43);
+  a46=(a35*a46);
+  a44=(a44-a46);
+  a46=(a27/a44);
+  a47=(a05*a05);
+  a65=(a47*a65);
+  a65=(a65*a39);
+  a69=(a69+a65);
+  a68=(a68+a69);
+  a66=(a47*a66);
+  a66=(a66*a38);
+  a68=(a68+a66);
+  a66=(a43*a50);
+  a68=(a68-a66);
+  a66=(a46*a68);
+  a16=(a16*a37);
+  a38=(a43*a16);
+  a38=(a38*a35);
+  a41=(a41-a38);
+  a46=(a46*a41);
+  a42=(a06*a42);
+  a47=(a47*a42);
+  a69=(a69+a47);
+  a42=(a42*a53);
+  a69=(a69+a42);
+  a61=(a61*a06);
+  a61=(a61*a33);
+  a69=(a69+a61);
+  a50=(a16*a50);
+  a69=(a69-a50);
+  a68=(a46*a68);
+  a69=(a69-a68);
+  a68=(a46*a46);
+  a44=(a44*a68);
+  a40=(a40-a44);
+  a44=(a16*a16);
+  a35=(a35*a44);
+  a40=(a40-a35);
+  a69=(a69/a40);
+  a46=(a46*a69);
+  a66=(a66-a46);
+  a43=(a43*a66);
+  a52=(a52-a43);
+  a16=(a16*a69);
+  a52=(a52-a16);
+  a20=(a52+a20);
+  a16=(a11-a05);
+  a69=(a16*a23);
+  a69=(-a69);
+  a43=casadi_sign(a16);
+  a43=(a22*a43);
+  a69=(a69-a43);
+  a20=(a20-a69);
+  a00=(a31*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a43=(a31*a31);
+  a46=(a19*a43);
+  a20=(a20+a46);
+  a34=(a34/a54);
+  a46=(a16-a12);
+  a46=(a34*a46);
+  a20=(a20+a46);
+  a46=(a28*a30);
+  a46=(a32/a46);
+  a05=(a05-a17);
+  a17=(a19*a31);
+  a05=(a05+a17);
+  a17=casadi_sign(a05);
+  a40=(a30-a32);
+  a35=(-a40);
+  a44=pow(a17,a35);
+  a44=(a46*a44);
+  a68=casadi_fabs(a05);
+  a32=(a27/a32);
+  a40=(a32*a40);
+  a40=(-a40);
+  a50=pow(a68,a40);
+  a44=(a44*a50);
+  a03=(a03-a15);
+  a03=(a03-a19);
+  a19=casadi_sign(a03);
+  a15=pow(a19,a24);
+  a15=(a26*a15);
+  a50=casadi_fabs(a03);
+  a27=(a27/a29);
+  a61=(a27*a24);
+  a33=pow(a50,a61);
+  a15=(a15*a33);
+  a15=(a03+a15);
+  a17=pow(a17,a30);
+  a17=(a28*a17);
+  a32=(a32*a30);
+  a68=pow(a68,a32);
+  a17=(a17*a68);
+  a15=(a15+a17);
+  a17=(a15*a23);
+  a17=(-a17);
+  a68=casadi_sign(a15);
+  a68=(a25*a68);
+  a17=(a17-a68);
+  a17=(a17-a05);
+  a68=(a61*a26);
+  a33=(a68*a05);
+  a29=(a24-a29);
+  a19=pow(a19,a29);
+  a33=(a33*a19);
+  a27=(a27*a29);
+  a50=pow(a50,a27);
+  a33=(a33*a50);
+  a17=(a17-a33);
+  a44=(a44*a17);
+  a20=(a20+a44);
+  a67=(a67*a20);
+  a63=(a63*a37);
+  a60=(a60-a63);
+  a10=(a66+a10);
+  a63=(a07-a08);
+  a37=(a63*a23);
+  a37=(-a37);
+  a44=casadi_sign(a63);
+  a22=(a22*a44);
+  a37=(a37-a22);
+  a10=(a10-a37);
+  a00=(a00*a21);
+  a43=(a00*a43);
+  a10=(a10+a43);
+  a43=(a63-a13);
+  a34=(a34*a43);
+  a10=(a10+a34);
+  a08=(a08-a18);
+  a31=(a00*a31);
+  a08=(a08+a31);
+  a31=casadi_sign(a08);
+  a35=pow(a31,a35);
+  a46=(a46*a35);
+  a35=casadi_fabs(a08);
+  a40=pow(a35,a40);
+  a46=(a46*a40);
+  a04=(a04-a14);
+  a04=(a04-a00);
+  a00=casadi_sign(a04);
+  a24=pow(a00,a24);
+  a26=(a26*a24);
+  a24=casadi_fabs(a04);
+  a61=pow(a24,a61);
+  a26=(a26*a61);
+  a26=(a04+a26);
+  a31=pow(a31,a30);
+  a28=(a28*a31);
+  a35=pow(a35,a32);
+  a28=(a28*a35);
+  a26=(a26+a28);
+  a23=(a26*a23);
+  a23=(-a23);
+  a28=casadi_sign(a26);
+  a25=(a25*a28);
+  a23=(a23-a25);
+  a23=(a23-a08);
+  a68=(a68*a08);
+  a00=pow(a00,a29);
+  a68=(a68*a00);
+  a24=pow(a24,a27);
+  a68=(a68*a24);
+  a23=(a23-a68);
+  a46=(a46*a23);
+  a10=(a10+a46);
+  a60=(a60*a10);
+  a67=(a67+a60);
+  a60=casadi_fabs(a67);
+  a60=(a60<a02);
+  a62=(a62*a20);
+  a64=(a64*a10);
+  a62=(a62+a64);
+  a64=casadi_fabs(a62);
+  a64=(a64<a02);
+  a60=(a60&&a64);
+  a64=(a69+a20);
+  a64=(a64-a52);
+  a64=(a54*a64);
+  a64=(a11+a64);
+  a52=casadi_fabs(a64);
+  a52=(a52<a02);
+  a46=(a37+a10);
+  a46=(a46-a66);
+  a54=(a54*a46);
+  a54=(a07+a54);
+  a46=casadi_fabs(a54);
+  a46=(a46<a02);
+  a52=(a52&&a46);
+  a60=(a60&&a52);
+  a52=casadi_fabs(a16);
+  a52=(a52<a02);
+  a46=casadi_fabs(a63);
+  a46=(a46<a02);
+  a52=(a52&&a46);
+  a46=casadi_fabs(a03);
+  a46=(a46<a02);
+  a66=casadi_fabs(a04);
+  a66=(a66<a02);
+  a46=(a46&&a66);
+  a52=(a52&&a46);
+  a60=(a60&&a52);
+  a52=casadi_fabs(a05);
+  a52=(a52<a02);
+  a46=casadi_fabs(a08);
+  a46=(a46<a02);
+  a52=(a52&&a46);
+  a46=casadi_fabs(a15);
+  a46=(a46<a02);
+  a66=casadi_fabs(a26);
+  a66=(a66<a02);
+  a46=(a46&&a66);
+  a52=(a52&&a46);
+  a46=casadi_fabs(a16);
+  a46=(a46<a02);
+  a66=casadi_fabs(a63);
+  a66=(a66<a02);
+  a46=(a46&&a66);
+  a66=casadi_fabs(a69);
+  a66=(a66<a02);
+  a23=casadi_fabs(a37);
+  a23=(a23<a02);
+  a66=(a66&&a23);
+  a46=(a46&&a66);
+  a52=(a52&&a46);
+  a60=(a60&&a52);
+  a52=casadi_fabs(a20);
+  a52=(a52<a02);
+  a46=casadi_fabs(a10);
+  a46=(a46<a02);
+  a52=(a52&&a46);
+  a46=casadi_fabs(a36);
+  a46=(a46<a02);
+  a52=(a52&&a46);
+  a60=(a60&&a52);
+  a60=(!a60);
+  a52=3.;
+  a52=(a60?a52:0);
+  a60=(!a60);
+  a60=(a60?a55:0);
+  a52=(a52+a60);
+  a59=(a59?a52:0);
+  a57=(a57+a59);
+  a56=(a56?a57:0);
+  a58=(a58+a56);
+  a01=(a01?a58:0);
+  a49=(a49+a01);
+  a01=(a49==a55);
+  a67=(a01?a67:0);
+  a58=(!a01);
+  a58=(a58?a55:0);
+  a67=(a67+a58);
+  if (res[0]!=0) res[0][0]=a67;
+  a62=(a01?a62:0);
+  a67=(!a01);
+  a67=(a67?a55:0);
+  a62=(a62+a67);
+  if (res[0]!=0) res[0][1]=a62;
+  a64=(a01?a64:0);
+  a62=(!a01);
+  a67=casadi_fabs(a11);
+  a67=(a67<a02);
+  a11=(a67?a11:0);
+  a67=(!a67);
+  a67=(a67?a55:0);
+  a11=(a11+a67);
+  a62=(a62?a11:0);
+  a64=(a64+a62);
+  if (res[1]!=0) res[1][0]=a64;
+  a54=(a01?a54:0);
+  a64=(!a01);
+  a62=casadi_fabs(a07);
+  a62=(a62<a02);
+  a07=(a62?a07:0);
+  a62=(!a62);
+  a62=(a62?a55:0);
+  a07=(a07+a62);
+  a64=(a64?a07:0);
+  a54=(a54+a64);
+  if (res[1]!=0) res[1][1]=a54;
+  a54=(a01?a16:0);
+  a64=(!a01);
+  a07=casadi_fabs(a12);
+  a07=(a07<a02);
+  a12=(a07?a12:0);
+  a07=(!a07);
+  a07=(a07?a55:0);
+  a12=(a12+a07);
+  a64=(a64?a12:0);
+  a54=(a54+a64);
+  if (res[1]!=0) res[1][2]=a54;
+  a54=(a01?a63:0);
+  a64=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a55:0);
+  a13=(a13+a12);
+  a64=(a64?a13:0);
+  a54=(a54+a64);
+  if (res[1]!=0) res[1][3]=a54;
+  a03=(a01?a03:0);
+  a54=(!a01);
+  a54=(a54?a55:0);
+  a03=(a03+a54);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a55:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a05=(a01?a05:0);
+  a04=(!a01);
+  a04=(a04?a55:0);
+  a05=(a05+a04);
+  if (res[2]!=0) res[2][2]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a55:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][3]=a08;
+  a15=(a01?a15:0);
+  a08=(!a01);
+  a08=(a08?a55:0);
+  a15=(a15+a08);
+  if (res[2]!=0) res[2][4]=a15;
+  a26=(a01?a26:0);
+  a15=(!a01);
+  a15=(a15?a55:0);
+  a26=(a26+a15);
+  if (res[2]!=0) res[2][5]=a26;
+  a16=(a01?a16:0);
+  a26=(!a01);
+  a26=(a26?a55:0);
+  a16=(a16+a26);
+  if (res[2]!=0) res[2][6]=a16;
+  a63=(a01?a63:0);
+  a16=(!a01);
+  a16=(a16?a55:0);
+  a63=(a63+a16);
+  if (res[2]!=0) res[2][7]=a63;
+  a69=(a01?a69:0);
+  a63=(!a01);
+  a63=(a63?a55:0);
+  a69=(a69+a63);
+  if (res[2]!=0) res[2][8]=a69;
+  a37=(a01?a37:0);
+  a69=(!a01);
+  a69=(a69?a55:0);
+  a37=(a37+a69);
+  if (res[2]!=0) res[2][9]=a37;
+  a20=(a01?a20:0);
+  a37=(!a01);
+  a37=(a37?a55:0);
+  a20=(a20+a37);
+  if (res[2]!=0) res[2][10]=a20;
+  a10=(a01?a10:0);
+  a20=(!a01);
+  a20=(a20?a55:0);
+  a10=(a10+a20);
+  if (res[2]!=0) res[2][11]=a10;
+  a36=(a01?a36:0);
+  a01=(!a01);
+  a01=(a01?a55:0);
+  a36=(a36+a01);
+  if (res[2]!=0) res[2][12]=a36;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f36(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_law31_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_law31_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_law31_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_law31_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_law31_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_law31_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_law31_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_law31_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_law31_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_law31_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s9;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_law31_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_law31_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_law31_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_baseline_smc_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62;
+  a00=arg[0]? arg[0][0] : 0;
+  a00=casadi_fabs(a00);
+  a01=casadi_inf;
+  a00=(a00<a01);
+  a02=arg[1]? arg[1][0] : 0;
+  a03=casadi_fabs(a02);
+  a03=(a03<a01);
+  a00=(a00&&a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a01);
+  a05=arg[1]? arg[1][2] : 0;
+  a06=casadi_fabs(a05);
+  a06=(a06<a01);
+  a04=(a04&&a06);
+  a00=(a00&&a04);
+  a04=arg[2]? arg[2][0] : 0;
+  a06=casadi_fabs(a04);
+  a06=(a06<a01);
+  a07=arg[2]? arg[2][1] : 0;
+  a08=casadi_fabs(a07);
+  a08=(a08<a01);
+  a06=(a06&&a08);
+  a08=arg[2]? arg[2][2] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a01);
+  a10=arg[3]? arg[3][0] : 0;
+  a11=casadi_fabs(a10);
+  a11=(a11<a01);
+  a09=(a09&&a11);
+  a06=(a06&&a09);
+  a00=(a00&&a06);
+  a06=arg[3]? arg[3][1] : 0;
+  a09=casadi_fabs(a06);
+  a09=(a09<a01);
+  a11=arg[3]? arg[3][2] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a01);
+  a09=(a09&&a12);
+  a12=arg[3]? arg[3][3] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a01);
+  a14=arg[4]? arg[4][0] : 0;
+  a15=casadi_fabs(a14);
+  a15=(a15<a01);
+  a13=(a13&&a15);
+  a09=(a09&&a13);
+  a13=arg[4]? arg[4][1] : 0;
+  a15=casadi_fabs(a13);
+  a15=(a15<a01);
+  a16=arg[5]? arg[5][0] : 0;
+  a17=casadi_fabs(a16);
+  a17=(a17<a01);
+  a15=(a15&&a17);
+  a17=arg[5]? arg[5][1] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a01);
+  a19=arg[6]? arg[6][0] : 0;
+  a20=casadi_fabs(a19);
+  a20=(a20<a01);
+  a18=(a18&&a20);
+  a15=(a15&&a18);
+  a09=(a09&&a15);
+  a00=(a00&&a09);
+  a09=arg[6]? arg[6][1] : 0;
+  a15=casadi_fabs(a09);
+  a15=(a15<a01);
+  a18=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a18);
+  a18=(a18<a01);
+  a15=(a15&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a18=casadi_fabs(a18);
+  a18=(a18<a01);
+  a20=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a01);
+  a18=(a18&&a21);
+  a15=(a15&&a18);
+  a18=arg[8]? arg[8][1] : 0;
+  a21=casadi_fabs(a18);
+  a21=(a21<a01);
+  a22=arg[8]? arg[8][2] : 0;
+  a23=casadi_fabs(a22);
+  a23=(a23<a01);
+  a21=(a21&&a23);
+  a23=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a01);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a01);
+  a24=(a24&&a26);
+  a21=(a21&&a24);
+  a15=(a15&&a21);
+  a21=arg[9]? arg[9][0] : 0;
+  a24=casadi_fabs(a21);
+  a24=(a24<a01);
+  a26=arg[9]? arg[9][1] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a01);
+  a24=(a24&&a27);
+  a27=arg[9]? arg[9][2] : 0;
+  a28=casadi_fabs(a27);
+  a28=(a28<a01);
+  a29=arg[9]? arg[9][3] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a01);
+  a28=(a28&&a30);
+  a24=(a24&&a28);
+  a28=arg[9]? arg[9][4] : 0;
+  a30=casadi_fabs(a28);
+  a30=(a30<a01);
+  a31=arg[9]? arg[9][5] : 0;
+  a32=casadi_fabs(a31);
+  a32=(a32<a01);
+  a30=(a30&&a32);
+  a32=arg[9]? arg[9][6] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a01);
+  a34=arg[9]? arg[9][7] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a01);
+  a33=(a33&&a35);
+  a30=(a30&&a33);
+  a24=(a24&&a30);
+  a15=(a15&&a24);
+  a00=(a00&&a15);
+  a15=arg[9]? arg[9][8] : 0;
+  a24=casadi_fabs(a15);
+  a24=(a24<a01);
+  a30=arg[9]? arg[9][9] : 0;
+  a33=casadi_fabs(a30);
+  a33=(a33<a01);
+  a24=(a24&&a33);
+  a33=arg[9]? arg[9][10] : 0;
+  a35=casadi_fabs(a33);
+  a35=(a35<a01);
+  a36=arg[9]? arg[9][11] : 0;
+  a37=casadi_fabs(a36);
+  a37=(a37<a01);
+  a35=(a35&&a37);
+  a24=(a24&&a35);
+  a35=arg[9]? arg[9][12] : 0;
+  a37=casadi_fabs(a35);
+  a37=(a37<a01);
+  a38=arg[9]? arg[9][13] : 0;
+  a39=casadi_fabs(a38);
+  a39=(a39<a01);
+  a37=(a37&&a39);
+  a39=arg[9]? arg[9][14] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a01);
+  a41=arg[9]? arg[9][15] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a01);
+  a40=(a40&&a42);
+  a37=(a37&&a40);
+  a24=(a24&&a37);
+  a37=arg[9]? arg[9][16] : 0;
+  a40=casadi_fabs(a37);
+  a40=(a40<a01);
+  a42=arg[9]? arg[9][17] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a01);
+  a40=(a40&&a43);
+  a43=arg[9]? arg[9][18] : 0;
+  a44=casadi_fabs(a43);
+  a44=(a44<a01);
+  a45=arg[9]? arg[9][19] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a01);
+  a44=(a44&&a46);
+  a40=(a40&&a44);
+  a44=arg[10]? arg[10][0] : 0;
+  a46=casadi_fabs(a44);
+  a46=(a46<a01);
+  a40=(a40&&a46);
+  a24=(a24&&a40);
+  a00=(a00&&a24);
+  a00=(!a00);
+  a24=1.;
+  a40=(a00?a24:0);
+  a00=(!a00);
+  a46=0.;
+  a47=(a46<a20);
+  a48=(a46<a18);
+  a47=(a47&&a48);
+  a48=(a46<a22);
+  a49=(a22<a18);
+  a48=(a48&&a49);
+  a47=(a47&&a48);
+  a48=(a46<a23);
+  a49=casadi_fabs(a25);
+  a49=fmod(a49,a24);
+  a49=(a49==a46);
+  a48=(a48&&a49);
+  a49=(a46<=a25);
+  a50=(a25<=a24);
+  a49=(a49&&a50);
+  a48=(a48&&a49);
+  a47=(a47&&a48);
+  a48=(a46<a44);
+  a47=(a47&&a48);
+  a47=(!a47);
+  a48=5.;
+  a48=(a47?a48:0);
+  a47=(!a47);
+  a49=9.9999999999999998e-13;
+  a50=cos(a05);
+  a51=(a50*a29);
+  a30=(a51+a30);
+  a52=(a24/a33);
+  a53=(a50*a15);
+  a34=(a34+a53);
+  a53=(a52*a34);
+  a54=(a53*a34);
+  a54=(a30-a54);
+  a21=(a51+a21);
+  a55=cos(a03);
+  a27=(a55*a27);
+  a21=(a21+a27);
+  a27=(a55*a50);
+  a56=sin(a03);
+  a05=sin(a05);
+  a57=(a56*a05);
+  a27=(a27-a57);
+  a26=(a27*a26);
+  a21=(a21+a26);
+  a27=(a27*a31);
+  a26=(a27+a34);
+  a52=(a52*a26);
+  a57=(a52*a26);
+  a57=(a21-a57);
+  a51=(a51+a27);
+  a51=(a51+a28);
+  a28=(a55*a32);
+  a51=(a51+a28);
+  a52=(a52*a34);
+  a52=(a51-a52);
+  a28=(a52/a57);
+  a28=(a28*a28);
+  a28=(a57*a28);
+  a28=(a54-a28);
+  a28=casadi_fmin(a28,a57);
+  a27=casadi_fmax(a57,a54);
+  a28=(a28/a27);
+  a49=(a49<a28);
+  a49=(!a49);
+  a27=2.;
+  a27=(a49?a27:0);
+  a49=(!a49);
+  a58=(a24/a21);
+  a45=(a05*a45);
+  a45=(a45*a08);
+  a59=(a45*a04);
+  a45=(a45*a07);
+  a59=(a59+a45);
+  a45=cos(a02);
+  a60=(a45*a55);
+  a61=sin(a02);
+  a62=(a61*a56);
+  a60=(a60-a62);
+  a37=(a60*a37);
+  a59=(a59+a37);
+  a37=(a08*a08);
+  a62=(a37*a05);
+  a62=(a62*a38);
+  a59=(a59+a62);
+  a60=(a60*a50);
+  a62=(a45*a56);
+  a61=(a55*a61);
+  a62=(a62+a61);
+  a62=(a62*a05);
+  a60=(a60-a62);
+  a60=(a60*a41);
+  a41=(a59+a60);
+  a55=(a55*a05);
+  a50=(a50*a56);
+  a55=(a55+a50);
+  a42=(a55*a42);
+  a50=(a04*a07);
+  a62=(a42*a50);
+  a41=(a41+a62);
+  a42=(a42*a08);
+  a08=(a42*a04);
+  a41=(a41+a08);
+  a42=(a42*a07);
+  a41=(a41+a42);
+  a42=(a07*a07);
+  a36=(a55*a36);
+  a08=(a42*a36);
+  a41=(a41+a08);
+  a36=(a36*a37);
+  a41=(a41+a36);
+  a45=(a45*a39);
+  a41=(a41+a45);
+  a45=(a42*a56);
+  a45=(a45*a35);
+  a41=(a41+a45);
+  a45=(a50*a56);
+  a45=(a45*a43);
+  a41=(a41+a45);
+  a45=(a58*a41);
+  a43=(a58*a51);
+  a35=(a43*a43);
+  a35=(a21*a35);
+  a30=(a30-a35);
+  a24=(a24/a30);
+  a35=(a04*a04);
+  a55=(a35*a55);
+  a55=(a55*a31);
+  a60=(a60+a55);
+  a59=(a59+a60);
+  a56=(a35*a56);
+  a56=(a56*a32);
+  a59=(a59+a56);
+  a56=(a43*a41);
+  a59=(a59-a56);
+  a56=(a24*a59);
+  a58=(a58*a26);
+  a32=(a43*a58);
+  a32=(a32*a21);
+  a34=(a34-a32);
+  a24=(a24*a34);
+  a15=(a05*a15);
+  a35=(a35*a15);
+  a60=(a60+a35);
+  a15=(a15*a42);
+  a60=(a60+a15);
+  a50=(a50*a05);
+  a50=(a50*a29);
+  a60=(a60+a50);
+  a41=(a58*a41);
+  a60=(a60-a41);
+  a59=(a24*a59);
+  a60=(a60-a59);
+  a59=(a24*a24);
+  a30=(a30*a59);
+  a33=(a33-a30);
+  a30=(a58*a58);
+  a21=(a21*a30);
+  a33=(a33-a21);
+  a60=(a60/a33);
+  a24=(a24*a60);
+  a56=(a56-a24);
+  a43=(a43*a56);
+  a45=(a45-a43);
+  a58=(a58*a60);
+  a45=(a45-a58);
+  a16=(a04-a16);
+  a02=(a02-a14);
+  a02=(a02*a23);
+  a02=(a16+a02);
+  a14=(a02*a20);
+  a14=(-a14);
+  a58=casadi_sign(a02);
+  a58=(a22*a58);
+  a14=(a14-a58);
+  a14=(a45+a14);
+  a14=(a14+a19);
+  a04=(a10-a04);
+  a19=(a04*a20);
+  a19=(-a19);
+  a58=casadi_sign(a04);
+  a58=(a18*a58);
+  a19=(a19-a58);
+  a14=(a14-a19);
+  a25=(a25/a44);
+  a58=(a04-a11);
+  a58=(a25*a58);
+  a14=(a14+a58);
+  a58=(a16*a23);
+  a14=(a14-a58);
+  a57=(a57*a14);
+  a53=(a53*a26);
+  a51=(a51-a53);
+  a17=(a07-a17);
+  a03=(a03-a13);
+  a03=(a03*a23);
+  a03=(a17+a03);
+  a13=(a03*a20);
+  a13=(-a13);
+  a53=casadi_sign(a03);
+  a22=(a22*a53);
+  a13=(a13-a22);
+  a13=(a56+a13);
+  a13=(a13+a09);
+  a07=(a06-a07);
+  a20=(a07*a20);
+  a20=(-a20);
+  a09=casadi_sign(a07);
+  a18=(a18*a09);
+  a20=(a20-a18);
+  a13=(a13-a20);
+  a18=(a07-a12);
+  a25=(a25*a18);
+  a13=(a13+a25);
+  a23=(a17*a23);
+  a13=(a13-a23);
+  a51=(a51*a13);
+  a57=(a57+a51);
+  a51=casadi_fabs(a57);
+  a51=(a51<a01);
+  a52=(a52*a14);
+  a54=(a54*a13);
+  a52=(a52+a54);
+  a54=casadi_fabs(a52);
+  a54=(a54<a01);
+  a51=(a51&&a54);
+  a54=(a19+a14);
+  a54=(a54-a45);
+  a54=(a44*a54);
+  a54=(a10+a54);
+  a45=casadi_fabs(a54);
+  a45=(a45<a01);
+  a23=(a20+a13);
+  a23=(a23-a56);
+  a44=(a44*a23);
+  a44=(a06+a44);
+  a23=casadi_fabs(a44);
+  a23=(a23<a01);
+  a45=(a45&&a23);
+  a51=(a51&&a45);
+  a45=casadi_fabs(a04);
+  a45=(a45<a01);
+  a23=casadi_fabs(a07);
+  a23=(a23<a01);
+  a45=(a45&&a23);
+  a23=casadi_fabs(a02);
+  a23=(a23<a01);
+  a56=casadi_fabs(a03);
+  a56=(a56<a01);
+  a23=(a23&&a56);
+  a45=(a45&&a23);
+  a51=(a51&&a45);
+  a45=casadi_fabs(a16);
+  a45=(a45<a01);
+  a23=casadi_fabs(a17);
+  a23=(a23<a01);
+  a45=(a45&&a23);
+  a23=casadi_fabs(a02);
+  a23=(a23<a01);
+  a56=casadi_fabs(a03);
+  a56=(a56<a01);
+  a23=(a23&&a56);
+  a45=(a45&&a23);
+  a23=casadi_fabs(a04);
+  a23=(a23<a01);
+  a56=casadi_fabs(a07);
+  a56=(a56<a01);
+  a23=(a23&&a56);
+  a56=casadi_fabs(a19);
+  a56=(a56<a01);
+  a25=casadi_fabs(a20);
+  a25=(a25<a01);
+  a56=(a56&&a25);
+  a23=(a23&&a56);
+  a45=(a45&&a23);
+  a51=(a51&&a45);
+  a45=casadi_fabs(a14);
+  a45=(a45<a01);
+  a23=casadi_fabs(a13);
+  a23=(a23<a01);
+  a45=(a45&&a23);
+  a23=casadi_fabs(a28);
+  a23=(a23<a01);
+  a45=(a45&&a23);
+  a51=(a51&&a45);
+  a51=(!a51);
+  a45=3.;
+  a45=(a51?a45:0);
+  a51=(!a51);
+  a51=(a51?a46:0);
+  a45=(a45+a51);
+  a49=(a49?a45:0);
+  a27=(a27+a49);
+  a47=(a47?a27:0);
+  a48=(a48+a47);
+  a00=(a00?a48:0);
+  a40=(a40+a00);
+  a00=(a40==a46);
+  a57=(a00?a57:0);
+  a48=(!a00);
+  a48=(a48?a46:0);
+  a57=(a57+a48);
+  if (res[0]!=0) res[0][0]=a57;
+  a52=(a00?a52:0);
+  a57=(!a00);
+  a57=(a57?a46:0);
+  a52=(a52+a57);
+  if (res[0]!=0) res[0][1]=a52;
+  a54=(a00?a54:0);
+  a52=(!a00);
+  a57=casadi_fabs(a10);
+  a57=(a57<a01);
+  a10=(a57?a10:0);
+  a57=(!a57);
+  a57=(a57?a46:0);
+  a10=(a10+a57);
+  a52=(a52?a10:0);
+  a54=(a54+a52);
+  if (res[1]!=0) res[1][0]=a54;
+  a44=(a00?a44:0);
+  a54=(!a00);
+  a52=casadi_fabs(a06);
+  a52=(a52<a01);
+  a06=(a52?a06:0);
+  a52=(!a52);
+  a52=(a52?a46:0);
+  a06=(a06+a52);
+  a54=(a54?a06:0);
+  a44=(a44+a54);
+  if (res[1]!=0) res[1][1]=a44;
+  a44=(a00?a04:0);
+  a54=(!a00);
+  a06=casadi_fabs(a11);
+  a06=(a06<a01);
+  a11=(a06?a11:0);
+  a06=(!a06);
+  a06=(a06?a46:0);
+  a11=(a11+a06);
+  a54=(a54?a11:0);
+  a44=(a44+a54);
+  if (res[1]!=0) res[1][2]=a44;
+  a44=(a00?a07:0);
+  a54=(!a00);
+  a11=casadi_fabs(a12);
+  a11=(a11<a01);
+  a12=(a11?a12:0);
+  a11=(!a11);
+  a11=(a11?a46:0);
+  a12=(a12+a11);
+  a54=(a54?a12:0);
+  a44=(a44+a54);
+  if (res[1]!=0) res[1][3]=a44;
+  a44=(a00?a02:0);
+  a54=(!a00);
+  a54=(a54?a46:0);
+  a44=(a44+a54);
+  if (res[2]!=0) res[2][0]=a44;
+  a44=(a00?a03:0);
+  a54=(!a00);
+  a54=(a54?a46:0);
+  a44=(a44+a54);
+  if (res[2]!=0) res[2][1]=a44;
+  a16=(a00?a16:0);
+  a44=(!a00);
+  a44=(a44?a46:0);
+  a16=(a16+a44);
+  if (res[2]!=0) res[2][2]=a16;
+  a17=(a00?a17:0);
+  a16=(!a00);
+  a16=(a16?a46:0);
+  a17=(a17+a16);
+  if (res[2]!=0) res[2][3]=a17;
+  a02=(a00?a02:0);
+  a17=(!a00);
+  a17=(a17?a46:0);
+  a02=(a02+a17);
+  if (res[2]!=0) res[2][4]=a02;
+  a03=(a00?a03:0);
+  a02=(!a00);
+  a02=(a02?a46:0);
+  a03=(a03+a02);
+  if (res[2]!=0) res[2][5]=a03;
+  a04=(a00?a04:0);
+  a03=(!a00);
+  a03=(a03?a46:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][6]=a04;
+  a07=(a00?a07:0);
+  a04=(!a00);
+  a04=(a04?a46:0);
+  a07=(a07+a04);
+  if (res[2]!=0) res[2][7]=a07;
+  a19=(a00?a19:0);
+  a07=(!a00);
+  a07=(a07?a46:0);
+  a19=(a19+a07);
+  if (res[2]!=0) res[2][8]=a19;
+  a20=(a00?a20:0);
+  a19=(!a00);
+  a19=(a19?a46:0);
+  a20=(a20+a19);
+  if (res[2]!=0) res[2][9]=a20;
+  a14=(a00?a14:0);
+  a20=(!a00);
+  a20=(a20?a46:0);
+  a14=(a14+a20);
+  if (res[2]!=0) res[2][10]=a14;
+  a13=(a00?a13:0);
+  a14=(!a00);
+  a14=(a14?a46:0);
+  a13=(a13+a14);
+  if (res[2]!=0) res[2][11]=a13;
+  a28=(a00?a28:0);
+  a00=(!a00);
+  a00=(a00?a46:0);
+  a28=(a28+a00);
+  if (res[2]!=0) res[2][12]=a28;
+  if (res[3]!=0) res[3][0]=a40;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f37(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_smc_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_smc_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_smc_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_baseline_smc_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_baseline_smc_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_baseline_smc_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_baseline_smc_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_baseline_smc_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_baseline_smc_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s10;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_baseline_smc_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_baseline_ctc_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64;
+  a00=arg[0]? arg[0][0] : 0;
+  a00=casadi_fabs(a00);
+  a01=casadi_inf;
+  a00=(a00<a01);
+  a02=arg[1]? arg[1][0] : 0;
+  a03=casadi_fabs(a02);
+  a03=(a03<a01);
+  a00=(a00&&a03);
+  a03=arg[1]? arg[1][1] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a01);
+  a05=arg[1]? arg[1][2] : 0;
+  a06=casadi_fabs(a05);
+  a06=(a06<a01);
+  a04=(a04&&a06);
+  a00=(a00&&a04);
+  a04=arg[2]? arg[2][0] : 0;
+  a06=casadi_fabs(a04);
+  a06=(a06<a01);
+  a07=arg[2]? arg[2][1] : 0;
+  a08=casadi_fabs(a07);
+  a08=(a08<a01);
+  a06=(a06&&a08);
+  a08=arg[2]? arg[2][2] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a01);
+  a10=arg[3]? arg[3][0] : 0;
+  a11=casadi_fabs(a10);
+  a11=(a11<a01);
+  a09=(a09&&a11);
+  a06=(a06&&a09);
+  a00=(a00&&a06);
+  a06=arg[3]? arg[3][1] : 0;
+  a09=casadi_fabs(a06);
+  a09=(a09<a01);
+  a11=arg[3]? arg[3][2] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a01);
+  a09=(a09&&a12);
+  a12=arg[3]? arg[3][3] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a01);
+  a14=arg[4]? arg[4][0] : 0;
+  a15=casadi_fabs(a14);
+  a15=(a15<a01);
+  a13=(a13&&a15);
+  a09=(a09&&a13);
+  a13=arg[4]? arg[4][1] : 0;
+  a15=casadi_fabs(a13);
+  a15=(a15<a01);
+  a16=arg[5]? arg[5][0] : 0;
+  a17=casadi_fabs(a16);
+  a17=(a17<a01);
+  a15=(a15&&a17);
+  a17=arg[5]? arg[5][1] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a01);
+  a19=arg[6]? arg[6][0] : 0;
+  a20=casadi_fabs(a19);
+  a20=(a20<a01);
+  a18=(a18&&a20);
+  a15=(a15&&a18);
+  a09=(a09&&a15);
+  a00=(a00&&a09);
+  a09=arg[6]? arg[6][1] : 0;
+  a15=casadi_fabs(a09);
+  a15=(a15<a01);
+  a18=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a18);
+  a18=(a18<a01);
+  a15=(a15&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a18=casadi_fabs(a18);
+  a18=(a18<a01);
+  a20=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a01);
+  a18=(a18&&a21);
+  a15=(a15&&a18);
+  a18=arg[8]? arg[8][1] : 0;
+  a21=casadi_fabs(a18);
+  a21=(a21<a01);
+  a22=arg[8]? arg[8][2] : 0;
+  a23=casadi_fabs(a22);
+  a23=(a23<a01);
+  a21=(a21&&a23);
+  a23=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a01);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a01);
+  a24=(a24&&a26);
+  a21=(a21&&a24);
+  a15=(a15&&a21);
+  a21=arg[9]? arg[9][0] : 0;
+  a24=casadi_fabs(a21);
+  a24=(a24<a01);
+  a26=arg[9]? arg[9][1] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a01);
+  a24=(a24&&a27);
+  a27=arg[9]? arg[9][2] : 0;
+  a28=casadi_fabs(a27);
+  a28=(a28<a01);
+  a29=arg[9]? arg[9][3] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a01);
+  a28=(a28&&a30);
+  a24=(a24&&a28);
+  a28=arg[9]? arg[9][4] : 0;
+  a30=casadi_fabs(a28);
+  a30=(a30<a01);
+  a31=arg[9]? arg[9][5] : 0;
+  a32=casadi_fabs(a31);
+  a32=(a32<a01);
+  a30=(a30&&a32);
+  a32=arg[9]? arg[9][6] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a01);
+  a34=arg[9]? arg[9][7] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a01);
+  a33=(a33&&a35);
+  a30=(a30&&a33);
+  a24=(a24&&a30);
+  a15=(a15&&a24);
+  a00=(a00&&a15);
+  a15=arg[9]? arg[9][8] : 0;
+  a24=casadi_fabs(a15);
+  a24=(a24<a01);
+  a30=arg[9]? arg[9][9] : 0;
+  a33=casadi_fabs(a30);
+  a33=(a33<a01);
+  a24=(a24&&a33);
+  a33=arg[9]? arg[9][10] : 0;
+  a35=casadi_fabs(a33);
+  a35=(a35<a01);
+  a36=arg[9]? arg[9][11] : 0;
+  a37=casadi_fabs(a36);
+  a37=(a37<a01);
+  a35=(a35&&a37);
+  a24=(a24&&a35);
+  a35=arg[9]? arg[9][12] : 0;
+  a37=casadi_fabs(a35);
+  a37=(a37<a01);
+  a38=arg[9]? arg[9][13] : 0;
+  a39=casadi_fabs(a38);
+  a39=(a39<a01);
+  a37=(a37&&a39);
+  a39=arg[9]? arg[9][14] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a01);
+  a41=arg[9]? arg[9][15] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a01);
+  a40=(a40&&a42);
+  a37=(a37&&a40);
+  a24=(a24&&a37);
+  a37=arg[9]? arg[9][16] : 0;
+  a40=casadi_fabs(a37);
+  a40=(a40<a01);
+  a42=arg[9]? arg[9][17] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a01);
+  a40=(a40&&a43);
+  a43=arg[9]? arg[9][18] : 0;
+  a44=casadi_fabs(a43);
+  a44=(a44<a01);
+  a45=arg[9]? arg[9][19] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a01);
+  a44=(a44&&a46);
+  a40=(a40&&a44);
+  a44=arg[10]? arg[10][0] : 0;
+  a46=casadi_fabs(a44);
+  a46=(a46<a01);
+  a40=(a40&&a46);
+  a24=(a24&&a40);
+  a00=(a00&&a24);
+  a00=(!a00);
+  a24=1.;
+  a40=(a00?a24:0);
+  a00=(!a00);
+  a46=0.;
+  a47=(a46<a20);
+  a48=(a46<a18);
+  a47=(a47&&a48);
+  a48=(a46<a22);
+  a49=(a46<a23);
+  a48=(a48&&a49);
+  a47=(a47&&a48);
+  a48=casadi_fabs(a25);
+  a48=fmod(a48,a24);
+  a48=(a48==a46);
+  a49=(a46<=a25);
+  a48=(a48&&a49);
+  a49=(a25<=a24);
+  a50=(a46<a44);
+  a49=(a49&&a50);
+  a48=(a48&&a49);
+  a47=(a47&&a48);
+  a47=(!a47);
+  a48=5.;
+  a48=(a47?a48:0);
+  a47=(!a47);
+  a49=9.9999999999999998e-13;
+  a50=cos(a05);
+  a51=(a50*a29);
+  a30=(a51+a30);
+  a52=(a24/a33);
+  a53=(a50*a15);
+  a34=(a34+a53);
+  a53=(a52*a34);
+  a54=(a53*a34);
+  a54=(a30-a54);
+  a21=(a51+a21);
+  a55=cos(a03);
+  a27=(a55*a27);
+  a21=(a21+a27);
+  a27=(a55*a50);
+  a56=sin(a03);
+  a05=sin(a05);
+  a57=(a56*a05);
+  a27=(a27-a57);
+  a26=(a27*a26);
+  a21=(a21+a26);
+  a27=(a27*a31);
+  a26=(a27+a34);
+  a52=(a52*a26);
+  a57=(a52*a26);
+  a57=(a21-a57);
+  a51=(a51+a27);
+  a51=(a51+a28);
+  a28=(a55*a32);
+  a51=(a51+a28);
+  a52=(a52*a34);
+  a52=(a51-a52);
+  a28=(a52/a57);
+  a28=(a28*a28);
+  a28=(a57*a28);
+  a28=(a54-a28);
+  a28=casadi_fmin(a28,a57);
+  a27=casadi_fmax(a57,a54);
+  a28=(a28/a27);
+  a49=(a49<a28);
+  a49=(!a49);
+  a27=2.;
+  a27=(a49?a27:0);
+  a49=(!a49);
+  a58=(a10-a04);
+  a59=(a58*a20);
+  a59=(-a59);
+  a60=casadi_sign(a58);
+  a60=(a18*a60);
+  a59=(a59-a60);
+  a60=(a24/a21);
+  a45=(a05*a45);
+  a45=(a45*a08);
+  a61=(a45*a04);
+  a45=(a45*a07);
+  a61=(a61+a45);
+  a45=cos(a02);
+  a62=(a45*a55);
+  a63=sin(a02);
+  a64=(a63*a56);
+  a62=(a62-a64);
+  a37=(a62*a37);
+  a61=(a61+a37);
+  a37=(a08*a08);
+  a64=(a37*a05);
+  a64=(a64*a38);
+  a61=(a61+a64);
+  a62=(a62*a50);
+  a64=(a45*a56);
+  a63=(a55*a63);
+  a64=(a64+a63);
+  a64=(a64*a05);
+  a62=(a62-a64);
+  a62=(a62*a41);
+  a41=(a61+a62);
+  a55=(a55*a05);
+  a50=(a50*a56);
+  a55=(a55+a50);
+  a42=(a55*a42);
+  a50=(a04*a07);
+  a64=(a42*a50);
+  a41=(a41+a64);
+  a42=(a42*a08);
+  a08=(a42*a04);
+  a41=(a41+a08);
+  a42=(a42*a07);
+  a41=(a41+a42);
+  a42=(a07*a07);
+  a36=(a55*a36);
+  a08=(a42*a36);
+  a41=(a41+a08);
+  a36=(a36*a37);
+  a41=(a41+a36);
+  a45=(a45*a39);
+  a41=(a41+a45);
+  a45=(a42*a56);
+  a45=(a45*a35);
+  a41=(a41+a45);
+  a45=(a50*a56);
+  a45=(a45*a43);
+  a41=(a41+a45);
+  a45=(a60*a41);
+  a43=(a60*a51);
+  a35=(a43*a43);
+  a35=(a21*a35);
+  a30=(a30-a35);
+  a35=(a24/a30);
+  a39=(a04*a04);
+  a55=(a39*a55);
+  a55=(a55*a31);
+  a62=(a62+a55);
+  a61=(a61+a62);
+  a56=(a39*a56);
+  a56=(a56*a32);
+  a61=(a61+a56);
+  a56=(a43*a41);
+  a61=(a61-a56);
+  a56=(a35*a61);
+  a60=(a60*a26);
+  a32=(a43*a60);
+  a32=(a32*a21);
+  a34=(a34-a32);
+  a35=(a35*a34);
+  a15=(a05*a15);
+  a39=(a39*a15);
+  a62=(a62+a39);
+  a15=(a15*a42);
+  a62=(a62+a15);
+  a50=(a50*a05);
+  a50=(a50*a29);
+  a62=(a62+a50);
+  a41=(a60*a41);
+  a62=(a62-a41);
+  a61=(a35*a61);
+  a62=(a62-a61);
+  a61=(a35*a35);
+  a30=(a30*a61);
+  a33=(a33-a30);
+  a30=(a60*a60);
+  a21=(a21*a30);
+  a33=(a33-a21);
+  a62=(a62/a33);
+  a35=(a35*a62);
+  a56=(a56-a35);
+  a43=(a43*a56);
+  a45=(a45-a43);
+  a60=(a60*a62);
+  a45=(a45-a60);
+  a45=(a59-a45);
+  a19=(a19-a45);
+  a02=(a02-a14);
+  a14=(a02*a22);
+  a19=(a19-a14);
+  a04=(a04-a16);
+  a16=(a04*a23);
+  a19=(a19-a16);
+  a16=(a24/a44);
+  a14=(a16*a25);
+  a60=(a58-a11);
+  a14=(a14*a60);
+  a19=(a19+a14);
+  a57=(a57*a19);
+  a53=(a53*a26);
+  a51=(a51-a53);
+  a53=(a06-a07);
+  a20=(a53*a20);
+  a20=(-a20);
+  a26=casadi_sign(a53);
+  a18=(a18*a26);
+  a20=(a20-a18);
+  a56=(a20-a56);
+  a09=(a09-a56);
+  a03=(a03-a13);
+  a22=(a03*a22);
+  a09=(a09-a22);
+  a07=(a07-a17);
+  a23=(a07*a23);
+  a09=(a09-a23);
+  a16=(a16*a25);
+  a25=(a53-a12);
+  a16=(a16*a25);
+  a09=(a09+a16);
+  a51=(a51*a09);
+  a57=(a57+a51);
+  a51=casadi_fabs(a57);
+  a51=(a51<a01);
+  a52=(a52*a19);
+  a54=(a54*a09);
+  a52=(a52+a54);
+  a54=casadi_fabs(a52);
+  a54=(a54<a01);
+  a51=(a51&&a54);
+  a45=(a45+a19);
+  a45=(a44*a45);
+  a45=(a10+a45);
+  a54=casadi_fabs(a45);
+  a54=(a54<a01);
+  a56=(a56+a09);
+  a44=(a44*a56);
+  a44=(a06+a44);
+  a56=casadi_fabs(a44);
+  a56=(a56<a01);
+  a54=(a54&&a56);
+  a51=(a51&&a54);
+  a54=casadi_fabs(a58);
+  a54=(a54<a01);
+  a56=casadi_fabs(a53);
+  a56=(a56<a01);
+  a54=(a54&&a56);
+  a56=casadi_fabs(a02);
+  a56=(a56<a01);
+  a16=casadi_fabs(a03);
+  a16=(a16<a01);
+  a56=(a56&&a16);
+  a54=(a54&&a56);
+  a51=(a51&&a54);
+  a54=casadi_fabs(a04);
+  a54=(a54<a01);
+  a56=casadi_fabs(a07);
+  a56=(a56<a01);
+  a54=(a54&&a56);
+  a54=(a54&&a24);
+  a24=casadi_fabs(a58);
+  a24=(a24<a01);
+  a56=casadi_fabs(a53);
+  a56=(a56<a01);
+  a24=(a24&&a56);
+  a56=casadi_fabs(a59);
+  a56=(a56<a01);
+  a16=casadi_fabs(a20);
+  a16=(a16<a01);
+  a56=(a56&&a16);
+  a24=(a24&&a56);
+  a54=(a54&&a24);
+  a51=(a51&&a54);
+  a54=casadi_fabs(a19);
+  a54=(a54<a01);
+  a24=casadi_fabs(a09);
+  a24=(a24<a01);
+  a54=(a54&&a24);
+  a24=casadi_fabs(a28);
+  a24=(a24<a01);
+  a54=(a54&&a24);
+  a51=(a51&&a54);
+  a51=(!a51);
+  a54=3.;
+  a54=(a51?a54:0);
+  a51=(!a51);
+  a51=(a51?a46:0);
+  a54=(a54+a51);
+  a49=(a49?a54:0);
+  a27=(a27+a49);
+  a47=(a47?a27:0);
+  a48=(a48+a47);
+  a00=(a00?a48:0);
+  a40=(a40+a00);
+  a00=(a40==a46);
+  a57=(a00?a57:0);
+  a48=(!a00);
+  a48=(a48?a46:0);
+  a57=(a57+a48);
+  if (res[0]!=0) res[0][0]=a57;
+  a52=(a00?a52:0);
+  a57=(!a00);
+  a57=(a57?a46:0);
+  a52=(a52+a57);
+  if (res[0]!=0) res[0][1]=a52;
+  a45=(a00?a45:0);
+  a52=(!a00);
+  a57=casadi_fabs(a10);
+  a57=(a57<a01);
+  a10=(a57?a10:0);
+  a57=(!a57);
+  a57=(a57?a46:0);
+  a10=(a10+a57);
+  a52=(a52?a10:0);
+  a45=(a45+a52);
+  if (res[1]!=0) res[1][0]=a45;
+  a44=(a00?a44:0);
+  a45=(!a00);
+  a52=casadi_fabs(a06);
+  a52=(a52<a01);
+  a06=(a52?a06:0);
+  a52=(!a52);
+  a52=(a52?a46:0);
+  a06=(a06+a52);
+  a45=(a45?a06:0);
+  a44=(a44+a45);
+  if (res[1]!=0) res[1][1]=a44;
+  a44=(a00?a58:0);
+  a45=(!a00);
+  a06=casadi_fabs(a11);
+  a06=(a06<a01);
+  a11=(a06?a11:0);
+  a06=(!a06);
+  a06=(a06?a46:0);
+  a11=(a11+a06);
+  a45=(a45?a11:0);
+  a44=(a44+a45);
+  if (res[1]!=0) res[1][2]=a44;
+  a44=(a00?a53:0);
+  a45=(!a00);
+  a11=casadi_fabs(a12);
+  a11=(a11<a01);
+  a12=(a11?a12:0);
+  a11=(!a11);
+  a11=(a11?a46:0);
+  a12=(a12+a11);
+  a45=(a45?a12:0);
+  a44=(a44+a45);
+  if (res[1]!=0) res[1][3]=a44;
+  a02=(a00?a02:0);
+  a44=(!a00);
+  a44=(a44?a46:0);
+  a02=(a02+a44);
+  if (res[2]!=0) res[2][0]=a02;
+  a03=(a00?a03:0);
+  a02=(!a00);
+  a02=(a02?a46:0);
+  a03=(a03+a02);
+  if (res[2]!=0) res[2][1]=a03;
+  a04=(a00?a04:0);
+  a03=(!a00);
+  a03=(a03?a46:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][2]=a04;
+  a07=(a00?a07:0);
+  a04=(!a00);
+  a04=(a04?a46:0);
+  a07=(a07+a04);
+  if (res[2]!=0) res[2][3]=a07;
+  a07=(a00?a46:0);
+  a04=(!a00);
+  a04=(a04?a46:0);
+  a07=(a07+a04);
+  if (res[2]!=0) res[2][4]=a07;
+  a07=(a00?a46:0);
+  a04=(!a00);
+  a04=(a04?a46:0);
+  a07=(a07+a04);
+  if (res[2]!=0) res[2][5]=a07;
+  a58=(a00?a58:0);
+  a07=(!a00);
+  a07=(a07?a46:0);
+  a58=(a58+a07);
+  if (res[2]!=0) res[2][6]=a58;
+  a53=(a00?a53:0);
+  a58=(!a00);
+  a58=(a58?a46:0);
+  a53=(a53+a58);
+  if (res[2]!=0) res[2][7]=a53;
+  a59=(a00?a59:0);
+  a53=(!a00);
+  a53=(a53?a46:0);
+  a59=(a59+a53);
+  if (res[2]!=0) res[2][8]=a59;
+  a20=(a00?a20:0);
+  a59=(!a00);
+  a59=(a59?a46:0);
+  a20=(a20+a59);
+  if (res[2]!=0) res[2][9]=a20;
+  a19=(a00?a19:0);
+  a20=(!a00);
+  a20=(a20?a46:0);
+  a19=(a19+a20);
+  if (res[2]!=0) res[2][10]=a19;
+  a09=(a00?a09:0);
+  a19=(!a00);
+  a19=(a19?a46:0);
+  a09=(a09+a19);
+  if (res[2]!=0) res[2][11]=a09;
+  a28=(a00?a28:0);
+  a00=(!a00);
+  a00=(a00?a46:0);
+  a28=(a28+a00);
+  if (res[2]!=0) res[2][12]=a28;
+  if (res[3]!=0) res[3][0]=a40;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f38(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_ctc_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_ctc_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_baseline_ctc_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_baseline_ctc_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_baseline_ctc_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_baseline_ctc_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_baseline_ctc_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_baseline_ctc_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_baseline_ctc_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s5;
+    case 5: return casadi_s5;
+    case 6: return casadi_s5;
+    case 7: return casadi_s5;
+    case 8: return casadi_s10;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_baseline_ctc_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s3;
+    case 2: return casadi_s7;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_full_lumped:(t,q[3],qd[3],state[6],q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[9],lumped[20],dt)->(u[3],state_next[6],diag[19],fault) */
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[3]? arg[3][2] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[3]? arg[3][4] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[3]? arg[3][5] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[4]? arg[4][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[4]? arg[4][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[4]? arg[4][2] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[5]? arg[5][0] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[5]? arg[5][1] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[5]? arg[5][2] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[6]? arg[6][0] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[6]? arg[6][1] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[6]? arg[6][2] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[7]? arg[7][0] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[7]? arg[7][1] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[7]? arg[7][2] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][0] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[8]? arg[8][1] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[8]? arg[8][2] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[8]? arg[8][3] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[8]? arg[8][4] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[8]? arg[8][5] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[8]? arg[8][6] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[8]? arg[8][7] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[8]? arg[8][8] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][0] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][1] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][2] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][3] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][4] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][5] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][6] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][7] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][8] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][9] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[9]? arg[9][10] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a50=arg[9]? arg[9][11] : 0;
+  a51=casadi_fabs(a50);
+  a51=(a51<a02);
+  a49=(a49&&a51);
+  a51=arg[9]? arg[9][12] : 0;
+  a52=casadi_fabs(a51);
+  a52=(a52<a02);
+  a53=arg[9]? arg[9][13] : 0;
+  a54=casadi_fabs(a53);
+  a54=(a54<a02);
+  a52=(a52&&a54);
+  a49=(a49&&a52);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a43=arg[9]? arg[9][14] : 0;
+  a49=casadi_fabs(a43);
+  a49=(a49<a02);
+  a52=arg[9]? arg[9][15] : 0;
+  a54=casadi_fabs(a52);
+  a54=(a54<a02);
+  a49=(a49&&a54);
+  a54=arg[9]? arg[9][16] : 0;
+  a55=casadi_fabs(a54);
+  a55=(a55<a02);
+  a56=arg[9]? arg[9][17] : 0;
+  a57=casadi_fabs(a56);
+  a57=(a57<a02);
+  a55=(a55&&a57);
+  a49=(a49&&a55);
+  a55=arg[9]? arg[9][18] : 0;
+  a57=casadi_fabs(a55);
+  a57=(a57<a02);
+  a58=arg[9]? arg[9][19] : 0;
+  a59=casadi_fabs(a58);
+  a59=(a59<a02);
+  a57=(a57&&a59);
+  a59=arg[10]? arg[10][0] : 0;
+  a60=casadi_fabs(a59);
+  a60=(a60<a02);
+  a57=(a57&&a60);
+  a49=(a49&&a57);
+  a27=(a27&&a49);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a49=(a01?a27:0);
+  a01=(!a01);
+  a57=0.;
+  a60=(a57<a29);
+  a61=(a57<a30);
+  a60=(a60&&a61);
+  a61=(a57<a32);
+  a62=(a32<a30);
+  a61=(a61&&a62);
+  a60=(a60&&a61);
+  a61=(a57<a31);
+  a62=(a57<a34);
+  a61=(a61&&a62);
+  a62=(a27<a35);
+  a63=2.;
+  a64=(a35<=a63);
+  a62=(a62&&a64);
+  a61=(a61&&a62);
+  a60=(a60&&a61);
+  a61=(a57<a37);
+  a62=(a37<=a27);
+  a61=(a61&&a62);
+  a62=(a57<a16);
+  a64=casadi_fabs(a33);
+  a64=fmod(a64,a27);
+  a64=(a64==a57);
+  a62=(a62&&a64);
+  a61=(a61&&a62);
+  a62=(a57<=a33);
+  a64=(a33<=a27);
+  a62=(a62&&a64);
+  a64=(a57<a59);
+  a62=(a62&&a64);
+  a61=(a61&&a62);
+  a60=(a60&&a61);
+  a60=(!a60);
+  a61=5.;
+  a61=(a60?a61:0);
+  a60=(!a60);
+  a62=9.9999999999999998e-13;
+  a64=cos(a06);
+  a65=(a64*a41);
+  a48=(a65+a48);
+  a36=(a65+a36);
+  a66=cos(a04);
+  a38=(a66*a38);
+  a36=(a36+a38);
+  a38=(a66*a64);
+  a67=sin(a04);
+  a68=sin(a06);
+  a69=(a67*a68);
+  a38=(a38-a69);
+  a39=(a38*a39);
+  a36=(a36+a39);
+  a39=(a27/a36);
+  a38=(a38*a44);
+  a65=(a65+a38);
+  a65=(a65+a42);
+  a42=(a66*a40);
+  a65=(a65+a42);
+  a42=(a39*a65);
+  a69=(a42*a42);
+  a69=(a36*a69);
+  a69=(a48-a69);
+  a70=(a64*a46);
+  a45=(a45+a70);
+  a38=(a38+a45);
+  a70=(a39*a38);
+  a71=(a42*a70);
+  a71=(a71*a36);
+  a71=(a45-a71);
+  a71=(a71/a69);
+  a71=(a71*a71);
+  a71=(a69*a71);
+  a71=(a47-a71);
+  a72=(a70*a70);
+  a72=(a36*a72);
+  a71=(a71-a72);
+  a69=casadi_fmin(a69,a71);
+  a69=casadi_fmin(a69,a36);
+  a71=casadi_fmax(a36,a48);
+  a71=casadi_fmax(a71,a47);
+  a69=(a69/a71);
+  a62=(a62<a69);
+  a62=(!a62);
+  a63=(a62?a63:0);
+  a62=(!a62);
+  a58=(a68*a58);
+  a58=(a58*a09);
+  a71=(a58*a05);
+  a58=(a58*a08);
+  a71=(a71+a58);
+  a58=cos(a03);
+  a72=(a58*a66);
+  a73=sin(a03);
+  a74=(a73*a67);
+  a72=(a72-a74);
+  a54=(a72*a54);
+  a71=(a71+a54);
+  a54=(a09*a09);
+  a74=(a54*a68);
+  a74=(a74*a53);
+  a71=(a71+a74);
+  a72=(a72*a64);
+  a74=(a58*a67);
+  a73=(a66*a73);
+  a74=(a74+a73);
+  a74=(a74*a68);
+  a72=(a72-a74);
+  a72=(a72*a52);
+  a52=(a71+a72);
+  a66=(a66*a68);
+  a64=(a64*a67);
+  a66=(a66+a64);
+  a56=(a66*a56);
+  a64=(a05*a08);
+  a74=(a56*a64);
+  a52=(a52+a74);
+  a56=(a56*a09);
+  a74=(a56*a05);
+  a52=(a52+a74);
+  a56=(a56*a08);
+  a52=(a52+a56);
+  a56=(a08*a08);
+  a50=(a66*a50);
+  a74=(a56*a50);
+  a52=(a52+a74);
+  a50=(a50*a54);
+  a52=(a52+a50);
+  a58=(a58*a43);
+  a52=(a52+a58);
+  a58=(a56*a67);
+  a58=(a58*a51);
+  a52=(a52+a58);
+  a58=(a64*a67);
+  a58=(a58*a55);
+  a52=(a52+a58);
+  a39=(a39*a52);
+  a58=(a42*a42);
+  a58=(a36*a58);
+  a58=(a48-a58);
+  a55=(a27/a58);
+  a51=(a05*a05);
+  a66=(a51*a66);
+  a66=(a66*a44);
+  a72=(a72+a66);
+  a71=(a71+a72);
+  a67=(a51*a67);
+  a67=(a67*a40);
+  a71=(a71+a67);
+  a67=(a42*a52);
+  a71=(a71-a67);
+  a67=(a55*a71);
+  a40=(a42*a70);
+  a40=(a40*a36);
+  a40=(a45-a40);
+  a55=(a55*a40);
+  a46=(a68*a46);
+  a51=(a51*a46);
+  a72=(a72+a51);
+  a46=(a46*a56);
+  a72=(a72+a46);
+  a64=(a64*a68);
+  a64=(a64*a41);
+  a72=(a72+a64);
+  a52=(a70*a52);
+  a72=(a72-a52);
+  a71=(a55*a71);
+  a72=(a72-a71);
+  a71=(a55*a55);
+  a58=(a58*a71);
+  a58=(a47-a58);
+  a71=(a70*a70);
+  a71=(a36*a71);
+  a58=(a58-a71);
+  a72=(a72/a58);
+  a55=(a55*a72);
+  a67=(a67-a55);
+  a42=(a42*a67);
+  a39=(a39-a42);
+  a70=(a70*a72);
+  a39=(a39-a70);
+  a23=(a39+a23);
+  a70=(a11-a05);
+  a42=(a70*a29);
+  a42=(-a42);
+  a55=casadi_sign(a70);
+  a55=(a30*a55);
+  a42=(a42-a55);
+  a23=(a23-a42);
+  a00=(a16*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a26=(a00*a26);
+  a55=(a16*a16);
+  a58=(a26*a55);
+  a23=(a23+a58);
+  a33=(a33/a59);
+  a58=(a70-a13);
+  a58=(a33*a58);
+  a23=(a23+a58);
+  a58=(a34*a37);
+  a27=(a27/a58);
+  a05=(a05-a10);
+  a10=(a26*a16);
+  a05=(a05+a10);
+  a10=casadi_fabs(a05);
+  a58=-1.;
+  a71=(a58+a37);
+  a71=(-a71);
+  a52=pow(a10,a71);
+  a52=(a27*a52);
+  a03=(a03-a17);
+  a03=(a03-a26);
+  a26=casadi_fabs(a03);
+  a58=(a58+a35);
+  a26=pow(a26,a58);
+  a26=(a31*a26);
+  a17=(a26*a03);
+  a17=(a03+a17);
+  a10=pow(a10,a37);
+  a10=(a34*a10);
+  a64=casadi_sign(a05);
+  a10=(a10*a64);
+  a17=(a17+a10);
+  a10=(a17*a29);
+  a10=(-a10);
+  a64=casadi_sign(a17);
+  a64=(a32*a64);
+  a10=(a10-a64);
+  a10=(a10-a05);
+  a26=(a26*a05);
+  a26=(a26*a35);
+  a10=(a10-a26);
+  a52=(a52*a10);
+  a23=(a23+a52);
+  a36=(a36*a23);
+  a22=(a67+a22);
+  a52=(a07-a08);
+  a10=(a52*a29);
+  a10=(-a10);
+  a26=casadi_sign(a52);
+  a26=(a30*a26);
+  a10=(a10-a26);
+  a22=(a22-a10);
+  a28=(a00*a28);
+  a26=(a28*a55);
+  a22=(a22+a26);
+  a26=(a52-a15);
+  a26=(a33*a26);
+  a22=(a22+a26);
+  a08=(a08-a19);
+  a19=(a28*a16);
+  a08=(a08+a19);
+  a19=casadi_fabs(a08);
+  a26=pow(a19,a71);
+  a26=(a27*a26);
+  a04=(a04-a18);
+  a04=(a04-a28);
+  a28=casadi_fabs(a04);
+  a28=pow(a28,a58);
+  a28=(a31*a28);
+  a18=(a28*a04);
+  a18=(a04+a18);
+  a19=pow(a19,a37);
+  a19=(a34*a19);
+  a64=casadi_sign(a08);
+  a19=(a19*a64);
+  a18=(a18+a19);
+  a19=(a18*a29);
+  a19=(-a19);
+  a64=casadi_sign(a18);
+  a64=(a32*a64);
+  a19=(a19-a64);
+  a19=(a19-a08);
+  a28=(a28*a08);
+  a28=(a28*a35);
+  a19=(a19-a28);
+  a26=(a26*a19);
+  a22=(a22+a26);
+  a26=(a65*a22);
+  a36=(a36+a26);
+  a25=(a72+a25);
+  a26=(a12-a09);
+  a19=(a26*a29);
+  a19=(-a19);
+  a28=casadi_sign(a26);
+  a30=(a30*a28);
+  a19=(a19-a30);
+  a25=(a25-a19);
+  a00=(a00*a24);
+  a55=(a00*a55);
+  a25=(a25+a55);
+  a55=(a26-a14);
+  a33=(a33*a55);
+  a25=(a25+a33);
+  a09=(a09-a21);
+  a16=(a00*a16);
+  a09=(a09+a16);
+  a16=casadi_fabs(a09);
+  a71=pow(a16,a71);
+  a27=(a27*a71);
+  a06=(a06-a20);
+  a06=(a06-a00);
+  a00=casadi_fabs(a06);
+  a00=pow(a00,a58);
+  a31=(a31*a00);
+  a00=(a31*a06);
+  a00=(a06+a00);
+  a16=pow(a16,a37);
+  a34=(a34*a16);
+  a16=casadi_sign(a09);
+  a34=(a34*a16);
+  a00=(a00+a34);
+  a29=(a00*a29);
+  a29=(-a29);
+  a34=casadi_sign(a00);
+  a32=(a32*a34);
+  a29=(a29-a32);
+  a29=(a29-a09);
+  a31=(a31*a09);
+  a31=(a31*a35);
+  a29=(a29-a31);
+  a27=(a27*a29);
+  a25=(a25+a27);
+  a27=(a38*a25);
+  a36=(a36+a27);
+  a27=casadi_fabs(a36);
+  a27=(a27<a02);
+  a65=(a65*a23);
+  a48=(a48*a22);
+  a65=(a65+a48);
+  a48=(a45*a25);
+  a65=(a65+a48);
+  a48=casadi_fabs(a65);
+  a48=(a48<a02);
+  a27=(a27&&a48);
+  a38=(a38*a23);
+  a45=(a45*a22);
+  a38=(a38+a45);
+  a47=(a47*a25);
+  a38=(a38+a47);
+  a47=casadi_fabs(a38);
+  a47=(a47<a02);
+  a45=(a42+a23);
+  a45=(a45-a39);
+  a45=(a59*a45);
+  a45=(a11+a45);
+  a39=casadi_fabs(a45);
+  a39=(a39<a02);
+  a47=(a47&&a39);
+  a27=(a27&&a47);
+  a47=(a10+a22);
+  a47=(a47-a67);
+  a47=(a59*a47);
+  a47=(a07+a47);
+  a67=casadi_fabs(a47);
+  a67=(a67<a02);
+  a39=(a19+a25);
+  a39=(a39-a72);
+  a59=(a59*a39);
+  a59=(a12+a59);
+  a39=casadi_fabs(a59);
+  a39=(a39<a02);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a70);
+  a39=(a39<a02);
+  a72=casadi_fabs(a52);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a27=(a27&&a67);
+  a67=casadi_fabs(a26);
+  a67=(a67<a02);
+  a39=casadi_fabs(a03);
+  a39=(a39<a02);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a04);
+  a39=(a39<a02);
+  a72=casadi_fabs(a06);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a05);
+  a39=(a39<a02);
+  a72=casadi_fabs(a08);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a72=casadi_fabs(a09);
+  a72=(a72<a02);
+  a48=casadi_fabs(a17);
+  a48=(a48<a02);
+  a72=(a72&&a48);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a27=(a27&&a67);
+  a67=casadi_fabs(a18);
+  a67=(a67<a02);
+  a39=casadi_fabs(a00);
+  a39=(a39<a02);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a70);
+  a39=(a39<a02);
+  a72=casadi_fabs(a52);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a26);
+  a39=(a39<a02);
+  a72=casadi_fabs(a42);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a72=casadi_fabs(a10);
+  a72=(a72<a02);
+  a48=casadi_fabs(a19);
+  a48=(a48<a02);
+  a72=(a72&&a48);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a39=casadi_fabs(a23);
+  a39=(a39<a02);
+  a72=casadi_fabs(a22);
+  a72=(a72<a02);
+  a39=(a39&&a72);
+  a72=casadi_fabs(a25);
+  a72=(a72<a02);
+  a48=casadi_fabs(a69);
+  a48=(a48<a02);
+  a72=(a72&&a48);
+  a39=(a39&&a72);
+  a67=(a67&&a39);
+  a27=(a27&&a67);
+  a27=(!a27);
+  a67=3.;
+  a67=(a27?a67:0);
+  a27=(!a27);
+  a27=(a27?a57:0);
+  a67=(a67+a27);
+  a62=(a62?a67:0);
+  a63=(a63+a62);
+  a60=(a60?a63:0);
+  a61=(a61+a60);
+  a01=(a01?a61:0);
+  a49=(a49+a01);
+  a01=(a49==a57);
+  a36=(a01?a36:0);
+  a61=(!a01);
+  a61=(a61?a57:0);
+  a36=(a36+a61);
+  if (res[0]!=0) res[0][0]=a36;
+  a65=(a01?a65:0);
+  a36=(!a01);
+  a36=(a36?a57:0);
+  a65=(a65+a36);
+  if (res[0]!=0) res[0][1]=a65;
+  a38=(a01?a38:0);
+  a65=(!a01);
+  a65=(a65?a57:0);
+  a38=(a38+a65);
+  if (res[0]!=0) res[0][2]=a38;
+  a45=(a01?a45:0);
+  a38=(!a01);
+  a65=casadi_fabs(a11);
+  a65=(a65<a02);
+  a11=(a65?a11:0);
+  a65=(!a65);
+  a65=(a65?a57:0);
+  a11=(a11+a65);
+  a38=(a38?a11:0);
+  a45=(a45+a38);
+  if (res[1]!=0) res[1][0]=a45;
+  a47=(a01?a47:0);
+  a45=(!a01);
+  a38=casadi_fabs(a07);
+  a38=(a38<a02);
+  a07=(a38?a07:0);
+  a38=(!a38);
+  a38=(a38?a57:0);
+  a07=(a07+a38);
+  a45=(a45?a07:0);
+  a47=(a47+a45);
+  if (res[1]!=0) res[1][1]=a47;
+  a59=(a01?a59:0);
+  a47=(!a01);
+  a45=casadi_fabs(a12);
+  a45=(a45<a02);
+  a12=(a45?a12:0);
+  a45=(!a45);
+  a45=(a45?a57:0);
+  a12=(a12+a45);
+  a47=(a47?a12:0);
+  a59=(a59+a47);
+  if (res[1]!=0) res[1][2]=a59;
+  a59=(a01?a70:0);
+  a47=(!a01);
+  a12=casadi_fabs(a13);
+  a12=(a12<a02);
+  a13=(a12?a13:0);
+  a12=(!a12);
+  a12=(a12?a57:0);
+  a13=(a13+a12);
+  a47=(a47?a13:0);
+  a59=(a59+a47);
+  if (res[1]!=0) res[1][3]=a59;
+  a59=(a01?a52:0);
+  a47=(!a01);
+  a13=casadi_fabs(a15);
+  a13=(a13<a02);
+  a15=(a13?a15:0);
+  a13=(!a13);
+  a13=(a13?a57:0);
+  a15=(a15+a13);
+  a47=(a47?a15:0);
+  a59=(a59+a47);
+  if (res[1]!=0) res[1][4]=a59;
+  a59=(a01?a26:0);
+  a47=(!a01);
+  a15=casadi_fabs(a14);
+  a15=(a15<a02);
+  a14=(a15?a14:0);
+  a15=(!a15);
+  a15=(a15?a57:0);
+  a14=(a14+a15);
+  a47=(a47?a14:0);
+  a59=(a59+a47);
+  if (res[1]!=0) res[1][5]=a59;
+  a03=(a01?a03:0);
+  a59=(!a01);
+  a59=(a59?a57:0);
+  a03=(a03+a59);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a57:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a06=(a01?a06:0);
+  a04=(!a01);
+  a04=(a04?a57:0);
+  a06=(a06+a04);
+  if (res[2]!=0) res[2][2]=a06;
+  a05=(a01?a05:0);
+  a06=(!a01);
+  a06=(a06?a57:0);
+  a05=(a05+a06);
+  if (res[2]!=0) res[2][3]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a57:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][4]=a08;
+  a09=(a01?a09:0);
+  a08=(!a01);
+  a08=(a08?a57:0);
+  a09=(a09+a08);
+  if (res[2]!=0) res[2][5]=a09;
+  a17=(a01?a17:0);
+  a09=(!a01);
+  a09=(a09?a57:0);
+  a17=(a17+a09);
+  if (res[2]!=0) res[2][6]=a17;
+  a18=(a01?a18:0);
+  a17=(!a01);
+  a17=(a17?a57:0);
+  a18=(a18+a17);
+  if (res[2]!=0) res[2][7]=a18;
+  a00=(a01?a00:0);
+  a18=(!a01);
+  a18=(a18?a57:0);
+  a00=(a00+a18);
+  if (res[2]!=0) res[2][8]=a00;
+  a70=(a01?a70:0);
+  a00=(!a01);
+  a00=(a00?a57:0);
+  a70=(a70+a00);
+  if (res[2]!=0) res[2][9]=a70;
+  a52=(a01?a52:0);
+  a70=(!a01);
+  a70=(a70?a57:0);
+  a52=(a52+a70);
+  if (res[2]!=0) res[2][10]=a52;
+  a26=(a01?a26:0);
+  a52=(!a01);
+  a52=(a52?a57:0);
+  a26=(a26+a52);
+  if (res[2]!=0) res[2][11]=a26;
+  a42=(a01?a42:0);
+  a26=(!a01);
+  a26=(a26?a57:0);
+  a42=(a42+a26);
+  if (res[2]!=0) res[2][12]=a42;
+  a10=(a01?a10:0);
+  a42=(!a01);
+  a42=(a42?a57:0);
+  a10=(a10+a42);
+  if (res[2]!=0) res[2][13]=a10;
+  a19=(a01?a19:0);
+  a10=(!a01);
+  a10=(a10?a57:0);
+  a19=(a19+a10);
+  if (res[2]!=0) res[2][14]=a19;
+  a23=(a01?a23:0);
+  a19=(!a01);
+  a19=(a19?a57:0);
+  a23=(a23+a19);
+  if (res[2]!=0) res[2][15]=a23;
+  a22=(a01?a22:0);
+  a23=(!a01);
+  a23=(a23?a57:0);
+  a22=(a22+a23);
+  if (res[2]!=0) res[2][16]=a22;
+  a25=(a01?a25:0);
+  a22=(!a01);
+  a22=(a22?a57:0);
+  a25=(a25+a22);
+  if (res[2]!=0) res[2][17]=a25;
+  a69=(a01?a69:0);
+  a01=(!a01);
+  a01=(a01?a57:0);
+  a69=(a69+a01);
+  if (res[2]!=0) res[2][18]=a69;
+  if (res[3]!=0) res[3][0]=a49;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_full_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f39(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_full_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_full_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_full_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_full_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_full_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_full_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_full_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_full_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_full_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_full_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s4;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s0;
+    case 8: return casadi_s2;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_full_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s4;
+    case 2: return casadi_s11;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_full_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_full_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_step_free_lumped:(t,q[3],qd[3],state,q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[4],lumped[20],dt)->(u[2],state_next,diag[10],fault) */
+static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[1]? arg[1][2] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[2]? arg[2][1] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[2]? arg[2][2] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[3]? arg[3][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[4]? arg[4][0] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[4]? arg[4][1] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[4]? arg[4][2] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[5]? arg[5][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[5]? arg[5][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[5]? arg[5][2] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[6]? arg[6][0] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[6]? arg[6][1] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[6]? arg[6][2] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[7]? arg[7][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[7]? arg[7][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[7]? arg[7][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][0] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][1] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][2] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][3] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[9]? arg[9][0] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[9]? arg[9][1] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[9]? arg[9][2] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[9]? arg[9][3] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][4] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][5] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][6] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][7] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][8] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][9] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][10] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][11] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][12] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][13] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][14] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][15] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][16] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][17] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][18] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[9]? arg[9][19] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a47=arg[10]? arg[10][0] : 0;
+  a49=casadi_fabs(a47);
+  a49=(a49<a02);
+  a43=(a43&&a49);
+  a27=(a27&&a43);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a43=(a01?a27:0);
+  a01=(!a01);
+  a49=0.;
+  a50=(a49<a22);
+  a51=(a49<a25);
+  a50=(a50&&a51);
+  a51=(a27<a26);
+  a52=2.;
+  a53=(a26<=a52);
+  a51=(a51&&a53);
+  a50=(a50&&a51);
+  a51=(a49<a28);
+  a53=(a49<a47);
+  a51=(a51&&a53);
+  a50=(a50&&a51);
+  a50=(!a50);
+  a51=5.;
+  a51=(a50?a51:0);
+  a50=(!a50);
+  a53=9.9999999999999998e-13;
+  a54=cos(a06);
+  a55=(a54*a32);
+  a33=(a55+a33);
+  a24=(a55+a24);
+  a56=cos(a04);
+  a30=(a56*a30);
+  a24=(a24+a30);
+  a30=(a56*a54);
+  a57=sin(a04);
+  a58=sin(a06);
+  a59=(a57*a58);
+  a30=(a30-a59);
+  a29=(a30*a29);
+  a24=(a24+a29);
+  a29=(a27/a24);
+  a30=(a30*a34);
+  a55=(a55+a30);
+  a55=(a55+a31);
+  a31=(a56*a35);
+  a55=(a55+a31);
+  a55=(a29*a55);
+  a31=(a55*a55);
+  a31=(a24*a31);
+  a33=(a33-a31);
+  a31=(a27/a33);
+  a59=(-a55);
+  a60=(a31*a59);
+  a61=(a54*a16);
+  a37=(a37+a61);
+  a30=(a30+a37);
+  a30=(a29*a30);
+  a61=(a55*a30);
+  a61=(a61*a24);
+  a37=(a37-a61);
+  a37=(a31*a37);
+  a61=(a37*a37);
+  a33=(a33*a61);
+  a36=(a36-a33);
+  a33=(a30*a30);
+  a24=(a24*a33);
+  a36=(a36-a24);
+  a36=(a27/a36);
+  a24=(-a30);
+  a59=(a37*a59);
+  a24=(a24-a59);
+  a24=(a36*a24);
+  a59=(a37*a24);
+  a60=(a60-a59);
+  a59=(a60*a60);
+  a33=(a55*a60);
+  a33=(a29-a33);
+  a61=(a30*a24);
+  a33=(a33-a61);
+  a61=(a33*a33);
+  a61=(a59+a61);
+  a62=(a24*a24);
+  a61=(a61+a62);
+  a62=(-a37);
+  a62=(a36*a62);
+  a63=(a37*a62);
+  a63=(a31-a63);
+  a64=(a63*a63);
+  a59=(a59+a64);
+  a64=(a62*a62);
+  a59=(a59+a64);
+  a64=(a27/a61);
+  a65=(a33*a60);
+  a66=(a60*a63);
+  a65=(a65+a66);
+  a66=(a24*a62);
+  a65=(a65+a66);
+  a65=(a64*a65);
+  a66=(a65*a65);
+  a66=(a61*a66);
+  a66=(a59-a66);
+  a66=casadi_fmin(a61,a66);
+  a67=casadi_fmax(a61,a59);
+  a66=(a66/a67);
+  a53=(a53<a66);
+  a53=(!a53);
+  a52=(a53?a52:0);
+  a53=(!a53);
+  a48=(a58*a48);
+  a48=(a48*a09);
+  a67=(a48*a05);
+  a48=(a48*a08);
+  a67=(a67+a48);
+  a48=cos(a03);
+  a68=(a48*a56);
+  a69=sin(a03);
+  a70=(a69*a57);
+  a68=(a68-a70);
+  a40=(a68*a40);
+  a67=(a67+a40);
+  a40=(a09*a09);
+  a70=(a40*a58);
+  a70=(a70*a41);
+  a67=(a67+a70);
+  a68=(a68*a54);
+  a70=(a48*a57);
+  a69=(a56*a69);
+  a70=(a70+a69);
+  a70=(a70*a58);
+  a68=(a68-a70);
+  a68=(a68*a44);
+  a44=(a67+a68);
+  a56=(a56*a58);
+  a54=(a54*a57);
+  a56=(a56+a54);
+  a45=(a56*a45);
+  a54=(a05*a08);
+  a70=(a45*a54);
+  a44=(a44+a70);
+  a45=(a45*a09);
+  a70=(a45*a05);
+  a44=(a44+a70);
+  a45=(a45*a08);
+  a44=(a44+a45);
+  a45=(a08*a08);
+  a39=(a56*a39);
+  a70=(a45*a39);
+  a44=(a44+a70);
+  a39=(a39*a40);
+  a44=(a44+a39);
+  a48=(a48*a42);
+  a44=(a44+a48);
+  a48=(a45*a57);
+  a48=(a48*a38);
+  a44=(a44+a48);
+  a48=(a54*a57);
+  a48=(a48*a46);
+  a44=(a44+a48);
+  a29=(a29*a44);
+  a48=(a05*a05);
+  a56=(a48*a56);
+  a56=(a56*a34);
+  a68=(a68+a56);
+  a67=(a67+a68);
+  a57=(a48*a57);
+  a57=(a57*a35);
+  a67=(a67+a57);
+  a57=(a55*a44);
+  a67=(a67-a57);
+  a31=(a31*a67);
+  a16=(a58*a16);
+  a48=(a48*a16);
+  a68=(a68+a48);
+  a16=(a16*a45);
+  a68=(a68+a16);
+  a54=(a54*a58);
+  a54=(a54*a32);
+  a68=(a68+a54);
+  a44=(a30*a44);
+  a68=(a68-a44);
+  a67=(a37*a67);
+  a68=(a68-a67);
+  a36=(a36*a68);
+  a37=(a37*a36);
+  a31=(a31-a37);
+  a55=(a55*a31);
+  a29=(a29-a55);
+  a30=(a30*a36);
+  a29=(a29-a30);
+  a29=(a29+a18);
+  a00=(a28*a00);
+  a00=(-a00);
+  a00=exp(a00);
+  a19=(a00*a19);
+  a18=(a28*a28);
+  a30=(a19*a18);
+  a29=(a29+a30);
+  a27=(a27/a25);
+  a05=(a05-a15);
+  a15=(a19*a28);
+  a05=(a05+a15);
+  a15=(-a05);
+  a03=(a03-a07);
+  a03=(a03-a19);
+  a19=casadi_fabs(a03);
+  a07=-1.;
+  a07=(a07+a26);
+  a19=pow(a19,a07);
+  a19=(a22*a19);
+  a30=(a19*a03);
+  a30=(a03+a30);
+  a55=(a05*a25);
+  a30=(a30+a55);
+  a55=casadi_sign(a30);
+  a37=(a55*a25);
+  a68=(a30*a30);
+  a04=(a04-a12);
+  a21=(a00*a21);
+  a04=(a04-a21);
+  a12=casadi_fabs(a04);
+  a12=pow(a12,a07);
+  a12=(a22*a12);
+  a67=(a12*a04);
+  a67=(a04+a67);
+  a08=(a08-a14);
+  a14=(a21*a28);
+  a08=(a08+a14);
+  a14=(a08*a25);
+  a67=(a67+a14);
+  a14=(a67*a67);
+  a68=(a68+a14);
+  a06=(a06-a13);
+  a00=(a00*a23);
+  a06=(a06-a00);
+  a23=casadi_fabs(a06);
+  a23=pow(a23,a07);
+  a22=(a22*a23);
+  a23=(a22*a06);
+  a23=(a06+a23);
+  a09=(a09-a17);
+  a28=(a00*a28);
+  a09=(a09+a28);
+  a28=(a09*a25);
+  a23=(a23+a28);
+  a28=(a23*a23);
+  a68=(a68+a28);
+  a68=sqrt(a68);
+  a28=(-a68);
+  a55=(a55*a30);
+  a28=(a28+a55);
+  a55=casadi_sign(a67);
+  a17=(a55*a67);
+  a28=(a28+a17);
+  a17=casadi_sign(a23);
+  a07=(a17*a23);
+  a28=(a28+a07);
+  a07=(a37*a28);
+  a15=(a15-a07);
+  a37=(a37*a11);
+  a15=(a15-a37);
+  a19=(a19*a05);
+  a19=(a19*a26);
+  a15=(a15-a19);
+  a15=(a27*a15);
+  a29=(a29+a15);
+  a33=(a33*a29);
+  a31=(a31+a20);
+  a21=(a21*a18);
+  a31=(a31+a21);
+  a21=(-a08);
+  a55=(a55*a25);
+  a20=(a28*a55);
+  a21=(a21-a20);
+  a55=(a55*a11);
+  a21=(a21-a55);
+  a12=(a12*a08);
+  a12=(a12*a26);
+  a21=(a21-a12);
+  a21=(a27*a21);
+  a31=(a31+a21);
+  a21=(a60*a31);
+  a33=(a33+a21);
+  a36=(a36+a10);
+  a00=(a00*a18);
+  a36=(a36+a00);
+  a00=(-a09);
+  a17=(a17*a25);
+  a28=(a28*a17);
+  a00=(a00-a28);
+  a17=(a17*a11);
+  a00=(a00-a17);
+  a22=(a22*a09);
+  a22=(a22*a26);
+  a00=(a00-a22);
+  a27=(a27*a00);
+  a36=(a36+a27);
+  a24=(a24*a36);
+  a33=(a33+a24);
+  a64=(a64*a33);
+  a60=(a60*a29);
+  a63=(a63*a31);
+  a60=(a60+a63);
+  a62=(a62*a36);
+  a60=(a60+a62);
+  a33=(a65*a33);
+  a60=(a60-a33);
+  a33=(a65*a65);
+  a61=(a61*a33);
+  a59=(a59-a61);
+  a60=(a60/a59);
+  a65=(a65*a60);
+  a64=(a64-a65);
+  a65=casadi_fabs(a64);
+  a65=(a65<a02);
+  a59=casadi_fabs(a60);
+  a59=(a59<a02);
+  a65=(a65&&a59);
+  a68=(a68*a47);
+  a68=(a68*a25);
+  a68=(a11+a68);
+  a25=casadi_fabs(a68);
+  a25=(a25<a02);
+  a47=casadi_fabs(a03);
+  a47=(a47<a02);
+  a25=(a25&&a47);
+  a65=(a65&&a25);
+  a25=casadi_fabs(a04);
+  a25=(a25<a02);
+  a47=casadi_fabs(a06);
+  a47=(a47<a02);
+  a25=(a25&&a47);
+  a47=casadi_fabs(a05);
+  a47=(a47<a02);
+  a59=casadi_fabs(a08);
+  a59=(a59<a02);
+  a47=(a47&&a59);
+  a25=(a25&&a47);
+  a65=(a65&&a25);
+  a25=casadi_fabs(a09);
+  a25=(a25<a02);
+  a47=casadi_fabs(a30);
+  a47=(a47<a02);
+  a25=(a25&&a47);
+  a47=casadi_fabs(a67);
+  a47=(a47<a02);
+  a59=casadi_fabs(a23);
+  a59=(a59<a02);
+  a47=(a47&&a59);
+  a25=(a25&&a47);
+  a47=casadi_fabs(a66);
+  a47=(a47<a02);
+  a25=(a25&&a47);
+  a65=(a65&&a25);
+  a65=(!a65);
+  a25=3.;
+  a25=(a65?a25:0);
+  a65=(!a65);
+  a65=(a65?a49:0);
+  a25=(a25+a65);
+  a53=(a53?a25:0);
+  a52=(a52+a53);
+  a50=(a50?a52:0);
+  a51=(a51+a50);
+  a01=(a01?a51:0);
+  a43=(a43+a01);
+  a01=(a43==a49);
+  a64=(a01?a64:0);
+  a51=(!a01);
+  a51=(a51?a49:0);
+  a64=(a64+a51);
+  if (res[0]!=0) res[0][0]=a64;
+  a60=(a01?a60:0);
+  a64=(!a01);
+  a64=(a64?a49:0);
+  a60=(a60+a64);
+  if (res[0]!=0) res[0][1]=a60;
+  a68=(a01?a68:0);
+  a60=(!a01);
+  a64=casadi_fabs(a11);
+  a64=(a64<a02);
+  a11=(a64?a11:0);
+  a64=(!a64);
+  a64=(a64?a49:0);
+  a11=(a11+a64);
+  a60=(a60?a11:0);
+  a68=(a68+a60);
+  if (res[1]!=0) res[1][0]=a68;
+  a03=(a01?a03:0);
+  a68=(!a01);
+  a68=(a68?a49:0);
+  a03=(a03+a68);
+  if (res[2]!=0) res[2][0]=a03;
+  a04=(a01?a04:0);
+  a03=(!a01);
+  a03=(a03?a49:0);
+  a04=(a04+a03);
+  if (res[2]!=0) res[2][1]=a04;
+  a06=(a01?a06:0);
+  a04=(!a01);
+  a04=(a04?a49:0);
+  a06=(a06+a04);
+  if (res[2]!=0) res[2][2]=a06;
+  a05=(a01?a05:0);
+  a06=(!a01);
+  a06=(a06?a49:0);
+  a05=(a05+a06);
+  if (res[2]!=0) res[2][3]=a05;
+  a08=(a01?a08:0);
+  a05=(!a01);
+  a05=(a05?a49:0);
+  a08=(a08+a05);
+  if (res[2]!=0) res[2][4]=a08;
+  a09=(a01?a09:0);
+  a08=(!a01);
+  a08=(a08?a49:0);
+  a09=(a09+a08);
+  if (res[2]!=0) res[2][5]=a09;
+  a30=(a01?a30:0);
+  a09=(!a01);
+  a09=(a09?a49:0);
+  a30=(a30+a09);
+  if (res[2]!=0) res[2][6]=a30;
+  a67=(a01?a67:0);
+  a30=(!a01);
+  a30=(a30?a49:0);
+  a67=(a67+a30);
+  if (res[2]!=0) res[2][7]=a67;
+  a23=(a01?a23:0);
+  a67=(!a01);
+  a67=(a67?a49:0);
+  a23=(a23+a67);
+  if (res[2]!=0) res[2][8]=a23;
+  a66=(a01?a66:0);
+  a01=(!a01);
+  a01=(a01?a49:0);
+  a66=(a66+a01);
+  if (res[2]!=0) res[2][9]=a66;
+  if (res[3]!=0) res[3][0]=a43;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_free_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f40(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_free_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_free_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_step_free_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_free_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_step_free_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_step_free_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_free_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "e0";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_step_free_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_free_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s6;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s6;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s0;
+    case 8: return casadi_s3;
+    case 9: return casadi_s12;
+    case 10: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_step_free_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
+    case 2: return casadi_s8;
+    case 3: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 4*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

@@ -377,6 +377,384 @@ int arm3_step_free_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define arm3_step_free_SZ_RES 4
 #define arm3_step_free_SZ_IW 0
 #define arm3_step_free_SZ_W 0
+int arm3_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_lumped_checkout(void);
+void arm3_lumped_release(int mem);
+void arm3_lumped_incref(void);
+void arm3_lumped_decref(void);
+casadi_int arm3_lumped_n_in(void);
+casadi_int arm3_lumped_n_out(void);
+casadi_real arm3_lumped_default_in(casadi_int i);
+const char* arm3_lumped_name_in(casadi_int i);
+const char* arm3_lumped_name_out(casadi_int i);
+const casadi_int* arm3_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_lumped_sparsity_out(casadi_int i);
+int arm3_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_lumped_SZ_ARG 1
+#define arm3_lumped_SZ_RES 1
+#define arm3_lumped_SZ_IW 0
+#define arm3_lumped_SZ_W 0
+int arm3_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_mass_matrix_lumped_checkout(void);
+void arm3_mass_matrix_lumped_release(int mem);
+void arm3_mass_matrix_lumped_incref(void);
+void arm3_mass_matrix_lumped_decref(void);
+casadi_int arm3_mass_matrix_lumped_n_in(void);
+casadi_int arm3_mass_matrix_lumped_n_out(void);
+casadi_real arm3_mass_matrix_lumped_default_in(casadi_int i);
+const char* arm3_mass_matrix_lumped_name_in(casadi_int i);
+const char* arm3_mass_matrix_lumped_name_out(casadi_int i);
+const casadi_int* arm3_mass_matrix_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_mass_matrix_lumped_sparsity_out(casadi_int i);
+int arm3_mass_matrix_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_mass_matrix_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_mass_matrix_lumped_SZ_ARG 2
+#define arm3_mass_matrix_lumped_SZ_RES 1
+#define arm3_mass_matrix_lumped_SZ_IW 0
+#define arm3_mass_matrix_lumped_SZ_W 0
+int arm3_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_mass_matrix_inv_lumped_checkout(void);
+void arm3_mass_matrix_inv_lumped_release(int mem);
+void arm3_mass_matrix_inv_lumped_incref(void);
+void arm3_mass_matrix_inv_lumped_decref(void);
+casadi_int arm3_mass_matrix_inv_lumped_n_in(void);
+casadi_int arm3_mass_matrix_inv_lumped_n_out(void);
+casadi_real arm3_mass_matrix_inv_lumped_default_in(casadi_int i);
+const char* arm3_mass_matrix_inv_lumped_name_in(casadi_int i);
+const char* arm3_mass_matrix_inv_lumped_name_out(casadi_int i);
+const casadi_int* arm3_mass_matrix_inv_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_mass_matrix_inv_lumped_sparsity_out(casadi_int i);
+int arm3_mass_matrix_inv_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_mass_matrix_inv_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_mass_matrix_inv_lumped_SZ_ARG 2
+#define arm3_mass_matrix_inv_lumped_SZ_RES 1
+#define arm3_mass_matrix_inv_lumped_SZ_IW 0
+#define arm3_mass_matrix_inv_lumped_SZ_W 0
+int arm3_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_coriolis_lumped_checkout(void);
+void arm3_coriolis_lumped_release(int mem);
+void arm3_coriolis_lumped_incref(void);
+void arm3_coriolis_lumped_decref(void);
+casadi_int arm3_coriolis_lumped_n_in(void);
+casadi_int arm3_coriolis_lumped_n_out(void);
+casadi_real arm3_coriolis_lumped_default_in(casadi_int i);
+const char* arm3_coriolis_lumped_name_in(casadi_int i);
+const char* arm3_coriolis_lumped_name_out(casadi_int i);
+const casadi_int* arm3_coriolis_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_coriolis_lumped_sparsity_out(casadi_int i);
+int arm3_coriolis_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_coriolis_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_coriolis_lumped_SZ_ARG 3
+#define arm3_coriolis_lumped_SZ_RES 1
+#define arm3_coriolis_lumped_SZ_IW 0
+#define arm3_coriolis_lumped_SZ_W 0
+int arm3_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_gravity_lumped_checkout(void);
+void arm3_gravity_lumped_release(int mem);
+void arm3_gravity_lumped_incref(void);
+void arm3_gravity_lumped_decref(void);
+casadi_int arm3_gravity_lumped_n_in(void);
+casadi_int arm3_gravity_lumped_n_out(void);
+casadi_real arm3_gravity_lumped_default_in(casadi_int i);
+const char* arm3_gravity_lumped_name_in(casadi_int i);
+const char* arm3_gravity_lumped_name_out(casadi_int i);
+const casadi_int* arm3_gravity_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_gravity_lumped_sparsity_out(casadi_int i);
+int arm3_gravity_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_gravity_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_gravity_lumped_SZ_ARG 2
+#define arm3_gravity_lumped_SZ_RES 1
+#define arm3_gravity_lumped_SZ_IW 0
+#define arm3_gravity_lumped_SZ_W 0
+int arm3_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_bias_lumped_checkout(void);
+void arm3_bias_lumped_release(int mem);
+void arm3_bias_lumped_incref(void);
+void arm3_bias_lumped_decref(void);
+casadi_int arm3_bias_lumped_n_in(void);
+casadi_int arm3_bias_lumped_n_out(void);
+casadi_real arm3_bias_lumped_default_in(casadi_int i);
+const char* arm3_bias_lumped_name_in(casadi_int i);
+const char* arm3_bias_lumped_name_out(casadi_int i);
+const casadi_int* arm3_bias_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_bias_lumped_sparsity_out(casadi_int i);
+int arm3_bias_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_bias_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_bias_lumped_SZ_ARG 3
+#define arm3_bias_lumped_SZ_RES 1
+#define arm3_bias_lumped_SZ_IW 0
+#define arm3_bias_lumped_SZ_W 0
+int arm3_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_f_lumped_checkout(void);
+void arm3_f_lumped_release(int mem);
+void arm3_f_lumped_incref(void);
+void arm3_f_lumped_decref(void);
+casadi_int arm3_f_lumped_n_in(void);
+casadi_int arm3_f_lumped_n_out(void);
+casadi_real arm3_f_lumped_default_in(casadi_int i);
+const char* arm3_f_lumped_name_in(casadi_int i);
+const char* arm3_f_lumped_name_out(casadi_int i);
+const casadi_int* arm3_f_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_f_lumped_sparsity_out(casadi_int i);
+int arm3_f_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_f_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_f_lumped_SZ_ARG 3
+#define arm3_f_lumped_SZ_RES 1
+#define arm3_f_lumped_SZ_IW 0
+#define arm3_f_lumped_SZ_W 0
+int arm3_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_forward_dynamics_lumped_checkout(void);
+void arm3_forward_dynamics_lumped_release(int mem);
+void arm3_forward_dynamics_lumped_incref(void);
+void arm3_forward_dynamics_lumped_decref(void);
+casadi_int arm3_forward_dynamics_lumped_n_in(void);
+casadi_int arm3_forward_dynamics_lumped_n_out(void);
+casadi_real arm3_forward_dynamics_lumped_default_in(casadi_int i);
+const char* arm3_forward_dynamics_lumped_name_in(casadi_int i);
+const char* arm3_forward_dynamics_lumped_name_out(casadi_int i);
+const casadi_int* arm3_forward_dynamics_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_forward_dynamics_lumped_sparsity_out(casadi_int i);
+int arm3_forward_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_forward_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_forward_dynamics_lumped_SZ_ARG 4
+#define arm3_forward_dynamics_lumped_SZ_RES 1
+#define arm3_forward_dynamics_lumped_SZ_IW 0
+#define arm3_forward_dynamics_lumped_SZ_W 0
+int arm3_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_M0_lumped_checkout(void);
+void arm3_M0_lumped_release(int mem);
+void arm3_M0_lumped_incref(void);
+void arm3_M0_lumped_decref(void);
+casadi_int arm3_M0_lumped_n_in(void);
+casadi_int arm3_M0_lumped_n_out(void);
+casadi_real arm3_M0_lumped_default_in(casadi_int i);
+const char* arm3_M0_lumped_name_in(casadi_int i);
+const char* arm3_M0_lumped_name_out(casadi_int i);
+const casadi_int* arm3_M0_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_M0_lumped_sparsity_out(casadi_int i);
+int arm3_M0_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_M0_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_M0_lumped_SZ_ARG 2
+#define arm3_M0_lumped_SZ_RES 1
+#define arm3_M0_lumped_SZ_IW 0
+#define arm3_M0_lumped_SZ_W 0
+int arm3_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_Mprime_lumped_checkout(void);
+void arm3_Mprime_lumped_release(int mem);
+void arm3_Mprime_lumped_incref(void);
+void arm3_Mprime_lumped_decref(void);
+casadi_int arm3_Mprime_lumped_n_in(void);
+casadi_int arm3_Mprime_lumped_n_out(void);
+casadi_real arm3_Mprime_lumped_default_in(casadi_int i);
+const char* arm3_Mprime_lumped_name_in(casadi_int i);
+const char* arm3_Mprime_lumped_name_out(casadi_int i);
+const casadi_int* arm3_Mprime_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_Mprime_lumped_sparsity_out(casadi_int i);
+int arm3_Mprime_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_Mprime_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_Mprime_lumped_SZ_ARG 2
+#define arm3_Mprime_lumped_SZ_RES 1
+#define arm3_Mprime_lumped_SZ_IW 0
+#define arm3_Mprime_lumped_SZ_W 0
+int arm3_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_observer_lumped_checkout(void);
+void arm3_observer_lumped_release(int mem);
+void arm3_observer_lumped_incref(void);
+void arm3_observer_lumped_decref(void);
+casadi_int arm3_observer_lumped_n_in(void);
+casadi_int arm3_observer_lumped_n_out(void);
+casadi_real arm3_observer_lumped_default_in(casadi_int i);
+const char* arm3_observer_lumped_name_in(casadi_int i);
+const char* arm3_observer_lumped_name_out(casadi_int i);
+const casadi_int* arm3_observer_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_observer_lumped_sparsity_out(casadi_int i);
+int arm3_observer_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_observer_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_observer_lumped_SZ_ARG 7
+#define arm3_observer_lumped_SZ_RES 3
+#define arm3_observer_lumped_SZ_IW 0
+#define arm3_observer_lumped_SZ_W 0
+int arm3_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_lumped_checkout(void);
+void arm3_step_lumped_release(int mem);
+void arm3_step_lumped_incref(void);
+void arm3_step_lumped_decref(void);
+casadi_int arm3_step_lumped_n_in(void);
+casadi_int arm3_step_lumped_n_out(void);
+casadi_real arm3_step_lumped_default_in(casadi_int i);
+const char* arm3_step_lumped_name_in(casadi_int i);
+const char* arm3_step_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_lumped_sparsity_out(casadi_int i);
+int arm3_step_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_lumped_SZ_ARG 11
+#define arm3_step_lumped_SZ_RES 4
+#define arm3_step_lumped_SZ_IW 0
+#define arm3_step_lumped_SZ_W 0
+int arm3_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_sat_lumped_checkout(void);
+void arm3_step_sat_lumped_release(int mem);
+void arm3_step_sat_lumped_incref(void);
+void arm3_step_sat_lumped_decref(void);
+casadi_int arm3_step_sat_lumped_n_in(void);
+casadi_int arm3_step_sat_lumped_n_out(void);
+casadi_real arm3_step_sat_lumped_default_in(casadi_int i);
+const char* arm3_step_sat_lumped_name_in(casadi_int i);
+const char* arm3_step_sat_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_sat_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_sat_lumped_sparsity_out(casadi_int i);
+int arm3_step_sat_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_sat_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_sat_lumped_SZ_ARG 11
+#define arm3_step_sat_lumped_SZ_RES 4
+#define arm3_step_sat_lumped_SZ_IW 0
+#define arm3_step_sat_lumped_SZ_W 0
+int arm3_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_tanh_lumped_checkout(void);
+void arm3_step_tanh_lumped_release(int mem);
+void arm3_step_tanh_lumped_incref(void);
+void arm3_step_tanh_lumped_decref(void);
+casadi_int arm3_step_tanh_lumped_n_in(void);
+casadi_int arm3_step_tanh_lumped_n_out(void);
+casadi_real arm3_step_tanh_lumped_default_in(casadi_int i);
+const char* arm3_step_tanh_lumped_name_in(casadi_int i);
+const char* arm3_step_tanh_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_tanh_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_tanh_lumped_sparsity_out(casadi_int i);
+int arm3_step_tanh_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_tanh_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_tanh_lumped_SZ_ARG 11
+#define arm3_step_tanh_lumped_SZ_RES 4
+#define arm3_step_tanh_lumped_SZ_IW 0
+#define arm3_step_tanh_lumped_SZ_W 0
+int arm3_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_implicit_lumped_checkout(void);
+void arm3_step_implicit_lumped_release(int mem);
+void arm3_step_implicit_lumped_incref(void);
+void arm3_step_implicit_lumped_decref(void);
+casadi_int arm3_step_implicit_lumped_n_in(void);
+casadi_int arm3_step_implicit_lumped_n_out(void);
+casadi_real arm3_step_implicit_lumped_default_in(casadi_int i);
+const char* arm3_step_implicit_lumped_name_in(casadi_int i);
+const char* arm3_step_implicit_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_implicit_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_implicit_lumped_sparsity_out(casadi_int i);
+int arm3_step_implicit_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_implicit_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_implicit_lumped_SZ_ARG 11
+#define arm3_step_implicit_lumped_SZ_RES 4
+#define arm3_step_implicit_lumped_SZ_IW 0
+#define arm3_step_implicit_lumped_SZ_W 0
+int arm3_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_locked_lumped_checkout(void);
+void arm3_step_locked_lumped_release(int mem);
+void arm3_step_locked_lumped_incref(void);
+void arm3_step_locked_lumped_decref(void);
+casadi_int arm3_step_locked_lumped_n_in(void);
+casadi_int arm3_step_locked_lumped_n_out(void);
+casadi_real arm3_step_locked_lumped_default_in(casadi_int i);
+const char* arm3_step_locked_lumped_name_in(casadi_int i);
+const char* arm3_step_locked_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_locked_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_locked_lumped_sparsity_out(casadi_int i);
+int arm3_step_locked_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_locked_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_locked_lumped_SZ_ARG 11
+#define arm3_step_locked_lumped_SZ_RES 4
+#define arm3_step_locked_lumped_SZ_IW 0
+#define arm3_step_locked_lumped_SZ_W 0
+int arm3_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_law31_lumped_checkout(void);
+void arm3_law31_lumped_release(int mem);
+void arm3_law31_lumped_incref(void);
+void arm3_law31_lumped_decref(void);
+casadi_int arm3_law31_lumped_n_in(void);
+casadi_int arm3_law31_lumped_n_out(void);
+casadi_real arm3_law31_lumped_default_in(casadi_int i);
+const char* arm3_law31_lumped_name_in(casadi_int i);
+const char* arm3_law31_lumped_name_out(casadi_int i);
+const casadi_int* arm3_law31_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_law31_lumped_sparsity_out(casadi_int i);
+int arm3_law31_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_law31_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_law31_lumped_SZ_ARG 11
+#define arm3_law31_lumped_SZ_RES 4
+#define arm3_law31_lumped_SZ_IW 0
+#define arm3_law31_lumped_SZ_W 0
+int arm3_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_baseline_smc_lumped_checkout(void);
+void arm3_baseline_smc_lumped_release(int mem);
+void arm3_baseline_smc_lumped_incref(void);
+void arm3_baseline_smc_lumped_decref(void);
+casadi_int arm3_baseline_smc_lumped_n_in(void);
+casadi_int arm3_baseline_smc_lumped_n_out(void);
+casadi_real arm3_baseline_smc_lumped_default_in(casadi_int i);
+const char* arm3_baseline_smc_lumped_name_in(casadi_int i);
+const char* arm3_baseline_smc_lumped_name_out(casadi_int i);
+const casadi_int* arm3_baseline_smc_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_baseline_smc_lumped_sparsity_out(casadi_int i);
+int arm3_baseline_smc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_baseline_smc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_baseline_smc_lumped_SZ_ARG 11
+#define arm3_baseline_smc_lumped_SZ_RES 4
+#define arm3_baseline_smc_lumped_SZ_IW 0
+#define arm3_baseline_smc_lumped_SZ_W 0
+int arm3_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_baseline_ctc_lumped_checkout(void);
+void arm3_baseline_ctc_lumped_release(int mem);
+void arm3_baseline_ctc_lumped_incref(void);
+void arm3_baseline_ctc_lumped_decref(void);
+casadi_int arm3_baseline_ctc_lumped_n_in(void);
+casadi_int arm3_baseline_ctc_lumped_n_out(void);
+casadi_real arm3_baseline_ctc_lumped_default_in(casadi_int i);
+const char* arm3_baseline_ctc_lumped_name_in(casadi_int i);
+const char* arm3_baseline_ctc_lumped_name_out(casadi_int i);
+const casadi_int* arm3_baseline_ctc_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_baseline_ctc_lumped_sparsity_out(casadi_int i);
+int arm3_baseline_ctc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_baseline_ctc_lumped_SZ_ARG 11
+#define arm3_baseline_ctc_lumped_SZ_RES 4
+#define arm3_baseline_ctc_lumped_SZ_IW 0
+#define arm3_baseline_ctc_lumped_SZ_W 0
+int arm3_step_full_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_full_lumped_checkout(void);
+void arm3_step_full_lumped_release(int mem);
+void arm3_step_full_lumped_incref(void);
+void arm3_step_full_lumped_decref(void);
+casadi_int arm3_step_full_lumped_n_in(void);
+casadi_int arm3_step_full_lumped_n_out(void);
+casadi_real arm3_step_full_lumped_default_in(casadi_int i);
+const char* arm3_step_full_lumped_name_in(casadi_int i);
+const char* arm3_step_full_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_full_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_full_lumped_sparsity_out(casadi_int i);
+int arm3_step_full_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_full_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_full_lumped_SZ_ARG 11
+#define arm3_step_full_lumped_SZ_RES 4
+#define arm3_step_full_lumped_SZ_IW 0
+#define arm3_step_full_lumped_SZ_W 0
+int arm3_step_free_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_step_free_lumped_checkout(void);
+void arm3_step_free_lumped_release(int mem);
+void arm3_step_free_lumped_incref(void);
+void arm3_step_free_lumped_decref(void);
+casadi_int arm3_step_free_lumped_n_in(void);
+casadi_int arm3_step_free_lumped_n_out(void);
+casadi_real arm3_step_free_lumped_default_in(casadi_int i);
+const char* arm3_step_free_lumped_name_in(casadi_int i);
+const char* arm3_step_free_lumped_name_out(casadi_int i);
+const casadi_int* arm3_step_free_lumped_sparsity_in(casadi_int i);
+const casadi_int* arm3_step_free_lumped_sparsity_out(casadi_int i);
+int arm3_step_free_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_step_free_lumped_SZ_ARG 11
+#define arm3_step_free_lumped_SZ_RES 4
+#define arm3_step_free_lumped_SZ_IW 0
+#define arm3_step_free_lumped_SZ_W 0
 void arm3__casadi_version(int* major, int* minor, int* patch);
 int arm3__casadi_int_size(void);
 int arm3__casadi_real_size(void);

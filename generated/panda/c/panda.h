@@ -341,6 +341,348 @@ int panda_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define panda_baseline_ctc_SZ_RES 4
 #define panda_baseline_ctc_SZ_IW 0
 #define panda_baseline_ctc_SZ_W 0
+int panda_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_lumped_checkout(void);
+void panda_lumped_release(int mem);
+void panda_lumped_incref(void);
+void panda_lumped_decref(void);
+casadi_int panda_lumped_n_in(void);
+casadi_int panda_lumped_n_out(void);
+casadi_real panda_lumped_default_in(casadi_int i);
+const char* panda_lumped_name_in(casadi_int i);
+const char* panda_lumped_name_out(casadi_int i);
+const casadi_int* panda_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_lumped_sparsity_out(casadi_int i);
+int panda_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_lumped_SZ_ARG 1
+#define panda_lumped_SZ_RES 1
+#define panda_lumped_SZ_IW 0
+#define panda_lumped_SZ_W 0
+int panda_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mass_matrix_lumped_checkout(void);
+void panda_mass_matrix_lumped_release(int mem);
+void panda_mass_matrix_lumped_incref(void);
+void panda_mass_matrix_lumped_decref(void);
+casadi_int panda_mass_matrix_lumped_n_in(void);
+casadi_int panda_mass_matrix_lumped_n_out(void);
+casadi_real panda_mass_matrix_lumped_default_in(casadi_int i);
+const char* panda_mass_matrix_lumped_name_in(casadi_int i);
+const char* panda_mass_matrix_lumped_name_out(casadi_int i);
+const casadi_int* panda_mass_matrix_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_mass_matrix_lumped_sparsity_out(casadi_int i);
+int panda_mass_matrix_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_mass_matrix_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_mass_matrix_lumped_SZ_ARG 2
+#define panda_mass_matrix_lumped_SZ_RES 1
+#define panda_mass_matrix_lumped_SZ_IW 0
+#define panda_mass_matrix_lumped_SZ_W 0
+int panda_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_mass_matrix_inv_lumped_checkout(void);
+void panda_mass_matrix_inv_lumped_release(int mem);
+void panda_mass_matrix_inv_lumped_incref(void);
+void panda_mass_matrix_inv_lumped_decref(void);
+casadi_int panda_mass_matrix_inv_lumped_n_in(void);
+casadi_int panda_mass_matrix_inv_lumped_n_out(void);
+casadi_real panda_mass_matrix_inv_lumped_default_in(casadi_int i);
+const char* panda_mass_matrix_inv_lumped_name_in(casadi_int i);
+const char* panda_mass_matrix_inv_lumped_name_out(casadi_int i);
+const casadi_int* panda_mass_matrix_inv_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_mass_matrix_inv_lumped_sparsity_out(casadi_int i);
+int panda_mass_matrix_inv_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_mass_matrix_inv_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_mass_matrix_inv_lumped_SZ_ARG 2
+#define panda_mass_matrix_inv_lumped_SZ_RES 1
+#define panda_mass_matrix_inv_lumped_SZ_IW 0
+#define panda_mass_matrix_inv_lumped_SZ_W 0
+int panda_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_coriolis_lumped_checkout(void);
+void panda_coriolis_lumped_release(int mem);
+void panda_coriolis_lumped_incref(void);
+void panda_coriolis_lumped_decref(void);
+casadi_int panda_coriolis_lumped_n_in(void);
+casadi_int panda_coriolis_lumped_n_out(void);
+casadi_real panda_coriolis_lumped_default_in(casadi_int i);
+const char* panda_coriolis_lumped_name_in(casadi_int i);
+const char* panda_coriolis_lumped_name_out(casadi_int i);
+const casadi_int* panda_coriolis_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_coriolis_lumped_sparsity_out(casadi_int i);
+int panda_coriolis_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_coriolis_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_coriolis_lumped_SZ_ARG 3
+#define panda_coriolis_lumped_SZ_RES 1
+#define panda_coriolis_lumped_SZ_IW 0
+#define panda_coriolis_lumped_SZ_W 0
+int panda_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_gravity_lumped_checkout(void);
+void panda_gravity_lumped_release(int mem);
+void panda_gravity_lumped_incref(void);
+void panda_gravity_lumped_decref(void);
+casadi_int panda_gravity_lumped_n_in(void);
+casadi_int panda_gravity_lumped_n_out(void);
+casadi_real panda_gravity_lumped_default_in(casadi_int i);
+const char* panda_gravity_lumped_name_in(casadi_int i);
+const char* panda_gravity_lumped_name_out(casadi_int i);
+const casadi_int* panda_gravity_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_gravity_lumped_sparsity_out(casadi_int i);
+int panda_gravity_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_gravity_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_gravity_lumped_SZ_ARG 2
+#define panda_gravity_lumped_SZ_RES 1
+#define panda_gravity_lumped_SZ_IW 0
+#define panda_gravity_lumped_SZ_W 0
+int panda_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_bias_lumped_checkout(void);
+void panda_bias_lumped_release(int mem);
+void panda_bias_lumped_incref(void);
+void panda_bias_lumped_decref(void);
+casadi_int panda_bias_lumped_n_in(void);
+casadi_int panda_bias_lumped_n_out(void);
+casadi_real panda_bias_lumped_default_in(casadi_int i);
+const char* panda_bias_lumped_name_in(casadi_int i);
+const char* panda_bias_lumped_name_out(casadi_int i);
+const casadi_int* panda_bias_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_bias_lumped_sparsity_out(casadi_int i);
+int panda_bias_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_bias_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_bias_lumped_SZ_ARG 3
+#define panda_bias_lumped_SZ_RES 1
+#define panda_bias_lumped_SZ_IW 0
+#define panda_bias_lumped_SZ_W 0
+int panda_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_f_lumped_checkout(void);
+void panda_f_lumped_release(int mem);
+void panda_f_lumped_incref(void);
+void panda_f_lumped_decref(void);
+casadi_int panda_f_lumped_n_in(void);
+casadi_int panda_f_lumped_n_out(void);
+casadi_real panda_f_lumped_default_in(casadi_int i);
+const char* panda_f_lumped_name_in(casadi_int i);
+const char* panda_f_lumped_name_out(casadi_int i);
+const casadi_int* panda_f_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_f_lumped_sparsity_out(casadi_int i);
+int panda_f_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_f_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_f_lumped_SZ_ARG 3
+#define panda_f_lumped_SZ_RES 1
+#define panda_f_lumped_SZ_IW 0
+#define panda_f_lumped_SZ_W 0
+int panda_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_forward_dynamics_lumped_checkout(void);
+void panda_forward_dynamics_lumped_release(int mem);
+void panda_forward_dynamics_lumped_incref(void);
+void panda_forward_dynamics_lumped_decref(void);
+casadi_int panda_forward_dynamics_lumped_n_in(void);
+casadi_int panda_forward_dynamics_lumped_n_out(void);
+casadi_real panda_forward_dynamics_lumped_default_in(casadi_int i);
+const char* panda_forward_dynamics_lumped_name_in(casadi_int i);
+const char* panda_forward_dynamics_lumped_name_out(casadi_int i);
+const casadi_int* panda_forward_dynamics_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_forward_dynamics_lumped_sparsity_out(casadi_int i);
+int panda_forward_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_forward_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_forward_dynamics_lumped_SZ_ARG 4
+#define panda_forward_dynamics_lumped_SZ_RES 1
+#define panda_forward_dynamics_lumped_SZ_IW 0
+#define panda_forward_dynamics_lumped_SZ_W 0
+int panda_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_M0_lumped_checkout(void);
+void panda_M0_lumped_release(int mem);
+void panda_M0_lumped_incref(void);
+void panda_M0_lumped_decref(void);
+casadi_int panda_M0_lumped_n_in(void);
+casadi_int panda_M0_lumped_n_out(void);
+casadi_real panda_M0_lumped_default_in(casadi_int i);
+const char* panda_M0_lumped_name_in(casadi_int i);
+const char* panda_M0_lumped_name_out(casadi_int i);
+const casadi_int* panda_M0_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_M0_lumped_sparsity_out(casadi_int i);
+int panda_M0_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_M0_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_M0_lumped_SZ_ARG 2
+#define panda_M0_lumped_SZ_RES 1
+#define panda_M0_lumped_SZ_IW 0
+#define panda_M0_lumped_SZ_W 0
+int panda_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_Mprime_lumped_checkout(void);
+void panda_Mprime_lumped_release(int mem);
+void panda_Mprime_lumped_incref(void);
+void panda_Mprime_lumped_decref(void);
+casadi_int panda_Mprime_lumped_n_in(void);
+casadi_int panda_Mprime_lumped_n_out(void);
+casadi_real panda_Mprime_lumped_default_in(casadi_int i);
+const char* panda_Mprime_lumped_name_in(casadi_int i);
+const char* panda_Mprime_lumped_name_out(casadi_int i);
+const casadi_int* panda_Mprime_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_Mprime_lumped_sparsity_out(casadi_int i);
+int panda_Mprime_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_Mprime_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_Mprime_lumped_SZ_ARG 2
+#define panda_Mprime_lumped_SZ_RES 1
+#define panda_Mprime_lumped_SZ_IW 0
+#define panda_Mprime_lumped_SZ_W 0
+int panda_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_observer_lumped_checkout(void);
+void panda_observer_lumped_release(int mem);
+void panda_observer_lumped_incref(void);
+void panda_observer_lumped_decref(void);
+casadi_int panda_observer_lumped_n_in(void);
+casadi_int panda_observer_lumped_n_out(void);
+casadi_real panda_observer_lumped_default_in(casadi_int i);
+const char* panda_observer_lumped_name_in(casadi_int i);
+const char* panda_observer_lumped_name_out(casadi_int i);
+const casadi_int* panda_observer_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_observer_lumped_sparsity_out(casadi_int i);
+int panda_observer_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_observer_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_observer_lumped_SZ_ARG 7
+#define panda_observer_lumped_SZ_RES 3
+#define panda_observer_lumped_SZ_IW 0
+#define panda_observer_lumped_SZ_W 0
+int panda_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_step_lumped_checkout(void);
+void panda_step_lumped_release(int mem);
+void panda_step_lumped_incref(void);
+void panda_step_lumped_decref(void);
+casadi_int panda_step_lumped_n_in(void);
+casadi_int panda_step_lumped_n_out(void);
+casadi_real panda_step_lumped_default_in(casadi_int i);
+const char* panda_step_lumped_name_in(casadi_int i);
+const char* panda_step_lumped_name_out(casadi_int i);
+const casadi_int* panda_step_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_step_lumped_sparsity_out(casadi_int i);
+int panda_step_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_step_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_step_lumped_SZ_ARG 11
+#define panda_step_lumped_SZ_RES 4
+#define panda_step_lumped_SZ_IW 0
+#define panda_step_lumped_SZ_W 0
+int panda_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_step_sat_lumped_checkout(void);
+void panda_step_sat_lumped_release(int mem);
+void panda_step_sat_lumped_incref(void);
+void panda_step_sat_lumped_decref(void);
+casadi_int panda_step_sat_lumped_n_in(void);
+casadi_int panda_step_sat_lumped_n_out(void);
+casadi_real panda_step_sat_lumped_default_in(casadi_int i);
+const char* panda_step_sat_lumped_name_in(casadi_int i);
+const char* panda_step_sat_lumped_name_out(casadi_int i);
+const casadi_int* panda_step_sat_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_step_sat_lumped_sparsity_out(casadi_int i);
+int panda_step_sat_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_step_sat_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_step_sat_lumped_SZ_ARG 11
+#define panda_step_sat_lumped_SZ_RES 4
+#define panda_step_sat_lumped_SZ_IW 0
+#define panda_step_sat_lumped_SZ_W 0
+int panda_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_step_tanh_lumped_checkout(void);
+void panda_step_tanh_lumped_release(int mem);
+void panda_step_tanh_lumped_incref(void);
+void panda_step_tanh_lumped_decref(void);
+casadi_int panda_step_tanh_lumped_n_in(void);
+casadi_int panda_step_tanh_lumped_n_out(void);
+casadi_real panda_step_tanh_lumped_default_in(casadi_int i);
+const char* panda_step_tanh_lumped_name_in(casadi_int i);
+const char* panda_step_tanh_lumped_name_out(casadi_int i);
+const casadi_int* panda_step_tanh_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_step_tanh_lumped_sparsity_out(casadi_int i);
+int panda_step_tanh_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_step_tanh_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_step_tanh_lumped_SZ_ARG 11
+#define panda_step_tanh_lumped_SZ_RES 4
+#define panda_step_tanh_lumped_SZ_IW 0
+#define panda_step_tanh_lumped_SZ_W 0
+int panda_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_step_implicit_lumped_checkout(void);
+void panda_step_implicit_lumped_release(int mem);
+void panda_step_implicit_lumped_incref(void);
+void panda_step_implicit_lumped_decref(void);
+casadi_int panda_step_implicit_lumped_n_in(void);
+casadi_int panda_step_implicit_lumped_n_out(void);
+casadi_real panda_step_implicit_lumped_default_in(casadi_int i);
+const char* panda_step_implicit_lumped_name_in(casadi_int i);
+const char* panda_step_implicit_lumped_name_out(casadi_int i);
+const casadi_int* panda_step_implicit_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_step_implicit_lumped_sparsity_out(casadi_int i);
+int panda_step_implicit_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_step_implicit_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_step_implicit_lumped_SZ_ARG 11
+#define panda_step_implicit_lumped_SZ_RES 4
+#define panda_step_implicit_lumped_SZ_IW 0
+#define panda_step_implicit_lumped_SZ_W 0
+int panda_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_step_locked_lumped_checkout(void);
+void panda_step_locked_lumped_release(int mem);
+void panda_step_locked_lumped_incref(void);
+void panda_step_locked_lumped_decref(void);
+casadi_int panda_step_locked_lumped_n_in(void);
+casadi_int panda_step_locked_lumped_n_out(void);
+casadi_real panda_step_locked_lumped_default_in(casadi_int i);
+const char* panda_step_locked_lumped_name_in(casadi_int i);
+const char* panda_step_locked_lumped_name_out(casadi_int i);
+const casadi_int* panda_step_locked_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_step_locked_lumped_sparsity_out(casadi_int i);
+int panda_step_locked_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_step_locked_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_step_locked_lumped_SZ_ARG 11
+#define panda_step_locked_lumped_SZ_RES 4
+#define panda_step_locked_lumped_SZ_IW 0
+#define panda_step_locked_lumped_SZ_W 0
+int panda_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_law31_lumped_checkout(void);
+void panda_law31_lumped_release(int mem);
+void panda_law31_lumped_incref(void);
+void panda_law31_lumped_decref(void);
+casadi_int panda_law31_lumped_n_in(void);
+casadi_int panda_law31_lumped_n_out(void);
+casadi_real panda_law31_lumped_default_in(casadi_int i);
+const char* panda_law31_lumped_name_in(casadi_int i);
+const char* panda_law31_lumped_name_out(casadi_int i);
+const casadi_int* panda_law31_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_law31_lumped_sparsity_out(casadi_int i);
+int panda_law31_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_law31_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_law31_lumped_SZ_ARG 11
+#define panda_law31_lumped_SZ_RES 4
+#define panda_law31_lumped_SZ_IW 0
+#define panda_law31_lumped_SZ_W 0
+int panda_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_baseline_smc_lumped_checkout(void);
+void panda_baseline_smc_lumped_release(int mem);
+void panda_baseline_smc_lumped_incref(void);
+void panda_baseline_smc_lumped_decref(void);
+casadi_int panda_baseline_smc_lumped_n_in(void);
+casadi_int panda_baseline_smc_lumped_n_out(void);
+casadi_real panda_baseline_smc_lumped_default_in(casadi_int i);
+const char* panda_baseline_smc_lumped_name_in(casadi_int i);
+const char* panda_baseline_smc_lumped_name_out(casadi_int i);
+const casadi_int* panda_baseline_smc_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_baseline_smc_lumped_sparsity_out(casadi_int i);
+int panda_baseline_smc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_baseline_smc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_baseline_smc_lumped_SZ_ARG 11
+#define panda_baseline_smc_lumped_SZ_RES 4
+#define panda_baseline_smc_lumped_SZ_IW 0
+#define panda_baseline_smc_lumped_SZ_W 0
+int panda_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_baseline_ctc_lumped_checkout(void);
+void panda_baseline_ctc_lumped_release(int mem);
+void panda_baseline_ctc_lumped_incref(void);
+void panda_baseline_ctc_lumped_decref(void);
+casadi_int panda_baseline_ctc_lumped_n_in(void);
+casadi_int panda_baseline_ctc_lumped_n_out(void);
+casadi_real panda_baseline_ctc_lumped_default_in(casadi_int i);
+const char* panda_baseline_ctc_lumped_name_in(casadi_int i);
+const char* panda_baseline_ctc_lumped_name_out(casadi_int i);
+const casadi_int* panda_baseline_ctc_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_baseline_ctc_lumped_sparsity_out(casadi_int i);
+int panda_baseline_ctc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_baseline_ctc_lumped_SZ_ARG 11
+#define panda_baseline_ctc_lumped_SZ_RES 4
+#define panda_baseline_ctc_lumped_SZ_IW 0
+#define panda_baseline_ctc_lumped_SZ_W 0
 void panda__casadi_version(int* major, int* minor, int* patch);
 int panda__casadi_int_size(void);
 int panda__casadi_real_size(void);

@@ -341,6 +341,348 @@ int ur5_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define ur5_baseline_ctc_SZ_RES 4
 #define ur5_baseline_ctc_SZ_IW 0
 #define ur5_baseline_ctc_SZ_W 0
+int ur5_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_lumped_checkout(void);
+void ur5_lumped_release(int mem);
+void ur5_lumped_incref(void);
+void ur5_lumped_decref(void);
+casadi_int ur5_lumped_n_in(void);
+casadi_int ur5_lumped_n_out(void);
+casadi_real ur5_lumped_default_in(casadi_int i);
+const char* ur5_lumped_name_in(casadi_int i);
+const char* ur5_lumped_name_out(casadi_int i);
+const casadi_int* ur5_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_lumped_sparsity_out(casadi_int i);
+int ur5_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_lumped_SZ_ARG 1
+#define ur5_lumped_SZ_RES 1
+#define ur5_lumped_SZ_IW 0
+#define ur5_lumped_SZ_W 0
+int ur5_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_mass_matrix_lumped_checkout(void);
+void ur5_mass_matrix_lumped_release(int mem);
+void ur5_mass_matrix_lumped_incref(void);
+void ur5_mass_matrix_lumped_decref(void);
+casadi_int ur5_mass_matrix_lumped_n_in(void);
+casadi_int ur5_mass_matrix_lumped_n_out(void);
+casadi_real ur5_mass_matrix_lumped_default_in(casadi_int i);
+const char* ur5_mass_matrix_lumped_name_in(casadi_int i);
+const char* ur5_mass_matrix_lumped_name_out(casadi_int i);
+const casadi_int* ur5_mass_matrix_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_mass_matrix_lumped_sparsity_out(casadi_int i);
+int ur5_mass_matrix_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_mass_matrix_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_mass_matrix_lumped_SZ_ARG 2
+#define ur5_mass_matrix_lumped_SZ_RES 1
+#define ur5_mass_matrix_lumped_SZ_IW 0
+#define ur5_mass_matrix_lumped_SZ_W 0
+int ur5_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_mass_matrix_inv_lumped_checkout(void);
+void ur5_mass_matrix_inv_lumped_release(int mem);
+void ur5_mass_matrix_inv_lumped_incref(void);
+void ur5_mass_matrix_inv_lumped_decref(void);
+casadi_int ur5_mass_matrix_inv_lumped_n_in(void);
+casadi_int ur5_mass_matrix_inv_lumped_n_out(void);
+casadi_real ur5_mass_matrix_inv_lumped_default_in(casadi_int i);
+const char* ur5_mass_matrix_inv_lumped_name_in(casadi_int i);
+const char* ur5_mass_matrix_inv_lumped_name_out(casadi_int i);
+const casadi_int* ur5_mass_matrix_inv_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_mass_matrix_inv_lumped_sparsity_out(casadi_int i);
+int ur5_mass_matrix_inv_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_mass_matrix_inv_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_mass_matrix_inv_lumped_SZ_ARG 2
+#define ur5_mass_matrix_inv_lumped_SZ_RES 1
+#define ur5_mass_matrix_inv_lumped_SZ_IW 0
+#define ur5_mass_matrix_inv_lumped_SZ_W 0
+int ur5_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_coriolis_lumped_checkout(void);
+void ur5_coriolis_lumped_release(int mem);
+void ur5_coriolis_lumped_incref(void);
+void ur5_coriolis_lumped_decref(void);
+casadi_int ur5_coriolis_lumped_n_in(void);
+casadi_int ur5_coriolis_lumped_n_out(void);
+casadi_real ur5_coriolis_lumped_default_in(casadi_int i);
+const char* ur5_coriolis_lumped_name_in(casadi_int i);
+const char* ur5_coriolis_lumped_name_out(casadi_int i);
+const casadi_int* ur5_coriolis_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_coriolis_lumped_sparsity_out(casadi_int i);
+int ur5_coriolis_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_coriolis_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_coriolis_lumped_SZ_ARG 3
+#define ur5_coriolis_lumped_SZ_RES 1
+#define ur5_coriolis_lumped_SZ_IW 0
+#define ur5_coriolis_lumped_SZ_W 0
+int ur5_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_gravity_lumped_checkout(void);
+void ur5_gravity_lumped_release(int mem);
+void ur5_gravity_lumped_incref(void);
+void ur5_gravity_lumped_decref(void);
+casadi_int ur5_gravity_lumped_n_in(void);
+casadi_int ur5_gravity_lumped_n_out(void);
+casadi_real ur5_gravity_lumped_default_in(casadi_int i);
+const char* ur5_gravity_lumped_name_in(casadi_int i);
+const char* ur5_gravity_lumped_name_out(casadi_int i);
+const casadi_int* ur5_gravity_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_gravity_lumped_sparsity_out(casadi_int i);
+int ur5_gravity_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_gravity_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_gravity_lumped_SZ_ARG 2
+#define ur5_gravity_lumped_SZ_RES 1
+#define ur5_gravity_lumped_SZ_IW 0
+#define ur5_gravity_lumped_SZ_W 0
+int ur5_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_bias_lumped_checkout(void);
+void ur5_bias_lumped_release(int mem);
+void ur5_bias_lumped_incref(void);
+void ur5_bias_lumped_decref(void);
+casadi_int ur5_bias_lumped_n_in(void);
+casadi_int ur5_bias_lumped_n_out(void);
+casadi_real ur5_bias_lumped_default_in(casadi_int i);
+const char* ur5_bias_lumped_name_in(casadi_int i);
+const char* ur5_bias_lumped_name_out(casadi_int i);
+const casadi_int* ur5_bias_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_bias_lumped_sparsity_out(casadi_int i);
+int ur5_bias_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_bias_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_bias_lumped_SZ_ARG 3
+#define ur5_bias_lumped_SZ_RES 1
+#define ur5_bias_lumped_SZ_IW 0
+#define ur5_bias_lumped_SZ_W 0
+int ur5_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_f_lumped_checkout(void);
+void ur5_f_lumped_release(int mem);
+void ur5_f_lumped_incref(void);
+void ur5_f_lumped_decref(void);
+casadi_int ur5_f_lumped_n_in(void);
+casadi_int ur5_f_lumped_n_out(void);
+casadi_real ur5_f_lumped_default_in(casadi_int i);
+const char* ur5_f_lumped_name_in(casadi_int i);
+const char* ur5_f_lumped_name_out(casadi_int i);
+const casadi_int* ur5_f_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_f_lumped_sparsity_out(casadi_int i);
+int ur5_f_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_f_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_f_lumped_SZ_ARG 3
+#define ur5_f_lumped_SZ_RES 1
+#define ur5_f_lumped_SZ_IW 0
+#define ur5_f_lumped_SZ_W 0
+int ur5_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_forward_dynamics_lumped_checkout(void);
+void ur5_forward_dynamics_lumped_release(int mem);
+void ur5_forward_dynamics_lumped_incref(void);
+void ur5_forward_dynamics_lumped_decref(void);
+casadi_int ur5_forward_dynamics_lumped_n_in(void);
+casadi_int ur5_forward_dynamics_lumped_n_out(void);
+casadi_real ur5_forward_dynamics_lumped_default_in(casadi_int i);
+const char* ur5_forward_dynamics_lumped_name_in(casadi_int i);
+const char* ur5_forward_dynamics_lumped_name_out(casadi_int i);
+const casadi_int* ur5_forward_dynamics_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_forward_dynamics_lumped_sparsity_out(casadi_int i);
+int ur5_forward_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_forward_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_forward_dynamics_lumped_SZ_ARG 4
+#define ur5_forward_dynamics_lumped_SZ_RES 1
+#define ur5_forward_dynamics_lumped_SZ_IW 0
+#define ur5_forward_dynamics_lumped_SZ_W 0
+int ur5_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_M0_lumped_checkout(void);
+void ur5_M0_lumped_release(int mem);
+void ur5_M0_lumped_incref(void);
+void ur5_M0_lumped_decref(void);
+casadi_int ur5_M0_lumped_n_in(void);
+casadi_int ur5_M0_lumped_n_out(void);
+casadi_real ur5_M0_lumped_default_in(casadi_int i);
+const char* ur5_M0_lumped_name_in(casadi_int i);
+const char* ur5_M0_lumped_name_out(casadi_int i);
+const casadi_int* ur5_M0_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_M0_lumped_sparsity_out(casadi_int i);
+int ur5_M0_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_M0_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_M0_lumped_SZ_ARG 2
+#define ur5_M0_lumped_SZ_RES 1
+#define ur5_M0_lumped_SZ_IW 0
+#define ur5_M0_lumped_SZ_W 0
+int ur5_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_Mprime_lumped_checkout(void);
+void ur5_Mprime_lumped_release(int mem);
+void ur5_Mprime_lumped_incref(void);
+void ur5_Mprime_lumped_decref(void);
+casadi_int ur5_Mprime_lumped_n_in(void);
+casadi_int ur5_Mprime_lumped_n_out(void);
+casadi_real ur5_Mprime_lumped_default_in(casadi_int i);
+const char* ur5_Mprime_lumped_name_in(casadi_int i);
+const char* ur5_Mprime_lumped_name_out(casadi_int i);
+const casadi_int* ur5_Mprime_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_Mprime_lumped_sparsity_out(casadi_int i);
+int ur5_Mprime_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_Mprime_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_Mprime_lumped_SZ_ARG 2
+#define ur5_Mprime_lumped_SZ_RES 1
+#define ur5_Mprime_lumped_SZ_IW 0
+#define ur5_Mprime_lumped_SZ_W 0
+int ur5_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_observer_lumped_checkout(void);
+void ur5_observer_lumped_release(int mem);
+void ur5_observer_lumped_incref(void);
+void ur5_observer_lumped_decref(void);
+casadi_int ur5_observer_lumped_n_in(void);
+casadi_int ur5_observer_lumped_n_out(void);
+casadi_real ur5_observer_lumped_default_in(casadi_int i);
+const char* ur5_observer_lumped_name_in(casadi_int i);
+const char* ur5_observer_lumped_name_out(casadi_int i);
+const casadi_int* ur5_observer_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_observer_lumped_sparsity_out(casadi_int i);
+int ur5_observer_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_observer_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_observer_lumped_SZ_ARG 7
+#define ur5_observer_lumped_SZ_RES 3
+#define ur5_observer_lumped_SZ_IW 0
+#define ur5_observer_lumped_SZ_W 0
+int ur5_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_step_lumped_checkout(void);
+void ur5_step_lumped_release(int mem);
+void ur5_step_lumped_incref(void);
+void ur5_step_lumped_decref(void);
+casadi_int ur5_step_lumped_n_in(void);
+casadi_int ur5_step_lumped_n_out(void);
+casadi_real ur5_step_lumped_default_in(casadi_int i);
+const char* ur5_step_lumped_name_in(casadi_int i);
+const char* ur5_step_lumped_name_out(casadi_int i);
+const casadi_int* ur5_step_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_step_lumped_sparsity_out(casadi_int i);
+int ur5_step_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_step_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_step_lumped_SZ_ARG 11
+#define ur5_step_lumped_SZ_RES 4
+#define ur5_step_lumped_SZ_IW 0
+#define ur5_step_lumped_SZ_W 0
+int ur5_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_step_sat_lumped_checkout(void);
+void ur5_step_sat_lumped_release(int mem);
+void ur5_step_sat_lumped_incref(void);
+void ur5_step_sat_lumped_decref(void);
+casadi_int ur5_step_sat_lumped_n_in(void);
+casadi_int ur5_step_sat_lumped_n_out(void);
+casadi_real ur5_step_sat_lumped_default_in(casadi_int i);
+const char* ur5_step_sat_lumped_name_in(casadi_int i);
+const char* ur5_step_sat_lumped_name_out(casadi_int i);
+const casadi_int* ur5_step_sat_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_step_sat_lumped_sparsity_out(casadi_int i);
+int ur5_step_sat_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_step_sat_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_step_sat_lumped_SZ_ARG 11
+#define ur5_step_sat_lumped_SZ_RES 4
+#define ur5_step_sat_lumped_SZ_IW 0
+#define ur5_step_sat_lumped_SZ_W 0
+int ur5_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_step_tanh_lumped_checkout(void);
+void ur5_step_tanh_lumped_release(int mem);
+void ur5_step_tanh_lumped_incref(void);
+void ur5_step_tanh_lumped_decref(void);
+casadi_int ur5_step_tanh_lumped_n_in(void);
+casadi_int ur5_step_tanh_lumped_n_out(void);
+casadi_real ur5_step_tanh_lumped_default_in(casadi_int i);
+const char* ur5_step_tanh_lumped_name_in(casadi_int i);
+const char* ur5_step_tanh_lumped_name_out(casadi_int i);
+const casadi_int* ur5_step_tanh_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_step_tanh_lumped_sparsity_out(casadi_int i);
+int ur5_step_tanh_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_step_tanh_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_step_tanh_lumped_SZ_ARG 11
+#define ur5_step_tanh_lumped_SZ_RES 4
+#define ur5_step_tanh_lumped_SZ_IW 0
+#define ur5_step_tanh_lumped_SZ_W 0
+int ur5_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_step_implicit_lumped_checkout(void);
+void ur5_step_implicit_lumped_release(int mem);
+void ur5_step_implicit_lumped_incref(void);
+void ur5_step_implicit_lumped_decref(void);
+casadi_int ur5_step_implicit_lumped_n_in(void);
+casadi_int ur5_step_implicit_lumped_n_out(void);
+casadi_real ur5_step_implicit_lumped_default_in(casadi_int i);
+const char* ur5_step_implicit_lumped_name_in(casadi_int i);
+const char* ur5_step_implicit_lumped_name_out(casadi_int i);
+const casadi_int* ur5_step_implicit_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_step_implicit_lumped_sparsity_out(casadi_int i);
+int ur5_step_implicit_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_step_implicit_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_step_implicit_lumped_SZ_ARG 11
+#define ur5_step_implicit_lumped_SZ_RES 4
+#define ur5_step_implicit_lumped_SZ_IW 0
+#define ur5_step_implicit_lumped_SZ_W 0
+int ur5_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_step_locked_lumped_checkout(void);
+void ur5_step_locked_lumped_release(int mem);
+void ur5_step_locked_lumped_incref(void);
+void ur5_step_locked_lumped_decref(void);
+casadi_int ur5_step_locked_lumped_n_in(void);
+casadi_int ur5_step_locked_lumped_n_out(void);
+casadi_real ur5_step_locked_lumped_default_in(casadi_int i);
+const char* ur5_step_locked_lumped_name_in(casadi_int i);
+const char* ur5_step_locked_lumped_name_out(casadi_int i);
+const casadi_int* ur5_step_locked_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_step_locked_lumped_sparsity_out(casadi_int i);
+int ur5_step_locked_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_step_locked_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_step_locked_lumped_SZ_ARG 11
+#define ur5_step_locked_lumped_SZ_RES 4
+#define ur5_step_locked_lumped_SZ_IW 0
+#define ur5_step_locked_lumped_SZ_W 0
+int ur5_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_law31_lumped_checkout(void);
+void ur5_law31_lumped_release(int mem);
+void ur5_law31_lumped_incref(void);
+void ur5_law31_lumped_decref(void);
+casadi_int ur5_law31_lumped_n_in(void);
+casadi_int ur5_law31_lumped_n_out(void);
+casadi_real ur5_law31_lumped_default_in(casadi_int i);
+const char* ur5_law31_lumped_name_in(casadi_int i);
+const char* ur5_law31_lumped_name_out(casadi_int i);
+const casadi_int* ur5_law31_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_law31_lumped_sparsity_out(casadi_int i);
+int ur5_law31_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_law31_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_law31_lumped_SZ_ARG 11
+#define ur5_law31_lumped_SZ_RES 4
+#define ur5_law31_lumped_SZ_IW 0
+#define ur5_law31_lumped_SZ_W 0
+int ur5_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_baseline_smc_lumped_checkout(void);
+void ur5_baseline_smc_lumped_release(int mem);
+void ur5_baseline_smc_lumped_incref(void);
+void ur5_baseline_smc_lumped_decref(void);
+casadi_int ur5_baseline_smc_lumped_n_in(void);
+casadi_int ur5_baseline_smc_lumped_n_out(void);
+casadi_real ur5_baseline_smc_lumped_default_in(casadi_int i);
+const char* ur5_baseline_smc_lumped_name_in(casadi_int i);
+const char* ur5_baseline_smc_lumped_name_out(casadi_int i);
+const casadi_int* ur5_baseline_smc_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_baseline_smc_lumped_sparsity_out(casadi_int i);
+int ur5_baseline_smc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_baseline_smc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_baseline_smc_lumped_SZ_ARG 11
+#define ur5_baseline_smc_lumped_SZ_RES 4
+#define ur5_baseline_smc_lumped_SZ_IW 0
+#define ur5_baseline_smc_lumped_SZ_W 0
+int ur5_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_baseline_ctc_lumped_checkout(void);
+void ur5_baseline_ctc_lumped_release(int mem);
+void ur5_baseline_ctc_lumped_incref(void);
+void ur5_baseline_ctc_lumped_decref(void);
+casadi_int ur5_baseline_ctc_lumped_n_in(void);
+casadi_int ur5_baseline_ctc_lumped_n_out(void);
+casadi_real ur5_baseline_ctc_lumped_default_in(casadi_int i);
+const char* ur5_baseline_ctc_lumped_name_in(casadi_int i);
+const char* ur5_baseline_ctc_lumped_name_out(casadi_int i);
+const casadi_int* ur5_baseline_ctc_lumped_sparsity_in(casadi_int i);
+const casadi_int* ur5_baseline_ctc_lumped_sparsity_out(casadi_int i);
+int ur5_baseline_ctc_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_baseline_ctc_lumped_SZ_ARG 11
+#define ur5_baseline_ctc_lumped_SZ_RES 4
+#define ur5_baseline_ctc_lumped_SZ_IW 0
+#define ur5_baseline_ctc_lumped_SZ_W 0
 void ur5__casadi_version(int* major, int* minor, int* patch);
 int ur5__casadi_int_size(void);
 int ur5__casadi_real_size(void);
