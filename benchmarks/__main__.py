@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
-from benchmarks.harness import IncorrectVariant, markdown, run
-from ftsm_fast.cli import output_file, output_folder
-from ftsm_fast.cli import run as run_cli
+# OpenBLAS's worker threads spin for a while after any BLAS call; on a 2-core machine they take
+# a core from the timed loops (the C step's median moved between 175 and 240 ns from run to run)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from benchmarks.harness import IncorrectVariant, markdown, run  # noqa: E402
+from ftsm_fast.cli import output_file, output_folder  # noqa: E402
+from ftsm_fast.cli import run as run_cli  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -32,11 +32,12 @@ def step_library() -> Path:
                                          "-fPIC", str(src), "-lm"])
 
 
-def step_loop() -> Path:
-    """The C timing loop around the generated step."""
+def step_loop(kernel: str = "step_lumped") -> Path:
+    """The C timing loop around the generated ``kernel`` (``step_lumped`` or ``step``)."""
     srcs = [HERE / "csrc" / "step_loop.c", GEN_C / "arm3.c"]
-    return _cached("step_loop", srcs, ["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
-                                       f"-I{GEN_C}", *map(str, srcs), "-lm"])
+    return _cached(f"{kernel}_loop", srcs, ["gcc", "-std=c99", "-O2", "-Wall", "-Werror",
+                                            f"-DSTEP=arm3_{kernel}", f"-I{GEN_C}",
+                                            *map(str, srcs), "-lm"])
 
 
 def op_costs() -> Path:

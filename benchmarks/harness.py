@@ -20,7 +20,8 @@ from ftsm_fast import load_model
 #: Samples per round for each variant: (quick, full). Compiled variants get ≥ 1e6 in a full run.
 COUNTS = {
     "numba_py": (4_000, 20_000), "py_call": (4_000, 20_000), "numba_loop": (20_000, 100_000),
-    "numba_loop_unchecked": (20_000, 100_000), "c_loop": (20_000, 100_000),
+    "numba_loop_unchecked": (20_000, 100_000), "numba_loop_raw": (20_000, 100_000),
+    "c_loop": (20_000, 100_000), "c_loop_raw": (20_000, 100_000),
     "casadi_numpy": (100, 500), "casadi_buffer": (4_000, 20_000), "lambdify": (200, 1_000),
     "pinocchio_numpy": (200, 1_000),
 }
@@ -100,13 +101,25 @@ def pinocchio_cpp(peer, samples: int, progress) -> dict | None:
 def step_section(stats: dict, errors: dict) -> dict:
     """The step's timings against its lower bound, the entry check's cost and the ratios."""
     costs = lower_bound.op_costs()
-    ops = load_model("arm3").manifest["kernels"]["step"]["ops"]
-    bound = lower_bound.bound_ns(ops, costs)
+    kernels = load_model("arm3").manifest["kernels"]
+    ops, ops_raw = kernels["step_lumped"]["ops"], kernels["step"]["ops"]
+    bound, bound_raw = lower_bound.bound_ns(ops, costs), lower_bound.bound_ns(ops_raw, costs)
     base = stats["numba_py"]["median_ns"]
+    med = {k: v["median_ns"] for k, v in stats.items() if v is not None}
     return {
-        "kernel": "generated/arm3 step (observer + law 44, fault guard), scenario A1 inputs",
-        "lower_bound_ns": bound, "op_costs_ns": costs, "ops": ops,
-        "measured_over_bound": {k: stats[k]["median_ns"] / bound for k in ("numba_loop", "c_loop")},
+        "kernel": "generated/arm3 step_lumped (observer + law 44, fault guard; the lumped twin of"
+                  " step), scenario A1 inputs; *_raw variants: step itself",
+        "lower_bound_ns": bound, "lower_bound_raw_ns": bound_raw, "op_costs_ns": costs,
+        "ops": ops, "ops_raw": ops_raw,
+        "ops_over_ops_raw": sum(ops.values()) / sum(ops_raw.values()),
+        "measured_over_bound": {"numba_loop": med["numba_loop"] / bound,
+                                "c_loop": med["c_loop"] / bound,
+                                "numba_loop_raw": med["numba_loop_raw"] / bound_raw,
+                                "c_loop_raw": med["c_loop_raw"] / bound_raw},
+        # lumping's gain in time, and Numba against C on the same kernel (target ≤ 1.3)
+        "raw_over_lumped": {"numba_loop": med["numba_loop_raw"] / med["numba_loop"],
+                            "c_loop": med["c_loop_raw"] / med["c_loop"]},
+        "numba_loop_over_c_loop": med["numba_loop"] / med["c_loop"],
         # the Python call against the C step it wraps (target ≤ 2) and the CasADi buffer route
         "py_call_over_c_loop": stats["py_call"]["median_ns"] / stats["c_loop"]["median_ns"],
         "py_call_over_casadi_buffer": stats["py_call"]["median_ns"]
@@ -122,17 +135,21 @@ def step_section(stats: dict, errors: dict) -> dict:
 
 
 def closed_loop_section() -> dict:
-    """10 s of A1 at 10 kHz, best of 3 after a warm-up (plant RK4 and recording included)."""
+    """10 s of A1 at 10 kHz, best of 3 after a warm-up, plant RK4 included: every sample
+    recorded (``ns_per_sample``), and only every 100th (a 100 Hz log: the loop's own cost)."""
     from ftsm_fast.experiments import run_scenario
 
     run_scenario("A1", duration=0.1)
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        run_scenario("A1")
-        best = min(best, time.perf_counter() - t0)
-    return {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0, "wall_s": best,
-            "ns_per_sample": best / 1e5 * 1e9}
+    best = {}
+    for every in (1, 100):
+        best[every] = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            run_scenario("A1", record_every=every)
+            best[every] = min(best[every], time.perf_counter() - t0)
+    return {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0, "wall_s": best[1],
+            "ns_per_sample": best[1] / 1e5 * 1e9,
+            "ns_per_sample_unrecorded": best[100] / 1e5 * 1e9}
 
 
 def _busy(n):
@@ -215,6 +232,11 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
     result["closed_loop"] = closed_loop_section() if closed_loop else None
     if closed_loop:
+        c_step = stats["c_loop"]["median_ns"]
+        result["closed_loop"]["over_c_loop"] = result["closed_loop"]["ns_per_sample"] / c_step
+        result["closed_loop"]["unrecorded_over_c_loop"] = \
+            result["closed_loop"]["ns_per_sample_unrecorded"] / c_step
+    if closed_loop:
         progress("batch: simulate_batch on 1 thread and on every core")
         result["batch"] = batch_section(8 if quick else 16)
         result["campaign"] = campaign_section(200 if quick else 1000, progress)
@@ -251,9 +273,16 @@ def markdown(res: dict) -> str:
     lines += ["", f"Python call (`py_call`) ÷ C step (`c_loop`): {st['py_call_over_c_loop']:.2f};"
               f" ÷ `casadi_buffer`: {st['py_call_over_casadi_buffer']:.2f} (medians of the same"
               " run)"]
-    lines += ["", f"Lower bound of the step: {st['lower_bound_ns']:.0f} ns "
-              f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); measured ÷ bound: "
+    lines += ["", f"Lower bound of the step (lumped twin): {st['lower_bound_ns']:.0f} ns "
+              f"({', '.join(f'{k} {v}' for k, v in st['ops'].items() if v)}); of the raw step:"
+              f" {st['lower_bound_raw_ns']:.0f} ns"
+              f" ({', '.join(f'{k} {v}' for k, v in st['ops_raw'].items() if v)}); operations"
+              f" lumped ÷ raw: {st['ops_over_ops_raw']:.2f}; measured ÷ its bound: "
               + ", ".join(f"{k} {v:.2f}" for k, v in st["measured_over_bound"].items()), ""]
+    lines += [f"Raw ÷ lumped (medians of the same run): numba_loop"
+              f" {st['raw_over_lumped']['numba_loop']:.2f}, c_loop"
+              f" {st['raw_over_lumped']['c_loop']:.2f}; Numba ÷ C on the lumped step:"
+              f" {st['numba_loop_over_c_loop']:.2f}", ""]
     lines += ["| real time | samples | worst ns | std ns | p99.9 − median ns | misses 1 kHz | "
               "4 kHz | 10 kHz |", "|---|---|---|---|---|---|---|---|"]
     for name, v in res["real_time"].items():
@@ -291,7 +320,10 @@ def markdown(res: dict) -> str:
         c = res["closed_loop"]
         lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "
                   f"{c['rate_hz'] / 1000:g} kHz in {c['wall_s']:.3f} s "
-                  f"({c['ns_per_sample']:.0f} ns per sample, plant RK4 included)."]
+                  f"({c['ns_per_sample']:.0f} ns per sample, plant RK4 included, every sample"
+                  f" recorded; {c['over_c_loop']:.2f}× the C step of the same run);"
+                  f" {c['ns_per_sample_unrecorded']:.0f} ns per sample recording every 100th"
+                  f" ({c['unrecorded_over_c_loop']:.2f}× the C step)."]
     if res.get("batch"):
         b = res["batch"]
         lines += ["", f"Batch (`ftsm_fast.simulate_batch`, {b['runs']} runs of {b['scenario']},"

@@ -1,5 +1,9 @@
 """The ways to compute one observer + controller sample, each with a correctness run and a timer.
 
+Our variants call the step's lumped twin ``step_lumped`` (the hot path: parameters lumped once,
+:mod:`codegen.lumping`); ``numba_loop_raw`` and ``c_loop_raw`` time the raw ``step`` in the same
+loops, side by side, and the ``lambdify`` variant lambdifies the raw step's expressions.
+
 Every variant implements ``run(inputs, count) -> (latencies_ns, u, state_next)``: ``count``
 samples with the controller state fed back; latencies (int64, shape (count,)) are per call, u
 and state_next of shape (k, n) and (k, 2n) for the samples it keeps. Inputs are prepared outside
@@ -19,21 +23,21 @@ import sympy as sp
 from numba import njit
 
 from benchmarks import cbuild
-from benchmarks.inputs import ORDER, Inputs
+from benchmarks.inputs import ORDER, ORDER_RAW, Inputs
 from ftsm_fast import load_model
 from ftsm_fast.numpy_reference import law44_step
 
 
-def _python_loop(x: Inputs, count: int, prepare, call, read, n: int = 2):
+def _python_loop(x: Inputs, count: int, prepare, call, read, n: int = 2, raw: bool = False):
     """The timing loop of the Python-called variants: ``prepare(inputs) -> args`` untimed, then
     ``call(*args)`` timed, then ``read(result) -> (u, state_next)`` untimed; the observer state is
-    fed back."""
+    fed back (inputs of the lumped twin, or ``raw``: of the raw step)."""
     state = x.state0.copy()
     lat = np.empty(count, dtype=np.int64)
     U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
     clock = time.perf_counter_ns
     for k in range(count):
-        args = prepare(x.sample(k, state))
+        args = prepare(x.sample(k, state, raw))
         t0 = clock()
         result = call(*args)
         lat[k] = clock() - t0
@@ -50,14 +54,13 @@ class NumbaPython:
 
     def __init__(self) -> None:
         self.model = load_model("arm3")
-        self.step = self.model.kernels.step
+        self.step = self.model.kernels.step_lumped
 
     def run(self, x: Inputs, count: int):
-        u, state_next, diag, fault = self.model.output_buffers("step")
+        u, state_next, diag, fault = self.model.output_buffers("step_lumped")
 
         def prepare(a):
-            return (a["t"], a["q"], a["qd"], a["state"], a["q_ref"], a["qd_ref"], a["qdd_ref"],
-                    a["e0"], a["gains"], a["params"], a["dt"], u, state_next, diag, fault)
+            return (*a.values(), u, state_next, diag, fault)
 
         return _python_loop(x, count, prepare, self.step, lambda _: (u, state_next), self.model.n)
 
@@ -77,9 +80,8 @@ class PyCall:
         step = self.step
 
         def prepare(a):
-            for key in ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains",
-                        "params", "dt"):
-                getattr(step, key)[:] = a[key]
+            for key, value in a.items():
+                getattr(step, key)[:] = value
             return ()
 
         return _python_loop(x, count, prepare, step.run, lambda _: (step.u, step.state_next),
@@ -97,13 +99,14 @@ class NumbaLoop:
     """Our step inside a compiled loop, each call timed with a monotonic clock (pure compute)."""
 
     name = "numba_loop"
+    kernel = "step_lumped"
 
     def __init__(self) -> None:
         self.model = load_model("arm3")
         self._compile(self._step())
 
     def _step(self):
-        return self.model.kernels.step
+        return getattr(self.model.kernels, self.kernel)
 
     def _compile(self, step) -> None:
         now = _clock()
@@ -130,9 +133,18 @@ class NumbaLoop:
         n = self.model.n
         lat = np.empty(count, dtype=np.int64)
         U, OBS = np.empty((count, n)), np.empty((count, 2 * n))
-        self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, x.params, x.dt,
-                  x.state0.copy(), count, lat, U, OBS, tuple(self.model.output_buffers("step")))
+        params = x.params if self.kernel == "step" else x.lumped
+        self.loop(x.t, x.q, x.qd, x.q_ref, x.qd_ref, x.qdd_ref, x.e0, x.gains, params, x.dt,
+                  x.state0.copy(), count, lat, U, OBS,
+                  tuple(self.model.output_buffers(self.kernel)))
         return lat, U, OBS
+
+
+class NumbaLoopRaw(NumbaLoop):
+    """The raw ``step`` (parameters not lumped) in the same compiled loop, side by side."""
+
+    name = "numba_loop_raw"
+    kernel = "step"
 
 
 class NumbaLoopUnchecked(NumbaLoop):
@@ -145,7 +157,6 @@ class NumbaLoopUnchecked(NumbaLoop):
     def _step(self):
         import importlib.util
 
-        from codegen.controllers import BY_NAME
         from codegen.emit import numba_backend
         from codegen.emit.cse import optimize
         from codegen.kernels import RCOND_MIN, KernelBuilder
@@ -153,7 +164,8 @@ class NumbaLoopUnchecked(NumbaLoop):
         from ftsm_fast.spec import load_spec
 
         spec = load_spec("arm3")
-        program = optimize(KernelBuilder(derive(spec)).braked_step_kernel(BY_NAME["step"]))
+        program = optimize(next(k for k in KernelBuilder(derive(spec)).all_kernels()
+                                if k.name == self.kernel))
         src = numba_backend.source([program], spec.name, spec.param_names, RCOND_MIN,
                                    numba_backend.NumbaConfig(cache=False, entry_checks=False))
         self._tmp = tempfile.TemporaryDirectory()
@@ -162,23 +174,24 @@ class NumbaLoopUnchecked(NumbaLoop):
         mspec = importlib.util.spec_from_file_location("unchecked_step", path)
         module = importlib.util.module_from_spec(mspec)
         mspec.loader.exec_module(module)
-        return module.step
+        return getattr(module, self.kernel)
 
 
 class CLoop:
     """The generated C step in a C loop (built with gcc -O2), clock_gettime around each call."""
 
     name = "c_loop"
+    kernel = "step_lumped"
 
     def __init__(self) -> None:
-        self.exe = cbuild.step_loop()
+        self.exe = cbuild.step_loop(self.kernel)
 
     def run(self, x: Inputs, count: int):
         n = 2
         obs_rows = np.tile(x.state0, (x.K, 1))
         with tempfile.TemporaryDirectory() as tmp:
             fin, fout = Path(tmp) / "in.bin", Path(tmp) / "out.bin"
-            rows = x.rows(obs_rows)
+            rows = x.rows(obs_rows, raw=self.kernel == "step")
             np.concatenate([[rows.shape[0], rows.shape[1]], rows.ravel()]).tofile(fin)
             subprocess.run([str(self.exe), str(fin), str(fout), str(count)], check=True)
             raw = fout.read_bytes()
@@ -188,13 +201,20 @@ class CLoop:
         return lat, out[:, :n], out[:, n:]
 
 
+class CLoopRaw(CLoop):
+    """The raw ``step`` in the same C loop, side by side."""
+
+    name = "c_loop_raw"
+    kernel = "step"
+
+
 class CasadiNumpy:
     """``casadi.Function`` called with NumPy arrays, outputs converted back (the common route)."""
 
     name = "casadi_numpy"
 
     def __init__(self) -> None:
-        self.fn = load_model("arm3", backend="casadi").casadi_function("step")
+        self.fn = load_model("arm3", backend="casadi").casadi_function("step_lumped")
 
     def run(self, x: Inputs, count: int):
         def read(res):  # DM → NumPy, as a user needs the command as an array
@@ -212,7 +232,7 @@ class CasadiBuffer:
     def __init__(self) -> None:
         import casadi
 
-        self.fn = casadi.external("arm3_step", str(cbuild.step_library()))
+        self.fn = casadi.external("arm3_step_lumped", str(cbuild.step_library()))
 
     def run(self, x: Inputs, count: int):
         bufs = {name: np.zeros(np.atleast_1d(np.asarray(v, float)).size)
@@ -259,8 +279,8 @@ class Lambdify:
         self.fn = sp.lambdify(args, exprs, modules="numpy", cse=True)
 
     def run(self, x: Inputs, count: int):
-        return _python_loop(x, count, lambda a: [a[name] for name in ORDER], self.fn,
-                            lambda out: (out[:2], out[2:]))
+        return _python_loop(x, count, lambda a: [a[name] for name in ORDER_RAW], self.fn,
+                            lambda out: (out[:2], out[2:]), raw=True)
 
 
 class PinocchioNumpy:
@@ -289,8 +309,8 @@ class PinocchioNumpy:
             return law44_step(Minv, nle, (0, 1), a, g)
 
         return _python_loop(x, count, lambda a: (a,), call,
-                            lambda out: (out["u"], out["state_next"]))
+                            lambda out: (out["u"], out["state_next"]), raw=True)
 
 
-ALL = (NumbaPython, PyCall, NumbaLoop, NumbaLoopUnchecked, CLoop, CasadiNumpy, CasadiBuffer,
-       Lambdify, PinocchioNumpy)
+ALL = (NumbaPython, PyCall, NumbaLoop, NumbaLoopUnchecked, NumbaLoopRaw, CLoop, CLoopRaw,
+       CasadiNumpy, CasadiBuffer, Lambdify, PinocchioNumpy)

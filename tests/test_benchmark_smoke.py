@@ -5,8 +5,9 @@ from __future__ import annotations
 
 from benchmarks.harness import TOLERANCE, markdown, run
 
-VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "c_loop", "casadi_numpy",
-            "casadi_buffer", "lambdify", "pinocchio_numpy"}
+VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "numba_loop_raw",
+            "c_loop", "c_loop_raw", "casadi_numpy", "casadi_buffer", "lambdify",
+            "pinocchio_numpy"}
 
 
 def test_every_variant_computes_the_same_step_and_json_shape(tmp_path):
@@ -26,7 +27,10 @@ def test_every_variant_computes_the_same_step_and_json_shape(tmp_path):
         assert err <= TOLERANCE, name
     for name in VARIANTS:  # pinocchio_cpp is None unless its C++ build is cached
         assert {"median_ns", "p99_ns", "p999_ns", "max_ns"} <= set(step["variants"][name])
-    assert step["lower_bound_ns"] > 0
+    assert 0 < step["lower_bound_ns"] < step["lower_bound_raw_ns"]
+    assert sum(step["ops"].values()) < sum(step["ops_raw"].values())
+    assert {"numba_loop", "c_loop"} <= set(step["raw_over_lumped"])
+    assert step["numba_loop_over_c_loop"] > 0
     assert isinstance(step["entry_checks_ns"], float)
     assert {"machine", "step", "scaling", "closed_loop"} <= set(res)
     assert res["scaling"] and {"m", "ops", "ns", "build_s"} <= set(res["scaling"][0])

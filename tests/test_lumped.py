@@ -133,3 +133,17 @@ def test_twins_of_the_paper_arm_do_fewer_operations(kernel, most):
     raw, twin = sum(ops[kernel]["ops"].values()), sum(ops[kernel + "_lumped"]["ops"].values())
     assert twin <= most * raw, (kernel, twin, raw)
 
+
+
+def test_lump_refuses_bad_parameters_naming_them():
+    from ftsm_fast.spec import SpecError
+
+    model = load_model("arm3")
+    bad = model.params.copy()
+    bad[model.param_names.index("m_l2")] = -1.0
+    with pytest.raises(SpecError, match="m_l2"):
+        model.lump(bad)
+    with pytest.raises(ValueError, match="params"):
+        model.lump(model.params[:-1])
+    with pytest.raises(KeyError, match="no lumped twin"):
+        model.lumped_twin("lumped")

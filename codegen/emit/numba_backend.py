@@ -126,7 +126,11 @@ def _decorator(signature: str, config: NumbaConfig) -> str:
 
 
 def _options(config: NumbaConfig) -> str:
-    return f'cache={config.cache}, error_model="numpy"'
+    # _nrt=False: the kernels allocate nothing, so they need no reference counts; with the
+    # runtime on, Numba increfs every array argument on entry and decrefs it at each exit (its
+    # pruning pass cannot remove the pairs in branching code: numba#2350), measured at ~5 ns
+    # per array and call, 40 % of the step
+    return f'cache={config.cache}, error_model="numpy", _nrt=False'
 
 
 FOOTER = '''

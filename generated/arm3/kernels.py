@@ -19,7 +19,7 @@ FAULT_BAD_VALUE = 5
 RCOND_MIN = 1e-12
 
 
-@njit("float64(float64)", cache=True, error_model="numpy")
+@njit("float64(float64)", cache=True, error_model="numpy", _nrt=False)
 def _sign(x):
     """sign(x) with sign(±0) = ±0 and sign(NaN) = NaN, as CasADi's."""
     if x > 0.0:
@@ -8949,7 +8949,7 @@ def __getattr__(name):
         py_func = _PYTHON[name]
     except KeyError:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    kernel = globals()[name] = njit(_SIGNATURES[name], cache=True, error_model="numpy")(py_func)
+    kernel = globals()[name] = njit(_SIGNATURES[name], cache=True, error_model="numpy", _nrt=False)(py_func)
     return kernel
 
 

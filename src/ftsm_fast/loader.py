@@ -334,10 +334,16 @@ class Model:
         """The lumped vector of ``params`` (shape (P,); default: this model's), shape (L,):
         the parameter-only part of every kernel, computed once and read by each twin
         ``<kernel>_lumped`` in place of ``params``. Entry k is the expression
-        ``manifest["lumped"]["entries"][k]`` of the raw parameters."""
+        ``manifest["lumped"]["entries"][k]`` of the raw parameters. Each parameter is validated
+        as :func:`load_model` validates it (:class:`SpecError` naming it)."""
         self.lumped_twin("f")
-        values = self.params if params is None else as_vector("params", params, len(
-            self.param_names))
+        values = self.params
+        if params is not None:  # each value checked by kind, naming it (a twin cannot)
+            vector = as_vector("params", params, len(self.param_names))
+            values = np.array(validate_params(
+                self.param_names, tuple(self.params), dict(zip(self.param_names,
+                                                               vector.tolist(), strict=True)),
+                kinds=tuple(self.manifest["param_kinds"])))
         out = np.empty(self.manifest["lumped"]["size"])
         if self.backend == "numba":
             self.kernels.lumped(values, out)
