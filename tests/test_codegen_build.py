@@ -166,6 +166,7 @@ def test_loader_refuses_a_model_whose_files_do_not_match_its_manifest(tmp_path, 
 
     build("arm3", tmp_path)
     folder = tmp_path / "arm3"
+    load_model(folder)  # verified once: a file damaged since is verified again, not trusted
     target = folder / ("kernels.py" if damage != "delete" else "step.casadi")
     if damage == "truncate":
         target.write_bytes(b"")

@@ -110,8 +110,25 @@ def read_manifest(folder: Path) -> dict[str, Any]:
         raise ModelError(f"{path} lists no {', '.join(missing[:3])}; rebuild the model with"
                          " 'python -m codegen build'")
     for rel in files:
-        read_verified(folder, manifest, rel)
+        _verify_once(folder, manifest, rel)
     return manifest
+
+
+#: Files this process has hashed: path → (inode, size, mtime, digest). A model is loaded once per
+#: run, batch and campaign task; hashing its ~2 MB again each time was half of a short batch's
+#: fixed cost. A file whose inode, size or modification time changed is hashed again.
+_VERIFIED: dict[str, tuple[int, int, int, str]] = {}
+
+
+def _verify_once(folder: Path, manifest: dict, rel: str) -> None:
+    """:func:`read_verified` of ``rel`` unless this process verified the same file already."""
+    path = _listed_file(folder, rel)
+    st = path.stat()
+    key, seen = str(path), (st.st_ino, st.st_size, st.st_mtime_ns, manifest["files"].get(rel))
+    if _VERIFIED.get(key) == seen:
+        return
+    read_verified(folder, manifest, rel)
+    _VERIFIED[key] = seen
 
 
 def _kernel_module(folder: Path, manifest: dict, name: str):
