@@ -114,7 +114,7 @@ def test_readme_inline_call_runs(call):
 
     arm = ftsm_fast.load_model("arm3", backend="casadi" if "casadi" in call else "numba")
     eval(call, {"arm": arm, "ftsm_fast": ftsm_fast, "gain_vector": gain_vector, "np": np,
-                "name": "step"})
+                "name": "step", "params": arm.params})
 
 
 def _campaigns() -> list[Path]:
