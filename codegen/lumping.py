@@ -5,7 +5,8 @@ state): B₁₁ = π₁ + π₂ cos q₂ + π₃ cos q₃ + π₄ cos(q₂ + q�
 masses, lengths and inertias. A kernel that takes the raw parameter vector recomputes every πₖ on
 every call. :class:`Lumper` collects each expression by its state-dependent factors and replaces
 every maximal parameter-only subexpression (a bare parameter included) by one entry of a lumped
-vector, deduplicated over all kernels of the model. The build then emits, for every kernel ``K``
+vector, shared by all kernels of the model (the same expression is one entry; 2X and X are two,
+so the hot kernels do not multiply by the factor). The build then emits, for every kernel ``K``
 that reads ``params``, a twin ``K_lumped`` that reads ``lumped`` in its place (same position, same
 outputs, same guard but for the checks on raw parameters), and one kernel ``lumped(params, out)``
 that computes the vector; the raw kernels are unchanged. The known/unknown split of eqs. 3–5 is

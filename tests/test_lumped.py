@@ -147,3 +147,19 @@ def test_lump_refuses_bad_parameters_naming_them():
         model.lump(model.params[:-1])
     with pytest.raises(KeyError, match="no lumped twin"):
         model.lumped_twin("lumped")
+
+
+def test_the_models_lumped_vector_follows_its_parameters_changed_in_place():
+    model = load_model("arm3")
+    before = model.lumped.copy()
+    model.params[model.param_names.index("m_l2")] *= 2.0
+    assert not np.array_equal(model.lumped, before)
+    assert np.array_equal(model.lumped, model.lump(model.params))
+
+
+def test_lump_refuses_a_vector_float64_cannot_hold():
+    model = load_model("arm3")
+    huge = model.params.copy()
+    huge[model.param_names.index("k_r1")] = 1e200  # k_r1² I_m1 overflows
+    with pytest.raises(ValueError, match="not finite"):
+        model.lump(huge)

@@ -82,3 +82,12 @@ def test_the_buffers_are_the_extensions_own_and_sized_once():
         model.py_call("step").run(1.0)
     with pytest.raises(KeyError, match="no step kernel 'mass_matrix'"):
         model.py_call("mass_matrix")
+
+
+def test_py_call_binds_the_lumped_twin_or_the_raw_step_and_nothing_else():
+    model = load_model("arm3")
+    lumped, raw = model.py_call("step"), model.py_call("step", lumped=False)
+    assert np.array_equal(lumped.lumped, model.lumped) and not hasattr(lumped, "params")
+    assert np.array_equal(raw.params, model.params) and not hasattr(raw, "lumped")
+    with pytest.raises(TypeError, match="lumped must be True or False"):
+        model.py_call("step", lumped="no")

@@ -366,12 +366,19 @@ class Model:
             self.kernels.lumped(values, out)
         else:
             out[:] = np.asarray(self.casadi_function("lumped")(values), dtype=np.float64).ravel()
+        if not np.all(np.isfinite(out)):  # finite parameters, but products beyond float64
+            raise ValueError("lump: the lumped vector is not finite for these parameters (values"
+                             " too large for float64?)")
         return out
 
-    @cached_property
+    @property
     def lumped(self) -> np.ndarray:
-        """The lumped vector of :attr:`params` (see :meth:`lump`), shape (L,)."""
-        return self.lump()
+        """The lumped vector of :attr:`params` (see :meth:`lump`), shape (L,): computed again
+        whenever :attr:`params` changed (in place too) since it was last computed."""
+        cached = self.__dict__.get("_lumped")
+        if cached is None or not np.array_equal(cached[0], self.params):
+            cached = self.__dict__["_lumped"] = (self.params.copy(), self.lump())
+        return cached[1]
 
     def py_call(self, kernel: str = "step", lumped: bool = True):
         """Step kernel ``kernel`` as a :class:`ftsm_fast.pycall.PyStep`: packed buffers bound

@@ -114,6 +114,8 @@ class PyStep:
         if kernel not in model.controllers:
             raise KeyError(f"model {model.name!r} has no step kernel {kernel!r} (step kernels:"
                            f" {', '.join(model.controllers)})")
+        if not isinstance(lumped, bool):
+            raise TypeError(f"py_call: lumped must be True or False, got {lumped!r}")
         compiled = model.lumped_twin(kernel) if lumped else kernel
         args = model.arguments(compiled)
         ins = [a for a in args if a["kind"] in ("scalar", "in")]
