@@ -1,6 +1,7 @@
 /* A scenario closed entirely in C, no Python: the generated step (observer + law 44) as the
  * controller at 10 kHz with zero-order hold, the generated forward dynamics + RK4 as the plant
- * (eqs. 88-91: the passive joints held, the load tau1 and the friction of eq. 69). Same settings
+ * (eqs. 88-91: the passive joints held, the load tau1 and the friction of eq. 69), both as their
+ * lumped twins, the parameters lumped once at the start. Same settings
  * as `python -m ftsm_fast simulate A1` (arm3, the default) or `simulate track --model NAME` for
  * any other model with braked or no passive joints. Sizes, default parameters and gains (the
  * controller registry's) and the scenario's constants all come from the generated
@@ -45,6 +46,9 @@
 
 static const int ACTIVE[N] = UP(ACTIVE);
 static const double PARAMS[UP(N_PARAMS)] = UP(PARAMS_DEFAULT);
+/* the parameter-only part of every kernel, computed once from PARAMS by <model>_lumped: the
+ * step and the forward dynamics below are the lumped twins, which read it in place of PARAMS */
+static double LUMPED[UP(LUMPED_LEN_OUT)];
 static const double GAINS[UP(STEP_N_GAINS)] = UP(STEP_GAINS_DEFAULT);
 static const double Q0[M] = SC(Q0), QD0[M] = SC(QD0);
 static const double AMP[N] = SC(AMP), OMEGA[N] = SC(OMEGA);
@@ -91,9 +95,9 @@ static void accel(Work *fd, const double *q, const double *qd, const double *u, 
     torque[i] = -(fdv * qd_used[i] + fs * sgn(qd_used[i]) + tau1);
   }
   for (int a = 0; a < N; a++) torque[ACTIVE[a]] += u[a];
-  fd->arg[0] = q; fd->arg[1] = qd_used; fd->arg[2] = torque; fd->arg[3] = PARAMS;
+  fd->arg[0] = q; fd->arg[1] = qd_used; fd->arg[2] = torque; fd->arg[3] = LUMPED;
   fd->res[0] = qdd;
-  FN(forward_dynamics)(fd->arg, fd->res, fd->iw, fd->w, 0);
+  FN(forward_dynamics_lumped)(fd->arg, fd->res, fd->iw, fd->w, 0);
   for (int i = 0; i < M; i++)
     if (!is_active(i)) qdd[i] = 0.0;
 }
@@ -141,14 +145,18 @@ int main(int argc, char **argv) {
   double q[M], qd[M], state[UP(STEP_LEN_STATE)], e0[N], q_ref[N], qd_ref[N], qdd_ref[N], t_in;
   double dt_in = dt, u[UP(STEP_LEN_U)], state_next[UP(STEP_LEN_STATE_NEXT)];
   double diag[UP(STEP_LEN_DIAG)], fault;
-  Work st = {0}, fd = {0};
+  Work st = {0}, fd = {0}, lp = {0};
   long long *lat = malloc(sizeof(long long) * steps);
   int status = 0;
-  if (work_new(&st, FN(step_work)) | work_new(&fd, FN(forward_dynamics_work)) || !lat) {
+  if (work_new(&st, FN(step_lumped_work)) | work_new(&fd, FN(forward_dynamics_lumped_work)) |
+      work_new(&lp, FN(lumped_work)) || !lat) {
     fprintf(stderr, "error: out of memory\n");
     status = 1;
     goto done;
   }
+  lp.arg[0] = PARAMS;
+  lp.res[0] = LUMPED;
+  FN(lumped)(lp.arg, lp.res, lp.iw, lp.w, 0);
   memcpy(q, Q0, sizeof q);
   memcpy(qd, QD0, sizeof qd);
   for (int a = 0; a < N; a++) {
@@ -158,7 +166,7 @@ int main(int argc, char **argv) {
   }
   st.arg[0] = &t_in; st.arg[1] = q; st.arg[2] = qd; st.arg[3] = state; st.arg[4] = q_ref;
   st.arg[5] = qd_ref; st.arg[6] = qdd_ref; st.arg[7] = e0; st.arg[8] = GAINS;
-  st.arg[9] = PARAMS; st.arg[10] = &dt_in;
+  st.arg[9] = LUMPED; st.arg[10] = &dt_in;
   st.res[0] = u; st.res[1] = state_next; st.res[2] = diag; st.res[3] = &fault;
   printf("t");
   for (int i = 0; i < M; i++) printf(",q%d", i + 1);
@@ -175,7 +183,7 @@ int main(int argc, char **argv) {
     }
     t_in = t;
     long long t0 = now_ns();
-    FN(step)(st.arg, st.res, st.iw, st.w, 0);
+    FN(step_lumped)(st.arg, st.res, st.iw, st.w, 0);
     lat[k] = now_ns() - t0;
     if (fault != 0.0) {
       fprintf(stderr, "controller fault %g at t = %g\n", fault, t);
@@ -208,6 +216,7 @@ int main(int argc, char **argv) {
 done:
   work_free(&st);
   work_free(&fd);
+  work_free(&lp);
   free(lat);
   return status;
 }
