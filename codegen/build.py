@@ -120,7 +120,11 @@ def _refuse_singular_mass_matrix(spec, staging: Path) -> None:
     fn = ca.Function.load(str(staging / "mass_matrix.casadi"))
     q = 0.3 + 0.1 * np.arange(spec.m)
     B = np.array(fn(q, np.array(spec.param_values))).reshape(spec.m, spec.m)
-    eig = np.linalg.eigvalsh(B) if np.all(np.isfinite(B)) else np.array([np.nan])
+    if not np.all(np.isfinite(B)):  # the readers bound every number; this is the last guard
+        raise SpecError(f"{spec.source}: the mass matrix B is not finite at q ="
+                        f" {q.round(3).tolist()}: the description's products of lengths,"
+                        " masses and inertias overflow float64 (values too large)")
+    eig = np.linalg.eigvalsh(B)
     if np.all(np.isfinite(eig)) and eig.min() > 1e-12 * max(eig.max(), 1e-300):
         return
     names = [j.name for j in spec.joints] if hasattr(spec, "joints") else \

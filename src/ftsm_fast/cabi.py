@@ -19,17 +19,17 @@ from __future__ import annotations
 
 from numba import carray, cfunc, types
 
-from ftsm_fast.loader import load_model
+from ftsm_fast.loader import Model, as_model
 
 _PTR = types.CPointer(types.float64)
 
 
-def step_cfunc(model: str = "arm3", kernel: str = "step"):
+def step_cfunc(model: Model | str = "arm3", kernel: str = "step"):
     """Compile step kernel ``kernel`` of ``model`` as a C function.
 
     Parameters
     ----------
-    model : str or path
+    model : Model, str or path
         A built model (name or folder).
     kernel : str
         A step kernel of the model's registry (``model.controllers``).
@@ -40,7 +40,7 @@ def step_cfunc(model: str = "arm3", kernel: str = "step"):
         Its ``.address`` is the C function pointer (valid while the object lives); the buffers
         behind the pointers must have the sizes of ``load_model(model).arguments(kernel)``.
     """
-    mdl = load_model(model)
+    mdl = as_model(model)
     if kernel not in mdl.controllers:
         raise KeyError(f"model {mdl.name!r} has no step kernel {kernel!r} (step kernels: "
                        f"{', '.join(mdl.controllers)})")

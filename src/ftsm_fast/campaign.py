@@ -18,11 +18,14 @@ as batches of compiled runs on Dask, streamed to Parquet, summarised with confid
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
+import hashlib
 import json
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -32,7 +35,7 @@ from statistics import NormalDist
 
 import numpy as np
 
-from ftsm_fast.closed_loop import DIVERGED, DONE
+from ftsm_fast.closed_loop import CONTROLLER_FAULT, DIVERGED, DONE
 from ftsm_fast.realism import (
     DISTRIBUTIONS,
     RealismError,
@@ -42,7 +45,7 @@ from ftsm_fast.realism import (
     spread_table,
 )
 from ftsm_fast.scenarios import SCENARIOS, run_settings, sample_count
-from ftsm_fast.spec import SpecError, check_table, read_toml
+from ftsm_fast.validation import SpecError, check_table, integer, number, read_toml, shown
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
           "substeps", "success_rms", "reach_tol", "uncertainty", "realism", "sweep", "gains",
@@ -126,18 +129,11 @@ def _where(source: str, field: str) -> str:
 
 
 def _int(source: str, field: str, value, low: int, high: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise CampaignError(f"{_where(source, field)} must be an integer in {low}..{high}, got"
-                            f" {value!r}")
-    return value
+    return integer(_where(source, field), value, low, high, error=CampaignError)
 
 
 def _positive(source: str, field: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or \
-            not (math.isfinite(value) and value > 0):
-        raise CampaignError(f"{_where(source, field)} must be a finite number > 0, got"
-                            f" {value!r}")
-    return float(value)
+    return number(_where(source, field), value, kind="positive", error=CampaignError)
 
 
 def load_campaign(path: str | Path) -> Campaign:
@@ -216,19 +212,22 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
                                 " 'uncertainty.<parameter>', 'uncertainty.masses',"
                                 f" 'uncertainty.payload' or 'realism.<{swept}>'")
         raw = sweep.get("levels")
-        if not isinstance(raw, list) or not raw or any(
-                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
-                for v in raw) or len(set(raw)) != len(raw):
+        if not isinstance(raw, list) or not raw:
             raise CampaignError(f"{source}: table [sweep]: field 'levels' must be a non-empty"
-                                f" list of distinct finite numbers, got {raw!r}")
-        if key in INTEGER_OPTIONS and any(float(v) != int(v) for v in raw):
+                                f" list of distinct numbers, got {shown(raw)}")
+        values = [number(f"{source}: table [sweep]: field 'levels' entry {k + 1}", v,
+                         error=CampaignError) for k, v in enumerate(raw)]
+        if len(set(values)) != len(values):
+            raise CampaignError(f"{source}: table [sweep]: field 'levels' repeats a level:"
+                                f" {shown(raw)}")
+        if key in INTEGER_OPTIONS and any(v != int(v) for v in values):
             raise CampaignError(f"{source}: table [sweep]: field 'levels' of {sweep_field}"
-                                f" must be integers, got {raw!r}")
+                                f" must be integers, got {shown(raw)}")
         given = d.get(table, {})
         if isinstance(given, dict) and key in given:
             raise CampaignError(f"{source}: table [{table}]: field '{key}' is swept by [sweep];"
                                 " give it in one place only")
-        levels = tuple(float(v) for v in raw)
+        levels = tuple(values)
     campaign = Campaign(
         model=d["model"], scenario=scenario, plant=d["plant"], controllers=tuple(ctrls),
         runs=runs, seed=seed, duration=settings["duration"], rate=settings["rate"],
@@ -261,8 +260,6 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
 
 def manifest_sha256(model) -> str:
     """The hash of a loaded model's manifest.json (which hashes every generated file)."""
-    import hashlib
-
     return hashlib.sha256((model.folder / "manifest.json").read_bytes()).hexdigest()
 
 
@@ -276,10 +273,8 @@ def _plant_table(model, unc: dict, source: str) -> tuple[dict, str, float]:
     if dist not in DISTRIBUTIONS:
         raise RealismError(f"[uncertainty] distribution = {dist!r} must be one of"
                            f" {', '.join(DISTRIBUTIONS)}")
-    payload = unc.get("payload", 0.0)
-    if isinstance(payload, bool) or not isinstance(payload, int | float) or \
-            not (math.isfinite(payload) and 0 <= payload <= 1e4):
-        raise RealismError(f"[uncertainty] payload = {payload!r} must be a mass in [0, 1e4] kg")
+    payload = number("[uncertainty] payload (kg)", unc.get("payload", 0.0), low=0.0,
+                     high=1e4, error=RealismError)
     spreads = {k: v for k, v in unc.items() if k not in ("distribution", "payload")}
     return spread_table(model, spreads, dist, "[uncertainty]"), dist, float(payload)
 
@@ -384,24 +379,74 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
 
 # ---------------------------------------------------------------- the campaign (client side)
 
+#: A batch file's name: controller index, level index, runs start…stop−1 (client-written only).
+BATCH_NAME = re.compile(r"c(\d{3})-l(\d{3})-r(\d{9})-(\d{9})\.parquet")
+#: The key, in a batch file's Parquet metadata, of the hash of the campaign it was computed for.
+BATCH_KEY = b"ftsm_fast.campaign_sha256"
+
+
 def _batch_name(ci: int, level: int, start: int, stop: int) -> str:
     return f"c{ci:03d}-l{level:03d}-r{start:09d}-{stop:09d}.parquet"
 
 
-def _done_runs(batches: Path) -> dict[tuple[int, int], list[tuple[int, int]]]:
-    """Runs already written, by (controller index, level index): sorted [start, stop) ranges
-    (ranges, not sets of runs: the client's memory does not grow with the campaign)."""
-    done: dict[tuple[int, int], list[tuple[int, int]]] = {}
-    for f in batches.glob("c*-l*-r*-*.parquet"):
-        ci, lv, start, stop = (int(x.lstrip("clr")) for x in f.stem.split("-"))
-        done.setdefault((ci, lv), []).append((start, stop))
+def campaign_sha256(c: Campaign) -> str:
+    """The hash of a campaign's spec (its model's manifest hash included): every batch file
+    carries the hash of the campaign that computed it."""
+    text = json.dumps(c.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _stale_batch(path: Path, why: str) -> CampaignError:
+    return CampaignError(f"{path}: {why}; this folder's batches must be the campaign's own:"
+                         " move the file out of batches/ (rerunning the same command then"
+                         " recomputes its runs)")
+
+
+def batch_files(batches: Path, c: Campaign) -> dict[tuple[int, int], list[tuple[int, int, Path]]]:
+    """The batch files written so far, by (controller index, level index): sorted
+    (start, stop, path) ranges (ranges, not sets of runs: the client's memory does not grow with
+    the campaign). Every file must be one of this campaign's: its name a batch name within the
+    campaign's controllers, levels and runs, its metadata the campaign's hash, its runs
+    overlapping no other file's; anything else is refused naming the file. Files left by a
+    write that was killed (``*.parquet.tmp``) are removed; names starting with '.' are left."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    digest = campaign_sha256(c).encode()
+    done: dict[tuple[int, int], list[tuple[int, int, Path]]] = {}
+    for f in sorted(batches.iterdir()):
+        if f.name.startswith("."):
+            continue
+        if f.name.endswith(".parquet.tmp") and BATCH_NAME.fullmatch(f.name[:-4]):
+            f.unlink()  # half-written by a killed client (the folder's lock is ours)
+            continue
+        match = BATCH_NAME.fullmatch(f.name)
+        if match is None or not f.is_file():
+            raise _stale_batch(f, "not a batch file (expected a file named"
+                                  " cNNN-lNNN-rNNNNNNNNN-NNNNNNNNN.parquet, written by the"
+                                  " campaign itself)")
+        ci, lv, start, stop = (int(x) for x in match.groups())
+        if ci >= len(c.controllers) or lv >= len(c.levels) or not start < stop <= c.runs:
+            raise _stale_batch(f, f"names runs outside this campaign ({len(c.controllers)}"
+                                  f" controllers, {len(c.levels)} levels, {c.runs} runs)")
+        try:
+            meta = pq.read_schema(f).metadata or {}
+        except (OSError, pa.ArrowException) as exc:
+            raise _stale_batch(f, f"not a readable Parquet file ({str(exc)[:120]})") from None
+        if meta.get(BATCH_KEY) != digest:
+            raise _stale_batch(f, "was computed for another campaign (its metadata holds"
+                                  " another spec's hash, or none)")
+        done.setdefault((ci, lv), []).append((start, stop, f))
     for ranges in done.values():
         ranges.sort()
+        for (_, stop, f), (start, _, g) in zip(ranges, ranges[1:], strict=False):
+            if start < stop:
+                raise _stale_batch(g, f"its runs overlap those of {f.name}")
     return done
 
 
 def _count(done: dict) -> int:
-    return sum(stop - start for ranges in done.values() for start, stop in ranges)
+    return sum(stop - start for ranges in done.values() for start, stop, _ in ranges)
 
 
 def _pending(c: Campaign, done: dict, batch: int):
@@ -410,20 +455,37 @@ def _pending(c: Campaign, done: dict, batch: int):
     for ci in range(len(c.controllers)):
         for lv in range(len(c.levels)):
             edge = 0
-            for start, stop in [*done.get((ci, lv), []), (c.runs, c.runs)]:
+            for start, stop, _ in [*done.get((ci, lv), []), (c.runs, c.runs, None)]:
                 for i in range(edge, start, batch):
                     yield ci, lv, i, min(i + batch, start)
                 edge = max(edge, stop)
 
 
-def _write_table(cols: dict, path: Path) -> None:
-    """Write one batch's rows atomically (a crash leaves no half-written file)."""
-    import pyarrow as pa
+def _unwritable(path: Path, exc: OSError) -> CampaignError:
+    return CampaignError(f"{path.parent}: cannot write {path.name} ({exc.strerror or exc});"
+                         " every batch finished before is kept: make room and rerun the same"
+                         " command to resume")
+
+
+def _write_table(table, path: Path) -> None:
+    """Write a table atomically (a crash leaves no half-written file under the final name); a
+    full disk or another write error is a CampaignError naming the folder."""
     import pyarrow.parquet as pq
 
-    tmp = path.with_suffix(".tmp")
-    pq.write_table(pa.table(cols), tmp)
-    os.replace(tmp, path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _unwritable(path, exc) from None
+
+
+def _batch_table(cols: dict, digest: str):
+    """A batch's rows as a table carrying the hash of its campaign."""
+    import pyarrow as pa
+
+    return pa.table(cols).replace_schema_metadata({BATCH_KEY: digest.encode()})
 
 
 class Progress:
@@ -451,6 +513,23 @@ class Progress:
             self.stream.write("\n")
 
 
+@contextlib.contextmanager
+def _locked(out: Path):
+    """Hold ``out``'s lock for the whole campaign: a second campaign into the same folder is
+    refused at once, instead of writing overlapping batches (released by the kernel if this
+    process dies)."""
+    import fcntl
+
+    with open(out / ".lock", "w") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise CampaignError(f"{out}: another campaign is running into this folder (it holds"
+                                f" {out / '.lock'}); wait for it to finish, or give another"
+                                " --out") from None
+        yield
+
+
 def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
                  scheduler: str | None = None, batch_size: int | None = None,
                  progress: bool = True,
@@ -461,9 +540,10 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     ----------
     c : Campaign
     out : path
-        ``out/spec.json`` (the campaign), ``out/batches/*.parquet`` (written as batches finish),
-        then ``runs.parquet``, ``summary.json`` and the figures. A folder holding another
-        campaign is refused.
+        ``out/spec.json`` (the campaign), ``out/batches/*.parquet`` (written as batches finish,
+        each carrying the campaign's hash), then ``runs.parquet``, ``summary.json`` and the
+        figures. A folder holding another campaign, a batch file of another campaign, or a
+        folder another campaign is running into, is refused.
     workers : int, optional
         Worker processes of the local cluster (default: one per core).
     scheduler : str, optional
@@ -477,33 +557,50 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     """
     out = Path(out)
     batches = out / "batches"
-    batches.mkdir(parents=True, exist_ok=True)
-    spec_file = out / "spec.json"
-    spec = c.to_dict()
-    if spec_file.exists():
-        before = read_spec(out)
-        now = json.loads(json.dumps(spec))
-        changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
-        if changed:
-            raise CampaignError(f"{out} holds another campaign (its spec.json differs in"
-                                f" {', '.join(changed)}); give another --out or remove the"
-                                " folder")
-    else:
-        spec_file.write_text(json.dumps(spec, indent=1) + "\n")
-    done = _done_runs(batches)
-    written = _count(done)
-    bar = Progress(c.total_runs, written, None if progress else open(os.devnull, "w"))
-    t0 = time.perf_counter()
-    timing = {"runs_executed": c.total_runs - written, "warm_workers_s": 0.0}
-    if written < c.total_runs:
-        _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
-                 timing)
-    bar.close()
-    t1 = time.perf_counter()
-    summary = finish(c, out)
+    try:
+        batches.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _unwritable(batches, exc) from None
+    with _locked(out):
+        spec_file = out / "spec.json"
+        spec = c.to_dict()
+        if spec_file.exists():
+            before = read_spec(out)
+            now = json.loads(json.dumps(spec))
+            changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+            if changed:
+                raise CampaignError(f"{out} holds another campaign (its spec.json differs in"
+                                    f" {', '.join(changed)}); give another --out or remove the"
+                                    " folder")
+        else:
+            try:
+                _write_text(spec_file, json.dumps(spec, indent=1) + "\n")
+            except OSError as exc:
+                raise _unwritable(spec_file, exc) from None
+        done = batch_files(batches, c)
+        written = _count(done)
+        bar = Progress(c.total_runs, written, None if progress else open(os.devnull, "w"))
+        t0 = time.perf_counter()
+        timing = {"runs_executed": c.total_runs - written, "warm_workers_s": 0.0}
+        if written < c.total_runs:
+            _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
+                     timing)
+        bar.close()
+        t1 = time.perf_counter()
+        summary = finish(c, out)
     # measured here, not part of summary.json: what this call cost
     summary["timing"] = dict(timing, execute_s=t1 - t0, finish_s=time.perf_counter() - t1)
     return summary
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Write a text file atomically."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 #: Seconds to connect to a scheduler, and to wait for its first worker.
@@ -591,10 +688,10 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
                 if not submit():
                     break
             count = 0
+            digest = campaign_sha256(c)
             for fut in pending:
                 task = keys.pop(fut.key)
-                cols = fut.result()
-                _write_table(cols, batches / _batch_name(*task))
+                _write_table(_batch_table(fut.result(), digest), batches / _batch_name(*task))
                 fut.release()
                 count += 1
                 bar.add(task[3] - task[2])
@@ -622,78 +719,174 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
     return (min(lo, p), max(hi, p))
 
 
-def read_runs(out: str | Path):
-    """All rows written so far, sorted by controller, level and run (a pyarrow Table)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def batch_columns(c: Campaign) -> list[str]:
+    """The columns of a batch file and of runs.parquet, in order (README "Campaigns")."""
+    from ftsm_fast.experiments import scenario_for
 
-    files = sorted((Path(out) / "batches").glob("c*-l*-r*-*.parquet"))
-    if not files:
-        raise CampaignError(f"{out}: no finished batches")
-    table = pa.concat_tables([pq.read_table(f) for f in files])
-    return table.sort_by([("controller", "ascending"), ("level_index", "ascending"),
-                          ("run", "ascending")])
+    model = _model(c.model)
+    sc = scenario_for(model, c.scenario, c.track or None)
+    ref = range(model.m) if sc.free else model.active
+    return ["controller", "level_index", "level", "run", "noise_seed", "success", "diverged",
+            "fault", "reason", "samples", "rms_error",
+            *(f"rms_error_q{j + 1}" for j in ref), "max_abs_u", "t_reach",
+            "u_total_variation", "wall_s", *(f"param_{p}" for p in model.param_names)]
+
+
+#: The columns the summary reads (per controller and level).
+SUMMARY_COLUMNS = ("run", "noise_seed", "success", "diverged", "reason", "fault", "rms_error",
+                   "max_abs_u", "t_reach", "u_total_variation")
+#: The metrics summarised by percentiles, and the two of them the histograms show.
+METRICS = ("rms_error", "max_abs_u", "t_reach", "u_total_variation")
+HISTOGRAMS = ("rms_error", "max_abs_u")
+
+
+def _check_batch(table, path: Path, c: Campaign, ci: int, lv: int, start: int, stop: int,
+                 columns: list[str], schema) -> None:
+    """A batch file holds exactly the runs its name says, with the campaign's columns and
+    each run's own noise seed; anything else is refused naming the file."""
+    from ftsm_fast.realism import noise_seed
+
+    if table.column_names != columns:
+        missing = [k for k in columns if k not in table.column_names]
+        extra = [k for k in table.column_names if k not in columns]
+        raise _stale_batch(path, f"does not have a batch's columns (missing {missing[:5]},"
+                                 f" unexpected {extra[:5]})")
+    if schema is not None and not table.schema.equals(schema):
+        raise _stale_batch(path, "has another column type than the other batch files")
+    runs = np.arange(start, stop)
+    if table.num_rows != stop - start or \
+            set(table["controller"].unique().to_pylist()) != {c.controllers[ci]} or \
+            not np.array_equal(table["level_index"].to_numpy(), np.full(stop - start, lv)) or \
+            not np.array_equal(table["run"].to_numpy(), runs):
+        raise _stale_batch(path, f"does not hold the runs its name says (controller"
+                                 f" {c.controllers[ci]}, level {lv}, runs {start}…{stop - 1};"
+                                 " a copy of another batch?)")
+    seeds = table["noise_seed"].to_numpy()
+    for run, recorded in zip(runs.tolist(), seeds.tolist(), strict=True):
+        if recorded != noise_seed(c.seed, run):
+            raise _stale_batch(path, f"run {run} has noise seed {recorded}, not the seed"
+                                     f" {noise_seed(c.seed, run)} that seed {c.seed} gives it")
 
 
 def finish(c: Campaign, out: Path) -> dict:
-    """runs.parquet, summary.json and the figures from the batches in ``out``."""
+    """runs.parquet, summary.json and the figures from the batches in ``out``, streamed: one
+    batch file and one (controller, level) of summary columns in memory at a time. Every file
+    is checked first (:func:`batch_files`, :func:`_check_batch`) and every run of the campaign
+    must be there exactly once."""
     import pyarrow.parquet as pq
 
-    table = read_runs(out)
-    if table.num_rows != c.total_runs:
-        raise CampaignError(f"{out}: {table.num_rows} of {c.total_runs} runs are written")
+    done = batch_files(out / "batches", c)
+    for ci, ctrl in enumerate(c.controllers):
+        for lv in range(len(c.levels)):
+            edge = 0
+            for start, stop, _ in [*done.get((ci, lv), []), (c.runs, c.runs, None)]:
+                if start > edge:
+                    raise CampaignError(f"{out}: runs {edge}…{start - 1} of {ctrl} at level"
+                                        f" {lv} are not written; rerun the same command to"
+                                        " compute them")
+                edge = stop
+    columns = batch_columns(c)
     tmp = out / "runs.parquet.tmp"
-    pq.write_table(table, tmp)
-    os.replace(tmp, out / "runs.parquet")
-    summary = summarise(c, table)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
-    (out / "summary.md").write_text(summary_markdown(summary) + "\n")
+    writer, schema, groups = None, None, {}
+    spread = {m: [math.inf, -math.inf] for m in HISTOGRAMS}  # of the finite values > 0
+    try:
+        # runs.parquet sorted by controller name, level and run
+        for ci in sorted(range(len(c.controllers)), key=lambda i: c.controllers[i]):
+            for lv in range(len(c.levels)):
+                parts = []
+                for start, stop, path in done[(ci, lv)]:
+                    table = pq.read_table(path)
+                    _check_batch(table, path, c, ci, lv, start, stop, columns, schema)
+                    if writer is None:
+                        schema = table.schema
+                        writer = pq.ParquetWriter(tmp, schema)
+                    writer.write_table(table)
+                    parts.append({k: table[k].to_numpy() for k in SUMMARY_COLUMNS})
+                col = {k: np.concatenate([p[k] for p in parts]) for k in SUMMARY_COLUMNS}
+                groups[(ci, lv)] = group_summary(c, ci, lv, col)
+                for metric, (lo, hi) in spread.items():
+                    v = col[metric][np.isfinite(col[metric]) & (col[metric] > 0)]
+                    if v.size:
+                        spread[metric] = [min(lo, float(v.min())), max(hi, float(v.max()))]
+        writer.close()
+        os.replace(tmp, out / "runs.parquet")
+        summary = {"campaign": c.to_dict(), "total_runs": c.total_runs,
+                   "success": "reason = 1 (ran to the end) and rms_error < success_rms",
+                   "groups": [groups[(ci, lv)] for ci in range(len(c.controllers))
+                              for lv in range(len(c.levels))]}
+        _write_text(out / "summary.json", json.dumps(summary, indent=1, allow_nan=False) + "\n")
+        _write_text(out / "summary.md", summary_markdown(summary) + "\n")
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise _unwritable(out / "runs.parquet", exc) from None
     from ftsm_fast.plots import campaign_figures
 
-    summary["figures"] = campaign_figures(summary, table, out)
+    summary["figures"] = campaign_figures(summary, histograms(c, done, spread), out)
     return summary
+
+
+def histograms(c: Campaign, done: dict, spread: dict) -> dict:
+    """Per metric of :data:`HISTOGRAMS`: (bin edges, {controller: (counts, finite runs)}),
+    counted over all levels file by file (a second pass: the edges span every finite value
+    > 0 of the campaign, on a log scale for the RMS error)."""
+    import pyarrow.parquet as pq
+
+    out = {}
+    for metric, (lo, hi) in spread.items():
+        if not lo <= hi:
+            edges = None
+        elif metric == "rms_error":  # (lo > 0: the values counted are)
+            edges = np.geomspace(lo, hi * 1.0001, 41) if hi > lo else \
+                np.geomspace(lo / 1.1, lo * 1.1, 41)
+        else:
+            edges = np.linspace(lo, hi, 41) if hi > lo else np.linspace(lo - 0.5, hi + 0.5, 41)
+        out[metric] = (edges, {})
+    for ci, ctrl in enumerate(c.controllers):
+        counts = {m: [np.zeros(40, np.int64), 0] for m in HISTOGRAMS}
+        for lv in range(len(c.levels)):
+            for _, _, path in done[(ci, lv)]:
+                table = pq.read_table(path, columns=list(HISTOGRAMS))
+                for metric in HISTOGRAMS:
+                    v = table[metric].to_numpy()
+                    v = v[np.isfinite(v)]
+                    counts[metric][1] += v.size
+                    edges = out[metric][0]
+                    if edges is not None:
+                        counts[metric][0] += np.histogram(v, bins=edges)[0]
+        for metric in HISTOGRAMS:
+            out[metric][1][ctrl] = tuple(counts[metric])
+    return out
 
 
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def summarise(c: Campaign, table) -> dict:
-    """Per controller and level: success rate with its 95 % Wilson interval, percentiles of
-    each metric, the worst runs with their seeds."""
-    col = {name: table[name].to_numpy(zero_copy_only=False) for name in
-           ("controller", "level_index", "run", "noise_seed", "success", "diverged", "reason",
-            "fault", "rms_error", "max_abs_u", "t_reach", "u_total_variation")}
-    groups = []
-    for ctrl in c.controllers:
-        for lv in range(len(c.levels)):
-            sel = (col["controller"] == ctrl) & (col["level_index"] == lv)
-            n, k = int(sel.sum()), int(col["success"][sel].sum())
-            lo, hi = wilson(k, n)
-            entry = {"controller": ctrl, "level_index": lv,
-                     "level": _finite(c.levels[lv]), "runs": n, "successes": k,
-                     "success_rate": k / n if n else None, "wilson95": [lo, hi],
-                     "diverged": int(col["diverged"][sel].sum()),
-                     "faulted": int((col["reason"][sel] == 3).sum()), "metrics": {}}
-            for metric in ("rms_error", "max_abs_u", "t_reach", "u_total_variation"):
-                v = col[metric][sel]
-                v = v[np.isfinite(v)]
-                entry["metrics"][metric] = {
-                    "finite": int(v.size),
-                    **{f"p{p}": (float(np.percentile(v, p)) if v.size else None)
-                       for p in PERCENTILES},
-                    "max": float(v.max()) if v.size else None}
-            rms = np.where(np.isfinite(col["rms_error"][sel]), col["rms_error"][sel], np.inf)
-            worst = np.argsort(-rms, kind="stable")[:WORST]
-            idx = np.nonzero(sel)[0][worst]
-            entry["worst"] = [{"run_id": f"{ctrl}/{lv}/{int(col['run'][i])}",
-                               "noise_seed": int(col["noise_seed"][i]),
-                               "rms_error": _finite(col["rms_error"][i]),
-                               "reason": int(col["reason"][i]), "fault": int(col["fault"][i])}
-                              for i in idx]
-            groups.append(entry)
-    return {"campaign": c.to_dict(), "total_runs": int(table.num_rows),
-            "success": "reason = 1 (ran to the end) and rms_error < success_rms", "groups": groups}
+def group_summary(c: Campaign, ci: int, lv: int, col: dict[str, np.ndarray]) -> dict:
+    """The summary of controller ``ci`` at level ``lv`` from its runs' columns
+    (:data:`SUMMARY_COLUMNS`): success rate with its 95 % Wilson interval, percentiles of each
+    metric, the worst runs with their seeds."""
+    ctrl = c.controllers[ci]
+    n, k = int(col["run"].size), int(col["success"].sum())
+    lo, hi = wilson(k, n)
+    entry = {"controller": ctrl, "level_index": lv, "level": _finite(c.levels[lv]), "runs": n,
+             "successes": k, "success_rate": k / n if n else None, "wilson95": [lo, hi],
+             "diverged": int(col["diverged"].sum()),
+             "faulted": int((col["reason"] == CONTROLLER_FAULT).sum()), "metrics": {}}
+    for metric in METRICS:
+        v = col[metric][np.isfinite(col[metric])]
+        entry["metrics"][metric] = {
+            "finite": int(v.size),
+            **{f"p{p}": (float(np.percentile(v, p)) if v.size else None) for p in PERCENTILES},
+            "max": float(v.max()) if v.size else None}
+    rms = np.where(np.isfinite(col["rms_error"]), col["rms_error"], np.inf)
+    worst = np.argsort(-rms, kind="stable")[:WORST]
+    entry["worst"] = [{"run_id": f"{ctrl}/{lv}/{int(col['run'][i])}",
+                       "noise_seed": int(col["noise_seed"][i]),
+                       "rms_error": _finite(col["rms_error"][i]),
+                       "reason": int(col["reason"][i]), "fault": int(col["fault"][i])}
+                      for i in worst]
+    return entry
 
 
 def summary_markdown(summary: dict) -> str:
@@ -720,13 +913,14 @@ def summary_markdown(summary: dict) -> str:
 
 
 def read_spec(out: str | Path) -> dict:
-    """The campaign spec.json of folder ``out``, or a CampaignError naming the file."""
+    """The campaign spec.json of folder ``out`` as written (a dict with a Campaign's fields),
+    or a CampaignError naming the file. :func:`read_campaign` validates its values too."""
     spec_file = Path(out) / "spec.json"
     if not spec_file.is_file():
         raise CampaignError(f"{out}: no campaign here (no spec.json)")
     try:
         spec = json.loads(spec_file.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CampaignError(f"{spec_file}: not a campaign's spec.json ({exc})") from None
     fields = {f.name for f in dataclasses.fields(Campaign)}
     if not isinstance(spec, dict) or set(spec) != fields:
@@ -734,6 +928,33 @@ def read_spec(out: str | Path) -> dict:
         raise CampaignError(f"{spec_file}: not a campaign's spec.json (fields missing:"
                             f" {', '.join(missing) or 'none'}; written by another version?)")
     return spec
+
+
+def read_campaign(out: str | Path) -> Campaign:
+    """The campaign of folder ``out``: its spec.json validated by the code that validates a
+    spec file (:func:`campaign_from_dict`, every error naming spec.json and the field), and
+    equal to what that spec gives."""
+    spec_file = Path(out) / "spec.json"
+    spec = read_spec(out)
+    data = {k: spec[k] for k in FIELDS if k in spec and k != "plant"}
+    if spec["plant"] is not None:
+        data["plant"] = spec["plant"]
+    if spec["sweep_field"] is not None:
+        levels = spec["levels"]
+        data["sweep"] = {"field": spec["sweep_field"], "levels": levels}
+        table, _, key = str(spec["sweep_field"]).partition(".")
+        if isinstance(data.get(table), dict):  # a level's value is the level's, not the table's
+            data[table] = {k: v for k, v in data[table].items() if k != key}
+    for table in ("uncertainty", "realism", "gains", "track"):
+        if data.get(table) == {}:
+            del data[table]
+    c = campaign_from_dict(data, str(spec_file))
+    now = json.loads(json.dumps(dict(c.to_dict(), model_sha256=spec["model_sha256"])))
+    changed = sorted(k for k in now if now[k] != spec[k])
+    if changed:
+        raise CampaignError(f"{spec_file}: fields {', '.join(changed)} are not what a spec with"
+                            " these values gives (edited by hand?)")
+    return dataclasses.replace(c, model_sha256=spec["model_sha256"])
 
 
 def trajectory_row(c: Campaign, run) -> dict:
@@ -759,7 +980,7 @@ def trajectory_row(c: Campaign, run) -> dict:
 def replay_settings(out: str | Path, run_id: str) -> tuple[Campaign, str, int, np.ndarray, dict]:
     """(campaign, controller, level, plant parameters (P,), realism options with the run's
     noise seed) of run ``run_id`` = ``CONTROLLER/LEVEL/RUN`` of the campaign in ``out``."""
-    c = Campaign.from_dict(read_spec(out))
+    c = read_campaign(out)
     model = _model(c.model)
     if manifest_sha256(model) != c.model_sha256:
         raise CampaignError(f"{out}: model {c.model} is not the one the campaign ran (its"

@@ -20,12 +20,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ftsm_fast.spec import GLOBAL_FIELDS, SpecError, _number
+from ftsm_fast.spec import GLOBAL_FIELDS
+from ftsm_fast.validation import MAX_MAGNITUDE, SpecError, field_number
 
 #: Per-joint inertial fields, in the order of the flattened parameter vector.
 BODY_FIELDS = ("m", "cx", "cy", "cz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz", "ia")
-#: The admissible values of each field (see :data:`ftsm_fast.spec.PARAM_KINDS`). A mass may be 0
-#: (a URDF link without <inertial>); a singular B is then the step's fault 2, not a crash.
+#: The admissible values of each field (:data:`ftsm_fast.validation.PARAM_KINDS`). A mass may be
+#: 0 (a URDF link without <inertial>); a singular B is then the step's fault 2, not a crash.
 BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
               "ixx": "nonnegative", "ixy": "real", "ixz": "real", "iyy": "nonnegative",
               "iyz": "real", "izz": "nonnegative", "ia": "nonnegative"}
@@ -33,8 +34,26 @@ BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
 JOINT_KINDS = ("revolute", "prismatic")
 
 
+#: Rotation entries within SNAP of 0 or ±1 are snapped to them (cos(π/2) rounds to 6e-17), so
+#: the generated code folds structural zeros and unit axes; the model changes by at most that.
+SNAP = 1e-12
+
+
 def _floats(x) -> tuple[float, ...]:
     return tuple(float(v) for v in x)
+
+
+def snap(x: np.ndarray) -> np.ndarray:
+    """``x`` with every entry within :data:`SNAP` of 0, 1 or −1 set to it."""
+    out = np.array(x, float)
+    for target in (0.0, 1.0, -1.0):
+        out[np.abs(out - target) < SNAP] = target
+    return out
+
+
+def as_tuples(x: np.ndarray) -> tuple:
+    """Nested tuples of Python floats (a spec holds plain numbers)."""
+    return tuple(as_tuples(r) for r in x) if np.ndim(x) > 1 else _floats(x)
 
 
 @dataclass(frozen=True)
@@ -112,6 +131,21 @@ class ChainSpec:
     f_s: float = 0.0
     f_d: float = 0.0
     files: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # The parameters are derived (links lumped and moved into body frames, k_r² I_m): each
+        # is checked as a description number is, so no product of large values builds a robot
+        # whose inertias overflowed.
+        names = self.param_names
+        for k, value in enumerate(self.param_values):
+            if not (abs(value) <= MAX_MAGNITUDE):
+                joint = self.joints[k // len(BODY_FIELDS)].name if k < len(BODY_FIELDS) * \
+                    self.m else "global"
+                raise SpecError(f"{self.source}: joint '{joint}': parameter {names[k]} ="
+                                f" {value:.3g}, derived from the description (links lumped"
+                                f" into the body that carries them, moved into its frame),"
+                                f" exceeds {MAX_MAGNITUDE:g}: positions, masses or inertias"
+                                " too large")
 
     @property
     def m(self) -> int:
@@ -205,14 +239,18 @@ def rotor_data(where: str, table: dict, armature: float, effort: float) -> tuple
     if "armature" in table and ({"I_m", "k_r"} & set(table)):
         raise SpecError(f"{where}: give 'armature' or 'I_m' and 'k_r', not both")
     if "armature" in table:
-        armature = _number(where, "armature", table["armature"], kind="nonnegative")
+        armature = field_number(where, "armature", table["armature"], kind="nonnegative")
     elif {"I_m", "k_r"} & set(table):
         if not {"I_m", "k_r"} <= set(table):
             raise SpecError(f"{where}: 'I_m' and 'k_r' come together")
-        armature = (_number(where, "k_r", table["k_r"]) ** 2
-                    * _number(where, "I_m", table["I_m"], kind="nonnegative"))
+        k_r = field_number(where, "k_r", table["k_r"])
+        I_m = field_number(where, "I_m", table["I_m"], kind="nonnegative")
+        armature = k_r * k_r * I_m
+        if armature > MAX_MAGNITUDE:
+            raise SpecError(f"{where}: the armature k_r² I_m = {armature:.3g} (k_r = {k_r:g},"
+                            f" I_m = {I_m:g}) exceeds {MAX_MAGNITUDE:g} kg m²")
     if "effort" in table:
-        effort = _number(where, "effort", table["effort"])
+        effort = field_number(where, "effort", table["effort"])
     return armature, effort
 
 
@@ -228,6 +266,6 @@ def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:
         raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
     joints = tuple(replace(j, passive=j.name in passive, brake=j.name in brake)
                    for j in chain.joints)
-    globals_ = {f: _number(source, f, data.get(f, default), kind="nonnegative")
+    globals_ = {f: field_number(source, f, data.get(f, default), kind="nonnegative")
                 for f, default in (("g0", 9.81), ("f_s", 0.0), ("f_d", 0.0))}
     return replace(chain, joints=joints, **globals_)

@@ -23,8 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.chain import Body, ChainSpec, JointSpec, physical_inertia, rotor_data, with_roles
-from ftsm_fast.spec import MAX_LINKS, SpecError, _number, check_model_name, check_table
+from ftsm_fast.chain import (
+    Body,
+    ChainSpec,
+    JointSpec,
+    as_tuples,
+    physical_inertia,
+    rotor_data,
+    snap,
+    with_roles,
+)
+from ftsm_fast.spec import MAX_LINKS, check_model_name
+from ftsm_fast.validation import SpecError, check_table, field_number
 
 TOML_FIELDS = ("name", "convention", "dh", "passive", "brake", "g0", "f_s", "f_d")
 ROW_FIELDS = ("name", "a", "alpha", "d", "offset", "type", "mass", "com", "inertia", "armature",
@@ -70,13 +80,11 @@ def _vector(where: str, field: str, value: object, n: int) -> list[float]:
     if not isinstance(value, list) or len(value) != n:
         raise SpecError(f"{where}: field '{field}' must be a list of {n} numbers, got"
                         f" {repr(value)[:60]}")
-    return [_number(where, f"{field}[{k}]", v, kind="real") for k, v in enumerate(value)]
+    return [field_number(where, f"{field}[{k}]", v, kind="real") for k, v in enumerate(value)]
 
 
 def chain_from_dh(data: dict, path: Path) -> ChainSpec:
     """Validate a DH robot TOML (see the module docstring); errors name file, row and field."""
-    from ftsm_fast.urdf import _snap, _tuple
-
     source = str(path)
     for key in data:
         if key not in TOML_FIELDS:
@@ -104,22 +112,22 @@ def chain_from_dh(data: dict, path: Path) -> ChainSpec:
         if kind not in ("revolute", "prismatic"):
             raise SpecError(f"{where}: field 'type' must be 'revolute' or 'prismatic', got"
                             f" {kind!r}")
-        a, alpha, d = (_number(where, f, row[f], kind="real") for f in ("a", "alpha", "d"))
-        offset = _number(where, "offset", row.get("offset", 0.0), kind="real")
-        mass = _number(where, "mass", row["mass"], kind="nonnegative")
+        a, alpha, d = (field_number(where, f, row[f], kind="real") for f in ("a", "alpha", "d"))
+        offset = field_number(where, "offset", row.get("offset", 0.0), kind="real")
+        mass = field_number(where, "mass", row["mass"], kind="nonnegative")
         com = _vector(where, "com", row["com"], 3)
         ixx, ixy, ixz, iyy, iyz, izz = _vector(where, "inertia", row["inertia"], 6)
         inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
         physical_inertia(where, "field 'inertia'", inertia)
         before, after = _split(convention, kind, a, alpha, d, offset)
         at = after_prev @ before
-        body = Body(mass, tuple(com), _tuple(inertia)).moved(after.R, after.p)
+        body = Body(mass, tuple(com), as_tuples(inertia)).moved(after.R, after.p)
         armature, effort = rotor_data(where, row, 0.0, math.inf)
         joint_name = row.get("name", f"joint{i}")
         if not isinstance(joint_name, str) or not joint_name:
             raise SpecError(f"{where}: field 'name' must be a non-empty string")
-        joints.append(JointSpec(name=joint_name, kind=kind, rotation=_tuple(_snap(at.R)),
-                                translation=_tuple(at.p), axis=(0.0, 0.0, 1.0), body=body,
+        joints.append(JointSpec(name=joint_name, kind=kind, rotation=as_tuples(snap(at.R)),
+                                translation=as_tuples(at.p), axis=(0.0, 0.0, 1.0), body=body,
                                 armature=armature, effort=effort))
         after_prev = after
     if len({j.name for j in joints}) != len(joints):

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.gains import GainError, gain_vector, named_gains
-from ftsm_fast.loader import Model, load_model
+from ftsm_fast.loader import Model, as_model
 from ftsm_fast.realism import RealismError
 from ftsm_fast.realism import realism as make_realism
 from ftsm_fast.scenarios import (
@@ -25,7 +25,7 @@ from ftsm_fast.scenarios import (
     unknown_scenario,
 )
 from ftsm_fast.sim import REACH_TOL, FailurePlan, Trajectory, simulate_loop, simulate_runs
-from ftsm_fast.spec import validate_params
+from ftsm_fast.validation import number
 
 
 @dataclass
@@ -87,14 +87,13 @@ def failure_plan(model: Model, sc: Scenario, options: dict, duration: float,
         raise RealismError(f"failure_joint = {joint!r}: model {model.name} is built with"
                            f" passive joint(s) {passive}; the failing joint must be its one"
                            " passive joint (build the model with that joint passive)")
-    for label, value, low, high in (("failure_time", t_f, 0.0, duration),
-                                    ("detection_delay", delay, 0.0, duration)):
-        if isinstance(value, bool) or not isinstance(value, int | float) or \
-                not (math.isfinite(value) and low <= value < high) or \
-                (label == "failure_time" and value == 0):
+    for label, value in (("failure_time", t_f), ("detection_delay", delay)):
+        x = number(label, value, kind="positive" if label == "failure_time" else "nonnegative",
+                   error=RealismError)
+        if x >= duration:
             raise RealismError(f"{label} = {value!r} must be a time in"
-                               f" {'(' if label == 'failure_time' else '['}{low:g},"
-                               f" {high:g}) s (the run lasts {high:g} s)")
+                               f" {'(' if label == 'failure_time' else '['}0, {duration:g}) s"
+                               f" (the run lasts {duration:g} s)")
     samples = sample_count(duration, rate)
     if math.ceil((t_f + delay) * rate - 1e-9) > samples - 1:
         raise RealismError(f"failure_time + detection_delay = {t_f + delay:g} s: the controller"
@@ -138,7 +137,7 @@ def _prepare(name, model, controller, switching, plant, rate, substeps, duration
     settings, sensor/actuator options, failure plan, plant), each validated."""
     if switching not in SWITCHING:
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
-    ctrl_model = load_model(model)
+    ctrl_model = as_model(model)
     sc = scenario_for(ctrl_model, name, track_options)
     controller = controller or ("step_free" if sc.free else SWITCHING[switching])
     settings = run_settings(rate, substeps, duration)
@@ -178,7 +177,7 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
                  plant: str | None = None, rate: float | None = None,
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
-                 plant_scale: dict[str, float] | None = None, model: str = "arm3",
+                 plant_scale: dict[str, float] | None = None, model: Model | str = "arm3",
                  track_options: dict | None = None, record_every: int = 1,
                  realism: dict | None = None, plant_params=None,
                  gains: dict | None = None) -> Run:
@@ -207,8 +206,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         Plant parameter → factor by flattened name; the controller keeps the nominal values.
     plant_params : array, shape (P,), optional
         The plant's whole parameter vector instead (validated; not with ``plant_scale``).
-    model : str or path
-        A built-in model or a model folder.
+    model : Model, str or path
+        A loaded :class:`~ftsm_fast.loader.Model` (its parameters are the controller's nominal
+        ones), a built-in model's name or a model folder.
     track_options : dict, optional
         ``amp``, ``omega``, ``home`` of the ``track`` scenario.
     record_every : int
@@ -235,25 +235,15 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
         if key not in nominal:
             raise ValueError(f"plant_scale: unknown parameter {key!r} (known: "
                              f"{', '.join(ctrl_model.param_names)})")
-        if isinstance(factor, bool) or not isinstance(factor, int | float) or \
-                not math.isfinite(factor):
-            raise ValueError(f"plant_scale: factor of {key!r} must be a finite number, got"
-                             f" {factor!r}")
+        scale[key] = number(f"plant_scale: factor of {key!r}", factor, error=ValueError)
     if plant_params is not None:
         if scale:
             raise ValueError("give plant_scale or plant_params, not both")
-        values = np.asarray(plant_params, float)
-        if values.shape != (len(nominal),):
-            raise ValueError(f"plant_params must have shape ({len(nominal)},), got"
-                             f" {values.shape}")
-        overrides = dict(zip(nominal, values.tolist(), strict=True))
-        source = "plant_params"
+        plant_params = ctrl_model.checked_params(plant_params, "plant_params")
     else:
-        overrides = {k: nominal[k] * f for k, f in scale.items()}
-        source = "plant_scale (scaled value)"
-    plant_params = np.array(validate_params(
-        ctrl_model.param_names, tuple(nominal.values()), overrides, source=source,
-        kinds=tuple(ctrl_model.manifest["param_kinds"])))
+        scaled = dict(nominal, **{k: nominal[k] * f for k, f in scale.items()})
+        plant_params = ctrl_model.checked_params(list(scaled.values()),
+                                                 "plant_scale (scaled value)")
     overrides = dict(gains or {})
     overrides.update({k: v for k, v in (("width", width), ("delta_dot_mode", delta_dot_mode))
                       if v is not None})
@@ -276,7 +266,7 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
 
 
 def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = None,
-                   model: str = "arm3", controller: str | None = None,
+                   model: Model | str = "arm3", controller: str | None = None,
                    switching: str = "sign", plant: str | None = None, rate: float | None = None,
                    substeps: int | None = None, duration: float | None = None,
                    threads: int | None = None, track_options: dict | None = None,
@@ -318,15 +308,13 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
     count = sizes[0]
     if plant_params is None:
         plant_params = np.tile(ctrl_model.params, (count, 1))
-    kinds = tuple(ctrl_model.manifest["param_kinds"])
-    names = ctrl_model.param_names
     rows = np.atleast_2d(np.asarray(plant_params, dtype=float))
-    if rows.shape != (count, len(names)):
-        raise ValueError(f"plant_params must have shape ({count}, {len(names)}), got {rows.shape}")
-    # every value validated (as overrides of the nominal vector), naming the run and parameter
-    plant_params = np.array([validate_params(
-        names, tuple(ctrl_model.params), dict(zip(names, row.tolist(), strict=True)),
-        source=f"plant_params[{r}]", kinds=kinds) for r, row in enumerate(rows)])
+    if rows.shape != (count, len(ctrl_model.param_names)):
+        raise ValueError(f"plant_params must have shape ({count},"
+                         f" {len(ctrl_model.param_names)}), got {rows.shape}")
+    # every value validated, naming the run and the parameter
+    plant_params = np.array([ctrl_model.checked_params(row, f"plant_params[{r}]")
+                             for r, row in enumerate(rows)])
     q0 = np.tile(sc.q0, (count, 1)) if q0 is None else np.asarray(q0, float)
     gain_values, _ = scenario_gains(ctrl_model, controller, sc, gains)
     ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)

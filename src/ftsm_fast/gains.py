@@ -10,13 +10,13 @@ and η as fractions with odd denominators: only then is the real power of a nega
 
 from __future__ import annotations
 
-import math
 import numbers
 from fractions import Fraction
 
 import numpy as np
 
 from ftsm_fast.loader import Model
+from ftsm_fast.validation import number, shown
 
 
 class GainError(ValueError):
@@ -41,19 +41,10 @@ def defaults(model: Model, kernel: str) -> dict[str, float]:
 MAX_DENOMINATOR = 1000
 
 
-def _shown(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
 def _real(kernel: str, name: str, value) -> float:
-    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real):
-        raise GainError(f"gains of {kernel}: '{name}' must be a real number, got"
-                        f" {_shown(value)}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise GainError(f"gains of {kernel}: '{name}' must be finite, got {value!r}")
-    return x
+    if isinstance(value, np.bool_):  # (numbers.Real does not hold NumPy's bool; bool it does)
+        value = bool(value)
+    return number(f"gains of {kernel}: '{name}'", value, error=GainError)
 
 
 def _fraction(kernel: str, name: str, value) -> Fraction:
@@ -72,9 +63,9 @@ def _fraction(kernel: str, name: str, value) -> Fraction:
         frac = Fraction(value.strip() if isinstance(value, str) else value)
     except (ValueError, ZeroDivisionError):
         raise GainError(f"gains of {kernel}: '{name}' must be a fraction p/q, got"
-                        f" {_shown(value)}") from None
+                        f" {shown(value)}") from None
     if frac.denominator > MAX_DENOMINATOR or abs(frac.numerator) > 2 * MAX_DENOMINATOR:
-        raise GainError(f"gains of {kernel}: '{name}' = {_shown(value)} needs a denominator"
+        raise GainError(f"gains of {kernel}: '{name}' = {shown(value)} needs a denominator"
                         f" <= {MAX_DENOMINATOR}")
     return frac
 

@@ -27,6 +27,9 @@ from ftsm_fast.numba_cache import ensure_cache_for
 from ftsm_fast.spec import SpecError, validate_params
 
 BACKENDS = ("numba", "casadi")
+#: A chain body's inertia entries by flattened-parameter stem (:mod:`ftsm_fast.chain`).
+INERTIA_ENTRIES = {(0, 0): "ixx", (0, 1): "ixy", (0, 2): "ixz", (1, 1): "iyy", (1, 2): "iyz",
+                   (2, 2): "izz"}
 
 
 class ModelError(SpecError):
@@ -277,7 +280,8 @@ class Model:
         self.param_names = tuple(self.manifest["param_names"])
         self.params = np.ascontiguousarray(
             validate_params(self.param_names, tuple(self.manifest["param_values"]), params,
-                            kinds=tuple(self.manifest["param_kinds"])),
+                            kinds=tuple(self.manifest["param_kinds"]),
+                            defaults_source=f"{self.folder / 'manifest.json'}: param_values"),
             dtype=np.float64)
 
     @property
@@ -354,13 +358,8 @@ class Model:
         ``manifest["lumped"]["entries"][k]`` of the raw parameters. Each parameter is validated
         as :func:`load_model` validates it (:class:`SpecError` naming it)."""
         self.lumped_twin("f")
-        values = self.params
-        if params is not None:  # each value checked by kind, naming it (a twin cannot)
-            vector = as_vector("params", params, len(self.param_names))
-            values = np.array(validate_params(
-                self.param_names, tuple(self.params), dict(zip(self.param_names,
-                                                               vector.tolist(), strict=True)),
-                kinds=tuple(self.manifest["param_kinds"])))
+        # each value checked by kind, naming it (a twin cannot)
+        values = self.params if params is None else self.checked_params(params)
         out = np.empty(self.manifest["lumped"]["size"])
         if self.backend == "numba":
             self.kernels.lumped(values, out)
@@ -369,6 +368,44 @@ class Model:
         if not np.all(np.isfinite(out)):  # finite parameters, but products beyond float64
             raise ValueError("lump: the lumped vector is not finite for these parameters (values"
                              " too large for float64?)")
+        return out
+
+    def checked_params(self, params, source: str = "params") -> np.ndarray:
+        """A whole parameter vector (shape (P,), order :attr:`param_names`) as float64, each
+        value validated by kind and magnitude as :func:`load_model` validates overrides, and a
+        chain's body inertias positive semidefinite (no rigid body has another): a
+        :class:`SpecError` naming ``source`` and the parameter."""
+        vector = as_vector(source, params, len(self.param_names))
+        values = np.array(validate_params(
+            self.param_names, tuple(self.params), dict(zip(self.param_names, vector.tolist(),
+                                                           strict=True)),
+            source=source, kinds=tuple(self.manifest["param_kinds"])))
+        inertias = self.body_inertias(values)
+        if len(inertias):
+            moments = np.linalg.eigvalsh(inertias)  # (m, 3), ascending
+            scale = np.maximum(np.abs(moments).max(axis=1), 1e-300)
+            for i in np.flatnonzero(moments[:, 0] < -1e-9 * scale)[:1]:
+                raise SpecError(f"{source}: the inertia of body {i + 1} (ixx{i + 1} … izz{i + 1})"
+                                f" is not positive semidefinite (principal moments"
+                                f" {np.array2string(moments[i], precision=4)}): no rigid body"
+                                " has it")
+        return values
+
+    def body_inertias(self, params) -> np.ndarray:
+        """The rotational inertias (about the centre of mass) of a chain's bodies in ``params``,
+        shape (m, 3, 3); shape (0, 3, 3) for a planar arm (its inertias are scalars)."""
+        return np.asarray(params)[self._inertia_index]
+
+    @cached_property
+    def _inertia_index(self) -> np.ndarray:
+        """Indices into the parameter vector of each body's inertia entries, shape (m, 3, 3)."""
+        if self.manifest.get("family") != "chain":
+            return np.zeros((0, 3, 3), dtype=np.intp)
+        index = {name: k for k, name in enumerate(self.param_names)}
+        out = np.empty((self.m, 3, 3), dtype=np.intp)
+        for i in range(self.m):
+            for (a, b), key in INERTIA_ENTRIES.items():
+                out[i, a, b] = out[i, b, a] = index[f"{key}{i + 1}"]
         return out
 
     @property
@@ -404,11 +441,36 @@ class Model:
             getattr(self.kernels, kernel)(*vals, self.params, out)
         else:
             out = np.asarray(self.casadi_function(kernel)(*vals, self.params), dtype=np.float64)
-        if not np.all(np.isfinite(out)):  # finite inputs, but beyond what float64 can hold
+        if not np.all(np.isfinite(out)):
+            if kernel != "mass_matrix":  # B⁻¹ of a B that has none is not an overflow
+                self._refuse_singular(kernel, vals[0])
             names = ", ".join(a["name"] for a in args if a["kind"] == "in")
             raise ValueError(f"{kernel}: the result is not finite for these inputs: {names}"
                              " (values too large for float64?)")
         return out.reshape(shape)
+
+    def _refuse_singular(self, kernel: str, q: np.ndarray) -> None:
+        """A ValueError saying so when B(q) is singular (a kernel that solves with it then
+        divides by a zero pivot); nothing when B is regular or not finite itself."""
+        B = self._mass_matrix_unchecked(q)
+        if not np.all(np.isfinite(B)):
+            return
+        eig = np.linalg.eigvalsh(0.5 * (B + B.T))
+        if eig.min() > 1e-12 * max(float(np.abs(eig).max()), 1e-300):
+            return
+        raise ValueError(f"{kernel}: the mass matrix B is singular at this state, q ="
+                         f" {np.array2string(q, precision=6)} (eigenvalues"
+                         f" {np.array2string(eig, precision=3)}): B⁻¹ does not exist there"
+                         " (a posture where the joints' inertias are degenerate)")
+
+    def _mass_matrix_unchecked(self, q: np.ndarray) -> np.ndarray:
+        """B(q) without the finiteness check, shape (m, m) (q: a checked float64 vector)."""
+        if self.backend == "numba":
+            out = np.empty(self.m * self.m)
+            self.kernels.mass_matrix(q, self.params, out)
+        else:
+            out = np.asarray(self.casadi_function("mass_matrix")(q, self.params), dtype=float)
+        return out.reshape(self.m, self.m)
 
     def mass_matrix(self, q) -> np.ndarray:
         """B(q), eq. 1. q: shape (m,). Returns shape (m, m)."""
@@ -463,3 +525,11 @@ def load_model(model: str | Path = "arm3", backend: str = "numba",
         unknown name or a non-positive mass, length or inertia raises :class:`SpecError`.
     """
     return Model(model, backend, params)
+
+
+def as_model(model: Model | str | Path) -> Model:
+    """What every entry point takes as ``model``: a :class:`Model` (used as it is, its
+    parameters and backend included) or a built-in name or model folder (:func:`load_model`
+    with the Numba backend and the built parameters)."""
+    return model if isinstance(model, Model) else load_model(model)
+

@@ -18,7 +18,7 @@ import numpy as np
 from ftsm_fast.closed_loop import load, reference
 from ftsm_fast.engines import chain_mujoco_xml, mujoco_xml
 from ftsm_fast.experiments import Run, scenario_for, scenario_gains
-from ftsm_fast.loader import load_model
+from ftsm_fast.loader import Model, as_model
 from ftsm_fast.scenarios import initial_state, run_settings, sample_count
 from ftsm_fast.sim import SimulationError, fault_meaning
 
@@ -38,14 +38,14 @@ class MujocoRun:
 
 
 def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10.0,
-               rate: float | None = None, model: str = "arm3",
+               rate: float | None = None, model: Model | str = "arm3",
                track_options: dict | None = None) -> MujocoRun:
-    """Run scenario ``name`` of ``model`` (a built-in name or a model folder) in MuJoCo with our
-    step kernel as the controller. The MJCF comes from the model's own description: the planar
+    """Run scenario ``name`` of ``model`` (a Model, built-in name or model folder) in MuJoCo with
+    our step kernel as the controller. The MJCF comes from the model's own description: the planar
     parameters (arm3) or a chain's geometry in the manifest and its parameter vector."""
     import mujoco
 
-    model = load_model(model)
+    model = as_model(model)
     sc = scenario_for(model, name, track_options)
     controller = controller or ("step_free" if sc.free else "step_locked")
     settings = run_settings(rate, 1, duration)
@@ -106,14 +106,14 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
 
 
 def compare(name: str, duration: float, controller: str | None = None,
-            model: str = "arm3", track_options: dict | None = None) -> dict:
+            model: Model | str = "arm3", track_options: dict | None = None) -> dict:
     """MuJoCo against our simulator (``locked`` plant for a braked scenario, ``free`` without a
     brake), same controller."""
     from ftsm_fast.experiments import run_scenario
 
     mj = run_mujoco(name, controller=controller, duration=duration, model=model,
                     track_options=track_options)
-    free = scenario_for(load_model(model), name, track_options).free
+    free = scenario_for(as_model(model), name, track_options).free
     ours: Run = run_scenario(name, controller=mj.controller, duration=duration, model=model,
                              plant="free" if free else "locked", track_options=track_options)
     idx = ours.ref_idx

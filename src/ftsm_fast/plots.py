@@ -117,9 +117,11 @@ def mujoco_figure(cmp: dict, ours, out: Path) -> str:
     return _save(fig, Path(out) / f"{cmp['scenario']}_mujoco.png")
 
 
-def campaign_figures(summary: dict, table, out: Path) -> list[str]:
+def campaign_figures(summary: dict, histograms: dict, out: Path) -> list[str]:
     """A campaign's figures: success rate vs sweep level per controller (95 % Wilson intervals
-    as error bars), and histograms of the RMS tracking error and of max |u| per controller."""
+    as error bars), and histograms of the RMS tracking error and of max |u| per controller
+    (``histograms``: per metric, (bin edges or None, {controller: (counts, finite runs)}), as
+    :func:`ftsm_fast.campaign.histograms` counts them)."""
     out = Path(out)
     spec = summary["campaign"]
     names = []
@@ -140,18 +142,14 @@ def campaign_figures(summary: dict, table, out: Path) -> list[str]:
                  f" success = RMS error < {spec['success_rms']:g} rad")
     _legend(ax)
     names.append(_save(fig, out / "success_rate.png"))
-    controller = table["controller"].to_numpy(zero_copy_only=False)
     for metric, label, log in (("rms_error", "RMS tracking error over the second half (rad)",
                                 True), ("max_abs_u", "max |u| (N·m)", False)):
-        values = table[metric].to_numpy(zero_copy_only=False)
+        edges, counts = histograms[metric]
         fig, ax = plt.subplots(figsize=(7, 3.6))
-        finite = values[np.isfinite(values) & (values > 0)]
-        if finite.size:
-            lo, hi = finite.min(), finite.max()
-            bins = np.geomspace(lo, hi * 1.0001, 40) if log and hi > lo else 40
+        if edges is not None:
             for ctrl in spec["controllers"]:
-                v = values[(controller == ctrl) & np.isfinite(values)]
-                ax.hist(v, bins=bins, histtype="step", label=f"{ctrl} ({v.size} finite)")
+                hist, finite = counts[ctrl]
+                ax.stairs(hist, edges, label=f"{ctrl} ({finite} finite)")
             if log:
                 ax.set_xscale("log")
         if metric == "rms_error":

@@ -9,13 +9,15 @@ stream of a run from (seed, run) alone.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping
 
 import numpy as np
 
 from ftsm_fast.closed_loop import Realism
-from ftsm_fast.loader import Model
+from ftsm_fast.loader import INERTIA_ENTRIES, Model
+from ftsm_fast.validation import integer, number
 
 #: q̇ as the controller gets it: measured, or the backward difference of the measured q.
 VELOCITY = ("direct", "difference")
@@ -34,10 +36,7 @@ class RealismError(ValueError):
 
 
 def _number(label: str, value, low: float = 0.0, high: float = math.inf) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or \
-            not (math.isfinite(value) and low <= value <= high):
-        raise RealismError(f"{label} = {value!r} must be a finite number in [{low:g}, {high:g}]")
-    return float(value)
+    return number(label, value, low=low, high=high, error=RealismError)
 
 
 def torque_limits(model: Model, torque_limit) -> np.ndarray:
@@ -60,7 +59,11 @@ def torque_limits(model: Model, torque_limit) -> np.ndarray:
             raise RealismError(f"torque_limit = 'effort': model {model.name} records no effort"
                                f" limit for joint(s) {missing}; give the limits as numbers")
         return np.array([e if e else np.inf for e in efforts], float)
-    values = [torque_limit] * m if isinstance(torque_limit, int | float) else list(torque_limit)
+    if isinstance(torque_limit, list | tuple | np.ndarray):
+        values = list(np.ravel(torque_limit)) if isinstance(torque_limit, np.ndarray) \
+            else list(torque_limit)
+    else:  # one value for every joint (a number, or refused by _number naming it)
+        values = [torque_limit] * m
     if len(values) not in (n, m):
         raise RealismError(f"torque_limit holds {len(values)} values; model {model.name} has"
                            f" {n} active joints of {m}")
@@ -99,11 +102,8 @@ def realism(model: Model, *, torque_limit=None, lag: float = 0.0, noise_q: float
     """
     if velocity not in VELOCITY:
         raise RealismError(f"velocity = {velocity!r} must be one of {', '.join(VELOCITY)}")
-    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_DELAY:
-        raise RealismError(f"delay = {delay!r} must be an integer number of samples in"
-                           f" 0..{MAX_DELAY}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
-        raise RealismError(f"seed = {seed!r} must be an integer in [0, 2**32)")
+    delay = integer("delay (samples)", delay, 0, MAX_DELAY, error=RealismError)
+    seed = integer("seed", seed, 0, 2**32 - 1, error=RealismError)
     if velocity == "difference" and noise_qd:
         raise RealismError("noise_qd applies to velocity = 'direct' only (the difference of the"
                            " measured q carries noise_q and the quantisation)")
@@ -149,7 +149,37 @@ def spread_table(model: Model, spreads: Mapping[str, float], distribution: str,
                                    f" {kinds[p]} parameter ({p}) must be < 1 (<= 1 if it may"
                                    " be 0)")
             table[p] = value
+    _refuse_nonphysical_spreads(model, table, distribution, source)
     return table
+
+
+def _refuse_nonphysical_spreads(model: Model, table: Mapping[str, float], distribution: str,
+                                source: str) -> None:
+    """Refuse spreads that can draw a chain body whose inertia no rigid body has (not positive
+    semidefinite): each inertia entry is scaled by a factor in [1 − c·spread, 1 + c·spread]
+    (c = 1 uniform, NORMAL_CUTOFF normal), so the drawn inertias fill a box whose corners are
+    the extremes; the positive semidefinite matrices are a convex cone, so every draw is
+    physical exactly when every corner is (at most 2⁶ per body)."""
+    reach = 1.0 if distribution == "uniform" else NORMAL_CUTOFF
+    for i, inertia in enumerate(model.body_inertias(model.params)):
+        ranges = []
+        for (a, b), key in INERTIA_ENTRIES.items():
+            spread = table.get(f"{key}{i + 1}", 0.0) * reach
+            ranges.append([(a, b, 1.0 + sign * spread) for sign in ((-1.0, 1.0) if spread
+                                                                   else (1.0,))])
+        for corner in itertools.product(*ranges):
+            drawn = inertia.copy()
+            for a, b, factor in corner:
+                drawn[a, b] = drawn[b, a] = inertia[a, b] * factor
+            moments = np.linalg.eigvalsh(drawn)
+            if moments.min() < -1e-9 * max(float(np.abs(moments).max()), 1e-300):
+                spread = {n: table[n] for n in (f"{key}{i + 1}" for key in
+                                                INERTIA_ENTRIES.values()) if n in table}
+                raise RealismError(f"{source}: the spreads {spread} can draw an inertia of body"
+                                   f" {i + 1} that is not positive semidefinite (principal"
+                                   f" moments {np.array2string(moments, precision=4)} at a"
+                                   " corner of the spreads): no rigid body has it; reduce"
+                                   " the spreads of its off-diagonal entries")
 
 
 def run_seeds(seed: int, run: int) -> tuple[np.random.Generator, int]:
@@ -157,8 +187,15 @@ def run_seeds(seed: int, run: int) -> tuple[np.random.Generator, int]:
     for every controller and every sweep level (common random numbers: the controllers, and the
     levels of a sweep, meet the same draws, scaled by each level's spreads), every worker count
     and batch size."""
-    plant_seq, noise_seq = np.random.SeedSequence([seed, run]).spawn(2)
-    return np.random.default_rng(plant_seq), int(noise_seq.generate_state(1, np.uint32)[0])
+    # SeedSequence([seed, run]).spawn(2), child by child: a campaign's check of every recorded
+    # noise seed (:func:`noise_seed`) then costs one child, not two
+    plant_seq = np.random.SeedSequence([seed, run], spawn_key=(0,))
+    return np.random.default_rng(plant_seq), noise_seed(seed, run)
+
+
+def noise_seed(seed: int, run: int) -> int:
+    """The noise seed of run ``run`` (the second of :func:`run_seeds`)."""
+    return int(np.random.SeedSequence([seed, run], spawn_key=(1,)).generate_state(1, np.uint32)[0])
 
 
 def draw_parameters(model: Model, table: Mapping[str, float], distribution: str,
@@ -196,11 +233,7 @@ def add_payload(model: Model, params: np.ndarray, mass: float) -> np.ndarray:
         c = np.array([out[names.index(f"c{x}{m}")] for x in "xyz"])
         total = m0 + mass
         c_new = m0 * c / total
-        inertia = np.zeros((3, 3))
-        keys = {(0, 0): "ixx", (0, 1): "ixy", (0, 2): "ixz", (1, 1): "iyy", (1, 2): "iyz",
-                (2, 2): "izz"}
-        for (a, b), key in keys.items():
-            inertia[a, b] = inertia[b, a] = out[names.index(f"{key}{m}")]
+        inertia = model.body_inertias(out)[m - 1]
 
         def shift(mass_: float, r: np.ndarray) -> np.ndarray:
             return mass_ * (float(r @ r) * np.eye(3) - np.outer(r, r))
@@ -209,7 +242,7 @@ def add_payload(model: Model, params: np.ndarray, mass: float) -> np.ndarray:
         out[i_m] = total
         for x, v in zip("xyz", c_new, strict=True):
             out[names.index(f"c{x}{m}")] = v
-        for (a, b), key in keys.items():
+        for (a, b), key in INERTIA_ENTRIES.items():
             out[names.index(f"{key}{m}")] = inertia[a, b]
         return out
     i_m, i_l = names.index(f"m_l{m}"), names.index(f"l{m}")

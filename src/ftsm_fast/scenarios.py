@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ftsm_fast.validation import integer, number, shown
+
 TWO_PI = 2.0 * math.pi
 H_A = 2.3  # the disturbance bound h of Assumption 2 (α1 = ε1 − h), Section IV-A
 SWITCHING = {"sign": "step", "sat": "step_sat", "tanh": "step_tanh", "implicit": "step_implicit"}
@@ -45,13 +47,9 @@ def run_settings(rate: float | None = None, substeps: int | None = None,
     rate = DEFAULTS["rate"] if rate is None else rate
     substeps = DEFAULTS["substeps"] if substeps is None else substeps
     duration = DEFAULTS["duration"] if duration is None else duration
-    for name, value, high in (("rate", rate, MAX_RATE), ("duration", duration, math.inf)):
-        if isinstance(value, bool) or not isinstance(value, int | float) or \
-                not (math.isfinite(value) and 0.0 < value <= high):
-            raise ValueError(f"{name} = {value!r} must be finite, > 0 and <= {high:g}")
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or \
-            not 1 <= substeps <= MAX_SUBSTEPS:
-        raise ValueError(f"substeps = {substeps!r} must be an integer in 1..{MAX_SUBSTEPS}")
+    rate = number("rate (Hz)", rate, kind="positive", high=MAX_RATE, error=ValueError)
+    duration = number("duration (s)", duration, kind="positive", error=ValueError)
+    substeps = integer("substeps", substeps, 1, MAX_SUBSTEPS, error=ValueError)
     samples = sample_count(duration, rate)
     if samples < 1:
         raise ValueError(f"duration = {duration:g} s is shorter than one sample at rate"
@@ -134,15 +132,18 @@ def track(m: int, active: tuple[int, ...], brakes: tuple[bool, ...], *,
     (law 44 on the paper's plant, as A1); with a passive joint that has no brake, a B-type run
     (law 58 on the free plant, tracking every joint: the passive ones hold home).
     """
-    amp = TRACK["amp"] if amp is None else amp
-    omega = TRACK["omega"] if omega is None else omega
-    home = (0.0,) * m if home is None else tuple(float(h) for h in home)
-    for label, value in (("amp", amp), ("omega", omega)):
-        if isinstance(value, bool) or not isinstance(value, int | float) or \
-                not math.isfinite(value) or value < 0:
-            raise ValueError(f"track: {label} = {value!r} must be a finite number >= 0")
-    if len(home) != m or not all(math.isfinite(h) for h in home):
-        raise ValueError(f"track: home must hold {m} finite joint positions, got {home!r}")
+    amp = number("track: amp", TRACK["amp"] if amp is None else amp, kind="nonnegative",
+                 error=ValueError)
+    omega = number("track: omega", TRACK["omega"] if omega is None else omega,
+                   kind="nonnegative", error=ValueError)
+    if home is None:
+        home = (0.0,) * m
+    elif not isinstance(home, list | tuple | np.ndarray) or \
+            (isinstance(home, np.ndarray) and home.ndim != 1) or len(home) != m:
+        raise ValueError(f"track: home must be a list of {m} joint positions (one per joint),"
+                         f" got {shown(home)}")
+    home = tuple(number(f"track: home[{i}]", h.item() if isinstance(h, np.generic) else h,
+                        error=ValueError) for i, h in enumerate(home))
     free = any(not brakes[i] for i in range(m) if i not in active)
     tracked = range(m) if free else active
     ref = tuple(sine(amp, omega, 0.0, home[i]) if i in active else sine(0.0, 0.0, 0.0, home[i])

@@ -238,6 +238,19 @@ class BatchResult:
         return self.reason == CONTROLLER_FAULT
 
 
+def integer_seeds(seeds, runs: int) -> np.ndarray:
+    """``seeds`` as an int64 array of shape (runs,) with entries in [0, 2**32), or a ValueError:
+    floats (0.5 would be truncated to the seed 0 silently), bools and strings are refused."""
+    arr = np.asarray(seeds) if isinstance(seeds, list | tuple | np.ndarray) else None
+    if arr is None or arr.dtype.kind not in "iu" or arr.shape != (runs,):
+        got = f"dtype {arr.dtype}, shape {arr.shape}" if arr is not None else repr(seeds)[:60]
+        raise ValueError(f"seeds must be {runs} integers (one per run) in [0, 2**32), got"
+                         f" {got}")
+    if np.any(arr < 0) or np.any(arr >= 2**32):
+        raise ValueError(f"seeds must lie in [0, 2**32), got {arr.min()}..{arr.max()}")
+    return np.ascontiguousarray(arr, np.int64)
+
+
 def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
                   threads: int | None = None, realism: Realism | None = None,
@@ -268,10 +281,7 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     threads = cores if threads is None else threads
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 1024:
         raise ValueError(f"threads = {threads!r} must be an integer in 1..1024")
-    seeds = np.arange(runs, dtype=np.int64) if seeds is None else \
-        np.ascontiguousarray(seeds, np.int64)
-    if seeds.shape != (runs,) or np.any(seeds < 0) or np.any(seeds >= 2**32):
-        raise ValueError(f"seeds must be {runs} integers in [0, 2**32), got shape {seeds.shape}")
+    seeds = np.arange(runs, dtype=np.int64) if seeds is None else integer_seeds(seeds, runs)
     if not (isinstance(reach_tol, int | float) and math.isfinite(reach_tol) and reach_tol > 0):
         raise ValueError(f"reach_tol = {reach_tol!r} must be a finite number > 0")
     dt = 1.0 / rate

@@ -7,12 +7,11 @@ surfaces as a traceback from inside SymPy.
 from __future__ import annotations
 
 import keyword
-import math
-import numbers
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
+
+from ftsm_fast.validation import SpecError, check_table, field_number, read_toml
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
@@ -22,9 +21,6 @@ LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
 JOINT_LISTS = ("passive", "brake")
 #: Global fields, appended after the per-link ones.
 GLOBAL_FIELDS = ("g0", "f_s", "f_d")
-#: How a parameter's values are checked (build-time kernels, loader, FMU): > 0, >= 0 or any
-#: finite number.
-PARAM_KINDS = ("positive", "nonnegative", "real")
 #: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores; README).
 MAX_LINKS = 10
 #: A model name becomes a Python package, C identifiers (<name>_step, <NAME>_MODEL_H) and CasADi
@@ -33,10 +29,6 @@ NAME_PATTERN = re.compile(r"[a-z][a-z0-9]*(_[a-z0-9]+)*")
 NAME_MAX = 40
 #: Names CasADi's code generator refuses for a whole file.
 RESERVED_NAMES = ("null", "jac", "hess")
-
-
-class SpecError(ValueError):
-    """A robot description is invalid; the message names file, field and value."""
 
 
 @dataclass(frozen=True)
@@ -98,7 +90,8 @@ class ArmSpec:
 
     @property
     def param_kinds(self) -> tuple[str, ...]:
-        """Per parameter, one of :data:`PARAM_KINDS`: link fields > 0, global fields >= 0."""
+        """Per parameter, one of :data:`ftsm_fast.validation.PARAM_KINDS`: link fields > 0,
+        global fields >= 0."""
         return tuple("nonnegative" if n in GLOBAL_FIELDS else "positive"
                      for n in self.param_names)
 
@@ -137,20 +130,6 @@ def check_model_name(name: object, source: str) -> str:
     return name
 
 
-def _number(where: str, field: str, value: object, *, kind: str = "positive") -> float:
-    """A finite number of ``kind`` (:data:`PARAM_KINDS`), or a SpecError naming the field."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise SpecError(f"{where}: field '{field}' must be a number, got {repr(value)[:60]}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise SpecError(f"{where}: field '{field}' must be finite, got {value!r}")
-    if kind == "positive" and x <= 0.0:
-        raise SpecError(f"{where}: field '{field}' must be > 0, got {value!r}")
-    if kind == "nonnegative" and x < 0.0:
-        raise SpecError(f"{where}: field '{field}' must be >= 0, got {value!r}")
-    return x
-
-
 def _joint_list(source: str, field: str, value: object, m: int) -> tuple[int, ...]:
     """A list of distinct 1-based joint numbers in 1..m → sorted 0-based indices."""
     if not isinstance(value, list):
@@ -163,15 +142,6 @@ def _joint_list(source: str, field: str, value: object, m: int) -> tuple[int, ..
     if len(set(value)) != len(value):
         raise SpecError(f"{source}: field '{field}' repeats a joint: {value!r}")
     return tuple(sorted(j - 1 for j in value))
-
-
-def check_table(where: str, raw: object, known: tuple[str, ...]) -> None:
-    """``raw`` must be a TOML table whose keys are all in ``known``."""
-    if not isinstance(raw, dict):
-        raise SpecError(f"{where}: must be a table, got {repr(raw)[:60]}")
-    for key in raw:
-        if key not in known:
-            raise SpecError(f"{where}: unknown field '{key}' (known: {', '.join(known)})")
 
 
 def spec_from_dict(data: dict, source: str) -> ArmSpec:
@@ -201,7 +171,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         for field in LINK_FIELDS:
             if field not in raw:
                 raise SpecError(f"{where}: missing field '{field}'")
-            values[field] = _number(where, field, raw[field])
+            values[field] = field_number(where, field, raw[field])
         links.append(values)
     passive = _joint_list(source, "passive", data.get("passive", []), len(links))
     brake = _joint_list(source, "brake", data.get("brake", []), len(links))
@@ -209,7 +179,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         if j not in passive:
             raise SpecError(f"{source}: field 'brake': joint {j + 1} is not passive")
     links = [LinkSpec(**v, passive=i in passive, brake=i in brake) for i, v in enumerate(links)]
-    globals_ = {f: _number(source, f, data[f], kind="nonnegative") for f in GLOBAL_FIELDS}
+    globals_ = {f: field_number(source, f, data[f], kind="nonnegative") for f in GLOBAL_FIELDS}
     spec = ArmSpec(name=name, source=source, links=tuple(links), **globals_)
     if not spec.active:
         raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
@@ -217,13 +187,16 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
 
 
 def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides: dict | None,
-                    source: str = "params", kinds: tuple[str, ...] | None = None
-                    ) -> tuple[float, ...]:
+                    source: str = "params", kinds: tuple[str, ...] | None = None,
+                    defaults_source: str | None = None) -> tuple[float, ...]:
     """Apply ``overrides`` (flattened name → value) to a parameter vector, validating each.
 
-    ``kinds`` (one of :data:`PARAM_KINDS` per name) says which values are admissible; without it,
-    the planar rule: per-link fields finite and > 0, ``g0``, ``f_s``, ``f_d`` finite and >= 0.
-    An unknown name lists the known ones.
+    ``kinds`` (one of :data:`ftsm_fast.validation.PARAM_KINDS` per name) says which values are
+    admissible; without it, the planar rule: per-link fields finite and > 0, ``g0``, ``f_s``,
+    ``f_d`` finite and >= 0; every magnitude at most
+    :data:`~ftsm_fast.validation.MAX_MAGNITUDE`. An unknown name lists the known ones. With
+    ``defaults_source`` (what ``values`` were read from: a manifest) the values that are not
+    overridden are validated too, and errors about them name that source.
     """
     kind = dict(zip(names, kinds, strict=True)) if kinds is not None else {
         n: "nonnegative" if n in GLOBAL_FIELDS else "positive" for n in names}
@@ -234,31 +207,16 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
     for key, value in (overrides or {}).items():
         if key not in out:
             raise SpecError(f"{source}: unknown parameter '{key}' (known: {', '.join(names)})")
-        out[key] = _number(source, key, value, kind=kind[key])
+        out[key] = field_number(source, key, value, kind=kind[key])
+    if defaults_source is not None:
+        for key in out.keys() - set(overrides or {}):
+            out[key] = field_number(defaults_source, key, out[key], kind=kind[key])
     return tuple(out[n] for n in names)
 
 
 def embedded_models() -> list[str]:
     """Names of the embedded descriptions (``robots/*.toml``), sorted."""
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
-
-
-def read_toml(path: Path, what: str) -> dict:
-    """The TOML document at ``path`` (``what`` it should be, for errors), or a SpecError naming
-    the file: unreadable, not UTF-8 (a byte-order mark is accepted), not TOML, nested too
-    deeply."""
-    try:
-        text = path.read_text(encoding="utf-8-sig")  # a UTF-8 byte-order mark is not an error
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise SpecError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SpecError(f"{path}: not valid TOML ({exc})") from None
-    except RecursionError:
-        raise SpecError(f"{path}: not {what} (nested too deeply to parse)") from None
 
 
 def load_spec(model: str | Path = "arm3", *, name: str | None = None,

@@ -20,6 +20,7 @@ and meshes are never opened.
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
@@ -30,19 +31,15 @@ from ftsm_fast.chain import (
     Body,
     ChainSpec,
     JointSpec,
+    as_tuples,
     joint_names,
     physical_inertia,
     rotor_data,
+    snap,
     with_roles,
 )
-from ftsm_fast.spec import (
-    MAX_LINKS,
-    NAME_PATTERN,
-    SpecError,
-    _number,
-    check_model_name,
-    check_table,
-)
+from ftsm_fast.spec import MAX_LINKS, NAME_PATTERN, check_model_name
+from ftsm_fast.validation import MAX_MAGNITUDE, SpecError, check_table, field_number
 
 #: URDF joint types and what they become on the chain.
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
@@ -50,20 +47,43 @@ REFUSED = ("floating", "planar")
 #: The robot-TOML fields of a URDF-based description.
 TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint")
 JOINT_FIELDS = ("armature", "I_m", "k_r", "effort")
-SNAP = 1e-12
+#: A URDF number: a plain ASCII decimal, as urdfdom reads it (no digit separators, no other
+#: scripts' digits, no inf or nan).
+DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
-def _floats(where: str, text: str | None, n: int, default: tuple[float, ...]) -> np.ndarray:
+def _decimal(where: str, text: str | None, bound: float = MAX_MAGNITUDE) -> float:
+    """One URDF number (see :data:`DECIMAL`), finite, of magnitude at most ``bound``."""
+    if text is None:
+        raise SpecError(f"{where} is missing (the URDF requires it)")
+    if not DECIMAL.fullmatch(text.strip()):
+        raise SpecError(f"{where} must be a plain decimal number, got {text!r}")
+    x = float(text)
+    if not math.isfinite(x) or abs(x) > bound:
+        raise SpecError(f"{where} = {text.strip()} must be finite with magnitude <= {bound:g}")
+    return x
+
+
+def _floats(where: str, text: str | None, n: int, default: tuple[float, ...],
+            bound: float = MAX_MAGNITUDE) -> np.ndarray:
+    """``n`` numbers separated by white space (``default`` when the attribute is absent)."""
     if text is None:
         return np.array(default, float)
     parts = text.split()
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        values = []
-    if len(values) != n or not all(math.isfinite(v) for v in values):
-        raise SpecError(f"{where} must be {n} finite numbers, got {text!r}")
-    return np.array(values)
+    if len(parts) != n:
+        raise SpecError(f"{where} must be {n} numbers, got {text!r}")
+    return np.array([_decimal(f"{where} entry {k + 1}", p, bound) for k, p in enumerate(parts)])
+
+
+def unit_axis(where: str, axis: np.ndarray) -> np.ndarray:
+    """``axis`` scaled to length 1 without overflow or underflow (divided by its largest
+    component first: the norm of (1e200, 0, 0) is inf, of (1e-200, 0, 0) is 0), or a SpecError
+    for a zero axis."""
+    largest = float(np.abs(axis).max())
+    if largest == 0.0:
+        raise SpecError(f"{where} is zero")
+    scaled = axis / largest
+    return scaled / float(np.linalg.norm(scaled))
 
 
 def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
@@ -74,13 +94,6 @@ def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
                      [-sp_, cp * sr, cp * cr]])
 
 
-def _snap(x: np.ndarray) -> np.ndarray:
-    out = np.array(x, float)
-    for target in (0.0, 1.0, -1.0):
-        out[np.abs(out - target) < SNAP] = target
-    return out
-
-
 def _origin(where: str, element) -> tuple[np.ndarray, np.ndarray]:
     """(rotation, translation) of an ``<origin>`` child (identity when absent)."""
     node = element.find("origin")
@@ -88,7 +101,7 @@ def _origin(where: str, element) -> tuple[np.ndarray, np.ndarray]:
         return np.eye(3), np.zeros(3)
     xyz = _floats(f"{where} <origin xyz>", node.get("xyz"), 3, (0.0, 0.0, 0.0))
     rpy = _floats(f"{where} <origin rpy>", node.get("rpy"), 3, (0.0, 0.0, 0.0))
-    return _snap(rpy_matrix(rpy)), xyz
+    return snap(rpy_matrix(rpy)), xyz
 
 
 def _inertial(where: str, link) -> Body:
@@ -98,11 +111,11 @@ def _inertial(where: str, link) -> Body:
     mass_node, inertia_node = node.find("mass"), node.find("inertia")
     if mass_node is None or inertia_node is None:
         raise SpecError(f"{where}: <inertial> needs <mass> and <inertia>")
-    mass = _number(where, "inertial/mass", _parse(where, "mass", mass_node.get("value")),
-                   kind="nonnegative")
+    mass = field_number(where, "inertial/mass", _decimal(f"{where}: <mass value>",
+                                                         mass_node.get("value")),
+                        kind="nonnegative")
     names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-    v = {k: _number(where, f"inertial/inertia {k}", _parse(where, k, inertia_node.get(k, "0")),
-                    kind="real") for k in names}
+    v = {k: _decimal(f"{where}: <inertia {k}>", inertia_node.get(k)) for k in names}
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])
     R, p = _origin(f"{where} <inertial>", node)
@@ -113,13 +126,6 @@ def _physical(where: str, body: Body) -> None:
     """A moving link's inertia must be finite with principal moments ≥ 0; one that breaks the
     triangle inequality is kept with a warning (:func:`ftsm_fast.chain.physical_inertia`)."""
     physical_inertia(where, "<inertia>", np.asarray(body.inertia, float))
-
-
-def _parse(where: str, field: str, text: str | None) -> float:
-    try:
-        return float(text)
-    except (TypeError, ValueError):
-        raise SpecError(f"{where}: {field} must be a number, got {text!r}") from None
 
 
 def _read_tree(path: Path):
@@ -265,29 +271,24 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
         _, Rp, pp = frames[parent_link]
         Rj, pj = _origin(jw, joint)
         axis_node = joint.find("axis")
+        # a direction: any finite scale is valid (URDF normalises it)
         axis = _floats(f"{jw} <axis xyz>", None if axis_node is None else axis_node.get("xyz"),
-                       3, (1.0, 0.0, 0.0))
-        norm = float(np.linalg.norm(axis))
-        if norm < 1e-9:
-            raise SpecError(f"{jw}: <axis xyz> is zero")
+                       3, (1.0, 0.0, 0.0), bound=math.inf)
+        axis = unit_axis(f"{jw}: <axis xyz>", axis)
         limit = joint.find("limit")
         effort = math.inf
         if limit is not None and limit.get("effort") is not None:
-            effort = _number(jw, "limit effort", _parse(jw, "limit effort", limit.get("effort")),
-                             kind="nonnegative") or math.inf  # effort="0": unset in URDFs
+            effort = field_number(jw, "limit effort", _decimal(f"{jw}: <limit effort>",
+                                                               limit.get("effort")),
+                                  kind="nonnegative") or math.inf  # effort="0": unset in URDFs
         out.append(JointSpec(
             name=jname, kind=MOVABLE[joint.get("type")],
-            rotation=_tuple(_snap(Rp @ Rj)), translation=_tuple(Rp @ pj + pp),
-            axis=_tuple(_snap(axis / norm)), body=lumped[jname], effort=effort,
+            rotation=as_tuples(snap(Rp @ Rj)), translation=as_tuples(Rp @ pj + pp),
+            axis=as_tuples(snap(axis)), body=lumped[jname], effort=effort,
             continuous=joint.get("type") == "continuous"))
     model_name = name if name is not None else _stem_name(path)
     check_model_name(model_name, where if name is None or source else f"{where} (--name)")
     return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
-
-
-def _tuple(x: np.ndarray) -> tuple:
-    """Nested tuples of Python floats (a spec holds plain numbers)."""
-    return tuple(_tuple(r) for r in x) if np.ndim(x) > 1 else tuple(float(v) for v in x)
 
 
 def _stem_name(path: Path) -> str:
