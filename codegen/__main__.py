@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from ftsm_fast.cli import nonempty, output_folder, run
+from ftsm_fast.cli import nonempty, output_folder, refuse_unknown_options, run
 from ftsm_fast.spec import SpecError
 
 
@@ -33,7 +33,7 @@ def _build(args: argparse.Namespace) -> int:
     root = args.out or default_root(args.model)
     shown = os.path.relpath(root) if not os.path.relpath(root).startswith("..") else root
     if args.check:
-        stale = check(args.model, args.out)
+        stale = check(args.model, args.out, name=args.name, tip=args.tip)
         if stale:
             print(f"{shown}/ is stale; rerun 'python -m codegen build'. Differing files:")
             for path in stale:
@@ -86,11 +86,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, type=output_folder,
                    help="output folder (default: build/fmu/)")
     p.set_defaults(func=_fmu)
+    parser.subcommands = sub.choices
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    refuse_unknown_options(parser, parser.subcommands,
+                           sys.argv[1:] if argv is None else list(argv))
+    args = parser.parse_args(argv)
     try:
         return args.func(args)
     except SpecError as exc:

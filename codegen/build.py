@@ -287,23 +287,28 @@ def _files(root: Path) -> set[Path]:
             and not p.relative_to(root).parts[0].startswith(".")}
 
 
-def check(model: str | Path | None = None, out: str | Path | None = None) -> list[str]:
+def check(model: str | Path | None = None, out: str | Path | None = None, *,
+          name: str | None = None, tip: str | None = None) -> list[str]:
     """Rebuild into a temporary folder and list the files of the output root that differ.
 
-    With no model, every model found in the root is rebuilt from the source its manifest
-    records (``arm3`` when there is none). Missing, extra and changed files are all reported.
+    The root is the one :func:`build` writes into for the same arguments (``out``, else
+    :func:`default_root` of ``model``), and ``model`` is read as :func:`build` reads it: a path
+    relative to the working folder. With no model, every model found in the root is rebuilt
+    from the source its manifest records (``arm3`` when there is none; a recorded relative
+    path is relative to the repository). Missing, extra and changed files are all reported.
     """
-    root = Path(out) if out else default_root()
+    root = Path(out) if out else default_root(model)
     if model is not None:
-        sources = [(model, {})]
+        options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
+        sources = [(model, options)]
     else:
         manifests = [json.loads(p.read_text()) for p in sorted(root.glob(f"*/{MANIFEST}"))]
-        sources = [(m["source"], m.get("options", {})) for m in manifests] or [("arm3", {})]
+        sources = [(m["source"] if _is_embedded(m["source"]) else REPO / m["source"],
+                    m.get("options", {})) for m in manifests] or [("arm3", {})]
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
         for src, options in sources:
-            build(src if _is_embedded(src) else REPO / src, fresh, replace=True,
-                  init_text=_init_text(root), **options)
+            build(src, fresh, replace=True, init_text=_init_text(root), **options)
         want = _files(fresh)
         models = {p.parts[0] for p in want if len(p.parts) > 1}
         have = {p for p in _files(root) if len(p.parts) == 1 or p.parts[0] in models} \

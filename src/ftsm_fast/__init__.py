@@ -1,18 +1,27 @@
 """ftsm-fast: the paper's NSFTSM controller with disturbance observer as verified, fast kernels.
 
-Public entry points: :func:`load_model`; :func:`simulate_batch` (many closed-loop runs in
-parallel, metrics only; imported on first use).
+The public API (README "Public API"; ``from ftsm_fast import *`` gives exactly these):
+:func:`load_model` and :class:`Model` (a generated model's checked kernels), :func:`run_scenario`
+(one closed-loop run with its trajectory), :func:`simulate_batch` (many runs in parallel,
+metrics only), :func:`load_campaign` and :func:`run_campaign` (Monte-Carlo campaigns on Dask),
+and :class:`SpecError` (every invalid description, spec or argument). The simulation and
+campaign entry points are imported on first use.
 """
 
 from ftsm_fast.loader import Model, load_model
-from ftsm_fast.spec import SpecError
+from ftsm_fast.validation import SpecError
 
-__all__ = ["Model", "SpecError", "load_model", "simulate_batch"]
+__all__ = ["Model", "SpecError", "load_campaign", "load_model", "run_campaign", "run_scenario",
+           "simulate_batch"]
+
+#: The entry points imported on first use: name → module.
+_LAZY = {"run_scenario": "ftsm_fast.experiments", "simulate_batch": "ftsm_fast.experiments",
+         "load_campaign": "ftsm_fast.campaign", "run_campaign": "ftsm_fast.campaign"}
 
 
 def __getattr__(name: str):
-    if name == "simulate_batch":
-        from ftsm_fast.experiments import simulate_batch
+    if name in _LAZY:
+        import importlib
 
-        return simulate_batch
+        return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'ftsm_fast' has no attribute {name!r}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 
@@ -14,6 +15,7 @@ from ftsm_fast.cli import (
     name_factor,
     nonempty,
     output_folder,
+    refuse_unknown_options,
     run,
 )
 from ftsm_fast.gains import GainError
@@ -187,7 +189,7 @@ def _mujoco(args) -> int:
     cmp = compare(args.scenario, args.duration, controller=args.controller, model=args.model,
                   track_options=_track_options(args))
     run, ours = cmp.pop("run"), cmp.pop("ours")
-    print(json.dumps(cmp, indent=1))
+    print(json.dumps(cmp, indent=1, ensure_ascii=False))
     if args.plot:
         from ftsm_fast.plots import mujoco_figure
 
@@ -226,9 +228,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=DURATION, default=None,
                    help=f"seconds per run (default {DEFAULTS['duration']:g})")
     p.set_defaults(func=_reproduce)
-    p = sub.add_parser("simulate", help="run one scenario")
+    p = sub.add_parser("simulate", help="run one scenario",
+                       usage="python -m ftsm_fast simulate [-h] {A1,A2,B,track} [options]\n"
+                             "       python -m ftsm_fast simulate --replay DIR RUN_ID"
+                             " [--plot] [--out OUT]")
     p.add_argument("scenario", choices=[*SCENARIOS, "track"], nargs="?",
-                   help="A1, A2, B (the paper's arm) or track (any model)")
+                   help="A1, A2, B (the paper's arm) or track (any model); required unless"
+                        " --replay")
     p.add_argument("--replay", nargs=2, metavar=("DIR", "RUN_ID"), default=None,
                    help="re-run run RUN_ID (CONTROLLER/LEVEL/RUN, as in summary.json) of the"
                         " campaign in DIR exactly; no other run option applies")
@@ -237,8 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
     _track_arguments(p)
     p.add_argument("--controller", default=None, help="step kernel (default: the scenario's;"
                    " see 'list')")
-    p.add_argument("--switching", default="sign", choices=list(SWITCHING))
-    p.add_argument("--plant", default=None, choices=["paper", "locked", "free"])
+    p.add_argument("--switching", default="sign", choices=list(SWITCHING),
+                   help="the switching function of law 44 in a braked scenario: sign (the"
+                        " paper's), sat or tanh (a boundary layer of --width), implicit"
+                        " (default sign; picks step, step_sat, step_tanh or step_implicit)")
+    p.add_argument("--plant", default=None, choices=["paper", "locked", "free"],
+                   help="the simulated arm: paper (the paper's model of a braked joint,"
+                        " eqs. 88-91), locked (the braked joint truly rigid), free (no brake);"
+                        " default: the scenario's")
     p.add_argument("--rate", type=RATE, default=None,
                    help=f"controller rate, Hz (default {DEFAULTS['rate']:g})")
     p.add_argument("--substeps", type=bounded_int(1, MAX_SUBSTEPS), default=None,
@@ -256,7 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
                         " (the controller keeps the nominal ones)")
     _realism_arguments(p)
     p.add_argument("--plot", action="store_true", help="write the figures")
-    p.add_argument("--out", default=None, help="folder for --plot (default out/simulate)")
+    p.add_argument("--out", default=None, help="folder for --plot (default out/simulate; a"
+                   " replay's: out/replay/CONTROLLER-LEVEL-RUN)")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("campaign", help="run a Monte-Carlo robustness campaign on Dask")
     p.add_argument("spec", type=nonempty, help="the campaign spec (TOML; README 'Campaigns')")
@@ -293,15 +306,19 @@ def build_parser() -> argparse.ArgumentParser:
 def parse(argv: list[str] | None = None) -> argparse.Namespace:
     """Parse and check the arguments (the plot folder too, before any run)."""
     parser = build_parser()
+    refuse_unknown_options(parser, parser.subcommands,
+                           sys.argv[1:] if argv is None else list(argv))
     args = parser.parse_args(argv)
     sub = parser.subcommands[args.command]
     if args.command in ("simulate", "mujoco"):
         if args.out is not None and not args.plot:
             sub.error("argument --out: only used with --plot")
         if args.plot:
+            default = f"out/{args.command}"
+            if getattr(args, "replay", None):  # a replay's figures never overwrite a run's
+                default = "out/replay/" + re.sub(r"[^A-Za-z0-9_.]+", "-", args.replay[1])
             try:
-                args.out = output_folder(args.out if args.out is not None
-                                         else f"out/{args.command}")
+                args.out = output_folder(args.out if args.out is not None else default)
             except argparse.ArgumentTypeError as exc:
                 sub.error(f"argument --out: {exc}")
     if args.command in ("simulate", "mujoco"):

@@ -1,10 +1,12 @@
 """What every command line of the project shares: argument types that validate before any work
-(argparse then prints ``error: argument --rate: …`` with the usage) and a ``main`` runner that
+(argparse then prints ``error: argument --rate: …`` with the usage), the refusal of an unknown
+option with the subcommand's own usage and the closest valid option, and a ``main`` runner that
 turns a closed output pipe into a quiet exit."""
 
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
 import os
 import sys
@@ -118,3 +120,29 @@ def run(main: Callable[[], int]) -> None:
     except BrokenPipeError:  # not an error of ours
         sys.stderr.close()
         sys.exit(0)
+
+
+def refuse_unknown_options(parser: argparse.ArgumentParser,
+                           subcommands: dict[str, argparse.ArgumentParser],
+                           argv: list[str]) -> None:
+    """Exit with the subcommand's usage and the closest valid option ("did you mean
+    --duration?") when ``argv`` holds an option the subcommand does not know. argparse alone
+    would report it with the top-level usage, after complaining of whatever the misspelt option
+    left missing. An unambiguous prefix of an option is valid, as argparse reads it."""
+    command = next((k for k, tok in enumerate(argv) if tok in subcommands), None)
+    if command is None:
+        return
+    sub = subcommands[argv[command]]
+    options = [o for action in sub._actions for o in action.option_strings if o.startswith("--")]
+    for tok in argv[command + 1:]:
+        if tok == "--":
+            break
+        if not tok.startswith("--"):
+            continue
+        name = tok.split("=", 1)[0]
+        if name in options or len([o for o in options if o.startswith(name)]) == 1:
+            continue
+        guess = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
+        sub.error(f"unrecognized option {name}" + (f": did you mean {guess[0]}?" if guess else
+                                                   f" (options: {', '.join(sorted(options))})"))
+

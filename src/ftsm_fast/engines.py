@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftsm_fast.loader import INERTIA_ENTRIES
 from ftsm_fast.spec import LINK_FIELDS, SpecError
 
 
@@ -189,3 +190,77 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
     return _mjcf(name or manifest["model"], ' balanceinertia="false"', f"0 0 {-p['g0']!r}",
                  timestep, body(0, "    "),
                  [i for i in range(m) if i in active and i not in locked])
+
+
+#: MuJoCo's smallest admissible mass and principal moment (its mjMINVAL is 1e-15; a margin).
+MUJOCO_MIN = 1e-12
+
+
+def _holdable(mass: float, inertia: np.ndarray) -> bool:
+    """Can MuJoCo hold this body: mass and principal moments above MUJOCO_MIN, and the triangle
+    inequality (its compiler refuses "inertia must satisfy A + B >= C")?"""
+    a, b, c = np.linalg.eigvalsh(inertia)
+    return mass > MUJOCO_MIN and a > MUJOCO_MIN and a + b >= c * (1.0 + 1e-9)
+
+
+def mujoco_holdable(manifest: dict, values) -> tuple[np.ndarray, list[dict]]:
+    """The parameter vector of a chain with every moving body made one MuJoCo can hold, and
+    what changed (a list of {body, joint, exact, change}; empty when nothing did).
+
+    MuJoCo needs every moving body to have a positive mass and an inertia that a rigid body
+    has; published models do not always give one (the PUMA 560's link 1 has mass 0 and only
+    its moment about the joint axis; its link 3 breaks the triangle inequality). The first
+    body, turning about a fixed revolute axis a, shows only its moment about a: it gets a
+    tiny mass on that axis and λ(I − a aᵀ) added to its inertia, which changes no term of the
+    dynamics (exact). Any other body gets the nearest inertia MuJoCo holds (its smallest
+    principal moment raised until the triangle inequality holds) and a tiny mass: that
+    changes the arm (``exact`` False); the caller simulates the changed arm in both engines
+    and reports it.
+    """
+    names = list(manifest["param_names"])
+    out = np.array(values, dtype=float)
+    at = {n: k for k, n in enumerate(names)}
+    masses = [out[at[f"m{i + 1}"]] for i in range(int(manifest["m"]))]
+    tiny_mass = 1e-9 * max(max(masses), 1.0)
+    changes = []
+    for i, joint in enumerate(manifest["joints"]):
+        k = str(i + 1)
+        mass, com = out[at["m" + k]], np.array([out[at[f"c{x}{k}"]] for x in "xyz"])
+        inertia = np.zeros((3, 3))
+        for (r, s), key in INERTIA_ENTRIES.items():
+            inertia[r, s] = inertia[s, r] = out[at[key + k]]
+        if _holdable(mass, inertia):
+            continue
+        exact = i == 0 and joint["kind"] == "revolute"
+        said = []
+        if mass <= MUJOCO_MIN:
+            mass = tiny_mass
+            said.append(f"mass 0 → {mass:.3g} kg" + (" on the joint axis" if exact else ""))
+            if exact:
+                axis = np.array(joint["axis"], float)
+                com = (com @ axis) * axis
+        scale = max(float(np.abs(np.linalg.eigvalsh(inertia)).max()), 1e-6)
+        if not _holdable(mass, inertia):
+            if exact:  # λ (I − a aᵀ): nothing about the axis, the only moment body 1 shows
+                axis = np.array(joint["axis"], float)
+                perpendicular = np.eye(3) - np.outer(axis, axis)
+                lam = scale * 1e-9
+                while not _holdable(mass, inertia + lam * perpendicular):
+                    lam *= 2.0
+                inertia = inertia + lam * perpendicular
+                said.append(f"inertia + {lam:.3g} (I − a aᵀ) kg m² (none about the axis a)")
+            else:  # the nearest inertia with moments a' + b >= c and a' > 0
+                w, V = np.linalg.eigh(inertia)
+                w_new = w.copy()
+                w_new[0] = max(w[0], w[2] - w[1], scale * 1e-9) * (1.0 + 1e-6)
+                inertia = (V * w_new) @ V.T
+                said.append(f"smallest principal moment {w[0]:.4g} → {w_new[0]:.4g} kg m²"
+                            " (a rigid body's moments satisfy the triangle inequality)")
+        out[at["m" + k]] = mass
+        for x, v in zip("xyz", com, strict=True):
+            out[at[f"c{x}{k}"]] = v
+        for (r, s), key in INERTIA_ENTRIES.items():
+            out[at[key + k]] = inertia[r, s]
+        changes.append({"body": i + 1, "joint": joint["name"], "exact": exact,
+                        "change": "; ".join(said)})
+    return out, changes

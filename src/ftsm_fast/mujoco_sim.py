@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.closed_loop import load, reference
-from ftsm_fast.engines import chain_mujoco_xml, mujoco_xml
+from ftsm_fast.engines import chain_mujoco_xml, mujoco_holdable, mujoco_xml
 from ftsm_fast.experiments import Run, scenario_for, scenario_gains
-from ftsm_fast.loader import Model, as_model
+from ftsm_fast.loader import Model, as_model, load_model
 from ftsm_fast.scenarios import initial_state, run_settings, sample_count
 from ftsm_fast.sim import SimulationError, fault_meaning
 
@@ -111,9 +111,10 @@ def compare(name: str, duration: float, controller: str | None = None,
     brake), same controller."""
     from ftsm_fast.experiments import run_scenario
 
+    model, changes, B_change = holdable_model(as_model(model))
     mj = run_mujoco(name, controller=controller, duration=duration, model=model,
                     track_options=track_options)
-    free = scenario_for(as_model(model), name, track_options).free
+    free = scenario_for(model, name, track_options).free
     ours: Run = run_scenario(name, controller=mj.controller, duration=duration, model=model,
                              plant="free" if free else "locked", track_options=track_options)
     idx = ours.ref_idx
@@ -126,6 +127,28 @@ def compare(name: str, duration: float, controller: str | None = None,
         "rms_error_mujoco": np.sqrt((e_mj[late] ** 2).mean(axis=0)).tolist(),
         "rms_error_ours": np.sqrt((e_ours[late] ** 2).mean(axis=0)).tolist(),
         "mass_matrix_max_rel_error": mj.mass_matrix_error,
+        "mujoco_inertia_changes": changes,
+        "mujoco_inertia_B_relative_change": B_change,
         "run": mj,
         "ours": ours,
     }
+
+
+def holdable_model(model: Model) -> tuple[Model, list[dict], float]:
+    """``model``, or the same model with parameters MuJoCo can hold
+    (:func:`ftsm_fast.engines.mujoco_holdable`), what changed, and the largest relative change
+    of B those changes make (over q = 0 and q = 0.3 + 0.1 i; 0 when every change is exact):
+    both simulators of :func:`compare` then run that same arm."""
+    if model.manifest["family"] != "chain":
+        return model, [], 0.0
+    values, changes = mujoco_holdable(model.manifest, model.params)
+    if not changes:
+        return model, [], 0.0
+    held = load_model(model.folder, model.backend,
+                      dict(zip(model.param_names, values.tolist(), strict=True)))
+    change = 0.0
+    if not all(c["exact"] for c in changes):
+        for q in (np.zeros(model.m), 0.3 + 0.1 * np.arange(model.m)):
+            B, B_held = model.mass_matrix(q), held.mass_matrix(q)
+            change = max(change, float(np.abs(B_held - B).max() / np.abs(B).max()))
+    return held, changes, change

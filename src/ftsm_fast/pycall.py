@@ -108,6 +108,15 @@ class PyStep:
         Views of ``outputs``; ``fault[0]`` is the fault code as a float (0.0: no fault).
     """
 
+    def __setattr__(self, name: str, value) -> None:
+        # ``step.q = q`` would rebind the name and leave the compiled step's buffer as it was:
+        # run() would silently compute from the old values
+        if name in self.__dict__.get("_views", ()) or \
+                (name in ("inputs", "outputs") and name in self.__dict__):
+            raise AttributeError(f"PyStep.{name} is a view of the compiled step's buffer and"
+                                 f" cannot be rebound; write into it: step.{name}[:] = value")
+        object.__setattr__(self, name, value)
+
     def __init__(self, model, kernel: str, lumped: bool = True) -> None:
         from ftsm_fast.gains import gain_vector
 
@@ -130,11 +139,14 @@ class PyStep:
         # views of the extension's own memory: they keep it alive and cannot be resized
         block = np.frombuffer(self.run, dtype=np.float64)
         self.inputs, self.outputs = block[:n_in], block[n_in:]
+        views = {}
         for buffer, group in ((self.inputs, ins), (self.outputs, outs)):
             offset = 0
             for a in group:
-                setattr(self, a["name"], buffer[offset:offset + a["size"]])
+                views[a["name"]] = buffer[offset:offset + a["size"]]
                 offset += a["size"]
+        object.__setattr__(self, "_views", views)
+        self.__dict__.update(views)
         if lumped:
             self.lumped[:] = model.lumped
         else:
