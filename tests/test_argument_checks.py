@@ -158,3 +158,38 @@ def test_cfunc_of_a_kernel_that_is_not_a_step_is_refused():
 
     with pytest.raises(KeyError, match="no step kernel 'mass_matrix'"):
         step_cfunc("arm3", "mass_matrix")
+
+
+SINGULAR_URDF = """<?xml version="1.0"?>
+<robot name="gimbal">
+  <link name="base"/>
+  <link name="a"/>
+  <link name="b"><inertial><origin xyz="0 0 0.5"/><mass value="2"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+  </joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/><axis xyz="1 0 0"/>
+  </joint>
+</robot>
+"""
+
+
+def test_a_posture_where_b_is_singular_is_named_as_such(tmp_path):
+    """A point mass on joint 2's arm above joint 1's axis: B = diag(m L² sin² q2, m L²)
+    (det B ∝ sin² q2), regular where the build tests it, singular at q2 = 0. The wrappers that
+    solve with B say so, not 'values too large for float64?'."""
+    from codegen.build import build
+
+    (tmp_path / "gimbal.urdf").write_text(SINGULAR_URDF)
+    build(tmp_path / "gimbal.urdf", tmp_path / "models")
+    model = load_model(tmp_path / "models" / "gimbal")
+    q2 = 0.4
+    np.testing.assert_allclose(model.mass_matrix([0.1, q2]),
+                               np.diag([2 * 0.25 * np.sin(q2) ** 2, 2 * 0.25]), atol=1e-15)
+    for call in (lambda q: model.mass_matrix_inv(q), lambda q: model.f(q, [0.0, 0.0]),
+                 lambda q: model.forward_dynamics(q, [0.0, 0.0], [1.0, 1.0]),
+                 lambda q: model.M0(q), lambda q: model.Mprime(q)):
+        with pytest.raises(ValueError, match=r"the mass matrix B is singular at this state, q ="
+                                             r" \[0\.1 0\. *\]"):
+            call([0.1, 0.0])
+        assert np.all(np.isfinite(call([0.1, q2])))

@@ -353,3 +353,281 @@ def test_a_damaged_or_other_campaign_folder_is_named(reference, tmp_path):
     (folder / "spec.json").write_text("{}")
     with pytest.raises(CampaignError, match="fields missing: controllers"):
         run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)
+
+
+# ---------------------------------------------------------------- folders that never mix results
+
+def _copy(reference, tmp_path):
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(reference, folder)
+    return folder
+
+
+def _batches(folder):
+    return sorted((folder / "batches").glob("*.parquet"))
+
+
+def test_resume_refuses_batches_of_another_campaign(reference, tmp_path):
+    """Campaign A's folder without its spec.json, run with spec B: no run executed and A's rows
+    published under B's spec, once. Each batch carries its campaign's hash."""
+    folder = _copy(reference, tmp_path)
+    (folder / "spec.json").unlink()
+    (folder / "runs.parquet").unlink()
+    with pytest.raises(CampaignError, match=r"batches/c000-l000-r000000000-000000001\.parquet:"
+                                            r" was computed for another campaign"):
+        run_campaign(campaign_from_dict(dict(SPEC, seed=4), "spec"), folder, workers=1)
+    assert not (folder / "runs.parquet").exists()
+
+
+@pytest.mark.parametrize("source, target", [
+    ("c000-l000-r000000001-000000002", "c000-l000-r000000000-000000001"),  # another run's rows
+    ("c000-l001-r000000000-000000001", "c000-l000-r000000000-000000001"),  # another level's
+    ("c001-l000-r000000000-000000001", "c000-l000-r000000000-000000001"),  # another controller
+])
+def test_a_batch_replaced_by_a_copy_of_another_is_refused_naming_it(reference, tmp_path, source,
+                                                                     target):
+    import shutil
+
+    folder = _copy(reference, tmp_path)
+    batches = folder / "batches"
+    shutil.copy(batches / f"{source}.parquet", batches / f"{target}.parquet")
+    with pytest.raises(CampaignError, match=f"{target}.parquet: does not hold the runs its name"):
+        run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)
+
+
+def test_a_batch_whose_recorded_seed_is_not_its_runs_is_refused(reference, tmp_path):
+    folder = _copy(reference, tmp_path)
+    path = _batches(folder)[3]
+    table = pq.read_table(path)
+    seeds = table["noise_seed"].to_numpy().copy()
+    seeds[0] += 1
+    table = table.set_column(table.column_names.index("noise_seed"), "noise_seed",
+                             pa_array(seeds))
+    pq.write_table(table, path)  # (the campaign's hash kept in its metadata)
+    run = int(table["run"][0].as_py())
+    with pytest.raises(CampaignError, match=f"{path.name}: run {run} has noise seed {seeds[0]},"
+                                            f" not the seed {seeds[0] - 1}"):
+        run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)
+
+
+def pa_array(values):
+    import pyarrow as pa
+
+    return pa.array(values)
+
+
+def test_overlapping_batches_are_refused_naming_both(reference, tmp_path):
+    import shutil
+
+    folder = _copy(reference, tmp_path)
+    batches = folder / "batches"
+    first = batches / "c000-l000-r000000000-000000001.parquet"
+    shutil.copy(first, batches / "c000-l000-r000000000-000000002.parquet")
+    with pytest.raises(CampaignError, match=r"its runs overlap those of"):
+        run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)
+
+
+@pytest.mark.parametrize("odd", ["copy_file", "folder", "foreign_table", "foreign_columns",
+                                 "outside_runs", "not_parquet"])
+def test_odd_files_in_batches_are_named_with_what_is_expected(reference, tmp_path, odd):
+    import shutil
+
+    import pyarrow as pa
+
+    folder = _copy(reference, tmp_path)
+    batches = folder / "batches"
+    first = batches / "c000-l000-r000000000-000000001.parquet"
+    meta = pq.read_schema(first).metadata
+    if odd == "copy_file":
+        shutil.copy(first, batches / "c000-l000-r000000000-000000001 (copy).parquet")
+        words = r"\(copy\)\.parquet: not a batch file \(expected a file named cNNN-lNNN"
+    elif odd == "folder":
+        (batches / "c000-l000-r000000009-000000010.parquet").mkdir()
+        words = r"r000000009-000000010\.parquet: not a batch file"
+    elif odd == "foreign_table":
+        pq.write_table(pa.table({"x": [1.0]}), batches / "c000-l000-r000000004-000000005.parquet")
+        words = "r000000004-000000005.parquet: was computed for another campaign"
+    elif odd == "foreign_columns":
+        pq.write_table(pa.table({"x": [1.0]}).replace_schema_metadata(meta), first)
+        words = r"r000000000-000000001\.parquet: does not have a batch's columns"
+    elif odd == "outside_runs":
+        shutil.copy(first, batches / "c000-l005-r000000000-000000001.parquet")
+        words = "l005-r000000000-000000001.parquet: names runs outside this campaign"
+    else:
+        (batches / "c000-l000-r000000000-000000001.parquet").write_text("not parquet")
+        words = "r000000000-000000001.parquet: not a readable Parquet file"
+    with pytest.raises(CampaignError, match=words) as info:
+        run_campaign(campaign_from_dict(SPEC, "spec"), folder, workers=1)
+    assert "\n" not in str(info.value)
+
+
+def test_a_second_campaign_into_a_running_campaigns_folder_is_refused_at_once(tmp_path):
+    import fcntl
+    import time
+
+    tmp_path.joinpath("batches").mkdir()
+    with open(tmp_path / ".lock", "w") as lock:  # a campaign running into the folder
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        t0 = time.perf_counter()
+        with pytest.raises(CampaignError, match="another campaign is running into this folder"):
+            run_campaign(campaign_from_dict(SPEC, "spec"), tmp_path, workers=1)
+        assert time.perf_counter() - t0 < 5.0
+    assert list((tmp_path / "batches").iterdir()) == []
+
+
+def test_a_full_disk_is_one_line_and_the_rerun_resumes(reference, tmp_path, monkeypatch):
+    import errno
+
+    real = pq.write_table
+    calls = []
+
+    def full_after_three(table, where, *args, **kwargs):
+        calls.append(where)
+        if len(calls) > 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(table, where, *args, **kwargs)
+
+    c = campaign_from_dict(SPEC, "spec")
+    monkeypatch.setattr(pq, "write_table", full_after_three)
+    with pytest.raises(CampaignError) as info:
+        run_campaign(c, tmp_path, workers=1, batch_size=2, progress=False)
+    message = str(info.value)
+    assert "No space left on device" in message and "rerun the same command to resume" in message
+    assert str(tmp_path / "batches") in message and "\n" not in message
+    assert len(_batches(tmp_path)) == 3 and not list((tmp_path / "batches").glob("*.tmp"))
+    monkeypatch.setattr(pq, "write_table", real)
+    run_campaign(c, tmp_path, workers=1, batch_size=2, progress=False)
+    assert _same(_table(tmp_path), _table(reference))
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("runs", "8", "field 'runs' must be an integer in 1..10000000, got '8'"),
+    ("seed", 1e30, "field 'seed' must be an integer"),
+    ("gains", [], "table [gains]: must be a table, got []"),
+    ("duration", "2", "duration (s) must be a number, got '2'"),
+    ("levels", ["a", 0.3], "field 'levels' entry 1 must be a number, got 'a'"),
+    ("controllers", "step", "field 'controllers' must be a non-empty list"),
+])
+def test_replay_validates_spec_json_as_a_spec_file(reference, tmp_path, capsys, field, value,
+                                                   words):
+    folder = _copy(reference, tmp_path)
+    spec = json.loads((folder / "spec.json").read_text())
+    spec[field] = value
+    (folder / "spec.json").write_text(json.dumps(spec))
+    with pytest.raises(SpecError) as info:  # CampaignError, or SpecError of a shared check
+        replay_settings(folder, "step/0/1")
+    assert str(info.value).startswith(str(folder / "spec.json")) and words in str(info.value)
+    assert main(["simulate", "--replay", str(folder), "step/0/1"]) == 2
+    err = capsys.readouterr().err
+    assert words in err and "Traceback" not in err
+
+
+def test_replay_refuses_a_spec_json_edited_into_another_campaign(reference, tmp_path):
+    folder = _copy(reference, tmp_path)
+    spec = json.loads((folder / "spec.json").read_text())
+    spec["uncertainty"]["distribution"] = "normal"  # valid alone, but not what ran
+    spec["reach_tol"] = 0.123
+    (folder / "spec.json").write_text(json.dumps(spec))
+    c = replay_settings(folder, "step/0/1")[0]  # a valid spec: the replay is of that spec
+    assert c.reach_tol == 0.123
+
+
+HUGE = 10 ** 400  # a TOML integer beyond float64
+
+
+@pytest.mark.parametrize("change, words", [
+    (dict(duration=HUGE), "duration (s) = 1000"),
+    (dict(rate=HUGE), "rate (Hz) = 1000"),
+    (dict(success_rms=HUGE), "field 'success_rms' = 1000"),
+    (dict(reach_tol=HUGE), "field 'reach_tol' = 1000"),
+    (dict(uncertainty={"m_l1": HUGE}), "m_l1 = 1000"),
+    (dict(uncertainty={"payload": HUGE}), "payload (kg) = 1000"),
+    (dict(realism={"noise_q": HUGE}), "noise_q = 1000"),
+    (dict(realism={"lag": HUGE}), "lag = 1000"),
+    (dict(realism={"delay": HUGE}), "delay (samples) must be an integer"),
+    (dict(realism={"torque_limit": HUGE}), "torque_limit[0] = 1000"),
+    (dict(sweep={"field": "uncertainty.masses", "levels": [0.1, HUGE]}),
+     "field 'levels' entry 2 = 1000"),
+    (dict(gains={"step": {"eps1": HUGE}}), "'eps1' = 1000"),
+    (dict(scenario="track", track={"amp": HUGE}), "track: amp = 1000"),
+    (dict(scenario="track", track={"home": [HUGE, 0.0, 0.0]}), "track: home[0] = 1000"),
+    (dict(seed=HUGE), "field 'seed' must be an integer in 0..4294967295"),
+    (dict(runs=HUGE), "field 'runs' must be an integer in 1..10000000"),
+])
+def test_campaign_numbers_beyond_float64_are_refused_by_field(change, words):
+    spec = {k: v for k, v in SPEC.items() if k not in change}
+    spec.update(change)
+    with pytest.raises(SpecError) as info:
+        campaign_from_dict(spec, "study.toml")
+    assert str(info.value).startswith("study.toml") and words in str(info.value), info.value
+    assert "too large for float64" in str(info.value) or "integer" in str(info.value)
+
+
+@pytest.mark.parametrize("field", ["duration", "rate", "success_rms", "reach_tol"])
+def test_a_campaign_number_given_as_a_string_says_it_must_be_a_number(field):
+    with pytest.raises(SpecError, match="must be a number, got '2'"):
+        campaign_from_dict(dict(SPEC, **{field: "2"}), "study.toml")
+
+
+def test_spreads_that_can_draw_a_nonphysical_inertia_are_refused_up_front():
+    """On the Panda, iyz1 spread by 10 drew inertias with a negative principal moment in 29 of
+    50 runs, all simulated. Every corner of the spreads' box is checked (the positive
+    semidefinite matrices are convex: the corners decide); a spread whose corners are physical
+    is accepted."""
+    spec = dict(model="panda", scenario="track", controllers=["step"], runs=2, duration=0.1,
+                success_rms=0.1)
+    with pytest.raises(CampaignError, match=r"the spreads \{'iyz1': 10.0\} can draw an inertia"
+                                            r" of body 1 that is not positive semidefinite"):
+        campaign_from_dict(dict(spec, uncertainty={"iyz1": 10.0}), "panda.toml")
+    with pytest.raises(CampaignError, match="not positive semidefinite"):
+        campaign_from_dict(dict(spec, uncertainty={"iyz1": 0.3, "distribution": "normal"},
+                                sweep={"field": "uncertainty.izz1", "levels": [0.0, 0.3]}),
+                           "panda.toml")
+    campaign_from_dict(dict(spec, uncertainty={"iyz1": 0.3}), "panda.toml")
+    # and the accepted spread draws only physical plants (an independent check per draw)
+    from ftsm_fast.campaign import draw_plants
+
+    c = campaign_from_dict(dict(spec, runs=200, uncertainty={"iyz1": 0.3, "ixy2": 0.9,
+                                                               "masses": 0.3}), "panda.toml")
+    params, _ = draw_plants(c, 0, range(200))
+    panda = __import__("ftsm_fast").load_model("panda")
+    for row in params:
+        assert np.linalg.eigvalsh(panda.body_inertias(row)).min() >= 0.0
+
+
+def test_the_summary_equals_an_independent_computation_from_runs_parquet(reference):
+    """summary.json is streamed batch by batch; every number in it is recomputed here from
+    runs.parquet alone, with SciPy's Wilson interval."""
+    from scipy.stats import binomtest
+
+    s = json.loads((reference / "summary.json").read_text())
+    t = pq.read_table(reference / "runs.parquet").to_pydict()
+    assert s["total_runs"] == len(t["run"]) == 24
+    for g in s["groups"]:
+        rows = [i for i in range(len(t["run"])) if t["controller"][i] == g["controller"]
+                and t["level_index"][i] == g["level_index"]]
+        k = sum(bool(t["success"][i]) for i in rows)
+        assert (g["runs"], g["successes"]) == (len(rows), k)
+        ci = binomtest(k, len(rows)).proportion_ci(method="wilson")
+        np.testing.assert_allclose(g["wilson95"], [ci.low, ci.high], rtol=1e-12, atol=1e-15)
+        for metric in ("rms_error", "max_abs_u", "u_total_variation"):
+            v = np.array([t[metric][i] for i in rows], float)
+            v = v[np.isfinite(v)]
+            assert g["metrics"][metric]["finite"] == v.size
+            for p in (5, 50, 95):
+                assert g["metrics"][metric][f"p{p}"] == pytest.approx(np.percentile(v, p),
+                                                                       rel=1e-12)
+        worst = sorted(rows, key=lambda i: -t["rms_error"][i])[:5]
+        assert [w["run_id"] for w in g["worst"]] == \
+            [f"{g['controller']}/{g['level_index']}/{t['run'][i]}" for i in worst]
+
+
+def test_a_replays_figures_go_to_their_own_folder(tmp_path, monkeypatch):
+    from ftsm_fast.__main__ import parse
+
+    monkeypatch.chdir(tmp_path)
+    args = parse(["simulate", "--replay", "somewhere", "step/0/17", "--plot"])
+    assert args.out == tmp_path.joinpath("out", "replay", "step-0-17").relative_to(tmp_path)
+    assert parse(["simulate", "A1", "--plot"]).out.as_posix() == "out/simulate"

@@ -45,8 +45,8 @@ def test_law31_refuses_exponents_without_a_real_power(model, gamma, eta, match):
 
 
 @pytest.mark.parametrize("kernel, values, match", [
-    ("step", {"eps0": "2"}, "'eps0' must be a real number"),
-    ("step", {"eps0": True}, "'eps0' must be a real number"),
+    ("step", {"eps0": "2"}, "'eps0' must be a number"),
+    ("step", {"eps0": True}, "'eps0' must be a number"),
     ("step", {"eps1": -5.0}, r"'eps1' = -5.0 must lie in \(0, ∞\)"),
     ("step", {"alpha1": 50.0}, r"'alpha1' = 50.0 must lie in \(0, eps1 = 5.2\)"),
     ("step", {"alpha1": 5.2}, r"'alpha1' = 5.2 must lie in \(0, eps1 = 5.2\)"),

@@ -157,9 +157,9 @@ def test_the_models_lumped_vector_follows_its_parameters_changed_in_place():
     assert np.array_equal(model.lumped, model.lump(model.params))
 
 
-def test_lump_refuses_a_vector_float64_cannot_hold():
+def test_lump_refuses_a_parameter_beyond_the_magnitude_bound():
     model = load_model("arm3")
     huge = model.params.copy()
-    huge[model.param_names.index("k_r1")] = 1e200  # k_r1² I_m1 overflows
-    with pytest.raises(ValueError, match="not finite"):
+    huge[model.param_names.index("k_r1")] = 1e200  # k_r1² I_m1 would overflow
+    with pytest.raises(ValueError, match=r"'k_r1' = 1e\+200 must lie in \[-1e\+09, 1e\+09\]"):
         model.lump(huge)

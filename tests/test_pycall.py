@@ -91,3 +91,15 @@ def test_py_call_binds_the_lumped_twin_or_the_raw_step_and_nothing_else():
     assert np.array_equal(raw.params, model.params) and not hasattr(raw, "lumped")
     with pytest.raises(TypeError, match="lumped must be True or False"):
         model.py_call("step", lumped="no")
+
+
+def test_rebinding_a_buffer_view_is_refused_not_silently_ignored():
+    """``step.q = q`` once rebound the name and left the compiled buffer as it was: run() then
+    returned u for the old q with fault 0. It raises, spelling the assignment that works."""
+    model = load_model("arm3")
+    step = model.py_call("step")
+    for name in ("q", "qd", "state", "q_ref", "gains", "lumped", "dt", "u", "fault", "inputs"):
+        with pytest.raises(AttributeError, match=rf"step\.{name}\[:\] = value"):
+            setattr(step, name, np.zeros(3))
+    step.q[:] = [0.5, 0.0, 0.0]  # writing into the view reaches the compiled step
+    assert step.inputs[1] == 0.5

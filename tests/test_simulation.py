@@ -206,3 +206,59 @@ def test_simulate_batch_gives_each_runs_metrics_in_parallel_and_flags_divergence
         bad = P[:1].copy()
         bad[0, 2] = -1.0
         ftsm_fast.simulate_batch("A1", plant_params=bad, duration=0.1)
+
+
+def test_every_entry_point_takes_a_loaded_model_as_well_as_a_name():
+    """simulate_batch(..., model=arm) with arm = load_model(...) was refused; a Model is used as
+    it is (its parameters are the controller's nominal ones), and gives what its name gives."""
+    import ftsm_fast
+
+    arm = ftsm_fast.load_model("arm3")
+    by_name = ftsm_fast.simulate_batch("A1", runs=2, duration=0.1, model="arm3")
+    by_object = ftsm_fast.simulate_batch("A1", runs=2, duration=0.1, model=arm)
+    assert np.array_equal(by_name.rms_error, by_object.rms_error)
+    one = run_scenario("A1", duration=0.1, model=arm)
+    assert one.model is arm
+    assert np.array_equal(one.traj.q, run_scenario("A1", duration=0.1).traj.q)
+    heavy = ftsm_fast.load_model("arm3", params={"m_l3": 12.0})
+    assert run_scenario("A1", duration=0.1, model=heavy).traj.q[-1, 0] != one.traj.q[-1, 0]
+
+
+def test_the_public_api_is_exactly_what_the_readme_calls_public():
+    import re
+    from pathlib import Path
+
+    import ftsm_fast
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("## Public API"):]
+    section = section[:section.index("\n## ", 1)]
+    documented = set(re.findall(r"^\* `ftsm_fast\.(\w+)", section, flags=re.M))
+    assert documented == set(ftsm_fast.__all__)
+    namespace: dict = {}
+    exec("from ftsm_fast import *", namespace)
+    assert {k for k in namespace if not k.startswith("__")} == documented
+    assert callable(namespace["run_scenario"]) and callable(namespace["run_campaign"])
+
+
+@pytest.mark.parametrize("seeds", [[0.5, 0.9], [True, False], ["1", "2"], [1, -1], [1, 2**32]])
+def test_batch_seeds_must_be_integers_in_range(seeds):
+    """seeds = [0.5, 0.9] once ran both runs with seed 0."""
+    import ftsm_fast
+
+    with pytest.raises(ValueError, match="seeds must"):
+        ftsm_fast.simulate_batch("A1", runs=2, duration=0.05, seeds=seeds,
+                                 realism={"noise_q": 1e-4})
+
+
+def test_a_plant_whose_inertia_no_rigid_body_has_is_refused_by_run_and_body():
+    import ftsm_fast
+
+    panda = ftsm_fast.load_model("panda")
+    rows = np.tile(panda.params, (2, 1))
+    rows[1, panda.param_names.index("iyz1")] *= 30.0  # principal moment < 0
+    with pytest.raises(ftsm_fast.SpecError, match=r"plant_params\[1\]: the inertia of body 1"
+                                                  r" .* is not positive semidefinite"):
+        ftsm_fast.simulate_batch("track", plant_params=rows, duration=0.05, model=panda)
+    with pytest.raises(ftsm_fast.SpecError, match="plant_params: the inertia of body 1"):
+        run_scenario("track", duration=0.05, model=panda, plant_params=rows[1])

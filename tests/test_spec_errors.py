@@ -116,3 +116,85 @@ def test_numpy_numbers_are_parameter_values():
                           {"m_l1": np.int64(12), "m_l2": np.float32(11.5)})
     assert out[spec.param_names.index("m_l1")] == 12.0
     assert out[spec.param_names.index("m_l2")] == 11.5
+
+
+HUGE = "1" + "0" * 400  # a valid TOML integer that float64 cannot hold
+DH_ROW = ('[[dh]]\ntype = "revolute"\na = 0.3\nalpha = 0.0\nd = 0.0\nmass = 1.0\n'
+          'com = [0.1, 0.0, 0.0]\ninertia = [0.01, 0.0, 0.0, 0.01, 0.0, 0.01]\n')
+DH_HEAD = 'name = "x"\nconvention = "standard"\n'
+OVERFLOWS = [
+    ("planar integer beyond float64", arm([LINK.replace("a = 1.0", f"a = {HUGE}")]),
+     ["link 1", "'a'", "too large for float64"]),
+    ("planar global beyond float64", arm([LINK], f'name = "x"\ng0 = {HUGE}\nf_s = 0\nf_d = 0\n'),
+     ["'g0'", "too large for float64"]),
+    ("planar products that overflow", arm([LINK.replace("a = 1.0", "a = 1e200").replace(
+        "l = 0.5", "l = 1e200").replace("m_l = 10.0", "m_l = 1e200")]),
+     ["link 1", "'a' = 1e+200 must lie in [-1e+09, 1e+09]"]),
+    ("DH integer beyond float64", DH_HEAD + DH_ROW.replace("a = 0.3", f"a = {HUGE}"),
+     ["row 1", "'a'", "too large for float64"]),
+    ("DH length beyond the bound", DH_HEAD + DH_ROW.replace("a = 0.3", "a = 1e308"),
+     ["row 1", "'a' = 1e+308 must lie in"]),
+    ("DH gear ratio beyond the bound", DH_HEAD + DH_ROW + "I_m = 1.0\nk_r = 1e200\n",
+     ["row 1", "'k_r' = 1e+200 must lie in"]),
+    ("DH rotor inertia beyond the bound", DH_HEAD + DH_ROW + "I_m = 1e300\nk_r = 1e10\n",
+     ["row 1", "'k_r' = 10000000000.0 must lie in"]),
+    ("armature product beyond the bound", DH_HEAD + DH_ROW + "I_m = 1e5\nk_r = 1e5\n",
+     ["row 1", "armature k_r² I_m = 1e+15", "exceeds 1e+09"]),
+    ("DH com entry beyond float64", DH_HEAD + DH_ROW.replace("com = [0.1,", f"com = [{HUGE},"),
+     ["row 1", "'com[0]'", "too large for float64"]),
+]
+
+
+@pytest.mark.parametrize("label, body, needles", OVERFLOWS, ids=[c[0] for c in OVERFLOWS])
+def test_numbers_float64_cannot_hold_or_that_would_overflow_are_refused_by_field(
+        tmp_path, label, body, needles):
+    """Every description number goes through one reader: an integer beyond float64 is refused
+    (it once raised OverflowError), and so is any magnitude beyond 1e9, whose products once
+    overflowed to inf and stopped the build as 'B singular … move no mass'."""
+    path = write(tmp_path, body)
+    with pytest.raises(SpecError) as info:
+        load_spec(path)
+    for needle in [path, *needles]:
+        assert needle in str(info.value), (needle, str(info.value))
+
+
+def test_parameter_overrides_are_bounded_and_read_without_overflow():
+    names, values = ("m_l1", "g0"), (1.0, 9.81)
+    with pytest.raises(SpecError, match="'m_l1' = 1e\\+200 must lie in"):
+        validate_params(names, values, {"m_l1": 1e200})
+    with pytest.raises(SpecError, match="'g0' = 1000000.* is too large for float64"):
+        validate_params(names, values, {"g0": int(HUGE)})
+
+
+def test_a_manifests_default_parameters_are_validated_at_load(tmp_path):
+    import json
+    import shutil
+
+    from ftsm_fast import load_model
+    from ftsm_fast.loader import builtin_models, model_folder
+
+    assert "arm3" in builtin_models()
+    folder = tmp_path / "arm3"
+    shutil.copytree(model_folder("arm3")[0], folder, ignore=shutil.ignore_patterns("__pycache__"))
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["param_values"][manifest["param_names"].index("m_l1")] = -10.0
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(SpecError, match=r"manifest.json: param_values: field 'm_l1' must be > 0,"
+                                        r" got -10.0"):
+        load_model(folder)
+
+
+@pytest.mark.parametrize("home, words", [
+    (0.3, "home must be a list of 3 joint positions"),
+    ([[0.0, 0.0, 0.0]], "home must be a list of 3 joint positions"),
+    ("000", "home must be a list of 3 joint positions"),
+    ([True, False, True], "home\\[0\\] must be a number, got True"),
+    ([0.0, "1", 0.0], "home\\[1\\] must be a number, got '1'"),
+    ([0.0, [1.0], 0.0], "home\\[1\\] must be a number"),
+    ([0.0, 0.0], "home must be a list of 3 joint positions"),
+])
+def test_a_track_home_is_validated_before_it_is_used(home, words):
+    from ftsm_fast.scenarios import track
+
+    with pytest.raises(ValueError, match=f"track: {words}"):
+        track(3, (0, 1), (True, True, True), home=home)

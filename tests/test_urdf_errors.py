@@ -7,8 +7,8 @@ import pytest
 
 from ftsm_fast.spec import SpecError, load_spec
 
-LINK = '<link name="{name}"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1"/>' \
-       '</inertial></link>'
+LINK = '<link name="{name}"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0"' \
+       ' iyy="0.1" iyz="0" izz="0.1"/></inertial></link>'
 
 
 def joint(name, parent, child, kind="revolute", extra=""):
@@ -70,7 +70,7 @@ def test_a_closed_loop_is_refused_naming_the_joint(tmp_path):
 @pytest.mark.parametrize("body, message", [
     (links("base", "a") + joint("j1", "base", "ghost"), "child link 'ghost' is not defined"),
     (links("base", "a").replace('value="1"', 'value="heavy"') + joint("j1", "base", "a"),
-     "mass must be a number, got 'heavy'"),
+     "<mass value> must be a plain decimal number, got 'heavy'"),
     (links("base", "a").replace('value="1"', 'value="-1"', 2) + joint("j1", "base", "a"),
      "inertial/mass' must be >= 0"),
     (links("base", "a") + joint("j1", "base", "a").replace('xyz="0 0 0.5"', 'xyz="0 0"'),
@@ -78,7 +78,7 @@ def test_a_closed_loop_is_refused_naming_the_joint(tmp_path):
     (links("base", "a") + joint("j1", "base", "a").replace('<axis xyz="0 1 0"/>',
                                                            '<axis xyz="0 0 0"/>'),
      "joint 'j1': <axis xyz> is zero"),
-    (links("base") + LINK.format(name="a").replace('ixx="0.1"', 'ixx="0.1" ixy="5"')
+    (links("base") + LINK.format(name="a").replace('ixy="0"', 'ixy="5"')
      + joint("j1", "base", "a"), "link 'a': <inertia> is not positive semidefinite"),
     (links("base", "a") + joint("j1", "base", "a", "fixed"),
      "no movable joint between the root 'base' and the tip"),
@@ -163,11 +163,24 @@ def test_thousands_of_fixed_links_are_lumped_without_recursion(tmp_path):
     assert spec.m == 1 and spec.joints[0].body.mass == pytest.approx(3001.0)
 
 
-def test_an_inertia_that_overflows_when_lumped_is_refused_by_link(tmp_path):
+def test_a_number_beyond_the_magnitude_bound_is_refused_by_element(tmp_path):
     far = LINK.format(name="b").replace("<mass", '<origin xyz="1e300 0 0"/><mass')
     path = urdf(tmp_path, links("base", "a") + far + joint("j1", "base", "a")
                 + joint("x", "a", "b", "fixed"))
-    with pytest.raises(SpecError, match="link 'b'.*(overflows|not finite)"):
+    with pytest.raises(SpecError, match=r"link 'b' <inertial> <origin xyz> entry 1 = 1e300 must"
+                                        r" be finite with magnitude <= 1e\+09"):
+        load_spec(path)
+
+
+def test_an_inertia_too_large_once_lumped_is_refused_by_joint_and_parameter(tmp_path):
+    # each number is within the bound, but 1e6 kg lumped into joint j1's body 1e5 m away give
+    # it an inertia about its centre of mass of m1 m2 d² / (m1 + m2) = 1e10 kg m²: refused by
+    # joint and parameter, not built into a robot of huge numbers
+    far = LINK.format(name="b").replace('value="1"', 'value="1e6"').replace(
+        "<mass", '<origin xyz="1e5 0 0"/><mass')
+    path = urdf(tmp_path, links("base", "a") + far + joint("j1", "base", "a")
+                + joint("x", "a", "b", "fixed"))
+    with pytest.raises(SpecError, match=r"joint 'j1': parameter i[xyz]{2}1 = 1e\+10, derived"):
         load_spec(path)
 
 
@@ -192,3 +205,57 @@ def test_a_chain_whose_mass_matrix_is_singular_is_refused_at_build(tmp_path):
     with pytest.raises(SpecError, match=r"mass matrix B is singular.*joints \['j2'\]"):
         build(path, tmp_path / "out")
     assert not (tmp_path / "out" / "robot").exists()
+
+
+@pytest.mark.parametrize("axis", ["1e200 0 0", "1e-200 0 0", "3e307 0 0", "7 0 0"])
+def test_an_axis_of_any_finite_scale_is_normalised_without_overflow(tmp_path, axis):
+    body = links("base", "a") + joint("j1", "base", "a").replace('<axis xyz="0 1 0"/>',
+                                                                f'<axis xyz="{axis}"/>')
+    assert load_spec(urdf(tmp_path, body)).joints[0].axis == (1.0, 0.0, 0.0)
+
+
+def test_a_huge_axis_in_a_robot_toml_builds_the_robot_of_the_unit_axis(tmp_path):
+    """The axis (1e200, 0, 0) once became (0, 0, 0): with an armature the robot built, with its
+    link's inertia missing from B. Now it is the robot of the axis (1, 0, 0), number for
+    number."""
+    specs = []
+    for k, axis in enumerate(("1e200 0 0", "1 0 0")):
+        folder = tmp_path / str(k)
+        folder.mkdir()
+        urdf(folder, links("base", "a") + joint("j1", "base", "a").replace(
+            '<axis xyz="0 1 0"/>', f'<axis xyz="{axis}"/>'))
+        (folder / "robot.toml").write_text('name = "r"\nurdf = "robot.urdf"\n'
+                                           '[joint.j1]\narmature = 0.5\n')
+        specs.append(load_spec(folder / "robot.toml"))
+    assert specs[0].param_values == specs[1].param_values
+    assert specs[0].joints[0].axis == specs[1].joints[0].axis == (1.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("value, words", [
+    ("1_000", "must be a plain decimal number, got '1_000'"),
+    ("\u0661\u0662", "must be a plain decimal number"),  # Arabic-Indic digits 12
+    ("inf", "must be a plain decimal number, got 'inf'"),
+    ("nan", "must be a plain decimal number, got 'nan'"),
+    ("0x10", "must be a plain decimal number, got '0x10'"),
+])
+def test_urdf_numbers_are_plain_ascii_decimals(tmp_path, value, words):
+    body = links("base") + LINK.format(name="a").replace('value="1"', f'value="{value}"') \
+        + joint("j1", "base", "a")
+    with pytest.raises(SpecError, match=f"link 'a': <mass value> {words}"):
+        load_spec(urdf(tmp_path, body))
+
+
+@pytest.mark.parametrize("attribute", ["ixx", "ixy", "ixz", "iyy", "iyz", "izz"])
+def test_every_inertia_attribute_is_required_as_urdfdom_requires_it(tmp_path, attribute):
+    link = LINK.format(name="a")
+    start = link.index(f' {attribute}="')
+    link = link[:start] + link[link.index('"', link.index('"', start) + 1) + 1:]
+    with pytest.raises(SpecError, match=f"link 'a': <inertia {attribute}> is missing"):
+        load_spec(urdf(tmp_path, links("base") + link + joint("j1", "base", "a")))
+
+
+def test_a_mass_without_its_value_is_refused(tmp_path):
+    body = links("base") + LINK.format(name="a").replace('<mass value="1"/>', "<mass/>") \
+        + joint("j1", "base", "a")
+    with pytest.raises(SpecError, match="link 'a': <mass value> is missing"):
+        load_spec(urdf(tmp_path, body))

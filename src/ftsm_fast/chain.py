@@ -210,10 +210,11 @@ def physical_inertia(where: str, field: str, inertia: np.ndarray) -> None:
     a, b, c = moments
     if c > a + b + tol:
         # Published models do this on purpose (the PUMA 560's link 1: only the inertia about
-        # its axis, the one that acts): the dynamics are well defined, but MuJoCo refuses it.
+        # its axis, the one that acts): the dynamics are well defined, MuJoCo cannot hold it.
         warnings.warn(f"{where}: {field} violates the triangle inequality (principal moments"
                       f" {moments.tolist()}: {c:g} > {a:g} + {b:g}): no rigid body has it; it is"
-                      " kept as given (an effective inertia?), MuJoCo will refuse it",
+                      " kept as given (an effective inertia?); MuJoCo cannot hold it (the"
+                      " mujoco command runs the nearest inertia it holds, and reports it)",
                       InertiaWarning, stacklevel=3)
 
 

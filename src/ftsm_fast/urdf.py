@@ -71,7 +71,7 @@ def _floats(where: str, text: str | None, n: int, default: tuple[float, ...],
         return np.array(default, float)
     parts = text.split()
     if len(parts) != n:
-        raise SpecError(f"{where} must be {n} numbers, got {text!r}")
+        raise SpecError(f"{where} must be {n} finite numbers, got {text!r}")
     return np.array([_decimal(f"{where} entry {k + 1}", p, bound) for k, p in enumerate(parts)])
 
 
@@ -252,11 +252,8 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
         frames[link] = (carrier, R, p)
         if carrier is not None:  # (links fixed to the base drop out, whatever they hold)
             _physical(f"{path}: link '{link}'", links[link])
+            # (every number is bounded: the sum is finite, and ChainSpec bounds its parameters)
             lumped[carrier] = lumped[carrier] + links[link].moved(R, p)
-            if not all(np.isfinite(x).all() for x in (lumped[carrier].com,
-                                                       lumped[carrier].inertia)):
-                raise SpecError(f"{path}: link '{link}': its inertia, lumped into joint"
-                                f" '{carrier}', overflows (positions or masses too large)")
         for jname in children[link]:
             Rj, pj = _origin(f"{path}: joint '{jname}'", joints[jname])
             if jname in on_chain:
