@@ -120,3 +120,49 @@ def test_an_unwritable_output_folder_is_refused(capsys):
     with pytest.raises(SystemExit):
         main(["reproduce", "--out", "/proc"])
     assert "argument --out: cannot write into /proc" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, usage, hint", [
+    (["simulate", "A1", "--durration", "2"], "usage: python -m ftsm_fast simulate",
+     "unrecognized option --durration: did you mean --duration?"),
+    (["campaign", "spec.toml", "--outt", "x"], "usage: python -m ftsm_fast campaign",
+     "unrecognized option --outt: did you mean --out?"),
+    (["mujoco", "A2", "--controler=step"], "usage: python -m ftsm_fast mujoco",
+     "unrecognized option --controler: did you mean --controller?"),
+    (["simulate", "A1", "--zzz"], "usage: python -m ftsm_fast simulate",
+     "unrecognized option --zzz (options: --amp,"),
+])
+def test_an_unknown_option_gets_the_subcommands_usage_and_the_closest_option(capsys, argv,
+                                                                              usage, hint):
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and usage in err and hint in err
+
+
+def test_an_abbreviation_argparse_accepts_is_not_called_unknown(capsys):
+    from ftsm_fast.__main__ import parse
+
+    assert parse(["simulate", "A1", "--dur", "0.5"]).duration == 0.5
+
+
+def test_simulates_help_shows_the_scenario_as_required_and_explains_every_option(capsys):
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    out = capsys.readouterr().out
+    assert "simulate [-h] {A1,A2,B,track} [options]" in out
+    assert "--replay DIR RUN_ID" in out
+    parser = __import__("ftsm_fast.__main__", fromlist=["build_parser"]).build_parser()
+    for name, sub in parser.subcommands.items():
+        for action in sub._actions:
+            assert action.help, f"{name} {action.option_strings or action.dest} has no help"
+
+
+def test_codegens_unknown_option_gets_its_usage_and_the_closest_option(capsys):
+    from codegen.__main__ import main as codegen_main
+
+    with pytest.raises(SystemExit) as info:
+        codegen_main(["build", "--chek"])
+    err = capsys.readouterr().err
+    assert info.value.code == 2 and "usage: python -m codegen build" in err
+    assert "did you mean --check?" in err

@@ -289,3 +289,26 @@ def test_a_manifest_must_list_the_loaded_files_and_only_files_inside_the_folder(
     path.write_text(json.dumps(manifest))
     with pytest.raises(ModelError, match=match):
         load_model(built_copy)
+
+
+def test_check_right_after_a_build_checks_what_the_build_wrote_relative_to_the_working_folder(
+        tmp_path):
+    """`build --model desc/x.toml --check` from another folder once compared against
+    generated/ (exit 1, "stale") and read the relative path from the repository ("cannot
+    read"). Paths are relative to the working folder, and --check checks the root the same
+    build writes (./models here)."""
+    (tmp_path / "desc").mkdir()
+    text = (REPO / "src/ftsm_fast/robots/arm3.toml").read_text()
+    (tmp_path / "desc" / "light.toml").write_text(text.replace('name = "arm3"',
+                                                               'name = "arm3_light"'))
+    cmd = [sys.executable, "-m", "codegen", "build", "--model", "desc/light.toml"]
+    built = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    assert (tmp_path / "models" / "arm3_light" / "manifest.json").is_file()
+    checked = subprocess.run([*cmd, "--check"], cwd=tmp_path, capture_output=True, text=True)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    assert checked.stdout.strip() == "models/ is up to date"
+    (tmp_path / "desc" / "light.toml").write_text(
+        text.replace('name = "arm3"', 'name = "arm3_light"').replace("m_l = 10.0", "m_l = 9.0"))
+    stale = subprocess.run([*cmd, "--check"], cwd=tmp_path, capture_output=True, text=True)
+    assert stale.returncode == 1 and "models/arm3_light/manifest.json" in stale.stdout

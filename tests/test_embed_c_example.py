@@ -71,3 +71,47 @@ def test_c_and_python_round_a_half_sample_duration_alike(plain_exe):
     assert sample_count(0.00005, 10_000.0) == 1 and run_settings(duration=0.00005)
     proc = subprocess.run([str(plain_exe), "0.00005"], capture_output=True, text=True)
     assert proc.returncode == 0 and len(proc.stdout.splitlines()) == 1 + 1
+
+
+TWO_JOINTS = """<?xml version="1.0"?>
+<robot name="duo">
+  <link name="base"/>
+  <link name="a"><inertial><origin xyz="0.2 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <link name="b"><inertial><origin xyz="0.2 0 0"/><mass value="1"/>
+    <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="a"/><axis xyz="0 0 1"/>
+  </joint>
+  <joint name="j2" type="revolute"><parent link="a"/><child link="b"/>
+    <origin xyz="0.4 0 0"/><axis xyz="0 0 1"/></joint>
+</robot>
+"""
+
+
+def test_make_takes_any_model_folder(tmp_path):
+    """A model built into ./models was refused ("No rule to make target
+    ../../generated/duo/c/duo.c"): MODEL may be a model folder, and so may MODEL_DIR; a folder
+    without the model's C is one clear line."""
+    import shutil
+
+    from codegen.build import build
+
+    (tmp_path / "duo.urdf").write_text(TWO_JOINTS)
+    build(tmp_path / "duo.urdf", tmp_path / "models")
+    example = tmp_path / "example"
+    example.mkdir()
+    for name in ("Makefile", "closed_loop.c"):
+        shutil.copy(REPO / "examples" / "c" / name, example / name)
+    folder = tmp_path / "models" / "duo"
+    run = run_scenario("track", duration=0.2, model=folder)
+    for how in ([f"MODEL={folder}"], [f"MODEL_DIR={folder}/"], ["MODEL=../models/duo"]):
+        made = subprocess.run(["make", "-B", *how], cwd=example, capture_output=True, text=True)
+        assert made.returncode == 0, made.stderr
+        out = subprocess.run(["./closed_loop", "0.2"], cwd=example, capture_output=True,
+                             text=True, check=True).stdout
+        rows = np.loadtxt(out.splitlines(), delimiter=",", skiprows=1)
+        assert np.max(np.abs(rows[:, 1:3] - run.traj.q)) < 1e-9
+    missing = subprocess.run(["make", "MODEL=../models/none"], cwd=example, capture_output=True,
+                             text=True)
+    assert missing.returncode == 2
+    assert "no generated C for model 'none' in ../models/none/c" in missing.stderr

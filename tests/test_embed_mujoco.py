@@ -101,3 +101,32 @@ def test_the_mjcf_of_every_built_chain_has_our_mass_matrix(robot, built_robots):
         mujoco.mj_fullM(mj, data, M)
         B = model.mass_matrix(q)
         assert np.abs(M - B).max() < 1e-12 * np.abs(B).max()
+
+
+def test_the_puma_560_runs_in_mujoco_with_every_change_to_its_bodies_reported(built_robots):
+    """The documented PUMA 560 was refused ("body 1 has m1 = 0.0"). Its link 1 (mass 0, only
+    the moment about its axis) gets a tiny mass on that axis and inertia perpendicular to it,
+    which changes no term of B (checked here against the unchanged model); its link 3, which
+    breaks the triangle inequality as published, gets the nearest inertia MuJoCo holds, reported
+    with its effect on B. Both simulators run that arm and agree."""
+    from ftsm_fast import load_model
+    from ftsm_fast.engines import mujoco_holdable
+
+    puma = load_model(built_robots / "puma560")
+    values, changes = mujoco_holdable(puma.manifest, puma.params)
+    assert [(c["body"], c["exact"]) for c in changes] == [(1, True), (3, False)]
+    assert "mass 0" in changes[0]["change"] and "triangle" in changes[1]["change"]
+    names = puma.param_names
+    body1 = {n: v for n, v in zip(names, values, strict=True) if n.endswith("1") and
+             not n.endswith("11") and n not in ("g0", "f_s", "f_d")}
+    only_body1 = load_model(puma.folder, params=body1)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = rng.uniform(-np.pi, np.pi, puma.m)
+        B = puma.mass_matrix(q)
+        assert np.max(np.abs(only_body1.mass_matrix(q) - B)) <= 1e-14 * np.max(np.abs(B))
+    cmp = compare("track", 0.3, model=puma)
+    assert cmp["mujoco_inertia_changes"] == changes
+    assert 0.0 < cmp["mujoco_inertia_B_relative_change"] < 0.05
+    assert cmp["mass_matrix_max_rel_error"] < 1e-12
+    assert cmp["max_abs_q_difference"] < 1e-9

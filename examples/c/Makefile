@@ -17,16 +17,18 @@ GEN := $(DIR)/c
 NAME_UP := $(shell echo $(NAME) | tr a-z A-Z)
 CFLAGS = -std=c99 -O2 -Wall -Werror
 
+ifeq ($(filter clean,$(MAKECMDGOALS)),)
+ifeq ($(wildcard $(GEN)/$(NAME).c),)
+$(error no generated C for model '$(NAME)' in $(GEN): give MODEL=<built-in name> or MODEL=<model folder> (ROOT/<name>, written by python -m codegen build --out ROOT))
+endif
+endif
+
 # a stamp per model: switching MODEL (or SCENARIO, MODEL_DIR) rebuilds closed_loop
 STAMP = .built-$(NAME)-$(SCENARIO)-$(shell echo '$(abspath $(DIR))' | cksum | cut -d' ' -f1)
 
 closed_loop: closed_loop.c $(GEN)/$(NAME).c $(GEN)/$(NAME).h $(GEN)/$(NAME)_model.h $(STAMP)
 	$(CC) $(CFLAGS) -I$(GEN) -DMODEL=$(NAME) -DMODEL_UP=$(NAME_UP) -DSCENARIO=$(SCENARIO) \
 		closed_loop.c $(GEN)/$(NAME).c -lm -o $@
-
-$(GEN)/%:
-	@echo "no generated C for model '$(NAME)' in $(GEN): give MODEL=<built-in name> or MODEL=<model folder> (ROOT/<name>, written by python -m codegen build --out ROOT)" >&2
-	@exit 2
 
 $(STAMP):
 	rm -f .built-*
