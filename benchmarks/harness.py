@@ -345,4 +345,11 @@ def markdown(res: dict) -> str:
                   f" workers' one-time load of the compiled loop ({w1['warm_workers_s']:.2f} s"
                   f" / {wn['warm_workers_s']:.2f} s) and writing runs.parquet, summary.json and"
                   f" the figures ({w1['finish_s']:.2f} s / {wn['finish_s']:.2f} s)."]
+        fm = c.get("finish_memory")
+        if fm:
+            small, large = fm["runs"]
+            lines += ["", f"Campaign finish (runs.parquet, summary, figures) in a fresh process:"
+                      f" peak memory {fm[f'runs_{small}']['peak_rss_mib']:.0f} MiB for"
+                      f" {small} runs, {fm[f'runs_{large}']['peak_rss_mib']:.0f} MiB for"
+                      f" {large} ({fm['large_over_small']:.2f}×)."]
     return "\n".join(lines)

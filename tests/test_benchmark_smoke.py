@@ -88,7 +88,10 @@ def test_the_pinocchio_peer_gets_pinocchios_own_model_of_the_urdf():
 def test_the_campaign_section_reports_every_documented_key():
     from benchmarks.campaign import campaign_section
 
-    res = campaign_section(4, progress=lambda _: None, cores=2)
+    res = campaign_section(4, progress=lambda _: None, cores=2, memory_runs=(200, 2000))
     assert {"runs_per_s_1", "runs_per_s_all", "overhead_1", "scaling_efficiency",
-            "plain_loop_s_per_run", "workers_1"} <= set(res)
+            "plain_loop_s_per_run", "workers_1", "finish_memory"} <= set(res)
+    memory = res["finish_memory"]
+    assert memory["runs"] == [200, 2000] and memory["large_over_small"] > 0
+    assert memory["runs_2000"]["peak_rss_mib"] > 0
     assert res["runs_per_s_1"] > 0 and res["plain_loop_s_per_run"] > 0
