@@ -88,9 +88,8 @@ def failure_plan(model: Model, sc: Scenario, options: dict, duration: float,
                            f" passive joint(s) {passive}; the failing joint must be its one"
                            " passive joint (build the model with that joint passive)")
     for label, value in (("failure_time", t_f), ("detection_delay", delay)):
-        x = number(label, value, kind="positive" if label == "failure_time" else "nonnegative",
-                   error=RealismError)
-        if x >= duration:
+        x = number(label, value, error=RealismError)
+        if not (0.0 < x < duration if label == "failure_time" else 0.0 <= x < duration):
             raise RealismError(f"{label} = {value!r} must be a time in"
                                f" {'(' if label == 'failure_time' else '['}0, {duration:g}) s"
                                f" (the run lasts {duration:g} s)")
