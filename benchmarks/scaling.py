@@ -17,7 +17,8 @@ from numba import njit
 from codegen.controllers import BY_NAME
 from codegen.emit import numba_backend
 from codegen.emit.cse import op_counts, optimize
-from codegen.kernels import RCOND_MIN, KernelBuilder
+from codegen.ir import RCOND_MIN
+from codegen.kernels import KernelBuilder
 from codegen.model import derive
 from ftsm_fast.spec import uniform_spec
 

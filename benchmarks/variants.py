@@ -159,7 +159,8 @@ class NumbaLoopUnchecked(NumbaLoop):
 
         from codegen.emit import numba_backend
         from codegen.emit.cse import optimize
-        from codegen.kernels import RCOND_MIN, KernelBuilder
+        from codegen.ir import RCOND_MIN
+        from codegen.kernels import KernelBuilder
         from codegen.model import derive
         from ftsm_fast.spec import load_spec
 

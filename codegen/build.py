@@ -24,12 +24,12 @@ from importlib import metadata
 from pathlib import Path
 
 from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for
+from codegen.derive import derive_any
 from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
-from codegen.emit.numba_backend import arguments
-from codegen.kernels import RCOND_MIN, KernelBuilder
+from codegen.ir import RCOND_MIN, arguments
+from codegen.kernels import KernelBuilder
 from codegen.lumping import LUMP_KERNEL, SUFFIX
-from codegen.model import derive_any
 from ftsm_fast.chain import ChainSpec
 from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
 
@@ -173,7 +173,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
             p.kernel.name: {
                 "doc": p.kernel.doc,
                 "arguments": [{"name": name, "size": size, "kind": kind}
-                              for name, size, kind in arguments(p)],
+                              for name, size, kind in arguments(p.kernel)],
                 "ops": op_counts(p),
             }
             for p in programs

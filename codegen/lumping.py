@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from codegen.kernels import Guard, Kernel
+from codegen.ir import Guard, Kernel
 
 #: Suffix of a kernel's twin that reads the lumped vector.
 SUFFIX = "_lumped"

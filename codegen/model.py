@@ -146,15 +146,3 @@ def derive(spec: ArmSpec) -> ArmModel:
     g = sp.Matrix([sp.expand(sp.diff(U, q[i])) for i in range(m)])
     bias = (C * qd + g).applyfunc(sp.expand)
     return ArmModel(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias, T=T, U=U)
-
-
-def derive_any(spec) -> Dynamics:
-    """The dynamics of any description: planar arms here, spatial chains in
-    :mod:`codegen.spatial`."""
-    from ftsm_fast.chain import ChainSpec
-
-    if isinstance(spec, ChainSpec):
-        from codegen.spatial import derive_chain
-
-        return derive_chain(spec)
-    return derive(spec)

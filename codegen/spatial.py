@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from codegen.kernels import Chain
+from codegen.ir import Chain
 from codegen.model import Dynamics, state_symbols
 from ftsm_fast.chain import BODY_FIELDS, ChainSpec
 

@@ -1,8 +1,9 @@
 """Emitters: one shared optimisation pass, one expression walker, one module per backend.
 
-The pipeline for every model: the kernel IR (:mod:`codegen.kernels`) → :func:`codegen.emit.cse.
-optimize` (trigonometric reduction + CSE) → one :class:`~codegen.emit.cse.Program` per kernel →
-each backend in :data:`BACKENDS`, which prints the programs through
+The pipeline for every model: the kernel IR (:mod:`codegen.ir`, built by
+:mod:`codegen.kernels`) → :func:`codegen.emit.cse.optimize` (trigonometric reduction + CSE) →
+one :class:`~codegen.emit.cse.Program` per kernel → each backend in :data:`BACKENDS`, which
+prints the programs through
 :func:`codegen.emit.walker.walk`. The walker alone decides which expression nodes exist and in
 which order every floating-point operation happens, so all backends compute the same bits.
 
@@ -21,7 +22,7 @@ Adding a backend (say, JAX or Rust):
    ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/tanh/exp/abs/sign, ``max``, ``min``,
    ``symbol``, ``number``) and ``emit`` as above. The argument list of each kernel, with sizes
    and kinds, is :func:`codegen.emit.numba_backend.arguments`; step kernels carry a
-   :class:`~codegen.kernels.Guard` (finite inputs, the conditioning output, safe values) that the
+   :class:`~codegen.ir.Guard` (finite inputs, the conditioning output, safe values) that the
    backend implements in its idiom, with the fault codes of :mod:`codegen.controllers`.
 2. Add the module to :data:`BACKENDS` below.
 3. Rebuild (``python -m codegen build``), commit ``generated/``, and add a test that the new

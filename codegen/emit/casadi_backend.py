@@ -22,7 +22,7 @@ from codegen.controllers import (
 )
 from codegen.emit.cse import Program
 from codegen.emit.walker import walk
-from codegen.kernels import RCOND_MIN
+from codegen.ir import RCOND_MIN, arguments
 
 
 class CasadiOps:
@@ -69,7 +69,7 @@ class CasadiOps:
 
 
 def _check(check, ops: CasadiOps, memo: dict) -> ca.SX:
-    """One admissible-value condition (see :class:`codegen.kernels.Check`) as SX, 1 where true."""
+    """One admissible-value condition (see :class:`codegen.ir.Check`) as SX, 1 where true."""
     v = walk(check.value, ops, memo)
     if check.op == "integer":
         return ca.fmod(ca.fabs(v), 1.0) == 0
@@ -164,7 +164,6 @@ def model_header(programs: list[Program], spec) -> str:
     default parameter vector, the index of every parameter, each controller's gain order and
     default gains, its state and diagnostics layout, and the fault codes."""
     from codegen.controllers import BY_NAME, FAULTS
-    from codegen.emit.numba_backend import arguments
 
     up = spec.name.upper()
     m, n = spec.m, len(spec.active)
@@ -182,7 +181,7 @@ def model_header(programs: list[Program], spec) -> str:
         tag = f"{up}_{kernel.upper()}"
         lines.append("")
         lines += [f"#define {tag}_LEN_{name.upper()} {size}"
-                  for name, size, _ in arguments(program)]
+                  for name, size, _ in arguments(program.kernel)]
         ctrl = BY_NAME.get(kernel)
         if ctrl is None:
             continue

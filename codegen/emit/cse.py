@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from codegen.emit.walker import OP_CLASSES, CountOps, walk
-from codegen.kernels import Kernel
+from codegen.ir import Kernel
 
 
 @dataclass

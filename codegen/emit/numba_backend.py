@@ -23,7 +23,7 @@ from codegen.controllers import (
 )
 from codegen.emit.cse import Program
 from codegen.emit.walker import walk
-from codegen.kernels import RCOND_MIN
+from codegen.ir import RCOND_MIN, arguments
 
 
 @dataclass(frozen=True)
@@ -158,19 +158,6 @@ def __dir__():
 '''
 
 
-def arguments(program: Program) -> list[tuple[str, int, str]]:
-    """The kernel's arguments in call order: (name, length, kind) with kind "scalar", "in",
-    "out" or "fault". This is the signature every backend and the manifest publish."""
-    k = program.kernel
-    args = [(name, len(syms), "scalar" if name in k.scalar_inputs else "in")
-            for name, syms in k.inputs]
-    args += [(name, len(exprs), "out") for name, exprs in program.outputs
-             if not (k.guard and name == k.guard.rcond_output)]
-    if k.guard:
-        args.append((k.guard.fault_output, 1, "fault"))
-    return args
-
-
 def _signature(args) -> str:
     types = {"scalar": "float64", "in": "float64[::1]", "out": "float64[::1]",
              "fault": "int64[::1]"}
@@ -286,7 +273,7 @@ def _finite_check(terms: list[str]) -> list[str]:
 def print_kernel(program: Program, config: NumbaConfig) -> str:
     """Source of one kernel."""
     k = program.kernel
-    args = arguments(program)
+    args = arguments(program.kernel)
     lines = [f"def {k.name}({', '.join(name for name, _, _ in args)}):", f'    """{k.doc}"""']
     if config.entry_checks:
         lines += _size_check(program, args)
@@ -340,7 +327,7 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
                            rcond=rcond_min)]
     for program in programs:
         parts.append("\n" + print_kernel(program, config))
-    signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p))}",'
+    signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p.kernel))}",'
                            for p in programs)
     parts.append(FOOTER.format(signatures=signatures, options=_options(config)))
     return "\n".join(parts)

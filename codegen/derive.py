@@ -1,0 +1,14 @@
+"""The dynamics of any description: a planar arm (:mod:`codegen.model`) or a spatial chain
+(:mod:`codegen.spatial`)."""
+
+from __future__ import annotations
+
+from codegen.model import Dynamics, derive
+from codegen.spatial import derive_chain
+from ftsm_fast.chain import ChainSpec
+
+
+def derive_any(spec) -> Dynamics:
+    """The symbolic dynamics of ``spec`` (an :class:`~ftsm_fast.spec.ArmSpec` or a
+    :class:`~ftsm_fast.chain.ChainSpec`)."""
+    return derive_chain(spec) if isinstance(spec, ChainSpec) else derive(spec)
