@@ -16,7 +16,7 @@ import numpy as np
 
 from benchmarks.scaling import step_args, time_kernel, time_step
 from ftsm_fast import load_model
-from ftsm_fast.spec import ROBOTS_DIR, load_spec
+from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
 
 #: Robot → the joint made passive (braked) for the underactuated step.
 ROBOTS = {"ur5": "wrist_2_joint", "panda": "panda_joint6"}

@@ -162,7 +162,7 @@ class NumbaLoopUnchecked(NumbaLoop):
         from codegen.ir import RCOND_MIN
         from codegen.kernels import KernelBuilder
         from codegen.model import derive
-        from ftsm_fast.spec import load_spec
+        from ftsm_fast.descriptions import load_spec
 
         spec = load_spec("arm3")
         program = optimize(next(k for k in KernelBuilder(derive(spec)).all_kernels()
@@ -267,7 +267,7 @@ class Lambdify:
     def __init__(self) -> None:
         from codegen.kernels import KernelBuilder
         from codegen.model import derive
-        from ftsm_fast.spec import load_spec
+        from ftsm_fast.descriptions import load_spec
 
         kernel = next(k for k in KernelBuilder(derive(load_spec("arm3"))).all_kernels()
                       if k.name == "step")

@@ -8,14 +8,14 @@ import os
 import sys
 
 from ftsm_fast.cli import nonempty, output_folder, refuse_unknown_options, run
-from ftsm_fast.spec import SpecError
+from ftsm_fast.validation import SpecError
 
 
 def _check_paper(args: argparse.Namespace) -> int:
     from codegen.model import derive
     from codegen.paper import check_paper, errata_table
     from codegen.paper_laws import check_laws
-    from ftsm_fast.spec import load_spec
+    from ftsm_fast.descriptions import load_spec
 
     model = derive(load_spec("arm3"))
     records = check_paper(model) + check_laws(model)
@@ -41,7 +41,7 @@ def _build(args: argparse.Namespace) -> int:
             return 1
         print(f"{shown}/ is up to date")
         return 0
-    from ftsm_fast.spec import embedded_models
+    from ftsm_fast.descriptions import embedded_models
 
     for model in [args.model] if args.model else embedded_models():
         print(build(model, args.out, replace=args.replace, name=args.name, tip=args.tip))

@@ -31,7 +31,8 @@ from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.lumping import LUMP_KERNEL, SUFFIX
 from ftsm_fast.chain import ChainSpec
-from ftsm_fast.spec import ROBOTS_DIR, SpecError, load_spec
+from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
+from ftsm_fast.validation import SpecError
 
 REPO = Path(__file__).resolve().parent.parent
 GENERATED = REPO / "generated"

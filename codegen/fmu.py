@@ -18,8 +18,9 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-from ftsm_fast.loader import model_folder, read_manifest
-from ftsm_fast.spec import SpecError, load_spec
+from ftsm_fast.descriptions import load_spec
+from ftsm_fast.manifest import model_folder, read_manifest
+from ftsm_fast.validation import SpecError
 
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
 

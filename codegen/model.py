@@ -15,7 +15,8 @@ from typing import Any
 
 import sympy as sp
 
-from ftsm_fast.spec import LINK_FIELDS, ArmSpec
+from ftsm_fast.parameters import LINK_FIELDS
+from ftsm_fast.spec import ArmSpec
 
 
 @dataclass

@@ -21,7 +21,8 @@ import sympy as sp
 
 from codegen.ir import Chain
 from codegen.model import Dynamics, state_symbols
-from ftsm_fast.chain import BODY_FIELDS, ChainSpec
+from ftsm_fast.chain import ChainSpec
+from ftsm_fast.parameters import BODY_FIELDS
 
 ASSUMPTIONS = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True},
                "real": {"real": True}}

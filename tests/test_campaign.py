@@ -23,7 +23,7 @@ from ftsm_fast.campaign import (
     run_campaign,
     wilson,
 )
-from ftsm_fast.spec import SpecError
+from ftsm_fast.validation import SpecError
 
 SPEC = dict(scenario="A2", controllers=["step", "baseline_ctc"], runs=6, seed=3,
             duration=0.5, rate=1000.0, success_rms=0.05,

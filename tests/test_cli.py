@@ -69,7 +69,7 @@ def test_values_the_run_cannot_take_are_refused_before_it_starts(capsys, argv, m
 
 def test_the_library_refuses_a_scaled_plant_that_is_not_physical():
     from ftsm_fast.experiments import run_scenario
-    from ftsm_fast.spec import SpecError
+    from ftsm_fast.validation import SpecError
 
     with pytest.raises(SpecError, match="'m_l2' must be > 0, got -10.0"):
         run_scenario("A1", duration=0.01, plant_scale={"m_l2": -1.0})

@@ -96,8 +96,8 @@ def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     path.write_text(f'name = "{spec.name}"\ng0 = 9.81\nf_s = 0.0\nf_d = 0.0\n{lists}{links}')
     build(path, tmp_path / "gen")
     from ftsm_fast import load_model
+    from ftsm_fast.descriptions import load_spec
     from ftsm_fast.gains import gain_vector
-    from ftsm_fast.spec import load_spec
 
     model = load_model(tmp_path / "gen" / spec.name)
     sym = derive(load_spec(path))
@@ -162,7 +162,7 @@ def test_a_build_killed_at_any_moment_leaves_a_loadable_model(tmp_path):
 @pytest.mark.parametrize("damage", ["truncate", "edit", "delete"])
 def test_loader_refuses_a_model_whose_files_do_not_match_its_manifest(tmp_path, damage):
     from ftsm_fast import load_model
-    from ftsm_fast.loader import ModelError
+    from ftsm_fast.manifest import ModelError
 
     build("arm3", tmp_path)
     folder = tmp_path / "arm3"
@@ -204,7 +204,7 @@ def test_a_model_built_with_out_loads_with_numba_in_later_processes_from_its_cac
 
 
 def test_a_description_never_silently_replaces_another_model(tmp_path):
-    from ftsm_fast.spec import SpecError
+    from ftsm_fast.validation import SpecError
 
     with pytest.raises(SpecError, match="name of a built-in model.*--replace"):
         build(_modified_arm3(tmp_path, 11.0), GENERATED)  # refused before writing
@@ -248,7 +248,7 @@ def built_copy(tmp_path):
 
 def test_a_kernel_edited_after_loading_is_refused_when_first_used(built_copy):
     from ftsm_fast import load_model
-    from ftsm_fast.loader import ModelError
+    from ftsm_fast.manifest import ModelError
 
     model = load_model(built_copy)
     path = built_copy / "kernels.py"
@@ -278,7 +278,7 @@ def test_a_manifest_must_list_the_loaded_files_and_only_files_inside_the_folder(
     import json
 
     from ftsm_fast import load_model
-    from ftsm_fast.loader import ModelError
+    from ftsm_fast.manifest import ModelError
 
     path = built_copy / "manifest.json"
     manifest = json.loads(path.read_text())

@@ -112,7 +112,7 @@ def test_the_fmu_of_a_spatial_arm_passes_fmpy_validation(tmp_path):
 
 
 def test_fmu_of_an_unbuilt_model_is_a_clear_error():
-    from ftsm_fast.spec import SpecError
+    from ftsm_fast.validation import SpecError
 
     with pytest.raises(SpecError, match="unknown model 'no_such_arm'.*codegen build"):
         build_fmu("no_such_arm")
@@ -231,7 +231,7 @@ def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
 
 
 def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_path):
-    from ftsm_fast.spec import SpecError
+    from ftsm_fast.validation import SpecError
 
     toml = tmp_path / "zz.toml"
     toml.write_text((REPO / "src/ftsm_fast/robots/arm3.toml").read_text().replace(

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast.mujoco_sim import compare, run_mujoco
-from ftsm_fast.spec import SpecError
+from ftsm_fast.validation import SpecError
 
 
 @pytest.mark.parametrize("name, duration", [("A2", 2.0), ("B", 2.0)])

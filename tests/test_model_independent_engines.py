@@ -16,8 +16,10 @@ from reference_dynamics import lagrangian_dynamics
 
 from codegen.model import derive
 from ftsm_fast import load_model
+from ftsm_fast.descriptions import load_spec
 from ftsm_fast.engines import mujoco_xml, pinocchio_model
-from ftsm_fast.spec import SpecError, load_spec, uniform_spec
+from ftsm_fast.spec import uniform_spec
+from ftsm_fast.validation import SpecError
 
 RTOL = 1e-10
 

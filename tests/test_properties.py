@@ -22,7 +22,8 @@ from hypothesis.extra import numpy as hnp
 
 from ftsm_fast import load_model
 from ftsm_fast.gains import GainError, gain_vector
-from ftsm_fast.spec import SpecError, validate_params
+from ftsm_fast.parameters import validate_params
+from ftsm_fast.validation import SpecError
 
 PROPERTY = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])

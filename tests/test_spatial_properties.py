@@ -15,7 +15,7 @@ from spatial_helpers import (
     rk4,
 )
 
-from ftsm_fast.spec import load_spec
+from ftsm_fast.descriptions import load_spec
 
 ROBOTS = sorted(ROBOT_FILES) + ["ur5_failed_wrist", "puma560"]
 EXAMPLE_FILES = {"ur5_failed_wrist": EXAMPLE_WRIST, "puma560": EXAMPLE_PUMA}

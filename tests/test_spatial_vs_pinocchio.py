@@ -25,7 +25,8 @@ from spatial_helpers import (
     set_pinocchio_params,
 )
 
-from ftsm_fast.spec import SpecError, load_spec
+from ftsm_fast.descriptions import load_spec
+from ftsm_fast.validation import SpecError
 
 TOL = 1e-10
 

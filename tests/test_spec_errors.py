@@ -7,7 +7,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from ftsm_fast.spec import SpecError, load_spec, validate_params
+from ftsm_fast.descriptions import load_spec
+from ftsm_fast.parameters import validate_params
+from ftsm_fast.validation import SpecError
 
 LINK = 'a = 1.0\nl = 0.5\nm_l = 10.0\nI_l = 1.0\nm_m = 1.0\nI_m = 1.0\nk_r = 1.0\n'
 
@@ -171,7 +173,7 @@ def test_a_manifests_default_parameters_are_validated_at_load(tmp_path):
     import shutil
 
     from ftsm_fast import load_model
-    from ftsm_fast.loader import builtin_models, model_folder
+    from ftsm_fast.manifest import builtin_models, model_folder
 
     assert "arm3" in builtin_models()
     folder = tmp_path / "arm3"

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from ftsm_fast.spec import SpecError, load_spec
+from ftsm_fast.descriptions import load_spec
+from ftsm_fast.validation import SpecError
 
 LINK = '<link name="{name}"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0"' \
        ' iyy="0.1" iyz="0" izz="0.1"/></inertial></link>'

@@ -21,7 +21,7 @@ from ftsm_fast.cli import (
 from ftsm_fast.gains import GainError
 from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
 from ftsm_fast.sim import SimulationError
-from ftsm_fast.spec import SpecError
+from ftsm_fast.validation import SpecError
 
 DURATION = bounded_float(0.0, 1e5, "s")
 RATE = bounded_float(0.0, MAX_RATE, "Hz")

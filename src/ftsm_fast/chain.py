@@ -20,16 +20,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ftsm_fast.spec import GLOBAL_FIELDS
+from ftsm_fast.parameters import BODY_FIELDS, BODY_KINDS, GLOBAL_FIELDS
 from ftsm_fast.validation import MAX_MAGNITUDE, SpecError, field_number
 
-#: Per-joint inertial fields, in the order of the flattened parameter vector.
-BODY_FIELDS = ("m", "cx", "cy", "cz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz", "ia")
-#: The admissible values of each field (:data:`ftsm_fast.validation.PARAM_KINDS`). A mass may be
-#: 0 (a URDF link without <inertial>); a singular B is then the step's fault 2, not a crash.
-BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
-              "ixx": "nonnegative", "ixy": "real", "ixz": "real", "iyy": "nonnegative",
-              "iyz": "real", "izz": "nonnegative", "ia": "nonnegative"}
 #: Joint kinds of a chain (a URDF "continuous" joint is revolute without limits).
 JOINT_KINDS = ("revolute", "prismatic")
 

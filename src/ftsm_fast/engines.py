@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftsm_fast.loader import INERTIA_ENTRIES
-from ftsm_fast.spec import LINK_FIELDS, SpecError
+from ftsm_fast.parameters import INERTIA_ENTRIES, LINK_FIELDS
+from ftsm_fast.validation import SpecError
 
 
 def _links(m: int, names: tuple[str, ...], values) -> list[dict[str, float]]:
@@ -149,7 +149,7 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
     ``locked`` maps 0-based joints to a fixed position: the joint is removed and its body fixed
     there (a locked brake; MuJoCo computes the reaction itself).
     """
-    from ftsm_fast.chain import BODY_FIELDS
+    from ftsm_fast.parameters import BODY_FIELDS
 
     joints, m = manifest["joints"], int(manifest["m"])
     p = dict(zip(manifest["param_names"], (float(v) for v in values), strict=True))

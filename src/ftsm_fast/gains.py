@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import numbers
 from fractions import Fraction
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ftsm_fast.loader import Model
 from ftsm_fast.validation import number, shown
+
+if TYPE_CHECKING:  # (annotations only: the loader's py_call imports this module)
+    from ftsm_fast.loader import Model
 
 
 class GainError(ValueError):

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ftsm_fast.manifest import read_verified
+
 SOURCE = Path(__file__).resolve().parent / "pycall.c"
 
 
@@ -46,8 +48,6 @@ def _cache_folder(model_folder: Path) -> Path:
 
 def _compile(model, kernel: str):
     """The compiled extension module of ``kernel`` (cached; rebuilt when any input changes)."""
-    from ftsm_fast.loader import read_verified
-
     name, folder = model.name, model.folder
     c_name, h_name = f"c/{name}.c", f"c/{name}.h"
     c_src, h_src = read_verified(folder, model.manifest, c_name), \

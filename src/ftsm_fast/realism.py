@@ -16,7 +16,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from ftsm_fast.closed_loop import Realism
-from ftsm_fast.loader import INERTIA_ENTRIES, Model
+from ftsm_fast.loader import Model
+from ftsm_fast.parameters import INERTIA_ENTRIES
 from ftsm_fast.validation import integer, number
 
 #: q̇ as the controller gets it: measured, or the backward difference of the measured q.

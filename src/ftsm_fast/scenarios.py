@@ -96,15 +96,18 @@ class Scenario:
         return np.array(self.ref, dtype=float).T
 
     def reference(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q_d, q̇_d, q̈_d) at time t (float: shapes (R,)) or times t (shape (N,): (N, R)),
-        computed by the closed loop's own :func:`ftsm_fast.closed_loop.reference`."""
-        from ftsm_fast.closed_loop import reference
-
+        """(q_d, q̇_d, q̈_d) at time t (float: shapes (R,)) or times t (shape (N,): (N, R)):
+        the closed loop's :func:`ftsm_fast.closed_loop.reference_at`, operation for operation
+        (libm's sin and cos, no fused multiply-add: the same bits, a test checks it), so this
+        description module needs nothing of the runtime."""
         times = np.atleast_1d(np.asarray(t, dtype=float))
         out = np.zeros((3, times.size, len(self.ref)))
-        table = self.ref_table
-        for k, tk in enumerate(times):
-            reference(tk, table, out[0, k], out[1, k], out[2, k])
+        for k, tk in enumerate(times.tolist()):
+            for i, (amp, omega, phase, offset) in enumerate(self.ref):
+                arg = omega * tk + phase
+                sin = math.sin(arg)
+                out[:, k, i] = (amp * sin + offset, amp * omega * math.cos(arg),
+                                -amp * omega * omega * sin)
         return tuple(o if np.ndim(t) else o[0] for o in out)
 
 

@@ -9,18 +9,12 @@ from __future__ import annotations
 import keyword
 import re
 from dataclasses import dataclass
-from pathlib import Path
 
-from ftsm_fast.validation import SpecError, check_table, field_number, read_toml
+from ftsm_fast.parameters import GLOBAL_FIELDS, LINK_FIELDS
+from ftsm_fast.validation import SpecError, check_table, field_number
 
-ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
-
-#: Per-link fields, in the order of the flattened parameter vector (:class:`LinkSpec`).
-LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
 #: Optional top-level lists of 1-based joint numbers.
 JOINT_LISTS = ("passive", "brake")
-#: Global fields, appended after the per-link ones.
-GLOBAL_FIELDS = ("g0", "f_s", "f_d")
 #: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores; README).
 MAX_LINKS = 10
 #: A model name becomes a Python package, C identifiers (<name>_step, <NAME>_MODEL_H) and CasADi
@@ -184,75 +178,6 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
     if not spec.active:
         raise SpecError(f"{source}: field 'passive': every joint is passive; one must be active")
     return spec
-
-
-def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides: dict | None,
-                    source: str = "params", kinds: tuple[str, ...] | None = None,
-                    defaults_source: str | None = None) -> tuple[float, ...]:
-    """Apply ``overrides`` (flattened name → value) to a parameter vector, validating each.
-
-    ``kinds`` (one of :data:`ftsm_fast.validation.PARAM_KINDS` per name) says which values are
-    admissible; without it, the planar rule: per-link fields finite and > 0, ``g0``, ``f_s``,
-    ``f_d`` finite and >= 0; every magnitude at most
-    :data:`~ftsm_fast.validation.MAX_MAGNITUDE`. An unknown name lists the known ones. With
-    ``defaults_source`` (what ``values`` were read from: a manifest) the values that are not
-    overridden are validated too, and errors about them name that source.
-    """
-    kind = dict(zip(names, kinds, strict=True)) if kinds is not None else {
-        n: "nonnegative" if n in GLOBAL_FIELDS else "positive" for n in names}
-    out = dict(zip(names, values, strict=True))
-    if overrides is not None and not isinstance(overrides, dict):
-        raise SpecError(f"{source}: must be a dict of parameter name → value, got"
-                        f" {type(overrides).__name__}")
-    for key, value in (overrides or {}).items():
-        if key not in out:
-            raise SpecError(f"{source}: unknown parameter '{key}' (known: {', '.join(names)})")
-        out[key] = field_number(source, key, value, kind=kind[key])
-    if defaults_source is not None:
-        for key in out.keys() - set(overrides or {}):
-            out[key] = field_number(defaults_source, key, out[key], kind=kind[key])
-    return tuple(out[n] for n in names)
-
-
-def embedded_models() -> list[str]:
-    """Names of the embedded descriptions (``robots/*.toml``), sorted."""
-    return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
-
-
-def load_spec(model: str | Path = "arm3", *, name: str | None = None,
-              tip: str | None = None):
-    """Load a robot description: an embedded name (``"arm3"``), a planar-arm or robot TOML, or a
-    URDF (``name`` and ``tip`` apply to a URDF only; a robot TOML states them itself).
-
-    Returns an :class:`ArmSpec` (planar TOML) or a :class:`~ftsm_fast.chain.ChainSpec`.
-    """
-    if not isinstance(model, str | Path) or not str(model).strip():
-        raise SpecError(f"model must be an embedded model's name, a .toml or a .urdf path,"
-                        f" got {model!r}")
-    path = Path(model)
-    if path.suffix == ".urdf":
-        from ftsm_fast.urdf import load_urdf
-
-        return load_urdf(path, name=name, tip=tip)
-    if name is not None or tip is not None:
-        raise SpecError(f"{model}: name and tip are options of a URDF; a TOML states them"
-                        " itself (fields 'name' and 'tip')")
-    if path.suffix != ".toml":
-        path = ROBOTS_DIR / f"{model}.toml"
-        if not path.is_file():
-            known = embedded_models()
-            raise SpecError(f"unknown model '{model}' (embedded: {', '.join(known)};"
-                            " or a .toml or .urdf path)")
-    data = read_toml(path, "a robot description")
-    if "urdf" in data:
-        from ftsm_fast.urdf import chain_from_toml
-
-        return chain_from_toml(data, path)
-    if "dh" in data:
-        from ftsm_fast.dh import chain_from_dh
-
-        return chain_from_dh(data, path)
-    return spec_from_dict(data, str(path))
 
 
 def uniform_spec(m: int, passive: tuple[int, ...] = (), name: str | None = None) -> ArmSpec:
