@@ -29,12 +29,13 @@ def campaign_section(runs: int, progress=print, cores: int | None = None,
     loop on the same plants; then :func:`finish_memory` of ``memory_runs``."""
     from distributed import Client, LocalCluster
 
-    from ftsm_fast.campaign import _simulate, campaign_from_dict, run_campaign
+    from ftsm_fast.campaign import campaign_from_dict, run_campaign
+    from ftsm_fast.campaign.batch import simulate_batch_of
 
     c = campaign_from_dict(dict(SPEC, runs=runs), "benchmarks/campaign.py")
-    _simulate(c, 0, "step", range(2))  # compile
+    simulate_batch_of(c, 0, "step", range(2))  # compile
     t0 = time.perf_counter()
-    _simulate(c, 0, "step", range(runs))
+    simulate_batch_of(c, 0, "step", range(runs))
     plain = (time.perf_counter() - t0) / runs
     cores = cores or os.cpu_count() or 1
     out = {"spec": dict(SPEC, runs=runs), "cores": cores, "plain_loop_s_per_run": plain}
@@ -79,14 +80,8 @@ def finish_memory(small: int, large: int, batch: int = 1000) -> dict:
     batch files of ``batch`` runs as the campaign writes them: its columns, their types, each
     run's own noise seed and the campaign's hash, random metrics. Streaming keeps the ratio
     near 1; a table held whole grows with the runs."""
-    from ftsm_fast.campaign import (
-        _batch_name,
-        _batch_table,
-        _write_table,
-        campaign_from_dict,
-        campaign_sha256,
-        run_batch,
-    )
+    from ftsm_fast.campaign import campaign_from_dict, campaign_sha256, run_batch
+    from ftsm_fast.campaign.folder import batch_name, batch_table, write_table
 
     out = {"batch_runs": batch}
     template = None
@@ -98,10 +93,10 @@ def finish_memory(small: int, large: int, batch: int = 1000) -> dict:
             folder = Path(tmp)
             (folder / "batches").mkdir()
             for start in range(0, runs, batch):
-                _write_table(_batch_table(_synthetic_rows(c, template, start,
+                write_table(batch_table(_synthetic_rows(c, template, start,
                                                           min(start + batch, runs), rng),
                                           campaign_sha256(c)),
-                             folder / "batches" / _batch_name(0, 0, start,
+                             folder / "batches" / batch_name(0, 0, start,
                                                               min(start + batch, runs)))
             (folder / "spec.json").write_text(json.dumps(c.to_dict()))
             t0 = time.perf_counter()

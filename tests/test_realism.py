@@ -215,3 +215,22 @@ def test_bad_spreads_are_refused_by_name(spreads, dist, words):
         spread_table(load_model("arm3"), spreads, dist)
     for w in words:
         assert w in str(err.value)
+
+
+def test_every_reader_of_realism_options_reads_the_one_table():
+    """The realism options were written four times (realism()'s keywords, the failure options,
+    a campaign's [realism] fields, the command line's flags); each now reads one table."""
+    import inspect
+
+    from ftsm_fast.__main__ import REALISM_FLAGS, build_parser
+    from ftsm_fast.campaign.spec import REALISM_FIELDS
+    from ftsm_fast.realism import FAILURE_OPTIONS, REALISM_OPTIONS, SENSOR_OPTIONS, realism
+
+    keywords = [k for k, p in inspect.signature(realism).parameters.items()
+                if p.kind is p.KEYWORD_ONLY]
+    assert tuple(keywords) == SENSOR_OPTIONS
+    assert REALISM_OPTIONS == SENSOR_OPTIONS + FAILURE_OPTIONS == REALISM_FLAGS
+    assert REALISM_FIELDS == tuple(k for k in REALISM_OPTIONS if k != "seed")
+    simulate = build_parser().subcommands["simulate"]
+    flags = {a.dest for a in simulate._actions}
+    assert set(REALISM_OPTIONS) <= flags

@@ -19,6 +19,7 @@ from ftsm_fast.cli import (
     run,
 )
 from ftsm_fast.gains import GainError
+from ftsm_fast.realism import REALISM_OPTIONS
 from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
 from ftsm_fast.sim import SimulationError
 from ftsm_fast.validation import SpecError
@@ -96,8 +97,8 @@ def _realism_arguments(p) -> None:
                                       " from the fully actuated law, s (default 0)")
 
 
-REALISM_FLAGS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", "delay",
-                 "velocity", "seed", "failure_joint", "failure_time", "detection_delay")
+#: The realism flags: every realism option (:data:`ftsm_fast.realism.REALISM_OPTIONS`).
+REALISM_FLAGS = REALISM_OPTIONS
 
 
 def _realism_options(args) -> dict:

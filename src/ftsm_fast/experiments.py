@@ -11,7 +11,7 @@ import numpy as np
 
 from ftsm_fast.gains import GainError, gain_vector, named_gains
 from ftsm_fast.loader import Model, as_model
-from ftsm_fast.realism import RealismError
+from ftsm_fast.realism import FAILURE_OPTIONS, RealismError
 from ftsm_fast.realism import realism as make_realism
 from ftsm_fast.scenarios import (
     SCENARIOS,
@@ -61,8 +61,6 @@ def scenario_for(model: Model, name: str, track_options: dict | None = None) -> 
     return sc
 
 
-#: The realism options that describe an actuator failure mid-run (:func:`failure_plan`).
-FAILURE_OPTIONS = ("failure_joint", "failure_time", "detection_delay")
 
 
 def failure_plan(model: Model, sc: Scenario, options: dict, duration: float,

@@ -30,6 +30,13 @@ MAX_DELAY = 1000
 NORMAL_CUTOFF = 3.0
 #: Group names of :func:`draw_parameters`' spreads: every mass parameter of the model.
 MASS_GROUP = "masses"
+#: The realism options, one table for every reader (:func:`realism`'s keywords, the failure
+#: plan of :func:`ftsm_fast.experiments.failure_plan`, a campaign's [realism] table, the command
+#: line's flags): the sensors' and actuators', then an actuator failure mid-run's.
+SENSOR_OPTIONS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", "delay",
+                  "velocity", "seed")
+FAILURE_OPTIONS = ("failure_joint", "failure_time", "detection_delay")
+REALISM_OPTIONS = SENSOR_OPTIONS + FAILURE_OPTIONS
 
 
 class RealismError(ValueError):
