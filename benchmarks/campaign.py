@@ -119,7 +119,7 @@ def _synthetic_rows(c, template: dict, start: int, stop: int, rng) -> dict:
     cols["run"] = np.arange(start, stop, dtype=cols["run"].dtype)
     cols["noise_seed"] = np.array([noise_seed(c.seed, r) for r in range(start, stop)],
                                   dtype=cols["noise_seed"].dtype)
-    for k in ("rms_error", "max_abs_u", "t_reach", "u_total_variation", "wall_s"):
+    for k in ("rms_error", "max_abs_u", "t_settle", "u_total_variation", "wall_s"):
         cols[k] = rng.lognormal(size=n)
     cols["success"] = cols["rms_error"] < 1.0
     return cols

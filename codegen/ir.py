@@ -58,7 +58,7 @@ class Kernel:
     scalar_inputs: tuple[str, ...] = ()
 
 
-class Chain:
+class Intermediates:
     """Named intermediate definitions with deterministic names."""
 
     def __init__(self, prefix: str) -> None:
@@ -87,7 +87,7 @@ class Chain:
         return sp.Matrix([self.let(f"{name}{i}", x) for i, x in enumerate(entries)])
 
 
-def ldl(chain: Chain, A: sp.Matrix, tag: str) -> tuple[list[list[sp.Expr]], list[sp.Expr]]:
+def ldl(chain: Intermediates, A: sp.Matrix, tag: str) -> tuple[list[list[sp.Expr]], list[sp.Expr]]:
     """LDLᵀ of symmetric positive definite A (no square roots): L unit lower, D diagonal."""
     n = A.rows
     L = [[sp.Integer(0)] * n for _ in range(n)]
@@ -102,7 +102,7 @@ def ldl(chain: Chain, A: sp.Matrix, tag: str) -> tuple[list[list[sp.Expr]], list
     return L, D
 
 
-def ldl_solve(chain: Chain, L, D, rhs: sp.Matrix, tag: str) -> sp.Matrix:
+def ldl_solve(chain: Intermediates, L, D, rhs: sp.Matrix, tag: str) -> sp.Matrix:
     """Solve L D Lᵀ x = rhs by forward and back substitution."""
     n = len(D)
     y = [sp.Integer(0)] * n
@@ -116,7 +116,7 @@ def ldl_solve(chain: Chain, L, D, rhs: sp.Matrix, tag: str) -> sp.Matrix:
     return sp.Matrix(x)
 
 
-def ldl_inverse(chain: Chain, L, D, tag: str) -> sp.Matrix:
+def ldl_inverse(chain: Intermediates, L, D, tag: str) -> sp.Matrix:
     """A⁻¹ column by column from the factorisation (symmetric: only the lower half is formed)."""
     n = len(D)
     cols = [ldl_solve(chain, L, D, sp.eye(n)[:, j], f"{tag}{j}") for j in range(n)]

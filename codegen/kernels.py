@@ -11,7 +11,7 @@ import sympy as sp
 
 from codegen import laws
 from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for
-from codegen.ir import Chain, Check, Guard, Kernel, flat, ldl, ldl_inverse, ldl_solve, vec
+from codegen.ir import Check, Guard, Intermediates, Kernel, flat, ldl, ldl_inverse, ldl_solve, vec
 from codegen.lumping import lump
 from codegen.model import Dynamics
 
@@ -64,7 +64,7 @@ class KernelBuilder:
                                 self.q + self.qd + self.params, strict=True))
 
     # -- shared pieces --------------------------------------------------------------------------
-    def _in_args(self, chain: Chain, *matrices: sp.Matrix, sub: dict | None = None):
+    def _in_args(self, chain: Intermediates, *matrices: sp.Matrix, sub: dict | None = None):
         """``matrices`` of the model in kernel arguments: the model's own intermediates they
         need (:attr:`Dynamics.defs`) go into ``chain`` first, under ``sub`` (default: the model's
         symbols → the kernel's argument entries)."""
@@ -79,7 +79,7 @@ class KernelBuilder:
             sub[sym] = chain.define(sym, expr.xreplace(sub))
         return [M.xreplace(sub) for M in matrices]
 
-    def _dynamics(self, chain: Chain, qd_used: list[sp.Symbol] | None = None):
+    def _dynamics(self, chain: Intermediates, qd_used: list[sp.Symbol] | None = None):
         """B, n = C q̇ + g (with q̇ := qd_used) as chained definitions, and the LDLᵀ of B."""
         sub = dict(self.to_args)
         if qd_used is not None:
@@ -90,7 +90,7 @@ class KernelBuilder:
         L, D = ldl(chain, B, "B")
         return B, nb, L, D
 
-    def _schur(self, chain: Chain, B: sp.Matrix) -> sp.Matrix:
+    def _schur(self, chain: Intermediates, B: sp.Matrix) -> sp.Matrix:
         """S = M0⁻¹ = B_aa − B_ap B_pp⁻¹ B_pa (the inverse of a principal block of B⁻¹)."""
         a, p = self.active, self.passive
         Baa = B.extract(a, a)
@@ -102,7 +102,7 @@ class KernelBuilder:
                                for j in range(len(a))])
         return chain.matrix("S", Baa - Bpa.T * X)
 
-    def _rcond(self, chain: Chain, S: sp.Matrix, tag: str) -> sp.Expr:
+    def _rcond(self, chain: Intermediates, S: sp.Matrix, tag: str) -> sp.Expr:
         """min LDLᵀ pivot / max diagonal of SPD S: never below 1/cond(S), so a value under
         RCOND_MIN proves cond(S) > 1/RCOND_MIN (no false faults), scale-free and cheap."""
         _, D = ldl(chain, S, tag)
@@ -116,12 +116,12 @@ class KernelBuilder:
         model = self.model
 
         def direct(name: str, doc: str, args, M: sp.Matrix) -> Kernel:
-            c = Chain("_")
+            c = Intermediates("_")
             (M,) = self._in_args(c, M)
             return Kernel(name, doc, args, [("out", flat(M))], c.defs)
 
         out = [direct("mass_matrix", "B(q), eq. 1 (row-major m×m).", qp, model.B)]
-        c = Chain("_")
+        c = Intermediates("_")
         B, _, L, D = self._dynamics(c)
         c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
         out.append(Kernel("mass_matrix_inv", "B(q)⁻¹ via LDLᵀ (row-major m×m).", qp,
@@ -130,18 +130,18 @@ class KernelBuilder:
                           model.C))
         out.append(direct("gravity", "g(q).", qp, model.g))
         out.append(direct("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp, model.bias))
-        c = Chain("_")
+        c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
         out.append(Kernel("f", "f(q, q̇) = −B⁻¹ n (eq. 6).", qqp,
                           [("out", list(-ldl_solve(c, L, D, nb, "F")))], c.defs))
-        c = Chain("_")
+        c = Intermediates("_")
         u = vec("u", self.m)
         _, nb, L, D = self._dynamics(c)
         acc = ldl_solve(c, L, D, sp.Matrix(u) - nb, "F")
         out.append(Kernel("forward_dynamics", "q̈ = B⁻¹ (u − n) for joint torques u (m).",
                           [("q", self.q), ("qd", self.qd), ("u", u), ("params", self.params)],
                           [("out", list(acc))], c.defs))
-        c = Chain("_")
+        c = Intermediates("_")
         B, _, L, D = self._dynamics(c)
         c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
         Binv = ldl_inverse(c, L, D, "I")
@@ -163,20 +163,20 @@ class KernelBuilder:
                ("params", self.params), ("dt", [dt])]
         return ins, dict(zip(ctrl.gain_vector, g, strict=True)), t, dt
 
-    def _errors(self, chain: Chain, q_ref, qd_ref, joints) -> tuple[sp.Matrix, sp.Matrix]:
+    def _errors(self, chain: Intermediates, q_ref, qd_ref, joints) -> tuple[sp.Matrix, sp.Matrix]:
         """e = q − q_d and ė = q̇ − q̇_d of the tracked joints, as named intermediates: the
         measured error is formed first, so s = e − e(0)e^(−φt) rounds the same in every backend."""
         e = [chain.let(f"e{k}", self.q[i] - q_ref[k]) for k, i in enumerate(joints)]
         ed = [chain.let(f"ed{k}", self.qd[i] - qd_ref[k]) for k, i in enumerate(joints)]
         return sp.Matrix(e), sp.Matrix(ed)
 
-    def _paper_model(self, chain: Chain):
+    def _paper_model(self, chain: Intermediates):
         """M0⁻¹ (Schur complement) and f_a = (−B⁻¹ n)_a: the paper's blocks of B⁻¹."""
         B, nb, L, D = self._dynamics(chain)
         f = -ldl_solve(chain, L, D, nb, "F")
         return self._schur(chain, B), sp.Matrix([f[i] for i in self.active])
 
-    def _locked_model(self, chain: Chain):
+    def _locked_model(self, chain: Intermediates):
         """M0⁻¹ = B_aa and f_a = −B_aa⁻¹ n_a(q, [q̇_a, 0]): a physically locked passive joint."""
         a = self.active
         qd_locked = [self.qd[i] if i in a else sp.Integer(0) for i in range(self.m)]
@@ -196,7 +196,7 @@ class KernelBuilder:
         ins, gains, t, dt = self._braked_inputs(ctrl)
         arg = dict(ins)
         n, kind, width = self.n, ctrl.switching, gains.get("width")
-        c = Chain("_")
+        c = Intermediates("_")
         S, f_a = (self._locked_model if ctrl.assumes == "locked" else self._paper_model)(c)
         z, delta_prev = sp.Matrix(arg["state"][:n]), sp.Matrix(arg["state"][n:])
         qd_a = sp.Matrix([self.qd[i] for i in self.active])
@@ -221,7 +221,7 @@ class KernelBuilder:
         return self._step(ctrl, ins, c, gains, dt, u, list(z + dt * (Dhat + f_a + v)) +
                           list(delta), named, rcond)
 
-    def _step(self, ctrl: Controller, ins, chain: Chain, gains, dt, u, state_next,
+    def _step(self, ctrl: Controller, ins, chain: Intermediates, gains, dt, u, state_next,
               named: dict, rcond) -> Kernel:
         """A guarded step kernel: outputs u, state_next, the registry's diagnostics (picked by
         name from ``named``) and the conditioning measure; safe values and value checks."""
@@ -238,7 +238,7 @@ class KernelBuilder:
         n, a = self.n, self.active
         z, u, dt = vec("z", n), vec("u", n), sp.Symbol("dt", real=True)
         g = vec("gains", len(OBSERVER_GAINS))
-        c = Chain("_")
+        c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
         f = -ldl_solve(c, L, D, nb, "F")
         Binv = ldl_inverse(c, L, D, "I")
@@ -263,7 +263,7 @@ class KernelBuilder:
         ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("state", [h1]), ("q_ref", q_ref),
                ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("e0", e0), ("gains", g),
                ("params", self.params), ("dt", [dt])]
-        c = Chain("_")
+        c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
         f = -ldl_solve(c, L, D, nb, "F")
         Binv = ldl_inverse(c, L, D, "I")

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from codegen.ir import Chain
+from codegen.ir import Intermediates
 from codegen.model import Dynamics, state_symbols
 from ftsm_fast.chain import ChainSpec
 from ftsm_fast.parameters import BODY_FIELDS
@@ -33,7 +33,7 @@ def _number(x: float) -> sp.Expr:
     return sp.Integer(int(x)) if x in (0.0, 1.0, -1.0) else sp.Float(x)
 
 
-def _vector(chain: Chain, name: str, v: sp.Matrix) -> sp.Matrix:
+def _vector(chain: Intermediates, name: str, v: sp.Matrix) -> sp.Matrix:
     return sp.Matrix([chain.let(f"{name}{k}", sp.expand(v[k])) for k in range(3)])
 
 
@@ -51,7 +51,7 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
     params = tuple(sp.Symbol(name, **ASSUMPTIONS[kind])
                    for name, kind in zip(spec.param_names, spec.param_kinds, strict=True))
     par = dict(zip(spec.param_names, params, strict=True))
-    ch = Chain("_k")
+    ch = Intermediates("_k")
     R, p, z, rev = [], [], [], []
     for i, joint in enumerate(spec.joints):
         E = sp.Matrix([[_number(x) for x in row] for row in joint.rotation])
@@ -84,7 +84,7 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
                     defs=ch.defs)
 
 
-def _symmetric(ch: Chain, name: str, M: sp.Matrix) -> sp.Matrix:
+def _symmetric(ch: Intermediates, name: str, M: sp.Matrix) -> sp.Matrix:
     """A symmetric 3×3 matrix as six named entries."""
     e = {(r, c): ch.let(f"{name}{r}{c}", sp.expand(M[r, c])) for r in range(3)
          for c in range(r, 3)}
@@ -172,7 +172,7 @@ def needed_defs(defs: list[tuple[sp.Symbol, sp.Expr]], exprs) -> list[tuple[sp.S
     return kept[::-1]
 
 
-def _christoffel(ch: Chain, B: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
+def _christoffel(ch: Intermediates, B: sp.Matrix, q: sp.Matrix, qd: sp.Matrix) -> sp.Matrix:
     """C_ij = Σ_k c_ijk q̇_k with ∂B/∂q_k by forward-mode differentiation of the intermediates."""
     m = B.rows
     b_defs = needed_defs(ch.defs, list(B))  # only what B depends on is differentiated

@@ -39,7 +39,7 @@ def _table(folder):
 
 
 def _same(a, b) -> bool:
-    """Tables equal bit for bit, NaN equal to NaN (a run that never reached has t_reach NaN)."""
+    """Tables equal bit for bit, NaN equal to NaN (a run that never reached has t_settle NaN)."""
     if a.schema != b.schema or a.num_rows != b.num_rows:
         return False
     for name in a.column_names:
@@ -68,7 +68,7 @@ def test_table_has_every_run_once_with_its_columns(reference):
                    t["run"].to_pylist(), strict=True))
     assert len(keys) == t.num_rows
     for col in ("noise_seed", "success", "diverged", "fault", "rms_error", "max_abs_u",
-                "t_reach", "u_total_variation", "param_m_l1", "param_m_l3"):
+                "t_settle", "u_total_variation", "param_m_l1", "param_m_l3"):
         assert col in t.column_names
     # the torque limit holds in every run, and level 0 draws no mass (only the payload)
     assert max(t["max_abs_u"].to_pylist()) <= 2000.0
@@ -170,8 +170,8 @@ def test_replay_from_the_command_line(reference, capsys):
     for key in ("rms_error", "rms_error_q1", "rms_error_q2", "u_total_variation"):
         np.testing.assert_allclose(replayed[key], row[key], rtol=1e-9, err_msg=key)
     assert replayed["max_abs_u"] == row["max_abs_u"]
-    assert (replayed["t_reach"] is None and np.isnan(row["t_reach"])) or \
-        replayed["t_reach"] == pytest.approx(row["t_reach"], abs=1e-12)
+    assert (replayed["t_settle"] is None and np.isnan(row["t_settle"])) or \
+        replayed["t_settle"] == pytest.approx(row["t_settle"], abs=1e-12)
     assert out["settings"]["plant_params"]["m_l1"] == row["param_m_l1"]
     assert main(["simulate", "--replay", str(reference), "baseline_ctc/9/2"]) == 2
     assert "level < 2" in capsys.readouterr().err
@@ -528,10 +528,10 @@ def test_replay_refuses_a_spec_json_edited_into_another_campaign(reference, tmp_
     folder = _copy(reference, tmp_path)
     spec = json.loads((folder / "spec.json").read_text())
     spec["uncertainty"]["distribution"] = "normal"  # valid alone, but not what ran
-    spec["reach_tol"] = 0.123
+    spec["settle_tol"] = 0.123
     (folder / "spec.json").write_text(json.dumps(spec))
     c = replay_settings(folder, "step/0/1")[0]  # a valid spec: the replay is of that spec
-    assert c.reach_tol == 0.123
+    assert c.settle_tol == 0.123
 
 
 HUGE = 10 ** 400  # a TOML integer beyond float64
@@ -541,7 +541,7 @@ HUGE = 10 ** 400  # a TOML integer beyond float64
     (dict(duration=HUGE), "duration (s) = 1000"),
     (dict(rate=HUGE), "rate (Hz) = 1000"),
     (dict(success_rms=HUGE), "field 'success_rms' = 1000"),
-    (dict(reach_tol=HUGE), "field 'reach_tol' = 1000"),
+    (dict(settle_tol=HUGE), "field 'settle_tol' = 1000"),
     (dict(uncertainty={"m_l1": HUGE}), "m_l1 = 1000"),
     (dict(uncertainty={"payload": HUGE}), "payload (kg) = 1000"),
     (dict(realism={"noise_q": HUGE}), "noise_q = 1000"),
@@ -565,7 +565,7 @@ def test_campaign_numbers_beyond_float64_are_refused_by_field(change, words):
     assert "too large for float64" in str(info.value) or "integer" in str(info.value)
 
 
-@pytest.mark.parametrize("field", ["duration", "rate", "success_rms", "reach_tol"])
+@pytest.mark.parametrize("field", ["duration", "rate", "success_rms", "settle_tol"])
 def test_a_campaign_number_given_as_a_string_says_it_must_be_a_number(field):
     with pytest.raises(SpecError, match="must be a number, got '2'"):
         campaign_from_dict(dict(SPEC, **{field: "2"}), "study.toml")

@@ -103,6 +103,7 @@ class Failure(NamedTuple):
     brake: bool
     plant: Plant          # the arm before the failure
     control: Control      # the fully actuated law's gains, state, reference (every joint)
+    n_diag: int           # the length of the fully actuated law's diagnostics (its manifest's)
 
 
 class Recording(NamedTuple):
@@ -178,11 +179,11 @@ def load_at(amp, omega, offset, t):
 
 
 #: Layout of a run's metrics vector (``run(..., met)``): stop reason, samples done, last fault
-#: code, the reaching time (the time from which max_i |e_i| stays below ``reach_tol`` to the end;
+#: code, the settling time (the time from which max_i |e_i| stays below ``settle_tol`` to the end;
 #: NaN when it is still above at the last sample), then per tracked joint the RMS tracking error
 #: over the second half of the run (t ≥ t_end / 2, as :func:`ftsm_fast.metrics.measure`), per
 #: active joint max |u| and the total variation Σ|u_k − u_(k−1)| of the actuators' torque.
-MET_REASON, MET_SAMPLES, MET_FAULT, MET_T_REACH, MET_FIXED = 0, 1, 2, 3, 4
+MET_REASON, MET_SAMPLES, MET_FAULT, MET_T_SETTLE, MET_FIXED = 0, 1, 2, 3, 4
 
 
 def metrics_size(n_ref: int, n: int) -> int:
@@ -191,7 +192,7 @@ def metrics_size(n_ref: int, n: int) -> int:
 
 
 @njit(cache=True)
-def measure(real, k, q, qd, dt, ybuf):
+def sense(real, k, q, qd, dt, ybuf):
     """Write the measurement of sample k into row k % (delay + 1) of ybuf ((delay + 1, 2m)) and
     return the row the controller reads now: sample max(k − delay, 0) (:class:`Realism`)."""
     m = q.shape[0]
@@ -216,7 +217,7 @@ def measure(real, k, q, qd, dt, ybuf):
 
 
 @njit(cache=True)
-def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met, reach_tol):
+def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met, settle_tol):
     """Sample k of ``nsteps``: measure (``real``: noise, quantisation, delay), run the
     controller, saturate and lag its torque, hold it over [t_k, t_k + dt) while RK4 substeps
     integrate the plant with its own parameters; samples k with k % rec.every == 0 are recorded
@@ -294,7 +295,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     qr_f, qdr_f, qddr_f, e0_f = np.zeros(nfull), np.zeros(nfull), np.zeros(nfull), \
         np.zeros(nfull)
     u_full = np.zeros(nfull)
-    diag_full = np.zeros(6 * nfull + 1)
+    diag_full = np.zeros(fail.n_diag)
     u_ctrl = np.zeros(n)
     cmd = np.zeros(m)        # commanded torque per joint
     u_joint = np.zeros(m)    # actuators' torque per joint (after limit and lag)
@@ -324,7 +325,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                 yq[i] = q[i]
                 yqd[i] = qd[i]
         else:
-            r_y = measure(real, k, q, qd, dt, ybuf)
+            r_y = sense(real, k, q, qd, dt, ybuf)
             for i in range(m):
                 yq[i] = ybuf[r_y, i]
                 yqd[i] = ybuf[r_y, m + i]
@@ -372,7 +373,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                 met[MET_FIXED + i] += e * e
         if 2 * k >= nsteps - 1:
             n_late += 1
-        if not e_max < reach_tol:
+        if not e_max < settle_tol:
             k_bad = k
         for a in range(n):
             met[MET_FIXED + nref + a] = max(met[MET_FIXED + nref + a], abs(u[a]))
@@ -471,17 +472,17 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
 @njit(cache=True)
 def _finish(met, n_late, nref, reason, k_bad, nsteps, dt):
     """Mean squares → RMS (NaN when the run stopped before its second half), stop reason, the
-    reaching time from the last sample k_bad whose error was not below the tolerance (NaN when
+    settling time from the last sample k_bad whose error was not below the tolerance (NaN when
     that is the run's last sample or the run stopped early)."""
     met[MET_REASON] = reason
-    met[MET_T_REACH] = (k_bad + 1) * dt if reason == DONE and k_bad < nsteps - 1 else np.nan
+    met[MET_T_SETTLE] = (k_bad + 1) * dt if reason == DONE and k_bad < nsteps - 1 else np.nan
     for i in range(nref):
         met[MET_FIXED + i] = np.sqrt(met[MET_FIXED + i] / n_late) if n_late else np.nan
 
 
 @njit(cache=True, nogil=True)
 def run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt, substeps,
-             nsteps, n_diag, mets, reach_tol, start, stop):
+             nsteps, n_diag, mets, settle_tol, start, stop):
     """Runs r = start…stop−1 of :func:`run`, run r from state ``x0s[r]`` with the plant's
     parameters ``plant_params[r]`` (before and after a failure) and the noise seed
     ``seeds[r]``; nothing is recorded but each run's metrics ``mets[r]``. Without the GIL, so
@@ -503,8 +504,9 @@ def run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt
         noise = Realism(real.u_limit, real.lag, real.noise, real.quantum, real.delay,
                         real.velocity, seeds[r])
         run(step, dyn, mine, control, noise,
-            Failure(fail.k_fail, fail.k_switch, fail.brake, before, fail.control), x0s[r], dt,
-            substeps, rec, nsteps, mets[r], reach_tol)
+            Failure(fail.k_fail, fail.k_switch, fail.brake, before, fail.control, fail.n_diag),
+            x0s[r], dt,
+            substeps, rec, nsteps, mets[r], settle_tol)
 
 
 def plant_code(kind: str) -> int:
@@ -522,17 +524,18 @@ def kernels_for(model, controller: str, before: str | None = None):
     twin = model.lumped_twin
     return ((getattr(k, twin(controller)), getattr(k, twin(before or controller))),
             ((getattr(k, twin("mass_matrix")),), (getattr(k, twin("bias")),),
-             (getattr(k, twin("forward_dynamics")),), (k.lumped,), model.lumped.shape[0]))
+             (getattr(k, twin("forward_dynamics")),), (k.lumped,),
+             model.manifest["lumped"]["size"]))
 
 
 def no_failure(plant: Plant, control: Control) -> Failure:
-    """The :class:`Failure` of a run without one."""
-    return Failure(0, 0, False, plant, control)
+    """The :class:`Failure` of a run without one (its law is never called)."""
+    return Failure(0, 0, False, plant, control, 1)
 
 
 def run_loop(model, controller: str, plant: Plant, control: Control, real: Realism,
              fail: Failure, x0: np.ndarray, dt: float, substeps: int, rec: Recording,
-             nsteps: int, met: np.ndarray, reach_tol: float,
+             nsteps: int, met: np.ndarray, settle_tol: float,
              before: str | None = None) -> tuple[int, int]:
     """:func:`run` with the kernels of ``model`` (first-class functions are experimental in
     Numba, stable in the version range we pin; the warning is silenced here only)."""
@@ -540,12 +543,12 @@ def run_loop(model, controller: str, plant: Plant, control: Control, real: Reali
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         return run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met,
-                   reach_tol)
+                   settle_tol)
 
 
 def run_batch_loop(model, controller: str, plant: Plant, control: Control, real: Realism,
                    fail: Failure, x0s: np.ndarray, plant_params: np.ndarray, seeds: np.ndarray,
-                   dt: float, substeps: int, nsteps: int, mets: np.ndarray, reach_tol: float,
+                   dt: float, substeps: int, nsteps: int, mets: np.ndarray, settle_tol: float,
                    threads: int, before: str | None = None) -> None:
     """:func:`run_many` with the kernels of ``model``, the runs split into ``threads``
     contiguous chunks run by as many threads (each chunk one compiled call)."""
@@ -558,7 +561,7 @@ def run_batch_loop(model, controller: str, plant: Plant, control: Control, real:
 
     def chunk(start: int, stop: int) -> None:
         run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt,
-                 substeps, nsteps, n_diag, mets, reach_tol, start, stop)
+                 substeps, nsteps, n_diag, mets, settle_tol, start, stop)
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)

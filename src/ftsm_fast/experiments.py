@@ -24,7 +24,7 @@ from ftsm_fast.scenarios import (
     track,
     unknown_scenario,
 )
-from ftsm_fast.sim import REACH_TOL, FailurePlan, Trajectory, simulate_loop, simulate_runs
+from ftsm_fast.sim import SETTLE_TOL, FailurePlan, Trajectory, simulate_loop, simulate_runs
 from ftsm_fast.validation import number
 
 
@@ -268,7 +268,7 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                    substeps: int | None = None, duration: float | None = None,
                    threads: int | None = None, track_options: dict | None = None,
                    realism: dict | None = None, seeds=None, gains: dict | None = None,
-                   reach_tol: float | None = None):
+                   settle_tol: float | None = None):
     """Many runs of scenario ``name`` in one compiled call, parallel over cores: per-run
     metrics (:class:`ftsm_fast.sim.BatchResult`), no trajectories.
 
@@ -291,8 +291,8 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
         Noise seed of each run (default 0…R−1).
     gains : dict, optional
         Gain overrides by name (validated against the controller's ranges).
-    reach_tol : float, optional
-        Tolerance of the reaching time, rad (default :data:`ftsm_fast.sim.REACH_TOL`).
+    settle_tol : float, optional
+        Tolerance of the settling time, rad (default :data:`ftsm_fast.sim.SETTLE_TOL`).
     """
     ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
         name, model, controller, switching, plant, rate, substeps, duration, track_options,
@@ -321,5 +321,5 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                          c0=c0 if plan is None else post_failure_state(sc, c0, ctrl_model.n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gain_values,
                          plant_params=plant_params, threads=threads, realism=real,
-                         seeds=seeds, reach_tol=REACH_TOL if reach_tol is None else reach_tol,
+                         seeds=seeds, settle_tol=SETTLE_TOL if settle_tol is None else settle_tol,
                          failure=plan, **settings)

@@ -20,7 +20,7 @@ from ftsm_fast.closed_loop import (
     MET_FIXED,
     MET_REASON,
     MET_SAMPLES,
-    MET_T_REACH,
+    MET_T_SETTLE,
     Control,
     Failure,
     Plant,
@@ -101,8 +101,9 @@ class FailurePlan:
             """The first control sample at or after s (not sample 0: t_f > 0)."""
             return max(1, math.ceil(s / dt - 1e-9))
 
+        n_diag, = (a["size"] for a in model.arguments("step_full") if a["name"] == "diag")
         return Failure(first(self.time), first(self.time + self.detection_delay),
-                       bool(self.brake), before, control)
+                       bool(self.brake), before, control, n_diag)
 
 
 def _failure(model: Model, plan: FailurePlan | None, plant: Plant, control: Control,
@@ -130,8 +131,9 @@ def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref)
     return plant_setup, control
 
 
-#: Default reaching tolerance of the metrics (rad): max_i |e_i| below it from t_reach on.
-REACH_TOL = 1e-3
+#: Default settling tolerance of the batch metrics (rad): max_i |e_i| below it from t_settle on
+#: (the settling time; :func:`ftsm_fast.metrics.measure`'s t_reach is when σ and δ settle).
+SETTLE_TOL = 1e-3
 
 
 def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
@@ -190,7 +192,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     real = ideal(model.m) if realism is None else realism
     fail, before = _failure(model, failure, plant_setup, control, dt)
     count, reason = run_loop(model, controller, plant_setup, control, real, fail, x0, dt,
-                             int(substeps), rec, nsteps, met, REACH_TOL, before)
+                             int(substeps), rec, nsteps, met, SETTLE_TOL, before)
     if reason == DIVERGED:
         q, qd = rec.x_end[:m], rec.x_end[m:]
         bad = [f"{name}{i + 1}" for name, v in (("q", q), ("qd", qd)) for i in range(m)
@@ -214,7 +216,7 @@ class BatchResult:
     """Per-run metrics of :func:`simulate_runs` (R runs; no trajectories are kept).
 
     ``reason`` is 1 (ran to the end), 2 (diverged) or 3 (controller fault); ``samples`` the
-    samples done, ``fault`` the last fault code; ``t_reach`` (R,) the time from which the
+    samples done, ``fault`` the last fault code; ``t_settle`` (R,) the time from which the
     largest tracking error stays below the reaching tolerance (NaN: not reached);
     ``rms_error`` (R, R_ref) the RMS tracking error over the second half (NaN if the run
     stopped before), ``max_abs_u`` and ``u_total_variation`` (R, n) of the actuators' torque
@@ -224,7 +226,7 @@ class BatchResult:
     reason: np.ndarray
     samples: np.ndarray
     fault: np.ndarray
-    t_reach: np.ndarray
+    t_settle: np.ndarray
     rms_error: np.ndarray
     max_abs_u: np.ndarray
     u_total_variation: np.ndarray
@@ -254,7 +256,7 @@ def integer_seeds(seeds, runs: int) -> np.ndarray:
 def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
                   threads: int | None = None, realism: Realism | None = None,
-                  seeds=None, reach_tol: float = REACH_TOL,
+                  seeds=None, settle_tol: float = SETTLE_TOL,
                   failure: FailurePlan | None = None) -> BatchResult:
     """R closed-loop runs in one compiled call, parallel over cores; metrics only.
 
@@ -264,7 +266,7 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     ``threads`` threads run contiguous chunks of the runs (default: one per core). A run that
     diverges or faults is a row with its ``reason``, never an exception. ``realism`` applies to
     every run, run r drawing its noise from ``seeds[r]`` (int, shape (R,); default 0…R−1);
-    ``reach_tol`` (rad) defines ``t_reach``; ``failure`` as :func:`simulate_loop`.
+    ``settle_tol`` (rad) defines ``t_settle``; ``failure`` as :func:`simulate_loop`.
     """
     if controller not in model.controllers:
         raise ValueError(f"unknown controller {controller!r} (known: "
@@ -282,8 +284,8 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 1024:
         raise ValueError(f"threads = {threads!r} must be an integer in 1..1024")
     seeds = np.arange(runs, dtype=np.int64) if seeds is None else integer_seeds(seeds, runs)
-    if not (isinstance(reach_tol, int | float) and math.isfinite(reach_tol) and reach_tol > 0):
-        raise ValueError(f"reach_tol = {reach_tol!r} must be a finite number > 0")
+    if not (isinstance(settle_tol, int | float) and math.isfinite(settle_tol) and settle_tol > 0):
+        raise ValueError(f"settle_tol = {settle_tol!r} must be a finite number > 0")
     dt = 1.0 / rate
     nsteps = sample_count(duration, rate)
     plant_setup, control = _setup(model, plant, model.params, tau, gains, c0, ref_idx, ref)
@@ -293,12 +295,12 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     real = ideal(model.m) if realism is None else realism
     fail, before = _failure(model, failure, plant_setup, control, dt)
     run_batch_loop(model, controller, plant_setup, control, real, fail, x0s, plant_params,
-                   seeds, dt, int(substeps), nsteps, mets, float(reach_tol), threads, before)
+                   seeds, dt, int(substeps), nsteps, mets, float(settle_tol), threads, before)
     base = MET_FIXED
     return BatchResult(reason=mets[:, MET_REASON].astype(np.int64),
                        samples=mets[:, MET_SAMPLES].astype(np.int64),
                        fault=mets[:, MET_FAULT].astype(np.int64),
-                       t_reach=mets[:, MET_T_REACH].copy(),
+                       t_settle=mets[:, MET_T_SETTLE].copy(),
                        rms_error=mets[:, base:base + n_ref],
                        max_abs_u=mets[:, base + n_ref:base + n_ref + n],
                        u_total_variation=mets[:, base + n_ref + n:])

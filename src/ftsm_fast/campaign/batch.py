@@ -59,7 +59,7 @@ def simulate_batch_of(c: Campaign, level: int, controller: str, runs: range):
         plant=c.plant, rate=c.rate, substeps=c.substeps,
         duration=c.duration, threads=1,
         track_options=c.track or None, realism=real, seeds=seeds,
-        gains=c.gains.get(controller), reach_tol=c.reach_tol)
+        gains=c.gains.get(controller), settle_tol=c.settle_tol)
     return params, seeds, result
 
 
@@ -96,7 +96,7 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
     for j, joint in enumerate(ref):
         cols[f"rms_error_q{joint + 1}"] = res.rms_error[:, j]
     cols["max_abs_u"] = res.max_abs_u.max(axis=1)
-    cols["t_reach"] = res.t_reach
+    cols["t_settle"] = res.t_settle
     cols["u_total_variation"] = res.u_total_variation.sum(axis=1)
     cols["wall_s"] = np.full(count, wall)
     for p, name in enumerate(model.param_names):
@@ -113,5 +113,5 @@ def batch_columns(c: Campaign) -> list[str]:
     ref = range(model.m) if sc.free else model.active
     return ["controller", "level_index", "level", "run", "noise_seed", "success", "diverged",
             "fault", "reason", "samples", "rms_error",
-            *(f"rms_error_q{j + 1}" for j in ref), "max_abs_u", "t_reach",
+            *(f"rms_error_q{j + 1}" for j in ref), "max_abs_u", "t_settle",
             "u_total_variation", "wall_s", *(f"param_{p}" for p in model.param_names)]

@@ -28,13 +28,13 @@ def trajectory_row(c: Campaign, run) -> dict:
     late = 2 * k >= len(k) - 1  # the second half: t_k >= t_end / 2
     rms_joint = np.sqrt(np.mean(e[late] ** 2, axis=0))
     rms = float(np.sqrt(np.mean(rms_joint ** 2)))
-    bad = np.nonzero(~(np.abs(e).max(axis=1) < c.reach_tol))[0]
-    t_reach = 0.0 if bad.size == 0 else (math.nan if bad[-1] == len(k) - 1
+    bad = np.nonzero(~(np.abs(e).max(axis=1) < c.settle_tol))[0]
+    t_settle = 0.0 if bad.size == 0 else (math.nan if bad[-1] == len(k) - 1
                                          else float((bad[-1] + 1) / c.rate))
     row = {"success": rms < c.success_rms, "rms_error": rms}
     row.update({f"rms_error_q{j + 1}": float(v) for j, v in zip(run.ref_idx, rms_joint,
                                                                 strict=True)})
-    row.update(max_abs_u=float(np.abs(tr.u).max()), t_reach=finite_or_none(t_reach),
+    row.update(max_abs_u=float(np.abs(tr.u).max()), t_settle=finite_or_none(t_settle),
                u_total_variation=float(np.abs(np.diff(tr.u, axis=0)).sum()))
     return row
 

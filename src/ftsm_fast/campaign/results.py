@@ -39,9 +39,9 @@ def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
 
 #: The columns the summary reads (per controller and level).
 SUMMARY_COLUMNS = ("run", "noise_seed", "success", "diverged", "reason", "fault", "rms_error",
-                   "max_abs_u", "t_reach", "u_total_variation")
+                   "max_abs_u", "t_settle", "u_total_variation")
 #: The metrics summarised by percentiles, and the two of them the histograms show.
-METRICS = ("rms_error", "max_abs_u", "t_reach", "u_total_variation")
+METRICS = ("rms_error", "max_abs_u", "t_settle", "u_total_variation")
 HISTOGRAMS = ("rms_error", "max_abs_u")
 
 

@@ -23,7 +23,7 @@ from ftsm_fast.scenarios import SCENARIOS, run_settings, sample_count
 from ftsm_fast.validation import SpecError, check_table, integer, number, read_toml, shown
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
-          "substeps", "success_rms", "reach_tol", "uncertainty", "realism", "sweep", "gains",
+          "substeps", "success_rms", "settle_tol", "uncertainty", "realism", "sweep", "gains",
           "track")
 REALISM_FIELDS = tuple(k for k in REALISM_OPTIONS if k != "seed")  # (each run's own seed)
 #: Realism options a sweep cannot take (not numbers on a scale).
@@ -55,7 +55,7 @@ class Campaign:
     rate: float
     substeps: int
     success_rms: float
-    reach_tol: float
+    settle_tol: float
     uncertainty: dict           # parameter (or "masses") → spread; "distribution", "payload"
     realism: dict               # REALISM_FIELDS given
     sweep_field: str | None     # "uncertainty.<name>" or "realism.<option>"
@@ -149,7 +149,7 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
                             f" a run's metrics (RMS error over its second half) need at least"
                             f" {MIN_SAMPLES}")
     success = _positive(source, "success_rms", d["success_rms"])
-    reach = _positive(source, "reach_tol", d.get("reach_tol", success))
+    reach = _positive(source, "settle_tol", d.get("settle_tol", success))
     unc = d.get("uncertainty", {})
     check_table(f"{source}: table [uncertainty]", unc, tuple(unc) if isinstance(unc, dict)
                 else ())
@@ -198,7 +198,7 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
     campaign = Campaign(
         model=d["model"], scenario=scenario, plant=d["plant"], controllers=tuple(ctrls),
         runs=runs, seed=seed, duration=settings["duration"], rate=settings["rate"],
-        substeps=settings["substeps"], success_rms=success, reach_tol=reach, uncertainty=unc,
+        substeps=settings["substeps"], success_rms=success, settle_tol=reach, uncertainty=unc,
         realism=dict(real), sweep_field=sweep_field, levels=levels,
         gains={c: dict(g) for c, g in gains.items()}, track=dict(track))
     # the model's side: everything a task would meet, checked once here
