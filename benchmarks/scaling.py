@@ -17,7 +17,7 @@ from numba import njit
 from codegen.controllers import BY_NAME
 from codegen.emit import numba_backend
 from codegen.emit.cse import op_counts, optimize
-from codegen.ir import RCOND_MIN
+from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.model import derive
 from ftsm_fast.spec import uniform_spec
@@ -104,7 +104,7 @@ def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None
             "mass_matrix_inv": time_kernel(mod.mass_matrix_inv, (q, params, np.zeros(m * m)),
                                            reps),
             "f": time_kernel(mod.f, (q, np.ones(m), params, np.zeros(m)), reps),
-            "step": time_step(mod.step, step_args(numba_backend.arguments(programs[-1]),
+            "step": time_step(mod.step, step_args(arguments(programs[-1].kernel),
                                                   params), reps, f"m={m}"),
         }
     row = {"m": m, "passive": list(passive), "derive_s": derive_s, "build_s": build_s,

@@ -60,3 +60,14 @@ def built_robots(tmp_path_factory):
     build(EXAMPLE_WRIST, root)
     build(EXAMPLE_PUMA, root)
     return root
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests on the robots built once per session (``built_robots``: about a minute to build
+    and compile) and on the campaigns run on a local Dask cluster (test_campaign's
+    ``reference``) are ``slow``."""
+    for item in items:
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if "built_robots" in fixtures or ("reference" in fixtures
+                                          and item.module.__name__ == "test_campaign"):
+            item.add_marker(pytest.mark.slow)

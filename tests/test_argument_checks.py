@@ -46,6 +46,7 @@ def all_array_arguments(model):
             enumerate(model.arguments(k)) if a["kind"] != "scalar"]
 
 
+@pytest.mark.slow  # (it compiles every kernel of the model: most of a minute, cold)
 @pytest.mark.parametrize("delta", [-1, +1])
 def test_every_kernel_refuses_every_array_of_the_wrong_length(model, delta):
     fn_of = model.kernels

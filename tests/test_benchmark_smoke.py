@@ -3,6 +3,8 @@ JSON has its documented shape. Correctness only: no timing assertions."""
 
 from __future__ import annotations
 
+import pytest
+
 from benchmarks.harness import TOLERANCE, markdown, run
 
 VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "numba_loop_raw",
@@ -10,6 +12,7 @@ VARIANTS = {"numba_py", "py_call", "numba_loop", "numba_loop_unchecked", "numba_
             "pinocchio_numpy"}
 
 
+@pytest.mark.slow
 def test_every_variant_computes_the_same_step_and_json_shape(tmp_path):
     from benchmarks.figures import latency_figure, scaling_figure
 
@@ -37,6 +40,7 @@ def test_every_variant_computes_the_same_step_and_json_shape(tmp_path):
     assert "| numba_loop |" in markdown(res)
 
 
+@pytest.mark.slow
 def test_the_robots_section_builds_times_and_reports_every_documented_key():
     from benchmarks.robots import robots
 
@@ -85,6 +89,7 @@ def test_the_pinocchio_peer_gets_pinocchios_own_model_of_the_urdf():
         assert np.allclose(a, ours.forward_dynamics(q, qd, tau), rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_the_campaign_section_reports_every_documented_key():
     from benchmarks.campaign import campaign_section
 

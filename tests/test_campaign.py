@@ -181,10 +181,7 @@ def test_summary_has_intervals_percentiles_and_worst_runs(reference):
     s = json.loads((reference / "summary.json").read_text())
     assert len(s["groups"]) == 4
     for g in s["groups"]:
-        assert g["runs"] == 6
-        lo, hi = g["wilson95"]
-        assert lo <= g["success_rate"] <= hi
-        assert (lo, hi) == wilson(g["successes"], g["runs"])
+        assert g["runs"] == 6  # (the interval: test_the_summary_equals_an_independent_…)
         assert set(g["metrics"]["rms_error"]) == {"finite", "p5", "p50", "p95", "max"}
         assert len(g["worst"]) == 5
         rms = [w["rms_error"] for w in g["worst"]]
@@ -193,12 +190,17 @@ def test_summary_has_intervals_percentiles_and_worst_runs(reference):
         assert (reference / name).stat().st_size > 0
 
 
-def test_wilson_interval_ends_exactly_at_0_and_1():
-    for n in range(1, 3000):
-        lo, hi = wilson(n, n)
-        assert hi == 1.0 and lo <= 1.0
-        lo, hi = wilson(0, n)
-        assert lo == 0.0 and hi >= 0.0
+def test_wilson_interval_ends_exactly_at_0_and_1_and_is_scipys_everywhere():
+    """At 0 and n successes the interval ends exactly at 0 and 1 (rounding would miss them);
+    everywhere it is SciPy's Wilson interval, an independent implementation."""
+    from scipy.stats import binomtest
+
+    for n in (1, 2, 3, 7, 10, 50, 200, 1000, 2999):
+        for k in sorted({0, 1, n // 3, n // 2, n - 1, n}):
+            lo, hi = wilson(k, n)
+            ci = binomtest(k, n).proportion_ci(method="wilson")
+            np.testing.assert_allclose([lo, hi], [ci.low, ci.high], rtol=1e-12, atol=1e-15)
+        assert wilson(n, n)[1] == 1.0 and wilson(0, n)[0] == 0.0
 
 
 def test_wilson_interval_matches_published_values():

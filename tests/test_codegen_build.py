@@ -19,6 +19,7 @@ from codegen.emit.numba_backend import expression
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow
 def test_committed_generated_is_not_stale():
     proc = subprocess.run([sys.executable, "-m", "codegen", "build", "--check"], cwd=REPO,
                           capture_output=True, text=True)
@@ -35,6 +36,7 @@ def test_build_is_byte_identical_on_rerun(tmp_path):
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
 
 
+@pytest.mark.slow
 def test_check_names_stale_missing_and_extra_files(tmp_path):
     build("arm3", tmp_path)
     assert check("arm3", tmp_path) == []
@@ -83,7 +85,8 @@ def test_numba_printer_preserves_value(text):
         assert got == pytest.approx(want, rel=1e-13), code
 
 
-@pytest.mark.parametrize("m, passive", [(2, ()), (4, (3,)), (4, (1,))])
+@pytest.mark.parametrize("m, passive", [(2, ()), pytest.param(4, (3,), marks=pytest.mark.slow),
+                                       pytest.param(4, (1,), marks=pytest.mark.slow)])
 def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     from codegen.model import derive
     from ftsm_fast.spec import uniform_spec
@@ -135,6 +138,7 @@ def _modified_arm3(tmp_path, m_l1: float) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_a_build_killed_at_any_moment_leaves_a_loadable_model(tmp_path):
     import os
     import signal
@@ -291,6 +295,7 @@ def test_a_manifest_must_list_the_loaded_files_and_only_files_inside_the_folder(
         load_model(built_copy)
 
 
+@pytest.mark.slow
 def test_check_right_after_a_build_checks_what_the_build_wrote_relative_to_the_working_folder(
         tmp_path):
     """`build --model desc/x.toml --check` from another folder once compared against

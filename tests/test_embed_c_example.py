@@ -16,7 +16,8 @@ REPO = Path(__file__).resolve().parent.parent
 GEN = REPO / "generated" / "arm3" / "c"
 
 
-@pytest.mark.parametrize("model, scenario", [("arm3", "A1"), ("ur5", "track")])
+@pytest.mark.parametrize("model, scenario", [
+    ("arm3", "A1"), pytest.param("ur5", "track", marks=pytest.mark.slow)])
 def test_c_closed_loop_matches_python_simulator(tmp_path, model, scenario):
     exe, gen = tmp_path / "closed_loop", REPO / "generated" / model / "c"
     subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Werror", f"-I{gen}", f"-DMODEL={model}",
@@ -56,6 +57,7 @@ def test_c_example_refuses_a_bad_duration_before_any_work(plain_exe, arg):
     assert "error: duration_s" in proc.stderr
 
 
+@pytest.mark.slow
 def test_c_example_runs_clean_under_address_leak_and_undefined_behaviour_sanitizers(tmp_path):
     exe = _build(tmp_path, "-fsanitize=address,undefined", "-fno-sanitize-recover=all")
     env = {"ASAN_OPTIONS": "detect_leaks=1:halt_on_error=1", "PATH": "/usr/bin:/bin"}
@@ -88,6 +90,7 @@ TWO_JOINTS = """<?xml version="1.0"?>
 """
 
 
+@pytest.mark.slow
 def test_make_takes_any_model_folder(tmp_path):
     """A model built into ./models was refused ("No rule to make target
     ../../generated/duo/c/duo.c"): MODEL may be a model folder, and so may MODEL_DIR; a folder

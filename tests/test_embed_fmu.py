@@ -102,6 +102,7 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     assert worst_u < 1e-9 and worst_q < 1e-9
 
 
+@pytest.mark.slow
 def test_the_fmu_of_a_spatial_arm_passes_fmpy_validation(tmp_path):
     """`python -m codegen fmu --model ur5`: the same FMU source serves any built model."""
     path = build_fmu("ur5", tmp_path)

@@ -37,6 +37,7 @@ def test_geared_rotors_are_refused_for_mujoco():
         mujoco_xml(3, model.param_names, model.params)
 
 
+@pytest.mark.slow
 def test_a_spatial_chain_in_mujoco_matches_our_simulator():
     """The UR5's MJCF written from its build manifest (geometry) and parameter vector: MuJoCo's
     mass matrix equals ours and scenario track in MuJoCo matches our simulator."""

@@ -8,6 +8,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
+#: a fresh virtual environment or install of its own (a minute): README "Tests"
+pytestmark = pytest.mark.packaging
+
 REPO = Path(__file__).resolve().parent.parent
 
 PROBE = textwrap.dedent("""

@@ -53,7 +53,7 @@ def _call(model, kernel: str, inputs: dict) -> dict[str, np.ndarray]:
 
 
 @pytest.mark.parametrize("backend", ["numba", "casadi"])
-@pytest.mark.parametrize("name", ["arm3", "ur5"])
+@pytest.mark.parametrize("name", ["arm3", pytest.param("ur5", marks=pytest.mark.slow)])
 def test_every_twin_equals_its_kernel_at_random_states_and_parameters(name, backend, rng):
     nominal = load_model(name)
     for trial in range(6):

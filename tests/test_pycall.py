@@ -14,7 +14,7 @@ from test_backends_agree import STEP_INPUTS, run_numba_step
 from ftsm_fast import load_model
 
 
-@pytest.fixture(scope="module", params=["arm3", "ur5"])
+@pytest.fixture(scope="module", params=["arm3", pytest.param("ur5", marks=pytest.mark.slow)])
 def bound(request):
     model = load_model(request.param)
     return model, model.py_call("step")

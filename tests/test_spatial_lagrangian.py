@@ -72,7 +72,7 @@ def lagrangian(spec: ChainSpec, q, qd, params):
     return B, C, g
 
 
-@pytest.mark.parametrize("m", [1, 2, 3])
+@pytest.mark.parametrize("m", [1, 2, pytest.param(3, marks=pytest.mark.slow)])
 def test_recursive_derivation_equals_the_lagrangian_model(m):
     rng = np.random.default_rng(20 + m)
     spec = random_chain(rng, m)

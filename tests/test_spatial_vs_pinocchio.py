@@ -89,6 +89,7 @@ def _serial_chains():
     return out
 
 
+@pytest.mark.slow
 def test_every_serial_chain_in_example_robot_data_builds_and_agrees_with_pinocchio(tmp_path):
     """Every URDF of the package that our reader accepts as a chain (no --tip: 21 in 6.0.0, UR3
     to z1 and the Talos arm), built with the documented entry point and loaded with the CasADi

@@ -21,7 +21,7 @@ Adding a backend (say, JAX or Rust):
    :class:`~codegen.emit.walker.Ops` (one method per operation: ``add``, ``sub``, ``mul``,
    ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/tanh/exp/abs/sign, ``max``, ``min``,
    ``symbol``, ``number``) and ``emit`` as above. The argument list of each kernel, with sizes
-   and kinds, is :func:`codegen.emit.numba_backend.arguments`; step kernels carry a
+   and kinds, is :func:`codegen.ir.arguments`; step kernels carry a
    :class:`~codegen.ir.Guard` (finite inputs, the conditioning output, safe values) that the
    backend implements in its idiom, with the fault codes of :mod:`codegen.controllers`.
 2. Add the module to :data:`BACKENDS` below.
