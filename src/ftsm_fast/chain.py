@@ -129,11 +129,11 @@ class ChainSpec:
         # The parameters are derived (links lumped and moved into body frames, k_r² I_m): each
         # is checked as a description number is, so no product of large values builds a robot
         # whose inertias overflowed.
+        # (g0, f_s, f_d are read by field_number itself: only the bodies' are derived)
         names = self.param_names
-        for k, value in enumerate(self.param_values):
+        for k, value in enumerate(self.param_values[:len(BODY_FIELDS) * self.m]):
             if not (abs(value) <= MAX_MAGNITUDE):
-                joint = self.joints[k // len(BODY_FIELDS)].name if k < len(BODY_FIELDS) * \
-                    self.m else "global"
+                joint = self.joints[k // len(BODY_FIELDS)].name
                 raise SpecError(f"{self.source}: joint '{joint}': parameter {names[k]} ="
                                 f" {value:.3g}, derived from the description (links lumped"
                                 f" into the body that carries them, moved into its frame),"
