@@ -7,7 +7,7 @@ import json
 import os
 import sys
 
-from ftsm_fast.cli import nonempty, output_folder, refuse_unknown_options, run
+from ftsm_fast.cli import nonempty, output_folder, parser_for, refuse_unknown_options, run
 from ftsm_fast.validation import SpecError
 
 
@@ -57,7 +57,7 @@ def _fmu(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser."""
-    parser = argparse.ArgumentParser(prog="python -m codegen", description=__doc__)
+    parser = parser_for("python -m codegen", "ftsm-codegen", __doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("check-paper", help="compare the paper's printed b/h/g with the derivation")
     p.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
@@ -102,5 +102,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
+def console() -> None:
+    """The ``ftsm-codegen`` console script."""
     run(main)
+
+
+if __name__ == "__main__":
+    console()

@@ -143,6 +143,12 @@ DIAGNOSTICS = {
     "rcond": ("1", "conditioning of the matrix the law inverts (M0⁻¹; M'ᵀM' for law 58): min"
                    " LDLᵀ pivot / max diagonal; fault 2 below rcond_min"),
 }
+#: The controller state's blocks (``state``/``state_next``) and what each holds, unit last.
+STATE = {
+    "z": "observer state z = q̇ + δ (eq. 16) (rad/s)",
+    "delta_prev": "δ of the previous sample, for δ̇ by backward difference (rad/s)",
+    "h1_hat": "adaptive estimate ĥ1 of law 58 (eq. 56) (rad/s²)",
+}
 BRAKED_DIAG = ("s", "sd", "sigma", "delta", "Dhat", "v", "rcond")
 FREE_DIAG = ("s1", "sd1", "sigma3", "rcond")
 
@@ -204,6 +210,7 @@ class Controller:
                 "doc": self.doc, "gains": [g.to_json() for g in self.gains],
                 "gain_vector": list(self.gain_vector),
                 "state": [list(b) for b in self.state_layout(m, n)],
+                "state_meaning": {name: STATE[name] for name, _ in self.state_layout(m, n)},
                 "diag": [list(b) for b in self.diag_layout(m, n)],
                 "diag_meaning": {name: DIAGNOSTICS[name][1] for name in self.diag},
                 "reference_size": self.reference_size(m, n)}

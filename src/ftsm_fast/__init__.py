@@ -10,6 +10,7 @@ campaign entry points are imported on first use.
 
 from ftsm_fast.loader import Model, load_model
 from ftsm_fast.validation import SpecError
+from ftsm_fast.version import __version__ as __version__  # (re-exported, not in __all__)
 
 __all__ = ["Model", "SpecError", "load_campaign", "load_model", "run_campaign", "run_scenario",
            "simulate_batch"]

@@ -14,7 +14,9 @@ from ftsm_fast.cli import (
     finite_float,
     name_factor,
     nonempty,
+    output_file,
     output_folder,
+    parser_for,
     refuse_unknown_options,
     run,
 )
@@ -154,6 +156,12 @@ def _simulate(args) -> int:
     if row is not None:
         result["campaign_row"] = row  # the campaign table's metrics, from this replay
     print(json.dumps(result, indent=1, default=float))
+    if args.save:
+        from ftsm_fast.records import save
+
+        save(run.traj, args.save, dict(run.settings, model=run.model.name,
+                                       scenario=run.scenario.name))
+        print(f"signals: {args.save}", file=sys.stderr)
     if args.plot:
         from ftsm_fast.plots import scenario_figures
 
@@ -221,7 +229,7 @@ def _list(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser (argument types validate values before any work)."""
-    parser = argparse.ArgumentParser(prog="python -m ftsm_fast", description=__doc__)
+    parser = parser_for("python -m ftsm_fast", "ftsm-fast", __doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("reproduce", help="run Section IV's scenarios and studies")
     p.add_argument("--out", default="out", type=output_folder,
@@ -268,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
     _realism_arguments(p)
+    p.add_argument("--save", default=None, type=output_file, metavar="FILE",
+                   help="write every recorded signal with its unit: FILE.npz, FILE.csv or"
+                        " FILE.parquet (the run's settings in its metadata)")
     p.add_argument("--plot", action="store_true", help="write the figures")
     p.add_argument("--out", default=None, help="folder for --plot (default out/simulate; a"
                    " replay's: out/replay/CONTROLLER-LEVEL-RUN)")
@@ -322,6 +333,12 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                 args.out = output_folder(args.out if args.out is not None else default)
             except argparse.ArgumentTypeError as exc:
                 sub.error(f"argument --out: {exc}")
+    if args.command == "simulate" and args.save is not None:
+        from ftsm_fast.records import FORMATS
+
+        if args.save.suffix not in FORMATS:
+            sub.error(f"argument --save: {args.save}: the format is chosen by the suffix, one"
+                      f" of {', '.join(FORMATS)}")
     if args.command in ("simulate", "mujoco"):
         track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
         if track_only and args.scenario != "track":
@@ -371,5 +388,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
 
-if __name__ == "__main__":
+def console() -> None:
+    """The ``ftsm-fast`` console script."""
     run(main)
+
+
+if __name__ == "__main__":
+    console()

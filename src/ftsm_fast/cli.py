@@ -1,7 +1,7 @@
 """What every command line of the project shares: argument types that validate before any work
 (argparse then prints ``error: argument --rate: …`` with the usage), the refusal of an unknown
-option with the subcommand's own usage and the closest valid option, and a ``main`` runner that
-turns a closed output pipe into a quiet exit."""
+option with the subcommand's own usage and the closest valid option, the program's name and
+``--version``, and a ``main`` runner that turns a closed output pipe into a quiet exit."""
 
 from __future__ import annotations
 
@@ -111,6 +111,17 @@ def name_factor(low: float, high: float) -> Callable[[str], tuple[str, float]]:
 def nonempty(text: str) -> str:
     """An argparse type: a string that is not empty."""
     return _nonempty(text)
+
+
+def parser_for(module_prog: str, script: str, description: str | None) -> argparse.ArgumentParser:
+    """The top-level parser of a command line that runs as ``module_prog`` (``python -m …``) or
+    as the console script ``script``, named as it was called, with ``--version``."""
+    from ftsm_fast.version import __version__
+
+    prog = script if Path(sys.argv[0]).name == script else module_prog
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    return parser
 
 
 def run(main: Callable[[], int]) -> None:

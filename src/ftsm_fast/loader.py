@@ -23,7 +23,7 @@ import numpy as np
 from ftsm_fast.manifest import ModelError, model_folder, read_manifest, read_verified
 from ftsm_fast.numba_cache import ensure_cache_for
 from ftsm_fast.parameters import INERTIA_ENTRIES, validate_params
-from ftsm_fast.validation import SpecError
+from ftsm_fast.validation import SpecError, as_vector
 
 BACKENDS = ("numba", "casadi")
 
@@ -57,36 +57,6 @@ def _casadi():
         raise ModelError("backend='casadi' needs CasADi: pip install 'ftsm-fast[casadi]'"
                          ) from None
     return casadi
-
-
-def _shown(value, limit: int = 60) -> str:
-    """repr of a value, shortened for an error message."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
-    """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
-    naming the argument, the expected shape and what was given."""
-    if value is None or isinstance(value, str | bytes | dict):
-        raise ValueError(f"{name} must be an array of {size} numbers, got {_shown(value)}")
-    if isinstance(value, np.ma.MaskedArray):
-        raise ValueError(f"{name}: masked arrays are not accepted (the mask would be ignored)")
-    try:
-        arr = np.asarray(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an array of {size} numbers ({exc})") from None
-    if arr.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype}")
-    if arr.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
-    arr = np.array(arr, dtype=np.float64, order="C", copy=not (arr.dtype == np.float64
-                                                               and arr.flags.c_contiguous
-                                                               and arr.flags.writeable))
-    if finite and not np.all(np.isfinite(arr)):
-        i = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ValueError(f"{name}[{i}] = {arr[i]}: every entry must be finite")
-    return arr
 
 
 class CheckedFunction:
@@ -319,6 +289,17 @@ class Model:
         from ftsm_fast.pycall import PyStep
 
         return PyStep(self, kernel, lumped)
+
+    def controller(self, kernel: str = "step", *, gains: dict | None = None, dt: float,
+                   delta0: float = 1.0):
+        """Step kernel ``kernel`` with its state, for your own loop: a
+        :class:`ftsm_fast.controller.Controller` (``ctrl.reset(q0, qd0)``, then
+        ``u = ctrl(q, qd, t, q_ref, qd_ref, qdd_ref)`` every ``dt`` seconds), :meth:`py_call`'s
+        compiled step underneath, on this model's parameters and ``gains`` (overrides by
+        name)."""
+        from ftsm_fast.controller import Controller
+
+        return Controller(self, kernel, gains=gains, dt=dt, delta0=delta0)
 
     @property
     def step_kernel(self):

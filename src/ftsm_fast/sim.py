@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -60,6 +60,13 @@ class Trajectory:
     diag_layout: tuple[tuple[str, int], ...] = ()
     y: np.ndarray | None = None      # (N, 2m): [q, q̇] as the controller measured them
     u_cmd: np.ndarray | None = None  # (N, n): the controller's torque (before limit and lag)
+    #: what the columns are: the joints' kinds ("revolute"/"prismatic"), the tracked and the
+    #: actuated joints (0-based), the state layout, each diag/state block's meaning (unit last)
+    joint_kinds: tuple[str, ...] = ()
+    ref_idx: tuple[int, ...] = ()
+    active: tuple[int, ...] = ()
+    state_layout: tuple[tuple[str, int], ...] = ()
+    meanings: dict = field(default_factory=dict)
 
     def block(self, name: str) -> np.ndarray:
         """Diagnostics block ``name`` (e.g. ``"sigma"``): shape (N, size)."""
@@ -70,6 +77,14 @@ class Trajectory:
             start += size
         raise KeyError(f"no diagnostics block {name!r} (blocks: "
                        f"{', '.join(b for b, _ in self.diag_layout)})")
+
+    def to_dataframe(self):
+        """Every recorded signal as a pandas DataFrame, one column per entry (``q1``, ``u2``,
+        ``sigma1``, …; :func:`ftsm_fast.records.signals`), the units in ``df.attrs["units"]``
+        (needs pandas: the ``[io]`` extra)."""
+        from ftsm_fast.records import to_dataframe
+
+        return to_dataframe(self)
 
 
 @dataclass(frozen=True)
@@ -207,8 +222,13 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
             f"controller fault {int(rec.fault[r])} ({fault_meaning(model, rec.fault[r])}) at"
             f" t = {k * dt:.6g} s;"
             f" q = {np.array2string(rec.q[r], precision=4)}")
+    meanings = dict(entry["diag_meaning"], **entry.get("state_meaning", {}))
     return Trajectory(rec.t, rec.q, rec.qd, rec.q_ref, rec.u, rec.diag, rec.state, rec.fault,
-                      layout, rec.y, rec.u_cmd)
+                      layout, rec.y, rec.u_cmd,
+                      joint_kinds=tuple(j["kind"] for j in model.manifest["joints"]),
+                      ref_idx=tuple(int(i) for i in ref_idx), active=tuple(model.active),
+                      state_layout=tuple((name, size) for name, size in entry["state"]),
+                      meanings=meanings)
 
 
 @dataclass

@@ -14,6 +14,8 @@ import numbers
 import tomllib
 from pathlib import Path
 
+import numpy as np
+
 #: What a parameter may be (build-time kernels, loader, FMU): > 0, >= 0 or any finite number.
 PARAM_KINDS = ("positive", "nonnegative", "real")
 #: The largest magnitude of a number in a robot description or a parameter vector (SI units).
@@ -98,3 +100,27 @@ def read_toml(path: Path, what: str) -> dict:
         raise SpecError(f"{path}: not valid TOML ({exc})") from None
     except RecursionError:
         raise SpecError(f"{path}: not {what} (nested too deeply to parse)") from None
+
+
+def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
+    """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
+    naming the argument, the expected shape and what was given."""
+    if value is None or isinstance(value, str | bytes | dict):
+        raise ValueError(f"{name} must be an array of {size} numbers, got {shown(value)}")
+    if isinstance(value, np.ma.MaskedArray):
+        raise ValueError(f"{name}: masked arrays are not accepted (the mask would be ignored)")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an array of {size} numbers ({exc})") from None
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got shape {arr.shape}")
+    arr = np.array(arr, dtype=np.float64, order="C", copy=not (arr.dtype == np.float64
+                                                               and arr.flags.c_contiguous
+                                                               and arr.flags.writeable))
+    if finite and not np.all(np.isfinite(arr)):
+        i = int(np.flatnonzero(~np.isfinite(arr))[0])
+        raise ValueError(f"{name}[{i}] = {arr[i]}: every entry must be finite")
+    return arr

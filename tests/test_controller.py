@@ -1,0 +1,82 @@
+"""``Model.controller``: a step with its state for your own loop. Fed the samples the compiled
+closed loop measured, it commands the torques that loop commanded (so its reset gives the loop's
+z(0), e(0) and time origin, and it feeds its state back as the loop does); it never raises,
+allocates nothing per call, and refuses a bad set-up naming the argument."""
+
+from __future__ import annotations
+
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from ftsm_fast import load_model, run_scenario
+from ftsm_fast.gains import GainError
+
+
+@pytest.mark.parametrize("scenario, kernel", [("A1", "step"), ("A2", "step_locked"),
+                                              ("B", "step_free")])
+def test_controller_commands_what_the_compiled_loop_commanded(scenario, kernel):
+    arm = load_model("arm3")
+    gains = {"eps1": 7.0} if kernel != "step_free" else {"k3": 4.0}
+    run = run_scenario(scenario, controller=kernel, duration=0.5, gains=gains)
+    traj, sc = run.traj, run.scenario
+    dt = 1.0 / run.settings["rate"]
+    ctrl = arm.controller(kernel, gains=gains, dt=dt)
+    q_ref0 = sc.reference(0.0)[0]
+    late = arm.controller(kernel, gains=gains, dt=dt)  # the same run, its clock started at 10 s
+    ctrl.reset(traj.q[0], traj.qd[0], q_ref0=q_ref0)
+    late.reset(traj.q[0], traj.qd[0], t0=10.0, q_ref0=q_ref0)
+    for k, t in enumerate(traj.t):
+        q_ref, qd_ref, qdd_ref = sc.reference(float(t))
+        u = ctrl(traj.q[k], traj.qd[k], t, q_ref, qd_ref, qdd_ref)
+        assert ctrl.fault == traj.fault[k]
+        # the C step (py_call) computes the Numba step's bits, which the loop ran
+        np.testing.assert_array_equal(u, traj.u[k], err_msg=f"sample {k}")
+        np.testing.assert_allclose(late(traj.q[k], traj.qd[k], 10.0 + t, q_ref, qd_ref, qdd_ref),
+                                   u, rtol=1e-9, atol=1e-9)
+    for name, _ in traj.diag_layout:
+        np.testing.assert_array_equal(ctrl.diagnostics()[name], traj.block(name)[-1])
+
+
+def test_controller_call_allocates_nothing_and_never_raises():
+    arm = load_model("arm3")
+    ctrl = arm.controller("step", dt=1e-3)
+    ctrl.reset(np.array([0.5, 0.0, 0.0]), np.zeros(3))
+    q, qd, r = np.array([0.5, 0.0, 0.0]), np.zeros(3), np.zeros(2)
+    for _ in range(100):
+        ctrl(q, qd, 0.0, r, r, r)
+    tracemalloc.start()
+    before = tracemalloc.take_snapshot()
+    for k in range(10_000):
+        ctrl(q, qd, k * 1e-3, r, r, r)
+    after = tracemalloc.take_snapshot()
+    tracemalloc.stop()
+    grown = sum(s.size_diff for s in after.compare_to(before, "filename")
+                if s.size_diff > 0 and "tracemalloc" not in str(s.traceback))
+    assert grown < 1024, grown
+    assert ctrl.fault == 0
+    # a wrong length and a value that is no number are fault 4, u = 0, never an exception
+    for bad in (np.zeros(2), "q", [object()] * 3):
+        u = ctrl(bad, qd, 0.0)
+        assert ctrl.fault == 4 and not u.any()
+    # a non-finite measurement (None is NaN to NumPy) is the kernel's fault 1, the state held
+    for bad in (np.array([np.nan, 0.0, 0.0]), None):
+        state = ctrl.state.copy()
+        u = ctrl(bad, qd, 0.0)
+        assert ctrl.fault == 1 and not u.any() and np.array_equal(ctrl.state, state)
+
+
+def test_controller_refuses_a_bad_set_up_naming_the_argument():
+    arm = load_model("arm3")
+    with pytest.raises(ValueError, match="controller: dt must be > 0"):
+        arm.controller("step", dt=0.0)
+    with pytest.raises(GainError, match="alpha1"):
+        arm.controller("step", dt=1e-3, gains={"alpha1": 9.0})
+    with pytest.raises(KeyError, match="no step kernel 'stepp'"):
+        arm.controller("stepp", dt=1e-3)
+    ctrl = arm.controller("step", dt=1e-3)
+    with pytest.raises(ValueError, match=r"q0 must have shape \(3,\)"):
+        ctrl.reset(np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match=r"q_ref0 must have shape \(2,\)"):
+        ctrl.reset(np.zeros(3), np.zeros(3), q_ref0=np.zeros(3))

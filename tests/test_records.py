@@ -1,0 +1,84 @@
+"""``simulate --save`` and ``Trajectory.to_dataframe``: every recorded signal comes back from
+each file format exactly as the run recorded it, under the names and units the signal table
+gives (a joint's units from its kind, a diagnostic's from the registry's meaning)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ftsm_fast import run_scenario
+from ftsm_fast.records import _joint_unit, save, signals
+
+
+@pytest.fixture(scope="module")
+def run_b():
+    return run_scenario("B", duration=0.05)
+
+
+def _expected(traj) -> dict[str, np.ndarray]:
+    """The columns read straight from the trajectory's arrays, by their documented names."""
+    out = {"t": traj.t, "fault": traj.fault}
+    for i in range(3):
+        out[f"q{i + 1}"], out[f"qd{i + 1}"] = traj.q[:, i], traj.qd[:, i]
+        out[f"q_ref{i + 1}"] = traj.q_ref[:, i]                 # law 58 tracks every joint
+        out[f"q_meas{i + 1}"], out[f"qd_meas{i + 1}"] = traj.y[:, i], traj.y[:, 3 + i]
+        out[f"s1_{i + 1}"] = traj.block("s1")[:, i]
+        out[f"sigma3_{i + 1}"] = traj.block("sigma3")[:, i]
+    for k, joint in enumerate((1, 2)):                          # joints 1 and 2 are driven
+        out[f"u{joint}"], out[f"u_cmd{joint}"] = traj.u[:, k], traj.u_cmd[:, k]
+    out["rcond"], out["h1_hat"] = traj.block("rcond")[:, 0], traj.state[:, 0]
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".csv", ".parquet"])
+def test_saved_signals_are_the_recorded_ones_with_their_units(run_b, suffix, tmp_path):
+    path = save(run_b.traj, tmp_path / f"b{suffix}", {"scenario": "B"})
+    if suffix == ".npz":
+        data = np.load(path)
+        got = {k: data[k] for k in data.files if k != "metadata"}
+        meta = json.loads(str(data["metadata"]))
+    elif suffix == ".csv":
+        header = path.read_text().splitlines()[0].split(",")
+        table = np.loadtxt(path, delimiter=",", skiprows=1)
+        names = [h.split(" [")[0] for h in header]
+        got = {n: table[:, k] for k, n in enumerate(names)}
+        meta = {"units": {h.split(" [")[0]: h.split(" [")[1][:-1] for h in header},
+                "metadata": {"scenario": "B"}}
+    else:
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(path)
+        got = {n: table[n].to_numpy() for n in table.column_names}
+        meta = json.loads(table.schema.metadata[b"ftsm_fast"])
+    for name, values in _expected(run_b.traj).items():
+        np.testing.assert_array_equal(got[name], values, err_msg=name)  # %.17g: exact
+    assert meta["metadata"] == {"scenario": "B"}
+    units = meta["units"]
+    assert (units["t"], units["q1"], units["qd2"], units["u1"]) == ("s", "rad", "rad/s", "N m")
+    assert (units["s1_1"], units["sd1_3"], units["h1_hat"], units["rcond"]) == \
+        ("rad", "rad/s", "rad/s²", "1")
+    assert set(got) == {name for name, _, _ in signals(run_b.traj)}
+
+
+def test_dataframe_has_every_signal_and_the_units(run_b):
+    frame = run_b.traj.to_dataframe()
+    for name, values in _expected(run_b.traj).items():
+        np.testing.assert_array_equal(frame[name].to_numpy(), values, err_msg=name)
+    assert frame.attrs["units"]["sigma3_1"] == "rad" and frame.attrs["units"]["u2"] == "N m"
+
+
+def test_a_prismatic_joint_is_in_metres_and_newtons():
+    assert [_joint_unit("prismatic", u) for u in ("rad", "rad/s", "rad/s²", "N m")] == \
+        ["m", "m/s", "m/s²", "N"]
+    assert _joint_unit("revolute", "N m") == "N m"
+
+
+def test_save_refuses_an_unknown_format_before_the_run(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "simulate", "A1", "--save",
+                           str(tmp_path / "run.txt")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "--save" in proc.stderr and ".parquet" in proc.stderr
