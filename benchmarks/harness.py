@@ -249,7 +249,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
 
 
 def markdown(res: dict) -> str:
-    """The README's tables."""
+    """The Markdown tables of docs/benchmarks.md (included by docs/performance.md)."""
     st = res["step"]
     lines = [f"Machine: {res['machine']['cpu']}, {res['machine']['cores']} cores; "
              f"`{res['command']}`.", "",

@@ -261,7 +261,7 @@ def _check_eq90(model: ArmModel, rng: np.random.Generator) -> dict:
 
 
 def errata_table(records: list[dict]) -> str:
-    """Markdown table of the records (the README's errata table)."""
+    """Markdown table of the records (the errata table of docs/paper.md)."""
     lines = ["| entry | eq. | verdict | note |", "|---|---|---|---|"]
     for r in records:
         size = ""

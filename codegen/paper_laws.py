@@ -104,7 +104,7 @@ def _delta_dot() -> dict:
         "derived": "-D̂ + δ̇ = -D exactly (eq. 21): the law needs D itself",
         "note": ("a sampled controller has no δ̇; we offer δ̇ := 0 (default: D̂ alone, exact once δ"
                  " has converged) and the backward difference of δ (amplifies chattering; see"
-                 " README)"),
+                 " 'Values the paper leaves unstated')"),
     }
 
 

@@ -166,3 +166,17 @@ def test_codegens_unknown_option_gets_its_usage_and_the_closest_option(capsys):
     err = capsys.readouterr().err
     assert info.value.code == 2 and "usage: python -m codegen build" in err
     assert "did you mean --check?" in err
+
+
+def test_a_long_first_use_says_it_is_compiling_and_a_quick_one_says_nothing(capsys):
+    import time
+
+    from ftsm_fast.progress import announced
+
+    with announced("the slow thing", after=0.05):
+        time.sleep(0.3)
+    with announced("the quick thing", after=0.5):
+        pass
+    err = capsys.readouterr().err
+    assert "compiling the slow thing (first use, cached afterwards)" in err
+    assert "… the slow thing:" in err and "quick" not in err

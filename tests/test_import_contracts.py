@@ -1,5 +1,6 @@
-"""The layer rule (README "Layout") is enforced by import-linter's contracts in pyproject.toml:
-they hold on this tree, and each fails on a copy of the tree with one deliberate violation."""
+"""The layer rule (docs/architecture.md, "Layout") is enforced by import-linter's contracts in
+pyproject.toml: they hold on this tree, and each fails on a copy of the tree with one deliberate
+violation."""
 
 from __future__ import annotations
 

@@ -224,13 +224,13 @@ def test_every_entry_point_takes_a_loaded_model_as_well_as_a_name():
     assert run_scenario("A1", duration=0.1, model=heavy).traj.q[-1, 0] != one.traj.q[-1, 0]
 
 
-def test_the_public_api_is_exactly_what_the_readme_calls_public():
+def test_the_public_api_is_exactly_what_the_docs_call_public():
     import re
     from pathlib import Path
 
     import ftsm_fast
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    readme = (Path(__file__).resolve().parents[1] / "docs" / "getting_started.md").read_text()
     section = readme[readme.index("## Public API"):]
     section = section[:section.index("\n## ", 1)]
     documented = set(re.findall(r"^\* `ftsm_fast\.(\w+)", section, flags=re.M))

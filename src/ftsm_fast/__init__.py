@@ -1,6 +1,7 @@
 """ftsm-fast: the paper's NSFTSM controller with disturbance observer as verified, fast kernels.
 
-The public API (README "Public API"; ``from ftsm_fast import *`` gives exactly these):
+The public API (docs/getting_started.md, "Public API"; ``from ftsm_fast import *`` gives exactly
+these):
 :func:`load_model` and :class:`Model` (a generated model's checked kernels), :func:`run_scenario`
 (one closed-loop run with its trajectory), :func:`simulate_batch` (many runs in parallel,
 metrics only), :func:`load_campaign` and :func:`run_campaign` (Monte-Carlo campaigns on Dask),

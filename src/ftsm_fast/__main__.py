@@ -284,7 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
                    " replay's: out/replay/CONTROLLER-LEVEL-RUN)")
     p.set_defaults(func=_simulate)
     p = sub.add_parser("campaign", help="run a Monte-Carlo robustness campaign on Dask")
-    p.add_argument("spec", type=nonempty, help="the campaign spec (TOML; README 'Campaigns')")
+    p.add_argument("spec", type=nonempty, help="the campaign spec (TOML; docs/campaigns.md)")
     p.add_argument("--out", required=True, type=output_folder,
                    help="folder of the results; rerunning into it resumes")
     p.add_argument("--workers", type=bounded_int(1, 1024), default=None,

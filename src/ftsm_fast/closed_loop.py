@@ -30,6 +30,7 @@ from numba import njit
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from ftsm_fast.numba_cache import ensure_cache_for
+from ftsm_fast.progress import announced
 
 ensure_cache_for(__file__)
 
@@ -565,7 +566,8 @@ def run_batch_loop(model, controller: str, plant: Plant, control: Control, real:
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
-        chunk(0, 0)  # compile (or load from cache) once, before threads race for it
+        with announced(f"the batch loop of {model.name}.{controller}"):
+            chunk(0, 0)  # compile (or load from cache) once, before threads race for it
         if len(bounds) == 2:
             chunk(0, runs)
             return

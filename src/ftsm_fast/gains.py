@@ -178,7 +178,7 @@ def named_gains(model: Model, kernel: str, values: dict | None = None) -> dict[s
 
 def gain_table(model: Model, kernel: str) -> str:
     """Markdown table of ``kernel``'s gains from the registry: name, symbol, default, unit,
-    admissible range and source (the README's table is this function's output)."""
+    admissible range and source (the tables of docs/kernels.md are this function's output)."""
     lines = ["| gain | symbol | default | unit | range | meaning and source |",
              "|---|---|---|---|---|---|"]
     for g in controller(model, kernel)["gains"]:

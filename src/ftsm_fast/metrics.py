@@ -1,5 +1,6 @@
-"""What is measured on a run (README, "Reproducing Section IV"): convergence time against Lemma
-1's bound, tracking error, control effort and chattering, with notes on what the numbers mean."""
+"""What is measured on a run (docs/paper.md, "Reproducing Section IV"): convergence time against
+Lemma 1's bound, tracking error, control effort and chattering, with notes on what the numbers
+mean."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def _settle_time(t: np.ndarray, dev: np.ndarray, band: float) -> float | None:
 
 
 def measure(run: Run) -> dict:
-    """The summary numbers of one run (see README, "Reproducing Section IV")."""
+    """The summary numbers of one run (see docs/paper.md, "Reproducing Section IV")."""
     tr, m, n = run.traj, run.model.m, run.model.n
     ctrl = run.model.controllers[run.controller]
     e = tr.q[:, run.ref_idx] - tr.q_ref

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast.manifest import read_verified
+from ftsm_fast.progress import announced
 
 SOURCE = Path(__file__).resolve().parent / "pycall.c"
 
@@ -75,7 +76,8 @@ def _compile(model, kernel: str):
             cmd = [cc, "-std=c99", "-O2", "-shared", "-fPIC", f"-I{include}", f"-I{tmp}",
                    f"-DMODEL={name}", f"-DKERNEL={kernel}", f"-DMODNAME={modname}",
                    str(SOURCE), str(tmp / f"{name}.c"), "-lm", "-o", str(out)]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
+            with announced(f"the py_call extension of {name}.{kernel} ({cc})", after=1.0):
+                proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 raise CompilerError(f"compiling the py_call extension of {name}.{kernel} failed"
                                     f" ({cc}):\n{proc.stderr[-3000:]}")

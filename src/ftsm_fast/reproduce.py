@@ -1,5 +1,5 @@
 """``reproduce``: the paper's three runs and the studies beyond them, their figures,
-``summary.json`` and the README's Markdown tables."""
+``summary.json`` and the Markdown tables of docs/paper.md."""
 
 from __future__ import annotations
 

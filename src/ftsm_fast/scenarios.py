@@ -1,6 +1,7 @@
 """The paper's Section IV scenarios, Lemma 1's convergence-time bound, and the run settings.
 
-Values the paper leaves unstated are chosen here, each with its reason (README "Unstated values"):
+Values the paper leaves unstated are chosen here, each with its reason (docs/paper.md, "Values the
+paper leaves unstated"):
 
 * z(0) = q̇(0) + δ(0) with δ(0) = [1, 1]: the paper's own V3(0) = 6.38 / 3.3 uses δ(0) = [1, 1].
 * ĥ1(0) = 0 (case B): the adaptive estimate starts from no knowledge of the bound.

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +35,7 @@ from ftsm_fast.closed_loop import (
     run_loop,
 )
 from ftsm_fast.loader import Model
+from ftsm_fast.progress import announced
 from ftsm_fast.scenarios import sample_count
 
 
@@ -146,6 +148,9 @@ def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref)
     return plant_setup, control
 
 
+#: (model folder, controller, law before a failure) of the loops this process has run
+_LOOPS_RUN: set[tuple[str, str, str | None]] = set()
+
 #: Default settling tolerance of the batch metrics (rad): max_i |e_i| below it from t_settle on
 #: (the settling time; :func:`ftsm_fast.metrics.measure`'s t_reach is when σ and δ settle).
 SETTLE_TOL = 1e-3
@@ -206,8 +211,12 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     met = np.zeros(metrics_size(len(ref_idx), model.n))
     real = ideal(model.m) if realism is None else realism
     fail, before = _failure(model, failure, plant_setup, control, dt)
-    count, reason = run_loop(model, controller, plant_setup, control, real, fail, x0, dt,
-                             int(substeps), rec, nsteps, met, SETTLE_TOL, before)
+    # the first run of a loop in a process compiles it (or loads it from Numba's cache)
+    first = (str(model.folder), controller, before) not in _LOOPS_RUN
+    with announced(f"the closed loop of {model.name}.{controller}") if first else nullcontext():
+        count, reason = run_loop(model, controller, plant_setup, control, real, fail, x0, dt,
+                                 int(substeps), rec, nsteps, met, SETTLE_TOL, before)
+    _LOOPS_RUN.add((str(model.folder), controller, before))
     if reason == DIVERGED:
         q, qd = rec.x_end[:m], rec.x_end[m:]
         bad = [f"{name}{i + 1}" for name, v in (("q", q), ("qd", qd)) for i in range(m)

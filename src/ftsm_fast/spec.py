@@ -15,7 +15,8 @@ from ftsm_fast.validation import SpecError, check_table, field_number
 
 #: Optional top-level lists of 1-based joint numbers.
 JOINT_LISTS = ("passive", "brake")
-#: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores; README).
+#: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores;
+#: docs/own_robot.md).
 MAX_LINKS = 10
 #: A model name becomes a Python package, C identifiers (<name>_step, <NAME>_MODEL_H) and CasADi
 #: function names: lower-case ASCII letters and digits, single underscores between them.

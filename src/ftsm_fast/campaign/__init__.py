@@ -7,7 +7,7 @@ One module per job: :mod:`~ftsm_fast.campaign.spec` (the spec and spec.json, val
 :mod:`~ftsm_fast.campaign.results` (table, summary, histograms, streamed),
 :mod:`~ftsm_fast.campaign.replay` (one run again). The names below are the package's API.
 
-* Spec: :func:`load_campaign` validates every field before any work (README "Campaigns").
+* Spec: :func:`load_campaign` validates every field before any work (docs/campaigns.md).
 * Randomness: run i draws its plant and its noise from (seed, i) alone
   (:func:`ftsm_fast.realism.run_seeds`), the same for every controller and sweep level, so the
   controllers and the levels meet the same draws, and the table does not depend on workers,

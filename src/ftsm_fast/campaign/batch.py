@@ -65,7 +65,7 @@ def simulate_batch_of(c: Campaign, level: int, controller: str, runs: range):
 
 def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
     """Runs start…stop−1 of controller ``ci`` at sweep level ``level``: one row per run (the
-    columns of README "Campaigns"), as a dict of NumPy arrays. Runs on a Dask worker."""
+    columns of docs/campaigns.md), as a dict of NumPy arrays. Runs on a Dask worker."""
     c = Campaign.from_dict(spec)
     warm_numba(c)
     model = model_of(c.model)
@@ -105,7 +105,7 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
 
 
 def batch_columns(c: Campaign) -> list[str]:
-    """The columns of a batch file and of runs.parquet, in order (README "Campaigns")."""
+    """The columns of a batch file and of runs.parquet, in order (docs/campaigns.md)."""
     from ftsm_fast.experiments import scenario_for
 
     model = model_of(c.model)
