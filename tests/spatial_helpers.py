@@ -27,7 +27,7 @@ KINOVA = ROBOTS / "kinova_description/robots/kinova.urdf"  # three continuous jo
 #: once per session by the ``built_robots`` fixture.
 ROBOT_FILES = {"ur5": (UR5, None), "panda": (PANDA, "panda_hand"), "kinova": (KINOVA, None)}
 BUILTIN = ("ur5", "panda")
-#: The README's robot TOML: the UR5 with wrist_2_joint passive and braked.
+#: The robot TOML of docs/own_robot.md: the UR5 with wrist_2_joint passive and braked.
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples/robots"
 EXAMPLE_WRIST = EXAMPLES / "ur5_failed_wrist.toml"
 #: The PUMA 560 as a standard DH table with its classic dynamic parameters.

@@ -88,7 +88,7 @@ class _Jittered:
 
 
 def test_errata_table_holds_no_rounding_level_number(arm3_symbolic, monkeypatch):
-    """The README compares this table as text, so no printed number may depend on rounding."""
+    """docs/paper.md holds this table as text, so no printed number may depend on rounding."""
     from codegen.paper import errata_table
     from codegen.paper_laws import check_laws
 

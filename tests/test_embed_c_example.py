@@ -27,7 +27,7 @@ def test_c_closed_loop_matches_python_simulator(tmp_path, model, scenario):
     proc = subprocess.run([str(exe), "1.0"], capture_output=True, text=True, check=True)
     assert "median" in proc.stderr and "ns" in proc.stderr  # per-step time in C
     rows = np.loadtxt(proc.stdout.splitlines(), delimiter=",", skiprows=1)
-    run = run_scenario(scenario, duration=1.0, model=model)
+    run = run_scenario(scenario, duration=1.0, model=model, controller="step")  # the C's law
     m, n = run.model.m, run.model.n
     assert rows.shape == (len(run.traj.t), 1 + 2 * m + n)
     assert np.max(np.abs(rows[:, 0] - run.traj.t)) < 1e-12
@@ -106,7 +106,7 @@ def test_make_takes_any_model_folder(tmp_path):
     for name in ("Makefile", "closed_loop.c"):
         shutil.copy(REPO / "examples" / "c" / name, example / name)
     folder = tmp_path / "models" / "duo"
-    run = run_scenario("track", duration=0.2, model=folder)
+    run = run_scenario("track", duration=0.2, model=folder, controller="step")
     for how in ([f"MODEL={folder}"], [f"MODEL_DIR={folder}/"], ["MODEL=../models/duo"]):
         made = subprocess.run(["make", "-B", *how], cwd=example, capture_output=True, text=True)
         assert made.returncode == 0, made.stderr

@@ -79,7 +79,7 @@ def test_the_runs_own_law_takes_over_after_the_detection_delay():
 
 def test_the_papers_braked_model_does_not_hold_a_really_locked_joint():
     """law 44 with the paper's M0 (a block of B⁻¹, eqs. 88–91) after a real lock: the mismatch
-    exceeds what the observer absorbs (README, 'Campaigns')."""
+    exceeds what the observer absorbs (docs/campaigns.md)."""
     tr = _run("step").traj
     e = np.abs(tr.q[:, :2] - tr.q_ref)
     assert e[-1000:].max() > 0.1

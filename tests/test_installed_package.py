@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-#: a fresh virtual environment or install of its own (a minute): README, "Install and test"
+#: a fresh virtual environment or install of its own (a minute): docs/getting_started.md
 pytestmark = pytest.mark.packaging
 
 REPO = Path(__file__).resolve().parent.parent

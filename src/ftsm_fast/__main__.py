@@ -252,10 +252,11 @@ def build_parser() -> argparse.ArgumentParser:
     _track_arguments(p)
     p.add_argument("--controller", default=None, help="step kernel (default: the scenario's;"
                    " see 'list')")
-    p.add_argument("--switching", default="sign", choices=list(SWITCHING),
+    p.add_argument("--switching", default=None, choices=list(SWITCHING),
                    help="the switching function of law 44 in a braked scenario: sign (the"
                         " paper's), sat or tanh (a boundary layer of --width), implicit"
-                        " (default sign; picks step, step_sat, step_tanh or step_implicit)")
+                        " (default: sign on A1 and A2, implicit on track; picks step, step_sat,"
+                        " step_tanh or step_implicit)")
     p.add_argument("--plant", default=None, choices=["paper", "locked", "free"],
                    help="the simulated arm: paper (the paper's model of a braked joint,"
                         " eqs. 88-91), locked (the braked joint truly rigid), free (no brake);"
@@ -352,7 +353,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
                                   "model", "plant_scale", *REALISM_FLAGS) and v is not None]
             given += [f"--{k.replace('_', '-')}" for k in REALISM_FLAGS
                       if getattr(args, k) != sub.get_default(k)]
-            if args.plant_scale or args.model != "arm3" or args.switching != "sign":
+            if args.plant_scale or args.model != "arm3" or args.switching is not None:
                 given.append("--plant-scale/--model/--switching")
             if given:
                 sub.error(f"argument --replay: takes every setting from the campaign; drop"
@@ -363,7 +364,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
-        if args.switching != "sign" and (args.controller or args.scenario is None or (
+        if args.switching is not None and (args.controller or args.scenario is None or (
                 args.scenario in SCENARIOS and SCENARIOS[args.scenario].free)):
             sub.error("argument --switching: picks the law-44 step of a braked scenario; with"
                       " --controller (or for scenario B) name the kernel itself")

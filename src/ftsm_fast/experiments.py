@@ -128,10 +128,20 @@ def post_failure_state(sc: Scenario, c0: np.ndarray, n: int) -> np.ndarray:
     return c0 if sc.free else np.concatenate([np.array(sc.delta0, float), np.zeros(n)])
 
 
+#: The default switching of law 44 on ``track`` (any robot): the implicit law. Measured with
+#: the paper's gains at 10 kHz over the last 2 s of 4 s (``python -m ftsm_fast simulate track
+#: --model ur5 [--switching sign]``): the UR5's total variation of u 18.6 N·m against
+#: 6.5e6 N·m with sign() and RMS error 6.8e-6 rad against 1.1e-5 rad; the Panda's 19.2 N·m
+#: against 2.2e6 N·m, 6.8e-6 rad against 5.1e-5 rad.
+TRACK_SWITCHING = "implicit"
+
+
 def _prepare(name, model, controller, switching, plant, rate, substeps, duration,
              track_options, realism):
     """What every run of scenario ``name`` needs first: (model, scenario, controller, run
     settings, sensor/actuator options, failure plan, plant), each validated."""
+    if switching is None:  # the paper's sign() on its scenarios; the implicit law on track
+        switching = TRACK_SWITCHING if name == "track" else "sign"
     if switching not in SWITCHING:
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
     ctrl_model = as_model(model)
@@ -170,7 +180,7 @@ def scenario_gains(model: Model, controller: str, sc: Scenario,
     return gain_vector(model, controller, values), named_gains(model, controller, values)
 
 
-def run_scenario(name: str, *, controller: str | None = None, switching: str = "sign",
+def run_scenario(name: str, *, controller: str | None = None, switching: str | None = None,
                  plant: str | None = None, rate: float | None = None,
                  substeps: int | None = None, duration: float | None = None,
                  width: float | None = None, delta_dot_mode: float | None = None,
@@ -188,8 +198,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
     controller : str, optional
         A step kernel of the model's registry (default: law 44's ``step`` family chosen by
         ``switching`` for A, ``step_free`` for B); it must apply to the scenario.
-    switching : str
-        ``"sign"`` (the paper), ``"sat"``, ``"tanh"`` or ``"implicit"``.
+    switching : str, optional
+        ``"sign"``, ``"sat"``, ``"tanh"`` or ``"implicit"`` (default: ``"sign"``, the paper's,
+        on A1 and A2; ``"implicit"`` on ``track``, :data:`TRACK_SWITCHING`).
     plant : str, optional
         ``"paper"``, ``"locked"`` or ``"free"`` (default: the scenario's).
     rate, substeps, duration : optional
@@ -264,7 +275,8 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str = "
 
 def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = None,
                    model: Model | str = "arm3", controller: str | None = None,
-                   switching: str = "sign", plant: str | None = None, rate: float | None = None,
+                   switching: str | None = None, plant: str | None = None,
+                   rate: float | None = None,
                    substeps: int | None = None, duration: float | None = None,
                    threads: int | None = None, track_options: dict | None = None,
                    realism: dict | None = None, seeds=None, gains: dict | None = None,

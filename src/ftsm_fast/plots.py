@@ -14,6 +14,8 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from ftsm_fast.realism import sweep_unit  # noqa: E402
+
 #: |e| below this is drawn at this value on the log axis (an exact 0 has no logarithm).
 LOG_FLOOR = 1e-12
 
@@ -29,59 +31,127 @@ def _save(fig, path: Path) -> str:
     return path.name
 
 
+#: Up to this many joints share one axis; more get one small panel each.
+SHARED_AXIS_JOINTS = 3
+#: The band |σ| < this is drawn on the manifolds (the convergence band of Section IV's figures).
+BAND = 0.01
+#: Linear part of the manifolds' symmetric log axis: chattering of a few 1e-5 rad stays visible.
+SYMLOG_LINEAR = 1e-5
+
+
+def _colour(joint: int) -> str:
+    """One colour per joint (0-based) in every figure: its signal solid, its reference dashed."""
+    return f"C{joint % 10}"
+
+
+def _joint_axes(count: int, title: str, width: float = 7.0):
+    """(figure, one axis per joint) for more than SHARED_AXIS_JOINTS joints, else (figure,
+    [one shared axis] * count): small multiples instead of overlapping curves."""
+    if count <= SHARED_AXIS_JOINTS:
+        fig, ax = plt.subplots(figsize=(width, 3.6))
+        return fig, [ax] * count, True
+    cols = 2 if count <= 4 else 3
+    rows = -(-count // cols)
+    fig, grid = plt.subplots(rows, cols, figsize=(width + 2, 1.9 * rows + 0.6), sharex=True,
+                             squeeze=False)
+    for extra in grid.flat[count:]:
+        extra.set_visible(False)
+    fig.suptitle(title)
+    return fig, list(grid.flat[:count]), False
+
+
+def _sparse_symlog_ticks(ax) -> None:
+    """Ticks at 0 and ±10^k for every other decade above SYMLOG_LINEAR, within the axis (every
+    decade would crowd it; 1e-2, the band, is always one)."""
+    top = max(abs(v) for v in ax.get_ylim())
+    k_low = int(np.round(np.log10(SYMLOG_LINEAR))) + 1
+    k_low += (k_low - int(np.log10(BAND))) % 2  # the same parity as the band's decade
+    decades = [10.0 ** k for k in range(k_low, 10, 2) if 10.0 ** k <= top]
+    ax.set_yticks(sorted([0.0] + decades + [-d for d in decades]))
+
+
+def _finish(fig, axes, shared: bool, ylabel: str, title: str) -> None:
+    if shared:
+        axes[0].set(xlabel="t (s)", ylabel=ylabel, title=title)
+        _legend(axes[0])
+        return
+    for ax in axes:
+        ax.legend(fontsize=7, frameon=False, loc="best")
+        ax.tick_params(labelsize=7)
+    cols = axes[0].get_gridspec().ncols
+    for ax in axes[-cols:]:  # the lowest panel of each column, above a hidden one too
+        ax.xaxis.set_tick_params(labelbottom=True)
+        ax.set_xlabel("t (s)", fontsize=8)
+    fig.supylabel(ylabel, fontsize=9)
+    fig.tight_layout()
+
+
 def scenario_figures(run, out: Path) -> list[str]:
-    """Positions vs reference, tracking errors, manifolds (δ/ĥ1, s, σ) and control inputs."""
+    """Positions vs reference, tracking errors, manifolds (δ/ĥ1, s, σ) and control inputs.
+
+    A joint keeps its colour in every figure (its reference dashed in the same colour); with
+    more than :data:`SHARED_AXIS_JOINTS` joints each joint gets its own small panel; s and σ
+    are drawn on a symmetric log axis with the ±:data:`BAND` band shaded."""
     out = Path(out)
     tr, sc = run.traj, run.scenario
     m, n = run.model.m, run.model.n
-    idx = run.ref_idx
+    idx = list(run.ref_idx)
+    active = list(run.model.active)
     prefix = f"{sc.name}_"
     names = []
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    title = f"{sc.name}: joint positions ({sc.figures})"
+    fig, axes, shared = _joint_axes(m, title)
     for j in range(m):
-        ax.plot(tr.t, tr.q[:, j], label=f"q{j + 1}")
-    for k, j in enumerate(idx):
-        ax.plot(tr.t, tr.q_ref[:, k], "--", lw=0.9, label=f"q{j + 1},d")
-    ax.set(xlabel="t (s)", ylabel="joint position (rad)",
-           title=f"{sc.name}: joint positions ({sc.figures})")
-    _legend(ax)
+        # the signal wide and light, its reference dashed on top: both visible when they agree
+        axes[j].plot(tr.t, tr.q[:, j], color=_colour(j), lw=2.4, alpha=0.45, label=f"q{j + 1}")
+        if j in idx:
+            axes[j].plot(tr.t, tr.q_ref[:, idx.index(j)], "--", lw=0.9, color=_colour(j),
+                         label=f"q{j + 1},d")
+    _finish(fig, axes, shared, "joint position (rad)", title)
     names.append(_save(fig, out / f"{prefix}positions.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    title = f"{sc.name}: tracking errors"
+    fig, axes, shared = _joint_axes(len(idx), title)
     for k, j in enumerate(idx):
         err = np.abs(tr.q[:, j] - tr.q_ref[:, k])
-        ax.semilogy(tr.t, np.maximum(err, LOG_FLOOR), lw=0.8, label=f"|e{j + 1}|")
-    ax.set(xlabel="t (s)", ylabel="|q − q_d| (rad, log)", title=f"{sc.name}: tracking errors")
-    _legend(ax)
+        axes[k].semilogy(tr.t, np.maximum(err, LOG_FLOOR), lw=0.8, color=_colour(j),
+                         label=f"|e{j + 1}|")
+    _finish(fig, axes, shared, "|q − q_d| (rad, log)", title)
     names.append(_save(fig, out / f"{prefix}errors.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     if sc.free:
-        axes[0].plot(tr.t, tr.state[:, 0], label="ĥ1")
+        axes[0].plot(tr.t, tr.state[:, 0], color="k", label="ĥ1")
         axes[0].set(ylabel="ĥ1 (rad/s²)", title=f"{sc.name}: (a) estimate of h1, (b) s1, (c) σ3")
         _legend(axes[0])
         blocks = [(1, tr.block("s1"), "s1", "rad"), (2, tr.block("sigma3"), "σ3", "rad")]
     else:
         delta = tr.block("delta")
-        for k in range(n):
-            axes[0].plot(tr.t, delta[:, k], label=f"δ{k + 1}")
+        for k in range(delta.shape[1]):
+            axes[0].plot(tr.t, delta[:, k], color=_colour(idx[k]), label=f"δ{idx[k] + 1}")
         axes[0].set(ylabel="δ (rad/s)",
                     title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
         _legend(axes[0])
         blocks = [(1, tr.block("s"), "s", "rad"), (2, tr.block("sigma"), "σ2", "rad")]
     for row, data, label, unit in blocks:
+        ax = axes[row]
+        ax.axhspan(-BAND, BAND, color="0.88", lw=0, label=f"±{BAND:g}")
         for k in range(data.shape[1]):
-            axes[row].plot(tr.t, data[:, k], label=f"{label}, joint {idx[k] + 1}")
-        axes[row].set(ylabel=f"{label} ({unit})")
-        _legend(axes[row])
+            ax.plot(tr.t, data[:, k], lw=0.8, color=_colour(idx[k]),
+                    label=f"{label}, joint {idx[k] + 1}")
+        ax.set_yscale("symlog", linthresh=SYMLOG_LINEAR)
+        _sparse_symlog_ticks(ax)
+        ax.set(ylabel=f"{label} ({unit}, symmetric log)")
+        _legend(ax)
     axes[-1].set(xlabel="t (s)")
     names.append(_save(fig, out / f"{prefix}manifolds.png"))
 
-    fig, ax = plt.subplots(figsize=(7, 3.6))
+    title = f"{sc.name}: control inputs"
+    fig, axes, shared = _joint_axes(n, title)
     for k in range(n):
-        ax.plot(tr.t, tr.u[:, k], lw=0.6, label=f"u{run.model.active[k] + 1}")
-    ax.set(xlabel="t (s)", ylabel="joint torque (N·m)", title=f"{sc.name}: control inputs")
-    _legend(ax)
+        axes[k].plot(tr.t, tr.u[:, k], lw=0.6, color=_colour(active[k]),
+                     label=f"u{active[k] + 1}")
+    _finish(fig, axes, shared, "joint torque (N·m)", title)
     names.append(_save(fig, out / f"{prefix}control.png"))
     return names
 
@@ -135,7 +205,8 @@ def campaign_figures(summary: dict, histograms: dict, out: Path) -> list[str]:
         hi = np.array([g["wilson95"][1] for g in rows])
         ax.errorbar(x, p, yerr=[np.maximum(p - lo, 0.0), np.maximum(hi - p, 0.0)], marker="o",
                     capsize=3, label=ctrl)
-    ax.set_xlabel(spec["sweep_field"] if swept else "(no sweep)")
+    ax.set_xlabel(f"{spec['sweep_field']} [{sweep_unit(spec['sweep_field'])}]" if swept
+                  else "(no sweep)")
     ax.set_ylabel("success rate (95 % Wilson interval)")
     ax.set_ylim(-0.03, 1.03)
     ax.set_title(f"{spec['scenario']} on {spec['model']}: {spec['runs']} runs per point,"

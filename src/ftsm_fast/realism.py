@@ -37,6 +37,20 @@ SENSOR_OPTIONS = ("torque_limit", "lag", "noise_q", "noise_qd", "quantization", 
                   "velocity", "seed")
 FAILURE_OPTIONS = ("failure_joint", "failure_time", "detection_delay")
 REALISM_OPTIONS = SENSOR_OPTIONS + FAILURE_OPTIONS
+#: The unit of each number a campaign may sweep (realism options, uncertainty fields): the
+#: axis label of its figures. A parameter's spread is relative (a fraction of its value).
+SWEEP_UNITS = {"realism.torque_limit": "N m", "realism.lag": "s", "realism.noise_q": "rad",
+               "realism.noise_qd": "rad/s", "realism.quantization": "rad",
+               "realism.delay": "samples", "realism.failure_time": "s",
+               "realism.detection_delay": "s", "uncertainty.payload": "kg"}
+
+
+def sweep_unit(field: str) -> str:
+    """The unit of sweep ``field`` (``"uncertainty.payload"`` → ``"kg"``; a parameter's or the
+    masses' spread → ``"relative spread"``)."""
+    if field.startswith("uncertainty.") and field not in SWEEP_UNITS:
+        return "relative spread"
+    return SWEEP_UNITS.get(field, "1")
 
 
 class RealismError(ValueError):
