@@ -20,6 +20,7 @@ from xml.sax.saxutils import quoteattr
 
 from ftsm_fast.descriptions import load_spec
 from ftsm_fast.manifest import model_folder, read_manifest
+from ftsm_fast.progress import announced
 from ftsm_fast.validation import SpecError
 
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
@@ -211,14 +212,17 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
         # our wrapper with -Wextra too; CasADi's generated file has unused parameters
         flags = ["-std=c99", "-O2", "-Wall", "-Werror", "-fPIC", f"-I{fmi_headers()}",
                  f"-I{tmp}", f"-I{folder / 'c'}"]
-        for cmd in (["gcc", *flags, "-Wextra", "-c", str(SOURCE), "-o", str(tmp / "fmu.o")],
+        commands = (["gcc", *flags, "-Wextra", "-c", str(SOURCE), "-o", str(tmp / "fmu.o")],
                     ["gcc", *flags, "-c", str(folder / "c" / f"{name}.c"), "-o",
                      str(tmp / "model.o")],
                     ["gcc", "-shared", str(tmp / "fmu.o"), str(tmp / "model.o"), "-lm", "-o",
-                     str(lib)]):
-            cc = subprocess.run(cmd, capture_output=True, text=True)
-            if cc.returncode:
-                raise RuntimeError(f"compiling the FMU of {name} failed:\n{cc.stderr[-4000:]}")
+                     str(lib)])
+        with announced(f"the FMU of {name} with gcc", cached=False):
+            for cmd in commands:
+                cc = subprocess.run(cmd, capture_output=True, text=True)
+                if cc.returncode:
+                    raise RuntimeError(f"compiling the FMU of {name} failed:\n"
+                                       f"{cc.stderr[-4000:]}")
         members = {
             "modelDescription.xml": model_description(name, guid, vs).encode(),
             f"binaries/linux64/{ident}.so": lib.read_bytes(),

@@ -177,6 +177,9 @@ def test_a_long_first_use_says_it_is_compiling_and_a_quick_one_says_nothing(caps
         time.sleep(0.3)
     with announced("the quick thing", after=0.5):
         pass
+    with announced("the FMU", after=0.05, cached=False):
+        time.sleep(0.3)
     err = capsys.readouterr().err
     assert "compiling the slow thing (first use, cached afterwards)" in err
     assert "… the slow thing:" in err and "quick" not in err
+    assert "compiling the FMU…" in err

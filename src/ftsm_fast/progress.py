@@ -17,15 +17,17 @@ from contextlib import contextmanager
 
 
 @contextmanager
-def announced(what: str, after: float = 2.0) -> Iterator[None]:
+def announced(what: str, after: float = 2.0, cached: bool = True) -> Iterator[None]:
     """Run the block; if it takes longer than ``after`` s, say on stderr that ``what`` is being
-    compiled (first use, cached afterwards) and, at its end, in how many seconds."""
+    compiled ("first use, cached afterwards" when ``cached``) and, at its end, in how many
+    seconds."""
     start = time.perf_counter()
     said = threading.Event()
 
     def say() -> None:
         said.set()
-        print(f"compiling {what} (first use, cached afterwards)…", file=sys.stderr, flush=True)
+        note = " (first use, cached afterwards)" if cached else ""
+        print(f"compiling {what}{note}…", file=sys.stderr, flush=True)
 
     timer = threading.Timer(after, say)
     timer.daemon = True
