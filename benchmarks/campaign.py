@@ -23,7 +23,8 @@ SPEC = dict(scenario="A1", controllers=["step"], seed=0, duration=5.0, rate=1000
 
 
 def campaign_section(runs: int, progress=print, cores: int | None = None,
-                     memory_runs: tuple[int, int] = (20_000, 200_000)) -> dict:
+                     memory_runs: tuple[int, int] = (20_000, 200_000),
+                     one_worker: bool = True) -> dict:
     """Time a ``runs``-run campaign on local clusters of 1 and of ``cores`` workers (default:
     one per core; started before the clock, as a long-lived cluster would be) and the plain
     loop on the same plants; then :func:`finish_memory` of ``memory_runs``."""
@@ -39,7 +40,7 @@ def campaign_section(runs: int, progress=print, cores: int | None = None,
     plain = (time.perf_counter() - t0) / runs
     cores = cores or os.cpu_count() or 1
     out = {"spec": dict(SPEC, runs=runs), "cores": cores, "plain_loop_s_per_run": plain}
-    for workers in sorted({1, cores}):
+    for workers in sorted({1, cores} if one_worker else {cores}):
         progress(f"campaign: {runs} runs on {workers} worker(s)")
         with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                           dashboard_address=":0", silence_logs=logging.ERROR) as cluster, \
@@ -53,12 +54,12 @@ def campaign_section(runs: int, progress=print, cores: int | None = None,
         out[f"workers_{workers}"] = {"execute_s": t["execute_s"],
                                      "warm_workers_s": t["warm_workers_s"],
                                      "finish_s": t["finish_s"], "runs_per_s": runs / steady}
-    one, all_ = out["workers_1"], out[f"workers_{cores}"]
-    out["runs_per_s_1"] = one["runs_per_s"]
+    one, all_ = out.get("workers_1"), out[f"workers_{cores}"]
     out["runs_per_s_all"] = all_["runs_per_s"]
     # per-run cost of the campaign on one worker over the plain loop's: Dask, batching, Parquet
-    out["overhead_1"] = 1.0 / (one["runs_per_s"] * plain) - 1.0
-    out["scaling_efficiency"] = all_["runs_per_s"] / (cores * one["runs_per_s"])
+    out["runs_per_s_1"] = one and one["runs_per_s"]
+    out["overhead_1"] = one and 1.0 / (one["runs_per_s"] * plain) - 1.0
+    out["scaling_efficiency"] = one and all_["runs_per_s"] / (cores * one["runs_per_s"])
     progress(f"campaign: peak memory of finishing {memory_runs[0]} and {memory_runs[1]} runs")
     out["finish_memory"] = finish_memory(*memory_runs)
     return out

@@ -227,7 +227,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
         "step": step_section(stats, errors),
         "real_time": {k: stats[k] for k in ("numba_loop", "c_loop", "numba_py")},
     }
-    ms = scaling_ms or ((2, 3, 4) if quick else (2, 3, 4, 5, 6))
+    ms = scaling_ms or ((2, 3) if quick else (2, 3, 4, 5, 6))
     progress(f"scaling m = {ms[0]}…{ms[-1]}")
     result["scaling"] = scaling(ms, 20_000 if quick else 100_000, peer, progress)
     result["closed_loop"] = closed_loop_section() if closed_loop else None
@@ -239,11 +239,15 @@ def run(quick: bool, progress=print, rounds: int | None = None,
     if closed_loop:
         progress("batch: simulate_batch on 1 thread and on every core")
         result["batch"] = batch_section(8 if quick else 16)
-        result["campaign"] = campaign_section(200 if quick else 1000, progress)
+        # --quick: one cluster (every core) and smaller finishes; the full run measures both
+        result["campaign"] = campaign_section(200 if quick else 1000, progress,
+                                              memory_runs=(2_000, 20_000) if quick
+                                              else (20_000, 200_000), one_worker=not quick)
     if with_robots:
         progress("robots: ur5, panda")
         result["robots"] = robots(20_000 if quick else 100_000,
-                                  cbuild.pinocchio_chain_peer(allow_compile=not quick), progress)
+                                  cbuild.pinocchio_chain_peer(allow_compile=not quick), progress,
+                                  builds=not quick)
     result["wall_s"] = time.perf_counter() - t_start
     return result
 
@@ -256,8 +260,8 @@ def markdown(res: dict) -> str:
              "| variant | median ns | p99 ns | p99.9 ns | max ns | kHz at median | "
              "kHz at p99.9 | × numba_py |", "|---|---|---|---|---|---|---|---|"]
 
-    def f(v):
-        return "—" if v is None else f"{v:,.0f}"
+    def f(v, digits: int = 0):
+        return "—" if v is None else f"{v:,.{digits}f}"
 
     for name, v in st["variants"].items():
         if v is None:
@@ -309,13 +313,13 @@ def markdown(res: dict) -> str:
             o = r["ops"]
             ratio = r["forward_dynamics_over_aba"]
             lines.append(
-                f"| {name} | {r['dof']} | {r['build_s']:.1f} | {r['build_peak_mib']:.0f} |"
+                f"| {name} | {r['dof']} | {f(r['build_s'], 1)} | {f(r['build_peak_mib'])} |"
                 f" {o['forward_dynamics']} / {o['mass_matrix_inv']} / {o['step']} /"
-                f" {o['step_passive']} | {r['ns_forward_dynamics']:.0f} |"
+                f" {o['step_passive'] or '—'} | {r['ns_forward_dynamics']:.0f} |"
                 f" {r['ns_mass_matrix_inv']:.0f} | {r['ns_step']:.0f} |"
-                f" {r['ns_step_passive']:.0f} | {f(r['ns_pinocchio_aba'])} |"
-                f" {f(r['ns_pinocchio_minv_nle'])} | {'—' if ratio is None else f'{ratio:.2f}'} |"
-                f" {r['step_passive_over_forward_dynamics']:.2f} |")
+                f" {f(r['ns_step_passive'])} | {f(r['ns_pinocchio_aba'])} |"
+                f" {f(r['ns_pinocchio_minv_nle'])} | {f(ratio, 2)} |"
+                f" {f(r['step_passive_over_forward_dynamics'], 2)} |")
     if res["closed_loop"]:
         c = res["closed_loop"]
         lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "
@@ -333,18 +337,25 @@ def markdown(res: dict) -> str:
                   f" {b['machine_parallel_capacity']:.2f}× from {b['cores']} threads here)."]
     if res.get("campaign"):
         c = res["campaign"]
-        w1, wn = c["workers_1"], c[f"workers_{c['cores']}"]
+        w1, wn = c.get("workers_1"), c[f"workers_{c['cores']}"]
         sp = c["spec"]
+        if w1 is None:  # --quick: the cluster of every core only
+            one = "1 worker not measured (`--quick`),"
+            overhead = (f"; the plain compiled loop {1000 * c['plain_loop_s_per_run']:.2f} ms"
+                        " per run")
+            warm, finish = f"{wn['warm_workers_s']:.2f} s", f"{wn['finish_s']:.2f} s"
+        else:
+            one = f"{c['runs_per_s_1']:.0f} runs/s on 1 worker,"
+            overhead = (f" (scaling efficiency {c['scaling_efficiency']:.2f}); per run"
+                        f" {100 * c['overhead_1']:+.1f} % over the plain compiled loop of the"
+                        f" same plants ({1000 * c['plain_loop_s_per_run']:.2f} ms per run)")
+            warm = f"{w1['warm_workers_s']:.2f} s / {wn['warm_workers_s']:.2f} s"
+            finish = f"{w1['finish_s']:.2f} s / {wn['finish_s']:.2f} s"
         lines += ["", f"Campaign (`ftsm_fast.campaign.run_campaign`, {sp['runs']} runs of"
                   f" {sp['scenario']}, {sp['duration']:g} s at {sp['rate'] / 1000:g} kHz, local"
-                  f" cluster): {c['runs_per_s_1']:.0f} runs/s on 1 worker,"
-                  f" {c['runs_per_s_all']:.0f} runs/s on {c['cores']} (scaling efficiency"
-                  f" {c['scaling_efficiency']:.2f}); per run {100 * c['overhead_1']:+.1f} % over"
-                  f" the plain compiled loop of the same plants"
-                  f" ({1000 * c['plain_loop_s_per_run']:.2f} ms per run). Not counted: the"
-                  f" workers' one-time load of the compiled loop ({w1['warm_workers_s']:.2f} s"
-                  f" / {wn['warm_workers_s']:.2f} s) and writing runs.parquet, summary.json and"
-                  f" the figures ({w1['finish_s']:.2f} s / {wn['finish_s']:.2f} s)."]
+                  f" cluster): {one} {c['runs_per_s_all']:.0f} runs/s on {c['cores']}{overhead}."
+                  f" Not counted: the workers' one-time load of the compiled loop ({warm}) and"
+                  f" writing runs.parquet, summary.json and the figures ({finish})."]
         fm = c.get("finish_memory")
         if fm:
             small, large = fm["runs"]

@@ -109,25 +109,31 @@ def _pinocchio(peer: Path | None, robot: str, reps: int, folder: Path) -> dict:
     return {"aba": float(vals["aba_ns"]), "minv_nle": float(vals["minv_nle_ns"])}
 
 
-def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS)) -> dict:
-    """The ``robots`` section of the benchmark JSON, one entry per robot of ``names``."""
+def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS),
+           builds: bool = True) -> dict:
+    """The ``robots`` section of the benchmark JSON, one entry per robot of ``names``; without
+    ``builds`` (``--quick``) the built-in models are timed as built, and neither their fresh
+    build nor the variant with a passive joint (another build) is measured (None)."""
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for robot in names:
             joint = ROBOTS[robot]
-            progress(f"  robots: {robot} (fresh build, then timings)")
-            build_s, build_mib = _build(robot, tmp)
+            progress(f"  robots: {robot} ({'fresh build, then ' if builds else ''}timings)")
+            build_s, build_mib = _build(robot, tmp) if builds else (None, None)
             model = load_model(robot)
             ns = _ours(model, reps)
-            passive_src = _passive_variant(robot, joint, tmp)
-            passive_build_s, _ = _build(passive_src, tmp)
-            passive = load_model(tmp / f"{robot}_passive")
-            ns_passive = _ours(passive, reps)["step"]
+            passive_build_s = ns_passive = passive = None
+            if builds:
+                passive_src = _passive_variant(robot, joint, tmp)
+                passive_build_s, _ = _build(passive_src, tmp)
+                passive = load_model(tmp / f"{robot}_passive")
+                ns_passive = _ours(passive, reps)["step"]
             pin = _pinocchio(peer, robot, reps, tmp)
             ops = {k: sum(model.manifest["kernels"][k]["ops"].values())
                    for k in ("forward_dynamics", "mass_matrix_inv", "step")}
-            ops["step_passive"] = sum(passive.manifest["kernels"]["step"]["ops"].values())
+            ops["step_passive"] = None if passive is None else \
+                sum(passive.manifest["kernels"]["step"]["ops"].values())
             out[robot] = {
                 "dof": model.m, "passive_joint": joint, "build_s": build_s,
                 "build_peak_mib": build_mib, "build_passive_s": passive_build_s, "ops": ops,
@@ -137,6 +143,7 @@ def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS)) ->
                 "ns_pinocchio_aba": pin["aba"], "ns_pinocchio_minv_nle": pin["minv_nle"],
                 "forward_dynamics_over_aba": None if pin["aba"] is None
                 else ns["forward_dynamics"] / pin["aba"],
-                "step_passive_over_forward_dynamics": ns_passive / ns["forward_dynamics"],
+                "step_passive_over_forward_dynamics": None if ns_passive is None
+                else ns_passive / ns["forward_dynamics"],
             }
     return out

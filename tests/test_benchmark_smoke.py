@@ -100,3 +100,18 @@ def test_the_campaign_section_reports_every_documented_key():
     assert memory["runs"] == [200, 2000] and memory["large_over_small"] > 0
     assert memory["runs_2000"]["peak_rss_mib"] > 0
     assert res["runs_per_s_1"] > 0 and res["plain_loop_s_per_run"] > 0
+
+
+@pytest.mark.slow
+def test_the_quick_robots_section_times_the_built_model_and_builds_nothing(monkeypatch):
+    from benchmarks import robots as robots_module
+
+    def no_build(*_):
+        raise AssertionError("--quick must not build")
+
+    monkeypatch.setattr(robots_module, "_build", no_build)
+    row = robots_module.robots(10, None, progress=lambda _: None, names=("ur5",),
+                               builds=False)["ur5"]
+    assert row["build_s"] is None and row["ns_step_passive"] is None
+    assert row["ops"]["step_passive"] is None and row["step_passive_over_forward_dynamics"] is None
+    assert row["ns_step"] > 0 and row["ns_forward_dynamics"] > 0

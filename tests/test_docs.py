@@ -48,7 +48,12 @@ def test_section_iv_tables_are_the_committed_summary():
 
 
 def test_benchmark_page_includes_the_committed_results():
+    from benchmarks.harness import markdown
+
     assert "```{include} benchmarks.md" in page("performance")
+    # the tables are the committed JSON's, as `python -m benchmarks --json … --md …` writes both
+    results = json.loads((DOCS / "benchmarks.json").read_text())
+    assert (DOCS / "benchmarks.md").read_text().strip() == markdown(results).strip()
 
 
 def test_gain_tables_are_the_registry():
