@@ -213,6 +213,10 @@ class Controller:
                 "state_meaning": {name: STATE[name] for name, _ in self.state_layout(m, n)},
                 "diag": [list(b) for b in self.diag_layout(m, n)],
                 "diag_meaning": {name: DIAGNOSTICS[name][1] for name in self.diag},
+                # the blocks with one entry per tracked (diag) or driven (state) joint, whatever
+                # their size: a one-joint robot's s is one entry too
+                "per_joint": [name for name in self.diag if DIAGNOSTICS[name][0] == "joint"]
+                + [name for name, _ in self.state_layout(m, n) if name != "h1_hat"],
                 "reference_size": self.reference_size(m, n)}
 
 

@@ -56,12 +56,23 @@ def test_controller_call_allocates_nothing_and_never_raises():
                 if s.size_diff > 0 and "tracemalloc" not in str(s.traceback))
     assert grown < 1024, grown
     assert ctrl.fault == 0
-    # a wrong length and a value that is no number are fault 4, u = 0, never an exception
-    for bad in (np.zeros(2), "q", [object()] * 3):
+    # a wrong length (NumPy would broadcast a scalar, [x] or a (1, m) row), a value that is no
+    # number or one float64 cannot hold: fault 4, u = 0, never an exception
+    for bad in (np.zeros(2), 0.5, [0.5], np.zeros((1, 3)), "q", None, [object()] * 3,
+                [10**400, 0, 0]):
         u = ctrl(bad, qd, 0.0)
-        assert ctrl.fault == 4 and not u.any()
-    # a non-finite measurement (None is NaN to NumPy) is the kernel's fault 1, the state held
-    for bad in (np.array([np.nan, 0.0, 0.0]), None):
+        assert ctrl.fault == 4 and not u.any(), bad
+    for t in (10**400, "t", None):
+        ctrl(q, qd, t)
+        assert ctrl.fault == 4
+    # every argument is checked before any is written: a bad qd_ref keeps the last good q_ref
+    ctrl(q, qd, 0.0, np.full(2, 0.1))
+    ctrl(q, qd, 0.0, np.full(2, 0.7), np.zeros(3))
+    assert ctrl.fault == 4 and np.array_equal(ctrl._step.q_ref, np.full(2, 0.1))
+    ctrl(list(q), list(qd), 0.0, [0.1, 0.1])  # sequences of the right length are read too
+    assert ctrl.fault == 0
+    # a non-finite measurement is the kernel's fault 1, the state held
+    for bad in (np.array([np.nan, 0.0, 0.0]), [0.0, np.inf, 0.0]):
         state = ctrl.state.copy()
         u = ctrl(bad, qd, 0.0)
         assert ctrl.fault == 1 and not u.any() and np.array_equal(ctrl.state, state)

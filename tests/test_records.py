@@ -43,7 +43,7 @@ def test_saved_signals_are_the_recorded_ones_with_their_units(run_b, suffix, tmp
         got = {k: data[k] for k in data.files if k != "metadata"}
         meta = json.loads(str(data["metadata"]))
     elif suffix == ".csv":
-        header = path.read_text().splitlines()[0].split(",")
+        header = path.read_text(encoding="utf-8").splitlines()[0].split(",")  # on any locale
         table = np.loadtxt(path, delimiter=",", skiprows=1)
         names = [h.split(" [")[0] for h in header]
         got = {n: table[:, k] for k, n in enumerate(names)}
@@ -82,3 +82,21 @@ def test_save_refuses_an_unknown_format_before_the_run(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "simulate", "A1", "--save",
                            str(tmp_path / "run.txt")], capture_output=True, text=True)
     assert proc.returncode == 2 and "--save" in proc.stderr and ".parquet" in proc.stderr
+
+
+def test_a_one_joint_robots_blocks_keep_their_joint_number():
+    """A block's size does not say whether it is per joint: a robot tracking one joint has
+    one-entry s and z blocks, still per joint (named after it, in its units)."""
+    from ftsm_fast.sim import Trajectory
+
+    N = 4
+    traj = Trajectory(np.arange(N) * 1e-3, np.zeros((N, 2)), np.zeros((N, 2)), np.zeros((N, 1)),
+                      np.zeros((N, 1)), np.zeros((N, 2)), np.zeros((N, 2)), np.zeros(N, int),
+                      (("s", 1), ("rcond", 1)), joint_kinds=("revolute", "prismatic"),
+                      ref_idx=(1,), active=(1,), state_layout=(("z", 1), ("delta_prev", 1)),
+                      meanings={"s": "sliding variable (rad)", "rcond": "conditioning",
+                                "z": "observer state (rad/s)", "delta_prev": "δ (rad/s)"},
+                      per_joint=("s", "z", "delta_prev"))
+    units = {name: unit for name, _, unit in signals(traj)}
+    assert units["s2"] == "m" and units["z2"] == "m/s" and units["delta_prev2"] == "m/s"
+    assert units["rcond"] == "1" and units["q_ref2"] == "m" and units["u2"] == "N"

@@ -6,7 +6,8 @@ buffers) with what every loop around it repeats: the initial controller state an
 reference into the step's buffers and feeding ``state_next`` back. A call is
 ``u = ctrl(q, qd, t, q_ref, qd_ref, qdd_ref)``; it never raises and allocates nothing: a fault is
 :attr:`Controller.fault` (u = 0 then), and a measurement of the wrong length is fault 4 like the
-kernel's own length check.
+kernel's own length check (every length is checked before anything is written, so a wrong
+length leaves the last good reference in place).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ class Controller:
         self._state = tuple((name, size) for name, size in entry["state"])
         self.u, self.diag, self.state = step.u, step.diag, step.state
         self._zeros = np.zeros(R)
+        self._m, self._R = model.m, R
         self.t0 = 0.0
         self.reset(np.zeros(model.m), np.zeros(model.m))
 
@@ -101,7 +103,12 @@ class Controller:
         (R,; one left out keeps its last value, 0 after :meth:`reset`). Never raises: on a
         fault (:attr:`fault`) u = 0 and the state is held."""
         step = self._step
-        try:
+        m, R = self._m, self._R
+        try:  # every length checked before anything is written (NumPy would broadcast a scalar)
+            if len(q) != m or len(qd) != m or (q_ref is not None and len(q_ref) != R) or \
+                    (qd_ref is not None and len(qd_ref) != R) or \
+                    (qdd_ref is not None and len(qdd_ref) != R):
+                raise ValueError
             step.t[0] = t - self.t0
             step.q[:] = q
             step.qd[:] = qd
@@ -111,8 +118,8 @@ class Controller:
                 step.qd_ref[:] = qd_ref
             if qdd_ref is not None:
                 step.qdd_ref[:] = qdd_ref
-        except (ValueError, TypeError):  # a wrong length or a value that is no number
-            self.u[:] = 0.0
+        except (ValueError, TypeError, OverflowError):  # a wrong length or shape, no number,
+            self.u[:] = 0.0                               # or one float64 cannot hold
             step.fault[0] = WRONG_LENGTH
             return self.u
         step.run()

@@ -36,5 +36,6 @@ def announced(what: str, after: float = 2.0, cached: bool = True) -> Iterator[No
         yield
     finally:
         timer.cancel()
+        timer.join()  # an announcement already under way is printed before its end line
         if said.is_set():
             print(f"… {what}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)

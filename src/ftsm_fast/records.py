@@ -20,6 +20,9 @@ import numpy as np
 FORMATS = (".npz", ".csv", ".parquet")
 
 _UNIT = re.compile(r"\(([^()]*)\)\s*$")
+#: What a unit in a column header may hold (no comma, no brackets: the CSV header stays one
+#: field per column).
+_PLAIN_UNIT = re.compile(r"[^,()\[\]]+")
 
 
 def _joint_unit(kind: str, revolute: str) -> str:
@@ -57,13 +60,17 @@ def signals(traj) -> list[tuple[str, np.ndarray, str]]:
         for block, size in layout:
             found = _UNIT.search(traj.meanings.get(block, ""))
             unit = found.group(1) if found else "1"
+            if not _PLAIN_UNIT.fullmatch(unit):
+                raise ValueError(f"the unit {unit!r} of {block} cannot be a column's header")
             joint_of = ref_idx if size == len(ref_idx) else active
             for k in range(size):
+                if block not in traj.per_joint:
+                    out.append((block if size == 1 else f"{block}{k + 1}",
+                                values[:, start + k], unit))
+                    continue
                 sep = "_" if block[-1].isdigit() else ""  # s1 of joint 2: s1_2
-                column = block if size == 1 else f"{block}{sep}{joint_of[k] + 1}"
-                index = joint_of[k] if size > 1 else None
-                out.append((column, values[:, start + k],
-                            _joint_unit(kinds[index], unit) if index is not None else unit))
+                out.append((f"{block}{sep}{joint_of[k] + 1}", values[:, start + k],
+                            _joint_unit(kinds[joint_of[k]], unit)))
             start += size
     out.append(("fault", traj.fault, "1"))
     return out
@@ -85,7 +92,8 @@ def save(traj, path: str | Path, metadata: dict | None = None) -> Path:
     elif path.suffix == ".csv":
         header = ",".join(f"{name} [{unit}]" for name, _, unit in columns)
         table = np.column_stack([v.astype(float) for _, v, _ in columns])
-        np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
+        np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g",
+                   encoding="utf-8")  # the units hold non-ASCII (rad/s²) on every machine
     else:
         import pyarrow as pa
         import pyarrow.parquet as pq

@@ -63,12 +63,14 @@ class Trajectory:
     y: np.ndarray | None = None      # (N, 2m): [q, q̇] as the controller measured them
     u_cmd: np.ndarray | None = None  # (N, n): the controller's torque (before limit and lag)
     #: what the columns are: the joints' kinds ("revolute"/"prismatic"), the tracked and the
-    #: actuated joints (0-based), the state layout, each diag/state block's meaning (unit last)
+    #: actuated joints (0-based), the state layout, each diag/state block's meaning (unit last),
+    #: the blocks with one entry per joint
     joint_kinds: tuple[str, ...] = ()
     ref_idx: tuple[int, ...] = ()
     active: tuple[int, ...] = ()
     state_layout: tuple[tuple[str, int], ...] = ()
     meanings: dict = field(default_factory=dict)
+    per_joint: tuple[str, ...] = ()
 
     def block(self, name: str) -> np.ndarray:
         """Diagnostics block ``name`` (e.g. ``"sigma"``): shape (N, size)."""
@@ -237,7 +239,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
                       joint_kinds=tuple(j["kind"] for j in model.manifest["joints"]),
                       ref_idx=tuple(int(i) for i in ref_idx), active=tuple(model.active),
                       state_layout=tuple((name, size) for name, size in entry["state"]),
-                      meanings=meanings)
+                      meanings=meanings, per_joint=tuple(entry["per_joint"]))
 
 
 @dataclass
