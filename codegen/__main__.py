@@ -1,4 +1,4 @@
-"""Command line: ``python -m codegen {build, check-paper, fmu}``."""
+"""Command line: ``python -m codegen {build, check-paper, fmu, identify, excite}``."""
 
 from __future__ import annotations
 
@@ -7,7 +7,17 @@ import json
 import os
 import sys
 
-from ftsm_fast.cli import nonempty, output_folder, parser_for, refuse_unknown_options, run
+from codegen.excite import DURATION_S, HARMONICS, LIMITS, RATE_HZ
+from ftsm_fast.cli import (
+    bounded_float,
+    bounded_int,
+    nonempty,
+    output_file,
+    output_folder,
+    parser_for,
+    refuse_unknown_options,
+    run,
+)
 from ftsm_fast.validation import SpecError
 
 
@@ -55,6 +65,32 @@ def _fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def _identify(args: argparse.Namespace) -> int:
+    from codegen.identify import identify
+    from codegen.identify_report import markdown
+
+    report = identify(args.spec, args.out)
+    print(markdown(report))
+    where = f"{args.out}/model" if report["model"] else "(no model: see above)"
+    print(f"wrote {where}, {args.out}/report.json, {args.out}/report.md"
+          f" in {report['timings_s']['total']:.1f} s")
+    return 0
+
+
+def _excite(args: argparse.Namespace) -> int:
+    from codegen.excite import excite, write_csv
+    from ftsm_fast import load_model
+
+    model = load_model(args.model)
+    exc = excite(model, duration=args.duration, harmonics=args.harmonics,
+                 limits=tuple(args.limits), rate=args.rate, seed=args.seed)
+    write_csv(exc, args.out)
+    print(f"wrote {args.out}: {len(exc.time)} samples of {model.m} joints over"
+          f" {args.duration:g} s; condition number of the column-scaled base regressor"
+          f" {exc.cond:.4g}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser."""
     parser = parser_for("python -m codegen", "ftsm-codegen", __doc__)
@@ -86,6 +122,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, type=output_folder,
                    help="output folder (default: build/fmu/)")
     p.set_defaults(func=_fmu)
+    p = sub.add_parser("identify", help="identify a robot's dynamic parameters from logs: a"
+                       " built model, report.json, report.md, figures")
+    p.add_argument("spec", type=nonempty, help="identification spec (TOML; see"
+                   " docs/identification.md)")
+    p.add_argument("--out", required=True, type=output_folder,
+                   help="output folder: model/, description/, report.json, report.md, figures")
+    p.set_defaults(func=_identify)
+    p = sub.add_parser("excite", help="an exciting trajectory (Fourier series per joint) that"
+                       " minimises the base regressor's condition number, as a CSV")
+    p.add_argument("model", type=nonempty,
+                   help="a built model: a built-in name or a model folder (ROOT/<name>)")
+    p.add_argument("--out", required=True, type=output_file, help="the CSV to write")
+    p.add_argument("--duration", type=bounded_float(0.0, 3600.0, "s"), default=DURATION_S,
+                   help=f"period of the trajectory, s (default {DURATION_S:g})")
+    p.add_argument("--harmonics", type=bounded_int(1, 20), default=HARMONICS,
+                   help=f"Fourier harmonics per joint (default {HARMONICS})")
+    p.add_argument("--limits", type=bounded_float(0.0, 1e6), nargs=3, default=list(LIMITS),
+                   metavar=("Q", "QD", "QDD"),
+                   help="bounds on q − q0 (rad), q̇ (rad/s) and q̈ (rad/s²), in absolute value"
+                        " (default"
+                        f" {' '.join(f'{x:g}' for x in LIMITS)})")
+    p.add_argument("--rate", type=bounded_float(0.0, 1e5, "Hz"), default=RATE_HZ,
+                   help=f"sample rate of the CSV, Hz (default {RATE_HZ:g})")
+    p.add_argument("--seed", type=bounded_int(0, 2**31 - 1), default=0,
+                   help="seed of the random starts (default 0)")
+    p.set_defaults(func=_excite)
     parser.subcommands = sub.choices
     return parser
 

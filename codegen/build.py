@@ -30,8 +30,10 @@ from codegen.emit.cse import op_counts, optimize
 from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.lumping import LUMP_KERNEL, SUFFIX
+from codegen.regressor import base_parameters, derive_regressor, regressor_kernel
 from ftsm_fast.chain import ChainSpec
 from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
+from ftsm_fast.parameters import COULOMB_VELOCITY
 from ftsm_fast.validation import SpecError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -61,10 +63,18 @@ USER_INIT = ('"""Models built by `python -m codegen build`; load one with'
 MANIFEST = "manifest.json"
 
 
+#: Modules of the codegen package that a build never imports (the identification and the
+#: command line): editing them leaves generated/ current (tests/test_codegen_build.py checks
+#: that a build imports none, the import contracts that the generator's core imports none).
+NOT_BUILD = ("__main__.py", "excite.py", "fit.py", "identify.py", "identify_report.py")
+
+
 def _generator_hash() -> str:
     """Hash of the generator's own sources: editing the generator makes generated/ stale."""
     h = hashlib.sha256()
     for path in sorted(CODEGEN.rglob("*.py")):
+        if path.parent == CODEGEN and path.name in NOT_BUILD:
+            continue
         h.update(path.relative_to(CODEGEN).as_posix().encode())
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -144,7 +154,7 @@ def _write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def manifest_of(spec, source: str, programs, folder: Path, options: dict | None = None) -> dict:
+def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, base) -> dict:
     """The build manifest: the model, the registry of its controllers, every kernel's
     arguments and operation count, and the hash of every file written."""
     m, n = spec.m, len(spec.active)
@@ -152,7 +162,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
     return {
         "model": spec.name,
         "source": source,
-        "options": options or {},
+        "options": options,
         "input_sha256": hashlib.sha256(b"".join(Path(f).read_bytes()
                                                 for f in spec.inputs)).hexdigest(),
         "generator_sha256": _generator_hash(),
@@ -167,6 +177,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
         "param_values": list(spec.param_values),
         "param_kinds": list(spec.param_kinds),
         "rcond_min": RCOND_MIN,
+        "coulomb_velocity": COULOMB_VELOCITY,
         "faults": {str(code): {"name": name, "meaning": text} for code, name, text in FAULTS},
         "controllers": {c.name: c.to_json(m, n) for c in controllers},
         "observer_gains": [g.to_json() for g in OBSERVER_GAINS],
@@ -180,6 +191,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict | None 
             for p in programs
         },
         "lumped": lumped_section(programs, spec),
+        "regressor": regressor_section(reg, base),
         "files": file_hashes(folder),
     }
 
@@ -198,15 +210,26 @@ def lumped_section(programs, spec) -> dict:
             "twins": {name: name + SUFFIX for name in by_name if name + SUFFIX in by_name}}
 
 
+def regressor_section(reg, base) -> dict:
+    """The standard parameters (the columns of ``regressor``, :mod:`codegen.regressor`), their
+    admissible signs, and the base parameters (the columns of ``base_regressor``) as expressions
+    of them."""
+    return {"standard": list(reg.names), "kinds": list(reg.kinds),
+            "coulomb": "tanh(qd / vc)", "base": list(base.names),
+            "base_expressions": base.expressions(reg.names), "base_columns": base.kept}
+
+
 def _joints(spec) -> list[dict]:
-    """Per joint: name, kind, torque limit (None: unlimited) and whether it is continuous."""
+    """Per joint: name, kind, torque limit (None: unlimited), whether it is continuous, and its
+    friction: viscous ``damping`` and Coulomb ``friction`` (URDF <dynamics>)."""
     if not isinstance(spec, ChainSpec):
-        return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True}
-                for i in range(spec.m)]
+        return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True,
+                 "damping": 0.0, "friction": 0.0} for i in range(spec.m)]
     # a chain's geometry too (folded into the kernels as numbers): what an engine of the same
     # arm (MuJoCo, ftsm_fast.engines) needs besides the parameter vector
     return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
-             else j.effort, "continuous": j.continuous, "rotation": [list(r) for r in j.rotation],
+             else j.effort, "continuous": j.continuous, "damping": j.damping,
+             "friction": j.friction, "rotation": [list(r) for r in j.rotation],
              "translation": list(j.translation), "axis": list(j.axis)} for j in spec.joints]
 
 
@@ -247,12 +270,19 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             t0 = time.perf_counter()
             sym = derive_any(spec)
             t_derive = time.perf_counter() - t0
-            programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()]
+            reg = derive_regressor(spec)
+            regressor = optimize(regressor_kernel(reg))
+            base = base_parameters(reg, spec.param_values, program=regressor)
+            programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()] + [
+                regressor, optimize(regressor_kernel(
+                    reg, base.kept, name="base_regressor",
+                    doc="Y_b(q, q̇, q̈): τ = Y_b β for the base parameters β (row-major m × B;"
+                        " manifest \"regressor\" gives each as an expression of π_std)."))]
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
             _refuse_singular_mass_matrix(spec, staging)
             options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
-            manifest = manifest_of(spec, source, programs, staging, options)
+            manifest = manifest_of(spec, source, programs, staging, options, reg, base)
             (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
                                             + "\n")
             _write_text_atomic(root / "__init__.py", init_text or _init_text(root))

@@ -52,19 +52,7 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
                    for name, kind in zip(spec.param_names, spec.param_kinds, strict=True))
     par = dict(zip(spec.param_names, params, strict=True))
     ch = Intermediates("_k")
-    R, p, z, rev = [], [], [], []
-    for i, joint in enumerate(spec.joints):
-        E = sp.Matrix([[_number(x) for x in row] for row in joint.rotation])
-        axis = sp.Matrix([_number(a) for a in joint.axis])
-        r0 = sp.Matrix([_number(t) for t in joint.translation])
-        if joint.kind == "revolute":
-            Ri, pi = E * _axis_rotation(axis, sp.cos(q[i]), sp.sin(q[i])), r0
-        else:
-            Ri, pi = E, r0 + E * axis * q[i]
-        R.append(ch.matrix(f"R{i}_", Ri.applyfunc(sp.expand)))
-        p.append(_vector(ch, f"p{i}_", pi))
-        z.append(axis)
-        rev.append(joint.kind == "revolute")
+    R, p, z, rev = geometry(ch, spec, q)
     # per-body parameters: mass, first moment h = m c, inertia about the origin I_o
     mass, h, Io = [], [], []
     for i in range(m):
@@ -82,6 +70,25 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
     C = _christoffel(ch, B, q, qd)
     return Dynamics(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias,
                     defs=ch.defs)
+
+
+def geometry(ch: Intermediates, spec: ChainSpec, q: sp.Matrix):
+    """Per joint i: the rotation R_i and translation p_i of body i's frame in its parent's (as
+    named intermediates of q), the joint axis z_i and whether the joint is revolute."""
+    R, p, z, rev = [], [], [], []
+    for i, joint in enumerate(spec.joints):
+        E = sp.Matrix([[_number(x) for x in row] for row in joint.rotation])
+        axis = sp.Matrix([_number(a) for a in joint.axis])
+        r0 = sp.Matrix([_number(t) for t in joint.translation])
+        if joint.kind == "revolute":
+            Ri, pi = E * _axis_rotation(axis, sp.cos(q[i]), sp.sin(q[i])), r0
+        else:
+            Ri, pi = E, r0 + E * axis * q[i]
+        R.append(ch.matrix(f"R{i}_", Ri.applyfunc(sp.expand)))
+        p.append(_vector(ch, f"p{i}_", pi))
+        z.append(axis)
+        rev.append(joint.kind == "revolute")
+    return R, p, z, rev
 
 
 def _symmetric(ch: Intermediates, name: str, M: sp.Matrix) -> sp.Matrix:
@@ -124,34 +131,58 @@ def _crba(ch, spec, R, p, z, rev, mass, h, Io, par) -> sp.Matrix:
     return B
 
 
-def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0) -> sp.Matrix:
-    """Recursive Newton–Euler with q̈ = 0: the joint forces for velocities ``qd`` under gravity
-    (−g0 ẑ of the base, as a base acceleration +g0 ẑ)."""
+def kinematics(ch: Intermediates, tag: str, R, p, z, rev, qd, qdd, g0):
+    """The forward pass of Newton–Euler: per body its angular velocity ω, angular acceleration
+    ω̇ and the linear acceleration a of its origin, in its own frame, for joint velocities
+    ``qd`` and accelerations ``qdd`` (None: q̈ = 0) under gravity (−g0 ẑ of the base, as a base
+    acceleration +g0 ẑ)."""
     m = len(R)
     w, wd, a = sp.zeros(3, 1), sp.zeros(3, 1), sp.Matrix([0, 0, g0])
-    forces = []
+    out = []
     for i in range(m):
         Rt = R[i].T
         a_i = Rt * (a + wd.cross(p[i]) + w.cross(w.cross(p[i])))
         w_in = Rt * w
+        qdd_i = sp.Integer(0) if qdd is None else qdd[i]
         if rev[i]:
             w_i = w_in + z[i] * qd[i]
-            wd_i = Rt * wd + w_in.cross(z[i] * qd[i])
+            wd_i = Rt * wd + w_in.cross(z[i] * qd[i]) + z[i] * qdd_i
         else:
             w_i, wd_i = w_in, Rt * wd
-            a_i = a_i + 2 * w_in.cross(z[i] * qd[i])
+            a_i = a_i + 2 * w_in.cross(z[i] * qd[i]) + z[i] * qdd_i
         w, wd, a = (_vector(ch, f"{tag}{name}{i}_", v)
                     for name, v in (("w", w_i), ("wd", wd_i), ("a", a_i)))
-        f = mass[i] * a + wd.cross(h[i]) + w.cross(w.cross(h[i]))
-        n = Io[i] * wd + w.cross(Io[i] * w) + h[i].cross(a)
-        forces.append((f, n))
+        out.append((w, wd, a))
+    return out
+
+
+def body_wrench(w, wd, a, mass, h, Io) -> tuple[sp.Matrix, sp.Matrix]:
+    """The force and moment (about its origin, in its frame) that accelerate a body of mass
+    ``mass``, first moment ``h`` and inertia ``Io`` about its origin: linear in the three."""
+    f = mass * a + wd.cross(h) + w.cross(w.cross(h))
+    n = Io * wd + w.cross(Io * w) + h.cross(a)
+    return f, n
+
+
+def to_parent(R_k: sp.Matrix, p_k: sp.Matrix, f: sp.Matrix, n: sp.Matrix):
+    """A wrench (f, n about body k's origin, in its frame) in the parent's frame and origin."""
+    f_parent = R_k * f
+    return f_parent, R_k * n + p_k.cross(f_parent)
+
+
+def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0) -> sp.Matrix:
+    """Recursive Newton–Euler with q̈ = 0: the joint forces for velocities ``qd`` under gravity
+    (see :func:`kinematics`)."""
+    m = len(R)
+    forces = [body_wrench(w, wd, a, mass[i], h[i], Io[i])
+              for i, (w, wd, a) in enumerate(kinematics(ch, tag, R, p, z, rev, qd, None, g0))]
     out = [sp.Integer(0)] * m
     F, N = sp.zeros(3, 1), sp.zeros(3, 1)
     for i in reversed(range(m)):
         f, n = forces[i]
         if i + 1 < m:
-            Fk = R[i + 1] * F
-            N, F = n + R[i + 1] * N + p[i + 1].cross(Fk), f + Fk
+            Fk, Nk = to_parent(R[i + 1], p[i + 1], F, N)
+            N, F = n + Nk, f + Fk
         else:
             N, F = n, f
         F, N = _vector(ch, f"{tag}F{i}_", F), _vector(ch, f"{tag}N{i}_", N)

@@ -317,3 +317,19 @@ def test_check_right_after_a_build_checks_what_the_build_wrote_relative_to_the_w
         text.replace('name = "arm3"', 'name = "arm3_light"').replace("m_l = 10.0", "m_l = 9.0"))
     stale = subprocess.run([*cmd, "--check"], cwd=tmp_path, capture_output=True, text=True)
     assert stale.returncode == 1 and "models/arm3_light/manifest.json" in stale.stdout
+
+
+def test_a_build_imports_none_of_the_modules_left_out_of_the_generator_hash(tmp_path):
+    """Editing the identification modules leaves generated/ current: a build never imports
+    them, so they cannot change what it writes."""
+    from codegen.build import NOT_BUILD
+
+    code = ("import sys; from codegen.build import build; "
+            f"build('arm3', {str(tmp_path)!r}); "
+            "print(sorted(m for m in sys.modules if m.startswith('codegen.')))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    imported = proc.stdout.strip().splitlines()[-1]
+    assert "codegen.regressor" in imported
+    for name in NOT_BUILD:
+        assert f"'codegen.{name[:-3]}'" not in imported

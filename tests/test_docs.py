@@ -209,3 +209,24 @@ def test_committed_campaign_results_come_from_the_example_spec(folder):
             assert ran[key] == value
         else:
             assert ran[key] == value, (folder.name, key)
+
+
+def test_identification_tables_are_the_committed_results():
+    """Each table of the identification page is its script's markdown of the committed JSON
+    (the scripts are the commands the page shows), and the README's is the comparison's."""
+    examples = REPO / "examples" / "identification"
+    sys.path[:0] = [str(examples), str(examples / "double_pendulum")]
+    try:
+        import close_the_loop
+        import compare
+        import mujoco_truth
+    finally:
+        del sys.path[:2]
+    results = DOCS / "identification"
+    for name, module in (("comparison", compare), ("synthetic", mujoco_truth),
+                         ("closed_loop", close_the_loop)):
+        data = json.loads((results / f"{name}.json").read_text())
+        assert (results / f"{name}.md").read_text() == module.markdown(data), name
+        assert f"```{{include}} identification/{name}.md" in page("identification"), name
+    table = (results / "comparison.md").read_text().split("\n\n")[0]
+    assert table in README

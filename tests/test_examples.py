@@ -11,7 +11,7 @@ import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "python"
 #: the ones that build a robot or start a Dask cluster
-SLOW = {"own_robot.py", "campaign.py"}
+SLOW = {"own_robot.py", "campaign.py", "identify.py"}
 
 
 @pytest.mark.parametrize("script", [pytest.param(p, marks=pytest.mark.slow) if p.name in SLOW

@@ -26,7 +26,25 @@ def lint(root: Path) -> subprocess.CompletedProcess:
 def test_the_layer_contracts_hold_on_this_tree():
     proc = lint(REPO)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
-    assert "Contracts: 5 kept, 0 broken." in proc.stdout
+    assert "Contracts: 6 kept, 0 broken." in proc.stdout
+
+
+def test_the_generators_core_and_its_identification_cover_every_module_of_codegen():
+    """A new module of codegen is in the core's contracts or is one the build leaves out of
+    its hash (:data:`codegen.build.NOT_BUILD`: the identification and the command line)."""
+    import tomllib
+
+    from codegen.build import NOT_BUILD
+
+    contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"][
+        "contracts"]
+    core = set(contracts[0]["source_modules"])
+    assert core == set(contracts[1]["source_modules"])
+    outside = {f"codegen.{name[:-3]}" for name in NOT_BUILD}
+    assert outside == set(contracts[1]["forbidden_modules"])
+    modules = {f"codegen.{p.stem}" for p in (REPO / "codegen").glob("*.py")
+               if p.stem != "__init__"} | {"codegen.emit"}
+    assert modules == core | outside
 
 
 VIOLATIONS = [
@@ -36,6 +54,8 @@ VIOLATIONS = [
      "The runtime never imports the generator, the describe wing or SymPy"),
     ("codegen/paper.py", "import ftsm_fast.loader",
      "The generator never imports the runtime's loader or simulator"),
+    ("codegen/lumping.py", "import codegen.fit",
+     "The generator's core never imports the identification"),
     ("src/ftsm_fast/chain.py", "import ftsm_fast.campaign",
      "The describe wing reads robot files only"),
     ("generated/arm3/kernels.py", "import numpy",

@@ -111,6 +111,8 @@ class JointSpec:
     continuous: bool = False
     passive: bool = False
     brake: bool = False
+    damping: float = 0.0  # viscous friction, N m s/rad (N s/m): URDF <dynamics damping>
+    friction: float = 0.0  # Coulomb friction, N m (N): URDF <dynamics friction>
 
 
 @dataclass(frozen=True)
@@ -246,6 +248,35 @@ def rotor_data(where: str, table: dict, armature: float, effort: float) -> tuple
     if "effort" in table:
         effort = field_number(where, "effort", table["effort"])
     return armature, effort
+
+
+def joint_overrides(where: str, table: dict, joint: JointSpec) -> JointSpec:
+    """``joint`` with a robot TOML's ``[joint.<name>]`` table applied: rotor data and
+    ``effort`` (:func:`rotor_data`), friction ``damping`` (viscous) and ``friction`` (Coulomb),
+    and the body it moves: ``mass`` (kg), ``com`` (3, m) and ``inertia`` (``[ixx, ixy, ixz, iyy,
+    iyz, izz]`` about the centre of mass, kg m²), in the body (joint) frame — the body with every
+    link it carries lumped in, as an identification estimates it."""
+    armature, effort = rotor_data(where, table, joint.armature, joint.effort)
+    friction = {f: field_number(where, f, table.get(f, getattr(joint, f)), kind="nonnegative")
+                for f in ("damping", "friction")}
+    body = joint.body
+    if {"mass", "com", "inertia"} & set(table):
+        if not {"mass", "com", "inertia"} <= set(table):
+            raise SpecError(f"{where}: 'mass', 'com' and 'inertia' come together (the body the"
+                            " joint moves)")
+        com, inertia = table["com"], table["inertia"]
+        for key, value, size in (("com", com, 3), ("inertia", inertia, 6)):
+            if not isinstance(value, list) or len(value) != size:
+                raise SpecError(f"{where}: field '{key}' must be a list of {size} numbers, got"
+                                f" {value!r}")
+        c = [field_number(where, f"com[{k}]", x, kind="real") for k, x in enumerate(com)]
+        i6 = [field_number(where, f"inertia[{k}]", x, kind="real") for k, x in enumerate(inertia)]
+        xx, xy, xz, yy, yz, zz = i6
+        matrix = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+        physical_inertia(where, "inertia", matrix)
+        body = Body(field_number(where, "mass", table["mass"], kind="nonnegative"), _floats(c),
+                    tuple(map(_floats, matrix)))
+    return replace(joint, armature=armature, effort=effort, body=body, **friction)
 
 
 def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:

@@ -22,7 +22,7 @@ import numpy as np
 
 from ftsm_fast.manifest import ModelError, model_folder, read_manifest, read_verified
 from ftsm_fast.numba_cache import ensure_cache_for
-from ftsm_fast.parameters import INERTIA_ENTRIES, validate_params
+from ftsm_fast.parameters import COULOMB_VELOCITY, INERTIA_ENTRIES, validate_params
 from ftsm_fast.validation import SpecError, as_vector
 
 BACKENDS = ("numba", "casadi")
@@ -382,6 +382,78 @@ class Model:
     def Mprime(self, q) -> np.ndarray:
         """M′ = B⁻¹[:, active] (eq. 51). q: shape (m,). Returns shape (m, n)."""
         return self._call("Mprime", (self.m, self.n), q=q)
+
+
+    # -- inverse dynamics and the regressor (identification) ------------------------------------
+    @property
+    def friction(self) -> dict[str, np.ndarray]:
+        """Per-joint friction of the description: ``viscous`` (shape (m,), N m s/rad: URDF
+        <dynamics damping>), ``coulomb`` (shape (m,), N m: <dynamics friction>) and the velocity
+        scale ``vc`` of its smooth sign: τ_f = viscous q̇ + coulomb tanh(q̇ / vc). (The paper's
+        plant friction f_d, f_s of eq. 69, a simulation setting, is in :attr:`params`.)"""
+        joints = self.manifest["joints"]
+        return {"viscous": np.array([float(j.get("damping", 0.0)) for j in joints]),
+                "coulomb": np.array([float(j.get("friction", 0.0)) for j in joints]),
+                "vc": float(self.manifest.get("coulomb_velocity", COULOMB_VELOCITY))}
+
+    def _rows(self, what: str, *arrays) -> tuple[list[np.ndarray], bool]:
+        """(N, m) float64 arrays of ``arrays`` (each (m,) or (N, m)), and whether one sample."""
+        out = [np.asarray(a, dtype=np.float64) for a in arrays]
+        single = all(a.ndim == 1 for a in out)
+        out = [np.atleast_2d(a) for a in out]
+        names = ("q", "qd", "qdd")
+        for name, a in zip(names, out, strict=False):
+            if a.ndim != 2 or a.shape[1] != self.m or a.shape[0] != out[0].shape[0]:
+                raise ValueError(f"{what}: {name} must have shape ({self.m},) or (N, {self.m})"
+                                 f" like q, got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"{what}: {name} is not finite")
+        return [np.ascontiguousarray(a) for a in out], single
+
+    def inverse_dynamics(self, q, qd, qdd) -> np.ndarray:
+        """τ = B(q) q̈ + n(q, q̇) + τ_f(q̇): the joint torques that produce accelerations ``qdd``,
+        the description's friction (:attr:`friction`) included.
+
+        q, qd, qdd: shape (m,), or (N, m) for N samples. Returns shape (m,) or (N, m).
+        """
+        (q, qd, qdd), single = self._rows("inverse_dynamics", q, qd, qdd)
+        tau = np.empty_like(q)
+        B = np.empty(self.m * self.m)
+        for k in range(len(q)):
+            tau[k] = self.mass_matrix(q[k]) @ qdd[k] + self.bias(q[k], qd[k]) \
+                if self.backend == "casadi" else self._numba_tau(q[k], qd[k], qdd[k], B)
+        fr = self.friction
+        tau += fr["viscous"] * qd + fr["coulomb"] * np.tanh(qd / fr["vc"])
+        return tau[0] if single else tau
+
+    def _numba_tau(self, q, qd, qdd, B) -> np.ndarray:
+        out = np.empty(self.m)
+        self.kernels.mass_matrix(q, self.params, B)
+        self.kernels.bias(q, qd, self.params, out)
+        return B.reshape(self.m, self.m) @ qdd + out
+
+    def regressor(self, q, qd, qdd, *, base: bool = False, vc: float | None = None) -> np.ndarray:
+        """Y(q, q̇, q̈) with τ = Y π_std (``base``: Y_b with τ = Y_b β), friction columns
+        included: the columns are ``manifest["regressor"]["standard"]`` (or ``["base"]``).
+
+        q, qd, qdd: shape (m,) or (N, m). Returns shape (m, P) or (N, m, P). ``vc``: the
+        Coulomb columns' velocity scale (default :attr:`friction`'s).
+        """
+        kernel = "base_regressor" if base else "regressor"
+        (q, qd, qdd), single = self._rows(kernel, q, qd, qdd)
+        vc = self.friction["vc"] if vc is None else float(vc)
+        size = self.arguments(kernel)[-1]["size"]
+        out = np.empty((len(q), size))
+        if self.backend == "numba":
+            fn = getattr(self.kernels, kernel)
+            for k in range(len(q)):
+                fn(q[k], qd[k], qdd[k], self.params, vc, out[k])
+        else:
+            fn = self.casadi_function(kernel)
+            for k in range(len(q)):
+                out[k] = np.asarray(fn(q[k], qd[k], qdd[k], self.params, vc)).ravel()
+        out = out.reshape(len(q), self.m, -1)
+        return out[0] if single else out
 
 
 def load_model(model: str | Path = "arm3", backend: str = "numba",

@@ -22,6 +22,9 @@ BODY_FIELDS = ("m", "cx", "cy", "cz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz", 
 BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
               "ixx": "nonnegative", "ixy": "real", "ixz": "real", "iyy": "nonnegative",
               "iyz": "real", "izz": "nonnegative", "ia": "nonnegative"}
+#: The velocity scale v_c of the smooth Coulomb friction f_c tanh(q̇ / v_c) of a joint (rad/s or
+#: m/s): within 1 % of f_c sign(q̇) beyond |q̇| = 2.65 v_c.
+COULOMB_VELOCITY = 0.01
 #: A chain body's inertia entries by flattened-parameter stem.
 INERTIA_ENTRIES = {(0, 0): "ixx", (0, 1): "ixy", (0, 2): "ixz", (1, 1): "iyy", (1, 2): "iyz",
                    (2, 2): "izz"}

@@ -33,8 +33,8 @@ from ftsm_fast.chain import (
     JointSpec,
     as_tuples,
     joint_names,
+    joint_overrides,
     physical_inertia,
-    rotor_data,
     snap,
     with_roles,
 )
@@ -46,7 +46,8 @@ MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prism
 REFUSED = ("floating", "planar")
 #: The robot-TOML fields of a URDF-based description.
 TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint")
-JOINT_FIELDS = ("armature", "I_m", "k_r", "effort")
+JOINT_FIELDS = ("armature", "I_m", "k_r", "effort", "damping", "friction", "mass", "com",
+                "inertia")
 #: A URDF number: a plain ASCII decimal, as urdfdom reads it (no digit separators, no other
 #: scripts' digits, no inf or nan).
 DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
@@ -278,11 +279,15 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             effort = field_number(jw, "limit effort", _decimal(f"{jw}: <limit effort>",
                                                                limit.get("effort")),
                                   kind="nonnegative") or math.inf  # effort="0": unset in URDFs
+        dynamics = joint.find("dynamics")
+        friction = {f: 0.0 if dynamics is None or dynamics.get(f) is None else field_number(
+            jw, f"dynamics {f}", _decimal(f"{jw}: <dynamics {f}>", dynamics.get(f)),
+            kind="nonnegative") for f in ("damping", "friction")}
         out.append(JointSpec(
             name=jname, kind=MOVABLE[joint.get("type")],
             rotation=as_tuples(snap(Rp @ Rj)), translation=as_tuples(Rp @ pj + pp),
             axis=as_tuples(snap(axis)), body=lumped[jname], effort=effort,
-            continuous=joint.get("type") == "continuous"))
+            continuous=joint.get("type") == "continuous", **friction))
     model_name = name if name is not None else _stem_name(path)
     check_model_name(model_name, where if name is None or source else f"{where} (--name)")
     return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
@@ -298,7 +303,8 @@ def _stem_name(path: Path) -> str:
 def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     """A robot TOML around a URDF (``urdf = "file.urdf"``, relative to the TOML): name, tip,
     passive and braked joints by name, g0/f_s/f_d, and per-joint ``[joint.<name>]`` rotor data
-    (``armature``, or ``I_m`` and ``k_r``: armature = k_r² I_m) and ``effort`` (N m or N)."""
+    (``armature``, or ``I_m`` and ``k_r``: armature = k_r² I_m), ``effort`` (N m or N),
+    friction and the body's inertia (:func:`~ftsm_fast.chain.joint_overrides`)."""
     source = str(path)
     for key in data:
         if key not in TOML_FIELDS:
@@ -327,7 +333,6 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
         extra = rotor.get(j.name, {})
         where = f"{source}: [joint.{j.name}]"
         check_table(where, extra, JOINT_FIELDS)
-        armature, effort = rotor_data(where, extra, j.armature, j.effort)
-        joints.append(replace(j, armature=armature, effort=effort))
+        joints.append(joint_overrides(where, extra, j))
     return with_roles(replace(chain, source=source, files=(str(urdf_path),),
                               joints=tuple(joints)), data)

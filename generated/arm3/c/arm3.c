@@ -65,6 +65,8 @@ extern "C" {
 #define casadi_f39 CASADI_PREFIX(f39)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f40 CASADI_PREFIX(f40)
+#define casadi_f41 CASADI_PREFIX(f41)
+#define casadi_f42 CASADI_PREFIX(f42)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
@@ -78,6 +80,8 @@ extern "C" {
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s12 CASADI_PREFIX(s12)
+#define casadi_s13 CASADI_PREFIX(s13)
+#define casadi_s14 CASADI_PREFIX(s14)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -158,6 +162,8 @@ static const casadi_int casadi_s9[3] = {11, 1, 1};
 static const casadi_int casadi_s10[3] = {5, 1, 1};
 static const casadi_int casadi_s11[3] = {19, 1, 1};
 static const casadi_int casadi_s12[3] = {20, 1, 1};
+static const casadi_int casadi_s13[3] = {81, 1, 1};
+static const casadi_int casadi_s14[3] = {42, 1, 1};
 
 /* arm3_mass_matrix:(q[3],params[24])->(out[9]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -21940,6 +21946,602 @@ CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_work(casadi_int *sz_arg, casadi_i
 CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_regressor:(q[3],qd[3],qdd[3],params[24],vc)->(out[81]) */
+static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
+  a00=0.;
+  if (res[0]!=0) res[0][0]=a00;
+  a01=arg[0]? arg[0][0] : 0;
+  a02=cos(a01);
+  a03=arg[3]? arg[3][21] : 0;
+  a04=(a02*a03);
+  if (res[0]!=0) res[0][1]=a04;
+  a05=arg[2]? arg[2][0] : 0;
+  if (res[0]!=0) res[0][2]=a05;
+  if (res[0]!=0) res[0][3]=a00;
+  if (res[0]!=0) res[0][4]=a00;
+  if (res[0]!=0) res[0][5]=a00;
+  if (res[0]!=0) res[0][6]=a05;
+  a06=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][7]=a06;
+  a07=1.;
+  a08=arg[4]? arg[4][0] : 0;
+  a07=(a07/a08);
+  a08=(a07*a06);
+  a08=tanh(a08);
+  if (res[0]!=0) res[0][8]=a08;
+  a08=arg[3]? arg[3][0] : 0;
+  a04=(a04*a08);
+  a09=(a08*a08);
+  a09=(a05*a09);
+  a04=(a04+a09);
+  if (res[0]!=0) res[0][9]=a04;
+  a09=arg[0]? arg[0][1] : 0;
+  a10=cos(a09);
+  a11=(a02*a10);
+  a01=sin(a01);
+  a09=sin(a09);
+  a12=(a01*a09);
+  a11=(a11-a12);
+  a12=(a11*a03);
+  a13=(a10*a08);
+  a14=arg[2]? arg[2][1] : 0;
+  a13=(a13*a14);
+  a15=(a12+a13);
+  a16=2.;
+  a17=(a10*a08);
+  a17=(a17*a05);
+  a18=(a16*a17);
+  a15=(a15+a18);
+  a19=(a09*a08);
+  a20=(a16*a06);
+  a21=arg[1]? arg[1][1] : 0;
+  a22=(a20*a21);
+  a23=(a19*a22);
+  a15=(a15-a23);
+  a24=(a21*a21);
+  a25=(a24*a08);
+  a26=(a25*a09);
+  a15=(a15-a26);
+  if (res[0]!=0) res[0][10]=a15;
+  a15=(a05+a14);
+  if (res[0]!=0) res[0][11]=a15;
+  if (res[0]!=0) res[0][12]=a04;
+  if (res[0]!=0) res[0][13]=a05;
+  if (res[0]!=0) res[0][14]=a14;
+  if (res[0]!=0) res[0][15]=a00;
+  if (res[0]!=0) res[0][16]=a00;
+  if (res[0]!=0) res[0][17]=a00;
+  a27=arg[3]? arg[3][7] : 0;
+  a28=(a27*a27);
+  a29=(a28*a05);
+  a28=(a28*a14);
+  a29=(a29+a28);
+  a28=(a12*a27);
+  a29=(a29+a28);
+  a04=(a29+a04);
+  a13=(a13*a27);
+  a04=(a04+a13);
+  a18=(a18*a27);
+  a04=(a04+a18);
+  a23=(a23*a27);
+  a04=(a04-a23);
+  a26=(a26*a27);
+  a04=(a04-a26);
+  if (res[0]!=0) res[0][18]=a04;
+  a26=arg[1]? arg[1][2] : 0;
+  a23=(a26*a26);
+  a18=arg[0]? arg[0][2] : 0;
+  a13=sin(a18);
+  a28=(a13*a27);
+  a30=(a23*a28);
+  a31=(-a30);
+  a32=(a28*a26);
+  a33=(a32*a20);
+  a31=(a31-a33);
+  a34=(a16*a21);
+  a32=(a34*a32);
+  a31=(a31-a32);
+  a18=cos(a18);
+  a11=(a11*a18);
+  a02=(a02*a09);
+  a01=(a10*a01);
+  a02=(a02+a01);
+  a02=(a02*a13);
+  a11=(a11-a02);
+  a11=(a11*a03);
+  a31=(a31+a11);
+  a03=(a10*a13);
+  a02=(a18*a09);
+  a03=(a03+a02);
+  a25=(a25*a03);
+  a31=(a31-a25);
+  a03=(a03*a08);
+  a23=(a23*a03);
+  a31=(a31-a23);
+  a23=(a03*a22);
+  a31=(a31-a23);
+  a23=(a03*a26);
+  a34=(a23*a34);
+  a31=(a31-a34);
+  a23=(a23*a20);
+  a31=(a31-a23);
+  a10=(a10*a18);
+  a09=(a09*a13);
+  a10=(a10-a09);
+  a09=(a10*a08);
+  a09=(a09*a14);
+  a31=(a31+a09);
+  a09=(a10*a08);
+  a13=arg[2]? arg[2][2] : 0;
+  a09=(a09*a13);
+  a31=(a31+a09);
+  a09=(a18*a27);
+  a09=(a09*a13);
+  a31=(a31+a09);
+  a09=(a10*a08);
+  a09=(a09*a05);
+  a09=(a16*a09);
+  a31=(a31+a09);
+  a09=(a18*a27);
+  a09=(a09*a05);
+  a09=(a16*a09);
+  a31=(a31+a09);
+  a09=(a18*a27);
+  a09=(a09*a14);
+  a09=(a16*a09);
+  a31=(a31+a09);
+  if (res[0]!=0) res[0][19]=a31;
+  a31=(a15+a13);
+  if (res[0]!=0) res[0][20]=a31;
+  if (res[0]!=0) res[0][21]=a04;
+  if (res[0]!=0) res[0][22]=a15;
+  if (res[0]!=0) res[0][23]=a13;
+  if (res[0]!=0) res[0][24]=a00;
+  if (res[0]!=0) res[0][25]=a00;
+  if (res[0]!=0) res[0][26]=a00;
+  if (res[0]!=0) res[0][27]=a00;
+  if (res[0]!=0) res[0][28]=a00;
+  if (res[0]!=0) res[0][29]=a00;
+  if (res[0]!=0) res[0][30]=a00;
+  if (res[0]!=0) res[0][31]=a00;
+  if (res[0]!=0) res[0][32]=a00;
+  if (res[0]!=0) res[0][33]=a00;
+  if (res[0]!=0) res[0][34]=a00;
+  if (res[0]!=0) res[0][35]=a00;
+  if (res[0]!=0) res[0][36]=a00;
+  a06=(a06*a06);
+  a19=(a06*a19);
+  a12=(a19+a12);
+  a12=(a12+a17);
+  if (res[0]!=0) res[0][37]=a12;
+  if (res[0]!=0) res[0][38]=a15;
+  if (res[0]!=0) res[0][39]=a00;
+  if (res[0]!=0) res[0][40]=a00;
+  if (res[0]!=0) res[0][41]=a05;
+  if (res[0]!=0) res[0][42]=a14;
+  if (res[0]!=0) res[0][43]=a21;
+  a21=(a07*a21);
+  a21=tanh(a21);
+  if (res[0]!=0) res[0][44]=a21;
+  a19=(a19*a27);
+  a29=(a29+a19);
+  a17=(a17*a27);
+  a29=(a29+a17);
+  if (res[0]!=0) res[0][45]=a29;
+  a03=(a03*a06);
+  a03=(a03+a11);
+  a10=(a10*a08);
+  a10=(a10*a05);
+  a03=(a03+a10);
+  a30=(a03-a30);
+  a30=(a30-a33);
+  a30=(a30-a32);
+  a18=(a18*a27);
+  a05=(a18*a05);
+  a27=(a16*a05);
+  a30=(a30+a27);
+  a14=(a18*a14);
+  a16=(a16*a14);
+  a30=(a30+a16);
+  a18=(a18*a13);
+  a30=(a30+a18);
+  if (res[0]!=0) res[0][46]=a30;
+  if (res[0]!=0) res[0][47]=a31;
+  if (res[0]!=0) res[0][48]=a29;
+  if (res[0]!=0) res[0][49]=a15;
+  if (res[0]!=0) res[0][50]=a13;
+  if (res[0]!=0) res[0][51]=a00;
+  if (res[0]!=0) res[0][52]=a00;
+  if (res[0]!=0) res[0][53]=a00;
+  if (res[0]!=0) res[0][54]=a00;
+  if (res[0]!=0) res[0][55]=a00;
+  if (res[0]!=0) res[0][56]=a00;
+  if (res[0]!=0) res[0][57]=a00;
+  if (res[0]!=0) res[0][58]=a00;
+  if (res[0]!=0) res[0][59]=a00;
+  if (res[0]!=0) res[0][60]=a00;
+  if (res[0]!=0) res[0][61]=a00;
+  if (res[0]!=0) res[0][62]=a00;
+  if (res[0]!=0) res[0][63]=a00;
+  if (res[0]!=0) res[0][64]=a00;
+  if (res[0]!=0) res[0][65]=a00;
+  if (res[0]!=0) res[0][66]=a00;
+  if (res[0]!=0) res[0][67]=a00;
+  if (res[0]!=0) res[0][68]=a00;
+  if (res[0]!=0) res[0][69]=a00;
+  if (res[0]!=0) res[0][70]=a00;
+  if (res[0]!=0) res[0][71]=a00;
+  if (res[0]!=0) res[0][72]=a00;
+  a05=(a05+a14);
+  a05=(a05+a03);
+  a24=(a24*a28);
+  a05=(a05+a24);
+  a06=(a28*a06);
+  a05=(a05+a06);
+  a28=(a28*a22);
+  a05=(a05+a28);
+  if (res[0]!=0) res[0][73]=a05;
+  if (res[0]!=0) res[0][74]=a31;
+  if (res[0]!=0) res[0][75]=a00;
+  if (res[0]!=0) res[0][76]=a00;
+  if (res[0]!=0) res[0][77]=a15;
+  if (res[0]!=0) res[0][78]=a13;
+  if (res[0]!=0) res[0][79]=a26;
+  a07=(a07*a26);
+  a07=tanh(a07);
+  if (res[0]!=0) res[0][80]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f41(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_regressor_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_regressor_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_regressor_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_regressor_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_regressor_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_regressor_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_regressor_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_regressor_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "params";
+    case 4: return "vc";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_regressor_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_regressor_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_regressor_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s13;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_base_regressor:(q[3],qd[3],qdd[3],params[24],vc)->(out[42]) */
+static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a02=arg[3]? arg[3][21] : 0;
+  a03=(a01*a02);
+  if (res[0]!=0) res[0][0]=a03;
+  a03=arg[2]? arg[2][0] : 0;
+  if (res[0]!=0) res[0][1]=a03;
+  a04=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][2]=a04;
+  a05=1.;
+  a06=arg[4]? arg[4][0] : 0;
+  a05=(a05/a06);
+  a06=(a05*a04);
+  a06=tanh(a06);
+  if (res[0]!=0) res[0][3]=a06;
+  a06=arg[0]? arg[0][1] : 0;
+  a07=cos(a06);
+  a08=(a01*a07);
+  a00=sin(a00);
+  a06=sin(a06);
+  a09=(a00*a06);
+  a08=(a08-a09);
+  a09=(a08*a02);
+  a10=2.;
+  a11=arg[3]? arg[3][0] : 0;
+  a12=(a07*a11);
+  a12=(a12*a03);
+  a13=(a10*a12);
+  a13=(a09+a13);
+  a14=(a06*a11);
+  a15=(a10*a04);
+  a16=arg[1]? arg[1][1] : 0;
+  a17=(a15*a16);
+  a18=(a14*a17);
+  a13=(a13-a18);
+  a18=(a16*a16);
+  a19=(a18*a11);
+  a20=(a19*a06);
+  a13=(a13-a20);
+  a20=(a07*a11);
+  a21=arg[2]? arg[2][1] : 0;
+  a20=(a20*a21);
+  a13=(a13+a20);
+  if (res[0]!=0) res[0][4]=a13;
+  a13=(a03+a21);
+  if (res[0]!=0) res[0][5]=a13;
+  if (res[0]!=0) res[0][6]=a21;
+  a20=0.;
+  if (res[0]!=0) res[0][7]=a20;
+  if (res[0]!=0) res[0][8]=a20;
+  a22=arg[0]? arg[0][2] : 0;
+  a23=sin(a22);
+  a24=arg[3]? arg[3][7] : 0;
+  a25=(a23*a24);
+  a26=arg[1]? arg[1][2] : 0;
+  a27=(a26*a26);
+  a28=(a25*a27);
+  a29=(-a28);
+  a30=(a25*a26);
+  a31=(a30*a15);
+  a29=(a29-a31);
+  a32=(a10*a16);
+  a30=(a32*a30);
+  a29=(a29-a30);
+  a22=cos(a22);
+  a08=(a08*a22);
+  a01=(a01*a06);
+  a00=(a07*a00);
+  a01=(a01+a00);
+  a01=(a01*a23);
+  a08=(a08-a01);
+  a08=(a08*a02);
+  a29=(a29+a08);
+  a02=(a07*a23);
+  a01=(a22*a06);
+  a02=(a02+a01);
+  a01=(a02*a11);
+  a00=(a01*a17);
+  a29=(a29-a00);
+  a27=(a01*a27);
+  a29=(a29-a27);
+  a27=(a01*a26);
+  a32=(a27*a32);
+  a29=(a29-a32);
+  a27=(a27*a15);
+  a29=(a29-a27);
+  a19=(a19*a02);
+  a29=(a29-a19);
+  a07=(a07*a22);
+  a06=(a06*a23);
+  a07=(a07-a06);
+  a06=(a07*a11);
+  a06=(a06*a21);
+  a29=(a29+a06);
+  a06=(a07*a11);
+  a23=arg[2]? arg[2][2] : 0;
+  a06=(a06*a23);
+  a29=(a29+a06);
+  a06=(a22*a24);
+  a06=(a06*a23);
+  a29=(a29+a06);
+  a06=(a07*a11);
+  a06=(a06*a03);
+  a06=(a10*a06);
+  a29=(a29+a06);
+  a06=(a22*a24);
+  a06=(a06*a03);
+  a06=(a10*a06);
+  a29=(a29+a06);
+  a06=(a22*a24);
+  a06=(a06*a21);
+  a06=(a10*a06);
+  a29=(a29+a06);
+  if (res[0]!=0) res[0][9]=a29;
+  a29=(a13+a23);
+  if (res[0]!=0) res[0][10]=a29;
+  if (res[0]!=0) res[0][11]=a23;
+  if (res[0]!=0) res[0][12]=a20;
+  if (res[0]!=0) res[0][13]=a20;
+  if (res[0]!=0) res[0][14]=a20;
+  if (res[0]!=0) res[0][15]=a20;
+  if (res[0]!=0) res[0][16]=a20;
+  if (res[0]!=0) res[0][17]=a20;
+  a09=(a09+a12);
+  a04=(a04*a04);
+  a14=(a04*a14);
+  a09=(a09+a14);
+  if (res[0]!=0) res[0][18]=a09;
+  if (res[0]!=0) res[0][19]=a13;
+  if (res[0]!=0) res[0][20]=a03;
+  if (res[0]!=0) res[0][21]=a16;
+  a16=(a05*a16);
+  a16=tanh(a16);
+  if (res[0]!=0) res[0][22]=a16;
+  a01=(a01*a04);
+  a01=(a01+a08);
+  a07=(a07*a11);
+  a07=(a07*a03);
+  a01=(a01+a07);
+  a28=(a01-a28);
+  a28=(a28-a31);
+  a28=(a28-a30);
+  a22=(a22*a24);
+  a03=(a22*a03);
+  a24=(a10*a03);
+  a28=(a28+a24);
+  a21=(a22*a21);
+  a10=(a10*a21);
+  a28=(a28+a10);
+  a22=(a22*a23);
+  a28=(a28+a22);
+  if (res[0]!=0) res[0][23]=a28;
+  if (res[0]!=0) res[0][24]=a29;
+  if (res[0]!=0) res[0][25]=a23;
+  if (res[0]!=0) res[0][26]=a20;
+  if (res[0]!=0) res[0][27]=a20;
+  if (res[0]!=0) res[0][28]=a20;
+  if (res[0]!=0) res[0][29]=a20;
+  if (res[0]!=0) res[0][30]=a20;
+  if (res[0]!=0) res[0][31]=a20;
+  if (res[0]!=0) res[0][32]=a20;
+  if (res[0]!=0) res[0][33]=a20;
+  if (res[0]!=0) res[0][34]=a20;
+  if (res[0]!=0) res[0][35]=a20;
+  if (res[0]!=0) res[0][36]=a20;
+  a03=(a03+a21);
+  a03=(a03+a01);
+  a04=(a25*a04);
+  a03=(a03+a04);
+  a17=(a25*a17);
+  a03=(a03+a17);
+  a25=(a25*a18);
+  a03=(a03+a25);
+  if (res[0]!=0) res[0][37]=a03;
+  if (res[0]!=0) res[0][38]=a29;
+  if (res[0]!=0) res[0][39]=a13;
+  if (res[0]!=0) res[0][40]=a26;
+  a05=(a05*a26);
+  a05=tanh(a05);
+  if (res[0]!=0) res[0][41]=a05;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f42(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_base_regressor_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_base_regressor_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_base_regressor_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_base_regressor_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_base_regressor_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_base_regressor_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_base_regressor_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_base_regressor_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "params";
+    case 4: return "vc";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_base_regressor_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_base_regressor_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    case 4: return casadi_s6;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_base_regressor_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s14;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_base_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_base_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

@@ -755,6 +755,42 @@ int arm3_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define arm3_step_free_lumped_SZ_RES 4
 #define arm3_step_free_lumped_SZ_IW 0
 #define arm3_step_free_lumped_SZ_W 0
+int arm3_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_regressor_checkout(void);
+void arm3_regressor_release(int mem);
+void arm3_regressor_incref(void);
+void arm3_regressor_decref(void);
+casadi_int arm3_regressor_n_in(void);
+casadi_int arm3_regressor_n_out(void);
+casadi_real arm3_regressor_default_in(casadi_int i);
+const char* arm3_regressor_name_in(casadi_int i);
+const char* arm3_regressor_name_out(casadi_int i);
+const casadi_int* arm3_regressor_sparsity_in(casadi_int i);
+const casadi_int* arm3_regressor_sparsity_out(casadi_int i);
+int arm3_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_regressor_SZ_ARG 5
+#define arm3_regressor_SZ_RES 1
+#define arm3_regressor_SZ_IW 0
+#define arm3_regressor_SZ_W 0
+int arm3_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int arm3_base_regressor_checkout(void);
+void arm3_base_regressor_release(int mem);
+void arm3_base_regressor_incref(void);
+void arm3_base_regressor_decref(void);
+casadi_int arm3_base_regressor_n_in(void);
+casadi_int arm3_base_regressor_n_out(void);
+casadi_real arm3_base_regressor_default_in(casadi_int i);
+const char* arm3_base_regressor_name_in(casadi_int i);
+const char* arm3_base_regressor_name_out(casadi_int i);
+const casadi_int* arm3_base_regressor_sparsity_in(casadi_int i);
+const casadi_int* arm3_base_regressor_sparsity_out(casadi_int i);
+int arm3_base_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int arm3_base_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define arm3_base_regressor_SZ_ARG 5
+#define arm3_base_regressor_SZ_RES 1
+#define arm3_base_regressor_SZ_IW 0
+#define arm3_base_regressor_SZ_W 0
 void arm3__casadi_version(int* major, int* minor, int* patch);
 int arm3__casadi_int_size(void);
 int arm3__casadi_real_size(void);

@@ -683,6 +683,42 @@ int panda_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define panda_baseline_ctc_lumped_SZ_RES 4
 #define panda_baseline_ctc_lumped_SZ_IW 0
 #define panda_baseline_ctc_lumped_SZ_W 0
+int panda_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_regressor_checkout(void);
+void panda_regressor_release(int mem);
+void panda_regressor_incref(void);
+void panda_regressor_decref(void);
+casadi_int panda_regressor_n_in(void);
+casadi_int panda_regressor_n_out(void);
+casadi_real panda_regressor_default_in(casadi_int i);
+const char* panda_regressor_name_in(casadi_int i);
+const char* panda_regressor_name_out(casadi_int i);
+const casadi_int* panda_regressor_sparsity_in(casadi_int i);
+const casadi_int* panda_regressor_sparsity_out(casadi_int i);
+int panda_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_regressor_SZ_ARG 5
+#define panda_regressor_SZ_RES 1
+#define panda_regressor_SZ_IW 0
+#define panda_regressor_SZ_W 0
+int panda_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_base_regressor_checkout(void);
+void panda_base_regressor_release(int mem);
+void panda_base_regressor_incref(void);
+void panda_base_regressor_decref(void);
+casadi_int panda_base_regressor_n_in(void);
+casadi_int panda_base_regressor_n_out(void);
+casadi_real panda_base_regressor_default_in(casadi_int i);
+const char* panda_base_regressor_name_in(casadi_int i);
+const char* panda_base_regressor_name_out(casadi_int i);
+const casadi_int* panda_base_regressor_sparsity_in(casadi_int i);
+const casadi_int* panda_base_regressor_sparsity_out(casadi_int i);
+int panda_base_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_base_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_base_regressor_SZ_ARG 5
+#define panda_base_regressor_SZ_RES 1
+#define panda_base_regressor_SZ_IW 0
+#define panda_base_regressor_SZ_W 0
 void panda__casadi_version(int* major, int* minor, int* patch);
 int panda__casadi_int_size(void);
 int panda__casadi_real_size(void);

@@ -683,6 +683,42 @@ int ur5_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define ur5_baseline_ctc_lumped_SZ_RES 4
 #define ur5_baseline_ctc_lumped_SZ_IW 0
 #define ur5_baseline_ctc_lumped_SZ_W 0
+int ur5_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_regressor_checkout(void);
+void ur5_regressor_release(int mem);
+void ur5_regressor_incref(void);
+void ur5_regressor_decref(void);
+casadi_int ur5_regressor_n_in(void);
+casadi_int ur5_regressor_n_out(void);
+casadi_real ur5_regressor_default_in(casadi_int i);
+const char* ur5_regressor_name_in(casadi_int i);
+const char* ur5_regressor_name_out(casadi_int i);
+const casadi_int* ur5_regressor_sparsity_in(casadi_int i);
+const casadi_int* ur5_regressor_sparsity_out(casadi_int i);
+int ur5_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_regressor_SZ_ARG 5
+#define ur5_regressor_SZ_RES 1
+#define ur5_regressor_SZ_IW 0
+#define ur5_regressor_SZ_W 0
+int ur5_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int ur5_base_regressor_checkout(void);
+void ur5_base_regressor_release(int mem);
+void ur5_base_regressor_incref(void);
+void ur5_base_regressor_decref(void);
+casadi_int ur5_base_regressor_n_in(void);
+casadi_int ur5_base_regressor_n_out(void);
+casadi_real ur5_base_regressor_default_in(casadi_int i);
+const char* ur5_base_regressor_name_in(casadi_int i);
+const char* ur5_base_regressor_name_out(casadi_int i);
+const casadi_int* ur5_base_regressor_sparsity_in(casadi_int i);
+const casadi_int* ur5_base_regressor_sparsity_out(casadi_int i);
+int ur5_base_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int ur5_base_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define ur5_base_regressor_SZ_ARG 5
+#define ur5_base_regressor_SZ_RES 1
+#define ur5_base_regressor_SZ_IW 0
+#define ur5_base_regressor_SZ_W 0
 void ur5__casadi_version(int* major, int* minor, int* patch);
 int ur5__casadi_int_size(void);
 int ur5__casadi_real_size(void);

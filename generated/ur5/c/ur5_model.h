@@ -586,6 +586,20 @@
 #define UR5_BASELINE_CTC_LUMPED_LEN_DIAG 37
 #define UR5_BASELINE_CTC_LUMPED_LEN_FAULT 1
 
+#define UR5_REGRESSOR_LEN_Q 6
+#define UR5_REGRESSOR_LEN_QD 6
+#define UR5_REGRESSOR_LEN_QDD 6
+#define UR5_REGRESSOR_LEN_PARAMS 69
+#define UR5_REGRESSOR_LEN_VC 1
+#define UR5_REGRESSOR_LEN_OUT 468
+
+#define UR5_BASE_REGRESSOR_LEN_Q 6
+#define UR5_BASE_REGRESSOR_LEN_QD 6
+#define UR5_BASE_REGRESSOR_LEN_QDD 6
+#define UR5_BASE_REGRESSOR_LEN_PARAMS 69
+#define UR5_BASE_REGRESSOR_LEN_VC 1
+#define UR5_BASE_REGRESSOR_LEN_OUT 312
+
 /* Scenario track: every active joint tracks home + 0.2 sin(1.571 t) (no paper figure), plant 'paper'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
 #define UR5_SCENARIO_TRACK_Q0 {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}
 #define UR5_SCENARIO_TRACK_QD0 {0.0, 0.0, 0.0, 0.0, 0.0, 0.0}

@@ -1,0 +1,334 @@
+"""``python -m codegen identify SPEC.toml --out DIR``: a model's dynamic parameters from logs.
+
+The pipeline: read the spec (:func:`read_spec`) → read each log (CSV, columns mapped in the
+spec) → filter zero-phase and differentiate (:func:`prepare`) → stack the base regressor of the
+structure model (:mod:`codegen.regressor`, a generated kernel) → fit (:mod:`codegen.fit`) →
+write ``DIR/model`` (a built model whose default parameters are the estimates, friction
+included), ``DIR/report.json``, ``DIR/report.md`` and figures.
+
+Spec fields (TOML; paths relative to the spec):
+
+``model``
+    The structure: a URDF or robot TOML of the logged robot (its joint conventions are the
+    logs'). Its inertial values are the prior of the physical fit (``regularization``).
+``data``, ``validate``
+    Lists of CSV files (``.csv`` or ``.csv.gz``): fitted, and held out for validation.
+``[columns]``
+    ``time`` (s), ``q`` (rad or m), ``qd`` (optional: q is differentiated when absent), ``tau``
+    (N m or N): each a list of column names, one per joint in chain order.
+``[filter]``
+    ``cutoff_hz`` (default 5.0) and ``order`` (default 3) of the Butterworth low-pass, applied
+    forwards and backwards (zero phase) to q, q̇, q̈ and τ alike; ``trim_s`` (default 0.5)
+    dropped at both ends of every log (the filter's edges); ``decimate`` (default 1: every
+    sample; after filtering); ``saturation`` (default 0.98: samples where the torque of some
+    joint reaches, in absolute value, that fraction of the joint's effort limit are masked);
+    ``outliers`` (default 5.0: samples whose first-fit residual exceeds that many standard
+    deviations on some joint are masked).
+``friction``
+    Friction columns per joint: a subset of ``["viscous", "coulomb"]`` (default both).
+``offset``
+    A constant torque offset per joint (sensor bias) in the fit (default false); reported, not
+    part of the model.
+``fit``
+    ``"ols"``, ``"wls"`` (weights per joint from the first fit's residuals) or ``"physical"``
+    (default: weighted, every body physically consistent; :func:`codegen.fit.physical`).
+``regularization``
+    The physical fit's pull towards the prior on what the data cannot see (default 1e-6).
+``name``
+    The identified model's name (default ``<structure>_identified``).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ftsm_fast.parameters import COULOMB_VELOCITY
+from ftsm_fast.progress import announced
+from ftsm_fast.validation import SpecError, check_table, field_number, read_toml
+
+SPEC_FIELDS = ("model", "data", "validate", "columns", "filter", "friction", "offset", "fit",
+               "regularization", "name")
+COLUMN_FIELDS = ("time", "q", "qd", "tau")
+FILTER_FIELDS = ("cutoff_hz", "order", "trim_s", "decimate", "saturation", "outliers")
+FILTER_DEFAULTS = {"cutoff_hz": 5.0, "order": 3, "trim_s": 0.5, "decimate": 1,
+                   "saturation": 0.98, "outliers": 5.0}
+FITS = ("ols", "wls", "physical")
+FRICTION = {"viscous": "fv", "coulomb": "fc"}
+
+
+@dataclass
+class IdentifySpec:
+    """A validated identification spec (see the module docstring)."""
+
+    path: Path
+    model: Path
+    data: list[Path]
+    validate: list[Path]
+    columns: dict[str, list[str] | None]
+    filter: dict[str, float]
+    friction: tuple[str, ...] = ("viscous", "coulomb")
+    offset: bool = False
+    fit: str = "physical"
+    regularization: float = 1e-6
+    name: str | None = None
+    raw: dict = field(default_factory=dict)
+
+
+def _files(source: str, key: str, value, base: Path, required: bool) -> list[Path]:
+    if value is None and not required:
+        return []
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise SpecError(f"{source}: field '{key}' must be a non-empty list of CSV paths, got"
+                        f" {value!r}")
+    out = []
+    for v in value:
+        path = (base / v).resolve()
+        if not path.is_file():
+            raise SpecError(f"{source}: field '{key}': no file {v!r} (relative to the spec)")
+        out.append(path)
+    return out
+
+
+def read_spec(path: str | Path) -> IdentifySpec:
+    """The spec at ``path``, every field checked (a :class:`SpecError` naming it)."""
+    path = Path(path)
+    data = read_toml(path, "identification spec")
+    source = str(path)
+    check_table(source, data, SPEC_FIELDS)
+    model = data.get("model")
+    if not isinstance(model, str) or Path(model).suffix not in (".urdf", ".toml"):
+        raise SpecError(f"{source}: field 'model' must name a URDF or robot TOML, got {model!r}")
+    model_path = (path.parent / model).resolve()
+    if not model_path.is_file():
+        raise SpecError(f"{source}: field 'model': no file {model!r} (relative to the spec)")
+    columns = data.get("columns")
+    check_table(f"{source}: [columns]", columns, COLUMN_FIELDS)
+    cols: dict[str, list[str] | None] = {}
+    for key in COLUMN_FIELDS:
+        value = columns.get(key)
+        if value is None and key == "qd":
+            cols[key] = None
+            continue
+        value = [value] if key == "time" and isinstance(value, str) else value
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise SpecError(f"{source}: [columns] field '{key}' must be a list of column names"
+                            f" (one per joint), got {value!r}")
+        cols[key] = value
+    filt = dict(FILTER_DEFAULTS)
+    raw_filter = data.get("filter", {})
+    check_table(f"{source}: [filter]", raw_filter, FILTER_FIELDS)
+    for key, value in raw_filter.items():
+        filt[key] = field_number(f"{source}: [filter]", key, value)
+    for key in ("order", "decimate"):
+        if filt[key] != int(filt[key]):
+            raise SpecError(f"{source}: [filter] field '{key}' must be a whole number, got"
+                            f" {filt[key]!r}")
+        filt[key] = int(filt[key])
+    friction = data.get("friction", ["viscous", "coulomb"])
+    if not isinstance(friction, list) or not set(friction) <= set(FRICTION):
+        raise SpecError(f"{source}: field 'friction' must be a list from {list(FRICTION)}, got"
+                        f" {friction!r}")
+    fit = data.get("fit", "physical")
+    if fit not in FITS:
+        raise SpecError(f"{source}: field 'fit' must be one of {', '.join(FITS)}, got {fit!r}")
+    offset = data.get("offset", False)
+    if not isinstance(offset, bool):
+        raise SpecError(f"{source}: field 'offset' must be true or false, got {offset!r}")
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise SpecError(f"{source}: field 'name' must be a model name, got {name!r}")
+    return IdentifySpec(
+        path=path, model=model_path, data=_files(source, "data", data.get("data"), path.parent,
+                                                 True),
+        validate=_files(source, "validate", data.get("validate"), path.parent, False),
+        columns=cols, filter=filt, friction=tuple(friction), offset=offset, fit=fit,
+        regularization=field_number(source, "regularization", data.get("regularization", 1e-6),
+                                    kind="nonnegative"), name=name, raw=data)
+
+
+# -- logs ---------------------------------------------------------------------------------------
+@dataclass
+class Samples:
+    """Filtered samples of one or more logs: q, qd, qdd, tau of shape (N, m); ``coulomb``
+    (N, m) the Coulomb columns filtered as τ was (:func:`prepare`); ``run`` (N,) the index of the
+    log each came from."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    coulomb: np.ndarray
+    run: np.ndarray
+    masked: dict[str, int] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    def select(self, keep: np.ndarray) -> Samples:
+        return Samples(self.q[keep], self.qd[keep], self.qdd[keep], self.tau[keep],
+                       self.coulomb[keep], self.run[keep], dict(self.masked))
+
+
+def read_log(path: Path, columns: dict, m: int) -> dict[str, np.ndarray]:
+    """A log's columns by the spec's mapping: ``time`` (N,), ``q``, ``qd`` (or None), ``tau``
+    (N, m); a missing column or a wrong count is a :class:`SpecError` naming the file."""
+    opener = __import__("gzip").open if path.suffix == ".gz" else open
+    with opener(path, "rt", encoding="utf-8") as fh:
+        header = [h.strip() for h in fh.readline().strip().split(",")]
+    out: dict[str, np.ndarray | None] = {}
+    try:
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    except ValueError as exc:
+        raise SpecError(f"{path}: not a numeric CSV after its header ({exc})") from None
+    for key, names in columns.items():
+        if names is None:
+            out[key] = None
+            continue
+        if key != "time" and len(names) != m:
+            raise SpecError(f"{path}: [columns] '{key}' names {len(names)} columns, the model"
+                            f" has {m} joints")
+        missing = [n for n in names if n not in header]
+        if missing:
+            raise SpecError(f"{path}: no column {missing[0]!r} (columns: {', '.join(header)})")
+        values = table[:, [header.index(n) for n in names]]
+        if not np.all(np.isfinite(values)):
+            raise SpecError(f"{path}: column {names[0]!r}…: values that are not finite")
+        out[key] = values[:, 0] if key == "time" else values
+    if np.any(np.diff(out["time"]) <= 0):
+        raise SpecError(f"{path}: column {columns['time'][0]!r} does not increase")
+    return out
+
+
+def low_pass(log: dict, filt: dict):
+    """The spec's zero-phase filter for this log's sample rate: a function of (N, k) arrays."""
+    from scipy.signal import butter, filtfilt
+
+    dt = float(np.median(np.diff(log["time"])))
+    b, a = butter(filt["order"], filt["cutoff_hz"] * 2 * dt)
+    # padded by three periods of the cut-off (SciPy's default, 3·order samples, leaves an edge
+    # transient longer than the trim at a low cut-off: 2 % of q̈ 0.28 s from the end at 5 Hz)
+    pad = min(len(log["time"]) - 1, int(3.0 / (filt["cutoff_hz"] * dt)))
+
+    def low(x):
+        return filtfilt(b, a, x, axis=0, padlen=pad)
+    return low
+
+
+def kept(log: dict, filt: dict) -> np.ndarray:
+    """The samples of a log that are kept: the edges trimmed, decimated."""
+    t = log["time"]
+    keep = (t >= t[0] + filt["trim_s"]) & (t <= t[-1] - filt["trim_s"])
+    return keep & (np.arange(len(t)) % filt["decimate"] == 0)
+
+
+def velocity_term(log: dict, filt: dict, fn) -> np.ndarray:
+    """``fn`` of the measured velocity (the derivative of the measured q where none was
+    logged), filtered as τ is: the measured τ holds ``fn`` of the true velocity, filtered. A term
+    nonlinear in q̇ (a Coulomb sign) does not commute with the filter: fn(filtered q̇) would miss
+    what the filter makes of each sign change (parallel filtering, Gautier and Poignet 2001)."""
+    qd = log["qd"] if log["qd"] is not None else np.gradient(log["q"], log["time"], axis=0)
+    return low_pass(log, filt)(fn(qd))[kept(log, filt)]
+
+
+def prepare(log: dict, filt: dict, run: int = 0) -> Samples:
+    """Zero-phase low-pass filtering of q, q̇ (measured, else the derivative of q), q̈ (the
+    derivative of the filtered q̇) and τ with one filter, and the Coulomb columns
+    (:func:`velocity_term` of tanh(q̇ / v_c)); the edges trimmed; decimated."""
+    t = log["time"]
+    low = low_pass(log, filt)
+    q = low(log["q"])
+    qd = low(log["qd"]) if log["qd"] is not None else np.gradient(q, t, axis=0)
+    qdd = low(np.gradient(qd, t, axis=0))
+    tau = low(log["tau"])
+    keep = kept(log, filt)
+    coulomb = velocity_term(log, filt, lambda v: np.tanh(v / COULOMB_VELOCITY))
+    return Samples(q[keep], qd[keep], qdd[keep], tau[keep], coulomb, np.full(keep.sum(), run))
+
+
+def load_samples(paths: list[Path], spec: IdentifySpec, m: int) -> Samples:
+    """Every log of ``paths`` read and prepared, concatenated."""
+    parts = []
+    for k, path in enumerate(paths):
+        log = read_log(path, spec.columns, m)
+        rate = 1.0 / float(np.median(np.diff(log["time"])))
+        if not spec.filter["cutoff_hz"] < 0.5 * rate:
+            raise SpecError(f"{spec.path}: [filter] cutoff_hz = {spec.filter['cutoff_hz']:g} is"
+                            f" not below the Nyquist frequency {0.5 * rate:g} Hz of {path.name}")
+        if len(log["time"]) < 4 * rate * spec.filter["trim_s"] or len(log["time"]) < 20:
+            raise SpecError(f"{path}: {len(log['time'])} samples: too short to filter and trim"
+                            f" {spec.filter['trim_s']:g} s at both ends")
+        parts.append(prepare(log, spec.filter, k))
+    return Samples(*(np.concatenate([getattr(s, a) for s in parts])
+                     for a in ("q", "qd", "qdd", "tau", "coulomb", "run")))
+
+
+def saturation_mask(samples: Samples, effort: np.ndarray, fraction: float) -> np.ndarray:
+    """True where no joint's |τ| reaches ``fraction`` of its effort limit (inf: never)."""
+    return np.all(np.abs(samples.tau) < fraction * effort, axis=1)
+
+
+# -- the pipeline -------------------------------------------------------------------------------
+def _structure(spec: IdentifySpec, root: Path):
+    """The structure model built into ``root`` and loaded, and its description."""
+    from codegen.build import build
+    from ftsm_fast import load_model
+    from ftsm_fast.chain import ChainSpec
+    from ftsm_fast.descriptions import load_spec
+
+    desc = load_spec(spec.model)
+    if not isinstance(desc, ChainSpec):
+        raise SpecError(f"{spec.path}: field 'model': identification takes a spatial chain (a"
+                        " URDF or robot TOML); a planar TOML's model is not identified yet")
+    build(spec.model, root, replace=True)
+    return load_model(root / desc.name), desc
+
+
+def identify(spec_path: str | Path, out: str | Path) -> dict:
+    """Run the pipeline of ``spec_path`` into ``out``; returns the report (also written)."""
+    from codegen import fit as fits
+    from codegen import identify_report as report_mod
+
+    start = time.perf_counter()
+    spec = read_spec(spec_path)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        with announced("building the structure model"):
+            t0 = time.perf_counter()
+            structure, desc = _structure(spec, Path(tmp))
+            timings["structure build"] = time.perf_counter() - t0
+        m = structure.m
+        t0 = time.perf_counter()
+        samples = load_samples(spec.data, spec, m)
+        held = load_samples(spec.validate, spec, m) if spec.validate else None
+        effort = np.array([np.inf if j["effort"] is None else j["effort"]
+                           for j in structure.manifest["joints"]])
+        keep = saturation_mask(samples, effort, spec.filter["saturation"])
+        samples = samples.select(keep)
+        samples.masked["saturation"] = int((~keep).sum())
+        timings["read and filter"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        problem = fits.Problem.of(structure, spec, samples)
+        timings["stack"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        result = fits.estimate(problem, spec)
+        samples.masked["outliers"] = result.outliers
+        timings["fit"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        model_dir, why = report_mod.write_model(spec, desc, structure, problem, result, out)
+        timings["model build"] = time.perf_counter() - t0
+        timings["total"] = time.perf_counter() - start
+        report = report_mod.report(spec, structure, problem, result, samples, held, model_dir,
+                                   why, timings)
+    trace = report.pop("validation_trace", None)  # the figures' data, not the report's
+    (out / "report.json").write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n")
+    (out / "report.md").write_text(report_mod.markdown(report))
+    report_mod.figures(report, trace, out)
+    return report

@@ -1,0 +1,210 @@
+"""Identification on the real logs of the DFKI double pendulum (examples/identification): the
+physical fit is feasible (every pseudo-inertia ⪰ 0) where the unconstrained one is not a robot,
+the model it writes loads with the estimates as its defaults and its inverse dynamics is the fit's
+Y π, held-out torques are predicted better than by the lab's own model_2.0; the spec's errors name
+the field; ``Model.inverse_dynamics`` holds batches and the description's friction; ``excite``
+keeps its limits and beats a random start."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from codegen import fit as fits
+from codegen.__main__ import main as codegen_main
+from codegen.identify import read_spec
+from codegen.regressor import random_states
+from ftsm_fast import load_model
+from ftsm_fast.validation import SpecError
+
+EXAMPLE = Path(__file__).resolve().parent.parent / "examples/identification/double_pendulum"
+SPEC = EXAMPLE / "identify.toml"
+sys.path.insert(0, str(EXAMPLE))
+import compare  # noqa: E402  (the example's comparison with the lab's model)
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory):
+    """compare.py's run: the identification into a folder, and its comparison numbers."""
+    out = tmp_path_factory.mktemp("identified")
+    return out, compare.comparison(out)
+
+
+def test_physical_fit_of_the_pendulum_is_a_robot(identified):
+    out, _ = identified
+    report = json.loads((out / "report.json").read_text())
+    names = tuple(report["standard"])
+    pi = np.array([report["standard"][n] for n in names])
+    scale = max(abs(report["standard"]["m1"]), abs(report["standard"]["m2"]))
+    assert fits.pseudo_inertia_eigenvalues(names, pi, 2).min() >= -1e-9 * scale
+    assert all(b["armature"] >= 0 and b["damping"] >= 0 and b["friction"] >= 0
+               for b in report["bodies"].values())
+
+
+def test_identified_model_loads_with_the_estimates_and_its_inverse_dynamics_is_y_pi(identified):
+    out, _ = identified
+    report = json.loads((out / "report.json").read_text())
+    model = load_model(out / "model")
+    for i, body in enumerate(report["bodies"].values(), start=1):
+        p = dict(zip(model.param_names, model.params, strict=True))
+        assert p[f"m{i}"] == pytest.approx(body["mass"], rel=1e-12)
+        assert [p[f"c{a}{i}"] for a in "xyz"] == pytest.approx(body["com"], rel=1e-12, abs=1e-15)
+        assert p[f"ia{i}"] == pytest.approx(body["armature"], rel=1e-12, abs=1e-15)
+        assert model.friction["viscous"][i - 1] == pytest.approx(body["damping"], rel=1e-12)
+        assert model.friction["coulomb"][i - 1] == pytest.approx(body["friction"], rel=1e-12)
+    names = model.manifest["regressor"]["standard"]
+    pi = np.array([report["standard"].get(n, 0.0) for n in names])
+    s = random_states(2, 20, seed=4)
+    tau = model.inverse_dynamics(s["q"], s["qd"], s["qdd"])
+    Y = model.regressor(s["q"], s["qd"], s["qdd"])
+    assert np.allclose(tau, Y @ pi, rtol=1e-9, atol=1e-9)
+
+
+def test_held_out_torques_are_predicted_better_than_by_the_labs_model(identified):
+    _, c = identified
+    ours, theirs = np.array(c["ours"]["rmse"]), np.array(c["dfki"]["rmse"])
+    assert np.all(ours <= theirs), (ours, theirs)
+
+
+def test_committed_comparison_is_what_compare_py_computes_here(identified):
+    docs = Path(__file__).resolve().parent.parent / "docs/identification"
+    committed = json.loads((docs / "comparison.json").read_text())
+    _, fresh = identified  # the same numbers on this machine, to the rounding of the fits
+    assert np.allclose(fresh["ours"]["rmse"], committed["ours"]["rmse"], rtol=1e-3)
+    assert np.allclose(fresh["dfki"]["rmse"], committed["dfki"]["rmse"], rtol=1e-6)
+
+
+def test_unconstrained_fit_of_the_pendulum_builds_no_model(tmp_path):
+    spec = tmp_path / "ols.toml"
+    text = SPEC.read_text().replace('fit = "physical"', 'fit = "ols"')
+    text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
+        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"')
+    spec.write_text(text)
+    assert codegen_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 0
+    report = json.loads((tmp_path / "out/report.json").read_text())
+    assert report["model"] is None and "must be >= 0" in report["no_model"]
+    assert not (tmp_path / "out/model").exists()
+
+
+def _spec(tmp_path, **changes) -> Path:
+    lines = {k: v for k, v in (line.split(" = ", 1) for line in SPEC.read_text().splitlines()
+                               if " = " in line and not line.startswith("#"))}
+    text = SPEC.read_text()
+    for key, value in changes.items():
+        if key in lines:
+            text = text.replace(f"{key} = {lines[key]}", f"{key} = {value}")
+        else:
+            text = f"{key} = {value}\n" + text
+    text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
+        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"')
+    path = tmp_path / "spec.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"fit": '"lasso"'}, "field 'fit' must be one of ols, wls, physical"),
+    ({"typo": "1"}, "unknown field 'typo'"),
+    ({"model": '"robot.xml"'}, "field 'model' must name a URDF or robot TOML"),
+    ({"validate": '["missing.csv"]'}, "field 'validate': no file 'missing.csv'"),
+    ({"friction": '["viscous", "stribeck"]'}, "field 'friction' must be a list"),
+    ({"q": '["pos_meas1"]'}, "names 1 columns, the model has 2 joints"),
+    ({"tau": '["tau_meas1", "torque2"]'}, "no column 'torque2'"),
+])
+def test_spec_errors_name_the_field(tmp_path, changes, message):
+    with pytest.raises(SpecError, match=message.replace("(", r"\(")):
+        from codegen.identify import identify
+
+        identify(_spec(tmp_path, **changes), tmp_path / "out")
+
+
+def test_cut_off_above_nyquist_is_refused(tmp_path):
+    path = _spec(tmp_path)
+    path.write_text(path.read_text() + "\n[filter]\ncutoff_hz = 300.0\n")
+    from codegen.identify import identify
+
+    with pytest.raises(SpecError, match=r"cutoff_hz = 300 is not below the Nyquist frequency"
+                                        r" .* of 20230629-143339"):
+        identify(path, tmp_path / "out")
+    assert read_spec(path).filter["cutoff_hz"] == 300.0
+
+
+def test_inverse_dynamics_takes_batches_and_includes_the_descriptions_friction(identified):
+    out, _ = identified
+    model = load_model(out / "model")
+    s = random_states(2, 6, seed=9)
+    batch = model.inverse_dynamics(s["q"], s["qd"], s["qdd"])
+    assert batch.shape == (6, 2)
+    fr = model.friction
+    for k in range(6):
+        one = model.inverse_dynamics(s["q"][k], s["qd"][k], s["qdd"][k])
+        assert one.shape == (2,) and np.array_equal(one, batch[k])
+        rigid = model.mass_matrix(s["q"][k]) @ s["qdd"][k] + model.bias(s["q"][k], s["qd"][k])
+        friction = fr["viscous"] * s["qd"][k] + fr["coulomb"] * np.tanh(s["qd"][k] / fr["vc"])
+        assert np.allclose(one, rigid + friction, rtol=1e-13, atol=1e-13)
+        assert np.any(np.abs(friction) > 1e-3)
+    with pytest.raises(ValueError, match=r"qd must have shape \(2,\) or \(N, 2\)"):
+        model.inverse_dynamics(s["q"], s["qd"][:3], s["qdd"])
+
+
+def test_pinocchio_reads_the_same_friction_and_torques(identified):
+    """The identified model's URDF copy + TOML, read by Pinocchio (its own parser) with the
+    TOML's bodies written in: rnea + friction = our inverse dynamics."""
+    import pinocchio as pin
+
+    out, _ = identified
+    model = load_model(out / "model")
+    urdf = next((out / "description").glob("*.urdf"))
+    pm = pin.buildModelFromUrdf(str(urdf))
+    data = pm.createData()
+    p = dict(zip(model.param_names, model.params, strict=True))
+    for i in (1, 2):
+        inertia = np.array([[p[f"ixx{i}"], p[f"ixy{i}"], p[f"ixz{i}"]],
+                            [p[f"ixy{i}"], p[f"iyy{i}"], p[f"iyz{i}"]],
+                            [p[f"ixz{i}"], p[f"iyz{i}"], p[f"izz{i}"]]])
+        pm.inertias[i] = pin.Inertia(p[f"m{i}"], np.array([p[f"c{a}{i}"] for a in "xyz"]),
+                                     inertia)
+        pm.armature[i - 1] = p[f"ia{i}"]
+    s = random_states(2, 5, seed=10)
+    fr = model.friction
+    for k in range(5):
+        ref = pin.rnea(pm, data, s["q"][k], s["qd"][k], s["qdd"][k]) \
+            + fr["viscous"] * s["qd"][k] + fr["coulomb"] * np.tanh(s["qd"][k] / fr["vc"])
+        assert np.allclose(model.inverse_dynamics(s["q"][k], s["qd"][k], s["qdd"][k]), ref,
+                           rtol=1e-10, atol=1e-10)
+    # the structure URDF's <dynamics> as Pinocchio reads it is what our reader recorded
+    structure = pin.buildModelFromUrdf(str(EXAMPLE / "double_pendulum.urdf"))
+    from ftsm_fast.urdf import load_urdf
+
+    ours = load_urdf(EXAMPLE / "double_pendulum.urdf")
+    assert [j.damping for j in ours.joints] == pytest.approx(list(structure.damping))
+    assert [j.friction for j in ours.joints] == pytest.approx(list(structure.friction))
+
+
+def test_excitation_keeps_its_limits_and_beats_a_random_start(identified, tmp_path):
+    out, _ = identified
+    csv = tmp_path / "traj.csv"
+    assert codegen_main(["excite", str(out / "model"), "--out", str(csv), "--duration", "8",
+                         "--harmonics", "3", "--limits", "1.0", "2.0", "6.0"]) == 0
+    table = np.loadtxt(csv, delimiter=",", skiprows=1)
+    q, qd, qdd = table[:, 1:3], table[:, 3:5], table[:, 5:7]
+    assert np.abs(q).max() <= 1.0 + 1e-6 and np.abs(qd).max() <= 2.0 + 1e-6
+    assert np.abs(qdd).max() <= 6.0 + 1e-6
+    # a finite Fourier series with a period of the duration: differentiating q gives q̇
+    t = table[:, 0]
+    assert np.allclose(np.gradient(q, t, axis=0)[5:-5], qd[5:-5], atol=2e-3)
+    from codegen.excite import excite, fourier
+
+    model = load_model(out / "model")
+    exc = excite(model, duration=8.0, harmonics=3, limits=(1.0, 2.0, 6.0))
+    rng = np.random.default_rng(0)
+    coeff = rng.uniform(-1, 1, (2, 2, 3)) * 2.0 / 6
+    tt = np.linspace(0, 8.0, 60, endpoint=False)
+    W = model.regressor(*fourier(coeff, np.zeros(2), tt, 2 * np.pi / 8.0),
+                        base=True).reshape(120, -1)
+    W = W / np.linalg.norm(W, axis=0)
+    assert exc.cond < 0.8 * np.linalg.cond(W)
