@@ -11,6 +11,7 @@ from codegen.excite import DURATION_S, HARMONICS, LIMITS, RATE_HZ
 from ftsm_fast.cli import (
     bounded_float,
     bounded_int,
+    finite_float,
     nonempty,
     output_file,
     output_folder,
@@ -83,7 +84,7 @@ def _excite(args: argparse.Namespace) -> int:
 
     model = load_model(args.model)
     exc = excite(model, duration=args.duration, harmonics=args.harmonics,
-                 limits=tuple(args.limits), rate=args.rate, seed=args.seed)
+                 limits=tuple(args.limits), rate=args.rate, seed=args.seed, q0=args.q0)
     write_csv(exc, args.out)
     print(f"wrote {args.out}: {len(exc.time)} samples of {model.m} joints over"
           f" {args.duration:g} s; condition number of the column-scaled base regressor"
@@ -136,13 +137,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=output_file, help="the CSV to write")
     p.add_argument("--duration", type=bounded_float(0.0, 3600.0, "s"), default=DURATION_S,
                    help=f"period of the trajectory, s (default {DURATION_S:g})")
-    p.add_argument("--harmonics", type=bounded_int(1, 20), default=HARMONICS,
+    p.add_argument("--harmonics", type=bounded_int(2, 20), default=HARMONICS,
                    help=f"Fourier harmonics per joint (default {HARMONICS})")
     p.add_argument("--limits", type=bounded_float(0.0, 1e6), nargs=3, default=list(LIMITS),
                    metavar=("Q", "QD", "QDD"),
                    help="bounds on q − q0 (rad), q̇ (rad/s) and q̈ (rad/s²), in absolute value"
                         " (default"
                         f" {' '.join(f'{x:g}' for x in LIMITS)})")
+    p.add_argument("--q0", type=finite_float, nargs="+", default=None, metavar="Q",
+                   help="the rest position, one per joint (default: the middle of each joint's"
+                        " limits; 0 where it has none)")
     p.add_argument("--rate", type=bounded_float(0.0, 1e5, "Hz"), default=RATE_HZ,
                    help=f"sample rate of the CSV, Hz (default {RATE_HZ:g})")
     p.add_argument("--seed", type=bounded_int(0, 2**31 - 1), default=0,

@@ -220,17 +220,21 @@ def regressor_section(reg, base) -> dict:
 
 
 def _joints(spec) -> list[dict]:
-    """Per joint: name, kind, torque limit (None: unlimited), whether it is continuous, and its
-    friction: viscous ``damping`` and Coulomb ``friction`` (URDF <dynamics>)."""
+    """Per joint: name, kind, torque limit (None: unlimited), whether it is continuous, its
+    friction (viscous ``damping``, Coulomb ``friction``: URDF <dynamics>) and position limits
+    ``lower``, ``upper`` (None: unlimited; URDF <limit>)."""
     if not isinstance(spec, ChainSpec):
         return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True,
-                 "damping": 0.0, "friction": 0.0} for i in range(spec.m)]
+                 "damping": link.damping, "friction": link.friction, "lower": None,
+                 "upper": None} for i, link in enumerate(spec.links)]
     # a chain's geometry too (folded into the kernels as numbers): what an engine of the same
     # arm (MuJoCo, ftsm_fast.engines) needs besides the parameter vector
     return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
              else j.effort, "continuous": j.continuous, "damping": j.damping,
-             "friction": j.friction, "rotation": [list(r) for r in j.rotation],
-             "translation": list(j.translation), "axis": list(j.axis)} for j in spec.joints]
+             "friction": j.friction, "lower": None if j.lower == float("-inf") else j.lower,
+             "upper": None if j.upper == float("inf") else j.upper,
+             "rotation": [list(r) for r in j.rotation], "translation": list(j.translation),
+             "axis": list(j.axis)} for j in spec.joints]
 
 
 def _init_text(root: Path) -> str:

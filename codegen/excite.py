@@ -6,10 +6,12 @@ Brussel 1997) of base frequency ω_f = 2π / duration:
     q_i(t) = q0_i + Σ_k a_ik/(k ω_f) sin(k ω_f t) − b_ik/(k ω_f) cos(k ω_f t),  k = 1 … H
 
 periodic over the duration, so a repeated playback starts where it ended and averaging periods
-reduces noise. The coefficients minimise the condition number of the base regressor (the
-model's generated ``base_regressor``) stacked over the period, subject to the joint position,
-velocity and acceleration limits (SciPy's SLSQP, from a few random starts). The result is
-written as a CSV (``time``, ``q<i>``, ``qd<i>``, ``qdd<i>``) for the robot to play.
+reduces noise; it starts and ends at rest at q0 (mid-range of the joint limits by default). The
+coefficients minimise the condition number of the column-scaled base regressor (the model's
+generated ``base_regressor``) stacked over the period, within the joint position (the URDF's
+limits, 5 % inside), velocity and acceleration bounds (SciPy's SLSQP, from a few random starts).
+The result is written as a CSV (``time``, ``q<i>``, ``qd<i>``, ``qdd<i>``) for the robot to
+play; self-collision is not checked: look at it (``python -m ftsm_fast mujoco``) before.
 """
 
 from __future__ import annotations
@@ -51,25 +53,61 @@ def fourier(coeff: np.ndarray, q0: np.ndarray, t: np.ndarray, wf: float):
     return q, qd, qdd
 
 
+def joint_bounds(model, q0, qmax: float) -> tuple[np.ndarray, np.ndarray]:
+    """(q0, per-joint bound on |q − q0|): q0 default the middle of each joint's position limits
+    (the manifest's, from the URDF; 0 where a joint has none), the bound ``qmax`` or less, so
+    that q stays 5 % inside the limits."""
+    joints = model.manifest["joints"]
+    lower = np.array([-np.inf if j.get("lower") is None else j["lower"] for j in joints])
+    upper = np.array([np.inf if j.get("upper") is None else j["upper"] for j in joints])
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    if q0 is None:
+        q0 = np.where(finite, 0.5 * (lower + upper), 0.0)
+    q0 = np.asarray(q0, dtype=float)
+    if q0.shape != (model.m,) or not np.all(np.isfinite(q0)):
+        raise SpecError(f"excite: q0 must be {model.m} finite joint positions, got {q0!r}")
+    outside = np.flatnonzero((q0 <= lower) | (q0 >= upper))
+    for i in outside[:1]:
+        raise SpecError(f"excite: q0 of {joints[i]['name']} = {q0[i]:g} is not inside its limits"
+                        f" [{lower[i]:g}, {upper[i]:g}]")
+    with np.errstate(invalid="ignore"):
+        room = 0.95 * np.minimum(q0 - lower, upper - q0)
+    return q0, np.minimum(qmax, np.where(np.isfinite(room), room, qmax))
+
+
 def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
            limits: tuple[float, float, float] = LIMITS, rate: float = RATE_HZ,
            q0: np.ndarray | None = None, starts: int = 3, seed: int = 0,
            points: int = 60) -> Excitation:
     """The trajectory of ``model`` (a loaded :class:`~ftsm_fast.Model`) minimising the condition
-    number of its base regressor at ``points`` instants of the period, within ``limits``
-    (|q − q0|, |q̇|, |q̈|; every bound enforced at those instants and checked on the written
-    samples), ``harmonics`` per joint."""
+    number of its column-scaled base regressor at ``points`` instants of the period, with
+    ``harmonics`` per joint. It starts (and, periodic, ends) at rest at ``q0``
+    (:func:`joint_bounds`: default mid-range): q(0) = q0, q̇(0) = q̈(0) = 0. ``limits`` bound
+    |q − q0| (less where a joint's position limits are nearer), |q̇| and |q̈|: enforced at 8
+    instants per optimised one, then checked on the written samples (the coefficients scaled
+    down where a sample between them exceeds a bound)."""
     from scipy.optimize import minimize
 
     m = model.m
-    q0 = np.zeros(m) if q0 is None else np.asarray(q0, float)
+    if harmonics < 2:
+        raise SpecError("excite: at rest at both ends takes at least 2 harmonics per joint")
+    qmax, vmax, amax = limits
+    q0, qbound = joint_bounds(model, q0, qmax)
     wf = 2 * np.pi / duration
     t_opt = np.linspace(0.0, duration, points, endpoint=False)
     t_chk = np.linspace(0.0, duration, 8 * points, endpoint=False)
-    qmax, vmax, amax = limits
     shape = (m, 2, harmonics)
     # the unit of each coefficient is a velocity: scaled so that all start within the limits
     scale = vmax / (2 * harmonics)
+    k = np.arange(1, harmonics + 1)
+    # at rest at t = 0: Σ b_k/(k ω) = 0 (q = q0), Σ a_k = 0 (q̇ = 0), Σ k b_k = 0 (q̈ = 0)
+    rest = np.zeros((3 * m, np.prod(shape)))
+    for i in range(m):
+        a, b = (np.ravel_multi_index((i, ab, 0), shape) for ab in (0, 1))
+        rest[3 * i, b:b + harmonics] = 1.0 / k
+        rest[3 * i + 1, a:a + harmonics] = 1.0
+        rest[3 * i + 2, b:b + harmonics] = k
+    project = np.eye(rest.shape[1]) - np.linalg.pinv(rest) @ rest
 
     def traj(x, t):
         return fourier(x.reshape(shape) * scale, q0, t, wf)
@@ -80,26 +118,28 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
         s = np.linalg.svd(W / np.maximum(np.linalg.norm(W, axis=0), 1e-12), compute_uv=False)
         return float(np.log(s[0] / max(s[-1], 1e-300)))
 
-    def margins(x):
-        q, qd, qdd = traj(x, t_chk)
-        return np.concatenate([(qmax - np.abs(q - q0)).ravel() / qmax,
-                               (vmax - np.abs(qd)).ravel() / vmax,
-                               (amax - np.abs(qdd)).ravel() / amax])
+    def ratios(x, t):
+        q, qd, qdd = traj(x, t)
+        return np.concatenate([(np.abs(q - q0) / qbound).ravel(), (np.abs(qd) / vmax).ravel(),
+                               (np.abs(qdd) / amax).ravel()])
 
     rng = np.random.default_rng(seed)
     best = None
     for _ in range(starts):
-        x0 = rng.uniform(-1, 1, np.prod(shape))
-        x0 *= min(1.0, 0.9 / max(1e-12, -np.min(margins(x0) - 1.0)))  # feasible start
+        x0 = project @ rng.uniform(-1, 1, np.prod(shape))
+        x0 *= 0.9 / max(1e-12, ratios(x0, t_chk).max())  # a feasible start at rest
         res = minimize(cost, x0, method="SLSQP", options={"maxiter": 60},
-                       constraints=[{"type": "ineq", "fun": margins}])
-        if np.min(margins(res.x)) >= -1e-6 and (best is None or res.fun < best.fun):
+                       constraints=[{"type": "ineq", "fun": lambda x: 1.0 - ratios(x, t_chk)},
+                                    {"type": "eq", "fun": lambda x: rest @ x}])
+        if ratios(res.x, t_chk).max() <= 1.0 + 1e-6 and np.abs(rest @ res.x).max() < 1e-9 \
+                and (best is None or res.fun < best.fun):
             best = res
     if best is None:
         raise SpecError("excite: no trajectory within the limits was found; widen --limits")
     t = np.arange(0.0, duration, 1.0 / rate)
-    q, qd, qdd = traj(best.x, t)
-    return Excitation(t, q, qd, qdd, float(np.exp(best.fun)), best.x.reshape(shape) * scale)
+    x = best.x * min(1.0, 1.0 / ratios(best.x, t).max())  # the written samples within bounds
+    q, qd, qdd = traj(x, t)
+    return Excitation(t, q, qd, qdd, float(np.exp(cost(x))), x.reshape(shape) * scale)
 
 
 def write_csv(exc: Excitation, path) -> None:

@@ -10,7 +10,10 @@ physically consistent fit on the standard parameters.
   distribution has it: masses ≥ 0, inertias about the centre of mass positive semidefinite with
   the triangle inequalities), armature and friction ≥ 0; min ‖W (Y π − τ)‖² + λ Σ_k ‖(W Y)_k‖²
   (π_k − π0_k)², π0 the structure model's values: the λ term decides only what the data leaves
-  undetermined. A semidefinite program, solved by Clarabel through CVXPY.
+  undetermined. A semidefinite program, solved by Clarabel through CVXPY. A planar arm's link
+  has [[m, mx], [mx, j]] ⪰ 0 (I_l = j − mx²/m ≥ 0) and its rotor [[im, imk], [imk, imkk]] ⪰ 0;
+  as its description takes only positive values, m, mx, mm, imk, imkk and I_l are kept above
+  10⁻⁶ of the prior's (:func:`planar_links` then makes each rotor one rotor).
 
 Samples whose OLS residual exceeds ``outliers`` standard deviations on a joint are masked before
 the final fit.
@@ -22,7 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from codegen.regressor import CHAIN_FIELDS, FRICTION_FIELDS, random_states, standard_values
+from codegen.regressor import (
+    CHAIN_FIELDS,
+    FRICTION_FIELDS,
+    PLANAR_FIELDS,
+    random_states,
+    standard_values,
+)
+from ftsm_fast.validation import SpecError
 
 
 def _field(name: str) -> str:
@@ -44,6 +54,7 @@ class Problem:
     m: int
     columns: list[int]  # of the model's standard regressor
     offset: bool
+    family: str = "chain"
 
     def regressor(self, model, samples) -> np.ndarray:
         """The problem's regressor (N, m, P) on ``samples``: the model's, its Coulomb columns
@@ -70,17 +81,19 @@ class Problem:
         base = [cols.index(c) for c in section["base_columns"] if c in cols]
         K = K[[k for k, c in enumerate(section["base_columns"]) if c in cols]]
         fr = model.friction
-        prior = standard_values("chain", model.param_names, model.params,
+        prior = standard_values(model.manifest["family"], model.param_names, model.params,
                                 {"fv": fr["viscous"], "fc": fr["coulomb"]})[cols]
         names = [names[c] for c in cols]
         m = model.m
         Y = Problem(None, None, (), [], K, prior, m, cols, spec.offset).regressor(model, samples)
+        # (the family only matters to the physical fit)
         if spec.offset:
             names += [f"offset{j + 1}" for j in range(m)]
             base += list(range(len(cols), len(cols) + m))
             K = np.block([[K, np.zeros((len(K), m))], [np.zeros((m, len(cols))), np.eye(m)]])
             prior = np.concatenate([prior, np.zeros(m)])
-        return Problem(Y, samples.tau, tuple(names), base, K, prior, m, cols, spec.offset)
+        return Problem(Y, samples.tau, tuple(names), base, K, prior, m, cols, spec.offset,
+                       model.manifest["family"])
 
     def predict(self, pi: np.ndarray, Y: np.ndarray | None = None) -> np.ndarray:
         """τ = Y π for standard values ``pi`` (default: on the fitted samples), shape (N, m)."""
@@ -139,6 +152,10 @@ def estimate(problem: Problem, spec) -> Result:
     keep = np.all(np.abs(r) <= spec.filter["outliers"] * sigma, axis=1)
     Yb, tau = Yb[keep], problem.tau[keep]
     n = len(tau)
+    if n * m < 2 * Yb.shape[2]:
+        raise SpecError(f"{spec.path}: {n} of {N} samples left after masking outliers beyond"
+                        f" [filter] outliers = {spec.filter['outliers']:g} standard deviations:"
+                        f" too few for {Yb.shape[2]} base parameters")
     if spec.fit == "ols":
         w = np.ones(m)
     else:  # WLS weights from the first fit's residuals on the kept samples
@@ -152,8 +169,8 @@ def estimate(problem: Problem, spec) -> Result:
         pi, solver = physical(problem, keep, w, spec.regularization)
         beta = problem.K @ pi
     resid = tau - Yb @ beta
-    return Result(spec.fit, pi, beta, np.sqrt(np.diag(cov)), resid.std(axis=0), cond,
-                  int((~keep).sum()), keep, solver)
+    return Result(spec.fit, pi, beta, np.sqrt(np.diag(cov)), np.sqrt(np.mean(resid ** 2, axis=0)),
+                  cond, int((~keep).sum()), keep, solver)
 
 
 def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
@@ -177,15 +194,8 @@ def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
     index = {name: k for k, name in enumerate(problem.names)}
     cons = []
     for j in range(1, m + 1):
-        k = {f: index[f"{f}{j}"] for f in CHAIN_FIELDS}
-        mass, h = pi[k["m"]], cp.hstack([pi[k["mx"]], pi[k["my"]], pi[k["mz"]]])
-        I_o = cp.bmat([[pi[k["ixx"]], pi[k["ixy"]], pi[k["ixz"]]],
-                       [pi[k["ixy"]], pi[k["iyy"]], pi[k["iyz"]]],
-                       [pi[k["ixz"]], pi[k["iyz"]], pi[k["izz"]]]])
-        sigma = 0.5 * cp.trace(I_o) * np.eye(3) - I_o
-        J = cp.bmat([[sigma, cp.reshape(h, (3, 1), order="F")],
-                     [cp.reshape(h, (1, 3), order="F"), cp.reshape(mass, (1, 1), order="F")]])
-        cons += [0.5 * (J + J.T) >> 0, pi[k["ia"]] >= 0]
+        cons += (_chain_constraints if problem.family == "chain" else _planar_constraints)(
+            cp, pi, {f: index[f"{f}{j}"] for f in _fields(problem.family)}, problem.prior)
         cons += [pi[index[f"{f}{j}"]] >= 0 for f in FRICTION_FIELDS if f"{f}{j}" in index]
     prob = cp.Problem(cp.Minimize(cost), cons)
     prob.solve(solver=cp.CLARABEL)
@@ -194,13 +204,74 @@ def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
     return np.asarray(pi.value, dtype=float), f"Clarabel: {prob.status}"
 
 
-def pseudo_inertia_eigenvalues(names: tuple[str, ...], pi: np.ndarray, m: int) -> np.ndarray:
+def _nonneg(x: float) -> float:
+    """0 for a value negative by less than the solver's tolerance (1e-10), else the value."""
+    return 0.0 if -1e-10 <= x < 0 else x
+
+
+def _fields(family: str) -> tuple[str, ...]:
+    return CHAIN_FIELDS if family == "chain" else PLANAR_FIELDS
+
+
+def _chain_constraints(cp, pi, k: dict, prior) -> list:
+    """The body's pseudo-inertia ⪰ 0 and its armature ≥ 0."""
+    mass, h = pi[k["m"]], cp.hstack([pi[k["mx"]], pi[k["my"]], pi[k["mz"]]])
+    I_o = cp.bmat([[pi[k["ixx"]], pi[k["ixy"]], pi[k["ixz"]]],
+                   [pi[k["ixy"]], pi[k["iyy"]], pi[k["iyz"]]],
+                   [pi[k["ixz"]], pi[k["iyz"]], pi[k["izz"]]]])
+    sigma = 0.5 * cp.trace(I_o) * np.eye(3) - I_o
+    J = cp.bmat([[sigma, cp.reshape(h, (3, 1), order="F")],
+                 [cp.reshape(h, (1, 3), order="F"), cp.reshape(mass, (1, 1), order="F")]])
+    return [0.5 * (J + J.T) >> 0, pi[k["ia"]] >= 0]
+
+
+def _planar_constraints(cp, pi, k: dict, prior) -> list:
+    """The link's [[m, mx], [mx, j − δ]] ⪰ 0 (I_l ≥ δ) and the rotor's [[im, imk], [imk,
+    imkk]] ⪰ 0, every value the description needs positive above 10⁻⁶ of the prior's."""
+    floor = {f: 1e-6 * abs(prior[k[f]]) for f in ("m", "mx", "mm", "imk", "imkk")}
+    i_l = prior[k["j"]] - prior[k["mx"]] ** 2 / prior[k["m"]]
+    link = cp.bmat([[pi[k["m"]], pi[k["mx"]]], [pi[k["mx"]], pi[k["j"]] - 1e-6 * i_l]])
+    rotor = cp.bmat([[pi[k["im"]], pi[k["imk"]]], [pi[k["imk"]], pi[k["imkk"]]]])
+    return [0.5 * (link + link.T) >> 0, 0.5 * (rotor + rotor.T) >> 0,
+            *(pi[k[f]] >= floor[f] for f in floor)]
+
+
+def planar_links(names: tuple[str, ...], pi: np.ndarray, m: int, k_r1: float) -> list[dict]:
+    """Per link of a planar arm: the description's fields (``a`` aside) of standard values
+    ``pi``, and the joint's friction. Each rotor becomes one rotor: k_r = imkk/imk and
+    I_m = imk²/imkk (≤ im for a fitted [[im, imk], [imk, imkk]] ⪰ 0), the rest of rotor i's im
+    moved into link i−1's j (the two have one column: τ is unchanged). Rotor 1 sits on the base
+    and shows only k_r² I_m: it keeps the description's gear ratio ``k_r1``."""
+    index = {name: k for k, name in enumerate(names)}
+    v = [{f: float(pi[index[f"{f}{j}"]]) if f"{f}{j}" in index else 0.0
+          for f in (*PLANAR_FIELDS, *FRICTION_FIELDS)} for j in range(1, m + 1)]
+    rotors = []
+    for i, link in enumerate(v):
+        if i == 0:
+            rotors.append((link["imkk"] / k_r1 ** 2, k_r1))
+            continue
+        I_m = link["imk"] ** 2 / link["imkk"]
+        v[i - 1]["j"] += link["im"] - I_m
+        rotors.append((I_m, link["imkk"] / link["imk"]))
+    return [{"l": link["mx"] / link["m"], "m_l": link["m"],
+             "I_l": link["j"] - link["mx"] ** 2 / link["m"], "m_m": link["mm"], "I_m": I_m,
+             "k_r": k_r, "damping": _nonneg(link["fv"]), "friction": _nonneg(link["fc"])}
+            for link, (I_m, k_r) in zip(v, rotors, strict=True)]
+
+
+def pseudo_inertia_eigenvalues(names: tuple[str, ...], pi: np.ndarray, m: int,
+                               family: str = "chain") -> np.ndarray:
     """The smallest eigenvalue of every body's pseudo-inertia, shape (m,): ≥ 0 (to the solver's
-    tolerance) for a physical parameter set."""
+    tolerance) for a physical parameter set (a planar arm: the smaller of its link's
+    [[m, mx], [mx, j]] and its rotor's [[im, imk], [imk, imkk]])."""
     index = {name: k for k, name in enumerate(names)}
     out = []
     for j in range(1, m + 1):
-        v = {f: pi[index[f"{f}{j}"]] for f in CHAIN_FIELDS}
+        v = {f: pi[index[f"{f}{j}"]] for f in _fields(family)}
+        if family != "chain":
+            out.append(min(np.linalg.eigvalsh([[v["m"], v["mx"]], [v["mx"], v["j"]]])[0],
+                           np.linalg.eigvalsh([[v["im"], v["imk"]], [v["imk"], v["imkk"]]])[0]))
+            continue
         I_o = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
                         [v["ixz"], v["iyz"], v["izz"]]])
         J = np.zeros((4, 4))
@@ -216,10 +287,7 @@ def bodies(names: tuple[str, ...], pi: np.ndarray, m: int) -> list[dict]:
     izz]), armature and friction of standard values ``pi`` (a massless body keeps com 0). A
     value that must be ≥ 0 and is negative by less than the solver's tolerance (1e-10) is 0;
     one more negative is kept, and the description refuses it."""
-
-    def nonneg(x: float) -> float:
-        return 0.0 if -1e-10 <= x < 0 else x
-
+    nonneg = _nonneg
     index = {name: k for k, name in enumerate(names)}
     out = []
     for j in range(1, m + 1):

@@ -10,7 +10,8 @@ Spec fields (TOML; paths relative to the spec):
 
 ``model``
     The structure: a URDF or robot TOML of the logged robot (its joint conventions are the
-    logs'). Its inertial values are the prior of the physical fit (``regularization``).
+    logs'), or a planar TOML (its link lengths). Its inertial values are the prior of the
+    physical fit (``regularization``).
 ``data``, ``validate``
     Lists of CSV files (``.csv`` or ``.csv.gz``): fitted, and held out for validation.
 ``[columns]``
@@ -43,6 +44,7 @@ from __future__ import annotations
 import json
 import tempfile
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -103,7 +105,8 @@ def read_spec(path: str | Path) -> IdentifySpec:
     check_table(source, data, SPEC_FIELDS)
     model = data.get("model")
     if not isinstance(model, str) or Path(model).suffix not in (".urdf", ".toml"):
-        raise SpecError(f"{source}: field 'model' must name a URDF or robot TOML, got {model!r}")
+        raise SpecError(f"{source}: field 'model' must name a URDF, a robot TOML or a planar"
+                        f" TOML, got {model!r}")
     model_path = (path.parent / model).resolve()
     if not model_path.is_file():
         raise SpecError(f"{source}: field 'model': no file {model!r} (relative to the spec)")
@@ -116,6 +119,9 @@ def read_spec(path: str | Path) -> IdentifySpec:
             cols[key] = None
             continue
         value = [value] if key == "time" and isinstance(value, str) else value
+        if key == "time" and not (isinstance(value, list) and len(value) == 1):
+            raise SpecError(f"{source}: [columns] field 'time' must be one column name, got"
+                            f" {value!r}")
         if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
             raise SpecError(f"{source}: [columns] field '{key}' must be a list of column names"
                             f" (one per joint), got {value!r}")
@@ -124,11 +130,12 @@ def read_spec(path: str | Path) -> IdentifySpec:
     raw_filter = data.get("filter", {})
     check_table(f"{source}: [filter]", raw_filter, FILTER_FIELDS)
     for key, value in raw_filter.items():
-        filt[key] = field_number(f"{source}: [filter]", key, value)
-    for key in ("order", "decimate"):
-        if filt[key] != int(filt[key]):
-            raise SpecError(f"{source}: [filter] field '{key}' must be a whole number, got"
-                            f" {filt[key]!r}")
+        filt[key] = field_number(f"{source}: [filter]", key, value,
+                                 kind="nonnegative" if key == "trim_s" else "positive")
+    for key, high in (("order", 10), ("decimate", 10_000)):
+        if filt[key] != int(filt[key]) or not 1 <= filt[key] <= high:
+            raise SpecError(f"{source}: [filter] field '{key}' must be a whole number from 1 to"
+                            f" {high}, got {filt[key]!r}")
         filt[key] = int(filt[key])
     friction = data.get("friction", ["viscous", "coulomb"])
     if not isinstance(friction, list) or not set(friction) <= set(FRICTION):
@@ -175,20 +182,21 @@ class Samples:
                        self.coulomb[keep], self.run[keep], dict(self.masked))
 
 
+#: The fewest samples a log may have (the filter pads, differentiates and trims).
+MIN_ROWS = 20
+
+
 def read_log(path: Path, columns: dict, m: int) -> dict[str, np.ndarray]:
     """A log's columns by the spec's mapping: ``time`` (N,), ``q``, ``qd`` (or None), ``tau``
-    (N, m); a missing column or a wrong count is a :class:`SpecError` naming the file."""
+    (N, m); only the mapped columns are read (others may hold text). A missing column, a wrong
+    count, a cell that is not a finite number, fewer than :data:`MIN_ROWS` rows or a time that
+    does not increase is a :class:`SpecError` naming the file (and the row)."""
     opener = __import__("gzip").open if path.suffix == ".gz" else open
     with opener(path, "rt", encoding="utf-8") as fh:
         header = [h.strip() for h in fh.readline().strip().split(",")]
-    out: dict[str, np.ndarray | None] = {}
-    try:
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise SpecError(f"{path}: not a numeric CSV after its header ({exc})") from None
+    wanted: list[str] = []
     for key, names in columns.items():
         if names is None:
-            out[key] = None
             continue
         if key != "time" and len(names) != m:
             raise SpecError(f"{path}: [columns] '{key}' names {len(names)} columns, the model"
@@ -196,27 +204,52 @@ def read_log(path: Path, columns: dict, m: int) -> dict[str, np.ndarray]:
         missing = [n for n in names if n not in header]
         if missing:
             raise SpecError(f"{path}: no column {missing[0]!r} (columns: {', '.join(header)})")
-        values = table[:, [header.index(n) for n in names]]
-        if not np.all(np.isfinite(values)):
-            raise SpecError(f"{path}: column {names[0]!r}…: values that are not finite")
-        out[key] = values[:, 0] if key == "time" else values
-    if np.any(np.diff(out["time"]) <= 0):
-        raise SpecError(f"{path}: column {columns['time'][0]!r} does not increase")
+        wanted += [n for n in names if n not in wanted]
+    try:
+        with warnings.catch_warnings():  # an empty log: refused below, by its row count
+            warnings.simplefilter("ignore", UserWarning)
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2,
+                               usecols=[header.index(n) for n in wanted])
+    except ValueError as exc:
+        raise SpecError(f"{path}: a column the spec maps holds a cell that is not a number"
+                        f" ({exc})") from None
+    if len(table) < MIN_ROWS:
+        raise SpecError(f"{path}: {len(table)} rows of data; a log needs at least {MIN_ROWS}")
+    bad = np.argwhere(~np.isfinite(table))
+    if len(bad):
+        row, col = bad[0]
+        raise SpecError(f"{path}: column {wanted[col]!r}, data row {row + 1}: {table[row, col]}"
+                        " is not a finite number")
+    out: dict[str, np.ndarray | None] = {}
+    for key, names in columns.items():
+        values = None if names is None else table[:, [wanted.index(n) for n in names]]
+        out[key] = values[:, 0] if key == "time" and values is not None else values
+    steps = np.diff(out["time"])
+    if np.any(steps <= 0):
+        row = int(np.argmax(steps <= 0)) + 2
+        raise SpecError(f"{path}: column {columns['time'][0]!r} does not increase at data row"
+                        f" {row}")
+    uneven = np.abs(steps / np.median(steps) - 1.0) > 0.5
+    if uneven.mean() > 0.01:  # the filter and the derivatives assume a uniform rate
+        raise SpecError(f"{path}: column {columns['time'][0]!r}: {uneven.sum()} of"
+                        f" {len(steps)} sample intervals differ from the median"
+                        f" {np.median(steps):.6g} s by more than half: resample the log first")
     return out
 
 
 def low_pass(log: dict, filt: dict):
-    """The spec's zero-phase filter for this log's sample rate: a function of (N, k) arrays."""
-    from scipy.signal import butter, filtfilt
+    """The spec's zero-phase filter for this log's sample rate: a function of (N, k) arrays
+    (second-order sections: stable at any order; SciPy's ``sosfiltfilt``)."""
+    from scipy.signal import butter, sosfiltfilt
 
     dt = float(np.median(np.diff(log["time"])))
-    b, a = butter(filt["order"], filt["cutoff_hz"] * 2 * dt)
-    # padded by three periods of the cut-off (SciPy's default, 3·order samples, leaves an edge
+    sos = butter(filt["order"], filt["cutoff_hz"] * 2 * dt, output="sos")
+    # padded by three periods of the cut-off (SciPy's default, a few samples, leaves an edge
     # transient longer than the trim at a low cut-off: 2 % of q̈ 0.28 s from the end at 5 Hz)
     pad = min(len(log["time"]) - 1, int(3.0 / (filt["cutoff_hz"] * dt)))
 
     def low(x):
-        return filtfilt(b, a, x, axis=0, padlen=pad)
+        return sosfiltfilt(sos, x, axis=0, padlen=pad)
     return low
 
 
@@ -237,14 +270,15 @@ def velocity_term(log: dict, filt: dict, fn) -> np.ndarray:
 
 
 def prepare(log: dict, filt: dict, run: int = 0) -> Samples:
-    """Zero-phase low-pass filtering of q, q̇ (measured, else the derivative of q), q̈ (the
-    derivative of the filtered q̇) and τ with one filter, and the Coulomb columns
-    (:func:`velocity_term` of tanh(q̇ / v_c)); the edges trimmed; decimated."""
+    """Zero-phase low-pass filtering of q, q̇ (measured, else the derivative of q) and τ with one
+    filter; q̈ the derivative of the filtered q̇ — filtered once too, as a derivative commutes
+    with a linear filter — and the Coulomb columns (:func:`velocity_term` of tanh(q̇ / v_c));
+    the edges trimmed; decimated."""
     t = log["time"]
     low = low_pass(log, filt)
     q = low(log["q"])
     qd = low(log["qd"]) if log["qd"] is not None else np.gradient(q, t, axis=0)
-    qdd = low(np.gradient(qd, t, axis=0))
+    qdd = np.gradient(qd, t, axis=0)
     tau = low(log["tau"])
     keep = kept(log, filt)
     coulomb = velocity_term(log, filt, lambda v: np.tanh(v / COULOMB_VELOCITY))
@@ -278,13 +312,9 @@ def _structure(spec: IdentifySpec, root: Path):
     """The structure model built into ``root`` and loaded, and its description."""
     from codegen.build import build
     from ftsm_fast import load_model
-    from ftsm_fast.chain import ChainSpec
     from ftsm_fast.descriptions import load_spec
 
     desc = load_spec(spec.model)
-    if not isinstance(desc, ChainSpec):
-        raise SpecError(f"{spec.path}: field 'model': identification takes a spatial chain (a"
-                        " URDF or robot TOML); a planar TOML's model is not identified yet")
     build(spec.model, root, replace=True)
     return load_model(root / desc.name), desc
 
@@ -300,7 +330,7 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        with announced("building the structure model"):
+        with announced("the structure model's kernels (a build of spec.model)", cached=False):
             t0 = time.perf_counter()
             structure, desc = _structure(spec, Path(tmp))
             timings["structure build"] = time.perf_counter() - t0
@@ -311,8 +341,14 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
         effort = np.array([np.inf if j["effort"] is None else j["effort"]
                            for j in structure.manifest["joints"]])
         keep = saturation_mask(samples, effort, spec.filter["saturation"])
+        if not np.any(keep):
+            raise SpecError(f"{spec.path}: [filter] saturation = {spec.filter['saturation']:g}"
+                            f" masks every one of the {len(keep)} samples (some joint's torque"
+                            " reaches that fraction of its effort limit everywhere)")
         samples = samples.select(keep)
         samples.masked["saturation"] = int((~keep).sum())
+        if held is not None:  # held-out samples are masked alike
+            held = held.select(saturation_mask(held, effort, spec.filter["saturation"]))
         timings["read and filter"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         problem = fits.Problem.of(structure, spec, samples)
@@ -325,8 +361,8 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
         model_dir, why = report_mod.write_model(spec, desc, structure, problem, result, out)
         timings["model build"] = time.perf_counter() - t0
         timings["total"] = time.perf_counter() - start
-        report = report_mod.report(spec, structure, problem, result, samples, held, model_dir,
-                                   why, timings)
+        report = report_mod.report(spec, structure, desc, problem, result, samples, held,
+                                   model_dir, why, timings)
     trace = report.pop("validation_trace", None)  # the figures' data, not the report's
     (out / "report.json").write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n")
     (out / "report.md").write_text(report_mod.markdown(report))

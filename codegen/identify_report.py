@@ -3,8 +3,10 @@ structure's URDF, built), ``report.json``, ``report.md`` and the figures."""
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +16,15 @@ from ftsm_fast.validation import SpecError
 
 
 def standard_estimate(problem, result) -> np.ndarray:
-    """Standard values of a fit: the physical fit's, else the prior moved by the least change
-    that gives the fitted base parameters (β = K π: OLS and WLS determine only β)."""
+    """Standard values of a fit: the physical fit's, else the prior with the change of every
+    base parameter put on the standard parameter it is named after (β = K π, and K is the
+    identity on those: OLS and WLS determine only β; spreading a change over a regrouped sum
+    would move, e.g., an armature the data never saw)."""
     if result.pi is not None:
         return result.pi
-    K = problem.K
-    return problem.prior + np.linalg.pinv(K) @ (result.beta - K @ problem.prior)
+    pi = problem.prior.copy()
+    pi[problem.base] += result.beta - problem.K @ problem.prior
+    return pi
 
 
 def _toml_value(v) -> str:
@@ -30,29 +35,56 @@ def _toml_value(v) -> str:
     return repr(float(v))
 
 
+def estimated_bodies(problem, pi: np.ndarray, desc) -> list[dict]:
+    """Per joint, what the description of the estimates ``pi`` holds: a chain's bodies
+    (:func:`codegen.fit.bodies`) or a planar arm's links (:func:`codegen.fit.planar_links`);
+    friction the spec leaves out of the fit stays the description's."""
+    out = fits.bodies(problem.names, pi, desc.m) if problem.family == "chain" else \
+        fits.planar_links(problem.names, pi, desc.m, desc.links[0].k_r)
+    parts = desc.joints if problem.family == "chain" else desc.links
+    for i, (body, part) in enumerate(zip(out, parts, strict=True), start=1):
+        for field, key in (("fv", "damping"), ("fc", "friction")):
+            if f"{field}{i}" not in problem.names:
+                body[key] = getattr(part, key)
+    return out
+
+
 def description(spec, desc, problem, result, folder: Path) -> Path:
-    """The identified robot TOML (and a copy of the structure's URDF) in ``folder``."""
+    """The identified description in ``folder``: a robot TOML around a copy of the structure's
+    URDF, or a planar TOML."""
     folder.mkdir(parents=True, exist_ok=True)
-    urdf = Path(desc.files[0] if desc.files else desc.source)
-    shutil.copyfile(urdf, folder / urdf.name)
     name = spec.name or f"{desc.name}_identified"
-    pi = standard_estimate(problem, result)
+    bodies = estimated_bodies(problem, standard_estimate(problem, result), desc)
     lines = [f"# Identified by `python -m codegen identify {spec.path.name}` ({result.kind} fit);",
-             "# the structure (kinematics, axes, conventions) is the URDF's.",
-             f"name = {_toml_value(name)}", f"urdf = {_toml_value(urdf.name)}",
-             f"g0 = {desc.g0!r}"]
-    passive = [j.name for j in desc.joints if j.passive]
-    brake = [j.name for j in desc.joints if j.brake]
-    if passive:
-        lines.append(f"passive = {_toml_value(passive)}")
-    if brake:
-        lines.append(f"brake = {_toml_value(brake)}")
-    for joint, body in zip(desc.joints, fits.bodies(problem.names, pi, desc.m), strict=True):
-        lines += ["", f"[joint.{joint.name}]"]
-        lines += [f"{key} = {_toml_value(body[key])}" for key in
-                  ("mass", "com", "inertia", "armature", "damping", "friction")]
-        if joint.effort != float("inf"):
-            lines.append(f"effort = {joint.effort!r}")
+             f"name = {_toml_value(name)}"]
+    lines += [f"{f} = {getattr(desc, f)!r}" for f in ("g0", "f_s", "f_d")]
+    if problem.family == "chain":
+        urdf = Path(desc.files[0] if desc.files else desc.source)
+        shutil.copyfile(urdf, folder / urdf.name)
+        lines.insert(1, "# the structure (kinematics, axes, conventions) is the URDF's.")
+        lines.append(f"urdf = {_toml_value(urdf.name)}")
+        tip = tomllib.loads(spec.model.read_text()).get("tip") \
+            if spec.model.suffix == ".toml" else None
+        if tip is not None:  # the chain the structure runs along (fields TOML reading checked)
+            lines.append(f"tip = {_toml_value(tip)}")
+        for key in ("passive", "brake"):
+            joints = [j.name for j in desc.joints if getattr(j, key)]
+            if joints:
+                lines.append(f"{key} = {_toml_value(joints)}")
+        for joint, body in zip(desc.joints, bodies, strict=True):
+            lines += ["", f"[joint.{joint.name}]"]
+            lines += [f"{key} = {_toml_value(value)}" for key, value in body.items()]
+            if joint.effort != float("inf"):
+                lines.append(f"effort = {joint.effort!r}")
+    else:
+        lines.insert(1, "# the geometry (link lengths a) is the structure's.")
+        for key, joints in (("passive", desc.passive), ("brake", [
+                i for i, b in enumerate(desc.brakes) if b])):
+            if joints:
+                lines.append(f"{key} = {[i + 1 for i in joints]!r}")
+        for link, values in zip(desc.links, bodies, strict=True):
+            lines += ["", "[[link]]", f"a = {link.a!r}"]
+            lines += [f"{key} = {_toml_value(value)}" for key, value in values.items()]
     path = folder / f"{name}.toml"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -69,8 +101,14 @@ def write_model(spec, desc, structure, problem, result, out: Path) -> tuple[Path
         try:
             build(toml, tmp, replace=True)
         except SpecError as exc:
-            return None, f"no model built: {exc} (fit = \"physical\" gives a physical set)"
+            hint = "" if result.kind == "physical" else \
+                " (fit = \"physical\" gives a physical set)"
+            return None, f"no model built: {exc}{hint}"
         (built,) = [p for p in Path(tmp).iterdir() if (p / "manifest.json").is_file()]
+        joints = [j["name"] for j in json.loads((built / "manifest.json").read_text())["joints"]]
+        if joints != [j["name"] for j in structure.manifest["joints"]]:
+            return None, (f"no model built: {toml} builds the joints {joints}, the structure has"
+                          f" {[j['name'] for j in structure.manifest['joints']]}")
         if target.exists():
             shutil.rmtree(target)
         shutil.copytree(built, target)
@@ -86,7 +124,7 @@ def torque_metrics(measured: np.ndarray, predicted: np.ndarray) -> dict[str, lis
     return {"rmse": rmse.tolist(), "r2": r2.tolist()}
 
 
-def report(spec, structure, problem, result, fitted, held, model_dir, why_no_model,
+def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_no_model,
            timings) -> dict:
     """The report's content (``report.json``)."""
     m = structure.m
@@ -104,21 +142,22 @@ def report(spec, structure, problem, result, fitted, held, model_dir, why_no_mod
                     "masked": dict(fitted.masked)},
         "filter": dict(spec.filter),
         "condition_number": result.cond,
-        "residual_std": result.sigma.tolist(),
+        "residual_rms": result.sigma.tolist(),
         "base": [{"name": problem.names[c], "value": float(b), "std": float(s),
                   "relative_std_percent": float(100 * s / abs(b)) if b != 0 else None}
                  for c, b, s in zip(problem.base, result.beta, result.beta_std, strict=True)],
         "standard": dict(zip(problem.names, map(float, pi), strict=True)),
         "pseudo_inertia_min_eigenvalue": fits.pseudo_inertia_eigenvalues(
-            problem.names, pi, m).tolist(),
-        "bodies": dict(zip(names, fits.bodies(problem.names, pi, m), strict=True)),
+            problem.names, pi, m, problem.family).tolist(),
+        "bodies": dict(zip(names, estimated_bodies(problem, pi, desc), strict=True)),
         "offsets": offsets.tolist(),
         "model": None if model_dir is None else model_dir.name,
         "no_model": why_no_model,
         "timings_s": timings,
     }
-    # the estimate's torques Y π, offsets included, every term filtered as the measured τ was
-    # (the built model's inverse dynamics is the same Y π: tests/test_identify.py)
+    # the estimate's torques Y π, every term filtered as the measured τ was, with the fitted
+    # sensor offsets (the built model's inverse dynamics is the same Y π without the offsets:
+    # tests/test_identify.py)
     def predict(samples):
         return problem.regressor(structure, samples) @ pi
 
@@ -169,13 +208,15 @@ def markdown(rep: dict) -> str:
               f" {s['masked'].get('saturation', 0)} saturated, {s['masked'].get('outliers', 0)}"
               f" outliers. Condition number of the weighted base regressor:"
               f" {rep['condition_number']:.4g}.", ""]
-    rows = [[name, f"{b['mass']:.5g}", ", ".join(f"{x:.4g}" for x in b["com"]),
-             ", ".join(f"{x:.4g}" for x in b["inertia"]), f"{b['armature']:.4g}",
-             f"{b['damping']:.4g}", f"{b['friction']:.4g}"]
-            for name, b in rep["bodies"].items()]
-    parts += ["## Identified bodies", "",
-              _table(["joint", "mass (kg)", "com (m)", "inertia at com (kg m²)",
-                      "armature (kg m²)", "viscous (N m s/rad)", "Coulomb (N m)"], rows), ""]
+    fields = list(next(iter(rep["bodies"].values())))
+    rows = [[name, *(", ".join(f"{x:.4g}" for x in b[f]) if isinstance(b[f], list)
+                     else f"{b[f]:.5g}" for f in fields)] for name, b in rep["bodies"].items()]
+    units = {"mass": "mass (kg)", "com": "com (m)", "inertia": "inertia at com (kg m²)",
+             "armature": "armature (kg m²)", "damping": "viscous (N m s/rad)",
+             "friction": "Coulomb (N m)", "l": "l (m)", "m_l": "m_l (kg)", "I_l": "I_l (kg m²)",
+             "m_m": "m_m (kg)", "I_m": "I_m (kg m²)", "k_r": "k_r"}
+    parts += ["## Identified bodies", "", _table(["joint", *(units[f] for f in fields)], rows),
+              ""]
     rows = [[b["name"], f"{b['value']:.6g}", f"{b['std']:.3g}",
              "—" if b["relative_std_percent"] is None else f"{b['relative_std_percent']:.3g}"]
             for b in rep["base"]]

@@ -223,8 +223,10 @@ def test_identification_tables_are_the_committed_results():
     finally:
         del sys.path[:2]
     results = DOCS / "identification"
+    from benchmarks import identification as benchmark
+
     for name, module in (("comparison", compare), ("synthetic", mujoco_truth),
-                         ("closed_loop", close_the_loop)):
+                         ("closed_loop", close_the_loop), ("benchmark", benchmark)):
         data = json.loads((results / f"{name}.json").read_text())
         assert (results / f"{name}.md").read_text() == module.markdown(data), name
         assert f"```{{include}} identification/{name}.md" in page("identification"), name

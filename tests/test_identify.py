@@ -78,7 +78,9 @@ def test_committed_comparison_is_what_compare_py_computes_here(identified):
     assert np.allclose(fresh["dfki"]["rmse"], committed["dfki"]["rmse"], rtol=1e-6)
 
 
-def test_unconstrained_fit_of_the_pendulum_builds_no_model(tmp_path):
+def test_unconstrained_fit_of_the_pendulum_is_not_a_robot_and_builds_no_model(tmp_path):
+    """OLS on the base parameters, each change put on the parameter it is named after: the
+    data give joint 1 a negative viscous friction, which the description refuses, naming it."""
     spec = tmp_path / "ols.toml"
     text = SPEC.read_text().replace('fit = "physical"', 'fit = "ols"')
     text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
@@ -86,7 +88,8 @@ def test_unconstrained_fit_of_the_pendulum_builds_no_model(tmp_path):
     spec.write_text(text)
     assert codegen_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 0
     report = json.loads((tmp_path / "out/report.json").read_text())
-    assert report["model"] is None and "must be >= 0" in report["no_model"]
+    assert report["model"] is None and "[joint.Joint1]: field 'damping' must be >= 0" in \
+        report["no_model"]
     assert not (tmp_path / "out/model").exists()
 
 
@@ -109,7 +112,7 @@ def _spec(tmp_path, **changes) -> Path:
 @pytest.mark.parametrize("changes, message", [
     ({"fit": '"lasso"'}, "field 'fit' must be one of ols, wls, physical"),
     ({"typo": "1"}, "unknown field 'typo'"),
-    ({"model": '"robot.xml"'}, "field 'model' must name a URDF or robot TOML"),
+    ({"model": '"robot.xml"'}, "field 'model' must name a URDF, a robot TOML or a planar"),
     ({"validate": '["missing.csv"]'}, "field 'validate': no file 'missing.csv'"),
     ({"friction": '["viscous", "stribeck"]'}, "field 'friction' must be a list"),
     ({"q": '["pos_meas1"]'}, "names 1 columns, the model has 2 joints"),
@@ -194,17 +197,110 @@ def test_excitation_keeps_its_limits_and_beats_a_random_start(identified, tmp_pa
     q, qd, qdd = table[:, 1:3], table[:, 3:5], table[:, 5:7]
     assert np.abs(q).max() <= 1.0 + 1e-6 and np.abs(qd).max() <= 2.0 + 1e-6
     assert np.abs(qdd).max() <= 6.0 + 1e-6
-    # a finite Fourier series with a period of the duration: differentiating q gives q̇
+    # a finite Fourier series with a period of the duration: differentiating q gives q̇; it
+    # starts at rest at q0 (the middle of the pendulum's ±π limits)
     t = table[:, 0]
     assert np.allclose(np.gradient(q, t, axis=0)[5:-5], qd[5:-5], atol=2e-3)
+    assert np.allclose(table[0, 1:], 0.0, atol=1e-9)
     from codegen.excite import excite, fourier
 
     model = load_model(out / "model")
     exc = excite(model, duration=8.0, harmonics=3, limits=(1.0, 2.0, 6.0))
+    # against the best of 20 random series within the same bounds
     rng = np.random.default_rng(0)
-    coeff = rng.uniform(-1, 1, (2, 2, 3)) * 2.0 / 6
     tt = np.linspace(0, 8.0, 60, endpoint=False)
-    W = model.regressor(*fourier(coeff, np.zeros(2), tt, 2 * np.pi / 8.0),
-                        base=True).reshape(120, -1)
-    W = W / np.linalg.norm(W, axis=0)
-    assert exc.cond < 0.8 * np.linalg.cond(W)
+    best = np.inf
+    for _ in range(20):
+        coeff = rng.uniform(-1, 1, (2, 2, 3))
+        q, qd, qdd = fourier(coeff, np.zeros(2), tt, 2 * np.pi / 8.0)
+        shrink = max(np.abs(q).max() / 1.0, np.abs(qd).max() / 2.0, np.abs(qdd).max() / 6.0)
+        W = model.regressor(*fourier(coeff / shrink, np.zeros(2), tt, 2 * np.pi / 8.0),
+                            base=True).reshape(120, -1)
+        best = min(best, np.linalg.cond(W / np.linalg.norm(W, axis=0)))
+    assert exc.cond < best
+
+
+def test_planar_arm_identified_from_its_logs_has_its_base_parameters_and_its_torques(tmp_path):
+    """The paper's arm family: arm3 (geared rotors) with other masses, inertias, rotors and
+    friction makes the logs (its own inverse dynamics: the regressor is checked against it in
+    tests/test_regressor.py); arm3.toml's nominal values are the structure. The physical fit
+    finds the truth's base parameters, the planar TOML it writes builds, and that model's
+    torques are the fit's Y π (each rotor made one rotor, τ unchanged)."""
+    from codegen.excite import fourier
+    from codegen.fit import regrouping
+    from codegen.identify import identify
+    from codegen.regressor import standard_values
+    from ftsm_fast.descriptions import ROBOTS_DIR
+
+    rng = np.random.default_rng(21)
+    truth = load_model("arm3")
+    for name in truth.param_names:
+        if name[:-1] in ("m_l", "I_l", "m_m", "I_m", "l", "k_r"):
+            truth.params[truth.param_names.index(name)] *= rng.uniform(0.6, 1.6)
+    fv, fc = rng.uniform(0.5, 2.0, 3), rng.uniform(0.5, 2.0, 3)
+    t = np.arange(0.0, 20.0, 0.002)
+    q, qd, qdd = fourier(rng.uniform(-0.4, 0.4, (3, 2, 5)), np.zeros(3), t, 2 * np.pi / 20.0)
+    tau = truth.inverse_dynamics(q, qd, qdd) + fv * qd + fc * np.tanh(qd / 0.01)
+    header = "time," + ",".join(f"{k}{i}" for k in ("q", "qd", "tau") for i in (1, 2, 3))
+    np.savetxt(tmp_path / "log.csv", np.column_stack([t, q, qd, tau]), delimiter=",",
+               header=header, comments="", fmt="%.17g")
+    cols = "".join(f'{k} = ["{k}1", "{k}2", "{k}3"]\n' for k in ("q", "qd", "tau"))
+    (tmp_path / "spec.toml").write_text(
+        f'model = "{ROBOTS_DIR / "arm3.toml"}"\ndata = ["log.csv"]\nname = "arm3_identified"\n'
+        f'[columns]\ntime = "time"\n{cols}')
+    report = identify(tmp_path / "spec.toml", tmp_path / "out")
+    model = load_model(tmp_path / "out/model")
+    names = model.manifest["regressor"]["standard"]
+    pi = np.array([report["standard"][n] for n in names])
+    K = regrouping(model)
+    pi_true = standard_values("planar", truth.param_names, truth.params, {"fv": fv, "fc": fc})
+    beta, beta_true = K @ pi, K @ pi_true
+    assert np.all(np.abs(beta - beta_true) <= 0.01 * np.abs(beta_true)), (beta, beta_true)
+    assert min(report["pseudo_inertia_min_eigenvalue"]) >= -1e-9
+    s = random_states(3, 10, seed=6)
+    Y = model.regressor(s["q"], s["qd"], s["qdd"])
+    assert np.allclose(model.inverse_dynamics(s["q"], s["qd"], s["qdd"]), Y @ pi,
+                       rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("rows, message", [
+    (0, "0 rows of data; a log needs at least 20"),
+    (30, "data row 3: nan is not a finite number"),
+    (-30, "does not increase at data row 3"),
+])
+def test_bad_logs_are_refused_naming_the_file_and_row(tmp_path, rows, message):
+    from codegen.identify import identify
+
+    n = abs(rows)
+    table = np.column_stack([np.arange(n) * 0.002, np.zeros((n, 6))])
+    if rows > 0:
+        table[2, 3] = np.nan
+    if rows < 0:
+        table[2, 0] = table[1, 0]
+    header = "time,pos_meas1,pos_meas2,vel_meas1,vel_meas2,tau_meas1,tau_meas2"
+    np.savetxt(tmp_path / "bad.csv", table, delimiter=",", header=header, comments="")
+    path = tmp_path / "spec.toml"
+    path.write_text(f'model = "{EXAMPLE}/double_pendulum.urdf"\ndata = ["bad.csv"]\n'
+                    + SPEC.read_text()[SPEC.read_text().index("[columns]"):])
+    with pytest.raises(SpecError, match=message):
+        identify(path, tmp_path / "out")
+
+
+@pytest.mark.parametrize("table, message", [
+    ("order = 11", "field 'order' must be a whole number from 1 to 10"),
+    ("decimate = 0", "field 'decimate' must be > 0"),
+])
+def test_filter_fields_out_of_range_are_refused(tmp_path, table, message):
+    path = _spec(tmp_path)
+    path.write_text(path.read_text() + f"\n[filter]\n{table}\n")
+    with pytest.raises(SpecError, match=message):
+        read_spec(path)
+
+
+def test_a_trim_of_zero_is_a_pre_trimmed_log_and_time_is_one_column(tmp_path):
+    path = _spec(tmp_path)
+    path.write_text(path.read_text() + "\n[filter]\ntrim_s = 0.0\n")
+    assert read_spec(path).filter["trim_s"] == 0.0
+    path.write_text(path.read_text().replace('time = "time"', 'time = ["time", "pos_meas1"]'))
+    with pytest.raises(SpecError, match="field 'time' must be one column name"):
+        read_spec(path)

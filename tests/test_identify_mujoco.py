@@ -26,13 +26,13 @@ COMMITTED = EXAMPLES.parent.parent / "docs/identification/synthetic.json"
 def excitation(name: str):
     """The robot's exciting trajectory: the committed coefficients ``codegen excite`` found."""
     rows = {r["robot"]: r for r in json.loads(COMMITTED.read_text())}
-    return truth.excitation(name, rows[name]["coefficients"])[0]
+    return truth.excitation(name, rows[name])[0]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_noise_free_logs_recover_mujocos_base_parameters_within_1_percent(name, tmp_path):
-    problem, result, _, mj, model = truth.identify_logs(tmp_path, name, 1, (0.0, 0.0),
+    problem, result, _, mj, model = truth.identify_logs(tmp_path, name, 1, (0.0, 0.0, 0.0),
                                                         excitation(name))
     beta = truth.truth_base(problem, mj, model)
     assert truth.fits.pseudo_inertia_eigenvalues(problem.names, result.pi, model.m).min() \
@@ -68,6 +68,6 @@ def test_identified_controller_model_tracks_where_the_urdfs_values_lose_a_joint(
     import close_the_loop
 
     rows = {r["robot"]: r for r in json.loads(COMMITTED.read_text())}
-    c = close_the_loop.closed_loop(rows["ur5"]["coefficients"])
+    c = close_the_loop.closed_loop(rows["ur5"])
     assert max(c["identified"]["rms"]) < 1e-4
     assert max(c["identified"]["max"]) < 0.1 * max(c["nominal"]["max"])

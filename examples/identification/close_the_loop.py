@@ -53,10 +53,11 @@ def tracking(model, params, plant) -> dict:
             "u_rms": np.sqrt(np.mean(run.traj.u ** 2, axis=0)).tolist()}
 
 
-def closed_loop(coefficients=None) -> dict:
-    """Both runs; ``coefficients``: the excitation's (default: optimised again)."""
+def closed_loop(committed: dict | None = None) -> dict:
+    """Both runs; ``committed``: the excitation's row of ``synthetic.json`` (default: the
+    excitation optimised again)."""
     model = load_model(NAME)
-    fitted, _ = truth.excitation(NAME, coefficients)
+    fitted, _, _ = truth.excitation(NAME, committed)
     with tempfile.TemporaryDirectory() as tmp:
         problem, result, _, mj, _ = truth.identify_logs(Path(tmp), NAME, 3, truth.NOISE, fitted,
                                                         damping=1.0)

@@ -35,8 +35,8 @@ from ftsm_fast import load_model
 from ftsm_fast.descriptions import ROBOTS_DIR
 
 RATE, DURATION = 500.0, 20.0
-#: Sensor noise of the noisy logs: σ on q (rad) and on τ (N m).
-NOISE = (1e-4, 0.5)
+#: Sensor noise of the noisy logs: σ on q (rad), on q̇ (rad/s) and on τ (N m).
+NOISE = (1e-4, 1e-2, 0.5)
 #: Finger joints fixed: MuJoCo then fuses the fingers into the hand, as our chain lumps them.
 ROBOTS = {"ur5": ("ur5_robot.urdf", ()), "panda": ("panda.urdf", ("panda_finger_joint1",
                                                                   "panda_finger_joint2"))}
@@ -55,8 +55,8 @@ def mujoco_robot(name: str, rng, damping: float | None = None) -> mujoco.MjModel
         mj.body_mass[b] *= rng.uniform(0.8, 1.2)
         mj.body_ipos[b] += rng.uniform(-0.01, 0.01, 3)
         mj.body_inertia[b] *= rng.uniform(0.8, 1.2)
-    # synthetic logs: no joint-limit constraint forces (the validation trajectory may leave
-    # the Panda's ranges)
+    # synthetic logs: no joint-limit constraint forces (the random validation trajectory may
+    # leave the Panda's ranges; the exciting one keeps them)
     mj.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
     mj.dof_armature[:] = rng.uniform(0.05, 0.3, mj.nv)
     mj.dof_damping[:] = rng.uniform(0.5, 2.0, mj.nv) if damping is None else damping
@@ -92,11 +92,11 @@ def mujoco_standard(mj, model) -> np.ndarray:
                            {"fv": mj.dof_damping, "fc": np.zeros(mj.nv)})
 
 
-def trajectory(m: int, rng, duration: float = 20.0):
-    """A random Fourier trajectory (5 harmonics of 0.05 Hz per joint) at 500 Hz."""
-    coeff = rng.uniform(-0.25, 0.25, (m, 2, 5))
+def trajectory(q0: np.ndarray, rng, duration: float = 20.0):
+    """A random Fourier trajectory about ``q0`` (5 harmonics of 0.05 Hz per joint) at 500 Hz."""
+    coeff = rng.uniform(-0.25, 0.25, (len(q0), 2, 5))
     t = np.arange(0.0, duration, 1.0 / RATE)
-    return (t, *fourier(coeff, np.zeros(m), t, 2 * np.pi / duration))
+    return (t, *fourier(coeff, q0, t, 2 * np.pi / duration))
 
 
 def mujoco_torque(mj, q, qd, qdd) -> np.ndarray:
@@ -116,17 +116,19 @@ def write_log(path, t, q, qd, tau) -> None:
                comments="", fmt="%.17g")
 
 
-def excitation(name: str, coefficients=None):
-    """The exciting trajectory of the robot: t, q, qd, qdd at 500 Hz over 20 s, and its Fourier
-    coefficients (m, 2, H): optimised by ``codegen.excite``, or the ``coefficients`` given (the
-    committed ones of ``synthetic.json``: the tests replay them rather than optimise again)."""
-    if coefficients is None:
+def excitation(name: str, committed: dict | None = None):
+    """The exciting trajectory of the robot: (t, q, qd, qdd) at 500 Hz over 20 s, and its
+    Fourier coefficients (m, 2, H) and rest position q0 (m,): optimised by ``codegen.excite``
+    (q0 mid-range), or those of ``committed`` (a row of ``synthetic.json``: the tests replay
+    the committed trajectory rather than optimise again)."""
+    if committed is None:
         exc = excite(load_model(name), duration=DURATION, starts=1, rate=RATE)
-        coefficients = exc.coefficients
-    coefficients = np.asarray(coefficients, dtype=float)
+        coefficients, q0 = exc.coefficients, exc.q[0]
+    else:
+        coefficients, q0 = committed["coefficients"], committed["q0"]
+    coefficients, q0 = np.asarray(coefficients, dtype=float), np.asarray(q0, dtype=float)
     t = np.arange(0.0, DURATION, 1.0 / RATE)
-    q, qd, qdd = fourier(coefficients, np.zeros(len(coefficients)), t, 2 * np.pi / DURATION)
-    return (t, q, qd, qdd), coefficients
+    return (t, *fourier(coefficients, q0, t, 2 * np.pi / DURATION)), coefficients, q0
 
 
 def identify_logs(tmp_path, name: str, seed: int, noise: tuple[float, float], fitted,
@@ -139,10 +141,11 @@ def identify_logs(tmp_path, name: str, seed: int, noise: tuple[float, float], fi
     mj = mujoco_robot(name, rng, damping)
     files = []
     for k in range(2):
-        t, q, qd, qdd = fitted if k == 0 else trajectory(model.m, rng)
+        t, q, qd, qdd = fitted if k == 0 else trajectory(fitted[1][0], rng)
         tau = mujoco_torque(mj, q, qd, qdd)
-        tau = tau + rng.normal(0, noise[1], tau.shape)
-        write_log(tmp_path / f"run{k}.csv", t, q + rng.normal(0, noise[0], q.shape), qd, tau)
+        sq, sqd, st = noise
+        write_log(tmp_path / f"run{k}.csv", t, q + rng.normal(0, sq, q.shape),
+                  qd + rng.normal(0, sqd, qd.shape), tau + rng.normal(0, st, tau.shape))
         files.append(f"run{k}.csv")
     m = model.m
     cols = {key: [f"{key}{i}" for i in range(1, m + 1)] for key in ("q", "qd", "tau")}
@@ -158,9 +161,9 @@ def identify_logs(tmp_path, name: str, seed: int, noise: tuple[float, float], fi
     return problem, result, load_samples(spec.validate, spec, m), mj, model
 
 
-def recovery(name: str, fitted, coefficients, tmp: Path) -> dict:
+def recovery(name: str, fitted, coefficients, q0, tmp: Path) -> dict:
     """The noise-free base-parameter errors and the noisy prediction RMSE against the floor."""
-    problem, result, _, mj, model = identify_logs(tmp / "free", name, 1, (0.0, 0.0), fitted)
+    problem, result, _, mj, model = identify_logs(tmp / "free", name, 1, (0.0, 0.0, 0.0), fitted)
     truth = truth_base(problem, mj, model)
     typical = float(np.median(np.abs(truth)))
     err = np.abs(result.beta - truth) / np.maximum(np.abs(truth), 0.01 * typical)
@@ -172,7 +175,7 @@ def recovery(name: str, fitted, coefficients, tmp: Path) -> dict:
             "pseudo_inertia_min": float(fits.pseudo_inertia_eigenvalues(
                 problem.names, result.pi, model.m).min()),
             "noise": list(NOISE), "rmse": rmse.tolist(), "floor": floor.tolist(),
-            "coefficients": np.asarray(coefficients).tolist()}
+            "coefficients": np.asarray(coefficients).tolist(), "q0": np.asarray(q0).tolist()}
 
 
 def truth_base(problem, mj, model) -> np.ndarray:
@@ -198,9 +201,9 @@ def markdown(rows: list[dict]) -> str:
                      f" {100 * r['max_relative_error']:.3f} ({r['worst']}) |"
                      f" {', '.join(f'{x:.3f}' for x in r['rmse'])} |"
                      f" {', '.join(f'{x:.3f}' for x in r['floor'])} |")
-    sq, st = NOISE
-    return "\n".join(lines) + (f"\n\nNoise: σ = {sq:g} rad on q, {st:g} N m on τ (Gaussian,"
-                                " white, 500 Hz), filtered like the real logs.\n")
+    sq, sqd, st = NOISE
+    return "\n".join(lines) + (f"\n\nNoise: σ = {sq:g} rad on q, {sqd:g} rad/s on q̇, {st:g} N m"
+                                " on τ (Gaussian, white, 500 Hz), filtered like the real logs.\n")
 
 
 def main(argv=None) -> int:

@@ -113,6 +113,8 @@ class JointSpec:
     brake: bool = False
     damping: float = 0.0  # viscous friction, N m s/rad (N s/m): URDF <dynamics damping>
     friction: float = 0.0  # Coulomb friction, N m (N): URDF <dynamics friction>
+    lower: float = float("-inf")  # position limits, rad (m): URDF <limit lower upper>
+    upper: float = float("inf")
 
 
 @dataclass(frozen=True)

@@ -442,6 +442,8 @@ class Model:
         kernel = "base_regressor" if base else "regressor"
         (q, qd, qdd), single = self._rows(kernel, q, qd, qdd)
         vc = self.friction["vc"] if vc is None else float(vc)
+        if not (np.isfinite(vc) and vc > 0):
+            raise ValueError(f"{kernel}: vc must be a positive finite velocity scale, got {vc!r}")
         size = self.arguments(kernel)[-1]["size"]
         out = np.empty((len(q), size))
         if self.backend == "numba":

@@ -15,6 +15,8 @@ from ftsm_fast.validation import SpecError, check_table, field_number
 
 #: Optional top-level lists of 1-based joint numbers.
 JOINT_LISTS = ("passive", "brake")
+#: Optional per-link fields: the joint's friction (manifest "joints"; not parameters).
+FRICTION_FIELDS = ("damping", "friction")
 #: The largest arm the generator builds in minutes (m = 10: about 2.5 min on 2 cores;
 #: docs/own_robot.md).
 MAX_LINKS = 10
@@ -44,6 +46,8 @@ class LinkSpec:
     k_r: float
     passive: bool = False
     brake: bool = False
+    damping: float = 0.0  # viscous friction of joint i, N m s/rad (optional field)
+    friction: float = 0.0  # Coulomb friction of joint i, N m (optional field)
 
 
 @dataclass(frozen=True)
@@ -161,12 +165,14 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
     links = []
     for i, raw in enumerate(raw_links, start=1):
         where = f"{source}: link {i}"
-        check_table(where, raw, LINK_FIELDS)
+        check_table(where, raw, LINK_FIELDS + FRICTION_FIELDS)
         values = {}
         for field in LINK_FIELDS:
             if field not in raw:
                 raise SpecError(f"{where}: missing field '{field}'")
             values[field] = field_number(where, field, raw[field])
+        for field in FRICTION_FIELDS:
+            values[field] = field_number(where, field, raw.get(field, 0.0), kind="nonnegative")
         links.append(values)
     passive = _joint_list(source, "passive", data.get("passive", []), len(links))
     brake = _joint_list(source, "brake", data.get("brake", []), len(links))

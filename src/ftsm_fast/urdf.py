@@ -279,6 +279,15 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             effort = field_number(jw, "limit effort", _decimal(f"{jw}: <limit effort>",
                                                                limit.get("effort")),
                                   kind="nonnegative") or math.inf  # effort="0": unset in URDFs
+        bounds = {}
+        if limit is not None and joint.get("type") != "continuous":
+            for f in ("lower", "upper"):
+                if limit.get(f) is not None:
+                    bounds[f] = field_number(jw, f"limit {f}", _decimal(
+                        f"{jw}: <limit {f}>", limit.get(f)), kind="real")
+            if bounds.get("lower", -math.inf) > bounds.get("upper", math.inf):
+                raise SpecError(f"{jw}: <limit lower> {bounds['lower']:g} is above <limit upper>"
+                                f" {bounds['upper']:g}")
         dynamics = joint.find("dynamics")
         friction = {f: 0.0 if dynamics is None or dynamics.get(f) is None else field_number(
             jw, f"dynamics {f}", _decimal(f"{jw}: <dynamics {f}>", dynamics.get(f)),
@@ -287,7 +296,7 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             name=jname, kind=MOVABLE[joint.get("type")],
             rotation=as_tuples(snap(Rp @ Rj)), translation=as_tuples(Rp @ pj + pp),
             axis=as_tuples(snap(axis)), body=lumped[jname], effort=effort,
-            continuous=joint.get("type") == "continuous", **friction))
+            continuous=joint.get("type") == "continuous", **friction, **bounds))
     model_name = name if name is not None else _stem_name(path)
     check_model_name(model_name, where if name is None or source else f"{where} (--name)")
     return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
