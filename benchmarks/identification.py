@@ -11,7 +11,6 @@ base parameters ≤ 0.5 s.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 import tempfile
@@ -112,11 +111,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    result = identification_section(args.rounds)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "benchmark.json").write_text(json.dumps(result, indent=1) + "\n")
-    (args.out / "benchmark.md").write_text(markdown(result))
-    print(markdown(result))
+    from codegen.identify_report import publish
+
+    print(publish(args.out, "benchmark", identification_section(args.rounds), markdown))
     return 0
 
 

@@ -179,6 +179,17 @@ def run_means(samples, predicted: np.ndarray, paths) -> dict[str, list[float]]:
             for k, p in enumerate(paths) if np.any(samples.run == k)}
 
 
+def publish(folder: Path, stem: str, data, markdown_of) -> str:
+    """``folder/<stem>.json`` (the numbers) and ``folder/<stem>.md`` (their tables, by
+    ``markdown_of``): what the scripts of examples/identification and its benchmark write, and
+    the docs include; returns the markdown."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{stem}.json").write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+    text = markdown_of(data)
+    (folder / f"{stem}.md").write_text(text)
+    return text
+
+
 def _table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     return "\n".join(lines + ["| " + " | ".join(r) + " |" for r in rows])

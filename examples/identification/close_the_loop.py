@@ -16,7 +16,6 @@ writes ``closed_loop.md`` and ``closed_loop.json``.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import mujoco_truth as truth
 import numpy as np
 
 from codegen import fit as fits
+from codegen.identify_report import publish
 from ftsm_fast import load_model, run_scenario
 
 NAME = "ur5"
@@ -84,11 +84,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="law 44 on the perturbed UR5")
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    c = closed_loop()
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "closed_loop.json").write_text(json.dumps(c, indent=1) + "\n")
-    (args.out / "closed_loop.md").write_text(markdown(c))
-    print(markdown(c))
+    print(publish(args.out, "closed_loop", closed_loop(), markdown))
     return 0
 
 

@@ -19,7 +19,6 @@ friction columns are checked on the real pendulum's logs, tests/test_identify.py
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import tempfile
 from pathlib import Path
@@ -30,6 +29,7 @@ import numpy as np
 from codegen import fit as fits
 from codegen.excite import excite, fourier
 from codegen.identify import load_samples, read_spec
+from codegen.identify_report import publish
 from codegen.regressor import standard_values
 from ftsm_fast import load_model
 from ftsm_fast.descriptions import ROBOTS_DIR
@@ -216,10 +216,7 @@ def main(argv=None) -> int:
             (Path(tmp) / name / "free").mkdir(parents=True)
             (Path(tmp) / name / "noisy").mkdir(parents=True)
             rows.append(recovery(name, *excitation(name), Path(tmp) / name))
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "synthetic.json").write_text(json.dumps(rows, indent=1) + "\n")
-    (args.out / "synthetic.md").write_text(markdown(rows))
-    print(markdown(rows))
+    print(publish(args.out, "synthetic", rows, markdown))
     return 0
 
 

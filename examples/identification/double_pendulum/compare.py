@@ -12,13 +12,12 @@ Writes ``comparison.md`` (the tables docs/identification.md includes) and ``comp
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 
 from codegen.identify import identify, load_samples, read_log, read_spec, velocity_term
-from codegen.identify_report import torque_metrics
+from codegen.identify_report import publish, torque_metrics
 from ftsm_fast import load_model
 
 HERE = Path(__file__).resolve().parent
@@ -134,11 +133,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
     args = parser.parse_args(argv)
-    c = comparison(args.out)
-    (args.out / "comparison.json").write_text(json.dumps(c, indent=1, ensure_ascii=False)
-                                              + "\n")
-    (args.out / "comparison.md").write_text(markdown(c))
-    print(markdown(c))
+    print(publish(args.out, "comparison", comparison(args.out), markdown))
     return 0
 
 
