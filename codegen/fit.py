@@ -57,17 +57,8 @@ class Problem:
     family: str = "chain"
 
     def regressor(self, model, samples) -> np.ndarray:
-        """The problem's regressor (N, m, P) on ``samples``: the model's, its Coulomb columns
-        those of the samples (filtered as τ was, :func:`codegen.identify.velocity_term`)."""
-        Y = model.regressor(samples.q, samples.qd, samples.qdd)
-        names = model.manifest["regressor"]["standard"]
-        for j in range(model.m):
-            Y[:, j, names.index(f"fc{j + 1}")] = samples.coulomb[:, j]
-        Y = Y[:, :, self.columns]
-        if self.offset:
-            Y = np.concatenate([Y, np.broadcast_to(np.eye(self.m), (len(Y), self.m, self.m))],
-                               axis=2)
-        return Y
+        """The problem's regressor (N, m, P) on ``samples`` (:func:`observation`)."""
+        return observation(model, samples, self.columns, self.offset)
 
     @staticmethod
     def of(model, spec, samples) -> Problem:
@@ -85,8 +76,7 @@ class Problem:
                                 {"fv": fr["viscous"], "fc": fr["coulomb"]})[cols]
         names = [names[c] for c in cols]
         m = model.m
-        Y = Problem(None, None, (), [], K, prior, m, cols, spec.offset).regressor(model, samples)
-        # (the family only matters to the physical fit)
+        Y = observation(model, samples, cols, spec.offset)
         if spec.offset:
             names += [f"offset{j + 1}" for j in range(m)]
             base += list(range(len(cols), len(cols) + m))
@@ -98,6 +88,21 @@ class Problem:
     def predict(self, pi: np.ndarray, Y: np.ndarray | None = None) -> np.ndarray:
         """τ = Y π for standard values ``pi`` (default: on the fitted samples), shape (N, m)."""
         return (self.Y if Y is None else Y) @ pi
+
+
+def observation(model, samples, columns: list[int], offset: bool) -> np.ndarray:
+    """Y (N, m, P) of ``model`` on ``samples``, its standard ``columns`` (then one offset column
+    per joint with ``offset``); the Coulomb columns those of the samples (filtered as τ was,
+    :func:`codegen.identify.velocity_term`)."""
+    Y = model.regressor(samples.q, samples.qd, samples.qdd)
+    names = model.manifest["regressor"]["standard"]
+    for j in range(model.m):
+        Y[:, j, names.index(f"fc{j + 1}")] = samples.coulomb[:, j]
+    Y = Y[:, :, columns]
+    if offset:
+        Y = np.concatenate([Y, np.broadcast_to(np.eye(model.m), (len(Y), model.m, model.m))],
+                           axis=2)
+    return Y
 
 
 def regrouping(model) -> np.ndarray:
