@@ -220,17 +220,20 @@ def regressor_section(reg, base) -> dict:
 
 
 def _joints(spec) -> list[dict]:
-    """Per joint: name, kind, torque limit (None: unlimited), whether it is continuous, its
+    """Per joint: name, kind, torque and speed limits ``effort``, ``velocity`` (None: unlimited;
+    URDF <limit>), whether it is continuous, its
     friction (viscous ``damping``, Coulomb ``friction``: URDF <dynamics>) and position limits
     ``lower``, ``upper`` (None: unlimited; URDF <limit>)."""
     if not isinstance(spec, ChainSpec):
-        return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None, "continuous": True,
-                 "damping": link.damping, "friction": link.friction, "lower": None,
-                 "upper": None} for i, link in enumerate(spec.links)]
+        return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None,
+                 "velocity": None, "continuous": True, "damping": link.damping,
+                 "friction": link.friction, "lower": None, "upper": None}
+                for i, link in enumerate(spec.links)]
     # a chain's geometry too (folded into the kernels as numbers): what an engine of the same
     # arm (MuJoCo, ftsm_fast.engines) needs besides the parameter vector
     return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
-             else j.effort, "continuous": j.continuous, "damping": j.damping,
+             else j.effort, "velocity": None if j.velocity == float("inf") else j.velocity,
+             "continuous": j.continuous, "damping": j.damping,
              "friction": j.friction, "lower": None if j.lower == float("-inf") else j.lower,
              "upper": None if j.upper == float("inf") else j.upper,
              "rotation": [list(r) for r in j.rotation], "translation": list(j.translation),

@@ -171,3 +171,24 @@ def test_backends_agree_in_sign_when_the_error_is_below_rounding(models, rng, ke
         res = ca.kernel(kernel).call({k: x[k] for k in STEP_INPUTS})
         assert np.array_equal(u, np.array(res["u"]).ravel()), kernel
         assert np.array_equal(np.sign(diag[:2]), -np.sign(x["e0"]))  # s = −e(0)e^(−φt)
+
+
+def test_a_builtin_model_named_by_its_folder_shares_its_numba_cache(tmp_path):
+    """A built-in model loaded by name in one process and by its folder in another: Numba's cache
+    of its kernels records the module's name, so both must give the kernels one name (they once
+    did not: the second process failed with ModuleNotFoundError)."""
+    import os
+    import subprocess
+    import sys
+
+    from ftsm_fast import load_model
+
+    folder = load_model("ur5").folder
+    code = ("import sys, numpy as np, ftsm_fast\n"
+            "m = ftsm_fast.load_model(sys.argv[1])\n"
+            "print(repr(float(m.coriolis(np.full(6, 0.1), np.ones(6)).sum())))\n")
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))  # a cold cache, filled by the first
+    out = [subprocess.run([sys.executable, "-c", code, model], capture_output=True, text=True,
+                          timeout=300, env=env) for model in (str(folder), "ur5")]
+    assert [o.returncode for o in out] == [0, 0], out[1].stderr[-1500:]
+    assert out[0].stdout == out[1].stdout

@@ -115,3 +115,13 @@ def test_the_quick_robots_section_times_the_built_model_and_builds_nothing(monke
     assert row["build_s"] is None and row["ns_step_passive"] is None
     assert row["ops"]["step_passive"] is None and row["step_passive_over_forward_dynamics"] is None
     assert row["ns_step"] > 0 and row["ns_forward_dynamics"] > 0
+
+
+def test_deploy_cycle_benchmark_times_both_cases():
+    from benchmarks.deploy import cycle_section
+    from benchmarks.deploy import markdown as deploy_markdown
+
+    r = cycle_section(calls=100)
+    for case in ("back_to_back", "as_in_the_loop"):
+        assert 0 < r[case]["median"] <= r[case]["p99_9"] <= r[case]["max"]
+    assert "sleep between calls" in deploy_markdown(r)

@@ -232,3 +232,23 @@ def test_identification_tables_are_the_committed_results():
         assert f"```{{include}} identification/{name}.md" in page("identification"), name
     table = (results / "comparison.md").read_text().split("\n\n")[0]
     assert table in README
+
+
+def test_deploy_report_is_the_committed_run():
+    """The deploy page's table is ``franka_report.markdown`` of the committed report.json (the run
+    its command wrote), and the README holds that table."""
+    from ftsm_fast.franka_report import markdown
+
+    results = DOCS / "deploy"
+    summary = json.loads((results / "report.json").read_text())
+    text = (results / "report.md").read_text()
+    assert text == markdown(summary)
+    assert "```{include} deploy/report.md" in page("deploy")
+    assert summary["settings"]["modes"] == ["step", "pd", "impedance"]
+    table = text.split("\n\n")[2]
+    assert table.startswith("| mode |") and table in README
+    bench = json.loads((results / "benchmark.json").read_text())
+    from benchmarks import deploy as benchmark
+
+    assert (results / "benchmark.md").read_text() == benchmark.markdown(bench)
+    assert "```{include} deploy/benchmark.md" in page("deploy")

@@ -1,4 +1,4 @@
-"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, mujoco, list}``."""
+"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, mujoco, deploy, list}``."""
 
 from __future__ import annotations
 
@@ -206,6 +206,28 @@ def _mujoco(args) -> int:
     return 0
 
 
+def _deploy(args) -> int:
+    from ftsm_fast.franka import DeployError, deploy
+    from ftsm_fast.franka_sim import SimulatorError
+
+    names = [name for name, _ in args.gains]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"--gains: {', '.join(twice)} given more than once")
+    try:
+        summary = deploy(host=args.host, sim=args.sim, duration=args.duration,
+                         controller=args.controller, amp=args.amp, omega=args.omega,
+                         passive=args.passive, gains=dict(args.gains) or None,
+                         baselines=args.baselines, model=args.model, out=args.out,
+                         connect_timeout=args.connect_timeout)
+    except (DeployError, SimulatorError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print((args.out / "report.md").read_text())
+    print(f"report: {args.out}/report.json, report.md", file=sys.stderr)
+    return 1 if any(r["faults"] for r in summary["runs"].values()) else 0
+
+
 def _list(args) -> int:
     from ftsm_fast.loader import load_model
     from ftsm_fast.scenarios import fits, track
@@ -308,6 +330,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", action="store_true", help="write a PNG of the tracking")
     p.add_argument("--out", default=None, help="folder for --plot (default out/mujoco)")
     p.set_defaults(func=_mujoco)
+    p = sub.add_parser("deploy", help="run a step kernel in a real robot's torque loop (or its"
+                                      " simulator's)")
+    p.add_argument("robot", choices=["franka"],
+                   help="the robot interface: franka (libfranka's protocol, pylibfranka)")
+    p.add_argument("--host", default="127.0.0.1", type=nonempty,
+                   help="the robot's address (default 127.0.0.1; ignored with --sim)")
+    p.add_argument("--sim", action="store_true",
+                   help="start a franka-sim server on loopback for the run, and stop it after")
+    p.add_argument("--duration", type=bounded_float(2.0, 3600.0, "s"), default=10.0,
+                   help="seconds of robot time per mode, ramps included (default 10)")
+    p.add_argument("--controller", default="step",
+                   help="a step kernel of the model (default step: law 44), or a baseline:"
+                        " pd, impedance")
+    p.add_argument("--amp", type=bounded_float(0.0, 1.0, "rad", inclusive_low=True),
+                   default=None, help=f"reference amplitude (rad, default {TRACK['amp']:g})")
+    p.add_argument("--omega", type=bounded_float(0.0, 20.0, "rad/s", inclusive_low=True),
+                   default=None,
+                   help=f"reference angular frequency (rad/s, default {TRACK['omega']:.4g})")
+    p.add_argument("--passive", type=bounded_int(1, 7), default=None, metavar="JOINT",
+                   help="command zero torque on this joint (1-based) and run the law on the"
+                        " others (a model with that joint passive, built on first use)")
+    p.add_argument("--gains", nargs="+", type=name_factor(-1e9, 1e9), default=[],
+                   metavar="NAME=VALUE", help="gain overrides of the controller (the registry's"
+                                              " names: python -m ftsm_fast list --model fr3)")
+    p.add_argument("--baselines", action="store_true",
+                   help="also run the PD (our Coriolis compensation) and libfranka's joint"
+                        " impedance on the same reference, after the controller")
+    p.add_argument("--model", default=None, type=nonempty,
+                   help="a built-in model or a model folder (default fr3)")
+    p.add_argument("--connect-timeout", type=bounded_float(0.0, 600.0, "s"), default=60.0,
+                   help="seconds to wait for the robot to answer (default 60)")
+    p.add_argument("--out", default="out/deploy", type=output_folder,
+                   help="folder of report.json, report.md and the figures (default out/deploy)")
+    p.set_defaults(func=_deploy)
     p = sub.add_parser("list", help="list the scenarios and the controllers with their gains")
     p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built-in model or a model folder (default arm3)")
@@ -379,8 +435,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        hint = (f"; the finished batches are in {args.out}/batches: rerun the same command to"
-                " resume") if args.command == "campaign" else ""
+        hint = {"campaign": f"; the finished batches are in {args.out}/batches: rerun the same"
+                            " command to resume",
+                "deploy": f"; the report of what ran is in {args.out}"}.get(args.command, "")
         print(f"interrupted{hint}", file=sys.stderr)
         return 130
     except ModuleNotFoundError as exc:  # an optional engine (MuJoCo) that is not installed

@@ -108,6 +108,7 @@ class JointSpec:
     body: Body
     armature: float = 0.0
     effort: float = float("inf")
+    velocity: float = float("inf")  # speed limit, rad/s (m/s): URDF <limit velocity>
     continuous: bool = False
     passive: bool = False
     brake: bool = False

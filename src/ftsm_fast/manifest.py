@@ -31,13 +31,16 @@ def builtin_models() -> list[str]:
 
 
 def model_folder(model: str | Path) -> tuple[Path, bool]:
-    """(folder, built-in?) of a model given by built-in name or by folder path."""
+    """(folder, built-in?) of a model given by built-in name or by folder path (a built-in
+    model's own folder is the built-in model: one module name for its kernels, whichever way it
+    is named, so Numba's cache of them serves both)."""
     if not isinstance(model, str | os.PathLike) or not str(model).strip():
         raise ModelError(f"model must be a built-in model's name or a model folder, got"
                          f" {model!r}")
     path = Path(model)
     if (path / "manifest.json").is_file():
-        return path.resolve(), False
+        folder = path.resolve()
+        return folder, folder == (_builtin_root() / folder.name).resolve()
     if str(model).isidentifier():
         folder = _builtin_root() / str(model)
         if (folder / "manifest.json").is_file():

@@ -3,8 +3,8 @@
 Our own reader (the standard library's XML parser and NumPy), so the dynamics it leads to can be
 checked against engines that parse the same file with their own code (Pinocchio's urdfdom,
 MuJoCo's importer). What it reads: links' ``<inertial>`` (mass, origin xyz/rpy, full inertia
-tensor), joints' type, parent, child, origin, axis, ``<limit effort>`` and ``<mimic>``; geometry
-and meshes are never opened.
+tensor), joints' type, parent, child, origin, axis, ``<limit>``, ``<dynamics>`` and ``<mimic>``;
+geometry and meshes are never opened.
 
 * The chain runs from the root link to a tip link: ``tip`` names it; without it the movable joints
   must lie on one root → leaf path (a tree with movable joints on two branches is refused with
@@ -279,6 +279,11 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             effort = field_number(jw, "limit effort", _decimal(f"{jw}: <limit effort>",
                                                                limit.get("effort")),
                                   kind="nonnegative") or math.inf  # effort="0": unset in URDFs
+        velocity = math.inf
+        if limit is not None and limit.get("velocity") is not None:
+            velocity = field_number(jw, "limit velocity", _decimal(
+                f"{jw}: <limit velocity>", limit.get("velocity")),
+                kind="nonnegative") or math.inf  # velocity="0": unset, as effort
         bounds = {}
         if limit is not None and joint.get("type") != "continuous":
             for f in ("lower", "upper"):
@@ -296,7 +301,7 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             name=jname, kind=MOVABLE[joint.get("type")],
             rotation=as_tuples(snap(Rp @ Rj)), translation=as_tuples(Rp @ pj + pp),
             axis=as_tuples(snap(axis)), body=lumped[jname], effort=effort,
-            continuous=joint.get("type") == "continuous", **friction, **bounds))
+            velocity=velocity, continuous=joint.get("type") == "continuous", **friction, **bounds))
     model_name = name if name is not None else _stem_name(path)
     check_model_name(model_name, where if name is None or source else f"{where} (--name)")
     return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)

@@ -1,0 +1,254 @@
+"""``deploy franka``: the controller in the Franka protocol's 1 kHz torque loop.
+
+Without a robot: the ramped reference starts and ends at rest and is differentiated right (by
+finite differences, an independent route), the guard clips torque and torque rate and refuses a
+non-finite command, a reference past a position limit is refused before any motion, the PD's
+Coriolis compensation is C(q, q̇) q̇, and the FR3 model is the served URDF (Pinocchio parses it).
+Against a franka-sim server on loopback (slow: it starts a MuJoCo server in its own environment):
+the report's keys, zero faults, tracking within a bound, the model check against libfranka's own
+Model, a passive joint, and a NaN or a huge torque caught before it is sent.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ftsm_fast
+from ftsm_fast import franka
+
+FR3_URDF = Path(ftsm_fast.__file__).parent / "robots" / "fr3.urdf"
+HOME = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])  # the server's start posture
+
+
+@pytest.fixture(scope="module")
+def fr3():
+    return ftsm_fast.load_model("fr3")
+
+
+def test_reference_starts_and_ends_at_rest_and_its_derivatives_are_right():
+    traj = franka.Trajectory(HOME.copy(), np.ones(7), amp=0.2, omega=1.3, duration=4.0, ramp=1.0)
+    q, qd, qdd = np.empty(7), np.empty(7), np.empty(7)
+    for t in (0.0, 4.0):
+        traj.at(t, q, qd, qdd)
+        assert np.allclose(q, HOME, atol=1e-15) and np.allclose(qd, 0.0, atol=1e-15)
+        assert np.allclose(qdd, 0.0, atol=1e-12)
+    h = 1e-5
+    for t in np.linspace(0.05, 3.95, 40):  # across both ramps and the plateau
+        traj.at(t - h, q, qd, qdd)
+        q0, qd0 = q.copy(), qd.copy()
+        traj.at(t + h, q, qd, qdd)
+        q1, qd1 = q.copy(), qd.copy()
+        traj.at(t, q, qd, qdd)
+        assert np.allclose((q1 - q0) / (2 * h), qd, atol=1e-7)
+        assert np.allclose((qd1 - qd0) / (2 * h), qdd, atol=1e-6)
+
+
+def test_a_passive_joint_holds_its_posture_in_the_reference():
+    moving = np.ones(7)
+    moving[6] = 0.0
+    traj = franka.Trajectory(HOME.copy(), moving, duration=4.0)
+    q, qd, qdd = np.empty(7), np.empty(7), np.empty(7)
+    traj.at(1.5, q, qd, qdd)
+    assert q[6] == HOME[6] and qd[6] == 0.0 and qdd[6] == 0.0
+    assert abs(q[0] - HOME[0]) > 0.05
+
+
+def test_guard_clips_the_torque_and_its_rate_and_counts_every_clipped_entry(fr3):
+    guard = franka.Guard(fr3.manifest["joints"])
+    step = franka.RATE_MARGIN * franka.TORQUE_RATE / franka.RATE
+    tau = np.array([1e6, -1e6, 0.5, 0.0, 30.0, 0.0, 0.0])
+    assert guard.command(tau)
+    assert np.allclose(tau, [step, -step, 0.5, 0.0, step, 0.0, 0.0])
+    assert guard.saturated.tolist() == [1, 1, 0, 0, 1, 0, 0]
+    for _ in range(200):  # held for 200 cycles: the rate limit walks it up to the effort limit
+        tau[:] = [1e6, -1e6, 0.5, 0.0, 30.0, 0.0, 0.0]
+        guard.command(tau)
+    effort = [j["effort"] for j in fr3.manifest["joints"]]
+    assert tau[0] == effort[0] and tau[1] == -effort[1] and tau[4] == effort[4] == 12.0
+    assert tau[2] == 0.5
+
+
+def test_guard_refuses_a_non_finite_command_and_leaves_it_for_the_caller(fr3):
+    guard = franka.Guard(fr3.manifest["joints"])
+    for bad in (math.nan, math.inf):
+        tau = np.zeros(7)
+        tau[3] = bad
+        assert not guard.command(tau)
+        assert np.all(guard.last == 0.0)
+
+
+def test_a_state_past_the_limits_is_a_fault_that_names_the_joint(fr3):
+    guard = franka.Guard(fr3.manifest["joints"])
+    assert guard.state_fault(HOME, np.zeros(7)) is None
+    q = HOME.copy()
+    q[3] = -0.1458  # joint 4's upper limit (URDF)
+    assert "joint 4 (joint4)" in guard.state_fault(q, np.zeros(7))
+    qd = np.zeros(7)
+    qd[4] = 5.0  # joint 5: limit 5.26 rad/s
+    assert "joint 5 (joint5)" in guard.state_fault(HOME, qd)
+
+
+def test_a_reference_past_a_position_limit_is_refused_before_any_motion(fr3):
+    home = HOME.copy()
+    home[3] = -0.2  # joint 4 sits 0.054 rad below its upper limit
+    with pytest.raises(franka.DeployError, match=r"joint 4 \(joint4\).*--amp"):
+        franka.Trajectory(home, np.ones(7), amp=0.2).check(fr3.manifest["joints"])
+    with pytest.raises(franka.DeployError, match="velocity limit"):
+        franka.Trajectory(HOME.copy(), np.ones(7), amp=0.5, omega=10.0).check(
+            fr3.manifest["joints"])
+
+
+def test_pd_baseline_compensates_coriolis_and_leaves_gravity_to_the_robot(fr3, rng):
+    pd = franka.PDCommand(fr3)
+    q, qd = HOME + 0.2 * rng.standard_normal(7), rng.standard_normal(7)
+    ref = (q.copy(), qd.copy(), np.zeros(7))  # on the reference: no PD term
+    tau = np.empty(7)
+    pd(0.0, q, qd, ref, tau)
+    assert np.allclose(tau, fr3.coriolis(q, qd) @ qd, rtol=1e-12, atol=1e-12)
+
+
+def test_law_command_sends_u_minus_gravity(fr3):
+    law = franka.LawCommand(fr3, "step", None)
+    q, qd = HOME.copy(), np.zeros(7)
+    ref = (q.copy(), np.zeros(7), np.zeros(7))
+    law.reset(q, qd)
+    tau = np.empty(7)
+    assert law(0.0, q, qd, ref, tau) == 0
+    assert np.allclose(tau, law.controller.u - fr3.gravity(q), atol=1e-12)
+
+
+def test_manifest_joints_carry_the_urdf_limits(fr3):
+    root = ET.parse(FR3_URDF).getroot()
+    limits = {j.get("name"): j.find("limit") for j in root.iter("joint")}
+    for joint in fr3.manifest["joints"]:
+        limit = limits[joint["name"]]
+        for key in ("effort", "velocity", "lower", "upper"):
+            assert joint[key] == float(limit.get(key))
+
+
+def test_fr3_model_at_armature_zero_is_the_served_urdf_for_pinocchio(fr3, rng):
+    pin = pytest.importorskip("pinocchio")
+    robot = pin.buildModelFromUrdf(str(FR3_URDF))
+    data = robot.createData()
+    rigid = ftsm_fast.load_model("fr3", params={f"ia{i + 1}": 0.0 for i in range(7)})
+    for _ in range(5):
+        q, qd = HOME + 0.3 * rng.standard_normal(7), rng.standard_normal(7)
+        M = pin.crba(robot, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        assert np.allclose(rigid.mass_matrix(q), M, rtol=0, atol=1e-12 * np.abs(M).max())
+        tau0 = pin.rnea(robot, data, q, qd, np.zeros(7))
+        assert np.allclose(rigid.bias(q, qd), tau0, rtol=0, atol=1e-11 * np.abs(tau0).max())
+    arm = [fr3.params[fr3.param_names.index(f"ia{i + 1}")] for i in range(7)]
+    assert arm == [0.195] * 4 + [0.074] * 3  # robots/fr3.toml: the menagerie's rotor inertia
+
+
+def test_unknown_controller_is_refused_before_connecting(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "deploy", "franka", "--controller",
+                           "nope", "--out", str(tmp_path / "d"), "--connect-timeout", "1"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "--controller nope" in proc.stderr and "step_implicit" in proc.stderr
+
+
+def test_no_robot_at_the_host_is_a_clear_error(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "deploy", "franka", "--host",
+                           "127.0.0.253", "--connect-timeout", "0.5", "--out",
+                           str(tmp_path / "d")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "no Franka robot answered at 127.0.0.253" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+# -- against a franka-sim server on loopback ----------------------------------------------------
+
+@pytest.fixture(scope="module")
+def robot(tmp_path_factory):
+    from ftsm_fast import franka_sim
+
+    log = tmp_path_factory.mktemp("franka-sim") / "server.log"
+    with franka_sim.simulator(log, lifetime=600.0) as (address, proc):
+        yield franka.connect(address, 120.0, lambda: franka_sim.wait_alive(proc, log))
+
+
+class _Bad:
+    """A command that is fine until ``cycle``, then writes ``value`` into joint 1's torque."""
+
+    name = "bad"
+
+    def __init__(self, cycle: int, value: float) -> None:
+        self.cycle, self.value, self.k = cycle, value, 0
+
+    def reset(self, q, qd) -> None:
+        self.k = 0
+
+    def __call__(self, t, q, qd, ref, tau) -> int:
+        tau[:] = 0.0
+        if self.k >= self.cycle:
+            tau[0] = self.value
+        self.k += 1
+        return 0
+
+
+@pytest.mark.slow
+def test_a_nan_command_is_caught_before_it_is_sent(robot, fr3):
+    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
+    log = franka.run(robot, _Bad(300, math.nan), traj, franka.Guard(fr3.manifest["joints"]), 2.0)
+    n = log.cycles
+    assert [f["fault"] for f in log.faults] == ["a non-finite torque command"]
+    assert np.all(np.isfinite(log.tau[:n]))
+    assert n == 300 + franka.STOP_CYCLES  # then the damping stop, then the end of the motion
+
+
+@pytest.mark.slow
+def test_a_torque_far_past_the_limit_is_clipped_not_sent(robot, fr3):
+    guard = franka.Guard(fr3.manifest["joints"])
+    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
+    log = franka.run(robot, _Bad(100, 1e4), traj, guard, 0.12)  # ends before it moves far
+    n = log.cycles
+    assert log.faults == []                    # no reflex of the robot: the guard clipped it
+    assert np.abs(log.tau[:n, 0]).max() <= 87.0
+    assert np.abs(np.diff(log.tau[:n], axis=0)).max() <= franka.TORQUE_RATE / franka.RATE
+    assert guard.saturated[0] == n - 100   # every cycle from the 100th on
+
+
+@pytest.mark.slow
+def test_deploy_on_franka_sim_tracks_with_zero_faults_and_reports(tmp_path):
+    out = tmp_path / "deploy"
+    summary = franka.deploy(sim=True, duration=3.0, baselines=True, out=out)
+    on_disk = json.loads((out / "report.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
+    for key in ("cycles", "command_success_rate", "rms_rad", "compute_ns", "faults",
+                "model_check_rel"):
+        assert key in summary
+    assert set(summary["compute_ns"]) >= {"median", "p99_9", "max"}
+    assert list(summary["runs"]) == ["step", "pd", "impedance"]
+    for mode, r in summary["runs"].items():
+        assert r["faults"] == [], mode
+        assert r["cycles"] >= 2700, mode   # 3 s of robot time at 1 kHz, a cycle lost at most in 10
+        assert r["rms_rad"]["overall"] < 1e-2, mode
+        assert r["command_success_rate"]["min"] >= 0.9, mode
+    check = summary["model_check_rel"]
+    assert check["mass"] < 1e-9 and check["coriolis"] < 1e-9 and check["states"] > 100
+    assert (out / "report.md").is_file() and (out / "deploy_step.png").is_file()
+
+
+@pytest.mark.slow
+def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the passive model is built into ./models
+    summary = franka.deploy(sim=True, duration=2.5, passive=7, out=tmp_path / "deploy")
+    assert summary["settings"]["model"] == "fr3_passive7"
+    assert summary["faults"] == [] and summary["cycles"] >= 2250
+    assert summary["rms_rad"]["per_joint"][6] is None      # not tracked
+    assert summary["rms_rad"]["overall"] < 1e-2
+    (passive,) = summary["passive"]
+    assert passive["joint"] == 7 and passive["max_speed_rad_s"] >= 0.0
+    model = ftsm_fast.load_model(tmp_path / "models" / "fr3_passive7")
+    assert model.passive == (6,)
