@@ -39,7 +39,7 @@ def _check_paper(args: argparse.Namespace) -> int:
 
 
 def _build(args: argparse.Namespace) -> int:
-    from codegen.build import build, check, default_root
+    from codegen.build import build_many, check, default_root
 
     root = args.out or default_root(args.model)
     shown = os.path.relpath(root) if not os.path.relpath(root).startswith("..") else root
@@ -54,8 +54,10 @@ def _build(args: argparse.Namespace) -> int:
         return 0
     from ftsm_fast.descriptions import embedded_models
 
-    for model in [args.model] if args.model else embedded_models():
-        print(build(model, args.out, replace=args.replace, name=args.name, tip=args.tip))
+    options = {"replace": args.replace, "name": args.name, "tip": args.tip}
+    for summary in build_many([(model, options) for model in
+                               ([args.model] if args.model else embedded_models())], args.out):
+        print(summary, flush=True)
     return 0
 
 

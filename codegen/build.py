@@ -16,10 +16,12 @@ import fcntl
 import filecmp
 import hashlib
 import json
+import multiprocessing
 import os
 import shutil
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from importlib import metadata
 from pathlib import Path
 
@@ -325,6 +327,26 @@ def _files(root: Path) -> set[Path]:
             and not p.relative_to(root).parts[0].startswith(".")}
 
 
+def _build_job(job: tuple) -> str:
+    model, out, options = job
+    return build(model, out, **options)
+
+
+def build_many(jobs: list[tuple[str | Path, dict]], out: str | Path | None = None,
+               workers: int | None = None):
+    """:func:`build` each ``(model, options)`` of ``jobs`` into ``out``, in parallel processes
+    (``workers``, default one per CPU core up to the number of jobs; SymPy builds one model on
+    one core), yielding each build's summary in job order. A failed build raises its error."""
+    workers = min(len(jobs), workers or os.cpu_count() or 1)
+    if workers <= 1:
+        for model, options in jobs:
+            yield build(model, out, **options)
+        return
+    # spawn, not fork: the parent may hold threads (Numba's, a test runner's) a fork would copy
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(_build_job, [(model, out, options) for model, options in jobs])
+
+
 def check(model: str | Path | None = None, out: str | Path | None = None, *,
           name: str | None = None, tip: str | None = None) -> list[str]:
     """Rebuild into a temporary folder and list the files of the output root that differ.
@@ -345,8 +367,9 @@ def check(model: str | Path | None = None, out: str | Path | None = None, *,
                     m.get("options", {})) for m in manifests] or [("arm3", {})]
     with tempfile.TemporaryDirectory() as tmp:
         fresh = Path(tmp)
-        for src, options in sources:
-            build(src, fresh, replace=True, init_text=_init_text(root), **options)
+        for _ in build_many([(src, dict(options, replace=True, init_text=_init_text(root)))
+                             for src, options in sources], fresh):
+            pass
         want = _files(fresh)
         models = {p.parts[0] for p in want if len(p.parts) > 1}
         have = {p for p in _files(root) if len(p.parts) == 1 or p.parts[0] in models} \

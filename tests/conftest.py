@@ -51,14 +51,13 @@ def built_robots(tmp_path_factory):
     example robot TOML: wrist_2_joint passive and braked) and puma560 (the example DH table)."""
     from spatial_helpers import BUILTIN, EXAMPLE_PUMA, EXAMPLE_WRIST, ROBOT_FILES
 
-    from codegen.build import build
+    from codegen.build import build_many
 
     root = tmp_path_factory.mktemp("robots")
-    for name, (path, tip) in ROBOT_FILES.items():
-        if name not in BUILTIN:
-            build(path, root, name=name, tip=tip)
-    build(EXAMPLE_WRIST, root)
-    build(EXAMPLE_PUMA, root)
+    jobs = [(path, {"name": name, "tip": tip}) for name, (path, tip) in ROBOT_FILES.items()
+            if name not in BUILTIN] + [(EXAMPLE_WRIST, {}), (EXAMPLE_PUMA, {})]
+    for _ in build_many(jobs, root):  # one build per core
+        pass
     return root
 
 

@@ -252,3 +252,57 @@ def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatc
     assert passive["joint"] == 7 and passive["max_speed_rad_s"] >= 0.0
     model = ftsm_fast.load_model(tmp_path / "models" / "fr3_passive7")
     assert model.passive == (6,)
+
+
+def test_passive_joint_of_a_given_model_must_match():
+    with pytest.raises(franka.DeployError, match="--passive 7: model 'fr3' has passive joints"):
+        franka.model_for("fr3", 7)
+
+
+class _NoClip(franka.Guard):
+    """A guard that lets every finite command through: what the robot does without ours."""
+
+    def command(self, tau) -> bool:
+        return bool(np.all(np.isfinite(tau)))
+
+
+@pytest.mark.slow
+def test_a_robot_reflex_ends_the_run_with_the_error_and_the_robot_recovers(robot, fr3):
+    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=1.0)
+    log = franka.run(robot, _Bad(50, 20.0), traj, _NoClip(fr3.manifest["joints"]), 1.0)
+    assert log.robot_error and log.cycles == 51       # the step of 20 N m reached the robot
+    (fault,) = log.faults
+    assert fault["fault"].startswith("robot: ") and "controller_torque_discontinuity" in \
+        fault["fault"]
+    robot.automatic_error_recovery()                  # out of the reflex: a new motion runs
+    log = franka.run(robot, _Bad(10**9, 0.0), traj, franka.Guard(fr3.manifest["joints"]), 0.2)
+    assert log.faults == [] and log.cycles >= 190
+
+
+@pytest.mark.slow
+def test_the_simulator_ends_when_the_process_that_started_it_is_killed(tmp_path):
+    import os
+    import signal
+    import time
+
+    log = tmp_path / "server.log"
+    parent = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time\nfrom pathlib import Path\nfrom ftsm_fast import franka_sim\n"
+        "with franka_sim.simulator(Path(sys.argv[1]), 600.0) as (address, proc):\n"
+        "    print(proc.pid, flush=True)\n    time.sleep(600)\n"), str(log)],
+        stdout=subprocess.PIPE, text=True)
+    server = int(parent.stdout.readline())
+    os.kill(parent.pid, signal.SIGKILL)               # no finally runs: the watchdog must
+    parent.wait()
+    end = time.monotonic() + 30.0
+    stat = Path(f"/proc/{server}/stat")
+    while time.monotonic() < end:
+        try:  # gone, or a zombie no one reaped yet (its state field is Z)
+            if stat.read_text().rsplit(")", 1)[1].split()[0] == "Z":
+                break
+        except (FileNotFoundError, ProcessLookupError):
+            break
+        time.sleep(0.2)
+    else:
+        os.kill(server, signal.SIGKILL)
+        pytest.fail("the franka-sim server outlived its parent by 30 s")

@@ -95,17 +95,18 @@ def test_every_serial_chain_in_example_robot_data_builds_and_agrees_with_pinocch
     to z1 and the Talos arm), built with the documented entry point and loaded with the CasADi
     backend: B, n, g, aba against crba, nonLinearEffects, computeGeneralizedGravity and aba, and
     C q̇ + g = n (Christoffel symbols of B against Newton–Euler)."""
-    from codegen.build import build
+    from codegen.build import build_many
     from ftsm_fast import load_model
 
     chains = _serial_chains()
     assert len(chains) >= 21
+    for _ in build_many([(path, {"name": f"robot{k}"}) for k, path in enumerate(chains)],
+                        tmp_path):  # one build per core
+        pass
     rng = np.random.default_rng(3)
     for k, path in enumerate(chains):
         spec = load_spec(path)
-        name = f"robot{k}"
-        build(path, tmp_path, name=name)
-        model = load_model(tmp_path / name, backend="casadi")
+        model = load_model(tmp_path / f"robot{k}", backend="casadi")
         pm = pinocchio_model(path, spec)
         data = pm.createData()
         where = path.relative_to(ROBOTS)
