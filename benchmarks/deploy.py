@@ -39,7 +39,7 @@ def cycle_section(calls: int = 5000) -> dict:
     ref = (np.empty(7), np.empty(7), np.empty(7))
     traj.at(0.0, *ref)
     law(0.0, q, qd, ref, tau)
-    guard.command(tau)
+    guard.command(tau, law.g)
     out = {}
     for case, pause in (("back_to_back", 0.0), ("as_in_the_loop", PAUSE)):
         law.reset(q, qd)
@@ -53,7 +53,7 @@ def cycle_section(calls: int = 5000) -> dict:
             traj.at(t, *ref)
             guard.state_fault(q, qd)
             law(t, q, qd, ref, tau)
-            guard.command(tau)
+            guard.command(tau, law.g)
             ns[k] = time.perf_counter_ns() - start
         out[case] = {"median": float(np.median(ns)), "p99": float(np.percentile(ns, 99)),
                      "p99_9": float(np.percentile(ns, 99.9)), "max": float(ns.max())}

@@ -65,15 +65,21 @@ def test_guard_clips_the_torque_and_its_rate_and_counts_every_clipped_entry(fr3)
     guard = franka.Guard(fr3.manifest["joints"])
     step = franka.RATE_MARGIN * franka.TORQUE_RATE / franka.RATE
     tau = np.array([1e6, -1e6, 0.5, 0.0, 30.0, 0.0, 0.0])
-    assert guard.command(tau)
+    zero = np.zeros(7)
+    assert guard.command(tau, zero)
     assert np.allclose(tau, [step, -step, 0.5, 0.0, step, 0.0, 0.0])
     assert guard.saturated.tolist() == [1, 1, 0, 0, 1, 0, 0]
     for _ in range(200):  # held for 200 cycles: the rate limit walks it up to the effort limit
         tau[:] = [1e6, -1e6, 0.5, 0.0, 30.0, 0.0, 0.0]
-        guard.command(tau)
+        guard.command(tau, zero)
     effort = [j["effort"] for j in fr3.manifest["joints"]]
     assert tau[0] == effort[0] and tau[1] == -effort[1] and tau[4] == effort[4] == 12.0
     assert tau[2] == 0.5
+    g = np.array([0.0, 30.0, 0.0, -20.0, 0.0, 0.0, 0.0])  # the robot adds it: the total counts
+    for _ in range(200):
+        tau[:] = [0.0, 1e6, 0.0, -1e6, 0.0, 0.0, 0.0]
+        guard.command(tau, g)
+    assert tau[1] == effort[1] - 30.0 and tau[3] == -effort[3] + 20.0
 
 
 def test_guard_refuses_a_non_finite_command_and_leaves_it_for_the_caller(fr3):
@@ -81,15 +87,21 @@ def test_guard_refuses_a_non_finite_command_and_leaves_it_for_the_caller(fr3):
     for bad in (math.nan, math.inf):
         tau = np.zeros(7)
         tau[3] = bad
-        assert not guard.command(tau)
+        assert not guard.command(tau, np.zeros(7))
         assert np.all(guard.last == 0.0)
+        assert not guard.command(np.zeros(7), np.full(7, bad))  # nor a non-finite g
 
 
 def test_a_state_past_the_limits_is_a_fault_that_names_the_joint(fr3):
     guard = franka.Guard(fr3.manifest["joints"])
     assert guard.state_fault(HOME, np.zeros(7)) is None
     q = HOME.copy()
-    q[3] = -0.1458  # joint 4's upper limit (URDF)
+    upper = -0.1458  # joint 4's upper limit (URDF); a fault within POSITION_MARGIN / 2 of it
+    q[3] = upper - 0.04
+    assert "joint 4 (joint4)" in guard.state_fault(q, np.zeros(7))
+    q[3] = upper - 0.06
+    assert guard.state_fault(q, np.zeros(7)) is None
+    q[3] = math.nan  # a sensor that fails is a fault, not a comparison that passes
     assert "joint 4 (joint4)" in guard.state_fault(q, np.zeros(7))
     qd = np.zeros(7)
     qd[4] = 5.0  # joint 5: limit 5.26 rad/s
@@ -214,7 +226,8 @@ def test_a_torque_far_past_the_limit_is_clipped_not_sent(robot, fr3):
     log = franka.run(robot, _Bad(100, 1e4), traj, guard, 0.12)  # ends before it moves far
     n = log.cycles
     assert log.faults == []                    # no reflex of the robot: the guard clipped it
-    assert np.abs(log.tau[:n, 0]).max() <= 87.0
+    step = franka.RATE_MARGIN * franka.TORQUE_RATE / franka.RATE
+    assert np.allclose(log.tau[100:n, 0], step * np.arange(1, n - 99))  # the rate, not 1e4
     assert np.abs(np.diff(log.tau[:n], axis=0)).max() <= franka.TORQUE_RATE / franka.RATE
     assert guard.saturated[0] == n - 100   # every cycle from the 100th on
 
@@ -249,9 +262,19 @@ def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatc
     assert summary["rms_rad"]["per_joint"][6] is None      # not tracked
     assert summary["rms_rad"]["overall"] < 1e-2
     (passive,) = summary["passive"]
-    assert passive["joint"] == 7 and passive["max_speed_rad_s"] >= 0.0
+    assert passive["joint"] == 7
+    lo, hi = passive["excursion_rad"]
+    assert lo <= 0.0 <= hi and hi - lo < 0.2    # not driven along the others' 0.2 rad sine
     model = ftsm_fast.load_model(tmp_path / "models" / "fr3_passive7")
     assert model.passive == (6,)
+    law = franka.LawCommand(model, "step", None)   # zero net torque: −g on the passive joint
+    q, qd = HOME.copy(), np.zeros(7)
+    law.reset(q, qd)
+    tau = np.empty(7)
+    assert law(0.0, q, qd, (q.copy(), np.zeros(7), np.zeros(7)), tau) == 0
+    g = model.gravity(q)
+    assert tau[6] == -g[6]
+    assert np.allclose(tau[:6], law.controller.u - g[:6], atol=1e-12)
 
 
 def test_passive_joint_of_a_given_model_must_match():
@@ -262,7 +285,7 @@ def test_passive_joint_of_a_given_model_must_match():
 class _NoClip(franka.Guard):
     """A guard that lets every finite command through: what the robot does without ours."""
 
-    def command(self, tau) -> bool:
+    def command(self, tau, g) -> bool:
         return bool(np.all(np.isfinite(tau)))
 
 

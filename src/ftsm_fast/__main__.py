@@ -438,6 +438,8 @@ def main(argv: list[str] | None = None) -> int:
         hint = {"campaign": f"; the finished batches are in {args.out}/batches: rerun the same"
                             " command to resume",
                 "deploy": f"; the report of what ran is in {args.out}"}.get(args.command, "")
+        if args.command == "deploy" and not (args.out / "report.json").is_file():
+            hint = ""
         print(f"interrupted{hint}", file=sys.stderr)
         return 130
     except ModuleNotFoundError as exc:  # an optional engine (MuJoCo) that is not installed

@@ -6,19 +6,21 @@ converted or allocated inside it) → :class:`Guard` → ``writeOnce``. The robo
 FCI documentation, "Robot and interface specifications"), each handled here:
 
 * the robot adds gravity compensation itself: the torque sent is u − g(q), with our g;
-* joint torques within the URDF's ``<limit effort>`` and their rate within the FCI's
-  1000 N m/s (1 N m per cycle): :class:`Guard` clips both before sending and counts every clipped
-  entry (a saturation is recorded, never a reflex of the robot);
+* joint torques within the URDF's ``<limit effort>`` (the command, and the command plus our g:
+  the joint's total) and their rate within :data:`RATE_MARGIN` of the FCI's 1000 N m/s:
+  :class:`Guard` clips both before sending and counts every clipped entry (a saturation is
+  recorded, never a reflex of the robot);
 * joint position and velocity limits (URDF ``<limit lower upper velocity>``): a trajectory that
-  leaves them is refused before the motion (:meth:`Trajectory.check`); a measured state closer
-  than :data:`POSITION_MARGIN` to a position limit or above :data:`VELOCITY_FRACTION` of a
-  velocity limit is a fault;
+  leaves them is refused before the motion (:meth:`Trajectory.check`); a measured state within
+  half :data:`POSITION_MARGIN` of a position limit, above :data:`VELOCITY_FRACTION` of a velocity
+  limit, or not finite is a fault;
 * a fault (the step's own code, a non-finite command, a state past the limits) switches the
-  command to a rate-limited damping −D q̇ for :data:`STOP_CYCLES` cycles, then the motion ends;
+  command to a rate-limited damping −D q̇ (libfranka's impedance: the reference slowed to rest)
+  for :data:`STOP_CYCLES` cycles, then the motion ends;
 * the last command carries ``motion_finished`` (libfranka's end of a motion); the robot's errors
-  (``ControlException``: a reflex, a communication-constraint violation) end the run with the
-  error in the report; ``Robot.stop()`` runs whatever else ends the loop, so the arm is never
-  left in torque mode.
+  (``ControlException``: a reflex, a communication-constraint violation; a refused command, a
+  lost connection) end the run with the error in the report; ``Robot.stop()`` runs whatever else
+  ends the loop, so the arm is never left in torque mode.
 
 A passive joint (``--passive J``, a model built with that joint passive) gets zero net actuator
 torque: the robot adds its gravity compensation to every joint, so the command there is −g_J(q).
@@ -104,24 +106,27 @@ def _reference(t, home, moving, amp, omega, ramp, duration, q, qd, qdd):
 
 @njit(cache=True)
 def _state_fault(q, qd, lower, upper, velocity) -> int:
-    """0, or i + 1 if joint i is past its (shrunk) position limits, −(i + 1) if past its speed."""
+    """0, or i + 1 if joint i is past its (shrunk) position limits, −(i + 1) if past its speed
+    (a NaN is past both: the comparisons are written so that it fails them)."""
     for i in range(len(q)):
-        if q[i] < lower[i] or q[i] > upper[i]:
+        if not lower[i] <= q[i] <= upper[i]:
             return i + 1
-        if abs(qd[i]) > velocity[i]:
+        if not abs(qd[i]) <= velocity[i]:
             return -(i + 1)
     return 0
 
 
 @njit(cache=True)
-def _clip_command(tau, last, step, effort, saturated) -> bool:
-    """Clip ``tau`` in place to ±effort and to last ± step, count clipped entries; False (tau
-    untouched) if an entry is not finite."""
+def _clip_command(tau, last, step, effort, g, saturated) -> bool:
+    """Clip ``tau`` in place to ±effort, to ±effort − g (the joint's total, the robot adding g)
+    and to last ± step, count clipped entries; False (tau untouched) if an entry is not
+    finite."""
     for i in range(len(tau)):
-        if not math.isfinite(tau[i]):
+        if not (math.isfinite(tau[i]) and math.isfinite(g[i])):
             return False
     for i in range(len(tau)):
-        hi, lo = min(last[i] + step, effort[i]), max(last[i] - step, -effort[i])
+        lo = max(last[i] - step, -effort[i], -effort[i] - g[i])
+        hi = max(min(last[i] + step, effort[i], effort[i] - g[i]), lo)  # |g| > 2 effort: lo
         if tau[i] > hi:
             tau[i] = hi
             saturated[i] += 1
@@ -168,7 +173,7 @@ class Trajectory:
                 raise DeployError(
                     f"--amp {self.amp:g}: joint {i + 1} ({j['name']}) would span"
                     f" [{lo:.4g}, {hi:.4g}] rad around its posture {self.home[i]:.4g}, closer than"
-                    f" {POSITION_MARGIN:g} rad to its limits [{j['lower']:g}, {j['upper']:g}]:"
+                    f" {POSITION_MARGIN:g} rad to its limits [{j['lower']}, {j['upper']}]:"
                     " move the robot away from the limit or lower --amp")
             if self.moving[i] and j.get("velocity") is not None and \
                     speed > 0.5 * j["velocity"]:
@@ -209,10 +214,11 @@ class Guard:
         return (f"joint {i + 1} ({self.names[i]}) at |q̇| = {abs(qd[i]):.4g} rad/s, above"
                 f" {VELOCITY_FRACTION:g} of its velocity limit")
 
-    def command(self, tau: np.ndarray) -> bool:
-        """Clip ``tau`` (m,) in place to the effort and rate limits; False if it was not finite
-        (then it is left as it came: the caller replaces it)."""
-        return _clip_command(tau, self.last, self.step, self.effort, self.saturated)
+    def command(self, tau: np.ndarray, g: np.ndarray) -> bool:
+        """Clip ``tau`` (m,) in place to the effort limits (of the command and of the command
+        plus ``g`` (m,), the gravity the robot adds) and to the rate limit; False if it was not
+        finite (then it is left as it came: the caller replaces it)."""
+        return _clip_command(tau, self.last, self.step, self.effort, g, self.saturated)
 
 
 class LawCommand:
@@ -230,7 +236,7 @@ class LawCommand:
         self.S[driven, range(len(driven))] = 1.0
         self._gravity = model.kernel("gravity")
         self.params = model.params
-        self.g = np.empty(m)
+        self.g = np.zeros(m)
         R = len(self.tracked)
         self._ref = (np.empty(R), np.empty(R), np.empty(R))
         self.all_tracked = R == m
@@ -269,7 +275,7 @@ class PDCommand:
         self.mask = mask
         self._bias, self._gravity = model.kernel("bias"), model.kernel("gravity")
         self.params = model.params
-        self.b, self.g, self.e = np.empty(m), np.empty(m), np.empty(m)
+        self.b, self.g, self.e = np.zeros(m), np.zeros(m), np.zeros(m)
 
     def reset(self, q, qd) -> None:
         pass
@@ -346,23 +352,27 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
     ref = (np.empty(m), np.empty(m), np.empty(m))
     tau = np.zeros(m)
     damping = np.array(PD_DAMPING[:m] if m <= len(PD_DAMPING) else [10.0] * m)
+    g = getattr(command, "g", np.zeros(m))  # the command's g(q) of its last call, for the guard
+    zero = np.zeros(m)
     state = robot.read_once()
     trajectory.home[:] = state.q
     q[:], qd[:] = state.q, state.dq
     trajectory.at(0.0, *ref)
     # one call of each first: a first call's compilation or cache loading is not in the loop
     guard.state_fault(q, qd)
-    guard.command(tau)
-    guard.saturated[:] = 0
+    guard.command(tau, zero)
+    guard.saturated[:], guard.last[:] = 0, 0.0  # the warm-up sent nothing
     if not impedance:
         command(0.0, q, qd, ref, tau)
         command.reset(q, qd)
         tau[:] = 0.0
-    active = robot.start_joint_position_control(pf.ControllerMode.JointImpedance) \
-        if impedance else robot.start_torque_control()
     stopping, stop_left, finished, k, t_first = False, STOP_CYCLES, False, 0, None
+    t_ref = 0.0  # the reference's clock: the robot's, slowed to rest over a stop
+    sent_last = False
     wall = time.perf_counter()
     try:
+        active = robot.start_joint_position_control(pf.ControllerMode.JointImpedance) \
+            if impedance else robot.start_torque_control()
         while not finished:
             state, _ = active.readOnce()
             start = time.perf_counter_ns()
@@ -372,25 +382,29 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
             t = now - t_first
             q[:] = state.q
             qd[:] = state.dq
-            trajectory.at(min(t, duration), *ref)
+            if stopping:  # q̇_d and q̈_d brought smoothly to 0 (libfranka's impedance follows)
+                t_ref += (1.0 - _smoothstep((STOP_CYCLES - stop_left) / STOP_CYCLES)[0]) / RATE
+            else:
+                t_ref = t
+            trajectory.at(min(t_ref, duration), *ref)
             if not stopping:
                 why = guard.state_fault(q, qd)
                 if why is None and not impedance:
                     code = command(t, q, qd, ref, tau)
                     if code:
                         why = f"the step's fault {code}"
-                    elif not guard.command(tau):
+                    elif not guard.command(tau, g):
                         why = "a non-finite torque command"
                 if why is not None:
                     log.faults.append({"cycle": k, "t": t, "fault": why})
                     stopping = True
             if stopping:
-                if impedance:  # hold where it is: libfranka's impedance stops it
-                    ref[0][:] = q
-                else:
+                if not impedance:
                     np.multiply(damping, qd, out=tau)
                     np.negative(tau, out=tau)
-                    guard.command(tau)
+                    if not guard.command(tau, g):  # no finite q̇: the torque ramps to zero
+                        tau[:] = 0.0
+                        guard.command(tau, g)
                 stop_left -= 1
             # the end: the duration, the stop after a fault, or the log full (the robot's clock
             # ran slower than the cycles allow)
@@ -404,6 +418,7 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
             log.ours_ns[k] = time.perf_counter_ns() - start
             active.writeOnce(cmd)
             log.compute_ns[k] = time.perf_counter_ns() - start
+            sent_last = finished
             log.t[k] = t
             log.q[k], log.qd[k], log.q_ref[k] = q, qd, ref[0]
             log.tau[k] = ref[0] if impedance else tau
@@ -411,9 +426,12 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
             if k % CHECK_EVERY == 0:
                 log.checked.append(state)
             k += 1
-    except pf.ControlException as exc:
+    except (pf.ControlException, pf.CommandException, pf.NetworkException,
+            pf.InvalidOperationException, pf.RealtimeException, ValueError) as exc:
+        # a reflex or a communication violation (ControlException), a refused motion (the user
+        # stop, the FCI off), a lost connection; ValueError: libfranka refusing a command
         log.faults.append({"cycle": k, "t": float(log.t[max(k - 1, 0)]),
-                           "fault": f"robot: {exc}"})
+                           "fault": f"robot: {type(exc).__name__}: {exc}"})
         log.robot_error = True
     except KeyboardInterrupt:  # the report of what ran is still written (deploy)
         log.faults.append({"cycle": k, "t": float(log.t[max(k - 1, 0)]),
@@ -421,7 +439,7 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
         log.interrupted = True
     finally:
         log.cycles, log.wall_s = k, time.perf_counter() - wall
-        if not finished:
+        if not sent_last:
             try:
                 robot.stop()
             except Exception:  # the connection may be gone: nothing left to stop
@@ -509,33 +527,43 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0
     server = franka_sim.simulator(log_file, lifetime=120.0 + 3.0 * duration * len(modes)) \
         if sim else nullcontext((host, None))
     logs, runs, kept = {}, {}, []
-    with server as (address, proc):
-        alive = (lambda: franka_sim.wait_alive(proc, log_file)) if proc is not None else None
-        robot = connect(address, connect_timeout, alive)
-        robot_model = robot.load_model()
-        for mode in modes:
-            trajectory = Trajectory(np.array(robot.read_once().q), moving.copy(),
-                                    TRACK["amp"] if amp is None else amp,
-                                    TRACK["omega"] if omega is None else omega, duration)
-            trajectory.check(joints)
-            guard = Guard(joints)
-            print(f"deploy: {mode} for {duration:g} s on {address}", file=sys.stderr, flush=True)
-            log = run(robot, commands[mode], trajectory, guard, duration)
-            logs[mode] = log
-            runs[mode] = franka_report.run_summary(log, guard, trajectory, tuple(chosen.passive))
-            kept += log.checked
-            if log.interrupted:
-                break
-            if log.robot_error:  # out of the robot's reflex state, for the next mode
-                robot.automatic_error_recovery()
-        check = franka_report.model_check(chosen, robot_model, kept)
-    settings = {"host": address, "sim": sim, "model": chosen.name, "controller": controller,
+    amp = TRACK["amp"] if amp is None else amp
+    omega = TRACK["omega"] if omega is None else omega
+    settings = {"host": host, "sim": sim, "model": chosen.name, "controller": controller,
                 "modes": modes, "gains": gains or {}, "passive": [j + 1 for j in chosen.passive],
-                "amp": trajectory.amp, "omega": trajectory.omega, "duration": duration,
-                "ramp": trajectory.ramp, "rate_hz": RATE, "torque_rate_limit": TORQUE_RATE,
-                "home": trajectory.home.tolist()}
-    summary = franka_report.report(runs, check, settings)
-    franka_report.write(out, summary, logs)
+                "amp": amp, "omega": omega, "duration": duration,
+                "ramp": Trajectory(np.zeros(1), np.zeros(1), duration=duration).ramp,
+                "rate_hz": RATE, "torque_rate_limit": TORQUE_RATE}
+    check = franka_report.model_check(chosen, None, [])
+    try:
+        with server as (address, proc):
+            settings["host"] = address
+            alive = (lambda: franka_sim.wait_alive(proc, log_file)) if proc is not None else None
+            robot = connect(address, connect_timeout, alive)
+            robot_model = robot.load_model()
+            try:
+                for mode in modes:
+                    trajectory = Trajectory(np.array(robot.read_once().q), moving.copy(), amp,
+                                            omega, duration)
+                    trajectory.check(joints)
+                    guard = Guard(joints)
+                    print(f"deploy: {mode} for {duration:g} s on {address}", file=sys.stderr,
+                          flush=True)
+                    log = run(robot, commands[mode], trajectory, guard, duration)
+                    logs[mode] = log
+                    runs[mode] = franka_report.run_summary(log, guard, trajectory,
+                                                           tuple(chosen.passive))
+                    kept += log.checked
+                    if log.interrupted:
+                        break
+                    if log.robot_error:  # out of the robot's reflex state, for the next mode
+                        robot.automatic_error_recovery()
+            finally:
+                check = franka_report.model_check(chosen, robot_model, kept)
+    finally:  # what ran is reported, whatever ended it
+        if runs:
+            summary = franka_report.report(runs, check, settings)
+            franka_report.write(out, summary, logs)
     if any(log.interrupted for log in logs.values()):
         raise KeyboardInterrupt
     return summary

@@ -4,7 +4,8 @@
 baselines) and, at the top level, the controller's own figures under the keys the issue fixed:
 ``cycles``, ``command_success_rate`` (min, mean over every cycle after the first: the first state
 precedes any command), ``rms_rad`` (per joint and overall, tracked joints only, rad),
-``compute_ns`` (median, p99, p99_9, max: from ``readOnce``'s return to ``writeOnce``'s return;
+``compute_ns`` (median, p99, p99_9, max: from ``readOnce``'s return to ``writeOnce``'s return,
+every cycle but the last, whose ``writeOnce`` waits for the end of the motion;
 ``ours_ns`` the same up to the call of ``writeOnce``: the part that is ours),
 ``faults`` and ``model_check_rel``. ``DIR/report.md`` is its table; the figures are the tracking
 errors, the torques sent and the compute times of each mode.
@@ -33,7 +34,9 @@ def run_summary(log, guard, trajectory, passive: tuple[int, ...]) -> dict:
     moving = np.flatnonzero(trajectory.moving)
     e = log.q[:n] - log.q_ref[:n]
     rms = np.sqrt(np.mean(e ** 2, axis=0))
-    c, ours = log.compute_ns[:n], log.ours_ns[:n]
+    # the last cycle's writeOnce carries motion_finished and waits for the robot to end the
+    # motion: not a control cycle
+    c, ours = log.compute_ns[:max(n - 1, 1)], log.ours_ns[:max(n - 1, 1)]
     rates = log.success[1:n] if n > 1 else log.success[:n]
     elapsed = float(log.t[n - 1])
     out = {
@@ -51,6 +54,7 @@ def run_summary(log, guard, trajectory, passive: tuple[int, ...]) -> dict:
         "saturations": {"per_joint": guard.saturated.tolist(),
                         "total": int(guard.saturated.sum())},
         "faults": log.faults,
+        "home": trajectory.home.tolist(),
     }
     if passive:
         q0 = log.q[0]
@@ -66,6 +70,10 @@ def model_check(model: Model, robot_model, states: list) -> dict:
     the robot ``states`` a run kept: the largest difference relative to the largest entry of ours
     over all states. libfranka's model is the robot's URDF, which has no rotor inertia: ours is
     evaluated at armature 0."""
+    note = ("ours at armature 0 (libfranka's URDF model has no rotor inertia); gravity only where"
+            " the robot reports a gravity vector (O_ddP_O)")
+    if not states:
+        return {"mass": None, "coriolis": None, "gravity": None, "states": 0, "note": note}
     m = model.m
     names = [n for n in model.param_names if n.startswith("ia")]
     rigid = load_model(model.folder, params={n: 0.0 for n in names})
@@ -85,8 +93,7 @@ def model_check(model: Model, robot_model, states: list) -> dict:
     rel = {key: (diff / scale if scale > 0 else diff) for key, (diff, scale) in worst.items()}
     return {"mass": rel["mass"], "coriolis": rel["coriolis"],
             "gravity": rel["gravity"] if gravity_known else None, "states": len(states),
-            "note": "ours at armature 0 (libfranka's URDF model has no rotor inertia);"
-                    " gravity only where the robot reports a gravity vector (O_ddP_O)"}
+            "note": note}
 
 
 def report(runs: dict, check: dict, settings: dict) -> dict:
