@@ -223,6 +223,12 @@ def _deploy(args) -> int:
     except (DeployError, SimulatorError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:  # libfranka's own (a connection lost between modes): no traceback
+        if not type(exc).__module__.startswith("pylibfranka"):
+            raise
+        print(f"error: the robot: {type(exc).__name__}: {exc} (the report of what ran is in"
+              f" {args.out})", file=sys.stderr)
+        return 2
     print((args.out / "report.md").read_text())
     print(f"report: {args.out}/report.json, report.md", file=sys.stderr)
     return 1 if any(r["faults"] for r in summary["runs"].values()) else 0

@@ -550,14 +550,22 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0
                     print(f"deploy: {mode} for {duration:g} s on {address}", file=sys.stderr,
                           flush=True)
                     log = run(robot, commands[mode], trajectory, guard, duration)
+                    recovered = True
+                    if log.robot_error:  # out of the robot's reflex state, for the next mode
+                        try:
+                            robot.automatic_error_recovery()
+                        except RuntimeError as exc:  # libfranka's: the robot is gone
+                            log.faults.append({"cycle": log.cycles, "t": None, "fault":
+                                               f"robot: the error recovery failed"
+                                               f" ({type(exc).__name__}: {exc}); no further"
+                                               " mode ran"})
+                            recovered = False
                     logs[mode] = log
                     runs[mode] = franka_report.run_summary(log, guard, trajectory,
                                                            tuple(chosen.passive))
                     kept += log.checked
-                    if log.interrupted:
+                    if log.interrupted or not recovered:
                         break
-                    if log.robot_error:  # out of the robot's reflex state, for the next mode
-                        robot.automatic_error_recovery()
             finally:
                 check = franka_report.model_check(chosen, robot_model, kept)
     finally:  # what ran is reported, whatever ended it

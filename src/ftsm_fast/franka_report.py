@@ -132,8 +132,8 @@ def markdown(summary: dict) -> str:
                      f" {r['saturations']['total']} | {len(r['faults'])} |")
     for mode, r in summary["runs"].items():
         for f in r["faults"]:
-            lines.append(f"\n- {mode}: fault at cycle {f['cycle']} (t = {f['t']:.3f} s):"
-                         f" {f['fault']}")
+            at = "" if f["t"] is None else f" (t = {f['t']:.3f} s)"
+            lines.append(f"\n- {mode}: fault at cycle {f['cycle']}{at}: {f['fault']}")
         for p in r.get("passive", []):
             lines.append(f"\n- {mode}: passive joint {p['joint']} moved"
                          f" {p['excursion_rad'][0]:.3g} … {p['excursion_rad'][1]:.3g} rad"
