@@ -19,7 +19,8 @@ release = version = __version__
 extensions = ["myst_parser", "numpydoc", "sphinx.ext.autodoc", "sphinxarg.ext"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}  # numpydoc loads autosummary
 # command outputs that pages include, the build output, and the campaign folders' own files
-exclude_patterns = ["_build", "benchmarks.md", "campaigns/**", "identification/**", "deploy/**"]
+exclude_patterns = ["_build", "benchmarks.md", "campaigns/**", "identification/**", "deploy/**",
+                    "tuning/**"]
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
 numpydoc_show_class_members = False

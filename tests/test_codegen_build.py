@@ -68,6 +68,16 @@ def test_every_generated_model_is_packaged():
         assert f"ftsm_fast.generated.{name}.c" in cfg["packages"]
 
 
+def test_every_python_package_of_the_source_is_packaged():
+    """A subpackage missing from the list would be missing from a wheel (setuptools lists
+    packages, it does not find them)."""
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for root, prefix in ((REPO / "src" / "ftsm_fast", "ftsm_fast"), (REPO / "codegen", "codegen")):
+        for init in root.rglob("__init__.py"):
+            parts = init.parent.relative_to(root).parts
+            assert ".".join((prefix, *parts)) in cfg["packages"], init
+
+
 TRICKY = ["x/y**2", "x/(x + y)**2", "(x + y)**(-3)", "-x**2", "x**y", "x**(-y)",
           "Abs(x)**Rational(5, 3)*sign(x)", "sqrt(x + 2)/y**4", "x*(y**2 + 1)**(-1/2)", "2**x/y**3",
           "exp(-y*x)/(1 + x**2)**2", "1/(x*y)**3"]

@@ -196,7 +196,12 @@ def test_committed_campaign_results_come_from_the_example_spec(folder):
     import tomllib
 
     spec = tomllib.loads((REPO / "examples" / "campaigns" / f"{folder.name}.toml").read_text())
-    ran = json.loads((folder / "spec.json").read_text())
+    _same_campaign(spec, json.loads((folder / "spec.json").read_text()), folder.name)
+
+
+def _same_campaign(spec: dict, ran: dict, name: str) -> None:
+    """Every campaign field of the TOML ``spec`` is what ``ran`` (a spec.json's) holds."""
+    spec = dict(spec)
     sweep = spec.pop("sweep", None)
     assert ran["sweep_field"] == (sweep["field"] if sweep else None)
     if sweep:
@@ -204,11 +209,50 @@ def test_committed_campaign_results_come_from_the_example_spec(folder):
     for key, value in spec.items():
         if isinstance(value, dict) and key in ("uncertainty", "realism", "gains", "track"):
             for k, v in value.items():
-                assert ran[key][k] == v, (folder.name, key, k)
-        elif key == "controllers":
-            assert ran[key] == value
+                assert ran[key][k] == v, (name, key, k)
         else:
-            assert ran[key] == value, (folder.name, key)
+            assert ran[key] == value, (name, key)
+
+
+def _tunes() -> list[Path]:
+    return sorted(p.parent for p in (REPO / "docs" / "tuning").glob("*/summary.json"))
+
+
+def test_tuning_tables_are_the_committed_summaries():
+    """Each tune's summary.md is its summary.json's table and is on the tuning page; the study
+    table of the page and of the README is ``study_table`` of the committed summaries."""
+    from ftsm_fast.tuning import study_table, summary_markdown
+
+    summaries = {}
+    for folder in _tunes():
+        summary = json.loads((folder / "summary.json").read_text())
+        assert (folder / "summary.md").read_text().strip() == summary_markdown(summary), \
+            folder.name
+        assert f"```{{include}} tuning/{folder.name}/summary.md" in page("tuning"), folder.name
+        for figure in ("history.png", "pareto.png", "best.toml"):
+            assert (folder / figure).is_file(), (folder.name, figure)
+        summaries[folder.name] = summary
+    assert len(summaries) >= 7
+    table = study_table(summaries)
+    assert table in page("tuning") and table in README
+
+
+@pytest.mark.parametrize("folder", _tunes(), ids=lambda p: p.name)
+def test_committed_tunes_come_from_the_example_spec(folder):
+    import tomllib
+
+    spec = tomllib.loads((REPO / "examples" / "tuning" / f"{folder.name}.toml").read_text())
+    ran = json.loads((folder / "spec.json").read_text())
+    tune = spec.pop("tune")
+    _same_campaign(spec, ran["campaign"], folder.name)
+    gains = tune.pop("gains")
+    assert [d["gain"] for d in ran["space"]] == list(gains), folder.name
+    compare = tune.pop("compare", {})
+    for label, values in compare.items():
+        for k, v in values.items():
+            assert ran["compare"][label][k] == v, (folder.name, label, k)
+    for key, value in tune.items():
+        assert ran[key] == value, (folder.name, key)
 
 
 def test_identification_tables_are_the_committed_results():

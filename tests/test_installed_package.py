@@ -17,7 +17,9 @@ REPO = Path(__file__).resolve().parent.parent
 
 PROBE = textwrap.dedent("""
     import numpy as np, ftsm_fast, sys
+    import ftsm_fast.campaign, ftsm_fast.tuning.space  # the subpackages are installed too
     assert ftsm_fast.__file__.startswith(sys.argv[1]), ftsm_fast.__file__
+    assert ftsm_fast.campaign.__file__.startswith(sys.argv[1]), ftsm_fast.campaign.__file__
     q, qd = np.array([0.1, 0.2, 0.3]), np.array([0.3, -0.2, 0.0])
     for backend in ("numba", "casadi"):
         m = ftsm_fast.load_model("arm3", backend=backend)

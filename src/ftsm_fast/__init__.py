@@ -5,7 +5,8 @@ these):
 :func:`load_model` and :class:`Model` (a generated model's checked kernels), :func:`run_scenario`
 (one closed-loop run with its trajectory), :func:`simulate_batch` (many runs in parallel,
 metrics only), :func:`load_campaign` and :func:`run_campaign` (Monte-Carlo campaigns on Dask),
-and :class:`SpecError` (every invalid description, spec or argument). The simulation and
+:func:`load_tuning` and :func:`run_tune` (gains tuned by Optuna over campaigns), and
+:class:`SpecError` (every invalid description, spec or argument). The simulation and
 campaign entry points are imported on first use.
 """
 
@@ -13,12 +14,13 @@ from ftsm_fast.loader import Model, load_model
 from ftsm_fast.validation import SpecError
 from ftsm_fast.version import __version__ as __version__  # (re-exported, not in __all__)
 
-__all__ = ["Model", "SpecError", "load_campaign", "load_model", "run_campaign", "run_scenario",
-           "simulate_batch"]
+__all__ = ["Model", "SpecError", "load_campaign", "load_model", "load_tuning", "run_campaign",
+           "run_scenario", "run_tune", "simulate_batch"]
 
 #: The entry points imported on first use: name → module.
 _LAZY = {"run_scenario": "ftsm_fast.experiments", "simulate_batch": "ftsm_fast.experiments",
-         "load_campaign": "ftsm_fast.campaign", "run_campaign": "ftsm_fast.campaign"}
+         "load_campaign": "ftsm_fast.campaign", "run_campaign": "ftsm_fast.campaign",
+         "load_tuning": "ftsm_fast.tuning", "run_tune": "ftsm_fast.tuning"}
 
 
 def __getattr__(name: str):

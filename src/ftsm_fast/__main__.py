@@ -1,4 +1,5 @@
-"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, mujoco, deploy, list}``."""
+"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, tune, gains, mujoco, deploy,
+list}``."""
 
 from __future__ import annotations
 
@@ -11,9 +12,11 @@ import time
 from ftsm_fast.cli import (
     bounded_float,
     bounded_int,
+    c_identifier,
     finite_float,
     name_factor,
     nonempty,
+    nonempty_path,
     output_file,
     output_folder,
     parser_for,
@@ -146,12 +149,23 @@ def _simulate(args) -> int:
         duration = args.duration
         if duration is None and args.scenario == "track":
             duration = TRACK["duration"]
-        run = run_scenario(args.scenario, controller=args.controller,
-                           switching=args.switching, plant=args.plant, rate=args.rate,
-                           substeps=args.substeps, duration=duration, width=args.width,
-                           delta_dot_mode=args.delta_dot, plant_scale=dict(args.plant_scale),
-                           model=args.model, track_options=track,
-                           realism=_realism_options(args))
+        controller, gains = args.controller, None
+        if args.gains is not None:
+            from ftsm_fast.gains import gains_for
+
+            controller, gains = gains_for(args.gains, args.controller)
+        try:
+            run = run_scenario(args.scenario, controller=controller,
+                               switching=args.switching, plant=args.plant, rate=args.rate,
+                               substeps=args.substeps, duration=duration, width=args.width,
+                               delta_dot_mode=args.delta_dot,
+                               plant_scale=dict(args.plant_scale), model=args.model,
+                               track_options=track, realism=_realism_options(args),
+                               gains=gains)
+        except GainError as exc:
+            if args.gains is None:
+                raise
+            raise GainError(f"{args.gains}: {exc}") from None
     result = dict(measure(run), settings=run.settings)
     if row is not None:
         result["campaign_row"] = row  # the campaign table's metrics, from this replay
@@ -189,6 +203,58 @@ def _campaign(args) -> int:
     print(f"wrote {args.out}/runs.parquet, summary.json, summary.md and"
           f" {', '.join(summary['figures'])} in {time.perf_counter() - start:.1f} s"
           f" ({t['runs_executed']} runs executed{memory})")
+    return 0
+
+
+def _tune(args) -> int:
+    from ftsm_fast.tuning import load_tuning, run_tune
+
+    start = time.perf_counter()
+    t = load_tuning(args.spec)
+    summary = run_tune(t, args.out, trials=args.trials, workers=args.workers,
+                       scheduler=args.scheduler, resume=args.resume)
+    for label in ("default", "best"):
+        row = summary[label]
+        m = row["validation"]["metrics"]
+        gains = ", ".join(f"{k} = {v:.4g}" for k, v in row["gains"].items())
+        print(f"{'registry' if label == 'default' else 'tuned'}: {gains}; validation success"
+              f" {m['successes']}/{m['runs']} ({100 * m['success_rate']:.1f} %, 95 % CI"
+              f" {100 * m['success_lower']:.1f}–{100 * m['success_upper']:.1f} %), median total"
+              f" variation of u {_shown(m['tv_u_median'])} N·m")
+    timing = summary["timing"]
+    print(f"wrote {args.out}/best.toml, summary.json, summary.md and"
+          f" {', '.join(summary['figures'])} in {time.perf_counter() - start:.1f} s"
+          f" ({timing['trials_told']} trials run, in blocks of {timing['block']})")
+    return 0
+
+
+def _shown(x) -> str:
+    """A summary's number (None: not finite)."""
+    return "inf" if x is None else f"{x:.4g}"
+
+
+def _gains(args) -> int:
+    from ftsm_fast.gains import gain_vector, gains_for
+    from ftsm_fast.loader import load_model
+
+    model = load_model(args.model)
+    controller, values = gains_for(args.file, args.controller)
+    vector = gain_vector(model, controller, values)
+    order = model.controllers[controller]["gain_vector"]
+    if args.header is None:
+        print(json.dumps({"model": model.name, "controller": controller,
+                          "gain_vector": dict(zip(order, vector.tolist(), strict=True))},
+                         indent=1))
+        return 0
+    macro = re.sub(r"\W", "_", f"{model.name}_{controller}").upper()
+    text = (f"/* Gains of {controller} for model {model.name} from {args.file.name}, in the order"
+            f" of {macro}_GAINS_DEFAULT ({model.name}_model.h): {', '.join(order)}. Written by"
+            f" `python -m ftsm_fast gains`; checked against the registry's ranges. */\n"
+            f"#ifndef {macro}_GAINS_{args.name}_H\n#define {macro}_GAINS_{args.name}_H\n"
+            f"#define {macro}_GAINS_{args.name} {{{', '.join(repr(float(x)) for x in vector)}}}\n"
+            f"#endif\n")
+    args.header.write_text(text)
+    print(f"wrote {args.header}", file=sys.stderr)
     return 0
 
 
@@ -304,6 +370,10 @@ def build_parser() -> argparse.ArgumentParser:
                    type=name_factor(1e-3, 1e3),
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
+    p.add_argument("--gains", default=None, type=nonempty_path, metavar="FILE",
+                   help="a gains file ([gains.<controller>] tables, as tune's best.toml writes):"
+                        " the table of --controller, or the file's only table (whose"
+                        " controller then runs)")
     _realism_arguments(p)
     p.add_argument("--save", default=None, type=output_file, metavar="FILE",
                    help="write every recorded signal with its unit: FILE.npz, FILE.csv or"
@@ -323,6 +393,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=bounded_int(1, 10**6), default=None,
                    help="runs per task (default: about 2 s of work, from a measured run)")
     p.set_defaults(func=_campaign)
+    p = sub.add_parser("tune", help="tune a controller's gains over campaigns (Optuna on Dask)")
+    p.add_argument("spec", type=nonempty, help="the tune spec (TOML: a campaign spec of one"
+                   " controller and a [tune] table; docs/tuning.md)")
+    p.add_argument("--out", required=True, type=output_folder,
+                   help="folder of study.db (Optuna's SQLite storage), best.toml, the summary"
+                        " and the validation campaigns")
+    p.add_argument("--trials", type=bounded_int(1, 100_000), default=None,
+                   help="trials in all (default: the spec's [tune] trials)")
+    p.add_argument("--workers", type=bounded_int(1, 1024), default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="a running Dask scheduler, tcp://HOST:PORT (instead of a local cluster)")
+    p.add_argument("--resume", action="store_true",
+                   help="go on with the study in --out (after a kill, or for more --trials)")
+    p.set_defaults(func=_tune)
+    p = sub.add_parser("gains", help="check a gains file against a model; print its gain vector"
+                                     " or write it as a C header")
+    p.add_argument("file", type=nonempty_path, help="a gains file (tune's best.toml)")
+    p.add_argument("--model", default="arm3", type=nonempty,
+                   help="a built-in model or a model folder (default arm3)")
+    p.add_argument("--controller", default=None,
+                   help="the table to read (default: the file's only one)")
+    p.add_argument("--header", default=None, type=output_file, metavar="FILE.h",
+                   help="write #define <MODEL>_<CONTROLLER>_GAINS_<NAME> {...} in the step's"
+                        " gain-vector order")
+    p.add_argument("--name", default="TUNED", type=c_identifier,
+                   help="the macro's last part (default TUNED)")
+    p.set_defaults(func=_gains)
     p = sub.add_parser("mujoco", help="run a scenario in MuJoCo with our step as controller")
     p.add_argument("scenario", choices=[*SCENARIOS, "track"],
                    help="A1, A2 (brake locked in MuJoCo) or B (no brake) of arm3, or track of any"
@@ -406,7 +504,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         track_only = [f"--{k}" for k in ("amp", "omega", "home") if getattr(args, k) is not None]
         if track_only and args.scenario != "track":
             sub.error(f"argument {track_only[0]}: only used with scenario 'track'")
-    if args.command == "campaign" and args.workers and args.scheduler:
+    if args.command in ("campaign", "tune") and args.workers and args.scheduler:
         sub.error("argument --workers: the workers of --scheduler are started by hand")
     if args.command == "simulate":
         if args.replay is not None:
@@ -426,6 +524,9 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         twice = sorted({n for n in names if names.count(n) > 1})
         if twice:
             sub.error(f"argument --plant-scale: {', '.join(twice)} given more than once")
+        if args.switching is not None and args.gains is not None:
+            sub.error("argument --switching: a gains file names its controller; give"
+                      " --controller to pick one of its tables")
         if args.switching is not None and (args.controller or args.scenario is None or (
                 args.scenario in SCENARIOS and SCENARIOS[args.scenario].free)):
             sub.error("argument --switching: picks the law-44 step of a braked scenario; with"
@@ -443,7 +544,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         hint = {"campaign": f"; the finished batches are in {args.out}/batches: rerun the same"
                             " command to resume",
-                "deploy": f"; the report of what ran is in {args.out}"}.get(args.command, "")
+                "deploy": f"; the report of what ran is in {args.out}",
+                "tune": f"; every finished trial is in {args.out}/study.db: rerun with --resume"
+                        " to go on"}.get(args.command, "")
         if args.command == "deploy" and not (args.out / "report.json").is_file():
             hint = ""
         print(f"interrupted{hint}", file=sys.stderr)

@@ -9,6 +9,7 @@ import argparse
 import difflib
 import math
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Callable
@@ -111,6 +112,19 @@ def name_factor(low: float, high: float) -> Callable[[str], tuple[str, float]]:
 def nonempty(text: str) -> str:
     """An argparse type: a string that is not empty."""
     return _nonempty(text)
+
+
+def nonempty_path(text: str) -> Path:
+    """An argparse type: a path that is not empty (whether the file is there is checked by
+    the code that reads it, whose error names it)."""
+    return Path(_nonempty(text))
+
+
+def c_identifier(text: str) -> str:
+    """An argparse type: a C identifier's characters (letters, digits, underscores)."""
+    if not re.fullmatch(r"[A-Za-z0-9_]+", text):
+        raise argparse.ArgumentTypeError(f"{text!r}: letters, digits and underscores only")
+    return text
 
 
 def parser_for(module_prog: str, script: str, description: str | None) -> argparse.ArgumentParser:

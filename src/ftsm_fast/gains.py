@@ -11,6 +11,7 @@ and η as fractions with odd denominators: only then is the real power of a nega
 from __future__ import annotations
 
 import numbers
+import re
 from fractions import Fraction
 from typing import TYPE_CHECKING
 
@@ -196,3 +197,52 @@ def gain_table(model: Model, kernel: str) -> str:
         lines.append(f"| `{g['name']}` | {g['symbol']} | {g['default']:.6g} | {g['unit']} |"
                      f" {rng} | {doc} |")
     return "\n".join(lines)
+
+
+def read_gains_file(path) -> dict[str, dict[str, float]]:
+    """The gain tables of a gains file (TOML; ``python -m ftsm_fast tune`` writes one as
+    ``best.toml``): ``[gains.<controller>]`` tables of gain name → number, as in a campaign
+    spec. Values are checked against a model by :func:`gain_vector` when they are used; here
+    only the file's shape, every error naming the file and the table."""
+    from ftsm_fast.validation import load_toml
+
+    data = load_toml(path, "a gains file", GainError)
+    tables = data.get("gains")
+    extra = sorted(set(data) - {"gains"})
+    if extra or not isinstance(tables, dict) or not tables or \
+            not all(isinstance(t, dict) for t in tables.values()):
+        found = ", ".join(extra) if extra else "no [gains.<controller>] table"
+        raise GainError(f"{path}: a gains file holds [gains.<controller>] tables of gain name ="
+                        f" number, and nothing else (found {found})")
+    for ctrl, table in tables.items():
+        for name, value in table.items():
+            fraction = isinstance(value, str) and re.fullmatch(r"\s*-?\d+\s*/\s*\d+\s*", value)
+            if isinstance(value, bool) or not (isinstance(value, int | float) or fraction):
+                raise GainError(f"{path}: table [gains.{ctrl}]: '{name}' must be a number (law"
+                                f" 31's exponents also a \"p/q\" string), got {shown(value)}")
+    return {c: dict(t) for c, t in tables.items()}
+
+
+def gains_for(path, controller: str | None) -> tuple[str, dict[str, float]]:
+    """(controller, gains) of a gains file: the table of ``controller``, or with None the
+    file's only table."""
+    tables = read_gains_file(path)
+    if controller is None:
+        if len(tables) != 1:
+            raise GainError(f"{path}: holds gains of {', '.join(tables)}; name the controller"
+                            " (--controller)")
+        return next(iter(tables.items()))
+    if controller not in tables:
+        raise GainError(f"{path}: has no table [gains.{controller}] (it holds"
+                        f" {', '.join(tables)})")
+    return controller, tables[controller]
+
+
+def gains_toml(tables: dict[str, dict[str, float]], comment: str = "") -> str:
+    """A gains file's text: ``[gains.<controller>]`` tables, every value exactly (repr), so
+    that reading it back gives the same floats."""
+    lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+    for ctrl, table in tables.items():
+        lines += ["", f"[gains.{ctrl}]"]
+        lines += [f"{name} = {float(value)!r}" for name, value in table.items()]
+    return "\n".join(lines).lstrip("\n") + "\n"

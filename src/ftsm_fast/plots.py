@@ -231,3 +231,64 @@ def campaign_figures(summary: dict, histograms: dict, out: Path) -> list[str]:
         _legend(ax)
         names.append(_save(fig, out / f"hist_{metric}.png"))
     return names
+
+
+def tune_figures(summary: dict, out: Path) -> list[str]:
+    """A tune's figures: the optimisation history (each objective per trial, the best so far),
+    success vs chattering of every trial (Wilson lower bound vs the median total variation of
+    u; the Pareto front, the registry's gains and the best marked), and the fANOVA importance
+    of each searched gain per objective."""
+    out = Path(out)
+    trials = summary["trials"]
+    number = [r["trial"] for r in trials]
+    names = []
+    objectives = summary["objectives"]
+    fig, axes = plt.subplots(len(objectives), 1, figsize=(7, 2.6 * len(objectives)),
+                             squeeze=False, sharex=True)
+    for ax, (i, o) in zip(axes[:, 0], enumerate(objectives), strict=True):
+        v = np.array([np.nan if r["values"][i] is None else r["values"][i] for r in trials])
+        ax.plot(number, v, ".", color="C0", label="trial")
+        pick = np.fmax.accumulate if o["direction"] == "maximize" else np.fmin.accumulate
+        ax.step(number, pick(v), where="post", color="C1", label="best so far")
+        ax.set_ylabel(o["name"])
+        if o["name"] != "success_lower" and np.nanmin(v) > 0:
+            ax.set_yscale("log")
+        _legend(ax)
+    axes[-1, 0].set_xlabel("trial")
+    axes[0, 0].set_title(f"{summary['sampler']} on {summary['tune']['campaign']['scenario']}:"
+                         " optimisation history (infinite values not drawn)")
+    names.append(_save(fig, out / "history.png"))
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    tv = np.array([np.nan if r["metrics"]["tv_u_median"] is None else
+                   r["metrics"]["tv_u_median"] for r in trials])
+    lower = np.array([r["metrics"]["success_lower"] for r in trials])
+    ax.plot(tv, lower, ".", color="0.6", label="trial")
+    if summary["pareto"]:
+        # a line only where the front is of these two objectives; otherwise its points
+        pair = {o["name"] for o in objectives} == {"success_lower", "tv_u_median"}
+        front = sorted(summary["pareto"], key=lambda p: p["metrics"]["tv_u_median"] or np.inf)
+        ax.plot([p["metrics"]["tv_u_median"] for p in front],
+                [p["metrics"]["success_lower"] for p in front], "o-" if pair else "o",
+                color="C0", ms=4, label="Pareto front" if pair else "Pareto trials")
+    for row, style, label in ((summary["default"], "s", "registry gains"),
+                              (summary["best"], "*", f"best (trial {summary['best']['trial']})")):
+        m = row["metrics"]
+        if m is not None and m["tv_u_median"] is not None:
+            ax.plot(m["tv_u_median"], m["success_lower"], style, color="C3" if style == "*"
+                    else "k", ms=10, label=label)
+    if np.any(tv > 0):
+        ax.set_xscale("log")
+    ax.set_xlabel("total variation of u, median over the runs (N·m)")
+    ax.set_ylabel("success rate, Wilson 95 % lower bound")
+    ax.set_title("success vs chattering on the tuning draws")
+    _legend(ax)
+    names.append(_save(fig, out / "pareto.png"))
+    imp = {o: v for o, v in summary["importances"].items() if v}
+    if imp:
+        fig, axes = plt.subplots(1, len(imp), figsize=(3.6 * len(imp), 2.8), squeeze=False)
+        for ax, (o, v) in zip(axes[0], imp.items(), strict=True):
+            ax.barh(list(v), list(v.values()), color="C0")
+            ax.set_xlabel("fANOVA importance")
+            ax.set_title(o, fontsize=9)
+        names.append(_save(fig, out / "importances.png"))
+    return names

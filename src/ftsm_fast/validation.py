@@ -102,6 +102,23 @@ def read_toml(path: Path, what: str) -> dict:
         raise SpecError(f"{path}: not {what} (nested too deeply to parse)") from None
 
 
+def load_toml(path, what: str, error: type[Exception] = SpecError) -> dict:
+    """The TOML document of the file ``path``, which should be ``what`` (for errors: "a
+    campaign spec"); a folder, a missing file or a file :func:`read_toml` refuses is an
+    ``error`` naming the path."""
+    path = Path(path)
+    if path.is_dir():
+        raise error(f"{path}: is a folder, not {what} (a .toml file)")
+    if not path.is_file():
+        raise error(f"{path}: no such {what.removeprefix('a ').removeprefix('an ')}")
+    try:
+        return read_toml(path, what)
+    except SpecError as exc:
+        if error is SpecError:
+            raise
+        raise error(str(exc)) from None
+
+
 def as_vector(name: str, value, size: int, *, finite: bool = True) -> np.ndarray:
     """``value`` as a C-contiguous, writable float64 vector of length ``size``, or a ValueError
     naming the argument, the expected shape and what was given."""

@@ -3,6 +3,7 @@ level, inside one compiled call; its rows as columns."""
 
 from __future__ import annotations
 
+import json
 import tempfile
 import time
 from pathlib import Path
@@ -15,7 +16,24 @@ from ftsm_fast.realism import draw_parameters, run_seeds
 
 
 def draw_plants(c: Campaign, level: int, runs: range) -> tuple[np.ndarray, np.ndarray]:
-    """(plant parameters (R, P), noise seeds (R,)) of the runs ``runs`` of level ``level``."""
+    """(plant parameters (R, P), noise seeds (R,)) of the runs ``runs`` of level ``level``
+    (kept per process: a tune's trials all meet the same plants)."""
+    key = (c.model, c.model_sha256, c.seed, json.dumps(c.at_level(level)[0], sort_keys=True),
+           runs.start, runs.stop)
+    if key not in _PLANTS:
+        if len(_PLANTS) >= MAX_KEPT:
+            _PLANTS.clear()
+        _PLANTS[key] = _draw_plants(c, level, runs)
+    params, seeds = _PLANTS[key]
+    return params.copy(), seeds.copy()
+
+
+#: Plant draws kept per process (a batch's are a few kB).
+MAX_KEPT = 256
+_PLANTS: dict = {}
+
+
+def _draw_plants(c: Campaign, level: int, runs: range) -> tuple[np.ndarray, np.ndarray]:
     model = model_of(c.model)
     unc, _ = c.at_level(level)
     table, dist, payload = plant_table(model, unc, "[uncertainty]")

@@ -6,6 +6,7 @@ numba issues 4807, 10128)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -62,7 +63,7 @@ class Progress:
 def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
                  scheduler: str | None = None, batch_size: int | None = None,
                  progress: bool = True,
-                 on_batch: Callable[[int], None] | None = None) -> dict:
+                 on_batch: Callable[[int], None] | None = None, client=None) -> dict:
     """Run (or resume) campaign ``c`` into folder ``out``; returns the summary.
 
     Parameters
@@ -83,6 +84,9 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
     on_batch : callable, optional
         Called with the number of batches written so far after each one (tests interrupt a
         campaign with it).
+    client : distributed.Client, optional
+        A client to run on (a tune's validation campaigns share its cluster); ``workers`` and
+        ``scheduler`` then do not apply.
     """
     out = Path(out)
     batches = out / "batches"
@@ -113,7 +117,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None,
         timing = {"runs_executed": c.total_runs - written, "warm_workers_s": 0.0}
         if written < c.total_runs:
             _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
-                     timing)
+                     timing, client)
         bar.close()
         t1 = time.perf_counter()
         summary = finish(c, out)
@@ -148,26 +152,29 @@ def _warm_worker(spec: dict) -> None:
     warm_numba(Campaign.from_dict(spec))
 
 
-def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
-             timing) -> None:
-    from distributed import Client, LocalCluster, as_completed
+def worker_spec(c: Campaign, spec: dict) -> dict:
+    """The spec the workers get: a model folder as an absolute path (they may run elsewhere)."""
+    model = model_of(c.model)
+    return spec if model.builtin else dict(spec, model=str(model.folder.resolve()))
+
+
+@contextlib.contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None):
+    """A Dask client with at least one worker: a ``LocalCluster`` of ``workers`` single-threaded
+    processes (default: one per core), or the running scheduler at ``scheduler``; closed (the
+    local cluster too) on exit. A bad address, a scheduler that does not answer, or one without
+    workers is a CampaignError naming ``--scheduler``."""
+    from distributed import Client, LocalCluster
 
     if scheduler is not None:
         check_scheduler_address(scheduler)
-    warm_numba(c)  # the client compiles first: the workers then only read the cache
-    t0 = time.perf_counter()
-    simulate_batch_of(c, 0, c.controllers[0], range(1))
-    per_run = time.perf_counter() - t0
-    # the workers get the model's folder as an absolute path: they may run elsewhere
-    spec = dict(spec, model=str(model_of(c.model).folder.resolve())) \
-        if not model_of(c.model).builtin else spec
     cluster = None
     if scheduler is None:
-        workers = workers or os.cpu_count() or 1
         import logging
 
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
     try:
         try:
             client = Client(cluster if cluster is not None else scheduler,
@@ -182,42 +189,67 @@ def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_bat
                 raise CampaignError(f"--scheduler {scheduler}: no worker joined within"
                                     f" {WORKER_TIMEOUT:g} s (start one: dask worker"
                                     f" {scheduler})") from None
-            t0 = time.perf_counter()
-            # every worker loads the compiled loop once, now (one at a time per machine)
-            client.run(_warm_worker, spec)
-            timing["warm_workers_s"] = time.perf_counter() - t0
-            slots = max(sum(client.nthreads().values()), 1)
-            todo = c.total_runs - count_runs(done)
-            batch = batch_size or max(1, min(math.ceil(TASK_SECONDS / max(per_run, 1e-6)),
-                                             math.ceil(todo / (4 * slots))))
-            tasks = pending_batches(c, done, batch)
-            pending = as_completed()
-            keys = {}
-
-            def submit() -> bool:
-                task = next(tasks, None)
-                if task is None:
-                    return False
-                fut = client.submit(run_batch, spec, *task, pure=False)
-                keys[fut.key] = task
-                pending.add(fut)
-                return True
-
-            for _ in range(4 * slots):  # large campaigns go in pieces, not all at once
-                if not submit():
-                    break
-            count = 0
-            digest = campaign_sha256(c)
-            for fut in pending:
-                task = keys.pop(fut.key)
-                write_table(batch_table(fut.result(), digest), batches / batch_name(*task))
-                fut.release()
-                count += 1
-                bar.add(task[3] - task[2])
-                if on_batch is not None:
-                    on_batch(count)
-                submit()
-            timing["worker_max_rss_mib"] = max(client.run(_max_rss_mib).values())
+            yield client
     finally:
         if cluster is not None:
             cluster.close()
+
+
+def warm_workers(client, spec: dict) -> float:
+    """Every worker loads the compiled loop once, now (one at a time per machine); seconds."""
+    t0 = time.perf_counter()
+    client.run(_warm_worker, spec)
+    return time.perf_counter() - t0
+
+
+def slots_of(client) -> int:
+    """The tasks the cluster runs at once (its worker threads)."""
+    return max(sum(client.nthreads().values()), 1)
+
+
+def _execute(c, spec, batches, done, workers, scheduler, batch_size, bar, on_batch,
+             timing, client=None) -> None:
+    from distributed import as_completed
+
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    warm_numba(c)  # the client compiles first: the workers then only read the cache
+    t0 = time.perf_counter()
+    simulate_batch_of(c, 0, c.controllers[0], range(1))
+    per_run = time.perf_counter() - t0
+    spec = worker_spec(c, spec)
+    with contextlib.nullcontext(client) if client is not None else \
+            dask_client(workers, scheduler) as client:
+        timing["warm_workers_s"] = warm_workers(client, spec)
+        slots = slots_of(client)
+        todo = c.total_runs - count_runs(done)
+        batch = batch_size or max(1, min(math.ceil(TASK_SECONDS / max(per_run, 1e-6)),
+                                         math.ceil(todo / (4 * slots))))
+        tasks = pending_batches(c, done, batch)
+        pending = as_completed()
+        keys = {}
+
+        def submit() -> bool:
+            task = next(tasks, None)
+            if task is None:
+                return False
+            fut = client.submit(run_batch, spec, *task, pure=False)
+            keys[fut.key] = task
+            pending.add(fut)
+            return True
+
+        for _ in range(4 * slots):  # large campaigns go in pieces, not all at once
+            if not submit():
+                break
+        count = 0
+        digest = campaign_sha256(c)
+        for fut in pending:
+            task = keys.pop(fut.key)
+            write_table(batch_table(fut.result(), digest), batches / batch_name(*task))
+            fut.release()
+            count += 1
+            bar.add(task[3] - task[2])
+            if on_batch is not None:
+                on_batch(count)
+            submit()
+        timing["worker_max_rss_mib"] = max(client.run(_max_rss_mib).values())

@@ -20,7 +20,7 @@ from ftsm_fast.realism import (
     spread_table,
 )
 from ftsm_fast.scenarios import SCENARIOS, run_settings, sample_count
-from ftsm_fast.validation import SpecError, check_table, integer, number, read_toml, shown
+from ftsm_fast.validation import SpecError, check_table, integer, load_toml, number, shown
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
           "substeps", "success_rms", "settle_tol", "uncertainty", "realism", "sweep", "gains",
@@ -105,12 +105,7 @@ def _positive(source: str, field: str, value) -> float:
 
 def load_campaign(path: str | Path) -> Campaign:
     """Read and validate a campaign spec (TOML); every error names the file and the field."""
-    path = Path(path)
-    if path.is_dir():
-        raise CampaignError(f"{path}: is a folder, not a campaign spec (a .toml file)")
-    if not path.is_file():
-        raise CampaignError(f"{path}: no such campaign spec")
-    return campaign_from_dict(read_toml(path, "a campaign spec"), str(path))
+    return campaign_from_dict(load_toml(path, "a campaign spec", CampaignError), str(path))
 
 
 def campaign_from_dict(data: dict, source: str) -> Campaign:
@@ -159,6 +154,13 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
     real = d.get("realism", {})
     check_table(f"{source}: table [realism]", real, REALISM_FIELDS)
     gains = d.get("gains", {})
+    if isinstance(gains, str):  # a gains file (tune's best.toml), relative to the command's folder
+        from ftsm_fast.gains import GainError, read_gains_file
+
+        try:
+            gains = read_gains_file(gains)
+        except GainError as exc:
+            raise CampaignError(f"{_where(source, 'gains')}: {exc}") from None
     check_table(f"{source}: table [gains]", gains, tuple(ctrls))
     for c, g in gains.items():
         check_table(f"{source}: table [gains.{c}]", g, tuple(g) if isinstance(g, dict) else ())
