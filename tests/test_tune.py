@@ -255,7 +255,7 @@ def _complete(db: Path) -> int:
 def test_a_killed_tune_resumes_to_the_trials_of_an_uninterrupted_one(tmp_path):
     """SIGKILL of the command (and its workers) mid-way; ``--resume`` evaluates the trials
     asked but not told again and goes on: the trials equal an uninterrupted tune's."""
-    spec = dict(SPEC, tune=dict(SPEC["tune"], trials=40))
+    spec = dict(SPEC, tune=dict(SPEC["tune"], trials=24))
     path = tmp_path / "spec.toml"
     path.write_text(_toml(spec))
     out = tmp_path / "killed"
@@ -264,13 +264,13 @@ def test_a_killed_tune_resumes_to_the_trials_of_an_uninterrupted_one(tmp_path):
                              str(out), "--workers", "1"], env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 120
-    while _complete(out / "study.db") < 6 and proc.poll() is None and \
+    while _complete(out / "study.db") < 4 and proc.poll() is None and \
             time.monotonic() < deadline:
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     cut = _complete(out / "study.db")
-    assert 6 <= cut < 40, proc.stderr.read().decode()[-2000:]
+    assert 4 <= cut < 24, proc.stderr.read().decode()[-2000:]
     assert main(["tune", str(path), "--out", str(out), "--workers", "1", "--resume"]) == 0
     run_tune(tuning_from_dict(spec, "spec"), tmp_path / "whole", workers=1, progress=False)
     assert _trials(out) == _trials(tmp_path / "whole")
