@@ -111,14 +111,14 @@ class TrialProgress:
         self.on = getattr(self.stream, "isatty", lambda: False)()
         self.t0, self.new = time.perf_counter(), 0
 
-    def add(self, number: int, done: int, m: dict, best: str) -> None:
+    def add(self, number: int, done: int, m: dict, best: Callable[[], str]) -> None:
         self.new += 1
-        if not self.on:
+        if not self.on:  # (the best so far is a query of the study: only for a terminal)
             return
         per = (time.perf_counter() - self.t0) / self.new
         values = ", ".join(f"{o} {m[o]:.4g}" for o in self.t.objectives)
         self.stream.write(f"tune: trial {number} ({done}/{self.total}): {values};"
-                          f" best {best}; {per:.2f} s/trial, ETA {per * (self.total - done):.0f}"
+                          f" best {best()}; {per:.2f} s/trial, ETA {per * (self.total - done):.0f}"
                           " s\n")
         self.stream.flush()
 
@@ -284,7 +284,7 @@ def run_tune(t: Tuning, out: str | Path, *, trials: int | None = None,
                     study.tell(tr, _objective_values(t, m))
                     told += 1
                     done += 1
-                    bar.add(tr.number, done, m, _best_text(study, t))
+                    bar.add(tr.number, done, m, lambda: _best_text(study, t))
                     if on_trial is not None:
                         on_trial(told)
             # the workers' seconds in the compiled runs, against slots × the trials' wall time
