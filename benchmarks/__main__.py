@@ -22,7 +22,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     parser.add_argument("--quick", action="store_true",
                         help="small counts, m ≤ 3, the built-in robots as built (no fresh"
-                             " builds), one Dask cluster (< ~60 s once the caches are warm)")
+                             " builds, no first-use section: python -m benchmarks.first_use),"
+                             " one Dask cluster (< ~60 s once the caches are warm)")
     parser.add_argument("--json", default=None, type=output_file,
                         help="write the results as JSON (folder checked before the run)")
     parser.add_argument("--md", default=None, type=output_file,

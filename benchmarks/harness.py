@@ -11,6 +11,7 @@ import numpy as np
 
 from benchmarks import cbuild, lower_bound, variants
 from benchmarks.campaign import campaign_section
+from benchmarks.first_use import first_use
 from benchmarks.inputs import recorded_inputs
 from benchmarks.robots import robots
 from benchmarks.scaling import scaling
@@ -134,22 +135,37 @@ def step_section(stats: dict, errors: dict) -> dict:
     }
 
 
-def closed_loop_section() -> dict:
-    """10 s of A1 at 10 kHz, best of 3 after a warm-up, plant RK4 included: every sample
-    recorded (``ns_per_sample``), and only every 100th (a 100 Hz log: the loop's own cost)."""
+#: Repeats of every timed figure that is not a per-call sample (its median is reported, with
+#: the min and max beside it).
+REPEATS = 5
+
+
+def spread(values) -> dict:
+    """Median, min and max of one figure's repeats."""
+    v = np.asarray(values, dtype=float)
+    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max()),
+            "repeats": int(v.size)}
+
+
+def closed_loop_section(repeats: int = REPEATS) -> dict:
+    """10 s of A1 at 10 kHz after a warm-up, plant RK4 included: every sample recorded
+    (``ns_per_sample``), and only every 100th (a 100 Hz log: the loop's own cost); the median
+    of ``repeats`` runs of each, with their min and max."""
     from ftsm_fast.experiments import run_scenario
 
     run_scenario("A1", duration=0.1)
-    best = {}
-    for every in (1, 100):
-        best[every] = np.inf
-        for _ in range(3):
+    ns = {1: [], 100: []}
+    for _ in range(repeats):
+        for every in (1, 100):
             t0 = time.perf_counter()
             run_scenario("A1", record_every=every)
-            best[every] = min(best[every], time.perf_counter() - t0)
-    return {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0, "wall_s": best[1],
-            "ns_per_sample": best[1] / 1e5 * 1e9,
-            "ns_per_sample_unrecorded": best[100] / 1e5 * 1e9}
+            ns[every].append((time.perf_counter() - t0) / 1e5 * 1e9)
+    recorded, unrecorded = spread(ns[1]), spread(ns[100])
+    return {"scenario": "A1", "rate_hz": 10_000, "duration_s": 10.0,
+            "wall_s": recorded["median"] * 1e5 / 1e9,
+            "ns_per_sample": recorded["median"], "ns_per_sample_spread": recorded,
+            "ns_per_sample_unrecorded": unrecorded["median"],
+            "ns_per_sample_unrecorded_spread": unrecorded}
 
 
 def _busy(n):
@@ -161,7 +177,7 @@ def _busy(n):
 
 
 def parallel_capacity(cores: int, n: int = 20_000_000) -> float:
-    """Throughput of ``cores`` threads over one thread on a plain compiled loop (best of 3)."""
+    """Throughput of ``cores`` threads over one thread on a plain compiled loop (one repeat)."""
     from concurrent.futures import ThreadPoolExecutor
 
     from numba import njit
@@ -170,20 +186,18 @@ def parallel_capacity(cores: int, n: int = 20_000_000) -> float:
     busy(10)
     rates = {}
     for threads in (1, cores):
-        best = np.inf
-        for _ in range(3):
-            t0 = time.perf_counter()
-            with ThreadPoolExecutor(threads) as pool:
-                list(pool.map(busy, [n // threads] * threads))
-            best = min(best, time.perf_counter() - t0)
-        rates[threads] = 1.0 / best
+        t0 = time.perf_counter()
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(busy, [n // threads] * threads))
+        rates[threads] = 1.0 / (time.perf_counter() - t0)
     return rates[cores] / rates[1]
 
 
-def batch_section(runs: int = 16, duration: float = 1.0) -> dict:
+def batch_section(runs: int = 16, duration: float = 1.0, repeats: int = REPEATS) -> dict:
     """``ftsm_fast.simulate_batch``: ``runs`` runs of A1 (plant masses spread ±20 %), one thread
-    against one per core, best of 3 after a warm-up; beside what the machine gives a plain
-    compiled loop on as many threads."""
+    against one per core, after a warm-up; beside what the machine gives a plain compiled loop
+    on as many threads. Each repeat times all three back to back and forms its ratios; the
+    medians of ``repeats`` are reported, with their min and max."""
     import ftsm_fast
 
     arm = load_model("arm3")
@@ -194,17 +208,23 @@ def batch_section(runs: int = 16, duration: float = 1.0) -> dict:
             P[:, k] *= rng.uniform(0.8, 1.2, runs)
     cores = os.cpu_count() or 1
     ftsm_fast.simulate_batch("A1", plant_params=P[:2], duration=0.01)
-    out = {"scenario": "A1", "runs": runs, "duration_s": duration, "cores": cores}
-    for threads, key in ((1, "runs_per_s_1"), (cores, "runs_per_s_all")):
-        best = np.inf
-        for _ in range(3):
+    rates = {1: [], cores: []}
+    speedup, capacity = [], []
+    for _ in range(repeats):
+        for threads in (1, cores):
             t0 = time.perf_counter()
             ftsm_fast.simulate_batch("A1", plant_params=P, duration=duration, threads=threads)
-            best = min(best, time.perf_counter() - t0)
-        out[key] = runs / best
-    out["speedup_all_over_1"] = out["runs_per_s_all"] / out["runs_per_s_1"]
-    out["machine_parallel_capacity"] = parallel_capacity(cores)
-    return out
+            rates[threads].append(runs / (time.perf_counter() - t0))
+        speedup.append(rates[cores][-1] / rates[1][-1])
+        capacity.append(parallel_capacity(cores))
+    return {"scenario": "A1", "runs": runs, "duration_s": duration, "cores": cores,
+            "runs_per_s_1": spread(rates[1])["median"],
+            "runs_per_s_all": spread(rates[cores])["median"],
+            "speedup_all_over_1": spread(speedup)["median"],
+            "speedup_all_over_1_spread": spread(speedup),
+            "machine_parallel_capacity": spread(capacity)["median"],
+            "machine_parallel_capacity_spread": spread(capacity),
+            "speedup_over_capacity": spread(np.divide(speedup, capacity))["median"]}
 
 
 def run(quick: bool, progress=print, rounds: int | None = None,
@@ -238,7 +258,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
             result["closed_loop"]["ns_per_sample_unrecorded"] / c_step
     if closed_loop:
         progress("batch: simulate_batch on 1 thread and on every core")
-        result["batch"] = batch_section(8 if quick else 16)
+        result["batch"] = batch_section(16, 0.5 if quick else 1.0)
         # --quick: one cluster (every core) and smaller finishes; the full run measures both
         result["campaign"] = campaign_section(200 if quick else 1000, progress,
                                               memory_runs=(2_000, 20_000) if quick
@@ -247,7 +267,19 @@ def run(quick: bool, progress=print, rounds: int | None = None,
         progress("robots: ur5, panda")
         result["robots"] = robots(20_000 if quick else 100_000,
                                   cbuild.pinocchio_chain_peer(allow_compile=not quick), progress,
-                                  builds=not quick)
+                                  builds=not quick,
+                                  codegen_peer=cbuild.pinocchio_codegen_peer(
+                                      allow_compile=not quick))
+        flags = " ".join(cbuild.OPT_FLAGS)
+        for entry in result["robots"].values():
+            entry["compile_flags"] = {
+                "ours": f"Numba {metadata.version('numba')} (LLVM, NUMBA_OPT"
+                        f" {os.environ.get('NUMBA_OPT', '3')})",
+                "pinocchio": f"g++ {flags}", "pinocchio_codegen": f"g++ {flags}; generated C:"
+                                                                   f" gcc {flags}"}
+    if with_robots and not quick:  # cold starts take their time: `python -m benchmarks.first_use`
+        progress("first use: the Panda, fresh processes, empty caches")
+        result["first_use"] = first_use(quick, progress)
     result["wall_s"] = time.perf_counter() - t_start
     return result
 
@@ -305,36 +337,76 @@ def markdown(res: dict) -> str:
                      f"{r['ns']['step']:.0f} | {f(r['pinocchio_aba_ns'])} | "
                      f"{f(r['pinocchio_minv_nle_ns'])} |")
     if res.get("robots"):
-        lines += ["", "| robot | dof | build s | build MiB | ops fd / B⁻¹ / step / step (1 passive)"
-                  " | ns fd | ns B⁻¹ | ns step | ns step (1 passive) | Pinocchio aba ns |"
-                  " Pinocchio Minv+nle ns | fd ÷ aba | step (1 passive) ÷ fd |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += ["", "| robot | dof | build s | build MiB | ops fd / id / B⁻¹ / step / step"
+                  " (1 passive) | ns fd | ns id | ns B⁻¹ | ns step | ns step (1 passive) |"
+                  " Pinocchio aba ns | Pinocchio Minv+nle ns | codegen aba / rnea / Minv ns |"
+                  " fd ÷ aba | fd ÷ codegen aba | id ÷ codegen rnea | step (1 passive) ÷ fd |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, r in res["robots"].items():
             o = r["ops"]
             ratio = r["forward_dynamics_over_aba"]
+            cg = " / ".join(f(r[f"ns_pinocchio_codegen_{k}"]) for k in ("aba", "rnea", "minv"))
             lines.append(
                 f"| {name} | {r['dof']} | {f(r['build_s'], 1)} | {f(r['build_peak_mib'])} |"
-                f" {o['forward_dynamics']} / {o['mass_matrix_inv']} / {o['step']} /"
-                f" {o['step_passive'] or '—'} | {r['ns_forward_dynamics']:.0f} |"
+                f" {o['forward_dynamics']} / {o['inverse_dynamics']} / {o['mass_matrix_inv']} /"
+                f" {o['step']} / {o['step_passive'] or '—'} | {r['ns_forward_dynamics']:.0f} |"
+                f" {r['ns_inverse_dynamics']:.0f} |"
                 f" {r['ns_mass_matrix_inv']:.0f} | {r['ns_step']:.0f} |"
                 f" {f(r['ns_step_passive'])} | {f(r['ns_pinocchio_aba'])} |"
-                f" {f(r['ns_pinocchio_minv_nle'])} | {f(ratio, 2)} |"
+                f" {f(r['ns_pinocchio_minv_nle'])} | {cg} | {f(ratio, 2)} |"
+                f" {f(r['forward_dynamics_over_codegen_aba'], 2)} |"
+                f" {f(r['inverse_dynamics_over_codegen_rnea'], 2)} |"
                 f" {f(r['step_passive_over_forward_dynamics'], 2)} |")
+        flags = next(iter(res["robots"].values()))["compile_flags"]
+        lines += ["", "Compile flags: " + "; ".join(f"{k}: {v}" for k, v in flags.items())]
+    if res.get("first_use"):
+        fu = res["first_use"]
+        cold, warm, tg = fu["cold_s"], fu["warm_s"], fu["targets_s"]
+
+        def verdict(key, value):
+            return "—" if value is None else ("met" if value <= tg[key] else "missed")
+
+        lines += ["", f"First use of the {fu['robot']} (7 joints; fresh processes, empty"
+                  " caches, then again):", "",
+                  "| | first s | again s | target s | |", "|---|---|---|---|---|",
+                  f"| codegen build | {f(fu['build_s'], 1)} | | {tg['build']:g} |"
+                  f" {verdict('build', fu['build_s'])} |"]
+        for key, label in (("simulate", "simulate track"),
+                           ("simulate_first_install", "simulate track, first robot of an"
+                                                      " install (closed loop compiled too)"),
+                           ("py_call", "py_call"), ("fmu", "codegen fmu")):
+            target = tg.get(key)
+            lines.append(f"| {label} | {cold[key]:.1f} | {warm[key]:.1f} |"
+                         f" {'—' if target is None else f'{target:g}'} |"
+                         f" {'' if target is None else verdict(key, cold[key])} |")
+        lines.append(f"| load + one Numba step | {cold['load_step']:.1f} |"
+                     f" {warm['load_step']:.1f} | {tg['warm_load_step']:g} (again) |"
+                     f" {verdict('warm_load_step', warm['load_step'])} |")
+        lines.append(f"| load + one C step (py_call), again | | {warm['py_call']:.1f} |"
+                     f" {tg['warm_py_call']:g} (again) |"
+                     f" {verdict('warm_py_call', warm['py_call'])} |")
     if res["closed_loop"]:
         c = res["closed_loop"]
+        rec, unrec = c["ns_per_sample_spread"], c["ns_per_sample_unrecorded_spread"]
         lines += ["", f"Closed loop: {c['duration_s']:g} s of scenario {c['scenario']} at "
                   f"{c['rate_hz'] / 1000:g} kHz in {c['wall_s']:.3f} s "
-                  f"({c['ns_per_sample']:.0f} ns per sample, plant RK4 included, every sample"
+                  f"({c['ns_per_sample']:.0f} ns per sample, {rec['min']:.0f}–{rec['max']:.0f}"
+                  f" over {rec['repeats']} runs, plant RK4 included, every sample"
                   f" recorded; {c['over_c_loop']:.2f}× the C step of the same run);"
-                  f" {c['ns_per_sample_unrecorded']:.0f} ns per sample recording every 100th"
+                  f" {c['ns_per_sample_unrecorded']:.0f} ns per sample"
+                  f" ({unrec['min']:.0f}–{unrec['max']:.0f}) recording every 100th"
                   f" ({c['unrecorded_over_c_loop']:.2f}× the C step)."]
     if res.get("batch"):
         b = res["batch"]
+        sp, cap = b["speedup_all_over_1_spread"], b["machine_parallel_capacity_spread"]
         lines += ["", f"Batch (`ftsm_fast.simulate_batch`, {b['runs']} runs of {b['scenario']},"
                   f" {b['duration_s']:g} s each): {b['runs_per_s_1']:.1f} runs/s on 1 thread,"
                   f" {b['runs_per_s_all']:.1f} runs/s on {b['cores']} threads"
-                  f" ({b['speedup_all_over_1']:.2f}×; a plain compiled loop gets"
-                  f" {b['machine_parallel_capacity']:.2f}× from {b['cores']} threads here)."]
+                  f" ({b['speedup_all_over_1']:.2f}×, {sp['min']:.2f}–{sp['max']:.2f} over"
+                  f" {sp['repeats']} repeats; a plain compiled loop gets"
+                  f" {b['machine_parallel_capacity']:.2f}× ({cap['min']:.2f}–{cap['max']:.2f})"
+                  f" from {b['cores']} threads in the same repeats; ratio of the two"
+                  f" {b['speedup_over_capacity']:.2f})."]
     if res.get("campaign"):
         c = res["campaign"]
         w1, wn = c.get("workers_1"), c[f"workers_{c['cores']}"]

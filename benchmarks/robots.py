@@ -1,10 +1,14 @@
-"""Real robots (the built-in UR5 and Panda): build time and peak memory of a fresh build, op counts,
-and compiled ns per call of our forward dynamics, B⁻¹ and step (all joints active, and with one
-passive braked wrist joint), beside Pinocchio's C++ ``aba`` and ``computeMinverse`` +
-``nonLinearEffects`` on the same URDF, parsed by Pinocchio itself."""
+"""Real robots (the built-in UR5 and Panda, and the iiwa of rbd-benchmarks): build time and
+peak memory of a fresh build, op counts, and compiled ns per call of our forward and inverse
+dynamics, B⁻¹ and step (all joints active, and with one passive braked wrist joint), beside
+Pinocchio's C++ ``aba`` and ``computeMinverse`` + ``nonLinearEffects`` and Pinocchio's code
+generation (CppADCodeGen) of ``aba``, ``rnea`` and ``computeMinverse`` on the same URDF, parsed
+by Pinocchio itself."""
 
 from __future__ import annotations
 
+import hashlib
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -18,8 +22,14 @@ from benchmarks.scaling import step_args, time_kernel, time_step
 from ftsm_fast import load_model
 from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
 
-#: Robot → the joint made passive (braked) for the underactuated step.
-ROBOTS = {"ur5": "wrist_2_joint", "panda": "panda_joint6"}
+#: The iiwa of rbd-benchmarks (the model Neuman et al. and GRiD time), benchmarks only.
+IIWA = Path(__file__).resolve().parent / "robot_files" / "iiwa.urdf"
+#: Robot → (its description: a built-in robot or a URDF, the joint made passive and braked for
+#: the underactuated step).
+ROBOTS = {"ur5": ("ur5", "wrist_2_joint"), "panda": ("panda", "panda_joint6"),
+          "iiwa": (str(IIWA), "lbr_iiwa_joint_6")}
+#: The robots ``--quick`` times: the built-in ones, as built (the iiwa needs a build).
+BUILT_IN = ("ur5", "panda")
 
 
 #: Runs ``python -m codegen build`` and reports the process's own peak memory (VmHWM belongs to
@@ -29,7 +39,7 @@ _BUILD = ("import sys; from codegen.__main__ import main; code = main(sys.argv[1
           "print(hwm[0].split()[1] if hwm else 'nan', file=sys.stderr); sys.exit(code)")
 
 
-def _build(source: str | Path, out: Path) -> tuple[float, float]:
+def build_model(source: str | Path, out: Path) -> tuple[float, float]:
     """(wall s, peak resident MiB) of ``python -m codegen build`` in a child process."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-c", _BUILD, "build", "--model", str(source),
@@ -42,12 +52,18 @@ def _build(source: str | Path, out: Path) -> tuple[float, float]:
 
 
 def _passive_variant(robot: str, joint: str, folder: Path) -> Path:
-    """A robot TOML around the embedded URDF with ``joint`` passive and braked."""
-    with open(ROBOTS_DIR / f"{robot}.toml", "rb") as fh:
-        embedded = tomllib.load(fh)
-    tip = f'tip = "{embedded["tip"]}"\n' if "tip" in embedded else ""
+    """A robot TOML around the robot's URDF (the embedded one of a built-in robot) with
+    ``joint`` passive and braked."""
+    source = ROBOTS[robot][0]
+    if source.endswith(".urdf"):
+        urdf, tip = source, ""
+    else:
+        with open(ROBOTS_DIR / f"{source}.toml", "rb") as fh:
+            embedded = tomllib.load(fh)
+        urdf = ROBOTS_DIR / embedded["urdf"]
+        tip = f'tip = "{embedded["tip"]}"\n' if "tip" in embedded else ""
     path = folder / f"{robot}_passive.toml"
-    path.write_text(f'name = "{robot}_passive"\nurdf = "{ROBOTS_DIR / embedded["urdf"]}"\n{tip}'
+    path.write_text(f'name = "{robot}_passive"\nurdf = "{urdf}"\n{tip}'
                     f'passive = ["{joint}"]\nbrake = ["{joint}"]\n')
     return path
 
@@ -59,6 +75,8 @@ def _ours(model, reps: int) -> dict:
     args = [(a["name"], a["size"], a["kind"]) for a in model.arguments("step")]
     return {
         "forward_dynamics": time_kernel(k.forward_dynamics, (q, qd, np.ones(m), p, np.zeros(m)),
+                                        reps),
+        "inverse_dynamics": time_kernel(k.inverse_dynamics, (q, qd, np.ones(m), p, np.zeros(m)),
                                         reps),
         "mass_matrix_inv": time_kernel(k.mass_matrix_inv, (q, p, np.zeros(m * m)), reps),
         "step": time_step(k.step, step_args(args, p), reps, model.name),
@@ -76,8 +94,9 @@ def pinocchio_text(robot: str) -> str:
     locked at 0) as the peer's text: joint types, placements, inertias, armature, gravity."""
     import pinocchio as pin
 
-    spec = load_spec(robot)
-    model = pin.buildModelFromUrdf(spec.files[0])
+    source = ROBOTS[robot][0]
+    spec = load_spec(source)
+    model = pin.buildModelFromUrdf(source if source.endswith(".urdf") else spec.files[0])
     chain = {j.name for j in spec.joints}
     locked = [model.getJointId(n) for n in list(model.names)[1:] if n not in chain]
     if locked:
@@ -96,7 +115,7 @@ def pinocchio_text(robot: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _pinocchio(peer: Path | None, robot: str, reps: int, folder: Path) -> dict:
+def _pinocchio(peer: Path | None, robot: str, reps: int, folder: Path, m: int) -> dict:
     if peer is None:
         return {"aba": None, "minv_nle": None}
     path = folder / f"{robot}_pinocchio.txt"
@@ -104,34 +123,82 @@ def _pinocchio(peer: Path | None, robot: str, reps: int, folder: Path) -> dict:
     out = subprocess.run([str(peer), str(reps), str(path)], capture_output=True, text=True,
                          check=True).stdout
     vals = dict(line.split() for line in out.splitlines())
-    if int(vals["nv"]) != load_model(robot).m:
+    if int(vals["nv"]) != m:
         raise RuntimeError(f"{robot}: Pinocchio's reduced model has {vals['nv']} joints")
     return {"aba": float(vals["aba_ns"]), "minv_nle": float(vals["minv_nle_ns"])}
 
 
+#: Where Pinocchio's code generation keeps the libraries it compiled, per robot and flags.
+CODEGEN_CACHE = Path(__file__).resolve().parent / ".build" / "pin_codegen"
+#: Agreement of the codegen peer's aba and rnea with our kernels at its check point.
+CODEGEN_TOLERANCE = 1e-8
+
+
+def _pinocchio_codegen(peer: Path | None, robot: str, reps: int, folder: Path,
+                       model) -> dict | None:
+    """Per-call ns of Pinocchio's generated aba, rnea and computeMinverse (the generated
+    libraries compiled once per robot and flags, then reused), checked against our kernels."""
+    if peer is None:
+        return None
+    from benchmarks.cbuild import OPT_FLAGS
+
+    text = pinocchio_text(robot)
+    flags = " ".join(OPT_FLAGS)
+    work = CODEGEN_CACHE / f"{robot}-{hashlib.sha256((text + flags).encode()).hexdigest()[:12]}"
+    work.mkdir(parents=True, exist_ok=True)
+    path = work / "model.txt"
+    path.write_text(text)
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        return None
+    proc = subprocess.run([str(peer), str(reps), str(path), gcc, flags], capture_output=True,
+                          text=True, cwd=work)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{robot}: Pinocchio's code generation failed: {proc.stderr[-2000:]}")
+    out = proc.stdout
+    vals = dict(line.split() for line in out.splitlines())
+    m = model.m
+    q, qd, u = 0.1 + 0.05 * np.arange(m), 0.2 - 0.1 * np.arange(m), np.ones(m)
+    acc, tau = np.empty(m), np.empty(m)
+    model.kernels.forward_dynamics(q, qd, u, model.params, acc)
+    model.kernels.inverse_dynamics(q, qd, u, model.params, tau)
+    errors = {name: float(np.max(np.abs(np.array([float(vals[f"{name}_{i}"]) for i in range(m)])
+                                         - ours)) / max(float(np.max(np.abs(ours))), 1.0))
+              for name, ours in (("aba", acc), ("rnea", tau))}
+    if max(errors.values()) > CODEGEN_TOLERANCE:
+        raise RuntimeError(f"{robot}: Pinocchio's generated code and our kernels differ by"
+                           f" {errors} (relative)")
+    return {"aba": float(vals["cg_aba_ns"]), "rnea": float(vals["cg_rnea_ns"]),
+            "minv": float(vals["cg_minv_ns"]), "check_rel_error": errors}
+
+
 def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS),
-           builds: bool = True) -> dict:
+           builds: bool = True, codegen_peer: Path | None = None) -> dict:
     """The ``robots`` section of the benchmark JSON, one entry per robot of ``names``; without
-    ``builds`` (``--quick``) the built-in models are timed as built, and neither their fresh
-    build nor the variant with a passive joint (another build) is measured (None)."""
+    ``builds`` (``--quick``) only the built-in models are timed, as built, and neither their
+    fresh build nor the variant with a passive joint (another build) is measured (None)."""
     out = {}
+    names = names if builds else tuple(n for n in names if n in BUILT_IN)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for robot in names:
-            joint = ROBOTS[robot]
+            source, joint = ROBOTS[robot]
             progress(f"  robots: {robot} ({'fresh build, then ' if builds else ''}timings)")
-            build_s, build_mib = _build(robot, tmp) if builds else (None, None)
-            model = load_model(robot)
+            build_s, build_mib = build_model(source, tmp) if builds else (None, None)
+            model = load_model(tmp / robot if builds else robot)
             ns = _ours(model, reps)
             passive_build_s = ns_passive = passive = None
             if builds:
                 passive_src = _passive_variant(robot, joint, tmp)
-                passive_build_s, _ = _build(passive_src, tmp)
+                passive_build_s, _ = build_model(passive_src, tmp)
                 passive = load_model(tmp / f"{robot}_passive")
                 ns_passive = _ours(passive, reps)["step"]
-            pin = _pinocchio(peer, robot, reps, tmp)
+            pin = _pinocchio(peer, robot, reps, tmp, model.m)
+            progress(f"  robots: {robot}, Pinocchio's code generation"
+                     f" ({'compiled once, minutes' if codegen_peer else 'not built'})")
+            cg = _pinocchio_codegen(codegen_peer, robot, reps, tmp, model)
             ops = {k: sum(model.manifest["kernels"][k]["ops"].values())
-                   for k in ("forward_dynamics", "mass_matrix_inv", "step")}
+                   for k in ("forward_dynamics", "inverse_dynamics", "mass_matrix_inv", "step")}
             ops["step_passive"] = None if passive is None else \
                 sum(passive.manifest["kernels"]["step"]["ops"].values())
             out[robot] = {
@@ -140,9 +207,18 @@ def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS),
                 "ns_forward_dynamics": ns["forward_dynamics"],
                 "ns_mass_matrix_inv": ns["mass_matrix_inv"], "ns_step": ns["step"],
                 "ns_step_passive": ns_passive,
+                "ns_inverse_dynamics": ns["inverse_dynamics"],
                 "ns_pinocchio_aba": pin["aba"], "ns_pinocchio_minv_nle": pin["minv_nle"],
+                "ns_pinocchio_codegen_aba": None if cg is None else cg["aba"],
+                "ns_pinocchio_codegen_rnea": None if cg is None else cg["rnea"],
+                "ns_pinocchio_codegen_minv": None if cg is None else cg["minv"],
+                "pinocchio_codegen_check_rel_error": None if cg is None else cg["check_rel_error"],
                 "forward_dynamics_over_aba": None if pin["aba"] is None
                 else ns["forward_dynamics"] / pin["aba"],
+                "forward_dynamics_over_codegen_aba": None if cg is None
+                else ns["forward_dynamics"] / cg["aba"],
+                "inverse_dynamics_over_codegen_rnea": None if cg is None
+                else ns["inverse_dynamics"] / cg["rnea"],
                 "step_passive_over_forward_dynamics": None if ns_passive is None
                 else ns_passive / ns["forward_dynamics"],
             }

@@ -26,7 +26,8 @@ KERNELS = ("mass_matrix_inv", "f", "step")
 
 
 def time_kernel(fn, args, reps: int) -> float:
-    """ns per call of a kernel in a compiled loop (batch time: no per-call clock)."""
+    """ns per call of a kernel in a compiled loop (batch time: no per-call clock), the median
+    of :data:`REPEATS` batches."""
 
     @njit
     def loop(reps, q, *rest):
@@ -35,12 +36,17 @@ def time_kernel(fn, args, reps: int) -> float:
             fn(q, *rest)
 
     loop(2, *args)
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        loop(reps, *args)
-        best = min(best, (time.perf_counter() - t0) / reps * 1e9)
-    return best
+    return float(np.median([_timed(loop, reps, args) for _ in range(REPEATS)]))
+
+
+#: Batches timed per kernel; their median is the figure (a preemption moves one batch only).
+REPEATS = 5
+
+
+def _timed(loop, reps: int, args) -> float:
+    t0 = time.perf_counter()
+    loop(reps, *args)
+    return (time.perf_counter() - t0) / reps * 1e9
 
 
 def step_args(arguments, params: np.ndarray):
@@ -63,7 +69,8 @@ def step_args(arguments, params: np.ndarray):
 
 
 def time_step(step, args, reps: int, what: str) -> float:
-    """ns per call of a step kernel in a compiled loop; refuses a step that faults."""
+    """ns per call of a step kernel in a compiled loop (the median of :data:`REPEATS`
+    batches); refuses a step that faults."""
 
     @njit
     def step_loop(reps, t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
@@ -75,9 +82,7 @@ def time_step(step, args, reps: int, what: str) -> float:
     if args[-1][0] != 0:
         raise RuntimeError(f"{what}: the step reports fault {args[-1][0]}; timing a faulting"
                            " step would be worthless")
-    t0 = time.perf_counter()
-    step_loop(reps, *args)
-    return (time.perf_counter() - t0) / reps * 1e9
+    return float(np.median([_timed(step_loop, reps, args) for _ in range(REPEATS)]))
 
 
 def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:

@@ -20,6 +20,7 @@ import multiprocessing
 import os
 import shutil
 import tempfile
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from importlib import metadata
@@ -247,15 +248,45 @@ def _init_text(root: Path) -> str:
     return PACKAGE_INIT if root.resolve() == GENERATED.resolve() else USER_INIT
 
 
+def optimize_all(kernels: list, workers: int = 1) -> list:
+    """:func:`~codegen.emit.cse.optimize` of every kernel, in order; on ``workers`` processes
+    when more than one (CSE is most of a build: 60 % of a 7-joint arm's)."""
+    if workers <= 1 or threading.active_count() > 1:
+        return [optimize(k) for k in kernels]
+    # fork, so the kernels reach the workers without pickling (their SymPy trees cost as much
+    # to send as to optimise); only from a process that runs no other thread, which a fork
+    # would copy in whatever state it is in
+    _FORKED[:] = kernels
+    # the largest first (by their definitions and outputs), so no worker is left with a big one
+    # at the end; the results go back in the kernels' order
+    size = [len(k.defs) + sum(len(es) for _, es in k.outputs) for k in kernels]
+    order = sorted(range(len(kernels)), key=lambda i: -size[i])
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+            done = dict(zip(order, pool.map(_optimize_forked, order), strict=True))
+    finally:
+        _FORKED.clear()
+    return [done[i] for i in range(len(kernels))]
+
+
+#: The kernels :func:`optimize_all` hands to its forked workers.
+_FORKED: list = []
+
+
+def _optimize_forked(i: int):
+    return optimize(_FORKED[i])
+
+
 def build(model: str | Path = "arm3", out: str | Path | None = None, *,
           replace: bool = False, name: str | None = None, tip: str | None = None,
-          init_text: str | None = None) -> str:
+          init_text: str | None = None, workers: int = 1) -> str:
     """Build one model into ``<out>/<name>/`` (default :func:`default_root`); return a summary.
 
     ``model`` is an embedded name, a planar or robot TOML, or a URDF (``name`` and ``tip`` apply
     to a URDF). ``replace`` allows overwriting a model of the same name built from another
     description, or taking a built-in model's name. ``init_text`` is the root's __init__.py
     (default: by the root, see :func:`_init_text`; ``check`` passes the checked root's).
+    ``workers``: processes for the kernels' CSE (:func:`optimize_all`); the output is the same.
     """
     start = time.perf_counter()
     spec = load_spec(model, name=name, tip=tip)  # paths are relative to the working folder
@@ -282,11 +313,13 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             reg = derive_regressor(spec)
             regressor = optimize(regressor_kernel(reg))
             base = base_parameters(reg, spec.param_values, program=regressor)
-            programs = [optimize(k) for k in KernelBuilder(sym).all_kernels()] + [
-                regressor, optimize(regressor_kernel(
+            *programs, base_program = optimize_all(KernelBuilder(sym).all_kernels() + [
+                regressor_kernel(
                     reg, base.kept, name="base_regressor",
                     doc="Y_b(q, q̇, q̈): τ = Y_b β for the base parameters β (row-major m × B;"
-                        " manifest \"regressor\" gives each as an expression of π_std)."))]
+                        " manifest \"regressor\" gives each as an expression of π_std).")],
+                workers)
+            programs += [regressor, base_program]
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
             _refuse_singular_mass_matrix(spec, staging)
@@ -337,10 +370,11 @@ def build_many(jobs: list[tuple[str | Path, dict]], out: str | Path | None = Non
     """:func:`build` each ``(model, options)`` of ``jobs`` into ``out``, in parallel processes
     (``workers``, default one per CPU core up to the number of jobs; SymPy builds one model on
     one core), yielding each build's summary in job order. A failed build raises its error."""
-    workers = min(len(jobs), workers or os.cpu_count() or 1)
-    if workers <= 1:
+    cores = workers or os.cpu_count() or 1
+    workers = min(len(jobs), cores)
+    if workers <= 1:  # one model: its kernels' CSE on every core instead
         for model, options in jobs:
-            yield build(model, out, **options)
+            yield build(model, out, workers=cores, **options)
         return
     # spawn, not fork: the parent may hold threads (Numba's, a test runner's) a fork would copy
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:

@@ -24,6 +24,19 @@ from ftsm_fast.progress import announced
 from ftsm_fast.validation import SpecError
 
 SOURCE = Path(__file__).resolve().parent / "emit" / "c" / "fmu_controller.c"
+#: The FMU binary's one translation unit: the model's C (CasADi's file: unused kernels and
+#: parameters are not ours to warn about), then our wrapper, which includes the header (a
+#: declaration after a static definition keeps internal linkage, C11 6.2.2).
+UNIT = """\
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-function"
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#pragma GCC diagnostic ignored "-Wunused-const-variable"
+#define CASADI_SYMBOL_EXPORT static
+#include "{model}"
+#pragma GCC diagnostic pop
+#include "{wrapper}"
+"""
 
 
 def fmi_headers() -> Path:
@@ -212,11 +225,12 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
         # our wrapper with -Wextra too; CasADi's generated file has unused parameters
         flags = ["-std=c99", "-O2", "-Wall", "-Werror", "-fPIC", f"-I{fmi_headers()}",
                  f"-I{tmp}", f"-I{folder / 'c'}"]
-        commands = (["gcc", *flags, "-Wextra", "-c", str(SOURCE), "-o", str(tmp / "fmu.o")],
-                    ["gcc", *flags, "-c", str(folder / "c" / f"{name}.c"), "-o",
-                     str(tmp / "model.o")],
-                    ["gcc", "-shared", str(tmp / "fmu.o"), str(tmp / "model.o"), "-lm", "-o",
-                     str(lib)])
+        # one translation unit, the model's entry points static: the compiler drops every
+        # kernel but the step before it optimises (all of a 7-joint arm's took 25 s at -O2)
+        unit = tmp / "fmu_unit.c"
+        unit.write_text(UNIT.format(model=f"{name}.c", wrapper=SOURCE))
+        commands = (["gcc", *flags, "-Wextra", "-c", str(unit), "-o", str(tmp / "fmu.o")],
+                    ["gcc", "-shared", str(tmp / "fmu.o"), "-lm", "-o", str(lib)])
         with announced(f"the FMU of {name} with gcc", cached=False):
             for cmd in commands:
                 cc = subprocess.run(cmd, capture_output=True, text=True)

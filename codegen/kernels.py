@@ -64,14 +64,15 @@ class KernelBuilder:
                                 self.q + self.qd + self.params, strict=True))
 
     # -- shared pieces --------------------------------------------------------------------------
-    def _in_args(self, chain: Intermediates, *matrices: sp.Matrix, sub: dict | None = None):
+    def _in_args(self, chain: Intermediates, *matrices: sp.Matrix, sub: dict | None = None,
+                 defs: list | None = None):
         """``matrices`` of the model in kernel arguments: the model's own intermediates they
-        need (:attr:`Dynamics.defs`) go into ``chain`` first, under ``sub`` (default: the model's
-        symbols → the kernel's argument entries)."""
+        need (:attr:`Dynamics.defs`, then ``defs``) go into ``chain`` first, under ``sub``
+        (default: the model's symbols → the kernel's argument entries)."""
         sub = dict(self.to_args if sub is None else sub)
         needed = {s for M in matrices for e in M for s in e.free_symbols}
         used = []
-        for sym, expr in reversed(self.model.defs):
+        for sym, expr in reversed(self.model.defs + (defs or [])):
             if sym in needed:
                 used.append((sym, expr))
                 needed |= expr.free_symbols
@@ -141,6 +142,7 @@ class KernelBuilder:
         out.append(Kernel("forward_dynamics", "q̈ = B⁻¹ (u − n) for joint torques u (m).",
                           [("q", self.q), ("qd", self.qd), ("u", u), ("params", self.params)],
                           [("out", list(acc))], c.defs))
+        out.append(self._inverse_dynamics())
         c = Intermediates("_")
         B, _, L, D = self._dynamics(c)
         c.defs = [d for d in c.defs if not str(d[0]).startswith("_n")]
@@ -151,6 +153,21 @@ class KernelBuilder:
         out.append(Kernel("Mprime", "M′ = B⁻¹[:, active] (eq. 51; row-major m×n).", qp,
                           [("out", flat(blocks["Mprime"]))], list(c.defs)))
         return out
+
+    def _inverse_dynamics(self) -> Kernel:
+        """τ = B q̈ + n: the derivation's Newton–Euler where it has one, else the product."""
+        qdd = vec("qdd", self.m)
+        c = Intermediates("_")
+        if self.model.inverse_dynamics is None:
+            tau = self._in_args(c, self.model.B * sp.Matrix(qdd) + self.model.bias)[0]
+        else:
+            own, expr, defs = self.model.inverse_dynamics
+            sub = dict(self.to_args) | dict(zip(own, qdd, strict=True))
+            (tau,) = self._in_args(c, expr, sub=sub, defs=defs)
+        return Kernel("inverse_dynamics", "τ = B(q) q̈ + n(q, q̇): the joint torques of an"
+                      " acceleration qdd (m), friction not included.",
+                      [("q", self.q), ("qd", self.qd), ("qdd", qdd), ("params", self.params)],
+                      [("out", list(tau))], c.defs)
 
     # -- braked case: observer + laws 31/44 and baselines, one control sample each -------------
     def _braked_inputs(self, ctrl: Controller):

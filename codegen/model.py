@@ -40,6 +40,10 @@ class Dynamics:
     g: sp.Matrix
     bias: sp.Matrix
     defs: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
+    #: (q̈ symbols, τ(q, q̇, q̈) = B q̈ + n, the intermediates τ needs beyond ``defs``) where the
+    #: derivation has a cheaper route to τ than the product (a chain's Newton–Euler); None: the
+    #: product is formed
+    inverse_dynamics: tuple[sp.Matrix, sp.Matrix, list] | None = None
 
     @property
     def m(self) -> int:

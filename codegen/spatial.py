@@ -67,9 +67,15 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
     g0 = par["g0"]
     bias = _rnea(ch, "n", R, p, z, rev, mass, h, Io, qd, g0)
     g = _rnea(ch, "g", R, p, z, rev, mass, h, Io, sp.zeros(m, 1), g0)
+    # τ = B q̈ + n by Newton–Euler with q̈ (O(m) operations, not B's O(m²)), the armature
+    # as B's diagonal has it; its intermediates (which read q̈) kept apart from ``defs``
+    qdd = sp.Matrix(sp.symbols(f"qdd1:{m + 1}", real=True))
+    cht = Intermediates(ch.prefix)
+    tau = _rnea(cht, "t", R, p, z, rev, mass, h, Io, qd, g0, qdd) + sp.Matrix(
+        [par[f"ia{i + 1}"] * qdd[i] for i in range(m)])
     C = _christoffel(ch, B, q, qd)
     return Dynamics(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias,
-                    defs=ch.defs)
+                    defs=ch.defs, inverse_dynamics=(qdd, tau, cht.defs))
 
 
 def geometry(ch: Intermediates, spec: ChainSpec, q: sp.Matrix):
@@ -170,12 +176,13 @@ def to_parent(R_k: sp.Matrix, p_k: sp.Matrix, f: sp.Matrix, n: sp.Matrix):
     return f_parent, R_k * n + p_k.cross(f_parent)
 
 
-def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0) -> sp.Matrix:
-    """Recursive Newton–Euler with q̈ = 0: the joint forces for velocities ``qd`` under gravity
-    (see :func:`kinematics`)."""
+def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0, qdd=None) -> sp.Matrix:
+    """Recursive Newton–Euler: the joint forces for velocities ``qd`` and accelerations ``qdd``
+    (None: q̈ = 0) under gravity (see :func:`kinematics`); the rotors' armature is the
+    caller's (it is not a body's)."""
     m = len(R)
     forces = [body_wrench(w, wd, a, mass[i], h[i], Io[i])
-              for i, (w, wd, a) in enumerate(kinematics(ch, tag, R, p, z, rev, qd, None, g0))]
+              for i, (w, wd, a) in enumerate(kinematics(ch, tag, R, p, z, rev, qd, qdd, g0))]
     out = [sp.Integer(0)] * m
     F, N = sp.zeros(3, 1), sp.zeros(3, 1)
     for i in reversed(range(m)):

@@ -48,6 +48,8 @@ def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
             ref["f"] = -Binv @ ref["bias"].ravel()
             u = rng.uniform(-50, 50, 3)
             ref["forward_dynamics"] = Binv @ (u - ref["bias"].ravel())
+            qdd = rng.uniform(-20, 20, 3)
+            ref["inverse_dynamics"] = ref["mass_matrix"] @ qdd + ref["bias"].ravel()
             ref["M0"] = Binv[:2, :2]
             ref["Mprime"] = Binv[:, :2]
             for model in (nb, ca):
@@ -55,7 +57,9 @@ def test_dynamics_kernels_agree_with_sympy(arm3_symbolic, rng):
                        "gravity": model.gravity(q), "bias": model.bias(q, qd),
                        "mass_matrix_inv": model.mass_matrix_inv(q), "f": model.f(q, qd),
                        "forward_dynamics": model.forward_dynamics(q, qd, u),
-                       "M0": model.M0(q), "Mprime": model.Mprime(q)}
+                       "M0": model.M0(q), "Mprime": model.Mprime(q),
+                       # the arm has no friction in its description: τ = B q̈ + n
+                       "inverse_dynamics": model.inverse_dynamics(q, qd, qdd)}
                 for k, v in got.items():
                     # inverses lose a few digits to conditioning; 1e-12 relative on the rest
                     tol = RTOL * max(np.linalg.cond(ref["mass_matrix"]), 1) if k in (

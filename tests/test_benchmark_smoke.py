@@ -48,8 +48,24 @@ def test_the_robots_section_builds_times_and_reports_every_documented_key():
     row = res["ur5"]
     assert row["dof"] == 6 and row["passive_joint"] == "wrist_2_joint"
     assert {"build_s", "build_peak_mib", "ops", "ns_forward_dynamics", "ns_mass_matrix_inv",
-            "ns_step", "ns_step_passive", "ns_pinocchio_aba", "ns_pinocchio_minv_nle"} <= set(row)
+            "ns_step", "ns_step_passive", "ns_pinocchio_aba", "ns_pinocchio_minv_nle",
+            "ns_inverse_dynamics", "ns_pinocchio_codegen_aba", "ns_pinocchio_codegen_rnea",
+            "inverse_dynamics_over_codegen_rnea"} <= set(row)
     assert row["ops"]["step_passive"] > 0 and row["ns_pinocchio_aba"] is None  # no peer given
+    assert row["ops"]["inverse_dynamics"] > 0 and row["ns_inverse_dynamics"] > 0
+    assert row["ns_pinocchio_codegen_aba"] is None
+
+
+@pytest.mark.slow
+def test_the_first_use_section_times_every_command_cold_then_warm():
+    from benchmarks.first_use import TARGETS_S, first_use
+
+    res = first_use(quick=True, progress=lambda _: None)
+    assert res["build_s"] is None and res["met"]["build"] is None
+    commands = {"simulate", "simulate_first_install", "py_call", "fmu", "load_step"}
+    assert set(res["cold_s"]) == set(res["warm_s"]) == commands
+    assert all(v > 0 for v in [*res["cold_s"].values(), *res["warm_s"].values()])
+    assert set(res["met"]) == set(TARGETS_S)
 
 
 def test_the_pinocchio_peer_gets_pinocchios_own_model_of_the_urdf():
@@ -109,7 +125,7 @@ def test_the_quick_robots_section_times_the_built_model_and_builds_nothing(monke
     def no_build(*_):
         raise AssertionError("--quick must not build")
 
-    monkeypatch.setattr(robots_module, "_build", no_build)
+    monkeypatch.setattr(robots_module, "build_model", no_build)
     row = robots_module.robots(10, None, progress=lambda _: None, names=("ur5",),
                                builds=False)["ur5"]
     assert row["build_s"] is None and row["ns_step_passive"] is None

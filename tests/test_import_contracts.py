@@ -59,7 +59,7 @@ VIOLATIONS = [
     ("src/ftsm_fast/chain.py", "import ftsm_fast.campaign",
      "The describe wing reads robot files only"),
     ("generated/arm3/kernels.py", "import numpy",
-     "Generated code imports only math and numba"),
+     "Generated code imports only the standard library, Numba and its llvmlite"),
     ("src/ftsm_fast/spec.py", "import ftsm_fast.urdf",
      "No import cycles within the generator or the runtime"),
     ("codegen/ir.py", "import codegen.kernels",

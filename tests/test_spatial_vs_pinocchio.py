@@ -63,6 +63,10 @@ def test_built_kernels_agree_with_pinocchio_at_random_states_and_parameters(robo
         assert rel(model.bias(q, qd), pin.nonLinearEffects(pm, data, qp, qd)) < TOL
         assert rel(model.gravity(q), pin.computeGeneralizedGravity(pm, data, qp)) < TOL
         assert rel(model.forward_dynamics(q, qd, tau), pin.aba(pm, data, qp, qd, tau)) < 1e-9
+        # Newton–Euler with q̈ (our kernel: friction not included) against Pinocchio's rnea
+        qdd, ours = np.sin(3 * q + 1.0), np.empty(spec.m)
+        model.kernels.inverse_dynamics(q, qd, qdd, model.params, ours)
+        assert rel(ours, pin.rnea(pm, data, qp, qd, qdd)) < TOL
 
 
 def test_lumped_bodies_equal_pinocchios_joint_inertias():

@@ -11,6 +11,7 @@ report a fault: a real-time step never raises.
 
 from __future__ import annotations
 
+import ast
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,6 +96,9 @@ Kernels take their inputs, then the output arrays they write into, and return no
 array is a C-contiguous float64 vector (the fault output an int64 vector of length 1) of the
 length given in manifest.json["kernels"]; t and dt are floats. Parameter vector order:
 {params}.
+
+Each kernel's arithmetic is the text of its ``_body_<kernel>``, compiled to LLVM IR by the
+straight-line compiler below (``straight_line``) when Numba first compiles the kernel.
 """
 
 import math
@@ -118,7 +122,29 @@ def _sign(x):
     if x < 0.0:
         return -1.0
     return x
+
+
+{deco_fill}
+def _fill(out, value):
+    """Every entry of ``out`` := value (a fault's safe output)."""
+    for i in range(out.shape[0]):
+        out[i] = value
+
+
+{deco_hold}
+def _hold(out, src):
+    """out[i] := src[i] where finite, else 0 (a fault's safe state: the input held)."""
+    for i in range(min(out.shape[0], src.shape[0])):
+        out[i] = src[i] if math.isfinite(src[i]) else 0.0
 '''
+
+
+def _straight_line_source() -> str:
+    """:mod:`codegen.emit.straight_line` below its docstring: the compiler every kernels.py
+    carries (so generated code imports only the standard library, Numba and llvmlite)."""
+    text = (Path(__file__).parent / "straight_line.py").read_text()
+    start = ast.parse(text).body[1].lineno  # the first statement after the docstring
+    return "\n".join(text.splitlines()[start - 1:]) + "\n"
 
 
 def _decorator(signature: str, config: NumbaConfig) -> str:
@@ -201,25 +227,16 @@ def _arg_symbols(program: Program) -> list[str]:
     return lines
 
 
-def _safe_lines(program: Program, code: int) -> list[str]:
-    """Safe outputs on a fault, unrolled per element (no slicing, no helper calls)."""
+def _safe_lines(program: Program, code: str) -> list[str]:
+    """Safe outputs on a fault: one helper call per output. Unrolled per element they made
+    every fault branch (four per step) hundreds of statements and blocks, which Numba's typing,
+    SSA and lowering passes paid for at compile time, never at run time."""
     guard = program.kernel.guard
-    sizes = {name: len(exprs) for name, exprs in program.kernel.outputs}
-    sizes.update({name: len(syms) for name, syms in program.kernel.inputs})
     lines = [f"    {guard.fault_output}[0] = {code}"]
     for out, rule in guard.safe.items():
-        for i in range(sizes[out]):
-            if isinstance(rule, tuple):
-                src = f"{rule[0]}[{i}]"
-                lines.append(f"    {out}[{i}] = {src} if math.isfinite({src}) else 0.0")
-            else:
-                lines.append(f"    {out}[{i}] = {float(rule)!r}")
+        lines.append(f"    _hold({out}, {rule[0]})" if isinstance(rule, tuple)
+                     else f"    _fill({out}, {float(rule)!r})")
     return lines
-
-
-def _fault_return(program: Program, code: int) -> list[str]:
-    """The body of an ``if <fault>:`` branch: safe outputs, then return."""
-    return ["    " + ln for ln in _safe_lines(program, code)] + ["        return"]
 
 
 _COMPARE = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
@@ -237,23 +254,24 @@ def _check_code(check, memo: dict) -> str:
 
 def _value_check(program: Program, memo: dict) -> list[str]:
     """``_ok`` is True when every gain, parameter and dt lies in its admissible range; combined
-    with ``&`` (no short-circuit branches), eight conditions a line."""
+    with ``&`` (no short-circuit branches), eight conditions a line (body lines)."""
     codes = [_check_code(c, memo) for c in _checks(program)]
     names = []
     lines = []
     for i in range(0, len(codes), 8):
         names.append(f"_ok{i // 8}")
-        lines.append(f"    {names[-1]} = {' & '.join(codes[i:i + 8])}")
-    lines.append(f"    if not ({' & '.join(names)}):")
-    return lines + _fault_return(program, FAULT_BAD_VALUE)
+        lines.append(f"{names[-1]} = {' & '.join(codes[i:i + 8])}")
+    return lines + [f"_fault_unless({' & '.join(names)}, {FAULT_BAD_VALUE})"]
 
 
-def _finite_check(terms: list[str]) -> list[str]:
-    """``_chk`` is 0.0 when every term is finite and NaN otherwise (x·0 is NaN for inf and NaN).
+def _finite_check(terms: list[str], prefix: str) -> list[str]:
+    """``<prefix>chk`` is 0.0 when every term is finite, NaN otherwise (x·0 is NaN for inf, NaN).
 
     Unrolled over scalars, no calls and no array passing on the hot path; products, not a sum of
     the values, so large finite values cannot overflow into a false fault; summed as a balanced
-    tree, so the check adds a dependency chain of log2(n) additions, not n.
+    tree, so the check adds a dependency chain of log2(n) additions, not n. Its names start
+    with ``prefix``: one per check, since a name assigned twice costs Numba an SSA rewrite
+    over the whole function.
     """
     level = [f"{t}*0.0" for t in terms]
     lines = []
@@ -262,57 +280,71 @@ def _finite_check(terms: list[str]) -> list[str]:
         nxt = []
         for i in range(0, len(level), 2):
             pair = level[i:i + 2]
-            name = f"_c{depth}_{i // 2}"
-            lines.append(f"    {name} = {' + '.join(pair)}")
+            name = f"{prefix}{depth}_{i // 2}"
+            lines.append(f"{name} = {' + '.join(pair)}")
             nxt.append(name)
         level, depth = nxt, depth + 1
-    lines.append(f"    _chk = {level[0]}")
+    lines.append(f"{prefix}chk = {level[0]}")
     return lines
 
 
-def print_kernel(program: Program, config: NumbaConfig) -> str:
-    """Source of one kernel."""
+def _body(program: Program, config: NumbaConfig, rcond_min: float) -> list[str]:
+    """The kernel's arithmetic and checks in the straight-line language of
+    :mod:`codegen.emit.straight_line` (one statement a line): the input finiteness check, the
+    value checks, every assignment, the conditioning check, the outputs into locals, their
+    finiteness check, then the stores (nothing is written unless every check holds)."""
     k = program.kernel
-    args = arguments(program.kernel)
-    lines = [f"def {k.name}({', '.join(name for name, _, _ in args)}):", f'    """{k.doc}"""']
-    if config.entry_checks:
-        lines += _size_check(program, args)
+    lines = []
     if k.guard:
         terms = [n if n in k.scalar_inputs else f"{n}[{i}]"
                  for n, syms in k.inputs if n in k.guard.finite_inputs
                  for i in range(len(syms))]
-        lines += _finite_check(terms)
-        lines.append("    if not math.isfinite(_chk):")
-        lines += _fault_return(program, FAULT_NONFINITE_INPUT)
-    lines += _arg_symbols(program)
+        lines += _finite_check(terms, "_ci")
+        lines.append(f"_fault_unless(math.isfinite(_cichk), {FAULT_NONFINITE_INPUT})")
+    lines += [ln.strip() for ln in _arg_symbols(program)]
     memo: dict = {}
     if config.entry_checks and _checks(program):
         lines += _value_check(program, memo)
     for sym, expr in program.assignments:
-        lines.append(f"    {sym} = {expression(expr, memo)}")
+        lines.append(f"{sym} = {expression(expr, memo)}")
     outs = [(name, exprs) for name, exprs in program.outputs
             if not (k.guard and name == k.guard.rcond_output)]
     if not k.guard:
         for name, exprs in outs:
             for i, e in enumerate(exprs):
-                lines.append(f"    {name}[{i}] = {expression(e, memo)}")
-        return "\n".join(lines) + "\n"
+                lines.append(f"{name}[{i}] = {expression(e, memo)}")
+        return lines
     rc = expression(dict(program.outputs)[k.guard.rcond_output][0], memo)
-    lines.append(f"    rcond = {rc}")
-    lines.append("    if not (rcond > RCOND_MIN):")
-    lines += _fault_return(program, FAULT_ILL_CONDITIONED)
-    # outputs into locals first: nothing is written unless every value is finite
+    lines += [f"rcond = {rc}", f"_fault_unless(rcond > {rcond_min!r}, {FAULT_ILL_CONDITIONED})"]
     local = []
     for name, exprs in outs:
         for i, e in enumerate(exprs):
             local.append((f"_o_{name}_{i}", name, i))
-            lines.append(f"    _o_{name}_{i} = {expression(e, memo)}")
-    lines += _finite_check([v for v, _, _ in local])
-    lines.append("    if not math.isfinite(_chk):")
-    lines += _fault_return(program, FAULT_NONFINITE_OUTPUT)
-    for var, name, i in local:
-        lines.append(f"    {name}[{i}] = {var}")
-    lines.append(f"    {k.guard.fault_output}[0] = FAULT_OK")
+            lines.append(f"_o_{name}_{i} = {expression(e, memo)}")
+    lines += _finite_check([v for v, _, _ in local], "_co")
+    lines.append(f"_fault_unless(math.isfinite(_cochk), {FAULT_NONFINITE_OUTPUT})")
+    lines += [f"{name}[{i}] = {var}" for var, name, i in local]
+    return lines
+
+
+def print_kernel(program: Program, config: NumbaConfig, rcond_min: float) -> str:
+    """Source of one kernel: its body (:func:`_body`, compiled by the straight-line compiler),
+    then the Numba function that checks the arguments' lengths, runs the body on them and, on
+    a fault, writes the safe outputs."""
+    k = program.kernel
+    names = [name for name, _, _ in arguments(program.kernel)]
+    call = f"_body_{k.name}(({', '.join(names)},))"
+    lines = [f"_body_{k.name} = straight_line({k.name!r}, {tuple(names)!r}, \"\"\"\\",
+             *_body(program, config, rcond_min), '""")', "", "",
+             f"def {k.name}({', '.join(names)}):", f'    """{k.doc}"""']
+    if config.entry_checks:
+        lines += _size_check(program, arguments(program.kernel))
+    if not k.guard:
+        lines.append(f"    {call}")
+        return "\n".join(lines) + "\n"
+    lines += [f"    code = {call}", "    if code != 0:",
+              *["    " + ln for ln in _safe_lines(program, "code")], "        return",
+              f"    {k.guard.fault_output}[0] = FAULT_OK"]
     return "\n".join(lines) + "\n"
 
 
@@ -320,13 +352,17 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
            rcond_min: float, config: NumbaConfig | None = None) -> str:
     """The whole ``kernels.py`` source for one model."""
     config = config or NumbaConfig()
-    parts = [HEADER.format(model=model, params=", ".join(param_names),
+    header = HEADER.format(model=model, params=", ".join(param_names),
                            deco_sign=_decorator("float64(float64)", config),
+                           deco_fill=_decorator("void(float64[::1], float64)", config),
+                           deco_hold=_decorator("void(float64[::1], float64[::1])", config),
                            f1=FAULT_NONFINITE_INPUT, f2=FAULT_ILL_CONDITIONED,
                            f3=FAULT_NONFINITE_OUTPUT, f4=FAULT_BAD_SIZE, f5=FAULT_BAD_VALUE,
-                           rcond=rcond_min)]
+                           rcond=rcond_min)
+    # the straight-line compiler goes between the imports and the constants
+    parts = [header.replace("\nFAULT_OK = ", "\n" + _straight_line_source() + "\n\nFAULT_OK = ", 1)]
     for program in programs:
-        parts.append("\n" + print_kernel(program, config))
+        parts.append("\n" + print_kernel(program, config, rcond_min))
     signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p.kernel))}",'
                            for p in programs)
     parts.append(FOOTER.format(signatures=signatures, options=_options(config)))

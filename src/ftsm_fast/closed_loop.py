@@ -517,16 +517,43 @@ def plant_code(kind: str) -> int:
     return PLANTS.index(kind)
 
 
-def kernels_for(model, controller: str, before: str | None = None):
+@njit("void(float64[::1], float64[::1], float64[::1])", cache=True)
+def _unused_mass_matrix(q, lumped, out):
+    """Stands in for a plant kernel the run never calls (NaN if it ever were)."""
+    out[:] = np.nan
+
+
+@njit("void(float64[::1], float64[::1], float64[::1], float64[::1])", cache=True)
+def _unused_bias(q, qd, lumped, out):
+    """Stands in for a plant kernel the run never calls (NaN if it ever were)."""
+    out[:] = np.nan
+
+
+@njit("void(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1])", cache=True)
+def _unused_forward_dynamics(q, qd, u, lumped, out):
+    """Stands in for a plant kernel the run never calls (NaN if it ever were)."""
+    out[:] = np.nan
+
+
+def kernels_for(model, controller: str, before: str | None = None,
+                kind: int = FREE):
     """(step, dyn): the kernels :func:`run` calls, as Numba first-class functions (the lumped
     twins); ``before`` is the fully actuated law of a failure run (default: ``controller``
-    again, never called)."""
+    again, never called) and ``kind`` the plant's code (:data:`PLANTS`).
+
+    Only the plant kernels the run calls are the model's: a locked plant needs B and n, the
+    others (and the free arm before a failure) the forward dynamics. The rest are stand-ins of
+    the same signature, so a model's first run compiles no kernel it does not use (each took
+    2–4 s of Numba compilation for a 7-joint arm)."""
     k = model.kernels
     twin = model.lumped_twin
+    locked = kind == LOCKED
+    forward = kind != LOCKED or before is not None
     return ((getattr(k, twin(controller)), getattr(k, twin(before or controller))),
-            ((getattr(k, twin("mass_matrix")),), (getattr(k, twin("bias")),),
-             (getattr(k, twin("forward_dynamics")),), (k.lumped,),
-             model.manifest["lumped"]["size"]))
+            ((getattr(k, twin("mass_matrix")) if locked else _unused_mass_matrix,),
+             (getattr(k, twin("bias")) if locked else _unused_bias,),
+             (getattr(k, twin("forward_dynamics")) if forward else _unused_forward_dynamics,),
+             (k.lumped,), model.manifest["lumped"]["size"]))
 
 
 def no_failure(plant: Plant, control: Control) -> Failure:
@@ -540,7 +567,7 @@ def run_loop(model, controller: str, plant: Plant, control: Control, real: Reali
              before: str | None = None) -> tuple[int, int]:
     """:func:`run` with the kernels of ``model`` (first-class functions are experimental in
     Numba, stable in the version range we pin; the warning is silenced here only)."""
-    step, dyn = kernels_for(model, controller, before)
+    step, dyn = kernels_for(model, controller, before, plant.kind)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
         return run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, met,
@@ -555,7 +582,7 @@ def run_batch_loop(model, controller: str, plant: Plant, control: Control, real:
     contiguous chunks run by as many threads (each chunk one compiled call)."""
     from concurrent.futures import ThreadPoolExecutor
 
-    step, dyn = kernels_for(model, controller, before)
+    step, dyn = kernels_for(model, controller, before, plant.kind)
     n_diag = sum(size for _, size in model.controllers[controller]["diag"])
     runs = x0s.shape[0]
     bounds = np.linspace(0, runs, min(threads, runs) + 1).astype(int)

@@ -12,6 +12,8 @@ checked, NumPy-returning methods. Nothing here imports SymPy.
 from __future__ import annotations
 
 import hashlib
+import marshal
+import os
 import sys
 import types
 from functools import cached_property
@@ -20,7 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from ftsm_fast.manifest import ModelError, model_folder, read_manifest, read_verified
+from ftsm_fast.manifest import (
+    ModelError,
+    cache_folder,
+    model_folder,
+    read_manifest,
+    read_verified,
+)
 from ftsm_fast.numba_cache import ensure_cache_for
 from ftsm_fast.parameters import COULOMB_VELOCITY, INERTIA_ENTRIES, validate_params
 from ftsm_fast.validation import SpecError, as_vector
@@ -35,19 +43,40 @@ def _kernel_module(folder: Path, manifest: dict, name: str):
     if module is not None and getattr(module, "__ftsm_sha256__", None) == \
             manifest["files"]["kernels.py"]:
         return module
-    source = read_verified(folder, manifest, "kernels.py")
     module = types.ModuleType(name)
     module.__file__ = str(folder / "kernels.py")
     module.__ftsm_sha256__ = manifest["files"]["kernels.py"]
+    code = _kernel_bytecode(folder, manifest, module.__file__)
     # Registered before it runs, as the import system does: Numba records the module's name in
     # its cache and re-imports it by that name when another process loads the cached kernels.
     sys.modules[name] = module
     try:
-        exec(compile(source, module.__file__, "exec"), module.__dict__)
+        exec(code, module.__dict__)
     except BaseException:
         del sys.modules[name]
         raise
     return module
+
+
+def _kernel_bytecode(folder: Path, manifest: dict, filename: str):
+    """The code object of the verified kernels.py, cached as marshalled bytecode named by the
+    source's SHA-256 (as the import system's .pyc, which an exec'd source never gets): compiling
+    a 7-joint arm's 1.3 MB source took 1.5 s in every process."""
+    source = read_verified(folder, manifest, "kernels.py")
+    digest = manifest["files"]["kernels.py"][:16]
+    cached = cache_folder(folder) / f"kernels.{digest}.{sys.implementation.cache_tag}.bin"
+    try:
+        return marshal.loads(cached.read_bytes())
+    except (OSError, EOFError, ValueError, TypeError):
+        pass
+    code = compile(source, filename, "exec")
+    tmp = cached.with_name(f"{cached.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(marshal.dumps(code))
+        os.replace(tmp, cached)  # atomic: a concurrent process reads none or all of it
+    except OSError:
+        tmp.unlink(missing_ok=True)
+    return code
 
 
 def _casadi():
@@ -418,19 +447,11 @@ class Model:
         """
         (q, qd, qdd), single = self._rows("inverse_dynamics", q, qd, qdd)
         tau = np.empty_like(q)
-        B = np.empty(self.m * self.m)
         for k in range(len(q)):
-            tau[k] = self.mass_matrix(q[k]) @ qdd[k] + self.bias(q[k], qd[k]) \
-                if self.backend == "casadi" else self._numba_tau(q[k], qd[k], qdd[k], B)
+            tau[k] = self._call("inverse_dynamics", (self.m,), q=q[k], qd=qd[k], qdd=qdd[k])
         fr = self.friction
         tau += fr["viscous"] * qd + fr["coulomb"] * np.tanh(qd / fr["vc"])
         return tau[0] if single else tau
-
-    def _numba_tau(self, q, qd, qdd, B) -> np.ndarray:
-        out = np.empty(self.m)
-        self.kernels.mass_matrix(q, self.params, B)
-        self.kernels.bias(q, qd, self.params, out)
-        return B.reshape(self.m, self.m) @ qdd + out
 
     def regressor(self, q, qd, qdd, *, base: bool = False, vc: float | None = None) -> np.ndarray:
         """Y(q, q̇, q̈) with τ = Y π_std (``base``: Y_b with τ = Y_b β), friction columns

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tempfile
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -119,3 +120,19 @@ def _verify_once(folder: Path, manifest: dict, rel: str) -> None:
         return
     read_verified(folder, manifest, rel)
     _VERIFIED[key] = seen
+
+
+def cache_folder(folder: Path) -> Path:
+    """A writable folder for what is compiled from the model folder ``folder`` on first use
+    (bytecode, extensions): its ``__pycache__``, else the user's cache folder, else a fresh
+    temporary folder. Names put there carry the hash of what they were compiled from."""
+    for candidate in (folder / "__pycache__",
+                      Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+                      / "ftsm_fast"):
+        try:
+            candidate.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=candidate).close()
+            return candidate
+        except OSError:
+            continue
+    return Path(tempfile.mkdtemp(prefix="ftsm-fast-cache-"))

@@ -66,7 +66,8 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
     data.qpos[:] = [sc.q0[j] for j in joints]
     data.qvel[:] = 0.0
-    step = getattr(model.kernels, controller)
+    # the lumped twin, as the closed loop runs it: one compilation serves both
+    step, lumped = getattr(model.kernels, model.lumped_twin(controller)), model.lumped
     ref_idx = list(range(model.m)) if sc.free else list(model.active)
     table, tau = sc.ref_table, np.array(sc.tau, dtype=float)
     e0 = np.array(sc.q0)[ref_idx] - sc.reference(0.0)[0]  # e(0) = q(0) − q_d(0)
@@ -87,7 +88,7 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
         t = k * dt
         q[joints], qd[joints] = data.qpos, data.qvel
         reference(t, table, qr, qdr, qddr)
-        step(t, q, qd, c, qr, qdr, qddr, e0, gains, model.params, dt, u, c_next, diag, fault)
+        step(t, q, qd, c, qr, qdr, qddr, e0, gains, lumped, dt, u, c_next, diag, fault)
         if fault[0]:
             raise SimulationError(f"controller fault {int(fault[0])}"
                                   f" ({fault_meaning(model, fault[0])}) at t = {t:g} s in MuJoCo")

@@ -4,7 +4,8 @@
  * the CasADi work arrays are allocated then, and a call passes no argument, converts nothing,
  * allocates nothing and never raises (the kernel's fault output reports a fault).
  *
- * Compiled by ftsm_fast.pycall with -DMODEL=<model> -DKERNEL=<kernel> -DMODNAME=<module>. */
+ * Compiled by ftsm_fast.pycall with -DMODEL=<model> -DKERNEL=<kernel> -DMODNAME=<module>, alone:
+ * it includes MODEL.c. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <structmember.h>
@@ -15,7 +16,11 @@
 #define CAT(a, b) CAT_(a, b)
 #define STR_(x) #x
 #define STR(x) STR_(x)
-#include STR(MODEL.h)
+/* The model's whole generated C in this translation unit with its entry points static: the
+ * compiler drops every kernel but KERNEL before it optimises (all ~40 kernels of a 7-joint arm
+ * took 25 s at -O2; one takes under 2 s). */
+#define CASADI_SYMBOL_EXPORT static
+#include STR(MODEL.c)
 
 #define FN CAT(MODEL, CAT(_, KERNEL))
 #define FN_WORK CAT(FN, _work)
@@ -135,7 +140,52 @@ static PyTypeObject StepperType = {
     .tp_members = Stepper_members,
 };
 
-static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, STR(MODNAME), NULL, -1, NULL};
+#ifdef LUMP
+#define LUMP_FN CAT(MODEL, _lumped)
+/* lump(params, out): out := the lumped vector of params (the model's `lumped` kernel), so a
+ * lumped step is set up without loading its Numba twin. Both float64 buffers of the kernel's
+ * own lengths; anything else is refused. Not a hot path: it allocates its work arrays. */
+static PyObject *lump(PyObject *self, PyObject *args) {
+  Py_buffer p, o;
+  if (!PyArg_ParseTuple(args, "y*w*", &p, &o)) return NULL;
+  PyObject *result = NULL;
+  casadi_int n_p = nnz(CAT(LUMP_FN, _sparsity_in)(0)), n_o = nnz(CAT(LUMP_FN, _sparsity_out)(0));
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  if (p.len != n_p * (Py_ssize_t)sizeof(double) || o.len != n_o * (Py_ssize_t)sizeof(double)) {
+    PyErr_Format(PyExc_ValueError, "lump: expected params (%lld) and out (%lld) float64 entries",
+                 (long long)n_p, (long long)n_o);
+  } else if (CAT(LUMP_FN, _work)(&sz_arg, &sz_res, &sz_iw, &sz_w)) {
+    PyErr_SetString(PyExc_RuntimeError, "lump: the kernel's work sizes are not available");
+  } else {
+    const casadi_real **arg = malloc(sizeof(*arg) * (sz_arg > 1 ? sz_arg : 1));
+    casadi_real **res = malloc(sizeof(*res) * (sz_res > 1 ? sz_res : 1));
+    casadi_int *iw = malloc(sizeof(*iw) * (sz_iw + 1));
+    casadi_real *w = malloc(sizeof(*w) * (sz_w + 1));
+    if (arg && res && iw && w) {
+      arg[0] = p.buf;
+      res[0] = o.buf;
+      LUMP_FN(arg, res, iw, w, 0);
+      result = Py_None;
+      Py_INCREF(result);
+    } else {
+      PyErr_NoMemory();
+    }
+    free(arg); free(res); free(iw); free(w);
+  }
+  PyBuffer_Release(&p);
+  PyBuffer_Release(&o);
+  return result;
+}
+
+static PyMethodDef methods[] = {
+    {"lump", lump, METH_VARARGS, "lump(params, out): out := the lumped vector of params"},
+    {NULL, NULL, 0, NULL}};
+#define METHODS methods
+#else
+#define METHODS NULL
+#endif
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, STR(MODNAME), NULL, -1, METHODS};
 
 PyMODINIT_FUNC CAT(PyInit_, MODNAME)(void) {
   if (PyType_Ready(&StepperType) < 0) return NULL;

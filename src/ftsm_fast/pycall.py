@@ -2,7 +2,9 @@
 
 The model's generated C (CasADi codegen, the same operations as the Numba kernels) and
 ``pycall.c`` are compiled once per model and kernel with the system C compiler into a CPython
-extension, cached beside the model (``__pycache__``) or in the user's cache folder. The returned
+extension, as one translation unit in which only that kernel survives (seconds, not the half
+minute that all of a 7-joint arm's kernels take), cached beside the model (``__pycache__``) or
+in the user's cache folder. The returned
 :class:`PyStep` holds NumPy views of the compiled step's own packed input and output buffers,
 sized (and checked against the manifest) once, when it is made: ``step.q[:] = …`` writes into
 the input buffer, ``step.run()`` runs one sample (no argument: nothing is converted, checked or
@@ -25,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.manifest import read_verified
+from ftsm_fast.manifest import cache_folder, read_verified
 from ftsm_fast.progress import announced
 
 SOURCE = Path(__file__).resolve().parent / "pycall.c"
@@ -35,32 +37,19 @@ class CompilerError(RuntimeError):
     """The extension cannot be compiled here (no C compiler, no Python headers)."""
 
 
-def _cache_folder(model_folder: Path) -> Path:
-    for folder in (model_folder / "__pycache__",
-                   Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "ftsm_fast"):
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            tempfile.TemporaryFile(dir=folder).close()
-            return folder
-        except OSError:
-            continue
-    return Path(tempfile.mkdtemp(prefix="ftsm-fast-pycall-"))
-
-
 def _compile(model, kernel: str):
     """The compiled extension module of ``kernel`` (cached; rebuilt when any input changes)."""
     name, folder = model.name, model.folder
-    c_name, h_name = f"c/{name}.c", f"c/{name}.h"
-    c_src, h_src = read_verified(folder, model.manifest, c_name), \
-        read_verified(folder, model.manifest, h_name)
+    c_src = read_verified(folder, model.manifest, f"c/{name}.c")
     cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
     cc = cc.split()[0]
     include = sysconfig.get_paths()["include"]
     suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
-    key = hashlib.sha256(c_src + h_src + SOURCE.read_bytes() + kernel.encode()
+    lump = ["-DLUMP"] if "lumped" in model.manifest else []  # older models have none
+    key = hashlib.sha256(" ".join(lump).encode() + c_src + SOURCE.read_bytes() + kernel.encode()
                          + f"{cc} {include} {sys.version} {suffix}".encode()).hexdigest()[:16]
     modname = f"_ftsm_pycall_{name}_{kernel}_{key}"
-    target = _cache_folder(folder) / f"{modname}{suffix}"
+    target = cache_folder(folder) / f"{modname}{suffix}"
     if not target.is_file():
         if shutil.which(cc) is None:
             raise CompilerError(f"py_call compiles the generated C of {name!r} once and needs a C"
@@ -71,11 +60,10 @@ def _compile(model, kernel: str):
         with tempfile.TemporaryDirectory() as tmp:
             tmp = Path(tmp)  # compile the verified bytes, never files that changed since
             (tmp / f"{name}.c").write_bytes(c_src)
-            (tmp / f"{name}.h").write_bytes(h_src)
             out = tmp / target.name
             cmd = [cc, "-std=c99", "-O2", "-shared", "-fPIC", f"-I{include}", f"-I{tmp}",
-                   f"-DMODEL={name}", f"-DKERNEL={kernel}", f"-DMODNAME={modname}",
-                   str(SOURCE), str(tmp / f"{name}.c"), "-lm", "-o", str(out)]
+                   f"-DMODEL={name}", f"-DKERNEL={kernel}", f"-DMODNAME={modname}", *lump,
+                   str(SOURCE), "-lm", "-o", str(out)]
             with announced(f"the py_call extension of {name}.{kernel} ({cc})", after=1.0):
                 proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
@@ -132,7 +120,8 @@ class PyStep:
         ins = [a for a in args if a["kind"] in ("scalar", "in")]
         outs = [a for a in args if a["kind"] in ("out", "fault")]
         self.kernel = compiled
-        self.run = _compile(model, compiled).Stepper()
+        extension = _compile(model, compiled)
+        self.run = extension.Stepper()
         n_in, n_out = sum(a["size"] for a in ins), sum(a["size"] for a in outs)
         if (self.run.n_inputs, self.run.n_outputs) != (n_in, n_out):  # checked once, here
             raise RuntimeError(f"{model.name}.{compiled}: the compiled step has"
@@ -149,8 +138,8 @@ class PyStep:
                 offset += a["size"]
         object.__setattr__(self, "_views", views)
         self.__dict__.update(views)
-        if lumped:
-            self.lumped[:] = model.lumped
+        if lumped:  # by the extension's own C `lumped`: no Numba kernel is loaded for it
+            extension.lump(np.ascontiguousarray(model.params, dtype=np.float64), self.lumped)
         else:
             self.params[:] = model.params
         self.gains[:] = gain_vector(model, kernel)

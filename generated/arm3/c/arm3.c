@@ -67,6 +67,8 @@ extern "C" {
 #define casadi_f40 CASADI_PREFIX(f40)
 #define casadi_f41 CASADI_PREFIX(f41)
 #define casadi_f42 CASADI_PREFIX(f42)
+#define casadi_f43 CASADI_PREFIX(f43)
+#define casadi_f44 CASADI_PREFIX(f44)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
@@ -1784,8 +1786,336 @@ CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_work_bytes(casadi_int *sz_arg, ca
   return 0;
 }
 
-/* arm3_M0:(q[3],params[24])->(out[4]) */
+/* arm3_inverse_dynamics:(q[3],qd[3],qdd[3],params[24])->(out[3]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46;
+  a00=arg[3]? arg[3][16] : 0;
+  a01=arg[3]? arg[3][7] : 0;
+  a02=(a00*a01);
+  a03=arg[3]? arg[3][15] : 0;
+  a04=(a02*a03);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=sin(a05);
+  a07=(a04*a06);
+  a08=arg[1]? arg[1][2] : 0;
+  a09=(a08*a08);
+  a10=(a07*a09);
+  a11=(-a10);
+  a12=2.;
+  a13=arg[1]? arg[1][0] : 0;
+  a14=(a12*a13);
+  a15=(a07*a08);
+  a16=(a14*a15);
+  a11=(a11-a16);
+  a17=arg[1]? arg[1][1] : 0;
+  a18=(a12*a17);
+  a15=(a18*a15);
+  a11=(a11-a15);
+  a19=arg[3]? arg[3][0] : 0;
+  a20=(a19*a03);
+  a20=(a20*a00);
+  a21=arg[0]? arg[0][1] : 0;
+  a22=cos(a21);
+  a05=cos(a05);
+  a23=(a22*a05);
+  a21=sin(a21);
+  a24=(a21*a06);
+  a23=(a23-a24);
+  a23=(a20*a23);
+  a04=(a04*a05);
+  a24=arg[3]? arg[3][17] : 0;
+  a25=(a03*a03);
+  a25=(a00*a25);
+  a24=(a24+a25);
+  a25=(a04+a24);
+  a26=arg[3]? arg[3][19] : 0;
+  a27=arg[3]? arg[3][20] : 0;
+  a28=(a26*a27);
+  a25=(a25+a28);
+  a28=(a23+a25);
+  a29=arg[2]? arg[2][2] : 0;
+  a30=(a28*a29);
+  a11=(a11+a30);
+  a30=(a22*a19);
+  a31=(a02*a30);
+  a32=(a23+a31);
+  a33=arg[3]? arg[3][18] : 0;
+  a34=(a33*a01);
+  a35=(a30*a34);
+  a32=(a32+a35);
+  a36=arg[3]? arg[3][8] : 0;
+  a37=arg[3]? arg[3][9] : 0;
+  a38=(a36*a37);
+  a30=(a30*a38);
+  a32=(a32+a30);
+  a39=arg[3]? arg[3][10] : 0;
+  a39=(a24+a39);
+  a39=(a39+a26);
+  a04=(a12*a04);
+  a39=(a39+a04);
+  a04=(a01*a01);
+  a40=(a04*a00);
+  a39=(a39+a40);
+  a04=(a04*a33);
+  a39=(a39+a04);
+  a04=(a36*a36);
+  a04=(a37*a04);
+  a39=(a39+a04);
+  a32=(a32+a39);
+  a04=arg[3]? arg[3][12] : 0;
+  a40=arg[3]? arg[3][13] : 0;
+  a41=(a04*a40);
+  a32=(a32+a41);
+  a41=arg[2]? arg[2][1] : 0;
+  a42=(a32*a41);
+  a11=(a11+a42);
+  a42=arg[2]? arg[2][0] : 0;
+  a43=(a39+a04);
+  a44=arg[3]? arg[3][3] : 0;
+  a43=(a43+a44);
+  a23=(a12*a23);
+  a43=(a43+a23);
+  a31=(a12*a31);
+  a43=(a43+a31);
+  a35=(a12*a35);
+  a43=(a43+a35);
+  a12=(a12*a30);
+  a43=(a43+a12);
+  a12=(a19*a19);
+  a30=arg[3]? arg[3][11] : 0;
+  a35=(a12*a30);
+  a43=(a43+a35);
+  a35=(a12*a00);
+  a43=(a43+a35);
+  a35=(a12*a33);
+  a43=(a43+a35);
+  a12=(a12*a37);
+  a43=(a43+a12);
+  a12=arg[3]? arg[3][2] : 0;
+  a35=arg[3]? arg[3][1] : 0;
+  a31=(a35*a35);
+  a31=(a12*a31);
+  a43=(a43+a31);
+  a31=arg[3]? arg[3][5] : 0;
+  a23=arg[3]? arg[3][6] : 0;
+  a23=(a23*a23);
+  a31=(a31*a23);
+  a43=(a43+a31);
+  a43=(a42*a43);
+  a11=(a11+a43);
+  a43=(a14*a17);
+  a31=(a21*a19);
+  a23=(a43*a31);
+  a44=(a02*a23);
+  a11=(a11-a44);
+  a17=(a17*a17);
+  a44=(a17*a31);
+  a45=(a02*a44);
+  a11=(a11-a45);
+  a45=(a22*a06);
+  a46=(a05*a21);
+  a45=(a45+a46);
+  a20=(a20*a45);
+  a45=(a17*a20);
+  a11=(a11-a45);
+  a08=(a20*a08);
+  a14=(a14*a08);
+  a11=(a11-a14);
+  a14=(a43*a20);
+  a11=(a11-a14);
+  a14=(a23*a34);
+  a11=(a11-a14);
+  a23=(a23*a38);
+  a11=(a11-a23);
+  a08=(a08*a18);
+  a11=(a11-a08);
+  a08=(a44*a34);
+  a11=(a11-a08);
+  a44=(a44*a38);
+  a11=(a11-a44);
+  a09=(a20*a09);
+  a11=(a11-a09);
+  a09=arg[0]? arg[0][0] : 0;
+  a44=cos(a09);
+  a08=(a44*a19);
+  a08=(a08*a30);
+  a30=arg[3]? arg[3][21] : 0;
+  a08=(a08*a30);
+  a11=(a11+a08);
+  a08=(a44*a19);
+  a08=(a08*a00);
+  a08=(a08*a30);
+  a11=(a11+a08);
+  a08=(a44*a19);
+  a08=(a08*a33);
+  a08=(a08*a30);
+  a11=(a11+a08);
+  a19=(a44*a19);
+  a19=(a19*a30);
+  a19=(a19*a37);
+  a11=(a11+a19);
+  a35=(a44*a35);
+  a35=(a35*a12);
+  a35=(a35*a30);
+  a11=(a11+a35);
+  a35=(a44*a22);
+  a09=sin(a09);
+  a12=(a09*a21);
+  a35=(a35-a12);
+  a12=(a35*a00);
+  a12=(a12*a30);
+  a12=(a12*a01);
+  a11=(a11+a12);
+  a33=(a35*a33);
+  a33=(a33*a30);
+  a33=(a33*a01);
+  a11=(a11+a33);
+  a33=(a35*a30);
+  a33=(a33*a36);
+  a33=(a33*a37);
+  a11=(a11+a33);
+  a05=(a35*a05);
+  a44=(a44*a21);
+  a22=(a22*a09);
+  a44=(a44+a22);
+  a44=(a44*a06);
+  a05=(a05-a44);
+  a05=(a05*a03);
+  a05=(a05*a00);
+  a05=(a05*a30);
+  a11=(a11+a05);
+  if (res[0]!=0) res[0][0]=a11;
+  a13=(a13*a13);
+  a20=(a13*a20);
+  a20=(a20+a05);
+  a10=(a20-a10);
+  a10=(a10-a16);
+  a10=(a10-a15);
+  a35=(a35*a30);
+  a30=(a02*a35);
+  a10=(a10+a30);
+  a31=(a31*a13);
+  a02=(a02*a31);
+  a10=(a10+a02);
+  a02=(a25*a29);
+  a10=(a10+a02);
+  a32=(a32*a42);
+  a10=(a10+a32);
+  a32=(a35*a34);
+  a10=(a10+a32);
+  a35=(a35*a38);
+  a10=(a10+a35);
+  a34=(a31*a34);
+  a10=(a10+a34);
+  a31=(a31*a38);
+  a10=(a10+a31);
+  a40=(a40*a40);
+  a04=(a04*a40);
+  a39=(a39+a04);
+  a39=(a41*a39);
+  a10=(a10+a39);
+  if (res[0]!=0) res[0][1]=a10;
+  a17=(a17*a07);
+  a20=(a20+a17);
+  a43=(a07*a43);
+  a20=(a20+a43);
+  a07=(a07*a13);
+  a20=(a20+a07);
+  a25=(a25*a41);
+  a20=(a20+a25);
+  a28=(a28*a42);
+  a20=(a20+a28);
+  a27=(a27*a27);
+  a26=(a26*a27);
+  a24=(a24+a26);
+  a29=(a29*a24);
+  a20=(a20+a29);
+  if (res[0]!=0) res[0][2]=a20;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_inverse_dynamics_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_inverse_dynamics_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_inverse_dynamics_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_inverse_dynamics_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "params";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_inverse_dynamics_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_inverse_dynamics_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_inverse_dynamics_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* arm3_M0:(q[3],params[24])->(out[4]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=1.;
@@ -1928,7 +2258,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3_M0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f7(arg, res, iw, w, mem);
+  return casadi_f8(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_M0_checkout(void) {
@@ -2001,7 +2331,7 @@ CASADI_SYMBOL_EXPORT int arm3_M0_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 }
 
 /* arm3_Mprime:(q[3],params[24])->(out[6]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=1.;
@@ -2146,7 +2476,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3_Mprime(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_Mprime_checkout(void) {
@@ -2219,7 +2549,7 @@ CASADI_SYMBOL_EXPORT int arm3_Mprime_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* arm3_observer:(q[3],qd[3],z[2],u[2],gains[2],params[24],dt)->(z_next[2],Dhat[2],delta[2]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -2536,7 +2866,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int arm3_observer(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_observer_checkout(void) {
@@ -2623,7 +2953,7 @@ CASADI_SYMBOL_EXPORT int arm3_observer_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* arm3_step:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -3482,7 +3812,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f10(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_checkout(void) {
@@ -3579,7 +3909,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_work_bytes(casadi_int *sz_arg, casadi_int* sz
 }
 
 /* arm3_step_sat:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -4453,7 +4783,7 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f11(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat_checkout(void) {
@@ -4550,7 +4880,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_sat_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* arm3_step_tanh:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -5420,7 +5750,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh_checkout(void) {
@@ -5517,7 +5847,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_tanh_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_step_implicit:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -6400,7 +6730,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit_checkout(void) {
@@ -6497,7 +6827,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_implicit_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* arm3_step_locked:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -7270,7 +7600,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_locked(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_locked_checkout(void) {
@@ -7367,7 +7697,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_locked_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* arm3_law31:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[11],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -8277,7 +8607,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f15(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31_checkout(void) {
@@ -8374,7 +8704,7 @@ CASADI_SYMBOL_EXPORT int arm3_law31_work_bytes(casadi_int *sz_arg, casadi_int* s
 }
 
 /* arm3_baseline_smc:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9155,7 +9485,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc_checkout(void) {
@@ -9252,7 +9582,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_smc_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* arm3_baseline_ctc:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],params[24],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10014,7 +10344,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f18(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_checkout(void) {
@@ -10111,7 +10441,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* arm3_step_full:(t,q[3],qd[3],state[6],q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[9],params[24],dt)->(u[3],state_next[6],diag[19],fault) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -11135,7 +11465,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_full(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f19(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_full_checkout(void) {
@@ -11232,7 +11562,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_full_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_step_free:(t,q[3],qd[3],state,q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[4],params[24],dt)->(u[2],state_next,diag[10],fault) */
-static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -12025,7 +12355,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free_checkout(void) {
@@ -12122,7 +12452,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_free_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_lumped:(params[24])->(out[20]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26;
@@ -12254,7 +12584,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_lumped_checkout(void) {
@@ -12325,7 +12655,7 @@ CASADI_SYMBOL_EXPORT int arm3_lumped_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* arm3_mass_matrix_lumped:(q[3],lumped[20])->(out[9]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[0]? arg[0][2] : 0;
   a1=cos(a0);
@@ -12375,7 +12705,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped_checkout(void) {
@@ -12448,7 +12778,7 @@ CASADI_SYMBOL_EXPORT int arm3_mass_matrix_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm3_mass_matrix_inv_lumped:(q[3],lumped[20])->(out[9]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   a00=1.;
   a01=arg[0]? arg[0][2] : 0;
@@ -12533,7 +12863,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped_checkout(void) {
@@ -12606,7 +12936,7 @@ CASADI_SYMBOL_EXPORT int arm3_mass_matrix_inv_lumped_work_bytes(casadi_int *sz_a
 }
 
 /* arm3_coriolis_lumped:(q[3],qd[3],lumped[20])->(out[9]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][2] : 0;
   a01=sin(a00);
@@ -12671,7 +13001,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped_checkout(void) {
@@ -12746,7 +13076,7 @@ CASADI_SYMBOL_EXPORT int arm3_coriolis_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3_gravity_lumped:(q[3],lumped[20])->(out[3]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -12781,7 +13111,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_gravity_lumped_checkout(void) {
@@ -12854,7 +13184,7 @@ CASADI_SYMBOL_EXPORT int arm3_gravity_lumped_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* arm3_bias_lumped:(q[3],qd[3],lumped[20])->(out[3]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[0]? arg[0][0] : 0;
@@ -12953,7 +13283,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_bias_lumped_checkout(void) {
@@ -13028,7 +13358,7 @@ CASADI_SYMBOL_EXPORT int arm3_bias_lumped_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* arm3_f_lumped:(q[3],qd[3],lumped[20])->(out[3]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
   a00=1.;
@@ -13188,7 +13518,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_f_lumped_checkout(void) {
@@ -13263,7 +13593,7 @@ CASADI_SYMBOL_EXPORT int arm3_f_lumped_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* arm3_forward_dynamics_lumped:(q[3],qd[3],u[3],lumped[20])->(out[3]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22;
   a00=1.;
@@ -13426,7 +13756,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped_checkout(void) {
@@ -13502,8 +13832,231 @@ CASADI_SYMBOL_EXPORT int arm3_forward_dynamics_lumped_work_bytes(casadi_int *sz_
   return 0;
 }
 
+/* arm3_inverse_dynamics_lumped:(q[3],qd[3],qdd[3],lumped[20])->(out[3]) */
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=cos(a00);
+  a02=arg[0]? arg[0][1] : 0;
+  a03=cos(a02);
+  a04=(a01*a03);
+  a00=sin(a00);
+  a02=sin(a02);
+  a05=(a00*a02);
+  a04=(a04-a05);
+  a05=arg[0]? arg[0][2] : 0;
+  a06=cos(a05);
+  a07=(a04*a06);
+  a08=(a01*a02);
+  a00=(a03*a00);
+  a08=(a08+a00);
+  a05=sin(a05);
+  a08=(a08*a05);
+  a07=(a07-a08);
+  a08=arg[3]? arg[3][15] : 0;
+  a07=(a07*a08);
+  a08=arg[3]? arg[3][19] : 0;
+  a08=(a05*a08);
+  a00=arg[1]? arg[1][2] : 0;
+  a08=(a08*a00);
+  a09=arg[1]? arg[1][0] : 0;
+  a10=(a08*a09);
+  a11=arg[1]? arg[1][1] : 0;
+  a08=(a08*a11);
+  a10=(a10+a08);
+  a08=arg[3]? arg[3][16] : 0;
+  a04=(a04*a08);
+  a10=(a10+a04);
+  a04=(a00*a00);
+  a08=(a04*a05);
+  a12=arg[3]? arg[3][13] : 0;
+  a08=(a08*a12);
+  a10=(a10+a08);
+  a08=(a07+a10);
+  a12=(a03*a05);
+  a13=(a06*a02);
+  a12=(a12+a13);
+  a13=arg[3]? arg[3][17] : 0;
+  a13=(a12*a13);
+  a14=(a09*a11);
+  a15=(a13*a14);
+  a08=(a08+a15);
+  a13=(a13*a00);
+  a00=(a13*a09);
+  a08=(a08+a00);
+  a13=(a13*a11);
+  a08=(a08+a13);
+  a13=arg[3]? arg[3][3] : 0;
+  a00=(a06*a13);
+  a15=(a03*a06);
+  a16=(a02*a05);
+  a15=(a15-a16);
+  a16=arg[3]? arg[3][5] : 0;
+  a17=(a15*a16);
+  a18=(a00+a17);
+  a19=arg[3]? arg[3][4] : 0;
+  a18=(a18+a19);
+  a19=arg[3]? arg[3][6] : 0;
+  a20=(a03*a19);
+  a18=(a18+a20);
+  a20=arg[2]? arg[2][1] : 0;
+  a21=(a18*a20);
+  a08=(a08+a21);
+  a21=arg[3]? arg[3][7] : 0;
+  a22=arg[3]? arg[3][8] : 0;
+  a06=(a06*a22);
+  a21=(a21+a06);
+  a17=(a17+a21);
+  a06=arg[2]? arg[2][2] : 0;
+  a23=(a17*a06);
+  a08=(a08+a23);
+  a11=(a11*a11);
+  a23=arg[3]? arg[3][11] : 0;
+  a23=(a12*a23);
+  a24=(a11*a23);
+  a08=(a08+a24);
+  a23=(a23*a04);
+  a08=(a08+a23);
+  a23=arg[3]? arg[3][14] : 0;
+  a01=(a01*a23);
+  a08=(a08+a01);
+  a01=arg[2]? arg[2][0] : 0;
+  a23=arg[3]? arg[3][0] : 0;
+  a23=(a00+a23);
+  a04=arg[3]? arg[3][2] : 0;
+  a03=(a03*a04);
+  a23=(a23+a03);
+  a03=arg[3]? arg[3][1] : 0;
+  a15=(a15*a03);
+  a23=(a23+a15);
+  a23=(a01*a23);
+  a08=(a08+a23);
+  a23=(a11*a02);
+  a15=arg[3]? arg[3][12] : 0;
+  a23=(a23*a15);
+  a08=(a08+a23);
+  a23=(a14*a02);
+  a15=arg[3]? arg[3][18] : 0;
+  a23=(a23*a15);
+  a08=(a08+a23);
+  if (res[0]!=0) res[0][0]=a08;
+  a09=(a09*a09);
+  a12=(a09*a12);
+  a12=(a12*a16);
+  a07=(a07+a12);
+  a10=(a10+a07);
+  a18=(a18*a01);
+  a10=(a10+a18);
+  a18=(a21*a06);
+  a10=(a10+a18);
+  a18=arg[3]? arg[3][9] : 0;
+  a00=(a00+a18);
+  a00=(a20*a00);
+  a10=(a10+a00);
+  a02=(a09*a02);
+  a02=(a02*a19);
+  a10=(a10+a02);
+  if (res[0]!=0) res[0][1]=a10;
+  a22=(a05*a22);
+  a09=(a09*a22);
+  a07=(a07+a09);
+  a22=(a22*a11);
+  a07=(a07+a22);
+  a21=(a21*a20);
+  a07=(a07+a21);
+  a17=(a17*a01);
+  a07=(a07+a17);
+  a17=arg[3]? arg[3][10] : 0;
+  a17=(a17*a06);
+  a07=(a07+a17);
+  a14=(a14*a05);
+  a14=(a14*a13);
+  a07=(a07+a14);
+  if (res[0]!=0) res[0][2]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f29(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void arm3_inverse_dynamics_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_inverse_dynamics_lumped_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int arm3_inverse_dynamics_lumped_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real arm3_inverse_dynamics_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_inverse_dynamics_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "qdd";
+    case 3: return "lumped";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* arm3_inverse_dynamics_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "out";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_inverse_dynamics_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* arm3_inverse_dynamics_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int arm3_inverse_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* arm3_M0_lumped:(q[3],lumped[20])->(out[4]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   a00=1.;
   a01=arg[0]? arg[0][2] : 0;
@@ -13583,7 +14136,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f28(arg, res, iw, w, mem);
+  return casadi_f30(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_M0_lumped_checkout(void) {
@@ -13656,7 +14209,7 @@ CASADI_SYMBOL_EXPORT int arm3_M0_lumped_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_Mprime_lumped:(q[3],lumped[20])->(out[6]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   a00=1.;
   a01=arg[0]? arg[0][2] : 0;
@@ -13738,7 +14291,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f29(arg, res, iw, w, mem);
+  return casadi_f31(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped_checkout(void) {
@@ -13811,7 +14364,7 @@ CASADI_SYMBOL_EXPORT int arm3_Mprime_lumped_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* arm3_observer_lumped:(q[3],qd[3],z[2],u[2],gains[2],lumped[20],dt)->(z_next[2],Dhat[2],delta[2]) */
-static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27;
@@ -14022,7 +14575,7 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f30(arg, res, iw, w, mem);
+  return casadi_f32(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_observer_lumped_checkout(void) {
@@ -14109,7 +14662,7 @@ CASADI_SYMBOL_EXPORT int arm3_observer_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3_step_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -14800,7 +15353,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f33(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_lumped_checkout(void) {
@@ -14897,7 +15450,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_lumped_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* arm3_step_sat_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -15603,7 +16156,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f32(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped_checkout(void) {
@@ -15700,7 +16253,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_sat_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* arm3_step_tanh_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[10],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -16402,7 +16955,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f33(arg, res, iw, w, mem);
+  return casadi_f35(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped_checkout(void) {
@@ -16499,7 +17052,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_tanh_lumped_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3_step_implicit_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -17214,7 +17767,7 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f34(arg, res, iw, w, mem);
+  return casadi_f36(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped_checkout(void) {
@@ -17311,7 +17864,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_implicit_lumped_work_bytes(casadi_int *sz_arg
 }
 
 /* arm3_step_locked_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -17940,7 +18493,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f35(arg, res, iw, w, mem);
+  return casadi_f37(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped_checkout(void) {
@@ -18037,7 +18590,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_locked_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* arm3_law31_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[11],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -18779,7 +19332,7 @@ static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f36(arg, res, iw, w, mem);
+  return casadi_f38(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_law31_lumped_checkout(void) {
@@ -18876,7 +19429,7 @@ CASADI_SYMBOL_EXPORT int arm3_law31_lumped_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* arm3_baseline_smc_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -19489,7 +20042,7 @@ static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f37(arg, res, iw, w, mem);
+  return casadi_f39(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped_checkout(void) {
@@ -19586,7 +20139,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_smc_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* arm3_baseline_ctc_lumped:(t,q[3],qd[3],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[5],lumped[20],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -20180,7 +20733,7 @@ static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f38(arg, res, iw, w, mem);
+  return casadi_f40(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped_checkout(void) {
@@ -20277,7 +20830,7 @@ CASADI_SYMBOL_EXPORT int arm3_baseline_ctc_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* arm3_step_full_lumped:(t,q[3],qd[3],state[6],q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[9],lumped[20],dt)->(u[3],state_next[6],diag[19],fault) */
-static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -21133,7 +21686,7 @@ static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_full_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f39(arg, res, iw, w, mem);
+  return casadi_f41(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_full_lumped_checkout(void) {
@@ -21230,7 +21783,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_full_lumped_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3_step_free_lumped:(t,q[3],qd[3],state,q_ref[3],qd_ref[3],qdd_ref[3],e0[3],gains[4],lumped[20],dt)->(u[2],state_next,diag[10],fault) */
-static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -21855,7 +22408,7 @@ static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f40(arg, res, iw, w, mem);
+  return casadi_f42(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_checkout(void) {
@@ -21952,7 +22505,7 @@ CASADI_SYMBOL_EXPORT int arm3_step_free_lumped_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* arm3_regressor:(q[3],qd[3],qdd[3],params[24],vc)->(out[81]) */
-static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -22202,7 +22755,7 @@ static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f41(arg, res, iw, w, mem);
+  return casadi_f43(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_regressor_checkout(void) {
@@ -22281,7 +22834,7 @@ CASADI_SYMBOL_EXPORT int arm3_regressor_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* arm3_base_regressor:(q[3],qd[3],qdd[3],params[24],vc)->(out[42]) */
-static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32;
@@ -22469,7 +23022,7 @@ static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int arm3_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f42(arg, res, iw, w, mem);
+  return casadi_f44(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int arm3_base_regressor_checkout(void) {

@@ -143,6 +143,24 @@ int panda_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define panda_forward_dynamics_SZ_RES 1
 #define panda_forward_dynamics_SZ_IW 0
 #define panda_forward_dynamics_SZ_W 0
+int panda_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_inverse_dynamics_checkout(void);
+void panda_inverse_dynamics_release(int mem);
+void panda_inverse_dynamics_incref(void);
+void panda_inverse_dynamics_decref(void);
+casadi_int panda_inverse_dynamics_n_in(void);
+casadi_int panda_inverse_dynamics_n_out(void);
+casadi_real panda_inverse_dynamics_default_in(casadi_int i);
+const char* panda_inverse_dynamics_name_in(casadi_int i);
+const char* panda_inverse_dynamics_name_out(casadi_int i);
+const casadi_int* panda_inverse_dynamics_sparsity_in(casadi_int i);
+const casadi_int* panda_inverse_dynamics_sparsity_out(casadi_int i);
+int panda_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_inverse_dynamics_SZ_ARG 4
+#define panda_inverse_dynamics_SZ_RES 1
+#define panda_inverse_dynamics_SZ_IW 0
+#define panda_inverse_dynamics_SZ_W 0
 int panda_M0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_M0_checkout(void);
 void panda_M0_release(int mem);
@@ -485,6 +503,24 @@ int panda_forward_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define panda_forward_dynamics_lumped_SZ_RES 1
 #define panda_forward_dynamics_lumped_SZ_IW 0
 #define panda_forward_dynamics_lumped_SZ_W 0
+int panda_inverse_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int panda_inverse_dynamics_lumped_checkout(void);
+void panda_inverse_dynamics_lumped_release(int mem);
+void panda_inverse_dynamics_lumped_incref(void);
+void panda_inverse_dynamics_lumped_decref(void);
+casadi_int panda_inverse_dynamics_lumped_n_in(void);
+casadi_int panda_inverse_dynamics_lumped_n_out(void);
+casadi_real panda_inverse_dynamics_lumped_default_in(casadi_int i);
+const char* panda_inverse_dynamics_lumped_name_in(casadi_int i);
+const char* panda_inverse_dynamics_lumped_name_out(casadi_int i);
+const casadi_int* panda_inverse_dynamics_lumped_sparsity_in(casadi_int i);
+const casadi_int* panda_inverse_dynamics_lumped_sparsity_out(casadi_int i);
+int panda_inverse_dynamics_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int panda_inverse_dynamics_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define panda_inverse_dynamics_lumped_SZ_ARG 4
+#define panda_inverse_dynamics_lumped_SZ_RES 1
+#define panda_inverse_dynamics_lumped_SZ_IW 0
+#define panda_inverse_dynamics_lumped_SZ_W 0
 int panda_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int panda_M0_lumped_checkout(void);
 void panda_M0_lumped_release(int mem);
