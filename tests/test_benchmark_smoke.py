@@ -141,3 +141,27 @@ def test_deploy_cycle_benchmark_times_both_cases():
     for case in ("back_to_back", "as_in_the_loop"):
         assert 0 < r[case]["median"] <= r[case]["p99_9"] <= r[case]["max"]
     assert "sleep between calls" in deploy_markdown(r)
+
+
+@pytest.mark.slow
+def test_the_embedding_section_times_every_route_side_by_side():
+    from benchmarks.embedding import embedding, markdown
+
+    res = embedding(quick=True, progress=lambda _: None, repeats=1)
+    assert [r["model"] for r in res["mujoco"]] == ["arm3", "ur5"]
+    for r in res["mujoco"]:
+        assert r["ns_mj_step_motors"]["median"] > 0 and r["ns_mj_step_plugin"]["median"] > 0
+        assert r["ns_python_loop_sample"]["median"] > 0
+    assert res["fmu"]["ns_do_step"]["median"] > 0
+    assert res["drake"]["us_sample_closed_loop"]["median"] > 0
+    assert "| arm3 A2 |" in markdown(res)
+
+
+@pytest.mark.slow
+def test_the_regressor_form_is_counted_on_expressions_that_equal_our_kernels():
+    from benchmarks.regressor_ops import regressor_form_ops
+
+    row = regressor_form_ops("ur5")
+    assert set(row["regressor_form_ops"]) == {"gravity", "mass_matrix", "inverse_dynamics"}
+    assert max(row["max_relative_difference_from_our_kernels"].values()) < 1e-12
+    assert all(v > 0 for v in row["lumped_kernel_ops"].values())

@@ -56,6 +56,22 @@ def test_benchmark_page_includes_the_committed_results():
     assert (DOCS / "benchmarks.md").read_text().strip() == markdown(results).strip()
 
 
+def test_embedding_page_includes_the_committed_per_sample_costs():
+    from benchmarks.embedding import markdown
+
+    assert "```{include} embedding_benchmarks.md" in page("embedding")
+    results = json.loads((DOCS / "embedding_benchmarks.json").read_text())
+    assert (DOCS / "embedding_benchmarks.md").read_text().strip() == markdown(results).strip()
+
+
+def test_regressor_form_table_is_the_committed_counts():
+    from benchmarks.regressor_ops import markdown
+
+    assert "```{include} regressor_ops.md" in page("performance")
+    rows = json.loads((DOCS / "regressor_ops.json").read_text())
+    assert (DOCS / "regressor_ops.md").read_text().strip() == markdown(rows).strip()
+
+
 def test_gain_tables_are_the_registry():
     from ftsm_fast import load_model
     from ftsm_fast.gains import gain_table

@@ -59,6 +59,22 @@ def reference(t):
     return np.full(2, s), np.full(2, w * c), np.full(2, -w * w * s)
 
 
+def _ports(vr: dict) -> tuple[list[int], list[int]]:
+    """The value references of the inputs (q, q̇, q_d, q̇_d, q̈_d) and of u and the fault."""
+    ins = [vr[f"{b}[{i}]"] for b, k in (("q", 3), ("qd", 3), ("q_ref", 2), ("qd_ref", 2),
+                                       ("qdd_ref", 2)) for i in range(1, k + 1)]
+    return ins, [vr["u[1]"], vr["u[2]"], vr["fault"]]
+
+
+def _sample(fmu, ports, t, q, qd) -> tuple[np.ndarray, float]:
+    """One fmi2DoStep at t from q, q̇ and the A1 reference: (u, fault)."""
+    ins, outs = ports
+    fmu.setReal(ins, list(np.concatenate([q, qd, *reference(t)])))
+    fmu.doStep(currentCommunicationPoint=t, communicationStepSize=DT)
+    u1, u2, f = fmu.getReal(outs)
+    return np.array([u1, u2]), f
+
+
 def test_fmu_cosimulation_matches_python_controller(fmu_path):
     """Scenario A1 for 0.2 s: FMU controller + our plant against the Numba step + our plant."""
     model = load_model("arm3")
@@ -70,9 +86,7 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
-    ins = [vr[f"{b}[{i}]"] for b, k in (("q", 3), ("qd", 3), ("q_ref", 2), ("qd_ref", 2),
-                                       ("qdd_ref", 2)) for i in range(1, k + 1)]
-    outs = [vr["u[1]"], vr["u[2]"], vr["fault"]]
+    ins, outs = _ports(vr)
     sc = SCENARIOS["A1"]
     gains = gain_vector(model, "step")  # the registry's defaults, as the FMU's parameters
     # the Python controller: our Numba step with the same initialisation as the FMU
@@ -85,14 +99,11 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     for k in range(2000):
         t = k * DT
         qr, qdr, qddr = reference(t)
-        fmu.setReal(ins, list(np.concatenate([q_f, qd_f, qr, qdr, qddr])))
-        fmu.doStep(currentCommunicationPoint=t, communicationStepSize=DT)
-        u1, u2, f = fmu.getReal(outs)
+        u_f, f = _sample(fmu, (ins, outs), t, q_f, qd_f)
         model.kernels.step(t, q_p, qd_p, state, qr, qdr, qddr, e0, gains, model.params, DT, u_py,
                            state_next, diag, fault)
         state[:] = state_next
         assert f == 0.0 and fault[0] == 0
-        u_f = np.array([u1, u2])
         worst_u = max(worst_u, float(np.max(np.abs(u_f - u_py)) / max(np.max(np.abs(u_py)), 1)))
         q_f, qd_f = plant_step(model, q_f, qd_f, u_f, 1.0)
         q_p, qd_p = plant_step(model, q_p, qd_p, u_py.copy(), 1.0)
@@ -100,6 +111,45 @@ def test_fmu_cosimulation_matches_python_controller(fmu_path):
     fmu.terminate()
     fmu.freeInstance()
     assert worst_u < 1e-9 and worst_q < 1e-9
+
+
+def test_the_fmu_runs_on_the_lumped_vector_of_the_parameters_set_before_initialisation_ends(
+        fmu_path):
+    """The FMU's step is the lumped twin: parameters set before fmi2ExitInitializationMode (and
+    again after fmi2Reset) are lumped there; its command equals our lumped step's on the lumped
+    vector of those parameters (1e-12 relative: the same expressions, two compilers)."""
+    md = read_model_description(str(fmu_path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="ctrl")
+    fmu.instantiate()
+    ins, outs = _ports(vr)
+    base = load_model("arm3")
+    for m_l2 in (12.5, 7.0):  # the second after fmi2Reset: lumped again
+        model = load_model("arm3", params={"m_l2": m_l2, "f_s": 0.01})
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setReal([vr["m_l2"], vr["f_s"]], [m_l2, 0.01])
+        fmu.exitInitializationMode()
+        gains = gain_vector(model, "step")
+        u, state_next, diag, fault = model.output_buffers("step_lumped")
+        q, qd = np.array([0.4, -0.3, 1.0]), np.array([0.2, 0.1, 0.0])
+        state = np.concatenate([qd[:2] + 1.0, np.zeros(2)])  # z(0) = q̇(0) + δ(0), δ(0) = 1
+        e0 = q[:2] - reference(0.0)[0]
+        lumped = model.lump()
+        assert not np.array_equal(lumped, base.lump())
+        for k in range(200):
+            t = k * DT
+            qr, qdr, qddr = reference(t)
+            u_f, f = _sample(fmu, (ins, outs), t, q, qd)
+            model.kernels.step_lumped(t, q, qd, state, qr, qdr, qddr, e0, gains, lumped, DT, u,
+                                      state_next, diag, fault)
+            state[:] = state_next
+            assert f == 0.0 and fault[0] == 0
+            assert np.max(np.abs(u_f - u)) <= 1e-12 * max(np.abs(u).max(), 1.0)
+            q, qd = plant_step(model, q, qd, u.copy(), 0.0)
+        fmu.reset()
+    fmu.freeInstance()
 
 
 @pytest.mark.slow

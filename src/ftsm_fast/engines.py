@@ -10,6 +10,9 @@ These engines are cross-checks and peers for benchmarks; they are not runtime de
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from xml.sax.saxutils import quoteattr
+
 import numpy as np
 
 from ftsm_fast.parameters import INERTIA_ENTRIES, LINK_FIELDS
@@ -52,13 +55,15 @@ def pinocchio_model(m: int, names: tuple[str, ...], values, g0: float | None = N
 
 def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
                timestep: float = 1e-4, actuated: tuple[int, ...] | None = None,
-               locked: dict[int, float] | None = None, damping: float = 0.0) -> str:
+               locked: dict[int, float] | None = None, damping: float = 0.0,
+               plugin: Plugin | None = None) -> str:
     """MJCF of the planar arm: hinge joints about z, gravity along −y, no contacts.
 
     Bodies carry explicit inertials (no geoms), so MuJoCo infers nothing. ``actuated`` lists the
     0-based joints that get a torque motor (default: all). ``locked`` maps 0-based joints to a
     fixed angle: a locked brake, the joint replaced by a rigid rotation (MuJoCo then computes the
     brake's reaction itself). ``damping`` is the viscous friction f_d on every hinge.
+    ``plugin``: the actuators are that MuJoCo plugin's (:class:`Plugin`), not motors.
     """
     p = dict(zip(names, values, strict=True))
     links = _links(m, names, values)
@@ -87,25 +92,54 @@ def mujoco_xml(m: int, names: tuple[str, ...], values, *, name: str = "arm",
             f"{indent}</body>\n"
         )
 
-    return _mjcf(name, "", f"0 {-float(p['g0'])!r} 0", timestep, body(0, "    "), actuated)
+    return _mjcf(name, "", f"0 {-float(p['g0'])!r} 0", timestep, body(0, "    "), actuated,
+                 plugin)
+
+
+@dataclass(frozen=True)
+class Plugin:
+    """A MuJoCo actuator plugin driving the active joints: the instance ``controller`` of
+    plugin ``name`` with its ``config`` (key → value text), and the keyframe ``start`` at
+    ``qpos`` (None: no keyframe)."""
+
+    name: str
+    config: dict[str, str]
+    qpos: tuple[float, ...] | None = None
 
 
 def _mjcf(name: str, compiler: str, gravity: str, timestep: float, bodies: str,
-          actuated) -> str:
+          actuated, plugin: Plugin | None = None) -> str:
     """The MJCF document around a kinematic tree: RK4 at ``timestep``, no contacts, a torque
-    motor u<i> on joint<i> for every 0-based joint in ``actuated``."""
-    motors = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
-                     for i in actuated)
+    motor u<i> on joint<i> for every 0-based joint in ``actuated`` (or, with ``plugin``, that
+    plugin's actuator)."""
+    extension = keyframe = ""
+    if plugin is None:
+        actuators = "".join(f'    <motor name="u{i + 1}" joint="joint{i + 1}" gear="1"/>\n'
+                            for i in actuated)
+    else:
+        actuators = "".join(f'    <plugin name="u{i + 1}" joint="joint{i + 1}"'
+                            f' plugin="{plugin.name}" instance="controller"/>\n'
+                            for i in actuated)
+        config = "".join(f"        <config key={quoteattr(k)} value={quoteattr(v)}/>\n"
+                         for k, v in plugin.config.items())
+        extension = (f'  <extension>\n    <plugin plugin="{plugin.name}">\n'
+                     f'      <instance name="controller">\n{config}      </instance>\n'
+                     "    </plugin>\n  </extension>\n")
+        if plugin.qpos is not None:
+            keyframe = (f'  <keyframe>\n    <key name="start" qpos="'
+                        f'{" ".join(map(repr, map(float, plugin.qpos)))}"/>\n  </keyframe>\n')
     return (
         f'<mujoco model="{name}">\n'  # (model names are identifiers)
         f'  <compiler angle="radian"{compiler}/>\n'
         f'  <option gravity="{gravity}" timestep="{timestep!r}" integrator="RK4">\n'
         '    <flag contact="disable"/>\n'
         "  </option>\n"
+        f"{extension}"
         "  <worldbody>\n"
         f"{bodies}"
         "  </worldbody>\n"
-        f"  <actuator>\n{motors}  </actuator>\n"
+        f"  <actuator>\n{actuators}  </actuator>\n"
+        f"{keyframe}"
         "</mujoco>\n"
     )
 
@@ -140,14 +174,15 @@ def _quat(R: np.ndarray) -> np.ndarray:
 
 def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
                      timestep: float = 1e-4, locked: dict[int, float] | None = None,
-                     damping: float = 0.0) -> str:
+                     damping: float = 0.0, plugin: Plugin | None = None) -> str:
     """MJCF of a spatial chain from its build manifest (geometry) and a parameter vector.
 
     Bodies are placed as the chain's joints (``rotation``, ``translation``), carry explicit full
     inertias (no geoms), hinge or slide joints along ``axis`` with the armature ``ia`` and the
     viscous friction ``damping``; gravity −g0 ẑ; every active joint gets a torque motor.
     ``locked`` maps 0-based joints to a fixed position: the joint is removed and its body fixed
-    there (a locked brake; MuJoCo computes the reaction itself).
+    there (a locked brake; MuJoCo computes the reaction itself). ``plugin``: the actuators are
+    that MuJoCo plugin's (:class:`Plugin`), not motors.
     """
     from ftsm_fast.parameters import BODY_FIELDS
 
@@ -189,7 +224,7 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
 
     return _mjcf(name or manifest["model"], ' balanceinertia="false"', f"0 0 {-p['g0']!r}",
                  timestep, body(0, "    "),
-                 [i for i in range(m) if i in active and i not in locked])
+                 [i for i in range(m) if i in active and i not in locked], plugin)
 
 
 #: MuJoCo's smallest admissible mass and principal moment (its mjMINVAL is 1e-15; a margin).

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import tempfile
 from importlib import resources
@@ -136,3 +137,22 @@ def cache_folder(folder: Path) -> Path:
         except OSError:
             continue
     return Path(tempfile.mkdtemp(prefix="ftsm-fast-cache-"))
+
+
+def gain_range(g: dict, index: dict[str, int]) -> dict:
+    """The range check of one gain from its manifest entry, as the C wrappers (the FMU, the
+    MuJoCo plugin) test it: ``check`` ("range" or "integer"), ``low``, ``high`` (± inf where
+    open-ended), ``high_ref`` (``index[name]`` of the gain that bounds it above, −1: ``high``),
+    ``low_open``, ``high_open``."""
+    if g["kind"] == "choice":
+        choices = sorted(g["choices"])
+        if choices != list(range(int(choices[0]), int(choices[-1]) + 1)):
+            raise ValueError(f"gain {g['name']}: the C wrappers check only consecutive integer"
+                             " choices")
+        return dict(check="integer", low=choices[0], high=choices[-1], low_open=False,
+                    high_open=False)
+    high = g["high"]
+    return dict(check="range", low=-math.inf if g["low"] is None else g["low"],
+                high=math.inf if high is None or isinstance(high, str) else high,
+                high_ref=index[high] if isinstance(high, str) else -1,
+                low_open=g["low_open"], high_open=g["high_open"])

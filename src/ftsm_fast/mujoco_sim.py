@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.closed_loop import load, reference
-from ftsm_fast.engines import chain_mujoco_xml, mujoco_holdable, mujoco_xml
+from ftsm_fast.engines import Plugin, chain_mujoco_xml, mujoco_holdable, mujoco_xml
 from ftsm_fast.experiments import Run, scenario_for, scenario_gains
 from ftsm_fast.loader import Model, as_model, load_model
-from ftsm_fast.scenarios import initial_state, run_settings, sample_count
+from ftsm_fast.scenarios import Scenario, initial_state, run_settings, sample_count
 from ftsm_fast.sim import SimulationError, fault_meaning
 
 
@@ -39,28 +39,23 @@ class MujocoRun:
 
 def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10.0,
                rate: float | None = None, model: Model | str = "arm3",
-               track_options: dict | None = None) -> MujocoRun:
+               track_options: dict | None = None, substeps: int = 1) -> MujocoRun:
     """Run scenario ``name`` of ``model`` (a Model, built-in name or model folder) in MuJoCo with
     our step kernel as the controller. The MJCF comes from the model's own description: the planar
-    parameters (arm3) or a chain's geometry in the manifest and its parameter vector."""
+    parameters (arm3) or a chain's geometry in the manifest and its parameter vector. MuJoCo
+    takes ``substeps`` steps of 1/(rate·substeps) per control sample, the command held."""
     import mujoco
 
     model = as_model(model)
     sc = scenario_for(model, name, track_options)
-    controller = controller or ("step_free" if sc.free else "step_locked")
-    settings = run_settings(rate, 1, duration)
+    controller = controller or default_controller(sc)
+    settings = run_settings(rate, substeps, duration)
     gains, _ = scenario_gains(model, controller, sc)
     rate = settings["rate"]
     dt = 1.0 / rate
+    h = dt / settings["substeps"]
     p = dict(zip(model.param_names, model.params, strict=True))
-    locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
-    if model.manifest["family"] == "chain":
-        xml = chain_mujoco_xml(model.manifest, model.params, name=f"{model.name}_{name}",
-                               timestep=dt, locked=locked, damping=p["f_d"])
-    else:
-        xml = mujoco_xml(model.m, model.param_names, model.params, name=f"{model.name}_{name}",
-                         timestep=dt, locked=locked, damping=p["f_d"],
-                         actuated=tuple(model.active))
+    xml, locked = scenario_mjcf(model, sc, h)
     mj = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(mj)
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
@@ -94,16 +89,46 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
                                   f" ({fault_meaning(model, fault[0])}) at t = {t:g} s in MuJoCo")
         c[:] = c_next
         rec["t"][k], rec["q"][k], rec["qd"][k], rec["q_ref"][k], rec["u"][k] = t, q, qd, qr, u
-        tau1 = load(tau, t)
         data.ctrl[:] = u
-        data.qfrc_applied[:] = -(p["f_s"] * np.sign(data.qvel) + tau1)
         if k % 100 == 0:  # MuJoCo's inertia against ours on the joints MuJoCo has
             mujoco.mj_forward(mj, data)
             mujoco.mj_fullM(mj, data, B)
             ours = model.mass_matrix(q)[np.ix_(joints, joints)]
             mass_err = max(mass_err, float(np.max(np.abs(B - ours)) / np.max(np.abs(ours))))
-        mujoco.mj_step(mj, data)
+        for i in range(settings["substeps"]):
+            plant_forces(data, p["f_s"], tau, t + i * h)
+            mujoco.mj_step(mj, data)
     return MujocoRun(**rec, mass_matrix_error=mass_err, xml=xml, controller=controller)
+
+
+def plant_forces(data, f_s: float, tau: np.ndarray, t: float) -> None:
+    """The plant's forces MuJoCo does not model, as applied forces held over one ``mj_step``
+    from ``t``: Coulomb friction f_s sgn(q̇) and the load τ1(t) (``tau`` (3,), eq. of
+    :func:`ftsm_fast.closed_loop.load`) on every joint MuJoCo has."""
+    data.qfrc_applied[:] = -(f_s * np.sign(data.qvel) + load(tau, t))
+
+
+def default_controller(sc: Scenario) -> str:
+    """The law a MuJoCo run of ``sc`` uses unless told: law 58 without a brake, law 44 on the
+    physically locked joint with one."""
+    return "step_free" if sc.free else "step_locked"
+
+
+def scenario_mjcf(model: Model, sc: Scenario, dt: float,
+                  plugin: Plugin | None = None) -> tuple[str, dict[int, float]]:
+    """The MJCF of ``model`` for scenario ``sc`` at time step ``dt`` (a braked scenario's passive
+    joints locked at q(0)), and those locked joints (0-based joint → position). ``plugin``: the
+    actuators are that MuJoCo plugin's, not motors."""
+    p = dict(zip(model.param_names, model.params, strict=True))
+    locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
+    if model.manifest["family"] == "chain":
+        xml = chain_mujoco_xml(model.manifest, model.params, name=f"{model.name}_{sc.name}",
+                               timestep=dt, locked=locked, damping=p["f_d"], plugin=plugin)
+    else:
+        xml = mujoco_xml(model.m, model.param_names, model.params, name=f"{model.name}_{sc.name}",
+                         timestep=dt, locked=locked, damping=p["f_d"],
+                         actuated=tuple(model.active), plugin=plugin)
+    return xml, locked
 
 
 def compare(name: str, duration: float, controller: str | None = None,

@@ -7,7 +7,9 @@
  * modelDescription.xml). fmi2DoStep(t, h) samples the inputs at t, runs one controller sample with
  * dt = h and sets the outputs to the command for [t, t + h): a zero-order hold, as on a robot.
  * e(0) = q(0) - q_d(0) and z(0) = qd(0) + delta0 are taken at the first step whose inputs are all
- * finite; before it the command is u = 0 with fault 1.
+ * finite; before it the command is u = 0 with fault 1. The step is the lumped twin: the model
+ * parameters are lumped once, when initialisation ends (fmi2ExitInitializationMode, after their
+ * range check; again after fmi2Reset), the only time FMI 2.0 lets a fixed parameter change.
  *
  * Robustness: an instance pointer that this library did not hand out, or has freed, is refused
  * with fmi2Error (instances live in a fixed pool, so checking one never dereferences a stale
@@ -28,17 +30,18 @@ enum { CHECK_FINITE, CHECK_RANGE, CHECK_INTEGER };
 #include MODEL_HEADER
 
 #define MAX_INSTANCES 64
+#define MAX(a, b) ((a) > (b) ? (a) : (b))
 enum { MODE_FREE, MODE_INSTANTIATED, MODE_INIT, MODE_STEP, MODE_TERMINATED, MODE_ERROR };
 
 typedef struct {
   int mode;
   int started;
   double r[NV];
-  double state[STATE_LEN], state_next[STATE_LEN], e0[N], t;
-  const double *arg[STEP_SZ_ARG];
-  double *res[STEP_SZ_RES];
-  casadi_int iw[STEP_SZ_IW + 1];
-  double w[STEP_SZ_W + 1];
+  double state[STATE_LEN], state_next[STATE_LEN], e0[N], t, lumped[LUMPED_LEN];
+  const double *arg[MAX(STEP_SZ_ARG, LUMP_SZ_ARG)];
+  double *res[MAX(STEP_SZ_RES, LUMP_SZ_RES)];
+  casadi_int iw[MAX(STEP_SZ_IW, LUMP_SZ_IW) + 1];
+  double w[MAX(STEP_SZ_W, LUMP_SZ_W) + 1];
   char name[64];
   fmi2CallbackFunctions cb;
 } Instance;
@@ -84,6 +87,9 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
   if (type != fmi2CoSimulation || guid == NULL || strcmp(guid, GUID) != 0) return NULL;
   if (STEP_WORK(&n_arg, &n_res, &n_iw, &n_w) || n_arg > STEP_SZ_ARG || n_res > STEP_SZ_RES ||
       n_iw > STEP_SZ_IW || n_w > STEP_SZ_W)
+    return NULL;
+  if (LUMP_WORK(&n_arg, &n_res, &n_iw, &n_w) || n_arg > LUMP_SZ_ARG || n_res > LUMP_SZ_RES ||
+      n_iw > LUMP_SZ_IW || n_w > LUMP_SZ_W)
     return NULL;
   for (int i = 0; i < MAX_INSTANCES; i++) {
     Instance *s = &POOL[i];
@@ -148,6 +154,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
   if (!s) return fmi2Error;
   if (s->mode != MODE_INIT) return fail(s, "fmi2ExitInitializationMode: not initialising");
   if (check_parameters(s) != fmi2OK) return fmi2Error;
+  s->arg[0] = s->r + VR_PARAMS; /* the lumped vector of the parameters just checked */
+  s->res[0] = s->lumped;
+  if (LUMP(s->arg, s->res, s->iw, s->w, 0)) {
+    s->mode = MODE_ERROR;
+    return fail(s, "fmi2ExitInitializationMode: the generated lumping failed");
+  }
   s->mode = MODE_STEP;
   return fmi2OK;
 }
@@ -235,7 +247,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
   }
   s->arg[0] = &t; s->arg[1] = s->r + VR_Q; s->arg[2] = s->r + VR_QD; s->arg[3] = s->state;
   s->arg[4] = s->r + VR_QREF; s->arg[5] = s->r + VR_QDREF; s->arg[6] = s->r + VR_QDDREF;
-  s->arg[7] = s->e0; s->arg[8] = s->r + VR_GAINS; s->arg[9] = s->r + VR_PARAMS;
+  s->arg[7] = s->e0; s->arg[8] = s->r + VR_GAINS; s->arg[9] = s->lumped;
   s->arg[10] = &dt;
   s->res[0] = s->r + VR_U; s->res[1] = s->state_next; s->res[2] = s->r + VR_DIAG; s->res[3] = &fault;
   if (STEP(s->arg, s->res, s->iw, s->w, 0)) {
