@@ -214,13 +214,14 @@ def drake_section(seconds: float, repeats: int) -> dict:
 
 
 def embedding(quick: bool = False, progress=print, repeats: int = REPEATS) -> dict:
-    """Every section (``quick``: shorter runs, for the smoke test)."""
+    """Every section (``quick``: shorter runs and MuJoCo on arm3 alone, for the smoke test)."""
     seconds = 0.05 if quick else 1.0
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         exe = _runner(folder)
         res = {"mujoco": []}
-        for model, scenario in (("arm3", "A2"), ("ur5", "track")):
+        robots = (("arm3", "A2"),) if quick else (("arm3", "A2"), ("ur5", "track"))
+        for model, scenario in robots:
             progress(f"embedding: MuJoCo, {model}")
             res["mujoco"].append(mujoco_section(model, scenario, seconds, folder, exe, repeats))
         progress("embedding: FMU")

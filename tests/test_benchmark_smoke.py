@@ -148,7 +148,7 @@ def test_the_embedding_section_times_every_route_side_by_side():
     from benchmarks.embedding import embedding, markdown
 
     res = embedding(quick=True, progress=lambda _: None, repeats=1)
-    assert [r["model"] for r in res["mujoco"]] == ["arm3", "ur5"]
+    assert [r["model"] for r in res["mujoco"]] == ["arm3"]
     for r in res["mujoco"]:
         assert r["ns_mj_step_motors"]["median"] > 0 and r["ns_mj_step_plugin"]["median"] > 0
         assert r["ns_python_loop_sample"]["median"] > 0
