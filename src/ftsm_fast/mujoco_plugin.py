@@ -203,7 +203,7 @@ def scenario_mjcf(model, scenario: str, law: str | None = None, *, rate: float |
     """
     from ftsm_fast.experiments import scenario_for, scenario_gains
     from ftsm_fast.loader import as_model
-    from ftsm_fast.mujoco_sim import default_controller
+    from ftsm_fast.mujoco_sim import default_controller, locked_joints
     from ftsm_fast.mujoco_sim import scenario_mjcf as robot_mjcf
     from ftsm_fast.scenarios import run_settings
 
@@ -214,7 +214,7 @@ def scenario_mjcf(model, scenario: str, law: str | None = None, *, rate: float |
     settings = run_settings(rate, substeps, 1.0)
     rate = settings["rate"]
     dt = 1.0 / rate  # as the Python-driven loop: the same time step and sample period
-    locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
+    locked = locked_joints(model, sc)
     fmt = " ".join
     table = np.asarray(sc.ref_table, dtype=float)
     config = {"gains": fmt(map(repr, map(float, vector))), "rate": repr(float(rate)),

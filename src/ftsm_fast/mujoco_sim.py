@@ -114,13 +114,19 @@ def default_controller(sc: Scenario) -> str:
     return "step_free" if sc.free else "step_locked"
 
 
+def locked_joints(model: Model, sc: Scenario) -> dict[int, float]:
+    """The joints MuJoCo holds locked in scenario ``sc`` (0-based joint → position): a braked
+    scenario's passive joints at q(0); none without a brake."""
+    return {} if sc.free else {j: sc.q0[j] for j in model.passive}
+
+
 def scenario_mjcf(model: Model, sc: Scenario, dt: float,
                   plugin: Plugin | None = None) -> tuple[str, dict[int, float]]:
     """The MJCF of ``model`` for scenario ``sc`` at time step ``dt`` (a braked scenario's passive
     joints locked at q(0)), and those locked joints (0-based joint → position). ``plugin``: the
     actuators are that MuJoCo plugin's, not motors."""
     p = dict(zip(model.param_names, model.params, strict=True))
-    locked = {} if sc.free else {j: sc.q0[j] for j in model.passive}
+    locked = locked_joints(model, sc)
     if model.manifest["family"] == "chain":
         xml = chain_mujoco_xml(model.manifest, model.params, name=f"{model.name}_{sc.name}",
                                timestep=dt, locked=locked, damping=p["f_d"], plugin=plugin)
