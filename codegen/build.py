@@ -105,6 +105,10 @@ def file_hashes(folder: Path) -> dict[str, str]:
 def _refuse_shadowing(spec, source: str, target: Path, replace: bool) -> None:
     """A user's description never silently replaces another model of the same name: neither a
     built-in model in generated/ nor a model built from another file in the same root."""
+    if target.is_dir() and not (target / MANIFEST).exists() and any(target.iterdir()):
+        raise SpecError(f"{target} exists and holds no built model (no {MANIFEST}): building"
+                        f" '{spec.name}' there would delete it; choose another --out or rename"
+                        " the model")
     if replace:
         return
     embedded = ROBOTS_DIR / f"{spec.name}.toml"

@@ -22,6 +22,7 @@ the final fit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 
 import numpy as np
 
@@ -55,10 +56,25 @@ class Problem:
     columns: list[int]  # of the model's standard regressor
     offset: bool
     family: str = "chain"
+    #: the standard columns the spec leaves out of the fit (friction) and their values, the
+    #: structure's: known torques, subtracted from τ before the fit and kept in the model
+    fixed: list[int] = dataclass_field(default_factory=list)
+    fixed_values: np.ndarray = dataclass_field(default_factory=lambda: np.zeros(0))
 
     def regressor(self, model, samples) -> np.ndarray:
         """The problem's regressor (N, m, P) on ``samples`` (:func:`observation`)."""
         return observation(model, samples, self.columns, self.offset)
+
+    def known_torque(self, model, samples) -> np.ndarray:
+        """The torque (N, m) of the columns left out of the fit, at the structure's values."""
+        if not self.fixed:
+            return np.zeros((len(samples), self.m))
+        return observation(model, samples, self.fixed, False) @ self.fixed_values
+
+    def torque(self, model, samples, pi: np.ndarray) -> np.ndarray:
+        """τ (N, m) of the model written for standard values ``pi`` on ``samples``: the fitted
+        columns' Y π plus the known torque of those left out (the model keeps them)."""
+        return self.regressor(model, samples) @ pi + self.known_torque(model, samples)
 
     @staticmethod
     def of(model, spec, samples) -> Problem:
@@ -72,8 +88,10 @@ class Problem:
         base = [cols.index(c) for c in section["base_columns"] if c in cols]
         K = K[[k for k, c in enumerate(section["base_columns"]) if c in cols]]
         fr = model.friction
-        prior = standard_values(model.manifest["family"], model.param_names, model.params,
-                                {"fv": fr["viscous"], "fc": fr["coulomb"]})[cols]
+        values = standard_values(model.manifest["family"], model.param_names, model.params,
+                                 {"fv": fr["viscous"], "fc": fr["coulomb"]})
+        prior = values[cols]
+        fixed = [c for c in range(len(names)) if c not in cols and values[c] != 0.0]
         names = [names[c] for c in cols]
         m = model.m
         Y = observation(model, samples, cols, spec.offset)
@@ -82,8 +100,10 @@ class Problem:
             base += list(range(len(cols), len(cols) + m))
             K = np.block([[K, np.zeros((len(K), m))], [np.zeros((m, len(cols))), np.eye(m)]])
             prior = np.concatenate([prior, np.zeros(m)])
-        return Problem(Y, samples.tau, tuple(names), base, K, prior, m, cols, spec.offset,
-                       model.manifest["family"])
+        problem = Problem(Y, samples.tau, tuple(names), base, K, prior, m, cols, spec.offset,
+                          model.manifest["family"], fixed, values[fixed])
+        problem.tau = samples.tau - problem.known_torque(model, samples)
+        return problem
 
     def predict(self, pi: np.ndarray, Y: np.ndarray | None = None) -> np.ndarray:
         """τ = Y π for standard values ``pi`` (default: on the fitted samples), shape (N, m)."""

@@ -50,16 +50,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ftsm_fast.outputs import claim
 from ftsm_fast.parameters import COULOMB_VELOCITY
 from ftsm_fast.progress import announced
+from ftsm_fast.spec import check_model_name
 from ftsm_fast.validation import SpecError, check_table, field_number, read_toml
 
 SPEC_FIELDS = ("model", "data", "validate", "columns", "filter", "friction", "offset", "fit",
                "regularization", "name")
 COLUMN_FIELDS = ("time", "q", "qd", "tau")
-FILTER_FIELDS = ("cutoff_hz", "order", "trim_s", "decimate", "saturation", "outliers")
+FILTER_FIELDS = ("cutoff_hz", "order", "trim_s", "decimate", "saturation", "glitch",
+                 "max_masked", "outliers")
 FILTER_DEFAULTS = {"cutoff_hz": 5.0, "order": 3, "trim_s": 0.5, "decimate": 1,
-                   "saturation": 0.98, "outliers": 5.0}
+                   "saturation": 0.98, "glitch": 20.0, "max_masked": 0.25, "outliers": 5.0}
 FITS = ("ols", "wls", "physical")
 FRICTION = {"viscous": "fv", "coulomb": "fc"}
 
@@ -132,6 +135,9 @@ def read_spec(path: str | Path) -> IdentifySpec:
     for key, value in raw_filter.items():
         filt[key] = field_number(f"{source}: [filter]", key, value,
                                  kind="nonnegative" if key == "trim_s" else "positive")
+    if filt["max_masked"] > 1:
+        raise SpecError(f"{source}: [filter] field 'max_masked' is a share of a log's samples,"
+                        f" at most 1, got {filt['max_masked']!r}")
     for key, high in (("order", 10), ("decimate", 10_000)):
         if filt[key] != int(filt[key]) or not 1 <= filt[key] <= high:
             raise SpecError(f"{source}: [filter] field '{key}' must be a whole number from 1 to"
@@ -148,8 +154,8 @@ def read_spec(path: str | Path) -> IdentifySpec:
     if not isinstance(offset, bool):
         raise SpecError(f"{source}: field 'offset' must be true or false, got {offset!r}")
     name = data.get("name")
-    if name is not None and not isinstance(name, str):
-        raise SpecError(f"{source}: field 'name' must be a model name, got {name!r}")
+    if name is not None:  # it names DIR/description/<name>.toml and the model: checked first
+        check_model_name(name, source)
     return IdentifySpec(
         path=path, model=model_path, data=_files(source, "data", data.get("data"), path.parent,
                                                  True),
@@ -186,14 +192,29 @@ class Samples:
 MIN_ROWS = 20
 
 
+def _log_lines(path: Path) -> list[str]:
+    """The lines of a log, decompressed (``.gz``) and decoded as UTF-8 (a byte that is not, in
+    a column the spec does not map, is harmless: replaced); an unreadable file is one
+    :class:`SpecError` naming it."""
+    import gzip
+    import zlib
+
+    try:
+        raw = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_bytes()
+    except (OSError, EOFError, zlib.error) as exc:  # BadGzipFile is an OSError
+        kind = "a truncated gzip file" if isinstance(exc, EOFError) else "unreadable"
+        raise SpecError(f"{path}: {kind} ({type(exc).__name__}: {exc})") from None
+    return raw.decode("utf-8-sig", errors="replace").splitlines()
+
+
 def read_log(path: Path, columns: dict, m: int) -> dict[str, np.ndarray]:
     """A log's columns by the spec's mapping: ``time`` (N,), ``q``, ``qd`` (or None), ``tau``
-    (N, m); only the mapped columns are read (others may hold text). A missing column, a wrong
-    count, a cell that is not a finite number, fewer than :data:`MIN_ROWS` rows or a time that
-    does not increase is a :class:`SpecError` naming the file (and the row)."""
-    opener = __import__("gzip").open if path.suffix == ".gz" else open
-    with opener(path, "rt", encoding="utf-8") as fh:
-        header = [h.strip() for h in fh.readline().strip().split(",")]
+    (N, m); only the mapped columns are read (others may hold text). A missing or repeated
+    column, a wrong count, a cell that is not a finite number, fewer than :data:`MIN_ROWS`
+    rows, a time that does not increase or an unreadable file is a :class:`SpecError` naming
+    the file (and the row)."""
+    lines = _log_lines(path)
+    header = [h.strip() for h in (lines[0] if lines else "").split(",")]
     wanted: list[str] = []
     for key, names in columns.items():
         if names is None:
@@ -204,15 +225,21 @@ def read_log(path: Path, columns: dict, m: int) -> dict[str, np.ndarray]:
         missing = [n for n in names if n not in header]
         if missing:
             raise SpecError(f"{path}: no column {missing[0]!r} (columns: {', '.join(header)})")
+        for n in names:  # which of two columns of one name is meant, no reader can know
+            at = [k + 1 for k, h in enumerate(header) if h == n]
+            if len(at) > 1:
+                raise SpecError(f"{path}: column {n!r} (mapped in [columns] '{key}') appears"
+                                f" {len(at)} times in the header, at positions"
+                                f" {', '.join(map(str, at))}: rename or remove the duplicates")
         wanted += [n for n in names if n not in wanted]
     try:
         with warnings.catch_warnings():  # an empty log: refused below, by its row count
             warnings.simplefilter("ignore", UserWarning)
-            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2,
+            table = np.loadtxt(lines[1:], delimiter=",", ndmin=2,
                                usecols=[header.index(n) for n in wanted])
-    except ValueError as exc:
-        raise SpecError(f"{path}: a column the spec maps holds a cell that is not a number"
-                        f" ({exc})") from None
+    except (ValueError, IndexError) as exc:
+        raise SpecError(f"{path}: a column the spec maps holds a cell that is not a number, or a"
+                        f" row is short ({exc})") from None
     if len(table) < MIN_ROWS:
         raise SpecError(f"{path}: {len(table)} rows of data; a log needs at least {MIN_ROWS}")
     bad = np.argwhere(~np.isfinite(table))
@@ -269,12 +296,64 @@ def velocity_term(log: dict, filt: dict, fn) -> np.ndarray:
     return low_pass(log, filt)(fn(qd))[kept(log, filt)]
 
 
-def prepare(log: dict, filt: dict, run: int = 0) -> Samples:
-    """Zero-phase low-pass filtering of q, q̇ (measured, else the derivative of q) and τ with one
-    filter; q̈ the derivative of the filtered q̇ — filtered once too, as a derivative commutes
-    with a linear filter — and the Coulomb columns (:func:`velocity_term` of tanh(q̇ / v_c));
-    the edges trimmed; decimated."""
+def glitches(x: np.ndarray, threshold: float, half: int = 5) -> np.ndarray:
+    """True where a raw sample of ``x`` (N, k) is a glitch on some column: further than
+    ``threshold`` robust deviations from the running median of 2 ``half`` + 1 samples. The
+    deviation is the largest of 1.4826 × the median absolute residual (a Gaussian's σ), the
+    residuals' 90th percentile ÷ 1.645 (the same σ, and not 0 where a quantised velocity
+    leaves most residuals 0) and the signal's resolution (the 5th percentile of its non-zero
+    steps: an encoder's count). One 1e6 spike moves none of them."""
+    from scipy.ndimage import median_filter
+
+    r = np.abs(x - median_filter(x, size=(2 * half + 1, 1), mode="nearest"))
+    steps = np.abs(np.diff(x, axis=0))
+    resolution = np.array([np.percentile(c[c > 0], 5) if np.any(c > 0) else 0.0
+                           for c in steps.T])
+    scale = np.maximum.reduce([1.4826 * np.median(r, axis=0),
+                               np.percentile(r, 90, axis=0) / 1.645, resolution])
+    return np.any(r > threshold * np.where(scale > 0, scale, np.inf), axis=1)
+
+
+def raw_masks(log: dict, filt: dict, effort: np.ndarray) -> dict[str, np.ndarray]:
+    """The raw samples masked before any filtering, by reason (N,) each: ``glitch`` (a q, q̇ or
+    τ cell an outlier by :func:`glitches`, or a |τ| beyond the joint's effort limit: no
+    actuator gives it) and ``saturation`` (|τ| at ``saturation`` of the limit: the torque the
+    drive clipped, not the model's)."""
+    tau = np.abs(log["tau"])
+    signals = [log[k] for k in ("q", "qd", "tau") if log[k] is not None]
+    glitch = glitches(np.hstack(signals), filt["glitch"]) | np.any(tau > effort, axis=1)
+    saturated = np.any(tau >= filt["saturation"] * effort, axis=1) & ~glitch
+    return {"glitch": glitch, "saturation": saturated}
+
+
+def repaired(log: dict, bad: np.ndarray) -> dict:
+    """The log with the samples ``bad`` (N,) replaced by linear interpolation of their good
+    neighbours in time, so the filter sees no spike (the samples themselves, and those the
+    filter mixes them into, are masked afterwards: :func:`prepare`)."""
+    if not bad.any():
+        return log
+    t, good = log["time"], ~bad
+    out = dict(log)
+    for key in ("q", "qd", "tau"):
+        if log[key] is not None:
+            out[key] = np.column_stack([np.interp(t, t[good], col[good]) for col in log[key].T])
+    return out
+
+
+def prepare(log: dict, filt: dict, run: int = 0,
+            effort: np.ndarray | None = None) -> Samples:
+    """Masking on the raw samples (:func:`raw_masks` against ``effort`` (m,), inf for no
+    limit), the glitches repaired (:func:`repaired`); zero-phase low-pass filtering of q, q̇
+    (measured, else the derivative of q) and τ with one filter; q̈ the derivative of the
+    filtered q̇ — filtered once too, as a derivative commutes with a linear filter — and the
+    Coulomb columns (:func:`velocity_term` of tanh(q̇ / v_c)); the edges trimmed; decimated.
+    A kept sample within half a period of the cut-off of a masked raw one is masked (the
+    filter mixes samples over about that span); ``masked`` counts the kept samples lost to
+    each reason."""
     t = log["time"]
+    effort = np.full(log["tau"].shape[1], np.inf) if effort is None else effort
+    masks = raw_masks(log, filt, effort)
+    log = repaired(log, masks["glitch"])
     low = low_pass(log, filt)
     q = low(log["q"])
     qd = low(log["qd"]) if log["qd"] is not None else np.gradient(q, t, axis=0)
@@ -282,11 +361,22 @@ def prepare(log: dict, filt: dict, run: int = 0) -> Samples:
     tau = low(log["tau"])
     keep = kept(log, filt)
     coulomb = velocity_term(log, filt, lambda v: np.tanh(v / COULOMB_VELOCITY))
-    return Samples(q[keep], qd[keep], qdd[keep], tau[keep], coulomb, np.full(keep.sum(), run))
+    half = int(np.ceil(0.5 / (filt["cutoff_hz"] * float(np.median(np.diff(t))))))
+    window = np.ones(2 * half + 1)
+    valid = np.ones(keep.sum(), dtype=bool)
+    masked = {}
+    for reason, raw in masks.items():
+        near = np.convolve(raw.astype(float), window, mode="same")[keep] > 0
+        masked[reason] = int((near & valid).sum())
+        valid &= ~near
+    return Samples(q[keep][valid], qd[keep][valid], qdd[keep][valid], tau[keep][valid],
+                   coulomb[valid], np.full(valid.sum(), run), masked)
 
 
-def load_samples(paths: list[Path], spec: IdentifySpec, m: int) -> Samples:
-    """Every log of ``paths`` read and prepared, concatenated."""
+def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
+                 effort: np.ndarray | None = None) -> Samples:
+    """Every log of ``paths`` read and prepared (:func:`prepare`), concatenated; a log of which
+    more than ``max_masked`` of the kept samples are masked is refused, naming it and why."""
     parts = []
     for k, path in enumerate(paths):
         log = read_log(path, spec.columns, m)
@@ -297,14 +387,21 @@ def load_samples(paths: list[Path], spec: IdentifySpec, m: int) -> Samples:
         if len(log["time"]) < 4 * rate * spec.filter["trim_s"] or len(log["time"]) < 20:
             raise SpecError(f"{path}: {len(log['time'])} samples: too short to filter and trim"
                             f" {spec.filter['trim_s']:g} s at both ends")
-        parts.append(prepare(log, spec.filter, k))
-    return Samples(*(np.concatenate([getattr(s, a) for s in parts])
-                     for a in ("q", "qd", "qdd", "tau", "coulomb", "run")))
-
-
-def saturation_mask(samples: Samples, effort: np.ndarray, fraction: float) -> np.ndarray:
-    """True where no joint's |τ| reaches ``fraction`` of its effort limit (inf: never)."""
-    return np.all(np.abs(samples.tau) < fraction * effort, axis=1)
+        part = prepare(log, spec.filter, k, effort)
+        lost = sum(part.masked.values())
+        if lost > spec.filter["max_masked"] * (lost + len(part)):
+            raise SpecError(
+                f"{path}: {lost} of {lost + len(part)} samples masked ("
+                + ", ".join(f"{n} {reason}" for reason, n in part.masked.items())
+                + f"), more than [filter] max_masked = {spec.filter['max_masked']:g}: a glitch"
+                " is a sample further than [filter] glitch robust deviations from its"
+                " neighbours' median, or a torque beyond the effort limit; saturation is"
+                " |τ| ≥ [filter] saturation × the limit")
+        parts.append(part)
+    out = Samples(*(np.concatenate([getattr(s, a) for s in parts])
+                    for a in ("q", "qd", "qdd", "tau", "coulomb", "run")))
+    out.masked = {r: sum(p.masked[r] for p in parts) for r in parts[0].masked}
+    return out
 
 
 # -- the pipeline -------------------------------------------------------------------------------
@@ -326,8 +423,7 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
 
     start = time.perf_counter()
     spec = read_spec(spec_path)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = claim(out, "python -m codegen identify")
     timings: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as tmp:
         with announced("the structure model's kernels (a build of spec.model)", cached=False):
@@ -336,19 +432,10 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
             timings["structure build"] = time.perf_counter() - t0
         m = structure.m
         t0 = time.perf_counter()
-        samples = load_samples(spec.data, spec, m)
-        held = load_samples(spec.validate, spec, m) if spec.validate else None
         effort = np.array([np.inf if j["effort"] is None else j["effort"]
                            for j in structure.manifest["joints"]])
-        keep = saturation_mask(samples, effort, spec.filter["saturation"])
-        if not np.any(keep):
-            raise SpecError(f"{spec.path}: [filter] saturation = {spec.filter['saturation']:g}"
-                            f" masks every one of the {len(keep)} samples (some joint's torque"
-                            " reaches that fraction of its effort limit everywhere)")
-        samples = samples.select(keep)
-        samples.masked["saturation"] = int((~keep).sum())
-        if held is not None:  # held-out samples are masked alike
-            held = held.select(saturation_mask(held, effort, spec.filter["saturation"]))
+        samples = load_samples(spec.data, spec, m, effort)
+        held = load_samples(spec.validate, spec, m, effort) if spec.validate else None
         timings["read and filter"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         problem = fits.Problem.of(structure, spec, samples)

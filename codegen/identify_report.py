@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen import fit as fits
+from ftsm_fast.outputs import replace_folder
 from ftsm_fast.validation import SpecError
 
 
@@ -109,9 +110,7 @@ def write_model(spec, desc, structure, problem, result, out: Path) -> tuple[Path
         if joints != [j["name"] for j in structure.manifest["joints"]]:
             return None, (f"no model built: {toml} builds the joints {joints}, the structure has"
                           f" {[j['name'] for j in structure.manifest['joints']]}")
-        if target.exists():
-            shutil.rmtree(target)
-        shutil.copytree(built, target)
+        replace_folder(built, target, "python -m codegen identify")
     return target, ""
 
 
@@ -155,11 +154,12 @@ def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_
         "no_model": why_no_model,
         "timings_s": timings,
     }
-    # the estimate's torques Y π, every term filtered as the measured τ was, with the fitted
-    # sensor offsets (the built model's inverse dynamics is the same Y π without the offsets:
-    # tests/test_identify.py)
+    # the written model's torques: Y π of the fitted columns plus the friction the spec left
+    # out at the structure's values (the model keeps it), every term filtered as the measured τ
+    # was, with the fitted sensor offsets (the built model's inverse dynamics is the same
+    # without the offsets: tests/test_identify.py)
     def predict(samples):
-        return problem.regressor(structure, samples) @ pi
+        return problem.torque(structure, samples, pi)
 
     fitted_pred = predict(kept)
     out["metrics"] = {"fit": torque_metrics(kept.tau, fitted_pred)}
@@ -216,6 +216,7 @@ def markdown(rep: dict) -> str:
               _table(["part", "log", *rep["joints"]], rows), ""]
     s = rep["samples"]
     parts += [f"Samples: {s['fit']} fitted, {s['validate']} held out; masked:"
+              f" {s['masked'].get('glitch', 0)} near a glitch,"
               f" {s['masked'].get('saturation', 0)} saturated, {s['masked'].get('outliers', 0)}"
               f" outliers. Condition number of the weighted base regressor:"
               f" {rep['condition_number']:.4g}.", ""]

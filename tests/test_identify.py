@@ -304,3 +304,155 @@ def test_a_trim_of_zero_is_a_pre_trimmed_log_and_time_is_one_column(tmp_path):
     path.write_text(path.read_text().replace('time = "time"', 'time = ["time", "pos_meas1"]'))
     with pytest.raises(SpecError, match="field 'time' must be one column name"):
         read_spec(path)
+
+
+# -- hardening: nothing escapes --out, nothing not ours is deleted, no log is read ambiguously,
+# -- one bad sample does not move the model, the report scores the written model
+def _copied_logs(tmp_path, edit=None) -> Path:
+    """The example's spec with its logs copied into ``tmp_path/data`` (``edit(name, rows)``
+    may change a log's text rows, header first) and its URDF referenced absolutely."""
+    import gzip
+
+    (tmp_path / "data").mkdir(exist_ok=True)
+    for path in sorted((EXAMPLE / "data").glob("*.csv.gz")):
+        rows = gzip.decompress(path.read_bytes()).decode().splitlines()
+        if edit is not None:
+            rows = edit(path.name, rows)
+        (tmp_path / "data" / path.name).write_bytes(gzip.compress("\n".join(rows).encode()))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC.read_text().replace(
+        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"'))
+    return spec
+
+
+@pytest.mark.parametrize("name", ["/tmp/escaped_settings", "../../x", "a/b"])
+def test_a_spec_name_that_is_a_path_is_refused_before_anything_is_written(tmp_path, name,
+                                                                          capsys):
+    spec = _spec(tmp_path, name=f'"{tmp_path / name if name.startswith("/") else name}"')
+    out = tmp_path / "deep/er/out"
+    assert codegen_main(["identify", str(spec), "--out", str(out)]) == 2
+    assert "field 'name'" in capsys.readouterr().err
+    # (the command line checks that --out can be written: an empty folder)
+    assert not any(out.iterdir()) and [p.name for p in tmp_path.rglob("*.toml")] == ["spec.toml"]
+
+
+def test_identify_never_deletes_a_folder_it_did_not_write(tmp_path, capsys):
+    mine = tmp_path / "model"
+    mine.mkdir()
+    (mine / "arm.step").write_text("a CAD export")
+    assert codegen_main(["identify", str(_spec(tmp_path)), "--out", str(tmp_path)]) == 2
+    assert "holds files no ftsm-fast command wrote" in capsys.readouterr().err
+    assert (mine / "arm.step").read_text() == "a CAD export"
+    out = tmp_path / "ours"  # a folder the command made is its own: a rerun replaces it
+    for _ in range(2):
+        assert codegen_main(["identify", str(_spec(tmp_path)), "--out", str(out)]) == 0
+    assert (out / "model" / "manifest.json").is_file()
+
+
+def test_build_never_replaces_a_folder_that_holds_no_model(tmp_path):
+    from codegen.build import build
+
+    (tmp_path / "arm3").mkdir()
+    (tmp_path / "arm3" / "notes.txt").write_text("mine")
+    with pytest.raises(SpecError, match="holds no built model"):
+        build("arm3", tmp_path, replace=True)
+    assert (tmp_path / "arm3" / "notes.txt").read_text() == "mine"
+
+
+def test_a_mapped_column_twice_in_a_header_is_refused_naming_it(tmp_path):
+    from codegen.identify import identify
+
+    def doubled(name, rows):  # a zeroed tau_meas1 first, the real one after it
+        header = rows[0].split(",")
+        k = header.index("tau_meas1")
+        return [rows[0] + ",tau_meas1"] + [",".join(r.split(",")[:k] + ["0"]
+                                                    + r.split(",")[k + 1:]) + ","
+                                           + r.split(",")[k] for r in rows[1:]]
+    with pytest.raises(SpecError, match=r"column 'tau_meas1' \(mapped in \[columns\] 'tau'\)"
+                                        r" appears 2 times in the header"):
+        identify(_copied_logs(tmp_path, doubled), tmp_path / "out")
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda b: b[:len(b) // 2], "a truncated gzip file"),
+    (lambda b: b"time,pos_meas1\n0,0\n", "unreadable"),
+])
+def test_an_unreadable_log_is_one_line_and_exit_2(tmp_path, capsys, damage, message):
+    spec = _copied_logs(tmp_path)
+    log = tmp_path / "data/20230629-143339.csv.gz"
+    log.write_bytes(damage(log.read_bytes()))
+    assert codegen_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: {log}: {message}") and "Traceback" not in err
+
+
+def test_a_latin1_byte_in_a_column_the_spec_does_not_map_is_read(tmp_path):
+    from codegen.identify import read_log, read_spec
+
+    spec = read_spec(_copied_logs(tmp_path))
+    log = tmp_path / "data/20230629-143339.csv.gz"
+    import gzip
+
+    text = gzip.decompress(log.read_bytes())
+    header, rest = text.split(b"\n", 1)
+    log.write_bytes(gzip.compress(header + b",Temperatur \xb0C\n" + rest.replace(b"\n", b",1\n")))
+    assert read_log(log, spec.columns, 2)["tau"].shape[1] == 2
+
+
+def test_one_glitched_torque_sample_does_not_move_the_model(tmp_path):
+    """A single 1e6 N m torque cell (effort limit 10) among 4,998 rows, and a spike of 3 N m
+    inside the limit on joint 2: masked on the raw samples before the filter, reported, and
+    the estimates within 10 % of the clean log's (unmasked, the filter smears the spike over
+    about a second and doubles link 1's first moment)."""
+    from codegen.identify import identify
+
+    def glitched(name, rows):
+        if name != "20230629-143339.csv.gz":
+            return rows
+        header = rows[0].split(",")
+        for row, column, value in ((2000, "tau_meas1", "1e6"), (3000, "tau_meas2", "3.0")):
+            cells = rows[row].split(",")
+            cells[header.index(column)] = value
+            rows[row] = ",".join(cells)
+        return rows
+    clean = identify(_copied_logs(tmp_path / "clean" if (tmp_path / "clean").mkdir() is None
+                                  else None), tmp_path / "clean/out")
+    dirty = identify(_copied_logs(tmp_path / "dirty" if (tmp_path / "dirty").mkdir() is None
+                                  else None, glitched), tmp_path / "dirty/out")
+    assert clean["samples"]["masked"]["glitch"] == 0
+    assert dirty["samples"]["masked"]["glitch"] > 0
+    for key in ("mz1", "mz2", "ixx1", "ixx2", "fc1", "fc2"):
+        a, b = clean["standard"][key], dirty["standard"][key]
+        assert abs(b - a) <= 0.1 * abs(a), (key, a, b)
+
+
+def test_too_many_glitches_refuse_the_log_saying_why(tmp_path):
+    from codegen.identify import identify
+
+    def spiky(name, rows):  # a 1e6 cell every 100 rows: every kept sample is near one
+        header = rows[0].split(",")
+        k = header.index("tau_meas2")
+        for row in range(1, len(rows), 100):
+            cells = rows[row].split(",")
+            cells[k] = "1e6"
+            rows[row] = ",".join(cells)
+        return rows
+    with pytest.raises(SpecError, match=r"samples masked \(\d+ glitch, 0 saturation\), more"
+                                        r" than \[filter\] max_masked = 0.25"):
+        identify(_copied_logs(tmp_path, spiky), tmp_path / "out")
+
+
+def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path):
+    """friction = []: the model keeps the URDF's friction, so the report's held-out RMSE is
+    that of the written model (its own inverse dynamics on the held-out samples), not of the
+    fit's columns alone."""
+    from codegen.identify import identify, load_samples, read_spec
+
+    spec_path = _spec(tmp_path, friction="[]")
+    report = identify(spec_path, tmp_path / "out")
+    spec = read_spec(spec_path)
+    model = load_model(tmp_path / "out/model")
+    held = load_samples(spec.validate, spec, 2)
+    tau = model.inverse_dynamics(held.q, held.qd, held.qdd)
+    rmse = np.sqrt(np.mean((tau - held.tau) ** 2, axis=0))
+    assert np.allclose(report["metrics"]["validate"]["rmse"], rmse, rtol=0.05), rmse

@@ -186,7 +186,7 @@ def truth_base(problem, mj, model) -> np.ndarray:
 
 def prediction_rmse(problem, result, held, mj, model) -> tuple[np.ndarray, np.ndarray]:
     """Per joint: the RMSE of the fit's torques on the held-out samples, and of MuJoCo's own."""
-    ours = problem.regressor(model, held) @ result.pi
+    ours = problem.torque(model, held, result.pi)
     floor = mujoco_torque(mj, held.q, held.qd, held.qdd)
     return (np.sqrt(np.mean((ours - held.tau) ** 2, axis=0)),
             np.sqrt(np.mean((floor - held.tau) ** 2, axis=0)))
