@@ -25,9 +25,9 @@ FAULTS = (
                            " below rcond_min"),
     (3, "NONFINITE_OUTPUT", "non-finite output"),
     (4, "BAD_SIZE", "an argument has the wrong length (only fault, and u if it fits, written)"),
-    (5, "BAD_VALUE", "a gain, a model parameter or dt outside its admissible range (the gains'"
-                     " ranges of the registry; masses, lengths, inertias, gear ratios > 0; g0,"
-                     " f_s, f_d >= 0; dt > 0)"),
+    (5, "BAD_VALUE", "a gain, a model parameter, dt or t outside its admissible range (the"
+                     " gains' ranges of the registry; masses, lengths, inertias, gear ratios > 0;"
+                     " g0, f_s, f_d >= 0; dt > 0; t >= 0, the time since the run started)"),
 )
 (FAULT_OK, FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT, FAULT_BAD_SIZE,
  FAULT_BAD_VALUE) = (code for code, _, _ in FAULTS)

@@ -19,7 +19,7 @@ from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
 from ftsm_fast.descriptions import load_spec
-from ftsm_fast.manifest import gain_range, model_folder, read_manifest
+from ftsm_fast.manifest import gain_slots, model_folder, read_manifest
 from ftsm_fast.progress import announced
 from ftsm_fast.validation import SpecError
 
@@ -75,11 +75,17 @@ def variables(manifest: dict) -> list[dict]:
                 step["diag_meaning"][block])
     add("fault", "output", "discrete", None, "; ".join(
         f"{code} {f['meaning']}" for code, f in manifest["faults"].items()))
-    gains = step["gains"]
-    index = {g["name"]: len(out) + k for k, g in enumerate(gains)}
-    for g in gains:
-        add(g["name"], "parameter", "fixed", g["default"],
-            f"{g['symbol']} ({g['unit']}): {g['doc']}", **gain_range(g, index))
+    by_name = {g["name"]: g for g in step["gains"]}
+    first = len(out)
+    for slot in gain_slots(step):  # the kernel's vector, slot by slot
+        g = by_name.get(slot["name"]) or by_name[slot["name"].rsplit("_", 1)[0]]
+        check = {k: v for k, v in slot.items() if k not in ("name", "default")}
+        if check.get("high_ref", -1) >= 0:
+            check["high_ref"] += first
+        part = "" if slot["name"] in by_name else \
+            ("numerator of " if slot["name"].endswith("_num") else "denominator of ")
+        add(slot["name"], "parameter", "fixed", slot["default"],
+            f"{part}{g['symbol']} ({g['unit']}): {g['doc']}", **check)
     for name, value, kind in zip(manifest["param_names"], manifest["param_values"],
                                  manifest["param_kinds"], strict=True):
         if kind == "real":

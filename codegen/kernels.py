@@ -17,9 +17,12 @@ from codegen.model import Dynamics
 
 
 def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],
-                 param_kinds: tuple[str, ...], dt: sp.Symbol) -> tuple[Check, ...]:
+                 param_kinds: tuple[str, ...], dt: sp.Symbol,
+                 t: sp.Symbol | None = None) -> tuple[Check, ...]:
     """The registry's gain ranges, physical parameters (by
-    :data:`~ftsm_fast.validation.PARAM_KINDS`) and dt > 0 as checks on kernel inputs."""
+    :data:`~ftsm_fast.validation.PARAM_KINDS`), dt > 0 and t >= 0 (the time since the run
+    started: before it, the surfaces' exponential offsets grow without bound) as checks on
+    kernel inputs."""
     out = []
 
     def bounds(value, g) -> None:
@@ -45,6 +48,8 @@ def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.
         if kind != "real":
             out.append(Check("gt" if kind == "positive" else "ge", sym, sp.Integer(0)))
     out.append(Check("gt", dt, sp.Integer(0)))
+    if t is not None:
+        out.append(Check("ge", t, sp.Integer(0)))
     return tuple(out)
 
 
@@ -249,7 +254,7 @@ class KernelBuilder:
                           finite_inputs=tuple(nm for nm, _ in ins), rcond_output="rcond",
                           safe={"u": 0.0, "state_next": ("state",), "diag": 0.0},
                           checks=value_checks(ctrl, gains, self.params,
-                                              self.model.spec.param_kinds, dt)))
+                                              self.model.spec.param_kinds, dt, ins[0][1][0])))
 
     def observer_kernel(self) -> Kernel:
         n, a = self.n, self.active

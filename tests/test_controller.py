@@ -91,3 +91,56 @@ def test_controller_refuses_a_bad_set_up_naming_the_argument():
         ctrl.reset(np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match=r"q_ref0 must have shape \(2,\)"):
         ctrl.reset(np.zeros(3), np.zeros(3), q_ref0=np.zeros(3))
+
+
+@pytest.mark.parametrize("bad", [
+    np.array([0.5, 0.0, 0.0]) + 0j,  # NumPy would drop the imaginary part (and warn)
+    np.ma.masked_array([1e6, 0.0, 0.0], mask=[True, False, False]),  # the mask ignored
+    np.array(["0.5", "0", "0"]),  # parsed
+    ["0.5", "0", "0"],
+    np.array([True, False, False]),
+    [0.5, 0.0, 1j],
+])
+def test_an_argument_numpy_would_cast_with_a_loss_is_fault_4(bad):
+    import warnings
+
+    ctrl = load_model("arm3").controller("step", dt=1e-3)
+    ctrl.reset(np.array([0.5, 0.0, 0.0]), np.zeros(3))
+    ref = (np.zeros(2), np.full(2, 2 * np.pi), np.zeros(2))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a call that promises never to raise, warnings as errors
+        u = ctrl(bad, np.zeros(3), 0.0, *ref)
+        assert ctrl.fault == 4 and not u.any()
+        u = ctrl(np.zeros(3), bad, 0.0, *ref)
+        assert ctrl.fault == 4 and not u.any()
+        ctrl(np.array([0.5, 0.0, 0.0]), np.zeros(3), 0.0, *ref)
+        assert ctrl.fault == 0
+
+
+def test_a_time_before_the_runs_start_is_fault_5_not_a_huge_torque():
+    """t < t0 (3 s early): the surfaces' offsets e(0) e^(−φ t) would be evaluated before the
+    start (|u| ≈ 1.2e6 N m from rest); it is the kernel's fault 5 with u = 0."""
+    arm = load_model("arm3")
+    ctrl = arm.controller("step", dt=1e-3)
+    ctrl.reset(np.array([0.5, 0.0, 0.0]), np.zeros(3), t0=10.0)
+    ref = (np.zeros(2), np.full(2, 2 * np.pi), np.zeros(2))
+    u = ctrl(np.array([0.5, 0.0, 0.0]), np.zeros(3), 7.0, *ref)
+    assert ctrl.fault == 5 and not u.any()
+    assert "t >= 0" in arm.manifest["faults"]["5"]["meaning"]
+    u = ctrl(np.array([0.5, 0.0, 0.0]), np.zeros(3), 10.0, *ref)
+    assert ctrl.fault == 0 and 0 < np.abs(u).max() < 1e4
+
+
+def test_a_controller_is_never_copied_and_shows_what_it_is():
+    import copy
+    import pickle
+
+    arm = load_model("arm3")
+    ctrl = arm.controller("step_locked", dt=1e-3)
+    for clone in (copy.copy, copy.deepcopy, pickle.dumps):
+        with pytest.raises(TypeError, match="make another with model.controller"):
+            clone(ctrl)
+    assert repr(ctrl) == ("<Controller 'step_locked' (law 44) of 'arm3': joints [joint1, joint2,"
+                          " joint3 (braked)], tracks [joint1, joint2], dt = 0.001 s, fault 0>")
+    assert repr(arm).startswith("<Model 'arm3' (planar, numba): 3 joints [joint1, joint2, joint3"
+                                " (braked)], 2 actuated;")

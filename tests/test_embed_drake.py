@@ -96,3 +96,24 @@ def test_bad_settings_are_refused_naming_them():
         controller_system(model, "step", dt=0.0)
     with pytest.raises(KeyError, match="no step kernel 'nope'"):
         controller_system(model, "nope", dt=1e-3)
+
+
+def test_a_non_finite_first_sample_is_not_taken_as_the_start():
+    """A NaN in the first update's state: u = 0 and fault 1, the run not started (before, e(0)
+    = NaN was stored and every later update faulted); the first finite update starts it, with
+    the time since then as the step's t."""
+    model = load_model("arm3")
+    ctrl = controller_system(model, "step", dt=1e-3)
+    simulator = Simulator(ctrl)
+    context = simulator.get_mutable_context()
+    port = ctrl.GetInputPort("state")
+    port.FixValue(context, np.r_[np.nan, 0.5, 1.0, 0.0, 0.0, 0.0])
+    ctrl.GetInputPort("reference").FixValue(context, np.zeros(6))
+    simulator.AdvanceTo(0.0015)  # updates at 0 and 1 ms
+    assert ctrl.GetOutputPort("fault").Eval(context)[0] == 1
+    assert not ctrl.GetOutputPort("torque").Eval(context).any()
+    port.FixValue(context, np.r_[0.5, 0.5, 1.0, 0.0, 0.0, 0.0])
+    simulator.AdvanceTo(0.0035)  # the run starts at 2 ms
+    assert ctrl.GetOutputPort("fault").Eval(context)[0] == 0
+    x = context.get_discrete_state_vector().value()
+    assert np.isfinite(x).all() and x[-2] == pytest.approx(0.002)  # the time origin

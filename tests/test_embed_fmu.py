@@ -276,9 +276,9 @@ def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
     slave.doStep(currentCommunicationPoint=DT, communicationStepSize=DT)
     fault, u1 = slave.getReal([vr["fault"], vr["u[1]"]])
     assert fault == 0.0 and u1 != 0.0
-    # e(0) = 0.5 − q_d1 = 0.5 taken at this first finite sample: s = e(0)(1 − e^(−φ t)), t = DT
-    assert slave.getReal([vr["s[1]"]])[0] == pytest.approx(0.5 * (1 - np.exp(-2.0 * DT)),
-                                                           rel=1e-12)
+    # e(0) = 0.5 − q_d1 = 0.5 taken at this first finite sample, which starts the run: the
+    # step's t is 0 there, so s = e(0)(1 − e^(−φ t)) = 0 (the global-sliding property)
+    assert slave.getReal([vr["s[1]"]])[0] == 0.0
 
 
 def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_path):
@@ -289,3 +289,95 @@ def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_pat
         'name = "arm3"', 'name = "zz"'))
     with pytest.raises(SpecError, match="describes model 'zz', which is not built.*build it first"):
         build_fmu(toml)
+
+
+def _fresh_slave(fmu_path, name="ctrl"):
+    md = read_model_description(str(fmu_path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu_path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.instantiate()
+    return fmu, {v.name: v.valueReference for v in md.modelVariables}
+
+
+def test_an_experiment_starting_at_t0_commands_what_one_starting_at_0_commands(fmu_path):
+    """The step's t is the time since the run started: an experiment whose startTime is 5 s
+    gives, sample for sample, the command of one starting at 0 (before, its surface offset had
+    decayed for 5 s already: s(0) ≠ 0 and another torque)."""
+    model = load_model("arm3")
+    runs = []
+    for t0 in (0.0, 5.0):
+        fmu, vr = _fresh_slave(fmu_path)
+        fmu.setupExperiment(startTime=t0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        ports = _ports(vr)
+        q, qd, us, s = np.array(SCENARIOS["A1"].q0), np.zeros(3), [], []
+        for k in range(300):
+            ins, outs = ports  # the reference in the run's own time
+            fmu.setReal(ins, list(np.concatenate([q, qd, *reference(k * DT)])))
+            fmu.doStep(currentCommunicationPoint=t0 + k * DT, communicationStepSize=DT)
+            u1, u2, f = fmu.getReal(outs)
+            assert f == 0.0
+            us.append([u1, u2])
+            s.append(fmu.getReal([vr["s[1]"]])[0])
+            q, qd = plant_step(model, q, qd, np.array([u1, u2]), 1.0)
+        fmu.terminate()
+        fmu.freeInstance()
+        runs.append((np.array(us), np.array(s)))
+    assert runs[1][1][0] == 0.0
+    assert np.allclose(runs[0][0], runs[1][0], rtol=1e-8, atol=1e-8)
+
+
+def test_a_freed_handle_is_refused_after_its_slot_goes_to_a_new_instance(slave):
+    old = slave.component
+    slave.fmi2FreeInstance(old)
+    slave.instantiate(callbacks=slave.callbacks)  # the freed slot, most likely
+    assert slave.component != old
+    assert _raw_step(slave, old) == FMI2_ERROR
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    assert _raw_step(slave, slave.component) == FMI2_OK
+
+
+def test_concurrent_instantiations_never_share_an_instance(fmu_path):
+    """8 threads instantiating and freeing at once (ctypes releases the GIL for each call):
+    no instance is ever handed to two callers (before: 44 of 20,000 rounds)."""
+    import ctypes
+    import threading
+
+    fmu, _ = _fresh_slave(fmu_path)
+    md = read_model_description(str(fmu_path))
+    inst, free = fmu.dll.fmi2Instantiate, fmu.dll.fmi2FreeInstance
+    inst.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_char_p,
+                     ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
+    inst.restype = ctypes.c_void_p
+    free.argtypes, free.restype = [ctypes.c_void_p], None
+    setup = fmu.dll.fmi2SetupExperiment
+    setup.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                      ctypes.c_int, ctypes.c_double]
+    held, lock, clashes, failures = {}, threading.Lock(), [], []
+    guid = md.guid.encode()
+
+    def worker(k):
+        for _ in range(2500):
+            h = inst(b"t", 1, guid, b"", None, 0, 0)  # 1: fmi2CoSimulation
+            if not h:
+                failures.append(k)
+                continue
+            with lock:
+                if h in held:
+                    clashes.append(h)
+                held[h] = k
+            if setup(h, 0, 0.0, float(k), 0, 0.0) != FMI2_OK:
+                failures.append(k)
+            with lock:
+                del held[h]
+            free(h)
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(8)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    fmu.freeInstance()
+    assert clashes == [] and failures == []

@@ -298,3 +298,73 @@ def test_a_c_application_runs_the_plugin_clean_under_sanitizers(tmp_path):
     usage = subprocess.run([str(exe), str(lib), str(good), "-1"], capture_output=True,
                            text=True, env=env)
     assert usage.returncode == 2 and "usage" in usage.stderr
+
+
+def test_time_set_back_without_a_reset_restarts_the_run_there(arm3_plugin):
+    """The one clock is the time since the run started: a time set back before the last sample
+    (no mj_resetData) starts a new run at once — sample 0 again, e(0) of that state — instead of
+    holding the old command until the old clock is reached."""
+    model = load_model("arm3")
+    mj = mujoco.MjModel.from_xml_string(scenario_mjcf(model, "A2"))
+    d = mujoco.MjData(mj)
+    mujoco.mj_resetDataKeyframe(mj, d, 0)
+    mujoco.mj_step(mj, d, nstep=2000)
+    fresh = mujoco.MjData(mj)
+    mujoco.mj_resetDataKeyframe(mj, fresh, 0)
+    d.qpos[:], d.qvel[:], d.time = fresh.qpos, fresh.qvel, 0.0  # set back, no reset
+    mujoco.mj_step(mj, d, nstep=300)
+    mujoco.mj_step(mj, fresh, nstep=300)
+    assert d.plugin_state[2] == fresh.plugin_state[2] == 299  # sampling from k = 0 again
+    assert np.array_equal(d.actuator_force, fresh.actuator_force)
+
+
+def test_a_non_finite_first_sample_is_not_taken_as_the_start(arm3_plugin):
+    model = load_model("arm3")
+    mj = mujoco.MjModel.from_xml_string(scenario_mjcf(model, "A2"))
+    d = mujoco.MjData(mj)
+    mujoco.mj_resetDataKeyframe(mj, d, 0)
+    good = d.qpos.copy()
+    d.qpos[0] = np.nan
+    mujoco.mj_forward(mj, d)
+    assert d.plugin_state[0] == 0 and d.plugin_state[4] == 1 and not d.actuator_force.any()
+    d.qpos[:] = good
+    mujoco.mj_step(mj, d, nstep=100)
+    assert d.plugin_state[4] == 0 and np.isfinite(d.plugin_state).all()
+    assert np.abs(d.actuator_force).max() > 0
+
+
+def test_law31s_mjcf_is_accepted_by_its_own_plugin_with_the_kernels_gain_layout(tmp_path):
+    """Law 31's kernel takes 11 gains (each exponent as numerator and denominator): the plugin's
+    defaults and checks follow that vector, so its own MJCF loads and a sample does not fault."""
+    from ftsm_fast.manifest import gain_slots
+
+    model = load_model("arm3")
+    slots = gain_slots(model.controllers["law31"])
+    assert [s["name"] for s in slots] == model.controllers["law31"]["gain_vector"]
+    lib = build_plugin(model, ["law31"], tmp_path)
+    mujoco.mj_loadPluginLibrary(str(lib))
+    for xml in (scenario_mjcf(model, "A2", "law31"),
+                re.sub(r'<config key="gains" value="[^"]*"/>', "",
+                       scenario_mjcf(model, "A2", "law31"))):  # the defaults
+        mj = mujoco.MjModel.from_xml_string(xml)
+        d = mujoco.MjData(mj)
+        mujoco.mj_resetDataKeyframe(mj, d, 0)
+        mujoco.mj_step(mj, d, nstep=50)
+        assert d.plugin_state[4] == 0 and np.abs(d.actuator_force).max() > 0
+
+
+def test_every_law_built_into_a_folder_stays_loadable(tmp_path):
+    """A second build into the folder (another law) keeps the first law in the library, so the
+    first MJCF still finds its plugin."""
+    model = load_model("arm3")
+    build_plugin(model, ["step_tanh"], tmp_path)
+    lib = build_plugin(model, ["step_implicit"], tmp_path)
+    assert (tmp_path / "libftsm_fast_arm3.laws.json").read_text().strip() == \
+        '["step_tanh", "step_implicit"]'
+    mujoco.mj_loadPluginLibrary(str(lib))
+    for law in ("step_tanh", "step_implicit"):
+        mj = mujoco.MjModel.from_xml_string(scenario_mjcf(model, "A2", law))
+        d = mujoco.MjData(mj)
+        mujoco.mj_resetDataKeyframe(mj, d, 0)
+        mujoco.mj_step(mj, d, nstep=10)
+        assert d.plugin_state[4] == 0

@@ -6729,7 +6729,7 @@ _ok2 = (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >= 0.0) & (params_11 >
 _ok3 = (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0) & (params_40 >= 0.0)
 _ok4 = (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0) & (params_55 >= 0.0)
 _ok5 = (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0) & (params_75 >= 0.0)
-_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -7966,7 +7966,7 @@ _ok2 = (params_4 >= 0.0) & (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >=
 _ok3 = (params_21 >= 0.0) & (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0)
 _ok4 = (params_40 >= 0.0) & (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0)
 _ok5 = (params_55 >= 0.0) & (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0)
-_ok6 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok6 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -9204,7 +9204,7 @@ _ok2 = (params_4 >= 0.0) & (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >=
 _ok3 = (params_21 >= 0.0) & (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0)
 _ok4 = (params_40 >= 0.0) & (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0)
 _ok5 = (params_55 >= 0.0) & (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0)
-_ok6 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok6 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -10441,7 +10441,7 @@ _ok2 = (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >= 0.0) & (params_11 >
 _ok3 = (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0) & (params_40 >= 0.0)
 _ok4 = (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0) & (params_55 >= 0.0)
 _ok5 = (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0) & (params_75 >= 0.0)
-_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -11702,7 +11702,7 @@ _ok2 = (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >= 0.0) & (params_11 >
 _ok3 = (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0) & (params_40 >= 0.0)
 _ok4 = (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0) & (params_55 >= 0.0)
 _ok5 = (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0) & (params_75 >= 0.0)
-_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok6 = (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -12943,7 +12943,7 @@ _ok3 = (params_10 >= 0.0) & (params_11 >= 0.0) & (params_15 >= 0.0) & (params_18
 _ok4 = (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0) & (params_40 >= 0.0) & (params_42 >= 0.0) & (params_43 >= 0.0)
 _ok5 = (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0) & (params_55 >= 0.0) & (params_59 >= 0.0) & (params_62 >= 0.0)
 _ok6 = (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0) & (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0)
-_ok7 = (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok7 = (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5 & _ok6 & _ok7, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -14183,7 +14183,7 @@ _ok1 = (params_0 >= 0.0) & (params_4 >= 0.0) & (params_7 >= 0.0) & (params_9 >= 
 _ok2 = (params_20 >= 0.0) & (params_21 >= 0.0) & (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0)
 _ok3 = (params_37 >= 0.0) & (params_40 >= 0.0) & (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0)
 _ok4 = (params_54 >= 0.0) & (params_55 >= 0.0) & (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0)
-_ok5 = (params_73 >= 0.0) & (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok5 = (params_73 >= 0.0) & (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -15362,7 +15362,7 @@ _ok1 = (params_4 >= 0.0) & (params_7 >= 0.0) & (params_9 >= 0.0) & (params_10 >=
 _ok2 = (params_21 >= 0.0) & (params_22 >= 0.0) & (params_26 >= 0.0) & (params_29 >= 0.0) & (params_31 >= 0.0) & (params_32 >= 0.0) & (params_33 >= 0.0) & (params_37 >= 0.0)
 _ok3 = (params_40 >= 0.0) & (params_42 >= 0.0) & (params_43 >= 0.0) & (params_44 >= 0.0) & (params_48 >= 0.0) & (params_51 >= 0.0) & (params_53 >= 0.0) & (params_54 >= 0.0)
 _ok4 = (params_55 >= 0.0) & (params_59 >= 0.0) & (params_62 >= 0.0) & (params_64 >= 0.0) & (params_65 >= 0.0) & (params_66 >= 0.0) & (params_70 >= 0.0) & (params_73 >= 0.0)
-_ok5 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0)
+_ok5 = (params_75 >= 0.0) & (params_76 >= 0.0) & (params_77 >= 0.0) & (params_78 >= 0.0) & (params_79 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3 & _ok4 & _ok5, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -22584,7 +22584,7 @@ lumped_68 = lumped[68]
 lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
-_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0)
+_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -23774,7 +23774,8 @@ lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
 _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (gains_9 > 0.0) & (dt > 0.0)
-_fault_unless(_ok0 & _ok1, 5)
+_ok2 = (t >= 0.0)
+_fault_unless(_ok0 & _ok1 & _ok2, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
 _c_q_2 = math.cos(q_2)
@@ -24964,7 +24965,8 @@ lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
 _ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (gains_9 > 0.0) & (dt > 0.0)
-_fault_unless(_ok0 & _ok1, 5)
+_ok2 = (t >= 0.0)
+_fault_unless(_ok0 & _ok1 & _ok2, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
 _c_q_2 = math.cos(q_2)
@@ -26151,7 +26153,7 @@ lumped_68 = lumped[68]
 lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
-_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0)
+_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -27363,7 +27365,7 @@ lumped_68 = lumped[68]
 lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (gains_5 > 1.0) & (gains_5 <= 2.0)
-_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0)
+_ok1 = (gains_6 > 0.0) & (gains_6 <= 1.0) & (gains_7 > 0.0) & (abs(gains_8) % 1.0 == 0.0) & (gains_8 >= 0.0) & (gains_8 <= 1.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -28554,7 +28556,7 @@ lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (gains_4 > 0.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_6 >= 1.0)
 _ok1 = (gains_6 % 2.0 == 1.0) & (gains_5/gains_6 > 1.0) & (gains_5/gains_6 <= 2.0) & (abs(gains_7) % 1.0 == 0.0) & (gains_8 >= 1.0) & (gains_8 % 2.0 == 1.0) & (gains_7/gains_8 > 0.0) & (gains_7/gains_8 <= 1.0)
-_ok2 = (gains_9 > 0.0) & (abs(gains_10) % 1.0 == 0.0) & (gains_10 >= 0.0) & (gains_10 <= 1.0) & (dt > 0.0)
+_ok2 = (gains_9 > 0.0) & (abs(gains_10) % 1.0 == 0.0) & (gains_10 >= 0.0) & (gains_10 <= 1.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -29747,7 +29749,7 @@ lumped_68 = lumped[68]
 lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_2 < gains_1) & (gains_3 > 0.0) & (abs(gains_4) % 1.0 == 0.0) & (gains_4 >= 0.0) & (gains_4 <= 1.0)
-_ok1 = (dt > 0.0)
+_ok1 = (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -30879,7 +30881,8 @@ lumped_68 = lumped[68]
 lumped_69 = lumped[69]
 lumped_70 = lumped[70]
 _ok0 = (gains_0 > 0.0) & (gains_1 > 0.0) & (gains_2 > 0.0) & (gains_3 > 0.0) & (abs(gains_4) % 1.0 == 0.0) & (gains_4 >= 0.0) & (gains_4 <= 1.0) & (dt > 0.0)
-_fault_unless(_ok0, 5)
+_ok1 = (t >= 0.0)
+_fault_unless(_ok0 & _ok1, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
 _c_q_2 = math.cos(q_2)

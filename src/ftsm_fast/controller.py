@@ -7,7 +7,12 @@ reference into the step's buffers and feeding ``state_next`` back. A call is
 ``u = ctrl(q, qd, t, q_ref, qd_ref, qdd_ref)``; it never raises and allocates nothing: a fault is
 :attr:`Controller.fault` (u = 0 then), and a measurement of the wrong length is fault 4 like the
 kernel's own length check (every length is checked before anything is written, so a wrong
-length leaves the last good reference in place).
+length leaves the last good reference in place); so is an argument NumPy would cast with a
+loss: a complex, masked, string, boolean or object array, or a sequence holding anything but
+real numbers. ``t`` is the loop's clock and the step's t the time since :meth:`reset`'s
+``t0``: a ``t`` before it is the kernel's fault 5 (u = 0), never the growing offset of a
+surface evaluated before its start. A controller holds C buffers and a run's state: copying it
+(``copy.copy``, ``deepcopy``, pickle) is refused; make another with ``model.controller``.
 """
 
 from __future__ import annotations
@@ -25,6 +30,19 @@ if TYPE_CHECKING:  # (annotations only: the loader's Model.controller imports th
 
 #: Fault code of a wrong-length argument (the kernels' own code, manifest["faults"]["4"]).
 WRONG_LENGTH = 4.0
+
+
+def _lossy(x) -> bool:
+    """Whether writing ``x`` into a float64 buffer would cast something that is not a real
+    number (NumPy drops an imaginary part, ignores a mask, parses strings). Allocates nothing
+    for an ndarray of a real dtype, the real-time case."""
+    if isinstance(x, np.ndarray):
+        return type(x) is not np.ndarray or x.dtype.kind not in "fiu"
+    for v in x:
+        if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer
+                                                            | np.floating):
+            return True
+    return False
 
 
 class Controller:
@@ -109,6 +127,11 @@ class Controller:
                     (qd_ref is not None and len(qd_ref) != R) or \
                     (qdd_ref is not None and len(qdd_ref) != R):
                 raise ValueError
+            if _lossy(q) or _lossy(qd) or (q_ref is not None and _lossy(q_ref)) or \
+                    (qd_ref is not None and _lossy(qd_ref)) or \
+                    (qdd_ref is not None and _lossy(qdd_ref)) or \
+                    isinstance(t, bool | complex | np.complexfloating | str):
+                raise TypeError
             step.t[0] = t - self.t0
             step.q[:] = q
             step.qd[:] = qd
@@ -127,6 +150,23 @@ class Controller:
         return self.u
 
     step = __call__
+
+    def __repr__(self) -> str:
+        joints = [j["name"] for j in self.model.manifest["joints"]]
+        return (f"<Controller {self.kernel!r} (law {self.model.controllers[self.kernel]['law']}) of"
+                f" {self.model.name!r}: joints [{self.model.joint_summary()}], tracks"
+                f" [{', '.join(joints[k] for k in self.tracked)}], dt = {self.dt:g} s, fault"
+                f" {self.fault}>")
+
+    def __copy__(self):
+        raise TypeError("a Controller holds C buffers and a run's state, which a copy would"
+                        " share: make another with model.controller(...)")
+
+    def __deepcopy__(self, memo):
+        self.__copy__()
+
+    def __reduce__(self):
+        self.__copy__()
 
     @property
     def fault(self) -> int:

@@ -11,7 +11,10 @@ the context's discrete state — [u (n), the controller state (S), e(0) (R), sta
 origin, fault] — so Drake's ``Simulator`` resets, clones and restores it as it does the plant's.
 The first update of a run sets e(0) = q(0) − q_d(0) and z(0) = q̇(0) + δ(0) of the tracked
 joints, the rest of the controller state 0, and the time origin (the step's t is the context
-time minus it), as :class:`ftsm_fast.controller.Controller` does.
+time minus it: the time since the run started, as in every wrapper), as
+:class:`ftsm_fast.controller.Controller` does. An update whose state or reference is not
+finite does not start the run (u = 0, fault 1): the next one tries again, so e(0) is never
+NaN. A context time before the run's start is the step's fault 5.
 
 One system's C step and its buffers are shared by all of its contexts: simulate one context of
 a system at a time (make a system per thread).
@@ -50,6 +53,8 @@ def controller_system(model, kernel: str = "step", *, dt: float, gains: dict | N
         z = offset if block == "z" else z
         offset += size
     U, C, E, STARTED, T0, FAULT = 0, n, n + S, n + S + R, n + S + R + 1, n + S + R + 2
+    NONFINITE_INPUT = float(next(code for code, f in model.manifest["faults"].items()
+                                 if f["name"] == "NONFINITE_INPUT"))
 
     class SlidingModeController(LeafSystem):
         """Observer + sliding-mode law ``kernel`` of ``model`` (ftsm-fast), ZOH at ``dt``."""
@@ -75,6 +80,11 @@ def controller_system(model, kernel: str = "step", *, dt: float, gains: dict | N
             else:
                 step.q_ref[:], step.qd_ref[:], step.qdd_ref[:] = 0.0, 0.0, 0.0
             t = context.get_time()
+            if not x[STARTED] and not (np.isfinite(y).all() and np.isfinite(step.q_ref).all()
+                                       and np.isfinite(step.qd_ref).all()
+                                       and np.isfinite(step.qdd_ref).all()):
+                x[U:U + n], x[FAULT] = 0.0, NONFINITE_INPUT  # not the start: e(0) would be NaN
+                return EventStatus.Succeeded()
             if not x[STARTED]:
                 x[E:E + R] = q[tracked] - step.q_ref
                 x[C:C + S] = 0.0

@@ -177,6 +177,18 @@ class Model:
                             defaults_source=f"{self.folder / 'manifest.json'}: param_values"),
             dtype=np.float64)
 
+    def joint_summary(self) -> str:
+        """The joints by their description's names, each marked passive or braked."""
+        brakes = self.manifest.get("brake", [False] * self.m)
+        return ", ".join(j["name"] + (" (braked)" if brakes[k] else " (passive)"
+                                      if k in self.passive else "")
+                         for k, j in enumerate(self.manifest["joints"]))
+
+    def __repr__(self) -> str:
+        return (f"<Model {self.name!r} ({self.manifest['family']}, {self.backend}): {self.m}"
+                f" joints [{self.joint_summary()}], {self.n} actuated; {len(self.controllers)}"
+                f" controllers; {self.folder}>")
+
     @property
     def controllers(self) -> dict[str, dict]:
         """The controller registry of this model (name → law, gains, layouts), from the build."""

@@ -156,3 +156,31 @@ def gain_range(g: dict, index: dict[str, int]) -> dict:
                 high=math.inf if high is None or isinstance(high, str) else high,
                 high_ref=index[high] if isinstance(high, str) else -1,
                 low_open=g["low_open"], high_open=g["high_open"])
+
+
+def gain_slots(entry: dict) -> list[dict]:
+    """The gain vector of a controller entry (``manifest["controllers"][kernel]``) as its kernel
+    reads it, slot by slot in ``entry["gain_vector"]`` order: ``name``, ``default`` and the
+    range check of :func:`gain_range` (``high_ref`` an index into these slots). Every C
+    wrapper lays out its gains by this, so none can disagree with the kernel's vector (law 31's
+    exponents are two slots each, an integer numerator and denominator; their ratio's range and
+    the odd denominator are the kernel's own checks, fault 5)."""
+    from fractions import Fraction
+
+    index = {name: k for k, name in enumerate(entry["gain_vector"])}
+    out = []
+    for g in entry["gains"]:
+        if g["kind"] == "odd_rational":
+            frac = Fraction(g["default"]).limit_denominator(1000)
+            for part, value, low in (("num", frac.numerator, -math.inf),
+                                     ("den", frac.denominator, 1.0)):
+                out.append(dict(name=f"{g['name']}_{part}", default=float(value),
+                                check="integer", low=low, high=math.inf, high_ref=-1,
+                                low_open=False, high_open=False))
+            continue
+        out.append(dict(name=g["name"], default=float(g["default"]), **gain_range(g, index)))
+    if [s["name"] for s in out] != list(entry["gain_vector"]):
+        raise ValueError(f"gain slots {[s['name'] for s in out]} are not the kernel's vector"
+                         f" {entry['gain_vector']}")
+    return out
+

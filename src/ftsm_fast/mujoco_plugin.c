@@ -18,7 +18,11 @@
  * on the lumped vector of the
  * config's `params`, computed once at instantiation. Sample 0 also sets e(0) = q(0) - q_d(0) and
  * z(0) = qd(0) + delta0 of the tracked joints (the rest of the controller state 0), and the time
- * origin: the step's t and the reference's time are k / rate.
+ * origin: the step's t and the reference's time are k / rate. Time since the run started is the
+ * one clock: a time set back (mj_setState, d->time written) without a reset to before the last
+ * sample restarts the run there (sample 0 again), and a sample 0 whose state or reference is not
+ * finite is not taken as the start (u = 0, fault 1; the next evaluation tries again), so e(0)
+ * and z(0) are never NaN.
  *
  * State (plugin_state, so mj_resetData restarts the controller and mj_getState/mj_setState carry
  * it): [started, sample due, k (the last sample's index), time origin, fault, u (n), e0 (r),
@@ -368,6 +372,7 @@ static void sample(const mjModel *m, mjData *d, Instance *s, mjtNum *st) {
     st[ST_STARTED] = 1.0;
     st[ST_T0] = d->time;
   }
+  int finite = 1;
   st[ST_K] = first ? 0.0 : round((d->time - st[ST_T0]) / s->dt);
   s->t = st[ST_K] * s->dt;
   if (s->reference == REF_USERDATA) {
@@ -383,6 +388,15 @@ static void sample(const mjModel *m, mjData *d, Instance *s, mjtNum *st) {
       s->qdr[i] = a * w * cos(arg);
       s->qddr[i] = -a * w * w * sn;
     }
+  }
+  for (int j = 0; j < FT_M; j++) finite &= isfinite(s->q[j]) && isfinite(s->qd[j]);
+  for (int i = 0; i < law->r; i++)
+    finite &= isfinite(s->qr[i]) && isfinite(s->qdr[i]) && isfinite(s->qddr[i]);
+  if (first && !finite) { /* not the start: e(0), z(0) would be NaN for the whole run */
+    st[ST_STARTED] = 0.0;
+    st[ST_FAULT] = FT_FAULT_NONFINITE_INPUT;
+    for (int i = 0; i < FT_N; i++) st[ST_U + i] = 0.0;
+    return;
   }
   if (first) { /* e(0), z(0) = qd(0) + delta0; the rest of the state 0 */
     double *e0 = st + ST_U + FT_N, *c = e0 + law->r;
@@ -400,6 +414,8 @@ static void compute(const mjModel *m, mjData *d, int instance, int capability_bi
   Instance *s = (Instance *)d->plugin_data[instance];
   if (!s || !(capability_bit & mjPLUGIN_ACTUATOR)) return;
   mjtNum *st = d->plugin_state + m->plugin_stateadr[instance];
+  if (st[ST_STARTED] && d->time + 0.5 * m->opt.timestep < st[ST_T0] + st[ST_K] * s->dt)
+    st[ST_STARTED] = 0.0; /* the time went back before the last sample: a new run from here */
   if (!st[ST_STARTED] || st[ST_DUE]) sample(m, d, s, st);
   for (int i = 0; i < m->nactuator; i++)
     if (s->force_index[i] >= 0)

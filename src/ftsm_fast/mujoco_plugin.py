@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast.engines import Plugin
-from ftsm_fast.manifest import gain_range, read_verified
+from ftsm_fast.manifest import gain_slots, read_verified
 from ftsm_fast.progress import announced
 
 SOURCE = Path(__file__).resolve().parent / "mujoco_plugin.c"
@@ -87,6 +87,7 @@ def config_header(model, laws: list[str]) -> str:
         f"#define FT_L {man['lumped']['size']}", f"#define LUMP {name}_lumped",
         f"#define LUMP_WORK {name}_lumped_work", "#define FT_MAX_ARG 32", "#define FT_MAX_RES 32",
         f"#define FT_FAULT_NONFINITE_OUTPUT {faults['NONFINITE_OUTPUT']}",
+        f"#define FT_FAULT_NONFINITE_INPUT {faults['NONFINITE_INPUT']}",
         _c_list("int", "ACTIVE", map(str, model.active)),
         _c_list("double", "PARAMS_DEFAULT", map(repr, map(float, model.params))),
         _c_list("char *const", "PARAM_NAMES", map(json.dumps, model.param_names)),
@@ -104,9 +105,7 @@ def config_header(model, laws: list[str]) -> str:
         for block, size in entry["state"]:
             z = offset if block == "z" else z
             offset += size
-        gains = entry["gains"]
-        index = {g["name"]: k for k, g in enumerate(gains)}
-        checks = [gain_range(g, index) for g in gains]
+        gains = checks = gain_slots(entry)  # the kernel's vector, slot by slot
         sizes.append((r, s, d, len(gains)))
         lines += [
             f"/* {law}: {entry['doc']} */",
@@ -139,7 +138,9 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
     """Compile ``model``'s plugin library with ``laws`` (step kernels of
     ``model.controllers``) into ``out`` (default ``./build/mujoco``); returns its path.
 
-    The library is rebuilt only when an input changed (its hash is in a file beside it).
+    The library also holds every law built into ``out`` before (listed in
+    ``libftsm_fast_<model>.laws.json``), so the MJCF of an earlier build still loads; it is
+    rebuilt only when an input changed (its hash is in a file beside it).
     ``sanitize`` builds it with AddressSanitizer and UBSan (a process loading it needs
     ``LD_PRELOAD`` of the compiler's ``libasan``).
     """
@@ -157,6 +158,18 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
         raise ValueError(f"laws: {wide} command more joints than the model's {model.n} active"
                          " ones (the fully actuated law before a failure); a plugin drives the"
                          " active joints")
+    out = Path(out) if out is not None else Path.cwd() / "build" / "mujoco"
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / library_name(model.name)
+    # one library per model and folder holds every law built into the folder, so an MJCF of an
+    # earlier build (another scenario, another law) still finds its plugin
+    record = target.with_suffix(".laws.json")
+    try:
+        earlier = json.loads(record.read_text()) if record.is_file() else []
+    except ValueError:
+        earlier = []
+    laws = list(dict.fromkeys([*(law for law in earlier if isinstance(law, str)
+                                 and law in model.controllers), *laws]))
     c_src = read_verified(model.folder, model.manifest, f"c/{model.name}.c")
     header = config_header(model, laws)
     include, libmujoco = mujoco_dirs()
@@ -165,9 +178,6 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
         raise FileNotFoundError(f"the MuJoCo plugin is compiled with a C compiler: {cc!r} is not"
                                 " on PATH (set CC)")
     flags = [*FLAGS, *(SANITIZE if sanitize else ())]
-    out = Path(out) if out is not None else Path.cwd() / "build" / "mujoco"
-    out.mkdir(parents=True, exist_ok=True)
-    target = out / library_name(model.name)
     key = hashlib.sha256(c_src + SOURCE.read_bytes() + header.encode()
                          + f"{cc} {cc_flags} {flags} {libmujoco}".encode()).hexdigest()
     stamp = target.with_suffix(".sha256")
@@ -188,6 +198,7 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
                                f"{proc.stderr[-4000:]}")
         os.replace(built, target)
     stamp.write_text(key)
+    record.write_text(json.dumps(laws) + "\n")
     return target
 
 

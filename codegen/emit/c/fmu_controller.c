@@ -7,17 +7,24 @@
  * modelDescription.xml). fmi2DoStep(t, h) samples the inputs at t, runs one controller sample with
  * dt = h and sets the outputs to the command for [t, t + h): a zero-order hold, as on a robot.
  * e(0) = q(0) - q_d(0) and z(0) = qd(0) + delta0 are taken at the first step whose inputs are all
- * finite; before it the command is u = 0 with fault 1. The step is the lumped twin: the model
+ * finite; before it the command is u = 0 with fault 1. That step starts the run: the step's t is
+ * the time since then (the communication point minus the run's start, whatever the experiment's
+ * startTime), so s(0) = 0 whenever the experiment starts; a communication point before the
+ * run's start is the step's fault 5 (u = 0). The step is the lumped twin: the model
  * parameters are lumped once, when initialisation ends (fmi2ExitInitializationMode, after their
  * range check; again after fmi2Reset), the only time FMI 2.0 lets a fixed parameter change.
  *
- * Robustness: an instance pointer that this library did not hand out, or has freed, is refused
- * with fmi2Error (instances live in a fixed pool, so checking one never dereferences a stale
- * pointer); calls are checked against the FMI 2.0 state machine; outputs can never be set, fixed
+ * Robustness: a handle is a token (pool slot and the instantiation's generation), never a
+ * pointer: one that this library did not hand out, or has freed, is refused with fmi2Error, also
+ * after its slot went to a new instance (the generation differs), and checking one dereferences
+ * nothing; fmi2Instantiate and fmi2FreeInstance claim and release slots atomically, so
+ * concurrent instantiations never share one; calls are checked against the FMI 2.0 state machine; outputs can never be set, fixed
  * parameters only before initialisation ends, where they are range-checked (a failure is
  * fmi2Error with a logged message naming the variable). A controller fault is not an FMI error:
  * it is reported in the output `fault` with the safe command u = 0. */
 #include <math.h>
+#include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -35,7 +42,10 @@ enum { MODE_FREE, MODE_INSTANTIATED, MODE_INIT, MODE_STEP, MODE_TERMINATED, MODE
 
 typedef struct {
   int mode;
+  int claimed;         /* 0 free, 1 held: changed only by compare-and-swap */
+  uintptr_t generation; /* of the instantiation holding the slot (its handle carries it) */
   int started;
+  double t_start;      /* the communication point of the run's first sample */
   double r[NV];
   double state[STATE_LEN], state_next[STATE_LEN], e0[N], t, lumped[LUMPED_LEN];
   const double *arg[MAX(STEP_SZ_ARG, LUMP_SZ_ARG)];
@@ -47,14 +57,16 @@ typedef struct {
 } Instance;
 
 static Instance POOL[MAX_INSTANCES];
+static uintptr_t GENERATIONS; /* instantiations so far (atomic increments) */
 
-/* The pool slot of c, or NULL: integer comparisons only, so any pointer value is safe to test. */
+#define SLOT_BITS 8 /* a handle is (generation << SLOT_BITS) | (slot + 1): never NULL */
+
+/* The instance of handle c, or NULL: integer arithmetic only, so any value is safe to test. */
 static Instance *instance(fmi2Component c) {
-  size_t at = (size_t)c, base = (size_t)POOL;
-  if (c == NULL || at < base || at >= base + sizeof POOL || (at - base) % sizeof(Instance) != 0)
-    return NULL;
-  Instance *s = &POOL[(at - base) / sizeof(Instance)];
-  return s->mode == MODE_FREE ? NULL : s;
+  uintptr_t token = (uintptr_t)c, slot = (token & ((1u << SLOT_BITS) - 1)) - 1;
+  if (c == NULL || slot >= MAX_INSTANCES) return NULL;
+  Instance *s = &POOL[slot];
+  return s->mode == MODE_FREE || s->generation != token >> SLOT_BITS ? NULL : s;
 }
 
 /* The message is the logger's format argument (most importers print it as is), so it must hold
@@ -91,22 +103,30 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
   if (LUMP_WORK(&n_arg, &n_res, &n_iw, &n_w) || n_arg > LUMP_SZ_ARG || n_res > LUMP_SZ_RES ||
       n_iw > LUMP_SZ_IW || n_w > LUMP_SZ_W)
     return NULL;
-  for (int i = 0; i < MAX_INSTANCES; i++) {
+  for (uintptr_t i = 0; i < MAX_INSTANCES; i++) {
     Instance *s = &POOL[i];
-    if (s->mode != MODE_FREE) continue;
-    memset(s, 0, sizeof *s);
-    s->mode = MODE_INSTANTIATED;
+    if (!__sync_bool_compare_and_swap(&s->claimed, 0, 1)) continue; /* another caller's */
+    uintptr_t generation = __sync_add_and_fetch(&GENERATIONS, 1) &
+                           (UINTPTR_MAX >> SLOT_BITS);
+    memset((char *)s + offsetof(Instance, started), 0, sizeof *s - offsetof(Instance, started));
     memcpy(s->r, START, sizeof START);
     if (cb) s->cb = *cb;
     snprintf(s->name, sizeof s->name, "%s", name ? name : "");
-    return s;
+    s->generation = generation;
+    __sync_synchronize(); /* the instance is whole before its handle can be valid */
+    s->mode = MODE_INSTANTIATED;
+    return (fmi2Component)((generation << SLOT_BITS) | (i + 1));
   }
   return NULL;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
   Instance *s = instance(c);
-  if (s) s->mode = MODE_FREE;
+  if (!s) return;
+  s->mode = MODE_FREE;
+  s->generation = 0;
+  __sync_synchronize();
+  __sync_bool_compare_and_swap(&s->claimed, 1, 0);
 }
 
 fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tol_on, fmi2Real tol, fmi2Real t0,
@@ -244,8 +264,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean no_pr
       s->state[N + i] = 0.0;
     }
     s->started = 1;
+    s->t_start = t;
   }
-  s->arg[0] = &t; s->arg[1] = s->r + VR_Q; s->arg[2] = s->r + VR_QD; s->arg[3] = s->state;
+  double t_run = t - s->t_start; /* < 0 (before the run's start) is the step's fault 5 */
+  s->arg[0] = &t_run; s->arg[1] = s->r + VR_Q; s->arg[2] = s->r + VR_QD; s->arg[3] = s->state;
   s->arg[4] = s->r + VR_QREF; s->arg[5] = s->r + VR_QDREF; s->arg[6] = s->r + VR_QDDREF;
   s->arg[7] = s->e0; s->arg[8] = s->r + VR_GAINS; s->arg[9] = s->lumped;
   s->arg[10] = &dt;

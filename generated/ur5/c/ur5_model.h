@@ -81,7 +81,7 @@
 #define UR5_FAULT_ILL_CONDITIONED 2  /* ill-conditioned M0 (M'ᵀM' for law 58): min LDLᵀ pivot / max diagonal below rcond_min */
 #define UR5_FAULT_NONFINITE_OUTPUT 3  /* non-finite output */
 #define UR5_FAULT_BAD_SIZE 4  /* an argument has the wrong length (only fault, and u if it fits, written) */
-#define UR5_FAULT_BAD_VALUE 5  /* a gain, a model parameter or dt outside its admissible range (the gains' ranges of the registry; masses, lengths, inertias, gear ratios > 0; g0, f_s, f_d >= 0; dt > 0) */
+#define UR5_FAULT_BAD_VALUE 5  /* a gain, a model parameter, dt or t outside its admissible range (the gains' ranges of the registry; masses, lengths, inertias, gear ratios > 0; g0, f_s, f_d >= 0; dt > 0; t >= 0, the time since the run started) */
 
 #define UR5_MASS_MATRIX_LEN_Q 6
 #define UR5_MASS_MATRIX_LEN_PARAMS 69
