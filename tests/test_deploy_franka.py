@@ -4,9 +4,12 @@ Without a robot: the ramped reference starts and ends at rest and is differentia
 finite differences, an independent route), the guard clips torque and torque rate and refuses a
 non-finite command, a reference past a position limit is refused before any motion, the PD's
 Coriolis compensation is C(q, q̇) q̇, and the FR3 model is the served URDF (Pinocchio parses it).
-Against a franka-sim server on loopback (slow: it starts a MuJoCo server in its own environment):
-the report's keys, zero faults, tracking within a bound, the model check against libfranka's own
-Model, a passive joint, and a NaN or a huge torque caught before it is sent.
+Against the FR3 in lockstep (MuJoCo in this process, one cycle per command: nothing here depends
+on the machine's load): tracking within a bound with zero faults, a passive joint, a NaN caught
+before it is sent, the saturated share. Against a franka-sim server on loopback (slow: it starts a
+MuJoCo server in its own environment, paced by the wall clock): only what timing cannot change —
+the report's keys, no fault of ours, the model check against libfranka's own Model, a huge torque
+clipped before the robot sees it, a reflex recovered from, a bounded connect.
 """
 
 from __future__ import annotations
@@ -179,6 +182,79 @@ def test_no_robot_at_the_host_is_a_clear_error(tmp_path):
     assert "Traceback" not in proc.stderr
 
 
+def test_a_host_that_accepts_and_never_answers_is_refused_within_the_timeout(tmp_path):
+    """A TCP server on port 1337 that accepts and says nothing: libfranka's handshake would wait
+    as long as it likes (its constructor holds the GIL); the command ends within
+    --connect-timeout with one line."""
+    import socket
+    import threading
+    import time
+
+    from ftsm_fast import franka_sim
+
+    address = franka_sim.free_address()
+    server = socket.socket()
+    server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    server.bind((address, franka_sim.COMMAND_PORT))
+    server.listen(8)
+    accepted = []
+    stop = threading.Event()
+
+    def accept():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                accepted.append(server.accept()[0])
+            except OSError:
+                pass
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    try:
+        start = time.monotonic()
+        proc = subprocess.run([sys.executable, "-m", "ftsm_fast", "deploy", "franka", "--host",
+                               address, "--connect-timeout", "3", "--out", str(tmp_path / "d")],
+                              capture_output=True, text=True, timeout=120)
+        elapsed = time.monotonic() - start
+    finally:
+        stop.set()
+        thread.join()
+        for conn in accepted:
+            conn.close()
+        server.close()
+    assert proc.returncode == 2 and accepted, proc.stderr
+    assert f"no Franka robot answered at {address} within 3 s" in proc.stderr
+    assert "got no answer" in proc.stderr and "Traceback" not in proc.stderr
+    assert elapsed < 30  # (the interpreter's start and imports, then at most the timeout)
+
+
+class _State:
+    def __init__(self, q):
+        self.q = q
+
+
+def test_a_model_of_another_robot_is_refused_before_any_motion(fr3):
+    """A 3-joint model on the 7-joint robot: refused naming both counts (before, it reached the
+    torque loop and the guard's kernels indexed past its 3-entry limit arrays)."""
+    arm3 = ftsm_fast.load_model("arm3")
+    with pytest.raises(franka.DeployError, match="model 'arm3' has 3 joints, the robot reports"
+                                                 " 7"):
+        franka.check_robot(arm3, _State(list(HOME)))
+    far = HOME.copy()
+    far[0] = 4.0
+    with pytest.raises(franka.DeployError, match=r"joint 1 \(joint1\) of model 'fr3': the"
+                                                 r" robot is at q = 4 rad, outside"):
+        franka.check_robot(fr3, _State(list(far)))
+    franka.check_robot(fr3, _State(list(HOME)))
+
+    class _Robot:
+        def read_once(self):
+            return _State(list(HOME))
+    traj = franka.Trajectory(HOME[:3].copy(), np.ones(3), duration=1.0)
+    with pytest.raises(franka.DeployError, match="joint counts disagree"):
+        franka.run(_Robot(), franka.LawCommand(arm3, "step", None), traj,
+                   franka.Guard(arm3.manifest["joints"]), 1.0)
+
+
 # -- against a franka-sim server on loopback ----------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -209,10 +285,12 @@ class _Bad:
         return 0
 
 
-@pytest.mark.slow
-def test_a_nan_command_is_caught_before_it_is_sent(robot, fr3):
+def test_a_nan_command_is_caught_before_it_is_sent(fr3):
+    from ftsm_fast.franka_lockstep import LockstepRobot
+
     traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
-    log = franka.run(robot, _Bad(300, math.nan), traj, franka.Guard(fr3.manifest["joints"]), 2.0)
+    log = franka.run(LockstepRobot(), _Bad(300, math.nan), traj,
+                     franka.Guard(fr3.manifest["joints"]), 2.0)
     n = log.cycles
     assert [f["fault"] for f in log.faults] == ["a non-finite torque command"]
     assert np.all(np.isfinite(log.tau[:n]))
@@ -233,7 +311,11 @@ def test_a_torque_far_past_the_limit_is_clipped_not_sent(robot, fr3):
 
 
 @pytest.mark.slow
-def test_deploy_on_franka_sim_tracks_with_zero_faults_and_reports(tmp_path):
+def test_deploy_on_franka_sim_speaks_the_protocol_and_reports(tmp_path):
+    """Against franka-sim, paced by the wall clock: what the machine's load cannot change — every
+    mode runs and reports, nothing of ours faults (a late cycle may make the robot reflex: its
+    fault starts with "robot:"), and our model is libfranka's. How well it tracks is the
+    lockstep tests' (below); the real-time figures are python -m benchmarks.deploy's."""
     out = tmp_path / "deploy"
     summary = franka.deploy(sim=True, duration=3.0, baselines=True, out=out)
     on_disk = json.loads((out / "report.json").read_text())
@@ -244,21 +326,48 @@ def test_deploy_on_franka_sim_tracks_with_zero_faults_and_reports(tmp_path):
     assert set(summary["compute_ns"]) >= {"median", "p99_9", "max"}
     assert list(summary["runs"]) == ["step", "pd", "impedance"]
     for mode, r in summary["runs"].items():
-        assert r["faults"] == [], mode
-        assert r["cycles"] >= 2700, mode   # 3 s of robot time at 1 kHz, a cycle lost at most in 10
-        assert r["rms_rad"]["overall"] < 1e-2, mode
-        assert r["command_success_rate"]["min"] >= 0.9, mode
+        assert all(f["fault"].startswith("robot:") for f in r["faults"]), (mode, r["faults"])
+        assert r["cycles"] > 100, mode
     check = summary["model_check_rel"]
-    assert check["mass"] < 1e-9 and check["coriolis"] < 1e-9 and check["states"] > 100
+    assert check["mass"] < 1e-9 and check["coriolis"] < 1e-9 and check["states"] > 5
     assert (out / "report.md").is_file() and (out / "deploy_step.png").is_file()
+
+
+def test_deploy_in_lockstep_tracks_with_zero_faults_whatever_the_load(tmp_path):
+    """The same loop against the FR3 in MuJoCo advanced one cycle per command: the tracking, the
+    faults and the cycle count are the controller's, not the machine's."""
+    summary = franka.deploy(lockstep=True, duration=3.0, baselines=True, out=tmp_path / "d")
+    assert list(summary["runs"]) == ["step", "pd"]  # no libfranka impedance in lockstep
+    for mode, r in summary["runs"].items():
+        assert r["faults"] == [], mode
+        assert r["cycles"] == 3002 if mode == "step" else r["cycles"] >= 3001, mode
+        assert r["rms_rad"]["overall"] < 1e-2, mode
+        assert r["command_success_rate"]["min"] == 1.0
+    shares = summary["runs"]["step"]["saturations"]["share_per_joint"]
+    assert len(shares) == 7 and max(shares) > 0.05  # law 44's switching: rate-limited
+    from ftsm_fast.franka_report import saturation_warnings
+
+    (warning,) = saturation_warnings(summary)
+    assert warning.startswith("warning: step: the guard clipped") and "step_implicit" in warning
+
+
+def test_the_continuous_switching_law_is_not_shaped_by_the_rate_limit(tmp_path):
+    """docs/deploy.md's advice for a real arm: step_implicit tracks at least as well as law
+    44's sign switching and the guard clips it in under 5 % of the cycles on every joint."""
+    implicit = franka.deploy(lockstep=True, duration=3.0, controller="step_implicit",
+                             out=tmp_path / "i")
+    step = franka.deploy(lockstep=True, duration=3.0, out=tmp_path / "s")
+    assert implicit["faults"] == []
+    assert max(implicit["saturations"]["share_per_joint"]) < 0.05
+    assert implicit["rms_rad"]["overall"] <= step["rms_rad"]["overall"]
 
 
 @pytest.mark.slow
 def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the passive model is built into ./models
-    summary = franka.deploy(sim=True, duration=2.5, passive=7, out=tmp_path / "deploy")
+    summary = franka.deploy(lockstep=True, duration=2.5, passive=7, out=tmp_path / "deploy")
     assert summary["settings"]["model"] == "fr3_passive7"
-    assert summary["faults"] == [] and summary["cycles"] >= 2250
+    assert summary["faults"] == [] and summary["cycles"] >= 2500
     assert summary["rms_rad"]["per_joint"][6] is None      # not tracked
     assert summary["rms_rad"]["overall"] < 1e-2
     (passive,) = summary["passive"]

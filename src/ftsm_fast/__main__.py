@@ -281,7 +281,10 @@ def _deploy(args) -> int:
     if twice:
         raise ValueError(f"--gains: {', '.join(twice)} given more than once")
     try:
-        summary = deploy(host=args.host, sim=args.sim, duration=args.duration,
+        if args.sim and args.lockstep:
+            raise DeployError("--sim and --lockstep: choose one simulated robot")
+        summary = deploy(host=args.host, sim=args.sim, lockstep=args.lockstep,
+                         duration=args.duration,
                          controller=args.controller, amp=args.amp, omega=args.omega,
                          passive=args.passive, gains=dict(args.gains) or None,
                          baselines=args.baselines, model=args.model, out=args.out,
@@ -295,7 +298,11 @@ def _deploy(args) -> int:
         print(f"error: the robot: {type(exc).__name__}: {exc} (the report of what ran is in"
               f" {args.out})", file=sys.stderr)
         return 2
+    from ftsm_fast.franka_report import saturation_warnings
+
     print((args.out / "report.md").read_text())
+    for line in saturation_warnings(summary):
+        print(line, file=sys.stderr)
     print(f"report: {args.out}/report.json, report.md", file=sys.stderr)
     return 1 if any(r["faults"] for r in summary["runs"].values()) else 0
 
@@ -442,6 +449,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the robot's address (default 127.0.0.1; ignored with --sim)")
     p.add_argument("--sim", action="store_true",
                    help="start a franka-sim server on loopback for the run, and stop it after")
+    p.add_argument("--lockstep", action="store_true",
+                   help="no robot: the FR3 in MuJoCo in this process, advanced one cycle per"
+                        " command (what a run tracks does not depend on the machine's load;"
+                        " torque interface only)")
     p.add_argument("--duration", type=bounded_float(2.0, 3600.0, "s"), default=10.0,
                    help="seconds of robot time per mode, ramps included (default 10)")
     p.add_argument("--controller", default="step",

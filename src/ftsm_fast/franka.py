@@ -320,23 +320,70 @@ class Log:
                    np.zeros(cycles), faults=[], checked=[])
 
 
+#: The connection probe: one ``pylibfranka.Robot`` in a child process, which a timeout can end.
+#: (The constructor holds the GIL while libfranka waits for the robot's answer, so neither a
+#: thread nor a signal could bound it in this process; a host that accepts TCP on port 1337
+#: and never answers would hang the command.)
+_PROBE = ("import sys, pylibfranka\n"
+          "try:\n"
+          "    pylibfranka.Robot(sys.argv[1], pylibfranka.RealtimeConfig.kIgnore)\n"
+          "except pylibfranka.NetworkException as exc:\n"
+          "    print(exc, file=sys.stderr); sys.exit(3)\n")
+
+
+def _probe(host: str, timeout: float) -> str | None:
+    """None when a Franka robot at ``host`` answers libfranka's handshake within ``timeout``
+    s, else why not (the child process is killed at the timeout)."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", _PROBE, host], capture_output=True,
+                              text=True, timeout=max(timeout, 0.5))
+    except subprocess.TimeoutExpired:
+        return (f"the connection was accepted but the handshake got no answer within"
+                f" {max(timeout, 0.5):g} s (is it a Franka robot?)")
+    if proc.returncode:
+        return (proc.stderr.strip().splitlines() or [f"exit {proc.returncode}"])[-1]
+    return None
+
+
 def connect(host: str, timeout: float, alive=None):
     """A ``pylibfranka.Robot`` at ``host`` (real-time scheduling not enforced: a simulator or a
     machine without a real-time kernel), the connection retried for ``timeout`` s while
-    ``alive()`` (the simulator still running) holds."""
+    ``alive()`` (the simulator still running) holds: every attempt is first a probe in a child
+    process (:func:`_probe`), so the whole is bounded by ``timeout`` even against a host that
+    accepts the connection and never answers; a :class:`DeployError` after it."""
     import pylibfranka
 
     end = time.monotonic() + timeout
     while True:
         if alive is not None:
             alive()
-        try:
-            return pylibfranka.Robot(host, pylibfranka.RealtimeConfig.kIgnore)
-        except pylibfranka.NetworkException as exc:
-            if time.monotonic() > end:
-                raise DeployError(f"no Franka robot answered at {host} within {timeout:g} s:"
-                                  f" {exc}") from None
-            time.sleep(0.25)
+        why = _probe(host, end - time.monotonic())
+        if why is None:
+            try:
+                return pylibfranka.Robot(host, pylibfranka.RealtimeConfig.kIgnore)
+            except pylibfranka.NetworkException as exc:
+                why = str(exc)
+        if time.monotonic() > end:
+            raise DeployError(f"no Franka robot answered at {host} within {timeout:g} s:"
+                              f" {why}")
+        time.sleep(0.25)
+
+
+def check_robot(model: Model, state) -> None:
+    """The model and the robot agree before any motion: the robot's joint count is the model's
+    and its measured posture lies within the model's position limits (a :class:`DeployError`
+    naming both). Every kernel of the loop (the guard's, the step's) is then sized by the
+    model's m, which is the robot's."""
+    q = np.asarray(state.q, dtype=float)
+    if q.shape != (model.m,):
+        raise DeployError(f"model {model.name!r} has {model.m} joints, the robot reports"
+                          f" {q.size}: deploy a model of this robot (its URDF), e.g. --model fr3")
+    for k, (j, x) in enumerate(zip(model.manifest["joints"], q, strict=True)):
+        if (j["lower"] is not None and x < j["lower"]) or \
+                (j["upper"] is not None and x > j["upper"]):
+            raise DeployError(f"joint {k + 1} ({j['name']}) of model {model.name!r}: the robot"
+                              f" is at q = {x:.4g} rad, outside the model's limits"
+                              f" [{j['lower']:g}, {j['upper']:g}]: is it this robot's model?")
 
 
 def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -> Log:
@@ -346,6 +393,11 @@ def run(robot, command, trajectory: Trajectory, guard: Guard, duration: float) -
     import pylibfranka as pf
 
     m = len(trajectory.home)
+    sizes = {"trajectory": m, "guard": len(guard.effort), "robot": len(robot.read_once().q)}
+    if command != "impedance":
+        sizes["command"] = len(getattr(command, "g", np.zeros(m)))
+    if len(set(sizes.values())) > 1:  # the guard's compiled kernels index every array by m
+        raise DeployError(f"joint counts disagree: {sizes}; the model must be the robot's")
     log = Log.sized(int(duration * RATE * 1.5) + STOP_CYCLES + 10, m)
     impedance = command == "impedance"
     q, qd = np.empty(m), np.empty(m)
@@ -501,14 +553,16 @@ def _command(model: Model, mode: str, gains: dict | None):
     return LawCommand(model, mode, gains)
 
 
-def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0,
+def deploy(*, host: str = "127.0.0.1", sim: bool = False, lockstep: bool = False,
+           duration: float = 10.0,
            controller: str = "step", amp: float | None = None, omega: float | None = None,
            passive: int | None = None, gains: dict | None = None, baselines: bool = False,
            model: str | None = None, out: Path = Path("out/deploy"),
            connect_timeout: float = 60.0) -> dict:
     """Run ``controller`` (and, with ``baselines``, the PD and libfranka's impedance after it)
-    on the Franka robot at ``host`` (or, with ``sim``, on a franka-sim server started here) for
-    ``duration`` s each along the ramped ``track`` reference around the robot's posture; write
+    on the Franka robot at ``host`` (or, with ``sim``, on a franka-sim server started here;
+    with ``lockstep``, on :class:`ftsm_fast.franka_lockstep.LockstepRobot`) for ``duration`` s
+    each along the ramped ``track`` reference around the robot's posture; write
     the report into ``out`` and return it (:mod:`ftsm_fast.franka_report`)."""
     from contextlib import nullcontext
 
@@ -517,7 +571,10 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0
     chosen = model_for(model, passive)
     joints = chosen.manifest["joints"]
     modes = [controller] + [b for b in BASELINES if baselines and b != controller
-                            and not (b == "impedance" and chosen.passive)]
+                            and not (b == "impedance" and (chosen.passive or lockstep))]
+    if lockstep and "impedance" in modes:
+        raise DeployError("--lockstep has the torque interface only: libfranka's joint"
+                          " impedance runs on franka-sim (--sim) or the robot")
     commands = {mode: _command(chosen, mode, gains) for mode in modes}  # compiled before
     moving = np.ones(chosen.m)
     moving[list(chosen.passive)] = 0.0
@@ -525,11 +582,12 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0
     out.mkdir(parents=True, exist_ok=True)
     log_file = out / "server.log"
     server = franka_sim.simulator(log_file, lifetime=120.0 + 3.0 * duration * len(modes)) \
-        if sim else nullcontext((host, None))
+        if sim else nullcontext(("lockstep" if lockstep else host, None))
     logs, runs, kept = {}, {}, []
     amp = TRACK["amp"] if amp is None else amp
     omega = TRACK["omega"] if omega is None else omega
-    settings = {"host": host, "sim": sim, "model": chosen.name, "controller": controller,
+    settings = {"host": host, "sim": sim, "lockstep": lockstep, "model": chosen.name,
+                "controller": controller,
                 "modes": modes, "gains": gains or {}, "passive": [j + 1 for j in chosen.passive],
                 "amp": amp, "omega": omega, "duration": duration,
                 "ramp": Trajectory(np.zeros(1), np.zeros(1), duration=duration).ramp,
@@ -539,7 +597,13 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, duration: float = 10.0
         with server as (address, proc):
             settings["host"] = address
             alive = (lambda: franka_sim.wait_alive(proc, log_file)) if proc is not None else None
-            robot = connect(address, connect_timeout, alive)
+            if lockstep:
+                from ftsm_fast.franka_lockstep import LockstepRobot
+
+                robot = LockstepRobot()
+            else:
+                robot = connect(address, connect_timeout, alive)
+            check_robot(chosen, robot.read_once())
             robot_model = robot.load_model()
             try:
                 for mode in modes:

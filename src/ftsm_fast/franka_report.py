@@ -52,7 +52,9 @@ def run_summary(log, guard, trajectory, passive: tuple[int, ...]) -> dict:
         "compute_ns": _percentiles(c),
         "ours_ns": _percentiles(ours),
         "saturations": {"per_joint": guard.saturated.tolist(),
-                        "total": int(guard.saturated.sum())},
+                        "total": int(guard.saturated.sum()),
+                        # the share of the control cycles in which the guard clipped the joint
+                        "share_per_joint": (guard.saturated / max(n - 1, 1)).tolist()},
         "faults": log.faults,
         "home": trajectory.home.tolist(),
     }
@@ -72,7 +74,9 @@ def model_check(model: Model, robot_model, states: list) -> dict:
     evaluated at armature 0."""
     note = ("ours at armature 0 (libfranka's URDF model has no rotor inertia); gravity only where"
             " the robot reports a gravity vector (O_ddP_O)")
-    if not states:
+    if robot_model is None:  # the lockstep FR3 has no libfranka Model
+        note = "no libfranka Model (the lockstep FR3): not checked"
+    if not states or robot_model is None:
         return {"mass": None, "coriolis": None, "gravity": None, "states": 0, "note": note}
     m = model.m
     names = [n for n in model.param_names if n.startswith("ia")]
@@ -94,6 +98,35 @@ def model_check(model: Model, robot_model, states: list) -> dict:
     return {"mass": rel["mass"], "coriolis": rel["coriolis"],
             "gravity": rel["gravity"] if gravity_known else None, "states": len(states),
             "note": note}
+
+
+#: A joint clipped by the guard in more than this share of the cycles is warned of: the limit,
+#: not the law, then shapes its command.
+SATURATION_WARNING = 0.05
+
+
+def _worst_share(run: dict) -> str:
+    shares = run["saturations"].get("share_per_joint", [])
+    if not shares:
+        return "—"
+    j = max(range(len(shares)), key=shares.__getitem__)
+    return f"{100 * shares[j]:.0f} % on joint {j + 1}"
+
+
+def saturation_warnings(summary: dict) -> list[str]:
+    """A line per mode whose guard clipped some joint in more than
+    :data:`SATURATION_WARNING` of the cycles, naming the joints and their shares."""
+    out = []
+    for mode, r in summary["runs"].items():
+        shares = r.get("saturations", {}).get("share_per_joint", [])
+        high = [(j + 1, x) for j, x in enumerate(shares) if x > SATURATION_WARNING]
+        if high:
+            out.append(f"warning: {mode}: the guard clipped the torque or its rate in"
+                       f" {', '.join(f'{100 * x:.0f} % (joint {j})' for j, x in high)} of the"
+                       f" cycles (above {100 * SATURATION_WARNING:g} %): the robot's limits, not"
+                       " the law, shaped the command; on a real arm deploy a continuous switching"
+                       " law (--controller step_implicit, docs/deploy.md)")
+    return out
 
 
 def report(runs: dict, check: dict, settings: dict) -> dict:
@@ -118,7 +151,7 @@ def markdown(summary: dict) -> str:
              f" {s['duration']:g} s, ramp {s['ramp']:g} s in and out.", "",
              "| mode | cycles | RMS [rad] | max abs e [rad] | success min / mean |"
              " compute median / p99.9 / max [µs] | of it ours: median / p99.9 [µs] |"
-             " saturated entries | faults |",
+             " saturated entries (worst joint's share) | faults |",
              "|---|---|---|---|---|---|---|---|---|"]
     for mode, r in summary["runs"].items():
         if not r["cycles"]:
@@ -129,7 +162,7 @@ def markdown(summary: dict) -> str:
                      f" {r['max_abs_error_rad']:.3g} | {sr['min']:.3f} / {sr['mean']:.4f} |"
                      f" {c['median'] / 1e3:.1f} / {c['p99_9'] / 1e3:.1f} / {c['max'] / 1e3:.1f} |"
                      f" {o['median'] / 1e3:.1f} / {o['p99_9'] / 1e3:.1f} |"
-                     f" {r['saturations']['total']} | {len(r['faults'])} |")
+                     f" {r['saturations']['total']} ({_worst_share(r)}) | {len(r['faults'])} |")
     for mode, r in summary["runs"].items():
         for f in r["faults"]:
             at = "" if f["t"] is None else f" (t = {f['t']:.3f} s)"
