@@ -101,9 +101,17 @@ def _excite(args: argparse.Namespace) -> int:
     exc = excite(model, duration=args.duration, harmonics=args.harmonics,
                  limits=tuple(args.limits), rate=args.rate, seed=args.seed, q0=args.q0)
     write_csv(exc, args.out)
+    from codegen.excite import LIMIT_KINDS
+
     print(f"wrote {args.out}: {len(exc.time)} samples of {model.m} joints over"
           f" {args.duration:g} s; condition number of the column-scaled base regressor"
           f" {exc.cond:.4g}")
+    names = [j["name"] for j in model.manifest["joints"]]
+    print("largest share of each limit used (1 = at the limit; passive joints held at q0):")
+    for kind in LIMIT_KINDS:
+        print(f"  {kind:<12} " + "  ".join(
+            f"{n} {'—' if x is None else f'{x:.2f}'}"
+            for n, x in zip(names, exc.margins[kind], strict=True)))
     return 0
 
 

@@ -8,8 +8,13 @@ Brussel 1997) of base frequency ω_f = 2π / duration:
 periodic over the duration, so a repeated playback starts where it ended and averaging periods
 reduces noise; it starts and ends at rest at q0 (mid-range of the joint limits by default). The
 coefficients minimise the condition number of the column-scaled base regressor (the model's
-generated ``base_regressor``) stacked over the period, within the joint position (the URDF's
-limits, 5 % inside), velocity and acceleration bounds (SciPy's SLSQP, from a few random starts).
+generated ``base_regressor``) stacked over the period, within every limit the model has: the
+position (the URDF's limits, 5 % inside), velocity (the smaller of ``--limits``' and the URDF's
+``velocity``), acceleration and effort (the model's inverse dynamics within the URDF's
+``effort``) bounds (SciPy's SLSQP, from a few random starts). A passive joint has no actuator to
+play a trajectory: it is held at q0 (its coefficients 0; lock or brake it while logging). The
+number of samples (duration × rate) is bounded before any work (:data:`MAX_SAMPLES`), and the
+margins to each limit are reported.
 The result is written as a CSV (``time``, ``q<i>``, ``qd<i>``, ``qdd<i>``) for the robot to
 play; self-collision is not checked: look at it (``python -m ftsm_fast mujoco``) before.
 """
@@ -26,6 +31,10 @@ from ftsm_fast.validation import SpecError
 DURATION_S, HARMONICS, RATE_HZ = 10.0, 5, 100.0
 #: Default limits where the model gives none: |q − q0| ≤ 2.0 rad, |q̇| ≤ 2.0, |q̈| ≤ 8.0.
 LIMITS = (2.0, 2.0, 8.0)
+#: The most samples a written trajectory may have (duration × rate): 1e7 rows of 3m + 1 values.
+MAX_SAMPLES = 10_000_000
+#: The limits an excitation keeps, in the order of :attr:`Excitation.margins`.
+LIMIT_KINDS = ("position", "velocity", "acceleration", "effort")
 
 
 @dataclass
@@ -39,6 +48,9 @@ class Excitation:
     qdd: np.ndarray
     cond: float
     coefficients: np.ndarray
+    #: per limit (:data:`LIMIT_KINDS`), per joint: the largest share of the bound the written
+    #: samples use (≤ 1; None where the joint has no such limit)
+    margins: dict = None
 
 
 def fourier(coeff: np.ndarray, q0: np.ndarray, t: np.ndarray, wf: float):
@@ -62,7 +74,8 @@ def joint_bounds(model, q0, qmax: float) -> tuple[np.ndarray, np.ndarray]:
     upper = np.array([np.inf if j.get("upper") is None else j["upper"] for j in joints])
     finite = np.isfinite(lower) & np.isfinite(upper)
     if q0 is None:
-        q0 = np.where(finite, 0.5 * (lower + upper), 0.0)
+        q0 = np.where(finite, 0.5 * (np.where(finite, lower, 0.0) + np.where(finite, upper, 0.0)),
+                      0.0)
     q0 = np.asarray(q0, dtype=float)
     if q0.shape != (model.m,) or not np.all(np.isfinite(q0)):
         raise SpecError(f"excite: q0 must be {model.m} finite joint positions, got {q0!r}")
@@ -91,8 +104,18 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
     m = model.m
     if harmonics < 2:
         raise SpecError("excite: at rest at both ends takes at least 2 harmonics per joint")
+    if duration * rate > MAX_SAMPLES:
+        raise SpecError(f"excite: --duration {duration:g} s at --rate {rate:g} Hz is"
+                        f" {duration * rate:.3g} samples, more than {MAX_SAMPLES:.0e}: shorten"
+                        " the period (a robot repeats it) or lower the rate")
     qmax, vmax, amax = limits
     q0, qbound = joint_bounds(model, q0, qmax)
+    joints = model.manifest["joints"]
+    vbound = np.array([min(vmax, j["velocity"]) if j.get("velocity") else vmax
+                       for j in joints])
+    effort = np.array([j["effort"] if j.get("effort") else np.inf for j in joints])
+    limited = np.isfinite(effort)
+    passive = list(model.passive)
     wf = 2 * np.pi / duration
     t_opt = np.linspace(0.0, duration, points, endpoint=False)
     t_chk = np.linspace(0.0, duration, 8 * points, endpoint=False)
@@ -107,6 +130,9 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
         rest[3 * i, b:b + harmonics] = 1.0 / k
         rest[3 * i + 1, a:a + harmonics] = 1.0
         rest[3 * i + 2, b:b + harmonics] = k
+    held = [np.ravel_multi_index((i, ab, h), shape) for i in passive for ab in (0, 1)
+            for h in range(harmonics)]
+    rest = np.vstack([rest, np.eye(rest.shape[1])[held]])  # a passive joint stays at q0
     project = np.eye(rest.shape[1]) - np.linalg.pinv(rest) @ rest
 
     def traj(x, t):
@@ -118,28 +144,51 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
         s = np.linalg.svd(W / np.maximum(np.linalg.norm(W, axis=0), 1e-12), compute_uv=False)
         return float(np.log(s[0] / max(s[-1], 1e-300)))
 
-    def ratios(x, t):
+    def shares(x, t, torque=True):
+        """Per limit kind, (N, m): |value| / bound (the effort's where the joint has one)."""
         q, qd, qdd = traj(x, t)
-        return np.concatenate([(np.abs(q - q0) / qbound).ravel(), (np.abs(qd) / vmax).ravel(),
-                               (np.abs(qdd) / amax).ravel()])
+        out = [np.abs(q - q0) / qbound, np.abs(qd) / vbound, np.abs(qdd) / amax]
+        if not torque:
+            return out
+        tau = model.inverse_dynamics(q, qd, qdd) if limited.any() else np.zeros_like(q)
+        return out + [np.where(limited, np.abs(tau) / np.where(limited, effort, 1.0), 0.0)]
+
+    def ratios(x, t, t_effort=None):
+        """Every share of a bound: the kinematic ones at ``t``, the effort at ``t_effort``
+        (default ``t``; the optimiser's instants: an inverse dynamics per sample is the cost)."""
+        if t_effort is None:
+            return np.concatenate([r.ravel() for r in shares(x, t)])
+        return np.concatenate([r.ravel() for r in shares(x, t, torque=False)]
+                              + [shares(x, t_effort)[3].ravel()])
 
     rng = np.random.default_rng(seed)
     best = None
     for _ in range(starts):
         x0 = project @ rng.uniform(-1, 1, np.prod(shape))
-        x0 *= 0.9 / max(1e-12, ratios(x0, t_chk).max())  # a feasible start at rest
+        x0 *= 0.9 / max(1e-12, ratios(x0, t_chk, t_opt).max())  # a feasible start at rest
         res = minimize(cost, x0, method="SLSQP", options={"maxiter": 60},
-                       constraints=[{"type": "ineq", "fun": lambda x: 1.0 - ratios(x, t_chk)},
+                       constraints=[{"type": "ineq",
+                                     "fun": lambda x: 1.0 - ratios(x, t_chk, t_opt)},
                                     {"type": "eq", "fun": lambda x: rest @ x}])
-        if ratios(res.x, t_chk).max() <= 1.0 + 1e-6 and np.abs(rest @ res.x).max() < 1e-9 \
+        if ratios(res.x, t_chk, t_opt).max() <= 1.0 + 1e-6 and np.abs(rest @ res.x).max() < 1e-9 \
                 and (best is None or res.fun < best.fun):
             best = res
     if best is None:
         raise SpecError("excite: no trajectory within the limits was found; widen --limits")
     t = np.arange(0.0, duration, 1.0 / rate)
-    x = best.x * min(1.0, 1.0 / ratios(best.x, t).max())  # the written samples within bounds
+    x = best.x.copy()
+    x[held] = 0.0  # exactly (the projection leaves rounding)
+    for _ in range(20):  # the written samples within bounds (τ is not linear in the scale)
+        worst = ratios(x, t).max()
+        if worst <= 1.0:
+            break
+        x = x / worst
     q, qd, qdd = traj(x, t)
-    return Excitation(t, q, qd, qdd, float(np.exp(cost(x))), x.reshape(shape) * scale)
+    used = shares(x, t)
+    has = [np.isfinite(qbound) & (qbound > 0), np.ones(m, bool), np.ones(m, bool), limited]
+    margins = {kind: [float(u[:, j].max()) if h[j] else None for j in range(m)]
+               for kind, u, h in zip(LIMIT_KINDS, used, has, strict=True)}
+    return Excitation(t, q, qd, qdd, float(np.exp(cost(x))), x.reshape(shape) * scale, margins)
 
 
 def write_csv(exc: Excitation, path) -> None:

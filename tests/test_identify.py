@@ -456,3 +456,29 @@ def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path)
     tau = model.inverse_dynamics(held.q, held.qd, held.qdd)
     rmse = np.sqrt(np.mean((tau - held.tau) ** 2, axis=0))
     assert np.allclose(report["metrics"]["validate"]["rmse"], rmse, rtol=0.05), rmse
+
+
+def test_excitation_keeps_the_urdfs_velocity_and_effort_limits(identified, tmp_path):
+    """--limits above the URDF's (velocity 20 rad/s, effort 10 N m): the URDF's bind; the margins
+    say how much of each is used."""
+    from codegen.excite import excite
+
+    out, _ = identified
+    model = load_model(out / "model")
+    exc = excite(model, duration=1.0, harmonics=3, limits=(3.0, 50.0, 400.0), starts=1)
+    assert np.abs(exc.qd).max() <= 20.0 + 1e-9
+    tau = model.inverse_dynamics(exc.q, exc.qd, exc.qdd)
+    assert np.abs(tau).max() <= 10.0 + 1e-9
+    assert max(exc.margins["effort"]) > 0.9  # the effort binds (before: not a limit at all)
+    assert all(x <= 1.0 + 1e-9 for kind in exc.margins.values() for x in kind if x is not None)
+
+
+def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(capsys):
+    from codegen.excite import excite
+
+    arm = load_model("arm3")  # joint 3 passive (braked): no actuator plays its trajectory
+    exc = excite(arm, duration=4.0, harmonics=2, starts=1, points=30)
+    assert np.ptp(exc.q[:, 2]) == 0.0 and np.ptp(exc.q[:, 0]) > 0.1
+    assert codegen_main(["excite", "panda", "--duration", "3600", "--rate", "100000", "--out",
+                         "unused.csv"]) == 2
+    assert "3.6e+08 samples, more than 1e+07" in capsys.readouterr().err
