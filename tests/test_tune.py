@@ -416,3 +416,38 @@ def test_workers_and_scheduler_together_are_refused(tmp_path, capsys):
         main(["tune", "x.toml", "--out", str(tmp_path), "--workers", "2", "--scheduler",
               "tcp://127.0.0.1:8786"])
     assert "--workers" in capsys.readouterr().err
+
+
+def test_a_fixed_bound_below_a_searched_gain_is_admissible_and_the_top_seed_is_accepted():
+    """[gains.step] alpha1 = 10 with eps1 searched: eps1's range starts 1 % above 10 (docs), so
+    the spec is admissible although the registry's ε1 (5.2) is below α1; and seed = 2³² − 1
+    is a valid seed whose validation draws wrap around (seed + 1 overflowed before)."""
+    spec = dict(SPEC, gains={"step": {"alpha1": 10.0}},
+                tune=dict(SPEC["tune"], gains=["eps1"]))
+    t = tuning_from_dict(spec, "spec")
+    (eps1,) = t.space
+    assert eps1.low == pytest.approx(10.1) and t.fixed["alpha1"] == 10.0
+    with pytest.raises(TuneError, match="corner"):  # every point still checked: α1 above ε1's
+        tuning_from_dict(dict(spec, tune=dict(SPEC["tune"], gains={"eps1": [1.0, 30.0]})),
+                         "spec")
+    t = tuning_from_dict(dict(SPEC, seed=2**32 - 1), "spec")
+    assert t.validation_seed == 0
+
+
+def test_the_registry_baseline_is_validated_with_the_registrys_own_gains(tmp_path):
+    """A spec that fixes eps1 and alpha1: the row of those is the spec's, and the registry's own
+    gains are validated as a row of their own (before: a row labelled registry ran the spec's)."""
+    spec = dict(SPEC, gains={"step": {"eps1": 20.0, "alpha1": 17.7}},
+                tune=dict(SPEC["tune"], trials=3, startup_trials=2, gains=["k2"]))
+    out = tmp_path / "t"
+    run_tune(tuning_from_dict(spec, "spec"), out, workers=1, progress=False)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["default"]["all_gains"]["eps1"] == 20.0
+    registry = load_model("arm3").controllers["step"]["gains"]
+    assert summary["registry"]["all_gains"]["eps1"] == next(
+        g["default"] for g in registry if g["name"] == "eps1")
+    ran = json.loads((out / summary["registry"]["validation"]["folder"] / "spec.json")
+                     .read_text())
+    assert ran["gains"]["step"] == summary["registry"]["all_gains"]
+    text = (out / "summary.md").read_text()
+    assert "| spec's fixed gains |" in text and "| registry |" in text

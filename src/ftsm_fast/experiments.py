@@ -154,9 +154,12 @@ def _prepare(name, model, controller, switching, plant, rate, substeps, duration
 
 
 def scenario_gains(model: Model, controller: str, sc: Scenario,
-                   overrides: dict | None = None) -> tuple[np.ndarray, dict]:
+                   overrides: dict | None = None, *, check: bool = True
+                   ) -> tuple[np.ndarray | None, dict]:
     """(gain vector, gains by name) of ``controller`` on scenario ``sc``: the registry's
-    defaults, then the scenario's overrides, then ``overrides`` (None entries ignored)."""
+    defaults, then the scenario's overrides, then ``overrides`` (None entries ignored).
+    ``check=False`` (a tune, whose searched gains replace some of these): the names are
+    checked, the values not (then the vector is None)."""
     entry = model.controllers.get(controller)
     if entry is None:
         raise ValueError(f"unknown controller {controller!r} (known: "
@@ -177,6 +180,9 @@ def scenario_gains(model: Model, controller: str, sc: Scenario,
         raise GainError(f"gains {extra} do not apply to controller {controller!r} (its gains:"
                         f" {', '.join(sorted(known))})")
     values = {k: v for k, v in values.items() if k in known}
+    if not check:
+        defaults = {g["name"]: float(g["default"]) for g in entry["gains"]}
+        return None, {**defaults, **{k: float(v) for k, v in values.items()}}
     return gain_vector(model, controller, values), named_gains(model, controller, values)
 
 

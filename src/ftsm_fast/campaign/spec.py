@@ -108,9 +108,11 @@ def load_campaign(path: str | Path) -> Campaign:
     return campaign_from_dict(load_toml(path, "a campaign spec", CampaignError), str(path))
 
 
-def campaign_from_dict(data: dict, source: str) -> Campaign:
+def campaign_from_dict(data: dict, source: str, *, check_gains: bool = True) -> Campaign:
     """Validate a parsed spec (``source`` names it in errors), the model's side included: its
-    controllers apply to the scenario, its parameters, every level's realism and spreads."""
+    controllers apply to the scenario, its parameters, every level's realism and spreads;
+    ``check_gains=False`` (a tune) leaves the gains' values to the tune's own check (its
+    searched gains replace the defaults a campaign would check them with)."""
     from ftsm_fast.experiments import scenario_for, scenario_gains, split_realism
 
     check_table(source, data, FIELDS)
@@ -209,7 +211,7 @@ def campaign_from_dict(data: dict, source: str) -> Campaign:
         campaign = dataclasses.replace(campaign, model_sha256=manifest_sha256(model))
         sc = scenario_for(model, scenario, campaign.track or None)
         for c in campaign.controllers:
-            scenario_gains(model, c, sc, campaign.gains.get(c))
+            scenario_gains(model, c, sc, campaign.gains.get(c), check=check_gains)
         for i in range(len(levels)):
             u, r = campaign.at_level(i)
             where = f"{source}: level {i + 1} ({_level_text(campaign, i)})"

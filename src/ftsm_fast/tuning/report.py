@@ -133,6 +133,12 @@ def finish(t: Tuning, out: Path, study, client) -> dict:
     # a trial's folder is named by its number: a resumed study's new best gets its own
     validated = {"best": validate(t, out, client, f"trial-{best.number}", best_gains),
                  "default": validate(t, out, client, "default", t.fixed)}
+    registry = t.registry_gains()
+    # the spec's fixed gains (trial 0, "default") are the registry's unless [gains] set some:
+    # then the registry's own gains are validated too, as a row of their own
+    own = None if all(t.fixed[k] == v for k, v in registry.items()) else {
+        "gains": _searched(t, registry), "all_gains": registry,
+        "validation": validate(t, out, client, "registry", registry)}
     compared = {label: {"gains": {k: v for k, v in gains.items() if v != t.fixed[k]},
                         "all_gains": gains,
                         "validation": validate(t, out, client, f"compare-{label}", gains)}
@@ -158,6 +164,7 @@ def finish(t: Tuning, out: Path, study, client) -> dict:
                     "metrics": None if default_trial is None else
                     default_trial.user_attrs["metrics"], "validation": validated["default"]},
         "compared": compared,
+        **({"registry": own} if own is not None else {}),
         "trials": [_trial_row(t, tr) for tr in complete_trials(study)],
         "pareto": pareto, "importances": importances(t, study)}
     comment = (f"Tuned gains of {t.controller} on {t.campaign.scenario} of"
@@ -190,13 +197,18 @@ def summary_markdown(summary: dict) -> str:
              f" {t['validation_seed']}).", "",
              "| gains | " + " | ".join(f"`{n}`" for n in names) + " |",
              "|---|" + "---|" * len(names)]
-    for label, row in (("registry", summary["default"]),
+    # "default" is the spec's fixed gains: the registry's, unless the summary has both
+    spec_label = "spec's fixed gains" if "registry" in summary else "registry"
+    for label, row in ((spec_label, summary["default"]),
+                       *((("registry", summary["registry"]),) if "registry" in summary else ()),
                        (f"tuned (trial {summary['best']['trial']})", summary["best"])):
         lines.append(f"| {label} | " + " | ".join(_g(row["gains"][n]) for n in names) + " |")
     lines += ["", "| validation | success (95 % CI) | RMS error p95 (rad) |"
               " total variation of u, median (N·m) | max \\|u\\| p95 (N·m) | diverged |",
               "|---|---|---|---|---|---|"]
-    rows = [("registry", summary["default"]["validation"]),
+    rows = [(spec_label, summary["default"]["validation"]),
+            *((("registry", summary["registry"]["validation"]),) if "registry" in summary
+              else ()),
             ("tuned", summary["best"]["validation"])]
     rows += [(f"{label} ({', '.join(f'{k} = {v:.4g}' for k, v in row['gains'].items())})",
               row["validation"]) for label, row in summary["compared"].items()]

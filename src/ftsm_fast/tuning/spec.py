@@ -33,7 +33,7 @@ class Tuning:
 
     campaign: Campaign           # one trial's runs (one controller, its fixed gains)
     space: tuple[Dimension, ...]
-    fixed: dict                  # every gain of the controller outside the space
+    fixed: dict                  # every gain of the controller outside the space (the spec's)
     objectives: tuple[str, ...]
     trials: int
     seed: int                    # the sampler's
@@ -42,6 +42,16 @@ class Tuning:
     validation_runs: int
     validation_seed: int
     compare: dict = dataclasses.field(default_factory=dict)  # label → every gain, validated too
+
+    def registry_gains(self) -> dict:
+        """The controller's gains as the registry (and the scenario) give them, none of the
+        spec's: the baseline a tune is compared with."""
+        from ftsm_fast.experiments import scenario_for, scenario_gains
+
+        c = self.campaign
+        model = model_of(c.model)
+        return scenario_gains(model, self.controller,
+                              scenario_for(model, c.scenario, c.track or None))[1]
 
     @property
     def controller(self) -> str:
@@ -85,14 +95,14 @@ def tuning_from_dict(data: dict, source: str) -> Tuning:
         raise TuneError(f"{source}: table [tune] is required (the gains to search; see"
                         " docs/tuning.md)")
     try:
-        c = campaign_from_dict(data, source)
+        c = campaign_from_dict(data, source, check_gains=False)  # checked at the corners below
         check_table(f"{source}: table [tune]", tune, FIELDS)
     except SpecError as exc:  # (a campaign's errors, as a tune's)
         raise TuneError(str(exc)) from None
     if len(c.controllers) != 1:
         raise TuneError(f"{source}: field 'controllers' = {list(c.controllers)}: a tune tunes"
                         " one controller; give one (a tune per controller)")
-    t = {**DEFAULTS, "seed": c.seed, "validation_seed": c.seed + 1,
+    t = {**DEFAULTS, "seed": c.seed, "validation_seed": (c.seed + 1) % 2**32,
          "validation_runs": VALIDATION_FACTOR * c.runs, **tune}
     where = f"{source}: table [tune]: field"
     objectives = t["objectives"]
@@ -116,7 +126,10 @@ def tuning_from_dict(data: dict, source: str) -> Tuning:
     model = model_of(c.model)
     sc = scenario_for(model, c.scenario, c.track or None)
     try:
-        _, fixed = scenario_gains(model, c.controllers[0], sc, c.gains.get(c.controllers[0]))
+        # unchecked: a fixed gain's bound may be searched (α1 fixed, ε1 searched above it);
+        # every corner of the space is checked with them (search_space)
+        _, fixed = scenario_gains(model, c.controllers[0], sc, c.gains.get(c.controllers[0]),
+                                  check=False)
     except ValueError as exc:
         raise TuneError(f"{source}: {exc}") from None
     space = search_space(model, c.controllers[0], t.get("gains"), fixed, source)
