@@ -55,7 +55,7 @@ def _build(args: argparse.Namespace) -> int:
         return 0
     from ftsm_fast.descriptions import embedded_models
 
-    options = {"replace": args.replace, "name": args.name, "tip": args.tip}
+    options = {"replace": args.replace, "name": args.name, "tip": args.tip, "progress": True}
     for summary in build_many([(model, options) for model in
                                ([args.model] if args.model else embedded_models())], args.out):
         print(summary, flush=True)

@@ -178,6 +178,8 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
         "m": m,
         "active": list(spec.active),
         "passive": list(spec.passive),
+        **({"passive_source": spec.passive_source}
+           if getattr(spec, "passive_source", "") else {}),
         "brake": list(spec.brakes),
         "joints": _joints(spec),
         "param_names": list(spec.param_names),
@@ -281,9 +283,31 @@ def _optimize_forked(i: int):
     return optimize(_FORKED[i])
 
 
+class _Stages:
+    """What a build is doing, said on stderr as it happens (``progress``): the stage when it
+    starts, its time when it ends, and at the start a rough total for the model's size."""
+
+    def __init__(self, name: str, m: int, progress: bool) -> None:
+        self.name, self.progress, self.t = name, progress, time.perf_counter()
+        # measured on 2 cores: ~1 s for 3 joints, 9–11 s for 6–7, 30 s on a cold first use
+        low = 0.25 * m * m
+        self.say(f"{m} joints: roughly {max(low, 1):.0f}–{max(3 * low, 3):.0f} s (derive,"
+                 " simplify, emit)")
+
+    def say(self, text: str) -> None:
+        if self.progress:
+            import sys
+
+            print(f"build {self.name}: {text}", file=sys.stderr, flush=True)
+
+    def __call__(self, stage: str):
+        now = time.perf_counter()
+        self.say(f"{stage} (at {now - self.t:.1f} s)")
+
+
 def build(model: str | Path = "arm3", out: str | Path | None = None, *,
           replace: bool = False, name: str | None = None, tip: str | None = None,
-          init_text: str | None = None, workers: int = 1) -> str:
+          init_text: str | None = None, workers: int = 1, progress: bool = False) -> str:
     """Build one model into ``<out>/<name>/`` (default :func:`default_root`); return a summary.
 
     ``model`` is an embedded name, a planar or robot TOML, or a URDF (``name`` and ``tip`` apply
@@ -291,6 +315,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     description, or taking a built-in model's name. ``init_text`` is the root's __init__.py
     (default: by the root, see :func:`_init_text`; ``check`` passes the checked root's).
     ``workers``: processes for the kernels' CSE (:func:`optimize_all`); the output is the same.
+    ``progress``: each stage said on stderr as it starts (:class:`_Stages`).
     """
     start = time.perf_counter()
     spec = load_spec(model, name=name, tip=tip)  # paths are relative to the working folder
@@ -311,12 +336,16 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             staging.chmod(0o755)
             (staging / "__init__.py").write_text(
                 f'"""Generated kernels of model {spec.name!r}."""\n')
+            stage = _Stages(spec.name, spec.m, progress)
+            stage("deriving the dynamics (SymPy)")
             t0 = time.perf_counter()
             sym = derive_any(spec)
             t_derive = time.perf_counter() - t0
+            stage("deriving the regressor and its base parameters")
             reg = derive_regressor(spec)
             regressor = optimize(regressor_kernel(reg))
             base = base_parameters(reg, spec.param_values, program=regressor)
+            stage("simplifying the kernels (common subexpressions)")
             *programs, base_program = optimize_all(KernelBuilder(sym).all_kernels() + [
                 regressor_kernel(
                     reg, base.kept, name="base_regressor",
@@ -324,8 +353,10 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
                         " manifest \"regressor\" gives each as an expression of π_std).")],
                 workers)
             programs += [regressor, base_program]
+            stage("emitting Numba, CasADi and C")
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
+            stage("checking the mass matrix")
             _refuse_singular_mass_matrix(spec, staging)
             options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
             manifest = manifest_of(spec, source, programs, staging, options, reg, base)
@@ -348,6 +379,8 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
         [f"joint{i + 1}" for i in range(spec.m)]
     passive = ", ".join(f"{i + 1} ({names[i]}{', braked' if spec.brakes[i] else ''})"
                         for i in spec.passive) or "none"
+    why = getattr(spec, "passive_source", "")
+    passive += f", from {why}" if why and spec.passive else ""
     lines = [f"built {spec.name} (m = {spec.m} joints; passive: {passive}) into {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
     for p in programs:

@@ -343,3 +343,17 @@ def test_a_build_imports_none_of_the_modules_left_out_of_the_generator_hash(tmp_
     assert "codegen.regressor" in imported
     for name in NOT_BUILD:
         assert f"'codegen.{name[:-3]}'" not in imported
+
+
+def test_a_build_says_each_stage_on_stderr_with_a_rough_total_first(tmp_path, capsys):
+    from codegen.__main__ import main as codegen_main
+
+    assert codegen_main(["build", "--model", "arm3", "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("build arm3: 3 joints: roughly ") and err[0].endswith(
+        "s (derive, simplify, emit)")
+    stages = [line.split(": ", 1)[1].split(" (at ")[0] for line in err[1:]]
+    assert stages == ["deriving the dynamics (SymPy)",
+                      "deriving the regressor and its base parameters",
+                      "simplifying the kernels (common subexpressions)",
+                      "emitting Numba, CasADi and C", "checking the mass matrix"]

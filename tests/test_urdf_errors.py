@@ -260,3 +260,43 @@ def test_a_mass_without_its_value_is_refused(tmp_path):
         + joint("j1", "base", "a")
     with pytest.raises(SpecError, match="link 'a': <mass value> is missing"):
         load_spec(urdf(tmp_path, body))
+
+
+TRANSMISSION = ('<transmission type="SimpleTransmission" name="t1"><actuator name="m1"/>'
+                '<joint name="{}"/><mechanicalReduction>1</mechanicalReduction></transmission>')
+
+
+def test_a_urdf_with_transmissions_makes_the_joints_without_one_passive(tmp_path):
+    """The lab's pendubot.urdf: Joint1 has a transmission, Joint2 none, its base welded to a
+    'world' link it does not define (Gazebo's convention): a pendubot, joint 2 passive; a robot
+    TOML's own 'passive' decides over the transmissions."""
+    body = (links("base", "a", "b") + joint("weld", "world", "base", "fixed")
+            + joint("j1", "base", "a") + joint("j2", "a", "b") + TRANSMISSION.format("j1"))
+    path = urdf(tmp_path, body, "pendubot.urdf")
+    spec = load_spec(path)
+    assert spec.active == (0,) and spec.passive == (1,)
+    assert spec.passive_source == "the URDF's <transmission> blocks"
+    toml = tmp_path / "acro.toml"
+    toml.write_text('name = "acro"\nurdf = "pendubot.urdf"\npassive = ["j1"]\n')
+    spec = load_spec(toml)
+    assert spec.passive == (0,) and spec.passive_source == ""
+    toml.write_text('name = "pend"\nurdf = "pendubot.urdf"\n')
+    assert load_spec(toml).passive == (1,)
+    none = urdf(tmp_path, links("base", "a") + joint("j1", "base", "a")
+                + TRANSMISSION.format("elsewhere"), "none.urdf")
+    with pytest.raises(SpecError, match="drive none of the chain's joints"):
+        load_spec(none)
+
+
+def test_the_build_and_list_say_which_joints_the_transmissions_left_passive(tmp_path, capsys):
+    from codegen.__main__ import main as codegen_main
+    from ftsm_fast.__main__ import main
+
+    body = (links("base", "a", "b") + joint("j1", "base", "a") + joint("j2", "a", "b")
+            + TRANSMISSION.format("j1"))
+    path = urdf(tmp_path, body, "pendubot.urdf")
+    assert codegen_main(["build", "--model", str(path), "--out", str(tmp_path / "m")]) == 0
+    assert "passive: 2 (j2), from the URDF's <transmission> blocks" in capsys.readouterr().out
+    assert main(["list", "--model", str(tmp_path / "m" / "pendubot")]) == 0
+    assert "joints j1, j2 (passive) (passive by the URDF's <transmission> blocks)" in \
+        capsys.readouterr().out

@@ -312,6 +312,9 @@ def _list(args) -> int:
     from ftsm_fast.scenarios import fits, track
 
     model = load_model(args.model)
+    why = model.manifest.get("passive_source")
+    print(f"{model.name}: joints {model.joint_summary()}"
+          + (f" (passive by {why})" if why else ""))
     print(f"scenarios of {model.name} (m = {model.m}, active joints"
           f" {[i + 1 for i in model.active]}):")
     for k, v in SCENARIOS.items():

@@ -129,6 +129,9 @@ class ChainSpec:
     f_s: float = 0.0
     f_d: float = 0.0
     files: tuple[str, ...] = ()
+    #: what made the passive joints passive when the description did not name them ("the URDF's
+    #: <transmission> blocks"), else ""
+    passive_source: str = ""
 
     def __post_init__(self) -> None:
         # The parameters are derived (links lumped and moved into body frames, k_r² I_m): each
@@ -286,7 +289,9 @@ def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:
     """``chain`` with the TOML's ``passive`` and ``brake`` joints (by name) and its global
     parameters ``g0`` (default 9.81), ``f_s`` and ``f_d`` (default 0)."""
     source = chain.source
-    passive = joint_names(source, "passive", data.get("passive", []), chain)
+    named = "passive" in data  # else the URDF's own (its transmissions), if it says any
+    passive = joint_names(source, "passive", data["passive"], chain) if named else \
+        {j.name for j in chain.joints if j.passive}
     brake = joint_names(source, "brake", data.get("brake", []), chain)
     for j in sorted(brake - passive):
         raise SpecError(f"{source}: field 'brake': joint {j!r} is not passive")
@@ -296,4 +301,5 @@ def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:
                    for j in chain.joints)
     globals_ = {f: field_number(source, f, data.get(f, default), kind="nonnegative")
                 for f, default in (("g0", 9.81), ("f_s", 0.0), ("f_d", 0.0))}
-    return replace(chain, joints=joints, **globals_)
+    return replace(chain, joints=joints, passive_source="" if named else chain.passive_source,
+                   **globals_)

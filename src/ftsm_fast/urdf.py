@@ -161,6 +161,11 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
         if lname in links:
             raise SpecError(f"{path}: link '{lname}' is defined twice")
         links[lname] = _inertial(f"{path}: link '{lname}'", link)
+    if "world" not in links and any(p.get("link") == "world" for p in root.iter("parent")):
+        # Gazebo's convention: a parent link 'world' need not be defined (the fixed frame)
+        import xml.etree.ElementTree as ET
+
+        links["world"] = _inertial(f"{path}: link 'world'", ET.Element("link", name="world"))
     joints, parent_of = {}, {}
     for joint in root.findall("joint"):
         jname = joint.get("name")
@@ -304,7 +309,19 @@ def load_urdf(path: str | Path, *, name: str | None = None, tip: str | None = No
             velocity=velocity, continuous=joint.get("type") == "continuous", **friction, **bounds))
     model_name = name if name is not None else _stem_name(path)
     check_model_name(model_name, where if name is None or source else f"{where} (--name)")
-    return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81)
+    # ROS's <transmission> blocks say which joints a motor drives: where a URDF has any, a joint
+    # of the chain without one is passive (the lab's pendubot.urdf drives Joint1 alone)
+    driven = {j.get("name") for t in root.findall("transmission") for j in t.findall("joint")}
+    note = ""
+    if driven:
+        if not driven & {j.name for j in out}:
+            raise SpecError(f"{where}: its <transmission> blocks drive none of the chain's joints"
+                            f" ({', '.join(j.name for j in out)}): a robot needs an actuator")
+        out = [replace(j, passive=j.name not in driven) for j in out]
+        if any(j.passive for j in out):
+            note = "the URDF's <transmission> blocks"
+    return ChainSpec(name=model_name, source=where, joints=tuple(out), g0=9.81,
+                     passive_source=note)
 
 
 def _stem_name(path: Path) -> str:
