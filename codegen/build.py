@@ -36,6 +36,7 @@ from codegen.lumping import LUMP_KERNEL, SUFFIX
 from codegen.regressor import base_parameters, derive_regressor, regressor_kernel
 from ftsm_fast.chain import ChainSpec
 from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
+from ftsm_fast.outputs import plural
 from ftsm_fast.parameters import COULOMB_VELOCITY
 from ftsm_fast.validation import SpecError
 
@@ -291,7 +292,7 @@ class _Stages:
         self.name, self.progress, self.t = name, progress, time.perf_counter()
         # measured on 2 cores: ~1 s for 3 joints, 9–11 s for 6–7, 30 s on a cold first use
         low = 0.25 * m * m
-        self.say(f"{m} joints: roughly {max(low, 1):.0f}–{max(3 * low, 3):.0f} s (derive,"
+        self.say(f"{plural(m, 'joint')}: roughly {max(low, 1):.0f}–{max(3 * low, 3):.0f} s (derive,"
                  " simplify, emit)")
 
     def say(self, text: str) -> None:
@@ -381,7 +382,8 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
                         for i in spec.passive) or "none"
     why = getattr(spec, "passive_source", "")
     passive += f", from {why}" if why and spec.passive else ""
-    lines = [f"built {spec.name} (m = {spec.m} joints; passive: {passive}) into {target}",
+    lines = [f"built {spec.name} (m = {plural(spec.m, 'joint')}; passive: {passive}) into"
+             f" {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
     for p in programs:
         ops = op_counts(p)

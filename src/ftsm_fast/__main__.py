@@ -24,6 +24,7 @@ from ftsm_fast.cli import (
     run,
 )
 from ftsm_fast.gains import GainError
+from ftsm_fast.outputs import json_text
 from ftsm_fast.realism import REALISM_OPTIONS
 from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
 from ftsm_fast.sim import SimulationError
@@ -169,7 +170,7 @@ def _simulate(args) -> int:
     result = dict(measure(run), settings=run.settings)
     if row is not None:
         result["campaign_row"] = row  # the campaign table's metrics, from this replay
-    print(json.dumps(result, indent=1, default=float))
+    print(json_text(result, default=float), end="")
     if args.save:
         from ftsm_fast.records import save
 
@@ -242,9 +243,8 @@ def _gains(args) -> int:
     vector = gain_vector(model, controller, values)
     order = model.controllers[controller]["gain_vector"]
     if args.header is None:
-        print(json.dumps({"model": model.name, "controller": controller,
-                          "gain_vector": dict(zip(order, vector.tolist(), strict=True))},
-                         indent=1))
+        print(json_text({"model": model.name, "controller": controller,
+                         "gain_vector": dict(zip(order, vector.tolist(), strict=True))}), end="")
         return 0
     macro = re.sub(r"\W", "_", f"{model.name}_{controller}").upper()
     text = (f"/* Gains of {controller} for model {model.name} from {args.file.name}, in the order"

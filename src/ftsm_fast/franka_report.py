@@ -13,12 +13,12 @@ errors, the torques sent and the compute times of each mode.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ftsm_fast.loader import Model, load_model
+from ftsm_fast.outputs import json_text
 
 
 def _percentiles(ns: np.ndarray) -> dict:
@@ -210,6 +210,6 @@ def figures(logs: dict, out: Path) -> list[str]:
 def write(out: Path, summary: dict, logs: dict) -> list[str]:
     """Write ``report.json``, ``report.md`` and the figures into ``out``; return the names."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (out / "report.json").write_text(json_text(summary))
     (out / "report.md").write_text(markdown(summary))
     return ["report.json", "report.md", *figures(logs, out)]

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from ftsm_fast.experiments import Run
+from ftsm_fast.outputs import plural
 from ftsm_fast.scenarios import H_A, initial_manifold, lemma1_bound
 
 #: σ and δ count as converged once they stay inside ±BAND (units of the manifolds).
@@ -74,7 +75,7 @@ def measure(run: Run) -> dict:
     if run.scenario.free:
         notes.append(f"law 58's (M'M'ᵀ)⁻¹ does not exist (M' is {m}×{n}); with M'⁺ only the part"
                      " of the required acceleration in range(M') is produced: "
-                     f"{n} torques cannot make {m} manifolds σ3 converge")
+                     f"{plural(n, 'torque')} cannot make {plural(m, 'manifold')} σ3 converge")
     if out["t_reach"] is None:
         notes.append(f"σ/δ never settle inside ±{BAND:g}")
     return out

@@ -11,6 +11,7 @@ Imports nothing of the project but :mod:`ftsm_fast.validation`.
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -64,3 +65,15 @@ def replace_folder(source: Path, target: Path, command: str) -> Path:
     shutil.copytree(source, target)
     (target / MARK).write_text(f"written by {command}; the command may replace this folder\n")
     return target
+
+
+def json_text(data, **options) -> str:
+    """``data`` as the JSON a person reads (stdout, a report, a summary): UTF-8 text (σ, δ,
+    not \\u03c3), indented, newline-terminated; ``options`` go to :func:`json.dumps`."""
+    return json.dumps(data, ensure_ascii=False, **{"indent": 1, **options}) + "\n"
+
+
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``n`` and the noun in its number: "1 torque", "2 torques" (``many`` where the plural is
+    not ``word`` + "s")."""
+    return f"{n} {word if n == 1 else many or word + 's'}"

@@ -3,11 +3,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ftsm_fast.experiments import run_scenario
 from ftsm_fast.metrics import BAND, measure
+from ftsm_fast.outputs import json_text
 from ftsm_fast.scenarios import SCENARIOS, run_settings
 
 #: The extra studies of ``reproduce`` beyond the paper's three runs: (label, scenario, kwargs).
@@ -56,7 +56,7 @@ def reproduce(out_dir, progress=print, duration: float | None = None) -> dict:
             k: summary["scenarios"][name][k] for k in
             ("t_reach", "rms_error", "max_abs_u", "u_total_variation", "sigma_rms_late")}
         summary["baselines"][name]["step"] = summary["chattering"][name]["sign"]
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float) + "\n")
+    (out / "summary.json").write_text(json_text(summary, default=float))
     return summary
 
 

@@ -4,7 +4,6 @@ hold exactly the runs its name says."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -16,6 +15,7 @@ from ftsm_fast.campaign.batch import batch_columns
 from ftsm_fast.campaign.folder import batch_files, stale_batch, unwritable, write_text
 from ftsm_fast.campaign.spec import Campaign, CampaignError
 from ftsm_fast.closed_loop import CONTROLLER_FAULT
+from ftsm_fast.outputs import json_text
 
 #: The number of worst runs listed per controller and level.
 WORST = 5
@@ -119,7 +119,7 @@ def finish(c: Campaign, out: Path) -> dict:
                    "success": "reason = 1 (ran to the end) and rms_error < success_rms",
                    "groups": [groups[(ci, lv)] for ci in range(len(c.controllers))
                               for lv in range(len(c.levels))]}
-        write_text(out / "summary.json", json.dumps(summary, indent=1, allow_nan=False) + "\n")
+        write_text(out / "summary.json", json_text(summary, allow_nan=False))
         write_text(out / "summary.md", summary_markdown(summary) + "\n")
     except OSError as exc:
         tmp.unlink(missing_ok=True)

@@ -4,13 +4,13 @@ beside the registry's gains; ``best.toml``, ``summary.json``, ``summary.md``, th
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 from ftsm_fast.campaign.execute import run_campaign
 from ftsm_fast.campaign.folder import write_text
 from ftsm_fast.gains import gains_toml
+from ftsm_fast.outputs import json_text
 from ftsm_fast.tuning.objective import COLUMNS, OBJECTIVES, metrics
 from ftsm_fast.tuning.spec import Tuning
 
@@ -174,7 +174,7 @@ def finish(t: Tuning, out: Path, study, client) -> dict:
                ' gains = "best.toml"; python -m ftsm_fast gains best.toml --header FILE.h (C);'
                " the FMU's start values.")
     write_text(out / "best.toml", gains_toml({t.controller: best_gains}, comment))
-    write_text(out / "summary.json", json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    write_text(out / "summary.json", json_text(summary, allow_nan=False))
     write_text(out / "summary.md", summary_markdown(summary) + "\n")
     summary["figures"] = tune_figures(summary, out)
     return summary
