@@ -183,3 +183,14 @@ def test_a_long_first_use_says_it_is_compiling_and_a_quick_one_says_nothing(caps
     assert "compiling the slow thing (first use, cached afterwards)" in err
     assert "… the slow thing:" in err and "quick" not in err
     assert "compiling the FMU…" in err
+
+
+def test_json_on_stdout_is_utf8_text_and_counts_are_in_their_number(capsys):
+    from ftsm_fast.__main__ import main as ftsm_main
+    from ftsm_fast.outputs import plural
+
+    assert ftsm_main(["simulate", "A1", "--duration", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "σ" in out and "\\u03c3" not in out
+    assert (plural(1, "torque"), plural(2, "torque"), plural(1, "joint")) == \
+        ("1 torque", "2 torques", "1 joint")

@@ -100,3 +100,16 @@ def test_a_one_joint_robots_blocks_keep_their_joint_number():
     units = {name: unit for name, _, unit in signals(traj)}
     assert units["s2"] == "m" and units["z2"] == "m/s" and units["delta_prev2"] == "m/s"
     assert units["rcond"] == "1" and units["q_ref2"] == "m" and units["u2"] == "N"
+
+
+def test_save_every_n_keeps_every_nth_sample_and_the_command_says_the_size(tmp_path, capsys):
+    from ftsm_fast.__main__ import main
+
+    path = tmp_path / "a1.csv"
+    assert main(["simulate", "A1", "--duration", "0.1", "--save", str(path), "--save-every",
+                 "10"]) == 0
+    err = capsys.readouterr().err
+    rows = path.read_text().splitlines()[1:]
+    assert len(rows) == 100 and f"signals: {path} (100 samples, " in err and " MB" in err
+    t = [float(r.split(",")[0]) for r in rows[:3]]
+    assert t == pytest.approx([0.0, 1e-3, 2e-3])

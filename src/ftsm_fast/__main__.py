@@ -175,8 +175,12 @@ def _simulate(args) -> int:
         from ftsm_fast.records import save
 
         save(run.traj, args.save, dict(run.settings, model=run.model.name,
-                                       scenario=run.scenario.name))
-        print(f"signals: {args.save}", file=sys.stderr)
+                                       scenario=run.scenario.name), every=args.save_every)
+        size = args.save.stat().st_size
+        rows = -(-len(run.traj.t) // args.save_every)
+        print(f"signals: {args.save} ({rows} samples, {size / 1e6:.3g} MB"
+              + ("; --save-every N keeps every N-th" if size > 20e6 and args.save_every == 1
+                 else "") + ")", file=sys.stderr)
     if args.plot:
         from ftsm_fast.plots import scenario_figures
 
@@ -388,6 +392,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", default=None, type=output_file, metavar="FILE",
                    help="write every recorded signal with its unit: FILE.npz, FILE.csv or"
                         " FILE.parquet (the run's settings in its metadata)")
+    p.add_argument("--save-every", type=bounded_int(1, 10**9), default=1, metavar="N",
+                   help="with --save: keep every N-th sample (default 1: all; A1's 10 s at"
+                        " 10 kHz is 1e5 rows, about 70 MB as CSV)")
     p.add_argument("--plot", action="store_true", help="write the figures")
     p.add_argument("--out", default=None, help="folder for --plot (default out/simulate; a"
                    " replay's: out/replay/CONTROLLER-LEVEL-RUN)")

@@ -97,16 +97,20 @@ def scenario_figures(run, out: Path) -> list[str]:
     m, n = run.model.m, run.model.n
     idx = list(run.ref_idx)
     active = list(run.model.active)
-    prefix = f"{sc.name}_"
+    # the paper's arm keeps Section IV's names (A1_positions.png …); any other model's figures
+    # carry its name, so a second model's never overwrite the first's
+    prefix = f"{sc.name}_" if run.model.name == "arm3" and run.model.builtin else \
+        f"{run.model.name}_{sc.name}_"
+    joint = [j["name"] for j in run.model.manifest["joints"]]  # the description's names
     names = []
     title = f"{sc.name}: joint positions ({sc.figures})"
     fig, axes, shared = _joint_axes(m, title)
     for j in range(m):
         # the signal wide and light, its reference dashed on top: both visible when they agree
-        axes[j].plot(tr.t, tr.q[:, j], color=_colour(j), lw=2.4, alpha=0.45, label=f"q{j + 1}")
+        axes[j].plot(tr.t, tr.q[:, j], color=_colour(j), lw=2.4, alpha=0.45, label=joint[j])
         if j in idx:
             axes[j].plot(tr.t, tr.q_ref[:, idx.index(j)], "--", lw=0.9, color=_colour(j),
-                         label=f"q{j + 1},d")
+                         label=f"{joint[j]}, reference")
     _finish(fig, axes, shared, "joint position (rad)", title)
     names.append(_save(fig, out / f"{prefix}positions.png"))
 
@@ -115,7 +119,7 @@ def scenario_figures(run, out: Path) -> list[str]:
     for k, j in enumerate(idx):
         err = np.abs(tr.q[:, j] - tr.q_ref[:, k])
         axes[k].semilogy(tr.t, np.maximum(err, LOG_FLOOR), lw=0.8, color=_colour(j),
-                         label=f"|e{j + 1}|")
+                         label=f"|e| {joint[j]}")
     _finish(fig, axes, shared, "|q − q_d| (rad, log)", title)
     names.append(_save(fig, out / f"{prefix}errors.png"))
 
@@ -128,7 +132,7 @@ def scenario_figures(run, out: Path) -> list[str]:
     else:
         delta = tr.block("delta")
         for k in range(delta.shape[1]):
-            axes[0].plot(tr.t, delta[:, k], color=_colour(idx[k]), label=f"δ{idx[k] + 1}")
+            axes[0].plot(tr.t, delta[:, k], color=_colour(idx[k]), label=f"δ {joint[idx[k]]}")
         axes[0].set(ylabel="δ (rad/s)",
                     title=f"{sc.name}: (a) auxiliary δ, (b) GSMC s, (c) FTSM σ2")
         _legend(axes[0])
@@ -138,7 +142,7 @@ def scenario_figures(run, out: Path) -> list[str]:
         ax.axhspan(-BAND, BAND, color="0.88", lw=0, label=f"±{BAND:g}")
         for k in range(data.shape[1]):
             ax.plot(tr.t, data[:, k], lw=0.8, color=_colour(idx[k]),
-                    label=f"{label}, joint {idx[k] + 1}")
+                    label=f"{label}, {joint[idx[k]]}")
         ax.set_yscale("symlog", linthresh=SYMLOG_LINEAR)
         _sparse_symlog_ticks(ax)
         ax.set(ylabel=f"{label} ({unit}, symmetric log)")
@@ -150,7 +154,7 @@ def scenario_figures(run, out: Path) -> list[str]:
     fig, axes, shared = _joint_axes(n, title)
     for k in range(n):
         axes[k].plot(tr.t, tr.u[:, k], lw=0.6, color=_colour(active[k]),
-                     label=f"u{active[k] + 1}")
+                     label=f"u {joint[active[k]]}")
     _finish(fig, axes, shared, "joint torque (N·m)", title)
     names.append(_save(fig, out / f"{prefix}control.png"))
     return names

@@ -76,15 +76,19 @@ def signals(traj) -> list[tuple[str, np.ndarray, str]]:
     return out
 
 
-def save(traj, path: str | Path, metadata: dict | None = None) -> Path:
+def save(traj, path: str | Path, metadata: dict | None = None, every: int = 1) -> Path:
     """Write every signal of ``traj`` to ``path`` (``.npz``, ``.csv`` or ``.parquet``, by its
-    suffix) with the units and ``metadata`` (a JSON-able dict: the run's settings); return it.
-    ``.parquet`` needs pyarrow (the ``[io]`` or ``[campaign]`` extra)."""
+    suffix) with the units and ``metadata`` (a JSON-able dict: the run's settings), every
+    ``every``-th sample (the first included); return it. ``.parquet`` needs pyarrow (the
+    ``[io]`` or ``[campaign]`` extra)."""
     path = Path(path)
     if path.suffix not in FORMATS:
         raise ValueError(f"--save {path}: the format is chosen by the suffix, one of"
                          f" {', '.join(FORMATS)}")
-    columns = signals(traj)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise ValueError(f"--save-every must be a whole number >= 1, got {every!r}")
+    columns = [(name, v[::every], unit) for name, v, unit in signals(traj)]
+    metadata = dict(metadata or {}, **({"save_every": every} if every > 1 else {}))
     units = {name: unit for name, _, unit in columns}
     meta = json.dumps({"units": units, "metadata": metadata or {}}, default=float)
     if path.suffix == ".npz":
