@@ -262,3 +262,20 @@ def test_a_plant_whose_inertia_no_rigid_body_has_is_refused_by_run_and_body():
         ftsm_fast.simulate_batch("track", plant_params=rows, duration=0.05, model=panda)
     with pytest.raises(ftsm_fast.SpecError, match="plant_params: the inertia of body 1"):
         run_scenario("track", duration=0.05, model=panda, plant_params=rows[1])
+
+
+def test_track_on_a_braked_model_runs_the_locked_plant_with_its_law_by_default():
+    """A brake locks the joint: track's default on a braked model is the locked plant with the
+    law of that plant (step_locked), as mujoco track; the paper's plant only on request."""
+    from ftsm_fast.mujoco_sim import default_controller, locked_joints
+
+    run = run_scenario("track", duration=0.05)  # arm3: joint 3 braked
+    assert (run.settings["plant"], run.settings["controller"]) == ("locked", "step_locked")
+    assert default_controller(run.scenario) == "step_locked"
+    assert locked_joints(run.model, run.scenario) == {2: 0.0}
+    paper = run_scenario("track", duration=0.05, plant="paper")
+    assert (paper.settings["plant"], paper.settings["controller"]) == ("paper", "step_implicit")
+    chosen = run_scenario("track", duration=0.05, switching="sign")
+    assert (chosen.settings["plant"], chosen.settings["controller"]) == ("locked", "step")
+    free = run_scenario("track", duration=0.05, model="ur5")  # no passive joint: the robot
+    assert (free.settings["plant"], free.settings["controller"]) == ("paper", "step_implicit")

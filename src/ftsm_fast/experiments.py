@@ -140,13 +140,18 @@ def _prepare(name, model, controller, switching, plant, rate, substeps, duration
              track_options, realism):
     """What every run of scenario ``name`` needs first: (model, scenario, controller, run
     settings, sensor/actuator options, failure plan, plant), each validated."""
+    chosen_switching = switching is not None
     if switching is None:  # the paper's sign() on its scenarios; the implicit law on track
         switching = TRACK_SWITCHING if name == "track" else "sign"
     if switching not in SWITCHING:
         raise ValueError(f"unknown switching {switching!r} (known: {', '.join(SWITCHING)})")
     ctrl_model = as_model(model)
     sc = scenario_for(ctrl_model, name, track_options)
-    controller = controller or ("step_free" if sc.free else SWITCHING[switching])
+    # a braked joint is locked in track (scenarios.track): the law of that plant, unless the
+    # switching was chosen
+    braked = name == "track" and (plant or sc.plant) == "locked" and not chosen_switching
+    controller = controller or ("step_free" if sc.free else "step_locked" if braked
+                                else SWITCHING[switching])
     settings = run_settings(rate, substeps, duration)
     real_options, plan, plant = split_realism(ctrl_model, sc, realism, settings["duration"],
                                               plant, settings["rate"])

@@ -107,7 +107,7 @@ SATURATION_WARNING = 0.05
 
 def _worst_share(run: dict) -> str:
     shares = run["saturations"].get("share_per_joint", [])
-    if not shares:
+    if not shares or max(shares) == 0:
         return "—"
     j = max(range(len(shares)), key=shares.__getitem__)
     return f"{100 * shares[j]:.0f} % on joint {j + 1}"

@@ -132,9 +132,12 @@ def track(m: int, active: tuple[int, ...], brakes: tuple[bool, ...], *,
           amp: float | None = None, omega: float | None = None,
           home: tuple[float, ...] | None = None) -> Scenario:
     """Scenario ``track`` of any model: every active joint follows home_i + amp sin(ω t) from rest
-    at home, no load τ1. With every passive joint braked (or none passive) it is an A-type run
-    (law 44 on the paper's plant, as A1); with a passive joint that has no brake, a B-type run
-    (law 58 on the free plant, tracking every joint: the passive ones hold home).
+    at home, no load τ1. With every passive joint braked, an A-type run on the plant a real
+    brake is — the braked joint locked (``locked``), driven by law 44 on that plant
+    (``step_locked``, :func:`ftsm_fast.experiments.run_scenario`) — the paper's plant of eqs.
+    88–91 (``--plant paper``) only on request; with none passive, law 44 on the robot; with a
+    passive joint that has no brake, a B-type run (law 58 on the free plant, tracking every
+    joint: the passive ones hold home).
     """
     amp = number("track: amp", TRACK["amp"] if amp is None else amp, kind="nonnegative",
                  error=ValueError)
@@ -154,7 +157,7 @@ def track(m: int, active: tuple[int, ...], brakes: tuple[bool, ...], *,
                 for i in tracked)
     return Scenario("track", f"every active joint tracks home + {amp:g} sin({omega:.4g} t)",
                     "no paper figure", free, home, ref, (0.0, 0.0, 0.0),
-                    plant="free" if free else "paper",
+                    plant="free" if free else "locked" if len(active) < m else "paper",
                     delta0=(1.0,) * len(active))
 
 
