@@ -103,9 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=bounded_int(1, 100), default=3,
                         help="identifications timed (default 3)")
-    parser.add_argument("--out", type=output_folder, default=REPO / "docs/identification",
+    parser.add_argument("--out", type=output_folder, default=Path("out/identification"),
                         help="folder of benchmark.json and benchmark.md (default"
-                             " docs/identification)")
+                             " out/identification; docs/identification regenerates the"
+                             " committed results)")
     return parser
 
 

@@ -179,13 +179,15 @@ class Samples:
     coulomb: np.ndarray
     run: np.ndarray
     masked: dict[str, int] = field(default_factory=dict)
+    t: np.ndarray | None = None  # (N,) each sample's time in its log (s)
 
     def __len__(self) -> int:
         return len(self.q)
 
     def select(self, keep: np.ndarray) -> Samples:
         return Samples(self.q[keep], self.qd[keep], self.qdd[keep], self.tau[keep],
-                       self.coulomb[keep], self.run[keep], dict(self.masked))
+                       self.coulomb[keep], self.run[keep], dict(self.masked),
+                       None if self.t is None else self.t[keep])
 
 
 #: The fewest samples a log may have (the filter pads, differentiates and trims).
@@ -370,7 +372,7 @@ def prepare(log: dict, filt: dict, run: int = 0,
         masked[reason] = int((near & valid).sum())
         valid &= ~near
     return Samples(q[keep][valid], qd[keep][valid], qdd[keep][valid], tau[keep][valid],
-                   coulomb[valid], np.full(valid.sum(), run), masked)
+                   coulomb[valid], np.full(valid.sum(), run), masked, t[keep][valid])
 
 
 def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
@@ -401,6 +403,7 @@ def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
     out = Samples(*(np.concatenate([getattr(s, a) for s in parts])
                     for a in ("q", "qd", "qdd", "tau", "coulomb", "run")))
     out.masked = {r: sum(p.masked[r] for p in parts) for r in parts[0].masked}
+    out.t = np.concatenate([p.t for p in parts])
     return out
 
 

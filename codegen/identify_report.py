@@ -114,6 +114,33 @@ def write_model(spec, desc, structure, problem, result, out: Path) -> tuple[Path
     return target, ""
 
 
+#: A base parameter whose standard deviation exceeds this share of its value: not identifiable.
+NOT_IDENTIFIABLE_STD = 1.0
+#: A parameter the physical fit keeps ≥ 0 (armature, viscous and Coulomb friction) is at its
+#: bound when it is below this (SI units) and below this share of its prior: the data pushed it
+#: to zero, and its value is the constraint's, not the data's.
+AT_BOUND = 1e-6
+#: The standard parameters the physical fit keeps ≥ 0, by their field.
+NONNEGATIVE = ("ia", "fv", "fc", "im", "imk", "imkk", "mm")
+
+
+def flags(problem, result, pi: np.ndarray) -> dict[str, str]:
+    """What the data could not tell, by parameter name: "not identifiable" (a base parameter
+    with relative std above :data:`NOT_IDENTIFIABLE_STD`) and "at bound" (a parameter held at
+    0 by the physical fit's constraint, :data:`AT_BOUND`)."""
+    out = {}
+    for c, b, sd in zip(problem.base, result.beta, result.beta_std, strict=True):
+        if b == 0 or sd > NOT_IDENTIFIABLE_STD * abs(b):
+            out[problem.names[c]] = "not identifiable"
+    if result.kind == "physical":
+        for k, name in enumerate(problem.names):
+            field = name.rstrip("0123456789")
+            if field in NONNEGATIVE and pi[k] < AT_BOUND and \
+                    pi[k] <= AT_BOUND * max(abs(problem.prior[k]), 1.0):
+                out[name] = "at bound"
+    return out
+
+
 def torque_metrics(measured: np.ndarray, predicted: np.ndarray) -> dict[str, list[float]]:
     """Per joint: RMSE (N m) and R² of ``predicted`` against ``measured`` (both (N, m))."""
     err = predicted - measured
@@ -132,6 +159,7 @@ def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_
     offsets = np.array([pi[problem.names.index(f"offset{j + 1}")] for j in range(m)]) \
         if spec.offset else np.zeros(m)
     kept = fitted.select(result.keep)
+    flagged = flags(problem, result, pi)
     out = {
         "spec": {k: v for k, v in spec.raw.items()},
         "spec_file": spec.path.name,
@@ -143,8 +171,10 @@ def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_
         "condition_number": result.cond,
         "residual_rms": result.sigma.tolist(),
         "base": [{"name": problem.names[c], "value": float(b), "std": float(s),
-                  "relative_std_percent": float(100 * s / abs(b)) if b != 0 else None}
+                  "relative_std_percent": float(100 * s / abs(b)) if b != 0 else None,
+                  "flag": flagged.get(problem.names[c])}
                  for c, b, s in zip(problem.base, result.beta, result.beta_std, strict=True)],
+        "flags": flagged,
         "standard": dict(zip(problem.names, map(float, pi), strict=True)),
         "pseudo_inertia_min_eigenvalue": fits.pseudo_inertia_eigenvalues(
             problem.names, pi, m, problem.family).tolist(),
@@ -169,7 +199,8 @@ def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_
         out["metrics"]["validate"] = torque_metrics(held.tau, pred)
         out["run_mean_residual"]["validate"] = run_means(held, pred, spec.validate)
         out["validation_trace"] = {"measured": held.tau[held.run == 0],
-                                   "predicted": pred[held.run == 0]}
+                                   "predicted": pred[held.run == 0],
+                                   "t": held.t[held.run == 0]}
     return out
 
 
@@ -230,10 +261,20 @@ def markdown(rep: dict) -> str:
     parts += ["## Identified bodies", "", _table(["joint", *(units[f] for f in fields)], rows),
               ""]
     rows = [[b["name"], f"{b['value']:.6g}", f"{b['std']:.3g}",
-             "—" if b["relative_std_percent"] is None else f"{b['relative_std_percent']:.3g}"]
+             "—" if b["relative_std_percent"] is None else f"{b['relative_std_percent']:.3g}",
+             b.get("flag") or ""]
             for b in rep["base"]]
     parts += ["## Base parameters", "", _table(["base parameter", "value", "std",
-                                                "relative std (%)"], rows), ""]
+                                                "relative std (%)", "flag"], rows), ""]
+    others = {k: v for k, v in rep.get("flags", {}).items()
+              if k not in {b["name"] for b in rep["base"]}}
+    if rep.get("flags"):
+        parts += [f"Flags: a base parameter with relative std above"
+                  f" {100 * NOT_IDENTIFIABLE_STD:g} % is not identifiable from these logs; a"
+                  " parameter the physical fit keeps ≥ 0 and holds at 0 is at bound (its value"
+                  " is the constraint's)"
+                  + ("; standard parameters: " + ", ".join(f"{k} {v}" for k, v in others.items())
+                     if others else "") + ".", ""]
     return "\n".join(parts)
 
 
@@ -251,12 +292,13 @@ def figures(rep: dict, trace: dict | None, out: Path) -> list[Path]:
     measured, predicted = np.asarray(trace["measured"]), np.asarray(trace["predicted"])
     m = measured.shape[1]
     fig, axes = plt.subplots(m, 1, figsize=(8, 2.2 * m), sharex=True, squeeze=False)
+    t = np.asarray(trace["t"])
     for j, ax in enumerate(axes[:, 0]):
-        ax.plot(measured[:, j], lw=1.0, label="measured (filtered)")
-        ax.plot(predicted[:, j], lw=1.0, ls="--", label="identified model")
+        ax.plot(t, measured[:, j], lw=1.0, label="measured (filtered)")
+        ax.plot(t, predicted[:, j], lw=1.0, ls="--", label="identified model")
         ax.set_ylabel(f"τ {rep['joints'][j]} (N m)")
     axes[0, 0].legend(loc="upper right", fontsize=8)
-    axes[-1, 0].set_xlabel("sample of the first held-out log")
+    axes[-1, 0].set_xlabel("t (s) in the first held-out log")
     fig.tight_layout()
     paths = [out / "validation_torque.png"]
     fig.savefig(paths[0], dpi=110)

@@ -31,7 +31,8 @@ import compare  # noqa: E402  (the example's comparison with the lab's model)
 def identified(tmp_path_factory):
     """compare.py's run: the identification into a folder, and its comparison numbers."""
     out = tmp_path_factory.mktemp("identified")
-    return out, compare.comparison(out)
+    numbers = compare.comparison(out)
+    return out / "identified", numbers  # identify's own folder: model/, report.json
 
 
 def test_physical_fit_of_the_pendulum_is_a_robot(identified):
@@ -482,3 +483,26 @@ def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(ca
     assert codegen_main(["excite", "panda", "--duration", "3600", "--rate", "100000", "--out",
                          "unused.csv"]) == 2
     assert "3.6e+08 samples, more than 1e+07" in capsys.readouterr().err
+
+
+def test_the_report_flags_what_the_data_could_not_tell(identified):
+    """Joint 1's viscous friction is pushed to 0 (1.25e-9) and its armature (no rotor on the
+    base joint's side that the logs excite) likewise: at bound, not estimates; a base parameter
+    whose std exceeds its value is not identifiable."""
+    from codegen import identify_report
+
+    out, _ = identified
+    report = json.loads((out / "report.json").read_text())
+    assert report["flags"]["fv1"] == "at bound" and report["flags"]["ia1"] == "at bound"
+    assert "fc1" not in report["flags"] and "ia2" not in report["flags"]
+    base = {b["name"]: b for b in report["base"]}
+    assert base["fv1"]["flag"] == "at bound" and base["mz1"]["flag"] is None
+    assert "| fv1 | 1.25" in (out / "report.md").read_text()
+
+    class _Result:  # one base parameter with std twice its value
+        kind, beta, beta_std = "ols", np.array([1.0, 2.0]), np.array([0.1, 4.0])
+
+    class _Problem:
+        base, names, prior = [0, 1], ("m1", "mx1"), np.ones(2)
+    assert identify_report.flags(_Problem(), _Result(), np.ones(2)) == \
+        {"mx1": "not identifiable"}

@@ -8,7 +8,7 @@ The controller's model is either the URDF's nominal values (no armature) or the 
 an identification from that plant's noisy logs (MuJoCo's inverse dynamics along the trajectory
 of ``codegen excite``, σ 0.5 N m on τ). Same scenario (``track``), gains and seed.
 
-    python examples/identification/close_the_loop.py --out docs/identification
+    python examples/identification/close_the_loop.py --out out/identification
 
 writes ``closed_loop.md`` and ``closed_loop.json``.
 """
@@ -82,7 +82,9 @@ def markdown(c: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="law 44 on the perturbed UR5")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=Path, default=Path("out/identification"),
+                        help="output folder (default out/identification; docs/identification"
+                             " regenerates the committed results)")
     args = parser.parse_args(argv)
     print(publish(args.out, "closed_loop", closed_loop(), markdown))
     return 0

@@ -6,7 +6,7 @@ identification pipeline (CSV → zero-phase filter → the built-in model's gene
 physical fit) then recovers MuJoCo's base parameters, and with sensor noise predicts torques on
 another (random) trajectory; the noise floor is what MuJoCo's own parameters predict there.
 
-    python examples/identification/mujoco_truth.py --out docs/identification
+    python examples/identification/mujoco_truth.py --out out/identification
 
 writes ``synthetic.md`` and ``synthetic.json`` (tests/test_identify_mujoco.py holds the
 claims).
@@ -208,7 +208,9 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="MuJoCo's parameters recovered")
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=Path, default=Path("out/identification"),
+                        help="output folder (default out/identification; docs/identification"
+                             " regenerates the committed results)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         rows = []

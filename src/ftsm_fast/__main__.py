@@ -531,7 +531,8 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         if args.replay is not None:
             given = [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
                      if k not in ("command", "func", "replay", "plot", "out", "switching",
-                                  "model", "plant_scale", *REALISM_FLAGS) and v is not None]
+                                  "model", "plant_scale", "save", "save_every", *REALISM_FLAGS)
+                     and v is not None]
             given += [f"--{k.replace('_', '-')}" for k in REALISM_FLAGS
                       if getattr(args, k) != sub.get_default(k)]
             if args.plant_scale or args.model != "arm3" or args.switching is not None:

@@ -1,17 +1,22 @@
 """Identify the DFKI double pendulum from its logs, and compare with the lab's own model_2.0.
 
-    python examples/identification/double_pendulum/compare.py --out docs/identification
+    python examples/identification/double_pendulum/compare.py --out out/identification
 
-runs ``python -m codegen identify identify.toml`` into ``--out`` and evaluates the lab's
+runs ``python -m codegen identify identify.toml`` into ``OUT/identified`` (the model, the report,
+the figures: that command's own folder), copies its report and figures into ``OUT`` and evaluates
+the lab's
 identified parameter set model_2.0 (``dfki_model_2.0.yml``) with the lab's plant equations
 (``plant.py`` of dfki-ric-underactuated-lab/double_pendulum, "UnderactuatedLecture" formulas, as
 README.md of the shared data states them) on the same held-out samples, filtered the same way.
 Writes ``comparison.md`` (the tables docs/identification.md includes) and ``comparison.json``.
+The committed results in docs/identification are this script's with ``--out
+docs/identification`` (regenerating them is that command, nothing a reader runs by default).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -59,7 +64,10 @@ def dfki_torque(p: dict[str, float], q, qd, qdd, atan_qd) -> np.ndarray:
 def comparison(out: Path) -> dict:
     """Identify into ``out`` and evaluate both models on the held-out samples: every number
     of ``comparison.md``."""
-    report = identify(SPEC, out)
+    run = out / "identified"
+    report = identify(SPEC, run)
+    for path in [run / "report.json", run / "report.md", *sorted(run.glob("*.png"))]:
+        shutil.copyfile(path, out / path.name)  # the published report, beside the comparison
     spec = read_spec(SPEC)
     held = load_samples(spec.validate, spec, 2)
     dfki = read_yml(HERE / "dfki_model_2.0.yml")
@@ -70,7 +78,7 @@ def comparison(out: Path) -> dict:
     theirs = torque_metrics(held.tau, dfki_torque(dfki, held.q, held.qd, held.qdd, atan_qd))
     plain = torque_metrics(held.tau, dfki_torque(dfki, held.q, held.qd, held.qdd,
                                                  np.arctan(100 * held.qd)))
-    model = load_model(out / "model")
+    model = load_model(run / "model")
     g, fr = dfki["g"], model.friction
     B = {q2: model.mass_matrix([0.0, q2]) for q2 in (0.0, np.pi / 2, np.pi)}
     quantities = [  # what the logs determine: inertias and gravity torques at chosen postures
@@ -131,7 +139,9 @@ def markdown(c: dict) -> str:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--out", type=Path, default=Path("out/identification"),
+                        help="output folder (default out/identification; docs/identification"
+                             " regenerates the committed results)")
     args = parser.parse_args(argv)
     print(publish(args.out, "comparison", comparison(args.out), markdown))
     return 0
