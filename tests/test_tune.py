@@ -451,3 +451,34 @@ def test_the_registry_baseline_is_validated_with_the_registrys_own_gains(tmp_pat
     assert ran["gains"]["step"] == summary["registry"]["all_gains"]
     text = (out / "summary.md").read_text()
     assert "| spec's fixed gains |" in text and "| registry |" in text
+
+
+def test_a_tuned_gains_file_records_its_settings_and_simulate_uses_them(reference, tmp_path,
+                                                                         capsys):
+    """best.toml's [tuned] table holds the rate, duration and plant the gains were tuned at:
+    simulate --gains runs at them unless told, and warns where told otherwise."""
+    from ftsm_fast.gains import read_tuned
+
+    best = reference / "best.toml"
+    tuned = read_tuned(best)
+    assert tuned["rate"] == 1000.0 and tuned["duration"] == 0.5 and tuned["scenario"] == "A2"
+    assert main(["simulate", "A2", "--gains", str(best)]) == 0
+    out = capsys.readouterr()
+    settings = json.loads(out.out)["settings"]
+    assert settings["rate"] == 1000.0 and settings["duration"] == 0.5
+    assert "running at the tuned settings: rate 1000.0" in out.err
+    assert main(["simulate", "A2", "--gains", str(best), "--rate", "2000"]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "rate 2000.0 (tuned at 1000.0)" in err
+
+
+def test_the_history_of_a_two_objective_tune_marks_its_pareto_trials(tmp_path, monkeypatch):
+    from ftsm_fast import plots
+
+    made = {}
+    monkeypatch.setattr(plots, "_save", lambda fig, path: made.setdefault(path.name, fig)
+                        and path.name)
+    summary = json.loads((ROOT / "docs/tuning/a2_success_tv/summary.json").read_text())
+    plots.tune_figures(summary, tmp_path)
+    labels = {line.get_label() for ax in made["history.png"].axes for line in ax.get_lines()}
+    assert "on the Pareto front" in labels and "best so far" not in labels

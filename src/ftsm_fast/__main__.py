@@ -135,6 +135,38 @@ def _replay(args):
     return c, run
 
 
+def _tuned_settings(args, duration):
+    """A tuned gains file's ``[tuned]`` settings for what the command line left out (rate,
+    duration, plant, substeps), said on stderr; a warning for each it sets otherwise, and for
+    another scenario or model. Returns the duration to run."""
+    from ftsm_fast.gains import read_tuned
+
+    tuned = read_tuned(args.gains)
+    used, other = [], []
+    for key in ("rate", "plant", "substeps", "duration"):
+        if key not in tuned:
+            continue
+        given = duration if key == "duration" else getattr(args, key)
+        if given is None:
+            if key == "duration":
+                duration = tuned[key]
+            else:
+                setattr(args, key, tuned[key])
+            used.append(f"{key} {tuned[key]}")
+        elif given != tuned[key]:
+            other.append(f"{key} {given} (tuned at {tuned[key]})")
+    for key, given in (("scenario", args.scenario), ("model", args.model)):
+        if key in tuned and str(tuned[key]) != str(given):
+            other.append(f"{key} {given} (tuned on {tuned[key]})")
+    if used:
+        print(f"{args.gains}: running at the tuned settings: {', '.join(used)}",
+              file=sys.stderr)
+    if other:
+        print(f"warning: {args.gains}: these gains were tuned at other settings than this run's:"
+              f" {', '.join(other)}", file=sys.stderr)
+    return duration
+
+
 def _simulate(args) -> int:
     from ftsm_fast.experiments import run_scenario
     from ftsm_fast.metrics import measure
@@ -155,6 +187,7 @@ def _simulate(args) -> int:
             from ftsm_fast.gains import gains_for
 
             controller, gains = gains_for(args.gains, args.controller)
+            duration = _tuned_settings(args, duration)
         try:
             run = run_scenario(args.scenario, controller=controller,
                                switching=args.switching, plant=args.plant, rate=args.rate,

@@ -10,6 +10,7 @@ and η as fractions with odd denominators: only then is the real power of a nega
 
 from __future__ import annotations
 
+import json
 import numbers
 import re
 from fractions import Fraction
@@ -208,7 +209,7 @@ def read_gains_file(path) -> dict[str, dict[str, float]]:
 
     data = load_toml(path, "a gains file", GainError)
     tables = data.get("gains")
-    extra = sorted(set(data) - {"gains"})
+    extra = sorted(set(data) - {"gains", "tuned"})
     if extra or not isinstance(tables, dict) or not tables or \
             not all(isinstance(t, dict) for t in tables.values()):
         found = ", ".join(extra) if extra else "no [gains.<controller>] table"
@@ -221,6 +222,22 @@ def read_gains_file(path) -> dict[str, dict[str, float]]:
                 raise GainError(f"{path}: table [gains.{ctrl}]: '{name}' must be a number (law"
                                 f" 31's exponents also a \"p/q\" string), got {shown(value)}")
     return {c: dict(t) for c, t in tables.items()}
+
+
+#: What a tune's gains file records of the runs the gains were tuned on (its ``[tuned]`` table).
+TUNED_FIELDS = ("model", "scenario", "plant", "rate", "duration", "substeps")
+
+
+def read_tuned(path) -> dict:
+    """The ``[tuned]`` table of a gains file: the settings its gains were tuned at (a subset
+    of :data:`TUNED_FIELDS`; empty for a file written by hand or by an older tune)."""
+    from ftsm_fast.validation import load_toml
+
+    tuned = load_toml(path, "a gains file", GainError).get("tuned", {})
+    if not isinstance(tuned, dict) or set(tuned) - set(TUNED_FIELDS):
+        raise GainError(f"{path}: table [tuned] holds {', '.join(TUNED_FIELDS)} (the settings"
+                        f" the gains were tuned at), got {shown(tuned)}")
+    return dict(tuned)
 
 
 def gains_for(path, controller: str | None) -> tuple[str, dict[str, float]]:
@@ -238,10 +255,16 @@ def gains_for(path, controller: str | None) -> tuple[str, dict[str, float]]:
     return controller, tables[controller]
 
 
-def gains_toml(tables: dict[str, dict[str, float]], comment: str = "") -> str:
+def gains_toml(tables: dict[str, dict[str, float]], comment: str = "",
+               tuned: dict | None = None) -> str:
     """A gains file's text: ``[gains.<controller>]`` tables, every value exactly (repr), so
-    that reading it back gives the same floats."""
+    that reading it back gives the same floats; ``tuned``: the ``[tuned]`` table of the
+    settings the gains were tuned at (:func:`read_tuned`)."""
     lines = [f"# {line}".rstrip() for line in comment.splitlines()]
+    if tuned:
+        lines += ["", "[tuned]"]
+        lines += [f"{k} = {json.dumps(v) if isinstance(v, str) else repr(v)}"
+                  for k, v in tuned.items() if v is not None]
     for ctrl, table in tables.items():
         lines += ["", f"[gains.{ctrl}]"]
         lines += [f"{name} = {float(value)!r}" for name, value in table.items()]

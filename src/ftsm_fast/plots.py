@@ -238,7 +238,9 @@ def campaign_figures(summary: dict, histograms: dict, out: Path) -> list[str]:
 
 
 def tune_figures(summary: dict, out: Path) -> list[str]:
-    """A tune's figures: the optimisation history (each objective per trial, the best so far),
+    """A tune's figures: the optimisation history (each objective per trial; the best so far
+    for one objective, the trials of the Pareto front for several: with two objectives no trial
+    is "best" in one alone),
     success vs chattering of every trial (Wilson lower bound vs the median total variation of
     u; the Pareto front, the registry's gains and the best marked), and the fANOVA importance
     of each searched gain per objective."""
@@ -249,11 +251,17 @@ def tune_figures(summary: dict, out: Path) -> list[str]:
     objectives = summary["objectives"]
     fig, axes = plt.subplots(len(objectives), 1, figsize=(7, 2.6 * len(objectives)),
                              squeeze=False, sharex=True)
+    on_front = {p["trial"] for p in summary["pareto"]}
     for ax, (i, o) in zip(axes[:, 0], enumerate(objectives), strict=True):
         v = np.array([np.nan if r["values"][i] is None else r["values"][i] for r in trials])
         ax.plot(number, v, ".", color="C0", label="trial")
-        pick = np.fmax.accumulate if o["direction"] == "maximize" else np.fmin.accumulate
-        ax.step(number, pick(v), where="post", color="C1", label="best so far")
+        if len(objectives) == 1:
+            pick = np.fmax.accumulate if o["direction"] == "maximize" else np.fmin.accumulate
+            ax.step(number, pick(v), where="post", color="C1", label="best so far")
+        else:
+            front = [k for k, r in enumerate(trials) if r["trial"] in on_front]
+            ax.plot(np.array(number)[front], v[front], "o", mfc="none", color="C1",
+                    label="on the Pareto front")
         ax.set_ylabel(o["name"])
         if o["name"] != "success_lower" and np.nanmin(v) > 0:
             ax.set_yscale("log")

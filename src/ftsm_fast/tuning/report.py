@@ -173,7 +173,10 @@ def finish(t: Tuning, out: Path, study, client) -> dict:
                f" simulate {t.campaign.scenario} --gains best.toml;\na campaign spec's"
                ' gains = "best.toml"; python -m ftsm_fast gains best.toml --header FILE.h (C);'
                " the FMU's start values.")
-    write_text(out / "best.toml", gains_toml({t.controller: best_gains}, comment))
+    c = t.campaign
+    tuned = {"model": c.model, "scenario": c.scenario, "plant": c.plant, "rate": c.rate,
+             "duration": c.duration, "substeps": c.substeps}
+    write_text(out / "best.toml", gains_toml({t.controller: best_gains}, comment, tuned))
     write_text(out / "summary.json", json_text(summary, allow_nan=False))
     write_text(out / "summary.md", summary_markdown(summary) + "\n")
     summary["figures"] = tune_figures(summary, out)
