@@ -312,3 +312,21 @@ def test_deploy_report_is_the_committed_run():
 
     assert (results / "benchmark.md").read_text() == benchmark.markdown(bench)
     assert "```{include} deploy/benchmark.md" in page("deploy")
+
+
+def test_the_cli_page_lists_every_command_in_plain_markdown():
+    """Read without Sphinx, the CLI page still names every command and what it does (the
+    parsers' own help), before the generated sections."""
+    from codegen.__main__ import build_parser as codegen_parser
+    from ftsm_fast.__main__ import build_parser as ftsm_parser
+
+    text = page("cli")
+    for prog, build in (("python -m ftsm_fast", ftsm_parser), ("python -m codegen",
+                                                               codegen_parser)):
+        sub = next(a for a in build()._actions if a.__class__.__name__ == "_SubParsersAction")
+        table = text[text.index(f"| {prog} … | what it does |"):]
+        for choice in sub._choices_actions:
+            assert f"| `{choice.dest}` | {choice.help} |" in table.split("\n\n")[0], \
+                choice.dest
+    assert text.index("| python -m codegen … |") < text.index("```{eval-rst}")
+    assert page("api").split("```")[0].count("load_model") >= 1

@@ -14,6 +14,26 @@ from ftsm_fast.scenarios import H_A, initial_manifold, lemma1_bound
 
 #: σ and δ count as converged once they stay inside ±BAND (units of the manifolds).
 BAND = 1e-2
+#: Chattering is the torque's power above this frequency (Hz): a joint's drive and structure
+#: follow the command up to tens of hertz; what the sampled sign() adds lies at the sample rate.
+CHATTER_HZ = 50.0
+
+
+def chattering(t: np.ndarray, u: np.ndarray) -> dict[str, list[float]]:
+    """The measures of chattering a controls reader knows, per column of ``u`` (N, n) sampled
+    at the instants ``t``: ``u_rate_rms`` the RMS of u̇ (N·m/s, by differences of the held
+    samples) and ``u_power_above`` the share of u's power (its mean removed) above
+    :data:`CHATTER_HZ` (0: smooth; near 1: the command is mostly switching)."""
+    if len(t) < 3:
+        return {"u_rate_rms": [None] * u.shape[1], "u_power_above": [None] * u.shape[1]}
+    dt = float(np.median(np.diff(t)))
+    rate = np.sqrt(np.mean((np.diff(u, axis=0) / dt) ** 2, axis=0))
+    power = np.abs(np.fft.rfft(u - u.mean(axis=0), axis=0)) ** 2
+    f = np.fft.rfftfreq(len(u), dt)
+    total = power.sum(axis=0)
+    share = np.where(total > 0, power[f > CHATTER_HZ].sum(axis=0) / np.where(total > 0, total,
+                                                                             1.0), 0.0)
+    return {"u_rate_rms": rate.tolist(), "u_power_above": share.tolist()}
 
 
 def _settle_time(t: np.ndarray, dev: np.ndarray, band: float) -> float | None:
@@ -46,6 +66,8 @@ def measure(run: Run) -> dict:
         "max_abs_error_late": np.abs(e[late]).max(axis=0).tolist(),
         "max_abs_u": np.abs(tr.u).max(axis=0).tolist(),
         "u_total_variation": np.abs(np.diff(tr.u, axis=0)).sum(axis=0).tolist(),
+        **chattering(tr.t[late], tr.u[late]),  # (the second half: after the reaching phase)
+        "chatter_hz": CHATTER_HZ,
         "sigma_rms_late": np.sqrt((sigma[late] ** 2).mean(axis=0)).tolist(),
         "sigma_max_late": float(np.abs(sigma[late]).max()),
         "delta_max_late": None if delta is None else float(np.abs(delta[late]).max()),

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ftsm_fast.experiments import run_scenario
-from ftsm_fast.metrics import BAND, measure
+from ftsm_fast.metrics import BAND, CHATTER_HZ, measure
 from ftsm_fast.outputs import json_text
 from ftsm_fast.scenarios import SCENARIOS, run_settings
 
@@ -54,7 +54,8 @@ def reproduce(out_dir, progress=print, duration: float | None = None) -> dict:
     for name in ("A1", "A2"):
         summary["chattering"][name]["sign"] = {
             k: summary["scenarios"][name][k] for k in
-            ("t_reach", "rms_error", "max_abs_u", "u_total_variation", "sigma_rms_late")}
+            ("t_reach", "rms_error", "max_abs_u", "u_total_variation", "u_rate_rms",
+             "u_power_above", "sigma_rms_late")}
         summary["baselines"][name]["step"] = summary["chattering"][name]["sign"]
     (out / "summary.json").write_text(json_text(summary, default=float))
     return summary
@@ -70,17 +71,23 @@ def _fmt(x, spec=".3g") -> str:
 
 def summary_table(summary: dict) -> str:
     """Markdown tables of a ``reproduce`` summary."""
-    lines = ["| scenario | t_bound (ours / paper) s | t_reach s | RMS error, 2nd half (rad) |"
-             " max abs u (N·m) | total variation of u |", "|---|---|---|---|---|---|"]
+    lines = ["The paper's own gains (Section IV) in every row of this table; chattering as the"
+             " total variation of u over the run (N·m), the RMS of u̇ and the share of u's power"
+             f" above {CHATTER_HZ:g} Hz over its second half.", "",
+             "| scenario | t_bound (ours / paper) s | t_reach s | RMS error, 2nd half (rad) |"
+             " max abs u (N·m) | total variation of u | RMS u̇ (N·m/s) |"
+             f" power above {CHATTER_HZ:g} Hz |", "|---|---|---|---|---|---|---|---|"]
     for name, r in summary["scenarios"].items():
         bound = "—" if r["t_bound"] is None else f"{r['t_bound']:.3f} / {r['t_bound_paper']}"
         lines.append(f"| {name} | {bound} | {_fmt(r['t_reach'], '.4f')} | "
                      f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
-                     f"{_fmt(r['u_total_variation'], '.3g')} |")
+                     f"{_fmt(r['u_total_variation'], '.3g')} | {_fmt(r['u_rate_rms'], '.3g')} |"
+                     f" {_fmt(r['u_power_above'], '.2f')} |")
     for study, title in (("chattering", "switching"), ("baselines", "controller"),
                          ("plants", "plant/controller")):
         lines += ["", f"| scenario | {title} | t_reach s | RMS error (rad) | max abs u |"
-                  " total variation of u | RMS σ, 2nd half |", "|---|---|---|---|---|---|---|"]
+                  f" total variation of u | RMS u̇ | power above {CHATTER_HZ:g} Hz |"
+                  " RMS σ, 2nd half |", "|---|---|---|---|---|---|---|---|---|"]
         for name, rows in summary[study].items():
             for label, r in rows.items():
                 if not isinstance(r, dict):
@@ -88,5 +95,7 @@ def summary_table(summary: dict) -> str:
                 lines.append(f"| {name} | {label} | {_fmt(r['t_reach'], '.4f')} | "
                              f"{_fmt(r['rms_error'])} | {_fmt(r['max_abs_u'], '.4g')} | "
                              f"{_fmt(r['u_total_variation'], '.3g')} | "
+                             f"{_fmt(r['u_rate_rms'], '.3g')} | "
+                             f"{_fmt(r['u_power_above'], '.2f')} | "
                              f"{_fmt(r['sigma_rms_late'], '.2g')} |")
     return "\n".join(lines)
