@@ -194,3 +194,22 @@ def test_json_on_stdout_is_utf8_text_and_counts_are_in_their_number(capsys):
     assert "σ" in out and "\\u03c3" not in out
     assert (plural(1, "torque"), plural(2, "torque"), plural(1, "joint")) == \
         ("1 torque", "2 torques", "1 joint")
+
+
+def test_gains_are_spelled_one_way_on_simulate_and_deploy(tmp_path, capsys):
+    """--gains FILE (a gains file) and --gain NAME=VALUE (one gain, repeatable, over the file's)
+    on both commands: the same file and the same override give the same gains."""
+    import json
+
+    from ftsm_fast.__main__ import _gain_options, parse
+
+    gains = tmp_path / "g.toml"
+    gains.write_text("[gains.step_implicit]\neps1 = 6.0\nk2 = 0.5\n")
+    for argv in (["simulate", "A1", "--gains", str(gains), "--gain", "k2=0.3"],
+                 ["deploy", "franka", "--lockstep", "--gains", str(gains), "--gain", "k2=0.3"]):
+        assert _gain_options(parse(argv)) == ("step_implicit", {"eps1": 6.0, "k2": 0.3}), argv
+    assert main(["simulate", "A1", "--duration", "0.05", "--gain", "k2=0.3"]) == 0
+    assert json.loads(capsys.readouterr().out)["settings"]["gains"]["k2"] == 0.3
+    assert main(["simulate", "A1", "--duration", "0.05", "--gain", "k2=0.3", "--gain",
+                 "k2=0.4"]) == 2
+    assert "--gain: k2 given more than once" in capsys.readouterr().err

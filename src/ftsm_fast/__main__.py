@@ -135,6 +135,34 @@ def _replay(args):
     return c, run
 
 
+def _gain_options(args) -> tuple[str | None, dict | None]:
+    """(controller, gains) of ``--gains FILE`` (a gains file: the table of --controller, or its
+    only table) and ``--gain NAME=VALUE`` (one gain each, over the file's): the one spelling of
+    gains on every command."""
+    controller, gains = args.controller, None
+    if getattr(args, "gains", None) is not None:
+        from ftsm_fast.gains import gains_for
+
+        controller, gains = gains_for(args.gains, args.controller)
+    names = [name for name, _ in args.gain]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ValueError(f"--gain: {', '.join(twice)} given more than once")
+    if args.gain:
+        gains = {**(gains or {}), **dict(args.gain)}
+    return controller, gains
+
+
+def _gain_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gains", default=None, type=nonempty_path, metavar="FILE",
+                   help="a gains file ([gains.<controller>] tables, as tune's best.toml writes):"
+                        " the table of --controller, or the file's only table (whose"
+                        " controller then runs)")
+    p.add_argument("--gain", action="append", type=name_factor(-1e9, 1e9), default=[],
+                   metavar="NAME=VALUE", help="one gain of the controller (the registry's"
+                   " names: python -m ftsm_fast list), over --gains; repeatable")
+
+
 def _tuned_settings(args, duration):
     """A tuned gains file's ``[tuned]`` settings for what the command line left out (rate,
     duration, plant, substeps), said on stderr; a warning for each it sets otherwise, and for
@@ -182,11 +210,8 @@ def _simulate(args) -> int:
         duration = args.duration
         if duration is None and args.scenario == "track":
             duration = TRACK["duration"]
-        controller, gains = args.controller, None
+        controller, gains = _gain_options(args)
         if args.gains is not None:
-            from ftsm_fast.gains import gains_for
-
-            controller, gains = gains_for(args.gains, args.controller)
             duration = _tuned_settings(args, duration)
         try:
             run = run_scenario(args.scenario, controller=controller,
@@ -199,7 +224,7 @@ def _simulate(args) -> int:
         except GainError as exc:
             if args.gains is None:
                 raise
-            raise GainError(f"{args.gains}: {exc}") from None
+            raise GainError(f"{args.gains} (or --gain): {exc}") from None
     result = dict(measure(run), settings=run.settings)
     if row is not None:
         result["campaign_row"] = row  # the campaign table's metrics, from this replay
@@ -313,17 +338,14 @@ def _deploy(args) -> int:
     from ftsm_fast.franka import DeployError, deploy
     from ftsm_fast.franka_sim import SimulatorError
 
-    names = [name for name, _ in args.gains]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ValueError(f"--gains: {', '.join(twice)} given more than once")
+    controller, gains = _gain_options(args)
     try:
         if args.sim and args.lockstep:
             raise DeployError("--sim and --lockstep: choose one simulated robot")
         summary = deploy(host=args.host, sim=args.sim, lockstep=args.lockstep,
                          duration=args.duration,
-                         controller=args.controller, amp=args.amp, omega=args.omega,
-                         passive=args.passive, gains=dict(args.gains) or None,
+                         controller=controller or "step", amp=args.amp, omega=args.omega,
+                         passive=args.passive, gains=gains,
                          baselines=args.baselines, model=args.model, out=args.out,
                          connect_timeout=args.connect_timeout)
     except (DeployError, SimulatorError) as exc:
@@ -417,10 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
                    type=name_factor(1e-3, 1e3),
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
-    p.add_argument("--gains", default=None, type=nonempty_path, metavar="FILE",
-                   help="a gains file ([gains.<controller>] tables, as tune's best.toml writes):"
-                        " the table of --controller, or the file's only table (whose"
-                        " controller then runs)")
+    _gain_arguments(p)
     _realism_arguments(p)
     p.add_argument("--save", default=None, type=output_file, metavar="FILE",
                    help="write every recorded signal with its unit: FILE.npz, FILE.csv or"
@@ -498,9 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
                         " torque interface only)")
     p.add_argument("--duration", type=bounded_float(2.0, 3600.0, "s"), default=10.0,
                    help="seconds of robot time per mode, ramps included (default 10)")
-    p.add_argument("--controller", default="step",
-                   help="a step kernel of the model (default step: law 44), or a baseline:"
-                        " pd, impedance")
+    p.add_argument("--controller", default=None,
+                   help="a step kernel of the model (default step: law 44, or the only table of"
+                        " --gains), or a baseline: pd, impedance")
     p.add_argument("--amp", type=bounded_float(0.0, 1.0, "rad", inclusive_low=True),
                    default=None, help=f"reference amplitude (rad, default {TRACK['amp']:g})")
     p.add_argument("--omega", type=bounded_float(0.0, 20.0, "rad/s", inclusive_low=True),
@@ -509,9 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--passive", type=bounded_int(1, 7), default=None, metavar="JOINT",
                    help="command zero torque on this joint (1-based) and run the law on the"
                         " others (a model with that joint passive, built on first use)")
-    p.add_argument("--gains", nargs="+", type=name_factor(-1e9, 1e9), default=[],
-                   metavar="NAME=VALUE", help="gain overrides of the controller (the registry's"
-                                              " names: python -m ftsm_fast list --model fr3)")
+    _gain_arguments(p)
     p.add_argument("--baselines", action="store_true",
                    help="also run the PD (our Coriolis compensation) and libfranka's joint"
                         " impedance on the same reference, after the controller")
@@ -564,8 +581,10 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
         if args.replay is not None:
             given = [f"--{k.replace('_', '-')}" for k, v in vars(args).items()
                      if k not in ("command", "func", "replay", "plot", "out", "switching",
-                                  "model", "plant_scale", "save", "save_every", *REALISM_FLAGS)
+                                  "model", "plant_scale", "save", "save_every", "gain",
+                                  *REALISM_FLAGS)
                      and v is not None]
+            given += ["--gain"] if args.gain else []
             given += [f"--{k.replace('_', '-')}" for k in REALISM_FLAGS
                       if getattr(args, k) != sub.get_default(k)]
             if args.plant_scale or args.model != "arm3" or args.switching is not None:
