@@ -279,3 +279,46 @@ def test_track_on_a_braked_model_runs_the_locked_plant_with_its_law_by_default()
     assert (chosen.settings["plant"], chosen.settings["controller"]) == ("locked", "step")
     free = run_scenario("track", duration=0.05, model="ur5")  # no passive joint: the robot
     assert (free.settings["plant"], free.settings["controller"]) == ("paper", "step_implicit")
+
+
+def test_a_reference_file_of_the_scenarios_own_sines_gives_the_scenarios_run(tmp_path):
+    """track from a CSV of its own reference at the loop's instants (DFKI's column names): the
+    same run, sample for sample; between the file's samples the reference is linear."""
+    sc_run = run_scenario("track", duration=0.3, rate=1000.0)
+    t = np.arange(0, 301) * 1e-3
+    qr, qdr, qddr = sc_run.scenario.reference(t)
+    m = sc_run.model.m
+    full = [np.zeros((len(t), m)) for _ in range(3)]
+    for k, j in enumerate(sc_run.model.active):
+        for f, part in zip(full, (qr, qdr, qddr), strict=True):
+            f[:, j] = part[:, k]
+    header = ["time"] + [f"{c}{i + 1}" for c in ("pos", "vel", "acc") for i in range(m)]
+    path = tmp_path / "ref.csv"
+    np.savetxt(path, np.column_stack([t, *full]), delimiter=",", header=",".join(header),
+               comments="", fmt="%.17g")
+    file_run = run_scenario("track", duration=0.3, rate=1000.0, reference=path,
+                            q0=sc_run.scenario.q0, qd0=sc_run.scenario.qd0)  # (at rest)
+    assert np.array_equal(file_run.traj.q_ref, sc_run.traj.q_ref)
+    assert np.array_equal(file_run.traj.u, sc_run.traj.u)
+    assert file_run.settings["reference"] == str(path)
+    coarse = tmp_path / "coarse.csv"  # every 10th sample: linear in between
+    np.savetxt(coarse, np.column_stack([t, *full])[::10], delimiter=",",
+               header=",".join(header), comments="", fmt="%.17g")
+    run = run_scenario("track", duration=0.3, rate=1000.0, reference=coarse)
+    assert run.traj.qd[0].tolist() == full[1][0].tolist()  # starts on the reference's sample
+    w = 0.5  # t = 15 ms lies halfway between the samples at 10 and 20 ms
+    assert run.traj.q_ref[15] == pytest.approx(qr[10] + w * (qr[20] - qr[10]), abs=1e-15)
+
+
+def test_an_initial_state_and_a_bad_reference_file(tmp_path, capsys):
+    from ftsm_fast.__main__ import main
+
+    run = run_scenario("track", duration=0.05, q0=[0.1, -0.2, 0.0], qd0=[0.5, 0.0, 0.0])
+    assert run.traj.q[0].tolist() == [0.1, -0.2, 0.0] and run.traj.qd[0, 0] == 0.5
+    assert run.settings["initial_state"]["qd"] == [0.5, 0.0, 0.0]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,pos1,pos2,pos3,vel1,vel2\n0,0,0,0,0,0\n")
+    assert main(["simulate", "track", "--reference", str(bad)]) == 2
+    assert "no column vel3 or qd3" in capsys.readouterr().err
+    assert main(["simulate", "track", "--q0", "0.1", "--duration", "0.05"]) == 2
+    assert "--q0: 3 joint values" in capsys.readouterr().err

@@ -220,7 +220,8 @@ def _simulate(args) -> int:
                                delta_dot_mode=args.delta_dot,
                                plant_scale=dict(args.plant_scale), model=args.model,
                                track_options=track, realism=_realism_options(args),
-                               gains=gains)
+                               gains=gains, reference=args.reference, q0=args.q0,
+                               qd0=args.qd0)
         except GainError as exc:
             if args.gains is None:
                 raise
@@ -440,6 +441,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
     _gain_arguments(p)
+    p.add_argument("--reference", default=None, type=nonempty_path, metavar="FILE",
+                   help="track a reference from a CSV file instead of the scenario's sines:"
+                        " time, pos<i> or q<i>, vel<i> or qd<i> (acc<i> or qdd<i> optional) of"
+                        " every joint (DFKI's trajectory format; codegen excite's); the run"
+                        " starts at its first sample")
+    p.add_argument("--q0", type=finite_float, nargs="+", default=None, metavar="Q",
+                   help="the initial positions, one per joint (default: the scenario's, or the"
+                        " reference's first sample)")
+    p.add_argument("--qd0", type=finite_float, nargs="+", default=None, metavar="QD",
+                   help="the initial velocities, one per joint (default: at rest, or the"
+                        " reference's first sample)")
     _realism_arguments(p)
     p.add_argument("--save", default=None, type=output_file, metavar="FILE",
                    help="write every recorded signal with its unit: FILE.npz, FILE.csv or"

@@ -61,6 +61,9 @@ class Control(NamedTuple):
     state0: np.ndarray    # (S,): initial controller state
     ref_idx: np.ndarray   # int64 (R,): tracked joints
     ref: np.ndarray       # (4, R): rows amp, ω, phase, offset of q_d = amp sin(ω t + phase) + off
+    #: (K, 1 + 3R): a sampled reference (columns t, q_d, q̇_d, q̈_d) used instead of ``ref``
+    #: when K > 0 (:func:`sampled_at`)
+    samples: np.ndarray = np.zeros((0, 1))
 
 
 class Realism(NamedTuple):
@@ -168,6 +171,30 @@ def reference_at(amp, omega, phase, offset, t):
 
 
 @njit(cache=True)
+def sampled_at(samples, j, t, qr, qdr, qddr):
+    """(q_d, q̇_d, q̈_d) at t of a sampled reference (``samples`` (K, 1 + 3R), columns t, q_d,
+    q̇_d, q̈_d), linear between samples and held at the first and last; ``j`` is where the last
+    call found t (the loop's time only increases: a cursor, no search). Returns the new j."""
+    K = samples.shape[0]
+    R = qr.shape[0]
+    while j < K - 2 and samples[j + 1, 0] <= t:
+        j += 1
+    t0, t1 = samples[j, 0], samples[j + 1, 0]
+    w = 0.0 if t <= t0 else 1.0 if t >= t1 else (t - t0) / (t1 - t0)
+    for i in range(R):
+        for b in range(3):
+            a = samples[j, 1 + b * R + i]
+            v = a + w * (samples[j + 1, 1 + b * R + i] - a)
+            if b == 0:
+                qr[i] = v
+            elif b == 1:
+                qdr[i] = v
+            else:
+                qddr[i] = v
+    return j
+
+
+@njit(cache=True)
 def load(tau, t):
     """τ1(t) = tau[0] cos(tau[1] t) + tau[2]."""
     return load_at(tau[0], tau[1], tau[2], t)
@@ -263,6 +290,9 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     # the controller
     gains, params_c, ref, ref_idx, state0 = control.gains, control.params, control.ref, \
         control.ref_idx, control.state0
+    samples = control.samples
+    sampled = samples.shape[0] > 1
+    cursor = 0
     nref = ref.shape[1]
     full = fail.control
     gains_f, ref_f, ref_idx_f = full.gains, full.ref, full.ref_idx
@@ -319,8 +349,12 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
             for i in range(m):
                 if not is_active[i]:
                     qd[i] = 0.0  # the brake locks the failed joint: its velocity stops
-        for i in range(nref):
-            qr[i], qdr[i], qddr[i] = reference_at(ref[0, i], ref[1, i], ref[2, i], ref[3, i], t)
+        if sampled:
+            cursor = sampled_at(samples, cursor, t, qr, qdr, qddr)
+        else:
+            for i in range(nref):
+                qr[i], qdr[i], qddr[i] = reference_at(ref[0, i], ref[1, i], ref[2, i], ref[3, i],
+                                                      t)
         if ideal_sensors:
             for i in range(m):
                 yq[i] = q[i]

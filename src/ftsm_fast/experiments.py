@@ -23,6 +23,7 @@ from ftsm_fast.scenarios import (
     sample_count,
     track,
     unknown_scenario,
+    with_start,
 )
 from ftsm_fast.sim import SETTLE_TOL, FailurePlan, Trajectory, simulate_loop, simulate_runs
 from ftsm_fast.validation import number
@@ -198,7 +199,7 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
                  plant_scale: dict[str, float] | None = None, model: Model | str = "arm3",
                  track_options: dict | None = None, record_every: int = 1,
                  realism: dict | None = None, plant_params=None,
-                 gains: dict | None = None) -> Run:
+                 gains: dict | None = None, reference=None, q0=None, qd0=None) -> Run:
     """Simulate scenario ``name`` of the paper's Section IV.
 
     Parameters
@@ -239,6 +240,14 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
         actuator failure mid-run (:func:`failure_plan`: failure_joint, failure_time,
         detection_delay; the default plant is then the locked one, or the free one without a
         brake).
+    reference : path or array, optional
+        A reference to track instead of the scenario's sines: a CSV file
+        (:func:`ftsm_fast.scenarios.read_reference`: ``time``, ``pos<i>``/``q<i>``,
+        ``vel<i>``/``qd<i>``, optionally ``acc<i>``/``qdd<i>``, every joint; DFKI's trajectory
+        format and ``codegen excite``'s both read), or its samples, shape (K, 1 + 3R) of the
+        tracked joints. The run starts at its first sample unless ``q0``/``qd0`` say otherwise.
+    q0, qd0 : array, shape (m,), optional
+        The initial state (default: the scenario's; at rest).
 
     Returns
     -------
@@ -248,6 +257,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
     ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
         name, model, controller, switching, plant, rate, substeps, duration, track_options,
         realism)
+    if reference is not None or q0 is not None or qd0 is not None:
+        tracked = tuple(range(ctrl_model.m)) if sc.free else tuple(ctrl_model.active)
+        sc = with_start(sc, ctrl_model.m, tracked, reference=reference, q0=q0, qd0=qd0)
     scale = dict(plant_scale or {})
     nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
     for key, factor in scale.items():
@@ -275,12 +287,14 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
                          c0=c0 if plan is None else post_failure_state(sc, c0, n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau,
                          gains=gains, plant_params=plant_params, record_every=record_every,
-                         realism=real, failure=plan, **settings)
+                         realism=real, failure=plan, ref_samples=sc.samples, **settings)
     settings.update(controller=controller, plant=plant, gains=named, plant_scale=scale,
                     realism=dict(realism or {}),
                     initial_state={"q": list(sc.q0), "qd": list(sc.qd0),
                                    ("h1_hat" if sc.free else "z"): c0[: (1 if sc.free else n)]
                                    .tolist()}, integrator="RK4, zero-order hold")
+    if reference is not None:
+        settings["reference"] = "samples" if isinstance(reference, np.ndarray) else str(reference)
     return Run(sc, controller, plant, settings, traj, ctrl_model)
 
 

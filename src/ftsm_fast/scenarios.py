@@ -14,7 +14,7 @@ paper leaves unstated"):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -86,10 +86,15 @@ class Scenario:
     paper_t_bound: float | None = None
     delta0: tuple[float, ...] = (1.0, 1.0)
     h1_0: float = 0.0
+    #: the initial velocity (default: at rest, as every scenario of the paper)
+    qd_start: tuple[float, ...] | None = None
+    #: a sampled reference (:func:`read_reference`) instead of the sines: shape (K, 1 + 3R),
+    #: columns t, q_d, q̇_d, q̈_d of the tracked joints
+    samples: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def qd0(self) -> tuple[float, ...]:
-        return (0.0,) * len(self.q0)  # all scenarios start at rest
+        return self.qd_start if self.qd_start is not None else (0.0,) * len(self.q0)
 
     @property
     def ref_table(self) -> np.ndarray:
@@ -102,6 +107,12 @@ class Scenario:
         (libm's sin and cos, no fused multiply-add: the same bits, a test checks it), so this
         description module needs nothing of the runtime."""
         times = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.samples is not None:  # the closed loop's sampled_at: linear, held at the ends
+            R = (self.samples.shape[1] - 1) // 3
+            out = np.stack([np.column_stack([np.interp(times, self.samples[:, 0],
+                                                       self.samples[:, 1 + b * R + i])
+                                             for i in range(R)]) for b in range(3)])
+            return tuple(o if np.ndim(t) else o[0] for o in out)
         out = np.zeros((3, times.size, len(self.ref)))
         for k, tk in enumerate(times.tolist()):
             for i, (amp, omega, phase, offset) in enumerate(self.ref):
@@ -159,6 +170,87 @@ def track(m: int, active: tuple[int, ...], brakes: tuple[bool, ...], *,
                     "no paper figure", free, home, ref, (0.0, 0.0, 0.0),
                     plant="free" if free else "locked" if len(active) < m else "paper",
                     delta0=(1.0,) * len(active))
+
+
+#: The column names a reference file may use for joint i (1-based): DFKI's trajectory format
+#: (``pos``, ``vel``, ``acc``) or ours (``q``, ``qd``, ``qdd``: what ``codegen excite`` writes).
+REFERENCE_COLUMNS = (("pos", "q"), ("vel", "qd"), ("acc", "qdd"))
+
+
+def read_reference(path, m: int, tracked: tuple[int, ...]) -> np.ndarray:
+    """A reference from a CSV file: a ``time`` column (s, increasing) and per joint i
+    (1-based, all ``m`` joints) its position ``pos<i>`` or ``q<i>``, velocity ``vel<i>`` or
+    ``qd<i>`` and optionally acceleration ``acc<i>`` or ``qdd<i>`` (else the derivative of the
+    velocity); other columns (DFKI's torques and gains) are ignored. Returns the samples of the
+    ``tracked`` joints, shape (K, 1 + 3R) (:attr:`Scenario.samples`); every error names the file
+    and the column."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        lines = path.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as exc:
+        raise ValueError(f"--reference {path}: cannot read it ({exc.strerror})") from None
+    header = [h.strip() for h in (lines[0] if lines else "").split(",")]
+
+    def column(names: tuple[str, ...], i: int, required: bool) -> int | None:
+        found = [header.index(f"{n}{i}") for n in names if f"{n}{i}" in header]
+        if not found and required:
+            raise ValueError(f"--reference {path}: no column {' or '.join(f'{n}{i}' for n in names)}"
+                             f" (columns: {', '.join(header)})")
+        return found[0] if found else None
+    if "time" not in header:
+        raise ValueError(f"--reference {path}: no column 'time' (columns: {', '.join(header)})")
+    cols = [header.index("time")]
+    for b, names in enumerate(REFERENCE_COLUMNS):
+        cols += [column(names, i + 1, b < 2) for i in range(m)]
+    try:
+        table = np.loadtxt(lines[1:], delimiter=",", ndmin=2,
+                           usecols=[c for c in cols if c is not None])
+    except (ValueError, IndexError) as exc:
+        raise ValueError(f"--reference {path}: a cell is not a number ({exc})") from None
+    if len(table) < 2 or not np.isfinite(table).all():
+        raise ValueError(f"--reference {path}: needs at least 2 rows of finite numbers")
+    t = table[:, 0]
+    if np.any(np.diff(t) <= 0):
+        raise ValueError(f"--reference {path}: column 'time' does not increase at data row"
+                         f" {int(np.argmax(np.diff(t) <= 0)) + 2}")
+    q, qd = table[:, 1:1 + m], table[:, 1 + m:1 + 2 * m]
+    qdd = table[:, 1 + 2 * m:1 + 3 * m] if cols[-1] is not None else np.gradient(qd, t, axis=0)
+    idx = list(tracked)
+    return np.ascontiguousarray(np.column_stack([t, q[:, idx], qd[:, idx], qdd[:, idx]]))
+
+
+def with_start(sc: Scenario, m: int, tracked: tuple[int, ...], *, reference=None, q0=None,
+               qd0=None) -> Scenario:
+    """``sc`` with a reference from a file (:func:`read_reference`; the run starts at its first
+    sample unless ``q0`` is given) and an initial state ``q0``, ``qd0`` (m,)."""
+    changes: dict = {}
+    if reference is not None:
+        samples = reference if isinstance(reference, np.ndarray) else \
+            read_reference(reference, m, tracked)
+        R = len(tracked)
+        changes["samples"] = samples
+        if q0 is None:  # at the reference's first posture, the untracked joints at theirs
+            start = list(sc.q0)
+            for k, j in enumerate(tracked):
+                start[j] = float(samples[0, 1 + k])
+            changes["q0"] = tuple(start)
+        if qd0 is None:
+            start = list(sc.qd0)
+            for k, j in enumerate(tracked):
+                start[j] = float(samples[0, 1 + R + k])
+            changes["qd_start"] = tuple(start)
+    for key, value in (("q0", q0), ("qd_start", qd0)):
+        if value is None:
+            continue
+        if len(value) != m:
+            raise ValueError(f"--{'qd0' if key == 'qd_start' else 'q0'}: {m} joint values (one"
+                             f" per joint), got {len(value)}")
+        label = "qd0" if key == "qd_start" else "q0"
+        changes[key] = tuple(number(f"--{label}[{i}]", v, error=ValueError)
+                             for i, v in enumerate(value))
+    return replace(sc, **changes) if changes else sc
 
 
 def fits(sc: Scenario, m: int, n: int) -> bool:

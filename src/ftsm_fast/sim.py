@@ -138,7 +138,8 @@ def fault_meaning(model: Model, code: int) -> str:
     return entry["meaning"] if entry else "unknown fault code"
 
 
-def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref):
+def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref,
+           ref_samples=None):
     """The loop's Plant and Control tuples (contiguous float64 / int64 arrays)."""
     names = model.param_names
     plant_setup = Plant(plant_code(plant), np.asarray(model.active, np.int64),
@@ -146,7 +147,9 @@ def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref)
                         np.ascontiguousarray(tau, float), names.index("f_s"), names.index("f_d"))
     control = Control(model.params, np.ascontiguousarray(gains, float),
                       np.ascontiguousarray(c0, float), np.asarray(ref_idx, np.int64),
-                      np.ascontiguousarray(ref, float))
+                      np.ascontiguousarray(ref, float),
+                      np.zeros((0, 1)) if ref_samples is None
+                      else np.ascontiguousarray(ref_samples, float))
     return plant_setup, control
 
 
@@ -161,7 +164,7 @@ SETTLE_TOL = 1e-3
 def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
                   record_every: int = 1, realism: Realism | None = None,
-                  failure: FailurePlan | None = None) -> Trajectory:
+                  failure: FailurePlan | None = None, ref_samples=None) -> Trajectory:
     """Run the compiled loop and return the recorded trajectory; raise on divergence/fault.
 
     Parameters
@@ -189,7 +192,13 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
         Sensors and actuators (:func:`ftsm_fast.realism.realism`; default: ideal).
     failure : FailurePlan, optional
         An actuator failure mid-run (``plant`` is then the arm after it).
+    ref_samples : array, shape (K, 1 + 3R), optional
+        A sampled reference (columns t, q_d, q̇_d, q̈_d of the tracked joints) tracked instead
+        of the sines of ``ref`` (:func:`ftsm_fast.closed_loop.sampled_at`).
     """
+    if ref_samples is not None and failure is not None:
+        raise ValueError("a reference from a file with an actuator failure: the law before the"
+                         " failure tracks the scenario's sines; give one of them")
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise ValueError(f"record_every = {record_every!r} must be an integer >= 1")
     entry = model.controllers.get(controller)
@@ -208,7 +217,8 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
                     diag=np.zeros((rows, n_diag)), state=np.zeros((rows, len(c0))),
                     fault=np.zeros(rows, dtype=np.int64), x_end=np.zeros(2 * m),
                     every=record_every)
-    plant_setup, control = _setup(model, plant, plant_params, tau, gains, c0, ref_idx, ref)
+    plant_setup, control = _setup(model, plant, plant_params, tau, gains, c0, ref_idx, ref,
+                                  ref_samples)
     x0 = np.concatenate([np.asarray(q0, float), np.asarray(qd0, float)])
     met = np.zeros(metrics_size(len(ref_idx), model.n))
     real = ideal(model.m) if realism is None else realism
