@@ -196,8 +196,9 @@ def read_reference(path, m: int, tracked: tuple[int, ...]) -> np.ndarray:
     def column(names: tuple[str, ...], i: int, required: bool) -> int | None:
         found = [header.index(f"{n}{i}") for n in names if f"{n}{i}" in header]
         if not found and required:
-            raise ValueError(f"--reference {path}: no column {' or '.join(f'{n}{i}' for n in names)}"
-                             f" (columns: {', '.join(header)})")
+            wanted = " or ".join(f"{n}{i}" for n in names)
+            raise ValueError(f"--reference {path}: no column {wanted} (columns:"
+                             f" {', '.join(header)})")
         return found[0] if found else None
     if "time" not in header:
         raise ValueError(f"--reference {path}: no column 'time' (columns: {', '.join(header)})")
