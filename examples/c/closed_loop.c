@@ -2,8 +2,9 @@
  * controller at 10 kHz with zero-order hold, the generated forward dynamics + RK4 as the plant
  * (eqs. 88-91: the passive joints held, the load tau1 and the friction of eq. 69), both as their
  * lumped twins, the parameters lumped once at the start. Same settings
- * as `python -m ftsm_fast simulate A1` (arm3, the default) or `simulate track --model NAME` for
- * any other model with braked or no passive joints. Sizes, default parameters and gains (the
+ * as `python -m ftsm_fast simulate A1` (arm3, the default) or `simulate track --model NAME
+ * --controller step` for any other model with no passive joint (with a braked one add
+ * `--plant paper`: track's own default is then the locked plant and step_locked). Sizes, default parameters and gains (the
  * controller registry's) and the scenario's constants all come from the generated
  * <model>_model.h; MODEL, MODEL_UP and SCENARIO pick them at compile time (see the Makefile).
  *

@@ -689,7 +689,7 @@
 #define ARM3_SCENARIO_B_TAU {0.0, 0.0, 0.5}
 #define ARM3_SCENARIO_B_H1_0 0.0
 
-/* Scenario track: every active joint tracks home + 0.2 sin(1.571 t) (no paper figure), plant 'paper'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
+/* Scenario track: every active joint tracks home + 0.2 sin(1.571 t) (no paper figure), plant 'locked'. q_d = AMP sin(OMEGA t + PHASE) + OFFSET; tau1 = TAU[0] cos(TAU[1] t) + TAU[2] on every joint. */
 #define ARM3_SCENARIO_TRACK_Q0 {0.0, 0.0, 0.0}
 #define ARM3_SCENARIO_TRACK_QD0 {0.0, 0.0, 0.0}
 #define ARM3_SCENARIO_TRACK_AMP {0.2, 0.2}
