@@ -41,7 +41,6 @@ Spec fields (TOML; paths relative to the spec):
 
 from __future__ import annotations
 
-import json
 import tempfile
 import time
 import warnings
@@ -50,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.outputs import claim
+from ftsm_fast.outputs import claim, finite_json, json_text
 from ftsm_fast.parameters import COULOMB_VELOCITY
 from ftsm_fast.progress import announced
 from ftsm_fast.spec import check_model_name
@@ -316,14 +315,19 @@ def glitches(x: np.ndarray, threshold: float, half: int = 5) -> np.ndarray:
     return np.any(r > threshold * np.where(scale > 0, scale, np.inf), axis=1)
 
 
-def raw_masks(log: dict, filt: dict, effort: np.ndarray) -> dict[str, np.ndarray]:
+def raw_masks(log: dict, filt: dict, effort: np.ndarray,
+              velocity: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The raw samples masked before any filtering, by reason (N,) each: ``glitch`` (a q, q̇ or
-    τ cell an outlier by :func:`glitches`, or a |τ| beyond the joint's effort limit: no
-    actuator gives it) and ``saturation`` (|τ| at ``saturation`` of the limit: the torque the
-    drive clipped, not the model's)."""
+    τ cell an outlier by :func:`glitches`, or a |τ| beyond the joint's effort limit or a |q̇|
+    beyond its ``velocity`` limit (m,): no actuator gives it, and a burst of such samples
+    longer than the running median's half-window would pass the outlier test) and
+    ``saturation`` (|τ| at ``saturation`` of the limit: the torque the drive clipped, not the
+    model's)."""
     tau = np.abs(log["tau"])
     signals = [log[k] for k in ("q", "qd", "tau") if log[k] is not None]
     glitch = glitches(np.hstack(signals), filt["glitch"]) | np.any(tau > effort, axis=1)
+    if velocity is not None and log["qd"] is not None:
+        glitch |= np.any(np.abs(log["qd"]) > velocity, axis=1)
     saturated = np.any(tau >= filt["saturation"] * effort, axis=1) & ~glitch
     return {"glitch": glitch, "saturation": saturated}
 
@@ -343,7 +347,7 @@ def repaired(log: dict, bad: np.ndarray) -> dict:
 
 
 def prepare(log: dict, filt: dict, run: int = 0,
-            effort: np.ndarray | None = None) -> Samples:
+            effort: np.ndarray | None = None, velocity: np.ndarray | None = None) -> Samples:
     """Masking on the raw samples (:func:`raw_masks` against ``effort`` (m,), inf for no
     limit), the glitches repaired (:func:`repaired`); zero-phase low-pass filtering of q, q̇
     (measured, else the derivative of q) and τ with one filter; q̈ the derivative of the
@@ -354,7 +358,7 @@ def prepare(log: dict, filt: dict, run: int = 0,
     each reason."""
     t = log["time"]
     effort = np.full(log["tau"].shape[1], np.inf) if effort is None else effort
-    masks = raw_masks(log, filt, effort)
+    masks = raw_masks(log, filt, effort, velocity)
     log = repaired(log, masks["glitch"])
     low = low_pass(log, filt)
     q = low(log["q"])
@@ -363,12 +367,13 @@ def prepare(log: dict, filt: dict, run: int = 0,
     tau = low(log["tau"])
     keep = kept(log, filt)
     coulomb = velocity_term(log, filt, lambda v: np.tanh(v / COULOMB_VELOCITY))
-    half = int(np.ceil(0.5 / (filt["cutoff_hz"] * float(np.median(np.diff(t))))))
-    window = np.ones(2 * half + 1)
+    from scipy.ndimage import maximum_filter1d
+
+    half = min(int(np.ceil(0.5 / (filt["cutoff_hz"] * float(np.median(np.diff(t)))))), len(t))
     valid = np.ones(keep.sum(), dtype=bool)
     masked = {}
-    for reason, raw in masks.items():
-        near = np.convolve(raw.astype(float), window, mode="same")[keep] > 0
+    for reason, raw in masks.items():  # (a dilation: memory of the log's length, any cut-off)
+        near = maximum_filter1d(raw.astype(np.uint8), 2 * half + 1, mode="constant")[keep] > 0
         masked[reason] = int((near & valid).sum())
         valid &= ~near
     return Samples(q[keep][valid], qd[keep][valid], qdd[keep][valid], tau[keep][valid],
@@ -376,7 +381,8 @@ def prepare(log: dict, filt: dict, run: int = 0,
 
 
 def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
-                 effort: np.ndarray | None = None) -> Samples:
+                 effort: np.ndarray | None = None,
+                 velocity: np.ndarray | None = None) -> Samples:
     """Every log of ``paths`` read and prepared (:func:`prepare`), concatenated; a log of which
     more than ``max_masked`` of the kept samples are masked is refused, naming it and why."""
     parts = []
@@ -389,8 +395,12 @@ def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
         if len(log["time"]) < 4 * rate * spec.filter["trim_s"] or len(log["time"]) < 20:
             raise SpecError(f"{path}: {len(log['time'])} samples: too short to filter and trim"
                             f" {spec.filter['trim_s']:g} s at both ends")
-        part = prepare(log, spec.filter, k, effort)
+        part = prepare(log, spec.filter, k, effort, velocity)
         lost = sum(part.masked.values())
+        if lost + len(part) == 0:
+            raise SpecError(f"{path}: no sample is left after trimming [filter] trim_s ="
+                            f" {spec.filter['trim_s']:g} s at both ends and keeping every"
+                            f" [filter] decimate = {spec.filter['decimate']}th")
         if lost > spec.filter["max_masked"] * (lost + len(part)):
             raise SpecError(
                 f"{path}: {lost} of {lost + len(part)} samples masked ("
@@ -435,10 +445,12 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
             timings["structure build"] = time.perf_counter() - t0
         m = structure.m
         t0 = time.perf_counter()
-        effort = np.array([np.inf if j["effort"] is None else j["effort"]
-                           for j in structure.manifest["joints"]])
-        samples = load_samples(spec.data, spec, m, effort)
-        held = load_samples(spec.validate, spec, m, effort) if spec.validate else None
+        joints = structure.manifest["joints"]
+        effort = np.array([np.inf if j["effort"] is None else j["effort"] for j in joints])
+        velocity = np.array([np.inf if not j.get("velocity") else j["velocity"]
+                             for j in joints])
+        samples = load_samples(spec.data, spec, m, effort, velocity)
+        held = load_samples(spec.validate, spec, m, effort, velocity) if spec.validate else None
         timings["read and filter"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         problem = fits.Problem.of(structure, spec, samples)
@@ -454,7 +466,7 @@ def identify(spec_path: str | Path, out: str | Path) -> dict:
         report = report_mod.report(spec, structure, desc, problem, result, samples, held,
                                    model_dir, why, timings)
     trace = report.pop("validation_trace", None)  # the figures' data, not the report's
-    (out / "report.json").write_text(json.dumps(report, indent=1, ensure_ascii=False) + "\n")
+    (out / "report.json").write_text(json_text(finite_json(report), allow_nan=False))
     (out / "report.md").write_text(report_mod.markdown(report))
     report_mod.figures(report, trace, out)
     return report

@@ -130,7 +130,7 @@ def flags(problem, result, pi: np.ndarray) -> dict[str, str]:
     0 by the physical fit's constraint, :data:`AT_BOUND`)."""
     out = {}
     for c, b, sd in zip(problem.base, result.beta, result.beta_std, strict=True):
-        if b == 0 or sd > NOT_IDENTIFIABLE_STD * abs(b):
+        if b == 0 or not np.isfinite(sd) or sd > NOT_IDENTIFIABLE_STD * abs(b):
             out[problem.names[c]] = "not identifiable"
     if result.kind == "physical":
         for k, name in enumerate(problem.names):

@@ -144,3 +144,20 @@ def test_a_controller_is_never_copied_and_shows_what_it_is():
                           " joint3 (braked)], tracks [joint1, joint2], dt = 0.001 s, fault 0>")
     assert repr(arm).startswith("<Model 'arm3' (planar, numba): 3 joints [joint1, joint2, joint3"
                                 " (braked)], 2 actuated;")
+
+
+def test_a_faulting_call_writes_nothing_and_a_failed_reset_changes_nothing():
+    ctrl = load_model("arm3").controller("step", dt=1e-3)
+    q = np.array([0.5, 0.0, 0.0])
+    ctrl.reset(q, np.zeros(3))
+    ctrl(q, np.zeros(3), 0.0, [5.0, 5.0], np.zeros((2, 1)), np.zeros(2))  # a (2, 1) q̇_d
+    assert ctrl.fault == 4
+    u = ctrl(q, np.zeros(3), 0.0).copy()  # the last good reference: 0, not the 5 of above
+    ctrl.reset(q, np.zeros(3))
+    assert np.array_equal(u, ctrl(q, np.zeros(3), 0.0, np.zeros(2), np.zeros(2), np.zeros(2)))
+    state = ctrl.state.copy()
+    with pytest.raises(ValueError, match="t0"):
+        ctrl.reset(np.ones(3), np.ones(3), t0=float("nan"))
+    assert np.array_equal(ctrl.state, state) and ctrl.t0 == 0.0
+    ctrl(q, np.zeros(3), np.bool_(True))
+    assert ctrl.fault == 4

@@ -351,6 +351,12 @@ def test_deploy_in_lockstep_tracks_with_zero_faults_whatever_the_load(tmp_path):
     assert warning.startswith("warning: step: the guard clipped") and "step_implicit" in warning
 
 
+def test_gains_for_a_baseline_are_refused_not_ignored(tmp_path):
+    with pytest.raises(franka.DeployError, match="the baseline 'pd' has fixed gains"):
+        franka.deploy(lockstep=True, duration=2.5, controller="pd", gains={"k1": 3.0},
+                      out=tmp_path / "d")
+
+
 def test_the_continuous_switching_law_is_not_shaped_by_the_rate_limit(tmp_path):
     """docs/deploy.md's advice for a real arm: step_implicit tracks at least as well as law
     44's sign switching and the guard clips it in under 5 % of the cycles on every joint."""

@@ -506,3 +506,55 @@ def test_the_report_flags_what_the_data_could_not_tell(identified):
         base, names, prior = [0, 1], ("m1", "mx1"), np.ones(2)
     assert identify_report.flags(_Problem(), _Result(), np.ones(2)) == \
         {"mx1": "not identifiable"}
+
+
+def test_a_burst_of_glitches_beyond_the_velocity_limit_is_masked(tmp_path):
+    """Eight samples of 50 rad/s (the URDF's limit is 20): longer than the running median's
+    half-window, so only the limit catches them; masked, not fitted."""
+    from codegen.identify import identify
+
+    def burst(name, rows):
+        if name != "20230629-143339.csv.gz":
+            return rows
+        k = rows[0].split(",").index("vel_meas1")
+        for row in range(2000, 2008):
+            cells = rows[row].split(",")
+            cells[k] = "50.0"
+            rows[row] = ",".join(cells)
+        return rows
+    report = identify(_copied_logs(tmp_path, burst), tmp_path / "out")
+    assert report["samples"]["masked"]["glitch"] > 0
+    assert report["metrics"]["fit"]["r2"][0] > 0.8
+
+
+@pytest.mark.parametrize("table, message", [
+    ("cutoff_hz = 0.01", None),  # a mask wider than the log: no crash, nothing to mask here
+    ("decimate = 10000", "no sample is left after trimming"),
+])
+def test_extreme_filter_settings_end_in_a_result_or_a_clear_error(tmp_path, table, message):
+    from codegen.identify import identify
+
+    path = _spec(tmp_path)
+    path.write_text(path.read_text() + f"\n[filter]\n{table}\n")
+    if message is None:
+        identify(path, tmp_path / "out")
+    else:
+        with pytest.raises(SpecError, match=message):
+            identify(path, tmp_path / "out")
+
+
+def test_a_report_with_an_unidentifiable_parameter_is_valid_json_and_flags_it():
+    from ftsm_fast.outputs import finite_json, json_text
+
+    text = json_text(finite_json({"std": float("nan"), "x": [1.0, float("inf")]}),
+                     allow_nan=False)
+    assert json.loads(text) == {"std": None, "x": [1.0, None]}
+    from codegen import identify_report
+
+    class _Result:
+        kind, beta, beta_std = "ols", np.array([1.0]), np.array([np.nan])
+
+    class _Problem:
+        base, names, prior = [0], ("ixx1",), np.ones(1)
+    assert identify_report.flags(_Problem(), _Result(), np.ones(1)) == \
+        {"ixx1": "not identifiable"}

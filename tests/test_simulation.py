@@ -322,3 +322,16 @@ def test_an_initial_state_and_a_bad_reference_file(tmp_path, capsys):
     assert "no column vel3 or qd3" in capsys.readouterr().err
     assert main(["simulate", "track", "--q0", "0.1", "--duration", "0.05"]) == 2
     assert "--q0: 3 joint values" in capsys.readouterr().err
+
+
+def test_a_reference_with_some_joints_accelerations_is_refused(tmp_path):
+    from ftsm_fast.metrics import measure
+    from ftsm_fast.scenarios import read_reference
+
+    path = tmp_path / "r.csv"
+    path.write_text("time,pos1,pos2,vel1,vel2,acc1\n0,0,0,0,0,1\n1,0,0,0,0,1\n")
+    with pytest.raises(ValueError, match="accelerations for some joints only"):
+        read_reference(path, 2, (0, 1))
+    run = run_scenario("track", duration=1.5, rate=1000.0, model="ur5",
+                       reference=np.array([[0.0, *[0.0] * 18], [1.0, *[0.0] * 18]]))
+    assert any("covers 0–1 s" in note for note in measure(run)["notes"])

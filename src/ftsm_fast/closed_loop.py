@@ -173,18 +173,22 @@ def reference_at(amp, omega, phase, offset, t):
 @njit(cache=True)
 def sampled_at(samples, j, t, qr, qdr, qddr):
     """(q_d, q̇_d, q̈_d) at t of a sampled reference (``samples`` (K, 1 + 3R), columns t, q_d,
-    q̇_d, q̈_d), linear between samples and held at the first and last; ``j`` is where the last
-    call found t (the loop's time only increases: a cursor, no search). Returns the new j."""
+    q̇_d, q̈_d), linear between samples; before the first and after the last, q_d is held at
+    rest there (q̇_d = q̈_d = 0); ``j`` is where the last call found t (the loop's time only
+    increases: a cursor, no search). Returns the new j."""
     K = samples.shape[0]
     R = qr.shape[0]
     while j < K - 2 and samples[j + 1, 0] <= t:
         j += 1
     t0, t1 = samples[j, 0], samples[j + 1, 0]
     w = 0.0 if t <= t0 else 1.0 if t >= t1 else (t - t0) / (t1 - t0)
+    outside = t < t0 or t > t1
     for i in range(R):
         for b in range(3):
             a = samples[j, 1 + b * R + i]
             v = a + w * (samples[j + 1, 1 + b * R + i] - a)
+            if outside and b > 0:
+                v = 0.0
             if b == 0:
                 qr[i] = v
             elif b == 1:

@@ -36,8 +36,8 @@ def _lossy(x) -> bool:
     """Whether writing ``x`` into a float64 buffer would cast something that is not a real
     number (NumPy drops an imaginary part, ignores a mask, parses strings). Allocates nothing
     for an ndarray of a real dtype, the real-time case."""
-    if isinstance(x, np.ndarray):
-        return type(x) is not np.ndarray or x.dtype.kind not in "fiu"
+    if isinstance(x, np.ndarray):  # (a 1-D real array: a (R, 1) one would not broadcast in)
+        return type(x) is not np.ndarray or x.dtype.kind not in "fiu" or x.ndim != 1
     for v in x:
         if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.integer
                                                             | np.floating):
@@ -99,6 +99,7 @@ class Controller:
         """Start a run at time ``t0`` from ``q0``, ``qd0`` (m,): the controller state of t = 0
         ([z, δ_prev] = [q̇(0) + δ(0), 0] of the tracked joints, or ĥ1 = 0 for law 58) and
         e(0) = q(0) − q_d(0) of the tracked joints (eq. 29), ``q_ref0`` (R,) defaulting to 0."""
+        t0 = number("controller.reset: t0", t0, error=ValueError)  # all checked before any write
         q0 = as_vector("controller.reset: q0", q0, self.model.m)
         qd0 = as_vector("controller.reset: qd0", qd0, self.model.m)
         q_ref0 = self._zeros if q_ref0 is None else \
@@ -111,7 +112,7 @@ class Controller:
             offset += size
         self._step.e0[:] = q0[tracked] - q_ref0
         self._step.q_ref[:], self._step.qd_ref[:], self._step.qdd_ref[:] = 0.0, 0.0, 0.0
-        self.t0 = number("controller.reset: t0", t0, error=ValueError)
+        self.t0 = t0
         self.u[:] = 0.0
         self._step.fault[0] = 0.0
 
@@ -130,7 +131,7 @@ class Controller:
             if _lossy(q) or _lossy(qd) or (q_ref is not None and _lossy(q_ref)) or \
                     (qd_ref is not None and _lossy(qd_ref)) or \
                     (qdd_ref is not None and _lossy(qdd_ref)) or \
-                    isinstance(t, bool | complex | np.complexfloating | str):
+                    isinstance(t, bool | np.bool_ | complex | np.complexfloating | str):
                 raise TypeError
             step.t[0] = t - self.t0
             step.q[:] = q

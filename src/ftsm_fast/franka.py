@@ -572,6 +572,9 @@ def deploy(*, host: str = "127.0.0.1", sim: bool = False, lockstep: bool = False
     joints = chosen.manifest["joints"]
     modes = [controller] + [b for b in BASELINES if baselines and b != controller
                             and not (b == "impedance" and (chosen.passive or lockstep))]
+    if gains and controller in BASELINES:
+        raise DeployError(f"--gain/--gains: the baseline {controller!r} has fixed gains (its"
+                          " table in docs/deploy.md); gains apply to a step kernel")
     if lockstep and "impedance" in modes:
         raise DeployError("--lockstep has the torque interface only: libfranka's joint"
                           " impedance runs on franka-sim (--sim) or the robot")

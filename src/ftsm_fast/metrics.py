@@ -100,4 +100,8 @@ def measure(run: Run) -> dict:
                      f"{plural(n, 'torque')} cannot make {plural(m, 'manifold')} σ3 converge")
     if out["t_reach"] is None:
         notes.append(f"σ/δ never settle inside ±{BAND:g}")
+    ref = run.scenario.samples
+    if ref is not None and (ref[0, 0] > tr.t[0] or ref[-1, 0] < tr.t[-1]):
+        notes.append(f"the reference covers {ref[0, 0]:g}–{ref[-1, 0]:g} s of the run's"
+                     f" {tr.t[0]:g}–{tr.t[-1]:g} s: outside it q_d is held at rest")
     return out

@@ -12,6 +12,7 @@ Imports nothing of the project but :mod:`ftsm_fast.validation`.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -65,6 +66,18 @@ def replace_folder(source: Path, target: Path, command: str) -> Path:
     shutil.copytree(source, target)
     (target / MARK).write_text(f"written by {command}; the command may replace this folder\n")
     return target
+
+
+def finite_json(data):
+    """``data`` with every non-finite float (NaN, ±inf) as None, recursively: JSON has none
+    (``json.dumps`` would write the invalid tokens NaN and Infinity)."""
+    if isinstance(data, float):
+        return data if math.isfinite(data) else None
+    if isinstance(data, dict):
+        return {k: finite_json(v) for k, v in data.items()}
+    if isinstance(data, list | tuple):
+        return [finite_json(v) for v in data]
+    return data
 
 
 def json_text(data, **options) -> str:

@@ -107,10 +107,12 @@ class Scenario:
         (libm's sin and cos, no fused multiply-add: the same bits, a test checks it), so this
         description module needs nothing of the runtime."""
         times = np.atleast_1d(np.asarray(t, dtype=float))
-        if self.samples is not None:  # the closed loop's sampled_at: linear, held at the ends
+        if self.samples is not None:  # the closed loop's sampled_at: linear, at rest outside
             R = (self.samples.shape[1] - 1) // 3
-            out = np.stack([np.column_stack([np.interp(times, self.samples[:, 0],
-                                                       self.samples[:, 1 + b * R + i])
+            ts = self.samples[:, 0]
+            inside = (times >= ts[0]) & (times <= ts[-1])
+            out = np.stack([np.column_stack([np.interp(times, ts, self.samples[:, 1 + b * R + i])
+                                             * (1.0 if b == 0 else inside)
                                              for i in range(R)]) for b in range(3)])
             return tuple(o if np.ndim(t) else o[0] for o in out)
         out = np.zeros((3, times.size, len(self.ref)))
@@ -205,6 +207,14 @@ def read_reference(path, m: int, tracked: tuple[int, ...]) -> np.ndarray:
     cols = [header.index("time")]
     for b, names in enumerate(REFERENCE_COLUMNS):
         cols += [column(names, i + 1, b < 2) for i in range(m)]
+    acc = cols[1 + 2 * m:]
+    if any(c is None for c in acc) and any(c is not None for c in acc):
+        missing = [f"acc{i + 1}" for i, c in enumerate(acc) if c is None]
+        raise ValueError(f"--reference {path}: accelerations for some joints only (no"
+                         f" {', '.join(missing)}): give every joint's or none (then they are the"
+                         " derivative of the velocities)")
+    if len(lines) < 3:
+        raise ValueError(f"--reference {path}: needs at least 2 rows of finite numbers")
     try:
         table = np.loadtxt(lines[1:], delimiter=",", ndmin=2,
                            usecols=[c for c in cols if c is not None])
@@ -217,7 +227,7 @@ def read_reference(path, m: int, tracked: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"--reference {path}: column 'time' does not increase at data row"
                          f" {int(np.argmax(np.diff(t) <= 0)) + 2}")
     q, qd = table[:, 1:1 + m], table[:, 1 + m:1 + 2 * m]
-    qdd = table[:, 1 + 2 * m:1 + 3 * m] if cols[-1] is not None else np.gradient(qd, t, axis=0)
+    qdd = table[:, 1 + 2 * m:1 + 3 * m] if acc[0] is not None else np.gradient(qd, t, axis=0)
     idx = list(tracked)
     return np.ascontiguousarray(np.column_stack([t, q[:, idx], qd[:, idx], qdd[:, idx]]))
 
