@@ -332,6 +332,9 @@ def test_a_reference_with_some_joints_accelerations_is_refused(tmp_path):
     path.write_text("time,pos1,pos2,vel1,vel2,acc1\n0,0,0,0,0,1\n1,0,0,0,0,1\n")
     with pytest.raises(ValueError, match="accelerations for some joints only"):
         read_reference(path, 2, (0, 1))
+    path.write_text("time,pos1,q1,pos2,vel1,vel2\n0,0,0,0,0,1\n1,0,0,0,0,1\n")
+    with pytest.raises(ValueError, match="both pos1 and q1"):
+        read_reference(path, 2, (0, 1))
     run = run_scenario("track", duration=1.5, rate=1000.0, model="ur5",
                        reference=np.array([[0.0, *[0.0] * 18], [1.0, *[0.0] * 18]]))
     assert any("covers 0–1 s" in note for note in measure(run)["notes"])

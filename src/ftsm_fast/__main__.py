@@ -158,7 +158,7 @@ def _gain_arguments(p: argparse.ArgumentParser) -> None:
                    help="a gains file ([gains.<controller>] tables, as tune's best.toml writes):"
                         " the table of --controller, or the file's only table (whose"
                         " controller then runs)")
-    p.add_argument("--gain", action="append", type=name_factor(-1e9, 1e9), default=[],
+    p.add_argument("--gain", action="append", type=name_factor(-1e9, 1e9, "value"), default=[],
                    metavar="NAME=VALUE", help="one gain of the controller (the registry's"
                    " names: python -m ftsm_fast list), over --gains; repeatable")
 

@@ -95,15 +95,17 @@ def output_file(text: str) -> Path:
     return path
 
 
-def name_factor(low: float, high: float) -> Callable[[str], tuple[str, float]]:
-    """An argparse type: ``NAME=FACTOR`` with a finite factor in [low, high]."""
+def name_factor(low: float, high: float, what: str = "factor"
+                ) -> Callable[[str], tuple[str, float]]:
+    """An argparse type: ``NAME=FACTOR`` (``what`` names the number: a factor, a value) with a
+    finite number in [low, high]."""
     def parse(text: str) -> tuple[str, float]:
         name, sep, value = text.partition("=")
         if not sep or not name:
-            raise argparse.ArgumentTypeError(f"expects NAME=FACTOR, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expects NAME={what.upper()}, got {text!r}")
         x = _number(value)
         if not (math.isfinite(x) and low <= x <= high):
-            raise argparse.ArgumentTypeError(f"{text}: the factor must be finite and in"
+            raise argparse.ArgumentTypeError(f"{text}: the {what} must be finite and in"
                                              f" [{low:g}, {high:g}]")
         return name, x
     return parse

@@ -197,6 +197,9 @@ def read_reference(path, m: int, tracked: tuple[int, ...]) -> np.ndarray:
 
     def column(names: tuple[str, ...], i: int, required: bool) -> int | None:
         found = [header.index(f"{n}{i}") for n in names if f"{n}{i}" in header]
+        if len(found) > 1:
+            raise ValueError(f"--reference {path}: both {' and '.join(f'{n}{i}' for n in names)}:"
+                             " which is the reference? keep one")
         if not found and required:
             wanted = " or ".join(f"{n}{i}" for n in names)
             raise ValueError(f"--reference {path}: no column {wanted} (columns:"
