@@ -128,6 +128,12 @@ def read_spec(path: str | Path) -> IdentifySpec:
             raise SpecError(f"{source}: [columns] field '{key}' must be a list of column names"
                             f" (one per joint), got {value!r}")
         cols[key] = value
+    mapped = [(key, n) for key, names in cols.items() if names for n in names]
+    for k, (key, n) in enumerate(mapped):  # one column, one signal of one joint
+        other = next((o for o, m in mapped[:k] if m == n), None)
+        if other is not None:
+            raise SpecError(f"{source}: [columns] maps column {n!r} twice ('{other}' and"
+                            f" '{key}'): every signal of every joint needs its own column")
     filt = dict(FILTER_DEFAULTS)
     raw_filter = data.get("filter", {})
     check_table(f"{source}: [filter]", raw_filter, FILTER_FIELDS)
@@ -155,10 +161,18 @@ def read_spec(path: str | Path) -> IdentifySpec:
     name = data.get("name")
     if name is not None:  # it names DIR/description/<name>.toml and the model: checked first
         check_model_name(name, source)
+    fitted = _files(source, "data", data.get("data"), path.parent, True)
+    held = _files(source, "validate", data.get("validate"), path.parent, False)
+    for key, paths in (("data", fitted), ("validate", held)):
+        twice = sorted({p.name for p in paths if paths.count(p) > 1})
+        if twice:
+            raise SpecError(f"{source}: field '{key}' lists {', '.join(twice)} twice")
+    seen = sorted({p.name for p in held if p in fitted})
+    if seen:
+        raise SpecError(f"{source}: field 'validate' holds {', '.join(seen)}, which 'data' fits:"
+                        " a held-out log must be one the fit has not seen")
     return IdentifySpec(
-        path=path, model=model_path, data=_files(source, "data", data.get("data"), path.parent,
-                                                 True),
-        validate=_files(source, "validate", data.get("validate"), path.parent, False),
+        path=path, model=model_path, data=fitted, validate=held,
         columns=cols, filter=filt, friction=tuple(friction), offset=offset, fit=fit,
         regularization=field_number(source, "regularization", data.get("regularization", 1e-6),
                                     kind="nonnegative"), name=name, raw=data)

@@ -118,6 +118,9 @@ def _spec(tmp_path, **changes) -> Path:
     ({"friction": '["viscous", "stribeck"]'}, "field 'friction' must be a list"),
     ({"q": '["pos_meas1"]'}, "names 1 columns, the model has 2 joints"),
     ({"tau": '["tau_meas1", "torque2"]'}, "no column 'torque2'"),
+    ({"q": '["pos_meas1", "pos_meas1"]'}, "maps column 'pos_meas1' twice"),
+    ({"tau": '["pos_meas1", "pos_meas2"]'}, "maps column 'pos_meas1' twice .'q' and 'tau'"),
+    ({"validate": '["data/20230629-143339.csv.gz"]'}, "which 'data' fits"),
 ])
 def test_spec_errors_name_the_field(tmp_path, changes, message):
     with pytest.raises(SpecError, match=message.replace("(", r"\(")):
