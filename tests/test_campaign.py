@@ -633,3 +633,44 @@ def test_a_replays_figures_go_to_their_own_folder(tmp_path, monkeypatch):
     args = parse(["simulate", "--replay", "somewhere", "step/0/17", "--plot"])
     assert args.out == tmp_path.joinpath("out", "replay", "step-0-17").relative_to(tmp_path)
     assert parse(["simulate", "A1", "--plot"]).out.as_posix() == "out/simulate"
+
+
+def test_a_group_summary_streamed_batch_by_batch_is_the_one_of_all_its_runs_at_once():
+    """The finish holds one batch at a time (its memory does not grow with the runs): the
+    summary accumulated batch by batch, its percentiles by order statistics over the files, is
+    exactly the summary of every run at once (NumPy's percentiles), ties and non-finite values
+    included."""
+    from ftsm_fast.campaign.results import SUMMARY_COLUMNS, GroupSummary, group_summary
+
+    c = campaign_from_dict(dict(scenario="A1", controllers=["step"], runs=10, success_rms=0.01),
+                           "spec")
+    rng = np.random.default_rng(3)
+    n = 2500
+    col = {k: np.zeros(n) for k in SUMMARY_COLUMNS}
+    col["run"] = np.arange(n)
+    col["noise_seed"] = rng.integers(0, 2**31, n)
+    col["success"] = rng.random(n) < 0.7
+    col["diverged"] = rng.random(n) < 0.05
+    col["reason"] = rng.integers(0, 4, n)
+    col["fault"] = rng.integers(0, 3, n)
+    for k in ("rms_error", "max_abs_u", "t_settle", "u_total_variation"):
+        v = np.round(rng.lognormal(0, 3, n), 2)  # ties
+        v[rng.random(n) < 0.05] = np.nan
+        v[rng.random(n) < 0.02] = np.inf
+        col[k] = v
+    whole = group_summary(c, 0, 0, col)
+    for k in ("rms_error", "max_abs_u", "t_settle", "u_total_variation"):  # NumPy's own
+        v = col[k][np.isfinite(col[k])]
+        assert whole["metrics"][k] == {"finite": v.size, "p5": np.percentile(v, 5),
+                                       "p50": np.percentile(v, 50),
+                                       "p95": np.percentile(v, 95), "max": v.max()}, k
+    rms = np.where(np.isfinite(col["rms_error"]), col["rms_error"], np.inf)
+    assert [w["run_id"] for w in whole["worst"]] == \
+        [f"step/0/{i}" for i in np.argsort(-rms, kind="stable")[:5]]
+    assert (whole["runs"], whole["successes"]) == (n, int(col["success"].sum()))
+    streamed = GroupSummary(c, 0, 0)
+    cuts = [0, 1, 700, 701, 1900, n]
+    parts = [{k: v[a:b] for k, v in col.items()} for a, b in zip(cuts, cuts[1:], strict=False)]
+    for part in parts:
+        streamed.add(part)
+    assert streamed.result(lambda metric: [p[metric] for p in parts]) == whole

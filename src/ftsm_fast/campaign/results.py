@@ -75,7 +75,9 @@ def _check_batch(table, path: Path, c: Campaign, ci: int, lv: int, start: int, s
 
 def finish(c: Campaign, out: Path) -> dict:
     """runs.parquet, summary.json and the figures from the batches in ``out``, streamed: one
-    batch file and one (controller, level) of summary columns in memory at a time. Every file
+    batch file in memory at a time, the summary accumulated as the batches pass
+    (:class:`GroupSummary`; the percentiles exact, by order statistics over the files), so the
+    memory does not grow with the runs. Every file
     is checked first (:func:`batch_files`, :func:`_check_batch`) and every run of the campaign
     must be there exactly once."""
     import pyarrow.parquet as pq
@@ -98,7 +100,7 @@ def finish(c: Campaign, out: Path) -> dict:
         # runs.parquet sorted by controller name, level and run
         for ci in sorted(range(len(c.controllers)), key=lambda i: c.controllers[i]):
             for lv in range(len(c.levels)):
-                parts = []
+                group = GroupSummary(c, ci, lv)
                 for start, stop, path in done[(ci, lv)]:
                     table = pq.read_table(path)
                     _check_batch(table, path, c, ci, lv, start, stop, columns, schema)
@@ -106,13 +108,18 @@ def finish(c: Campaign, out: Path) -> dict:
                         schema = table.schema
                         writer = pq.ParquetWriter(tmp, schema)
                     writer.write_table(table)
-                    parts.append({k: table[k].to_numpy() for k in SUMMARY_COLUMNS})
-                col = {k: np.concatenate([p[k] for p in parts]) for k in SUMMARY_COLUMNS}
-                groups[(ci, lv)] = group_summary(c, ci, lv, col)
-                for metric, (lo, hi) in spread.items():
-                    v = col[metric][np.isfinite(col[metric]) & (col[metric] > 0)]
-                    if v.size:
-                        spread[metric] = [min(lo, float(v.min())), max(hi, float(v.max()))]
+                    col = {k: table[k].to_numpy() for k in SUMMARY_COLUMNS}
+                    group.add(col)
+                    for metric, (lo, hi) in spread.items():
+                        v = col[metric][np.isfinite(col[metric]) & (col[metric] > 0)]
+                        if v.size:
+                            spread[metric] = [min(lo, float(v.min())), max(hi, float(v.max()))]
+                    del table, col  # one batch in memory at a time
+
+                def chunks(metric, files=tuple(p for _, _, p in done[(ci, lv)])):
+                    return (pq.read_table(f, columns=[metric])[metric].to_numpy()
+                            for f in files)
+                groups[(ci, lv)] = group.result(chunks)
         writer.close()
         os.replace(tmp, out / "runs.parquet")
         summary = {"campaign": c.to_dict(), "total_runs": c.total_runs,
@@ -167,31 +174,121 @@ def finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def _sortable(v: np.ndarray) -> np.ndarray:
+    """float64 → uint64 keys in the same order (IEEE 754: flip the sign bit of positives, every
+    bit of negatives), so an order statistic can be found digit by digit."""
+    bits = np.ascontiguousarray(v, dtype=np.float64).view(np.uint64)
+    return np.where(bits >> np.uint64(63), ~bits, bits | np.uint64(1 << 63))
+
+
+def order_statistics(chunks, ranks: list[int]) -> dict[int, float]:
+    """The values of 0-based ``ranks`` among the finite values that ``chunks()`` yields (a
+    callable returning an iterable of 1-D arrays, called once per pass), exactly: a radix
+    selection, 16 bits of the sortable key per pass, so the memory is 65,536 counts per rank
+    and a chunk, whatever the number of values (four passes)."""
+    prefix = {r: (np.uint64(0), r) for r in ranks}  # rank → (key bits found, rank left in them)
+    for shift in (48, 32, 16, 0):
+        counts = {r: np.zeros(1 << 16, np.int64) for r in ranks}
+        for v in chunks():
+            keys = _sortable(v[np.isfinite(v)])
+            for r, (bits, _) in prefix.items():
+                high = 64 - shift - 16  # the bits fixed so far
+                inside = keys if high == 0 else keys[(keys >> np.uint64(shift + 16))
+                                                      == (bits >> np.uint64(shift + 16))]
+                digit = ((inside >> np.uint64(shift)) & np.uint64(0xFFFF)).astype(np.int64)
+                counts[r] += np.bincount(digit, minlength=1 << 16)
+        for r, (bits, left) in list(prefix.items()):
+            cum = np.cumsum(counts[r])
+            d = int(np.searchsorted(cum, left, side="right"))
+            prefix[r] = (bits | (np.uint64(d) << np.uint64(shift)),
+                         left - (int(cum[d - 1]) if d else 0))
+    out = {}
+    for r, (key, _) in prefix.items():
+        bits = np.array([key], np.uint64)
+        raw = np.where(bits >> np.uint64(63), bits & ~np.uint64(1 << 63), ~bits)
+        out[r] = float(raw.view(np.float64)[0])
+    return out
+
+
+def percentiles(chunks, n: int, ps) -> dict:
+    """``np.percentile(values, p)`` for each p of ``ps`` (linear interpolation between order
+    statistics) of the n finite values ``chunks()`` yields, without holding them
+    (:func:`order_statistics`: one selection for every rank, four passes)."""
+    where = {}
+    for p in ps:
+        h = (n - 1) * (p / 100)  # NumPy's virtual index, weight and lerp, operation for operation
+        lo = math.floor(h)
+        where[p] = (lo, min(lo + 1, n - 1), h - lo)
+    x = order_statistics(chunks, sorted({r for lo, hi, _ in where.values() for r in (lo, hi)}))
+    out = {}
+    for p, (lo, hi, t) in where.items():
+        a, b = x[lo], x[hi]
+        out[p] = b - (b - a) * (1 - t) if t >= 0.5 else a + (b - a) * t
+    return out
+
+
+class GroupSummary:
+    """The summary of one controller and level, accumulated batch by batch (:meth:`add`) in
+    memory that does not grow with the runs: counts, maxima and the worst runs as they come;
+    the percentiles at :meth:`result`, exactly, by order statistics over the group's batch files
+    (``chunks(metric)``: the metric's values file by file)."""
+
+    def __init__(self, c: Campaign, ci: int, lv: int) -> None:
+        self.c, self.ci, self.lv = c, ci, lv
+        self.n = self.k = self.diverged = self.faulted = 0
+        self.finite = {m: 0 for m in METRICS}
+        self.max = {m: -math.inf for m in METRICS}
+        self.worst: list[tuple[float, int, dict]] = []  # (rms, arrival order, record)
+        self.seen = 0
+
+    def add(self, col: dict[str, np.ndarray]) -> None:
+        """One batch's summary columns (:data:`SUMMARY_COLUMNS`)."""
+        self.n += int(col["run"].size)
+        self.k += int(col["success"].sum())
+        self.diverged += int(col["diverged"].sum())
+        self.faulted += int((col["reason"] == CONTROLLER_FAULT).sum())
+        for metric in METRICS:
+            v = col[metric][np.isfinite(col[metric])]
+            self.finite[metric] += int(v.size)
+            if v.size:
+                self.max[metric] = max(self.max[metric], float(v.max()))
+        rms = np.where(np.isfinite(col["rms_error"]), col["rms_error"], np.inf)
+        ctrl = self.c.controllers[self.ci]
+        for i in np.argsort(-rms, kind="stable")[:WORST]:
+            self.worst.append((float(rms[i]), self.seen + int(i), {
+                "run_id": f"{ctrl}/{self.lv}/{int(col['run'][i])}",
+                "noise_seed": int(col["noise_seed"][i]),
+                "rms_error": finite_or_none(col["rms_error"][i]),
+                "reason": int(col["reason"][i]), "fault": int(col["fault"][i])}))
+        self.worst = sorted(self.worst, key=lambda w: (-w[0], w[1]))[:WORST]  # stable: order
+        self.seen += int(col["run"].size)
+
+    def result(self, chunks) -> dict:
+        """The group's entry of summary.json (``chunks(metric)``: see the class)."""
+        lo, hi = wilson(self.k, self.n)
+        entry = {"controller": self.c.controllers[self.ci], "level_index": self.lv,
+                 "level": finite_or_none(self.c.levels[self.lv]), "runs": self.n,
+                 "successes": self.k, "success_rate": self.k / self.n if self.n else None,
+                 "wilson95": [lo, hi], "diverged": self.diverged, "faulted": self.faulted,
+                 "metrics": {}}
+        for metric in METRICS:
+            f = self.finite[metric]
+            at = percentiles(lambda m=metric: chunks(m), f, PERCENTILES) if f else {}
+            entry["metrics"][metric] = {
+                "finite": f, **{f"p{p}": at.get(p) for p in PERCENTILES},
+                "max": self.max[metric] if f else None}
+        entry["worst"] = [w[2] for w in self.worst]
+        return entry
+
+
 def group_summary(c: Campaign, ci: int, lv: int, col: dict[str, np.ndarray]) -> dict:
     """The summary of controller ``ci`` at level ``lv`` from its runs' columns
-    (:data:`SUMMARY_COLUMNS`): success rate with its 95 % Wilson interval, percentiles of each
-    metric, the worst runs with their seeds."""
-    ctrl = c.controllers[ci]
-    n, k = int(col["run"].size), int(col["success"].sum())
-    lo, hi = wilson(k, n)
-    entry = {"controller": ctrl, "level_index": lv, "level": finite_or_none(c.levels[lv]),
-             "runs": n, "successes": k, "success_rate": k / n if n else None, "wilson95": [lo, hi],
-             "diverged": int(col["diverged"].sum()),
-             "faulted": int((col["reason"] == CONTROLLER_FAULT).sum()), "metrics": {}}
-    for metric in METRICS:
-        v = col[metric][np.isfinite(col[metric])]
-        entry["metrics"][metric] = {
-            "finite": int(v.size),
-            **{f"p{p}": (float(np.percentile(v, p)) if v.size else None) for p in PERCENTILES},
-            "max": float(v.max()) if v.size else None}
-    rms = np.where(np.isfinite(col["rms_error"]), col["rms_error"], np.inf)
-    worst = np.argsort(-rms, kind="stable")[:WORST]
-    entry["worst"] = [{"run_id": f"{ctrl}/{lv}/{int(col['run'][i])}",
-                       "noise_seed": int(col["noise_seed"][i]),
-                       "rms_error": finite_or_none(col["rms_error"][i]),
-                       "reason": int(col["reason"][i]), "fault": int(col["fault"][i])}
-                      for i in worst]
-    return entry
+    (:data:`SUMMARY_COLUMNS`), all at once (:class:`GroupSummary` of one batch): success rate
+    with its 95 % Wilson interval, percentiles of each metric, the worst runs with their
+    seeds."""
+    g = GroupSummary(c, ci, lv)
+    g.add(col)
+    return g.result(lambda metric: [col[metric]])
 
 
 def summary_markdown(summary: dict) -> str:
