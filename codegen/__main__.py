@@ -106,6 +106,12 @@ def _excite(args: argparse.Namespace) -> int:
     print(f"wrote {args.out}: {len(exc.time)} samples of {model.m} joints over"
           f" {args.duration:g} s; condition number of the column-scaled base regressor"
           f" {exc.cond:.4g}")
+    if exc.unexcited:
+        why = ("the passive joints are held at q0: identify those from logs where they move"
+               if model.passive else "more --harmonics or a longer --duration may excite them")
+        print(f"warning: {exc.unexcited} base parameters are not excited by this trajectory"
+              f" (their columns depend on the others'; the condition number is over the rest):"
+              f" {why}", file=sys.stderr)
     names = [j["name"] for j in model.manifest["joints"]]
     print("largest share of each limit used (1 = at the limit; passive joints held at q0):")
     for kind in LIMIT_KINDS:

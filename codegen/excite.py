@@ -51,6 +51,9 @@ class Excitation:
     #: per limit (:data:`LIMIT_KINDS`), per joint: the largest share of the bound the written
     #: samples use (≤ 1; None where the joint has no such limit)
     margins: dict = None
+    #: base parameters the trajectory does not excite (a held passive joint's: singular values
+    #: below 1e-8 of the largest): the condition number is over the others
+    unexcited: int = 0
 
 
 def fourier(coeff: np.ndarray, q0: np.ndarray, t: np.ndarray, wf: float):
@@ -138,11 +141,21 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
     def traj(x, t):
         return fourier(x.reshape(shape) * scale, q0, t, wf)
 
-    def cost(x):
+    def singular_values(x):
         q, qd, qdd = traj(x, t_opt)
         W = model.regressor(q, qd, qdd, base=True).reshape(points * m, -1)
-        s = np.linalg.svd(W / np.maximum(np.linalg.norm(W, axis=0), 1e-12), compute_uv=False)
-        return float(np.log(s[0] / max(s[-1], 1e-300)))
+        return np.linalg.svd(W / np.maximum(np.linalg.norm(W, axis=0), 1e-12),
+                             compute_uv=False)
+
+    # the rank a trajectory of this kind can reach (a held passive joint leaves some base
+    # parameters unexcited whatever the coefficients): from a random series, structurally
+    s_any = singular_values(project @ np.random.default_rng(seed + 1).uniform(-1, 1,
+                                                                              np.prod(shape)))
+    rank = max(1, int(np.sum(s_any > 1e-8 * s_any[0])))
+
+    def cost(x):
+        s = singular_values(x)
+        return float(np.log(s[0] / max(s[rank - 1], 1e-300)))
 
     def shares(x, t, torque=True):
         """Per limit kind, (N, m): |value| / bound (the effort's where the joint has one)."""
@@ -188,7 +201,10 @@ def excite(model, *, duration: float = DURATION_S, harmonics: int = HARMONICS,
     has = [np.isfinite(qbound) & (qbound > 0), np.ones(m, bool), np.ones(m, bool), limited]
     margins = {kind: [float(u[:, j].max()) if h[j] else None for j in range(m)]
                for kind, u, h in zip(LIMIT_KINDS, used, has, strict=True)}
-    return Excitation(t, q, qd, qdd, float(np.exp(cost(x))), x.reshape(shape) * scale, margins)
+    s_end = singular_values(x)  # what the trajectory written excites
+    excited = max(1, int(np.sum(s_end > 1e-8 * s_end[0])))
+    return Excitation(t, q, qd, qdd, float(s_end[0] / s_end[excited - 1]),
+                      x.reshape(shape) * scale, margins, len(s_end) - excited)
 
 
 def write_csv(exc: Excitation, path) -> None:

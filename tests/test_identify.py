@@ -483,6 +483,9 @@ def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(ca
     arm = load_model("arm3")  # joint 3 passive (braked): no actuator plays its trajectory
     exc = excite(arm, duration=4.0, harmonics=2, starts=1, points=30)
     assert np.ptp(exc.q[:, 2]) == 0.0 and np.ptp(exc.q[:, 0]) > 0.1
+    # its parameters the held joint hides are counted, the condition number is of the rest
+    # (before: 1.9e300, the optimiser blind)
+    assert exc.unexcited >= 1 and exc.cond < 1e6
     assert codegen_main(["excite", "panda", "--duration", "3600", "--rate", "100000", "--out",
                          "unused.csv"]) == 2
     assert "3.6e+08 samples, more than 1e+07" in capsys.readouterr().err
