@@ -481,4 +481,7 @@ def test_the_history_of_a_two_objective_tune_marks_its_pareto_trials(tmp_path, m
     summary = json.loads((ROOT / "docs/tuning/a2_success_tv/summary.json").read_text())
     plots.tune_figures(summary, tmp_path)
     labels = {line.get_label() for ax in made["history.png"].axes for line in ax.get_lines()}
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
     assert "on the Pareto front" in labels and "best so far" not in labels
