@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen import fit as fits
-from ftsm_fast.outputs import replace_folder
+from ftsm_fast.outputs import json_text, replace_folder
 from ftsm_fast.validation import SpecError
 
 
@@ -215,7 +215,7 @@ def publish(folder: Path, stem: str, data, markdown_of) -> str:
     ``markdown_of``): what the scripts of examples/identification and its benchmark write, and
     the docs include; returns the markdown."""
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"{stem}.json").write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n")
+    (folder / f"{stem}.json").write_text(json_text(data))
     text = markdown_of(data)
     (folder / f"{stem}.md").write_text(text)
     return text

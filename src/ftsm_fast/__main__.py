@@ -140,7 +140,7 @@ def _gain_options(args) -> tuple[str | None, dict | None]:
     only table) and ``--gain NAME=VALUE`` (one gain each, over the file's): the one spelling of
     gains on every command."""
     controller, gains = args.controller, None
-    if getattr(args, "gains", None) is not None:
+    if args.gains is not None:
         from ftsm_fast.gains import gains_for
 
         controller, gains = gains_for(args.gains, args.controller)
