@@ -62,14 +62,26 @@ def _sign(v):
     return np.float64(1.0) if v > 0 else (np.float64(-1.0) if v < 0 else v)
 
 
+def _pow_half(v):
+    """v ** 0.5 as the compiled body computes it: LLVM folds llvm.pow(v, 0.5) into the correctly
+    rounded sqrt (+0 at ±0, +inf at −inf), where CPython's ``**`` calls libm's pow, which is 1
+    ulp off for about 0.1 % of arguments (8.951140028311698: ...1085 against sqrt's ...108)."""
+    v = np.float64(v)
+    if v == 0.0 or np.isinf(v):
+        return np.float64(0.0) if v == 0.0 else np.float64(np.inf)
+    return np.sqrt(v)
+
+
 def reference(t: float, x) -> tuple[int, np.ndarray | None]:
-    """CPython on the same text: (fault code, outputs or None)."""
+    """CPython on the same text: (fault code, outputs or None); ``** 0.5`` as
+    :func:`_pow_half`."""
     out = np.zeros(6)
     scope = {"math": math, "_fault_unless": _fault_unless, "_sign": _sign,
+             "_pow_half": _pow_half,
              "x": [np.float64(v) for v in x], "out": out, "t": np.float64(t)}
     with np.errstate(all="ignore"):
         try:
-            exec(BODY, scope)
+            exec(BODY.replace("(-b) ** 0.5", "_pow_half(-b)"), scope)
         except _Fault as fault:
             return fault.args[0], None
     return 0, out
