@@ -113,7 +113,7 @@ def finish_memory(small: int, large: int, batch: int = 1000) -> dict:
 
 def _synthetic_rows(c, template: dict, start: int, stop: int, rng) -> dict:
     """Rows start…stop−1 with the template's columns and dtypes (see :func:`finish_memory`)."""
-    from ftsm_fast.realism import noise_seed
+    from ftsm_fast.sim.realism import noise_seed
 
     n = stop - start
     cols = {k: np.resize(v, n) for k, v in template.items()}

@@ -29,7 +29,7 @@ PAUSE = 0.0009
 def cycle_section(calls: int = 5000) -> dict:
     """Percentiles (ns) of one cycle's work, back to back and with :data:`PAUSE` between calls."""
     import ftsm_fast
-    from ftsm_fast import franka
+    from ftsm_fast.deploy import franka
 
     model = ftsm_fast.load_model("fr3")
     law = franka.LawCommand(model, "step", None)
@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from codegen.identify_report import publish
+    from ftsm_fast.identify.report import publish
 
     print(publish(args.out, "benchmark", cycle_section(args.calls), markdown))
     return 0

@@ -33,7 +33,7 @@ COST = Path(__file__).resolve().parent / "csrc" / "mujoco_plugin_cost.c"
 def _runner(folder: Path) -> Path:
     """``benchmarks/csrc/mujoco_plugin_cost.c``, compiled against the installed wheel."""
     from benchmarks.cbuild import OPT_FLAGS
-    from ftsm_fast.mujoco_plugin import mujoco_dirs
+    from ftsm_fast.embed.mujoco_plugin import mujoco_dirs
 
     include, libmujoco = mujoco_dirs()
     exe = folder / "mujoco_plugin_cost"
@@ -54,11 +54,10 @@ def mujoco_section(model_name: str, scenario: str, seconds: float, folder: Path,
     """ns per ``mj_step`` with motors and with the plugin (a C loop, the two interleaved in
     rounds; each repeat's figure the median of its rounds), per sample of the Python-driven
     loop, and the plugin's cost."""
-    from ftsm_fast.experiments import scenario_for
-    from ftsm_fast.loader import load_model
-    from ftsm_fast.mujoco_plugin import build_plugin, scenario_mjcf
-    from ftsm_fast.mujoco_sim import default_controller, run_mujoco
-    from ftsm_fast.mujoco_sim import scenario_mjcf as robot_mjcf
+    from ftsm_fast.core.loader import load_model
+    from ftsm_fast.embed.mujoco_plugin import build_plugin, scenario_mjcf
+    from ftsm_fast.embed.mujoco_sim import default_controller, robot_mjcf, run_mujoco
+    from ftsm_fast.sim.experiments import scenario_for
 
     model = load_model(model_name)
     sc = scenario_for(model, scenario)
@@ -95,7 +94,7 @@ def fmu_section(samples: int, folder: Path, repeats: int) -> dict:
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    from codegen.fmu import build_fmu
+    from ftsm_fast.embed.fmu import build_fmu
 
     path = build_fmu("arm3", folder)
     md = read_model_description(str(path))
@@ -164,9 +163,9 @@ def drake_section(seconds: float, repeats: int) -> dict:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import LogVectorOutput
 
-    from ftsm_fast.drake_system import controller_system, sine_reference_system
-    from ftsm_fast.experiments import scenario_for
-    from ftsm_fast.loader import load_model
+    from ftsm_fast.core.loader import load_model
+    from ftsm_fast.embed.drake_system import controller_system, sine_reference_system
+    from ftsm_fast.sim.experiments import scenario_for
 
     model = load_model("ur5")
     table = scenario_for(model, "track").ref_table

@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ftsm_fast.manifest import model_folder
+from ftsm_fast.core.manifest import model_folder
 
 ROBOT = "panda"
 

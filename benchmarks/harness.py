@@ -151,7 +151,7 @@ def closed_loop_section(repeats: int = REPEATS) -> dict:
     """10 s of A1 at 10 kHz after a warm-up, plant RK4 included: every sample recorded
     (``ns_per_sample``), and only every 100th (a 100 Hz log: the loop's own cost); the median
     of ``repeats`` runs of each, with their min and max."""
-    from ftsm_fast.experiments import run_scenario
+    from ftsm_fast.sim.experiments import run_scenario
 
     run_scenario("A1", duration=0.1)
     ns = {1: [], 100: []}

@@ -39,15 +39,15 @@ def _median(fn, rounds: int) -> float:
 def identification_section(rounds: int = 3) -> dict:
     """Median seconds of each measured job."""
     from codegen.emit.cse import optimize
-    from codegen.identify import identify
     from codegen.regressor import (
         STATES_PER_JOINT,
         base_parameters,
         derive_regressor,
-        random_states,
         regressor_kernel,
     )
-    from ftsm_fast.descriptions import load_spec
+    from ftsm_fast.core.standard import random_states
+    from ftsm_fast.describe.descriptions import load_spec
+    from ftsm_fast.identify.pipeline import identify
 
     with tempfile.TemporaryDirectory() as tmp:
         stages = []
@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from codegen.identify_report import publish
+    from ftsm_fast.identify.report import publish
 
     print(publish(args.out, "benchmark", identification_section(args.rounds), markdown))
     return 0

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftsm_fast.experiments import run_scenario, scenario_gains
+from ftsm_fast.sim.experiments import run_scenario, scenario_gains
 
 ORDER = ("t", "q", "qd", "state", "q_ref", "qd_ref", "qdd_ref", "e0", "gains", "lumped", "dt")
 #: The raw step's inputs: ``params`` where its lumped twin reads ``lumped``.

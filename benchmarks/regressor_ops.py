@@ -53,11 +53,11 @@ def regressor_form_ops(robot: str) -> dict:
         base_parameters,
         derive_regressor,
         evaluate,
-        standard_values,
     )
-    from ftsm_fast.descriptions import load_spec
-    from ftsm_fast.loader import load_model
-    from ftsm_fast.manifest import model_folder, read_manifest
+    from ftsm_fast.core.loader import load_model
+    from ftsm_fast.core.manifest import model_folder, read_manifest
+    from ftsm_fast.core.standard import standard_values
+    from ftsm_fast.describe.descriptions import load_spec
 
     start = time.perf_counter()
     manifest = read_manifest(model_folder(robot)[0])

@@ -20,7 +20,7 @@ import numpy as np
 
 from benchmarks.scaling import step_args, time_kernel, time_step
 from ftsm_fast import load_model
-from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
+from ftsm_fast.describe.descriptions import ROBOTS_DIR, load_spec
 
 #: The iiwa of rbd-benchmarks (the model Neuman et al. and GRiD time), benchmarks only.
 IIWA = Path(__file__).resolve().parent / "robot_files" / "iiwa.urdf"

@@ -20,7 +20,7 @@ from codegen.emit.cse import op_counts, optimize
 from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.model import derive
-from ftsm_fast.spec import uniform_spec
+from ftsm_fast.describe.spec import uniform_spec
 
 KERNELS = ("mass_matrix_inv", "f", "step")
 

@@ -25,7 +25,7 @@ from numba import njit
 from benchmarks import cbuild
 from benchmarks.inputs import ORDER, ORDER_RAW, Inputs
 from ftsm_fast import load_model
-from ftsm_fast.numpy_reference import law44_step
+from ftsm_fast.testing.numpy_reference import law44_step
 
 
 def _python_loop(x: Inputs, count: int, prepare, call, read, n: int = 2, raw: bool = False):
@@ -162,7 +162,7 @@ class NumbaLoopUnchecked(NumbaLoop):
         from codegen.ir import RCOND_MIN
         from codegen.kernels import KernelBuilder
         from codegen.model import derive
-        from ftsm_fast.descriptions import load_spec
+        from ftsm_fast.describe.descriptions import load_spec
 
         spec = load_spec("arm3")
         program = optimize(next(k for k in KernelBuilder(derive(spec)).all_kernels()
@@ -267,7 +267,7 @@ class Lambdify:
     def __init__(self) -> None:
         from codegen.kernels import KernelBuilder
         from codegen.model import derive
-        from ftsm_fast.descriptions import load_spec
+        from ftsm_fast.describe.descriptions import load_spec
 
         kernel = next(k for k in KernelBuilder(derive(load_spec("arm3"))).all_kernels()
                       if k.name == "step")
@@ -292,7 +292,7 @@ class PinocchioNumpy:
     def __init__(self) -> None:
         import pinocchio as pin
 
-        from ftsm_fast.engines import pinocchio_model
+        from ftsm_fast.testing.engines import pinocchio_model
 
         model = load_model("arm3")
         self.pin = pin

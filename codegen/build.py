@@ -34,11 +34,11 @@ from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.lumping import LUMP_KERNEL, SUFFIX
 from codegen.regressor import base_parameters, derive_regressor, regressor_kernel
-from ftsm_fast.chain import ChainSpec
-from ftsm_fast.descriptions import ROBOTS_DIR, load_spec
-from ftsm_fast.outputs import plural
-from ftsm_fast.parameters import COULOMB_VELOCITY
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.outputs import plural
+from ftsm_fast.core.parameters import COULOMB_VELOCITY
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.chain import ChainSpec
+from ftsm_fast.describe.descriptions import ROBOTS_DIR, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
 GENERATED = REPO / "generated"
@@ -67,17 +67,13 @@ USER_INIT = ('"""Models built by `python -m codegen build`; load one with'
 MANIFEST = "manifest.json"
 
 
-#: Modules of the codegen package that a build never imports (the identification and the
-#: command line): editing them leaves generated/ current (tests/test_codegen_build.py checks
-#: that a build imports none, the import contracts that the generator's core imports none).
-NOT_BUILD = ("__main__.py", "excite.py", "fit.py", "identify.py", "identify_report.py")
-
-
 def _generator_hash() -> str:
-    """Hash of the generator's own sources: editing the generator makes generated/ stale."""
+    """Hash of the generator's own sources: editing the generator makes generated/ stale.
+
+    Every module of codegen but its command line (``__main__``, which only parses arguments)."""
     h = hashlib.sha256()
     for path in sorted(CODEGEN.rglob("*.py")):
-        if path.parent == CODEGEN and path.name in NOT_BUILD:
+        if path == CODEGEN / "__main__.py":
             continue
         h.update(path.relative_to(CODEGEN).as_posix().encode())
         h.update(path.read_bytes())
@@ -240,7 +236,7 @@ def _joints(spec) -> list[dict]:
                  "friction": link.friction, "lower": None, "upper": None}
                 for i, link in enumerate(spec.links)]
     # a chain's geometry too (folded into the kernels as numbers): what an engine of the same
-    # arm (MuJoCo, ftsm_fast.engines) needs besides the parameter vector
+    # arm (MuJoCo, ftsm_fast.embed.mjcf) needs besides the parameter vector
     return [{"name": j.name, "kind": j.kind, "effort": None if j.effort == float("inf")
              else j.effort, "velocity": None if j.velocity == float("inf") else j.velocity,
              "continuous": j.continuous, "damping": j.damping,
@@ -308,7 +304,8 @@ class _Stages:
 
 def build(model: str | Path = "arm3", out: str | Path | None = None, *,
           replace: bool = False, name: str | None = None, tip: str | None = None,
-          init_text: str | None = None, workers: int = 1, progress: bool = False) -> str:
+          init_text: str | None = None, workers: int = 1, progress: bool = False,
+          if_stale: bool = False) -> str:
     """Build one model into ``<out>/<name>/`` (default :func:`default_root`); return a summary.
 
     ``model`` is an embedded name, a planar or robot TOML, or a URDF (``name`` and ``tip`` apply
@@ -316,7 +313,9 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     description, or taking a built-in model's name. ``init_text`` is the root's __init__.py
     (default: by the root, see :func:`_init_text`; ``check`` passes the checked root's).
     ``workers``: processes for the kernels' CSE (:func:`optimize_all`); the output is the same.
-    ``progress``: each stage said on stderr as it starts (:class:`_Stages`).
+    ``progress``: each stage said on stderr as it starts (:class:`_Stages`). ``if_stale``:
+    leave a target built from the same inputs by the same generator as it is (:func:`current`).
+    The summary's last line is ``model folder: <target>``.
     """
     start = time.perf_counter()
     spec = load_spec(model, name=name, tip=tip)  # paths are relative to the working folder
@@ -324,6 +323,9 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     root = Path(out) if out else default_root(model)
     target = root / spec.name
     _refuse_shadowing(spec, source, target, replace)
+    options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
+    if if_stale and current(spec, source, options, target):
+        return f"{spec.name} is up to date\nmodel folder: {target}"
     root.mkdir(parents=True, exist_ok=True)
     # One build of a model at a time in one root: concurrent builds queue on this lock (released
     # by the kernel if a build is killed), so none removes another's staging folder.
@@ -359,7 +361,6 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
                 backend.emit(programs, spec, staging)
             stage("checking the mass matrix")
             _refuse_singular_mass_matrix(spec, staging)
-            options = {k: v for k, v in (("name", name), ("tip", tip)) if v is not None}
             manifest = manifest_of(spec, source, programs, staging, options, reg, base)
             (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
                                             + "\n")
@@ -389,7 +390,22 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
         ops = op_counts(p)
         lines.append(f"  {p.kernel.name:<18} {sum(ops.values()):>5} ops  "
                      + " ".join(f"{k}={v}" for k, v in ops.items() if v))
-    return "\n".join(lines)
+    return "\n".join([*lines, f"model folder: {target}"])
+
+
+def current(spec, source: str, options: dict, target: Path) -> bool:
+    """Whether ``target`` holds the build of ``spec`` (from ``source`` with ``options``) by this
+    generator: same input files, same generator sources, every written file as its manifest
+    hashed it (so a model edited or half-written after its build is built again)."""
+    try:
+        manifest = json.loads((target / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    inputs = hashlib.sha256(b"".join(Path(f).read_bytes() for f in spec.inputs)).hexdigest()
+    return (manifest.get("input_sha256") == inputs
+            and manifest.get("generator_sha256") == _generator_hash()
+            and manifest.get("source") == source and manifest.get("options", {}) == options
+            and manifest.get("files") == file_hashes(target))
 
 
 def _files(root: Path) -> set[Path]:

@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from codegen.model import Dynamics, derive
 from codegen.spatial import derive_chain
-from ftsm_fast.chain import ChainSpec
+from ftsm_fast.describe.chain import ChainSpec
 
 
 def derive_any(spec) -> Dynamics:
-    """The symbolic dynamics of ``spec`` (an :class:`~ftsm_fast.spec.ArmSpec` or a
-    :class:`~ftsm_fast.chain.ChainSpec`)."""
+    """The symbolic dynamics of ``spec`` (an :class:`~ftsm_fast.describe.spec.ArmSpec` or a
+    :class:`~ftsm_fast.describe.chain.ChainSpec`)."""
     return derive_chain(spec) if isinstance(spec, ChainSpec) else derive(spec)

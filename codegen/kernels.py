@@ -20,7 +20,7 @@ def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.
                  param_kinds: tuple[str, ...], dt: sp.Symbol,
                  t: sp.Symbol | None = None) -> tuple[Check, ...]:
     """The registry's gain ranges, physical parameters (by
-    :data:`~ftsm_fast.validation.PARAM_KINDS`), dt > 0 and t >= 0 (the time since the run
+    :data:`~ftsm_fast.core.validation.PARAM_KINDS`), dt > 0 and t >= 0 (the time since the run
     started: before it, the surfaces' exponential offsets grow without bound) as checks on
     kernel inputs."""
     out = []

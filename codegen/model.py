@@ -15,8 +15,8 @@ from typing import Any
 
 import sympy as sp
 
-from ftsm_fast.parameters import LINK_FIELDS
-from ftsm_fast.spec import ArmSpec
+from ftsm_fast.core.parameters import LINK_FIELDS
+from ftsm_fast.describe.spec import ArmSpec
 
 
 @dataclass
@@ -73,7 +73,7 @@ class Dynamics:
 
 @dataclass
 class ArmModel(Dynamics):
-    """:class:`Dynamics` of a planar :class:`~ftsm_fast.spec.ArmSpec`, with its kinetic and
+    """:class:`Dynamics` of a planar :class:`~ftsm_fast.describe.spec.ArmSpec`, with its kinetic and
     potential energy ``T``, ``U`` (the Lagrangian the matrices come from)."""
 
     T: sp.Expr = sp.Integer(0)

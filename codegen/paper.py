@@ -16,7 +16,7 @@ import numpy as np
 import sympy as sp
 
 from codegen.model import ArmModel, derive
-from ftsm_fast.descriptions import load_spec
+from ftsm_fast.describe.descriptions import load_spec
 
 
 @dataclass(frozen=True)

@@ -44,20 +44,15 @@ from codegen.emit.walker import walk
 from codegen.ir import Intermediates, Kernel, flat, vec
 from codegen.model import derive, state_symbols
 from codegen.spatial import ASSUMPTIONS, body_wrench, geometry, kinematics, to_parent
-from ftsm_fast.chain import ChainSpec
+from ftsm_fast.core.standard import CHAIN_FIELDS, FRICTION_FIELDS, PLANAR_FIELDS, random_states
+from ftsm_fast.describe.chain import ChainSpec
 
-#: Standard inertial parameters per joint of a spatial chain (see the module docstring).
-CHAIN_FIELDS = ("m", "mx", "my", "mz", "ixx", "ixy", "iyy", "ixz", "iyz", "izz", "ia")
-#: Standard inertial parameters per joint of a planar arm.
-PLANAR_FIELDS = ("m", "mx", "j", "mm", "im", "imk", "imkk")
-#: Friction parameters per joint: viscous (N m s/rad) and Coulomb (N m).
-FRICTION_FIELDS = ("fv", "fc")
 #: Relative residual below which a column of the stacked regressor counts as dependent.
 RANK_TOL = 1e-8
 #: A column whose norm is below this fraction of the largest one's is a zero column.
 ZERO_COLUMN = 1e-10
-#: Random states stacked for the base parameters (per joint), and their seed.
-STATES_PER_JOINT, SEED = 40, 20230629
+#: Random states stacked for the base parameters (per joint).
+STATES_PER_JOINT = 40
 #: Digits kept in a regrouping coefficient (the manifest's text is the same on every machine).
 DIGITS = 10
 #: The name of the Coulomb velocity scale v_c (a scalar input of the regressor kernels).
@@ -95,8 +90,8 @@ def _kind(field: str) -> str:
 
 
 def derive_regressor(spec) -> Regressor:
-    """The regressor of ``spec`` (a :class:`~ftsm_fast.chain.ChainSpec` or a planar
-    :class:`~ftsm_fast.spec.ArmSpec`)."""
+    """The regressor of ``spec`` (a :class:`~ftsm_fast.describe.chain.ChainSpec` or a planar
+    :class:`~ftsm_fast.describe.spec.ArmSpec`)."""
     chain = isinstance(spec, ChainSpec)
     family = "chain" if chain else "planar"
     m = spec.m
@@ -272,13 +267,6 @@ class BaseParameters:
         return out
 
 
-def random_states(m: int, count: int, seed: int = SEED) -> dict[str, np.ndarray]:
-    """Reproducible states spread over the joint space: q, q̇, q̈ uniform in ±π, ±2, ±5."""
-    rng = np.random.default_rng(seed)
-    return {"q": rng.uniform(-np.pi, np.pi, (count, m)), "qd": rng.uniform(-2, 2, (count, m)),
-            "qdd": rng.uniform(-5, 5, (count, m))}
-
-
 def base_parameters(reg: Regressor, param_values, fields=None,
                     program: Program | None = None) -> BaseParameters:
     """The base parameters of ``reg`` at the model's geometry ``param_values`` (see the module
@@ -314,28 +302,3 @@ def base_parameters(reg: Regressor, param_values, fields=None,
         coeff[np.abs(coeff) < 1e-9] = 0.0
         K[:, dropped] = coeff
     return BaseParameters(tuple(reg.names[c] for c in kept), kept, K)
-
-
-def standard_values(family: str, param_names, params, friction=None) -> np.ndarray:
-    """π_std of a model's raw parameter vector ``params`` (names ``param_names``), with the
-    friction entries from ``friction`` (a dict ``{"fv": (m,), "fc": (m,)}``; default 0)."""
-    value = dict(zip(param_names, np.asarray(params, float), strict=True))
-    m = sum(1 for n in param_names if n.startswith("m") and n[1:].isdigit()) if family == "chain" \
-        else sum(1 for n in param_names if n.startswith("a") and n[1:].isdigit())
-    out = []
-    for i in range(1, m + 1):
-        v = {k[:-len(str(i))]: x for k, x in value.items()
-             if k.endswith(str(i)) and k[:-len(str(i))].isidentifier()
-             and not k[:-len(str(i))][-1:].isdigit()}
-        if family == "chain":
-            c = np.array([v["cx"], v["cy"], v["cz"]])
-            Ic = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
-                           [v["ixz"], v["iyz"], v["izz"]]])
-            Io = Ic + v["m"] * (c @ c * np.eye(3) - np.outer(c, c))
-            out += [v["m"], *(v["m"] * c), Io[0, 0], Io[0, 1], Io[1, 1], Io[0, 2], Io[1, 2],
-                    Io[2, 2], v["ia"]]
-        else:
-            out += [v["m_l"], v["m_l"] * v["l"], v["I_l"] + v["m_l"] * v["l"] ** 2, v["m_m"],
-                    v["I_m"], v["I_m"] * v["k_r"], v["I_m"] * v["k_r"] ** 2]
-        out += [0.0 if friction is None else float(friction[f][i - 1]) for f in FRICTION_FIELDS]
-    return np.array(out)

@@ -1,4 +1,5 @@
-"""Dynamics of a spatial serial chain (:class:`~ftsm_fast.chain.ChainSpec`), recursive on named
+"""Dynamics of a spatial serial chain (:class:`~ftsm_fast.describe.chain.ChainSpec`), recursive
+on named
 intermediates so that expression size grows polynomially with the number of joints.
 
 * B: the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics Algorithms*, §6.2)
@@ -10,7 +11,8 @@ intermediates so that expression size grows polynomially with the number of join
   third route (from B, not from Newton–Euler): C q̇ + g = n is a test, not a construction.
 
 Body i's frame is its URDF link frame; its inertial parameters (mass m, centre of mass c, inertia
-I_c about c, :mod:`ftsm_fast.chain`) stay symbolic; the geometry is folded in as numbers. The
+I_c about c, :mod:`ftsm_fast.describe.chain`) stay symbolic; the geometry is folded in as numbers.
+The
 recursions use the first moment h = m c and the inertia about the body origin
 I_o = I_c + m(|c|² 1 − c cᵀ).
 """
@@ -21,8 +23,8 @@ import sympy as sp
 
 from codegen.ir import Intermediates
 from codegen.model import Dynamics, state_symbols
-from ftsm_fast.chain import ChainSpec
-from ftsm_fast.parameters import BODY_FIELDS
+from ftsm_fast.core.parameters import BODY_FIELDS
+from ftsm_fast.describe.chain import ChainSpec
 
 ASSUMPTIONS = {"positive": {"positive": True}, "nonnegative": {"nonnegative": True},
                "real": {"real": True}}

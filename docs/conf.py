@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # benchmarks/ and codegen/ of the checkout, for the CLI reference
 
-from ftsm_fast.version import __version__  # noqa: E402
+from ftsm_fast.core.version import __version__  # noqa: E402
 
 project = "ftsm-fast"
 author = "The ftsm-fast developers"

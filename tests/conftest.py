@@ -10,8 +10,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # tests/reference_dynamics.py
 
-from ftsm_fast.descriptions import load_spec  # noqa: E402
-from ftsm_fast.parameters import LINK_FIELDS  # noqa: E402
+from ftsm_fast.core.parameters import LINK_FIELDS  # noqa: E402
+from ftsm_fast.describe.descriptions import load_spec  # noqa: E402
 
 
 @pytest.fixture(scope="session")

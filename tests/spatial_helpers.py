@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from ftsm_fast.parameters import BODY_FIELDS
+from ftsm_fast.core.parameters import BODY_FIELDS
 
 #: Entries per body in the flattened parameter vector.
 K = len(BODY_FIELDS)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import sympy as sp
 
-from ftsm_fast.gains import gain_vector
-from ftsm_fast.numpy_reference import law44_step
+from ftsm_fast.core.gains import gain_vector
+from ftsm_fast.testing.numpy_reference import law44_step
 
 
 def random_step_inputs(rng, model, *, mode: float = 0.0, eta_p: float = 1.0) -> dict:
@@ -39,7 +39,7 @@ def symbolic_dynamics(model_sym, params):
 
 
 def reference_step(dyn, model, x: dict) -> dict:
-    """Observer + law 44 in plain NumPy (ftsm_fast.numpy_reference) on SymPy-evaluated B, n;
+    """Observer + law 44 in plain NumPy (ftsm_fast.testing.numpy_reference) on SymPy-evaluated B, n;
     ``diag`` concatenated in the layout the model's registry gives for ``step``."""
     B, nb = dyn(x["q"], x["qd"])
     entry = model.controllers["step"]

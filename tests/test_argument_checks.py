@@ -155,7 +155,7 @@ def test_checked_casadi_step_refuses_casadi_broadcasting_and_empty_arrays(name, 
 
 
 def test_cfunc_of_a_kernel_that_is_not_a_step_is_refused():
-    from ftsm_fast.cabi import step_cfunc
+    from ftsm_fast.embed.cabi import step_cfunc
 
     with pytest.raises(KeyError, match="no step kernel 'mass_matrix'"):
         step_cfunc("arm3", "mass_matrix")

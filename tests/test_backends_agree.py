@@ -14,7 +14,7 @@ from conftest import random_params, random_state
 from step_reference import random_step_inputs, reference_step, symbolic_dynamics
 
 from ftsm_fast import load_model
-from ftsm_fast.gains import gain_vector
+from ftsm_fast.core.gains import gain_vector
 
 RTOL = 1e-12
 GEN = Path(__file__).resolve().parent.parent / "generated" / "arm3"

@@ -23,7 +23,7 @@ from ftsm_fast.campaign import (
     run_campaign,
     wilson,
 )
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.validation import SpecError
 
 SPEC = dict(scenario="A2", controllers=["step", "baseline_ctc"], runs=6, seed=3,
             duration=0.5, rate=1000.0, success_rms=0.05,
@@ -138,7 +138,7 @@ def test_another_spec_into_the_same_folder_is_refused(reference):
 
 
 def test_a_run_replays_exactly(reference):
-    from ftsm_fast.experiments import run_scenario
+    from ftsm_fast.sim.experiments import run_scenario
 
     t = _table(reference)
     row = t.filter(np.array(t["controller"].to_pylist()) == "step").slice(9, 1).to_pylist()[0]

@@ -68,8 +68,8 @@ def test_values_the_run_cannot_take_are_refused_before_it_starts(capsys, argv, m
 
 
 def test_the_library_refuses_a_scaled_plant_that_is_not_physical():
-    from ftsm_fast.experiments import run_scenario
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
+    from ftsm_fast.sim.experiments import run_scenario
 
     with pytest.raises(SpecError, match="'m_l2' must be > 0, got -10.0"):
         run_scenario("A1", duration=0.01, plant_scale={"m_l2": -1.0})
@@ -171,7 +171,7 @@ def test_codegens_unknown_option_gets_its_usage_and_the_closest_option(capsys):
 def test_a_long_first_use_says_it_is_compiling_and_a_quick_one_says_nothing(capsys):
     import time
 
-    from ftsm_fast.progress import announced
+    from ftsm_fast.core.progress import announced
 
     with announced("the slow thing", after=0.05):
         time.sleep(0.3)
@@ -187,7 +187,7 @@ def test_a_long_first_use_says_it_is_compiling_and_a_quick_one_says_nothing(caps
 
 def test_json_on_stdout_is_utf8_text_and_counts_are_in_their_number(capsys):
     from ftsm_fast.__main__ import main as ftsm_main
-    from ftsm_fast.outputs import plural
+    from ftsm_fast.core.outputs import plural
 
     assert ftsm_main(["simulate", "A1", "--duration", "0.05"]) == 0
     out = capsys.readouterr().out

@@ -3,6 +3,7 @@ faithful to the expressions they print, any m builds."""
 
 from __future__ import annotations
 
+import ast
 import math
 import subprocess
 import sys
@@ -99,7 +100,7 @@ def test_numba_printer_preserves_value(text):
                                        pytest.param(4, (1,), marks=pytest.mark.slow)])
 def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     from codegen.model import derive
-    from ftsm_fast.spec import uniform_spec
+    from ftsm_fast.describe.spec import uniform_spec
 
     spec = uniform_spec(m, passive=passive, name=f"arm{m}p{''.join(map(str, passive))}")
     path = tmp_path / f"{spec.name}.toml"
@@ -109,8 +110,8 @@ def test_other_arms_build_and_match_their_symbolic_model(tmp_path, m, passive):
     path.write_text(f'name = "{spec.name}"\ng0 = 9.81\nf_s = 0.0\nf_d = 0.0\n{lists}{links}')
     build(path, tmp_path / "gen")
     from ftsm_fast import load_model
-    from ftsm_fast.descriptions import load_spec
-    from ftsm_fast.gains import gain_vector
+    from ftsm_fast.core.gains import gain_vector
+    from ftsm_fast.describe.descriptions import load_spec
 
     model = load_model(tmp_path / "gen" / spec.name)
     sym = derive(load_spec(path))
@@ -176,7 +177,7 @@ def test_a_build_killed_at_any_moment_leaves_a_loadable_model(tmp_path):
 @pytest.mark.parametrize("damage", ["truncate", "edit", "delete"])
 def test_loader_refuses_a_model_whose_files_do_not_match_its_manifest(tmp_path, damage):
     from ftsm_fast import load_model
-    from ftsm_fast.manifest import ModelError
+    from ftsm_fast.core.manifest import ModelError
 
     build("arm3", tmp_path)
     folder = tmp_path / "arm3"
@@ -218,7 +219,7 @@ def test_a_model_built_with_out_loads_with_numba_in_later_processes_from_its_cac
 
 
 def test_a_description_never_silently_replaces_another_model(tmp_path):
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
 
     with pytest.raises(SpecError, match="name of a built-in model.*--replace"):
         build(_modified_arm3(tmp_path, 11.0), GENERATED)  # refused before writing
@@ -262,7 +263,7 @@ def built_copy(tmp_path):
 
 def test_a_kernel_edited_after_loading_is_refused_when_first_used(built_copy):
     from ftsm_fast import load_model
-    from ftsm_fast.manifest import ModelError
+    from ftsm_fast.core.manifest import ModelError
 
     model = load_model(built_copy)
     path = built_copy / "kernels.py"
@@ -292,7 +293,7 @@ def test_a_manifest_must_list_the_loaded_files_and_only_files_inside_the_folder(
     import json
 
     from ftsm_fast import load_model
-    from ftsm_fast.manifest import ModelError
+    from ftsm_fast.core.manifest import ModelError
 
     path = built_copy / "manifest.json"
     manifest = json.loads(path.read_text())
@@ -329,20 +330,21 @@ def test_check_right_after_a_build_checks_what_the_build_wrote_relative_to_the_w
     assert stale.returncode == 1 and "models/arm3_light/manifest.json" in stale.stdout
 
 
-def test_a_build_imports_none_of_the_modules_left_out_of_the_generator_hash(tmp_path):
-    """Editing the identification modules leaves generated/ current: a build never imports
-    them, so they cannot change what it writes."""
-    from codegen.build import NOT_BUILD
-
+def test_a_build_runs_only_the_generator_the_describe_wing_and_the_cores_readers(tmp_path):
+    """What a build imports of ftsm_fast: the describe wing and the core (its readers, and the
+    loader the package's __init__ exports); never a layer of the runtime (sim, embed, deploy,
+    identify, ...), so editing those leaves generated/ current; and every codegen module it
+    imports is in the generator's hash (all but the command line)."""
     code = ("import sys; from codegen.build import build; "
             f"build('arm3', {str(tmp_path)!r}); "
-            "print(sorted(m for m in sys.modules if m.startswith('codegen.')))")
+            "print(sorted(m for m in sys.modules if m.startswith(('codegen', 'ftsm_fast'))))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
-    imported = proc.stdout.strip().splitlines()[-1]
-    assert "codegen.regressor" in imported
-    for name in NOT_BUILD:
-        assert f"'codegen.{name[:-3]}'" not in imported
+    imported = ast.literal_eval(proc.stdout.strip().splitlines()[-1])
+    assert "codegen.regressor" in imported and "ftsm_fast.describe.urdf" in imported
+    layers = {m.split(".")[1] for m in imported if m.startswith("ftsm_fast.")}
+    assert layers <= {"core", "describe"}, layers
+    assert "codegen.__main__" not in imported
 
 
 def test_a_build_says_each_stage_on_stderr_with_a_rough_total_first(tmp_path, capsys):

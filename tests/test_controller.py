@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast import load_model, run_scenario
-from ftsm_fast.gains import GainError
+from ftsm_fast.core.gains import GainError
 
 
 @pytest.mark.parametrize("scenario, kernel", [("A1", "step"), ("A2", "step_locked"),

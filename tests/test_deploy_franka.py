@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 
 import ftsm_fast
-from ftsm_fast import franka
+from ftsm_fast.deploy import franka
 
 FR3_URDF = Path(ftsm_fast.__file__).parent / "robots" / "fr3.urdf"
 HOME = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])  # the server's start posture
@@ -190,7 +190,7 @@ def test_a_host_that_accepts_and_never_answers_is_refused_within_the_timeout(tmp
     import threading
     import time
 
-    from ftsm_fast import franka_sim
+    from ftsm_fast.deploy import franka_sim
 
     address = franka_sim.free_address()
     server = socket.socket()
@@ -259,7 +259,7 @@ def test_a_model_of_another_robot_is_refused_before_any_motion(fr3):
 
 @pytest.fixture(scope="module")
 def robot(tmp_path_factory):
-    from ftsm_fast import franka_sim
+    from ftsm_fast.deploy import franka_sim
 
     log = tmp_path_factory.mktemp("franka-sim") / "server.log"
     with franka_sim.simulator(log, lifetime=600.0) as (address, proc):
@@ -286,7 +286,7 @@ class _Bad:
 
 
 def test_a_nan_command_is_caught_before_it_is_sent(fr3):
-    from ftsm_fast.franka_lockstep import LockstepRobot
+    from ftsm_fast.deploy.lockstep import LockstepRobot
 
     traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
     log = franka.run(LockstepRobot(), _Bad(300, math.nan), traj,
@@ -345,7 +345,7 @@ def test_deploy_in_lockstep_tracks_with_zero_faults_whatever_the_load(tmp_path):
         assert r["command_success_rate"]["min"] == 1.0
     shares = summary["runs"]["step"]["saturations"]["share_per_joint"]
     assert len(shares) == 7 and max(shares) > 0.05  # law 44's switching: rate-limited
-    from ftsm_fast.franka_report import saturation_warnings
+    from ftsm_fast.deploy.report import saturation_warnings
 
     (warning,) = saturation_warnings(summary)
     assert warning.startswith("warning: step: the guard clipped") and "step_implicit" in warning

@@ -9,7 +9,7 @@ import pytest
 import roboticstoolbox as rtb
 from spatial_helpers import EXAMPLE_PUMA, evaluator, random_inertia
 
-from ftsm_fast.descriptions import load_spec
+from ftsm_fast.describe.descriptions import load_spec
 
 TOL = 1e-10
 
@@ -86,7 +86,7 @@ def test_the_built_puma560_kernels_agree_with_roboticstoolbox(built_robots):
     (('g0 = 9.81', 'g0 = 9.81\npassive = ["joint7"]'), "'joint7' is not a joint of the chain"),
 ])
 def test_dh_errors_name_the_row_and_field(tmp_path, change, message):
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
 
     text = EXAMPLE_PUMA.read_text().replace(change[0], change[1].replace("\\n", "\n"), 1)
     path = tmp_path / "puma.toml"

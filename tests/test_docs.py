@@ -41,7 +41,7 @@ def test_errata_table_is_the_commands_output():
 
 
 def test_section_iv_tables_are_the_committed_summary():
-    from ftsm_fast.reproduce import summary_table
+    from ftsm_fast.paper.reproduce import summary_table
 
     summary = json.loads((DOCS / "figures" / "summary.json").read_text())
     assert summary_table(summary) in page("paper")
@@ -74,7 +74,7 @@ def test_regressor_form_table_is_the_committed_counts():
 
 def test_gain_tables_are_the_registry():
     from ftsm_fast import load_model
-    from ftsm_fast.gains import gain_table
+    from ftsm_fast.core.gains import gain_table
 
     arm = load_model("arm3")
     for kernel in ("step", "step_free"):
@@ -182,7 +182,7 @@ def test_inline_call_runs(call):
     import numpy as np
 
     import ftsm_fast
-    from ftsm_fast.gains import gain_vector
+    from ftsm_fast.core.gains import gain_vector
 
     arm = ftsm_fast.load_model("arm3", backend="casadi" if "casadi" in call else "numba")
     eval(call, {"arm": arm, "ftsm_fast": ftsm_fast, "gain_vector": gain_vector, "np": np,
@@ -297,7 +297,7 @@ def test_identification_tables_are_the_committed_results():
 def test_deploy_report_is_the_committed_run():
     """The deploy page's table is ``franka_report.markdown`` of the committed report.json (the run
     its command wrote), and the README holds that table."""
-    from ftsm_fast.franka_report import markdown
+    from ftsm_fast.deploy.report import markdown
 
     results = DOCS / "deploy"
     summary = json.loads((results / "report.json").read_text())

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ftsm_fast.experiments import run_scenario
+from ftsm_fast.sim.experiments import run_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 GEN = REPO / "generated" / "arm3" / "c"
@@ -68,7 +68,7 @@ def test_c_example_runs_clean_under_address_leak_and_undefined_behaviour_sanitiz
 
 
 def test_c_and_python_round_a_half_sample_duration_alike(plain_exe):
-    from ftsm_fast.scenarios import run_settings, sample_count
+    from ftsm_fast.core.scenarios import run_settings, sample_count
 
     assert sample_count(0.00005, 10_000.0) == 1 and run_settings(duration=0.00005)
     proc = subprocess.run([str(plain_exe), "0.00005"], capture_output=True, text=True)

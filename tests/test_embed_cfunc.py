@@ -10,7 +10,7 @@ from step_reference import random_step_inputs
 from test_backends_agree import STEP_INPUTS, run_numba_step
 
 from ftsm_fast import load_model
-from ftsm_fast.cabi import step_cfunc
+from ftsm_fast.embed.cabi import step_cfunc
 
 D = ctypes.POINTER(ctypes.c_double)
 SIGNATURE = ctypes.CFUNCTYPE(None, ctypes.c_double, D, D, D, D, D, D, D, D, D, ctypes.c_double,

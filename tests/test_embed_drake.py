@@ -1,4 +1,4 @@
-"""The controller inside Drake (``ftsm_fast.drake_system``): a ``LeafSystem`` closed around
+"""The controller inside Drake (``ftsm_fast.embed.drake_system``): a ``LeafSystem`` closed around
 Drake's own ``MultibodyPlant`` of the UR5, parsed by Drake from the same URDF file our build
 read (an engine and a parser no one here wrote), tracks as our simulator does.
 
@@ -20,9 +20,9 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator  # noqa
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import LogVectorOutput  # noqa: E402
 
-from ftsm_fast.drake_system import controller_system, sine_reference_system  # noqa: E402
-from ftsm_fast.experiments import run_scenario, scenario_for  # noqa: E402
-from ftsm_fast.loader import load_model  # noqa: E402
+from ftsm_fast.core.loader import load_model  # noqa: E402
+from ftsm_fast.embed.drake_system import controller_system, sine_reference_system  # noqa: E402
+from ftsm_fast.sim.experiments import run_scenario, scenario_for  # noqa: E402
 
 RATE, DURATION = 1000.0, 1.0
 

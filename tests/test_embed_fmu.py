@@ -1,4 +1,4 @@
-"""`python -m codegen fmu` packages the generated C controller as an FMI 2.0 Co-Simulation FMU
+"""`python -m ftsm_fast fmu` packages the generated C controller as an FMI 2.0 Co-Simulation FMU
 that fmpy validates and that, co-simulated with our plant, commands exactly what the Python
 controller commands (1e-9)."""
 
@@ -12,10 +12,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from codegen.fmu import build_fmu
 from ftsm_fast import load_model
-from ftsm_fast.gains import gain_vector
-from ftsm_fast.scenarios import SCENARIOS
+from ftsm_fast.core.gains import gain_vector
+from ftsm_fast.core.scenarios import SCENARIOS
+from ftsm_fast.embed.fmu import build_fmu
 
 DT = 1e-4
 REPO = Path(__file__).resolve().parent.parent
@@ -154,7 +154,7 @@ def test_the_fmu_runs_on_the_lumped_vector_of_the_parameters_set_before_initiali
 
 @pytest.mark.slow
 def test_the_fmu_of_a_spatial_arm_passes_fmpy_validation(tmp_path):
-    """`python -m codegen fmu --model ur5`: the same FMU source serves any built model."""
+    """`python -m ftsm_fast fmu --model ur5`: the same FMU source serves any built model."""
     path = build_fmu("ur5", tmp_path)
     assert validate_fmu(str(path)) == []
     md = read_model_description(str(path))
@@ -163,7 +163,7 @@ def test_the_fmu_of_a_spatial_arm_passes_fmpy_validation(tmp_path):
 
 
 def test_fmu_of_an_unbuilt_model_is_a_clear_error():
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
 
     with pytest.raises(SpecError, match="unknown model 'no_such_arm'.*codegen build"):
         build_fmu("no_such_arm")
@@ -282,7 +282,7 @@ def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
 
 
 def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_path):
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
 
     toml = tmp_path / "zz.toml"
     toml.write_text((REPO / "src/ftsm_fast/robots/arm3.toml").read_text().replace(

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ftsm_fast.mujoco_sim import compare, run_mujoco
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.embed.mujoco_sim import compare, run_mujoco
 
 
 @pytest.mark.parametrize("name, duration", [("A2", 2.0), ("B", 2.0)])
@@ -30,7 +30,7 @@ def test_locked_brake_in_mujoco_tracks_with_the_locked_model_law():
 
 def test_geared_rotors_are_refused_for_mujoco():
     from ftsm_fast import load_model
-    from ftsm_fast.engines import mujoco_xml
+    from ftsm_fast.embed.mjcf import mujoco_xml
 
     model = load_model("arm3", params={"k_r2": 50.0})
     with pytest.raises(SpecError, match="k_r2"):
@@ -58,7 +58,7 @@ def test_a_failed_braked_wrist_is_locked_in_mujoco_and_the_arm_still_tracks(buil
 def test_rotation_to_quaternion_agrees_with_scipy_including_half_turns():
     from scipy.spatial.transform import Rotation
 
-    from ftsm_fast.engines import _quat
+    from ftsm_fast.embed.mjcf import _quat
 
     rng = np.random.default_rng(0)
     half_turns = [np.array(R, float) for R in (
@@ -74,7 +74,7 @@ def test_a_body_mujoco_cannot_hold_is_a_clear_error(built_robots):
     """The PUMA 560's link 1 has no published mass and only I_yy: MuJoCo refuses such a body,
     and so does our MJCF writer, naming it."""
     from ftsm_fast import load_model
-    from ftsm_fast.engines import chain_mujoco_xml
+    from ftsm_fast.embed.mjcf import chain_mujoco_xml
 
     model = load_model(built_robots / "puma560")
     with pytest.raises(SpecError, match="body 1 \\(joint 'joint1'\\) has m1 = 0.0"):
@@ -88,7 +88,7 @@ def test_the_mjcf_of_every_built_chain_has_our_mass_matrix(robot, built_robots):
     import mujoco
 
     from ftsm_fast import load_model
-    from ftsm_fast.engines import chain_mujoco_xml
+    from ftsm_fast.embed.mjcf import chain_mujoco_xml
 
     model = load_model(robot if robot in ("ur5", "panda") else built_robots / robot)
     mj = mujoco.MjModel.from_xml_string(chain_mujoco_xml(model.manifest, model.params))
@@ -111,7 +111,7 @@ def test_the_puma_560_runs_in_mujoco_with_every_change_to_its_bodies_reported(bu
     breaks the triangle inequality as published, gets the nearest inertia MuJoCo holds, reported
     with its effect on B. Both simulators run that arm and agree."""
     from ftsm_fast import load_model
-    from ftsm_fast.engines import mujoco_holdable
+    from ftsm_fast.embed.mjcf import mujoco_holdable
 
     puma = load_model(built_robots / "puma560")
     values, changes = mujoco_holdable(puma.manifest, puma.params)

@@ -1,4 +1,4 @@
-"""The controller inside MuJoCo as an engine plugin (``ftsm_fast.mujoco_plugin``): under
+"""The controller inside MuJoCo as an engine plugin (``ftsm_fast.embed.mujoco_plugin``): under
 ``mj_step`` alone it commands what our Python-driven MuJoCo loop commands (the same kernel, the
 same robot, the same sample instants), restarts with ``mj_resetData``, survives
 ``mj_copyData``, holds its command between samples at a rate below MuJoCo's, and refuses bad
@@ -18,16 +18,16 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from ftsm_fast.experiments import scenario_for  # noqa: E402
-from ftsm_fast.loader import load_model  # noqa: E402
-from ftsm_fast.mujoco_plugin import (  # noqa: E402
+from ftsm_fast.core.loader import load_model  # noqa: E402
+from ftsm_fast.embed.mujoco_plugin import (  # noqa: E402
     FLAGS,
     SANITIZE,
     build_plugin,
     mujoco_dirs,
     scenario_mjcf,
 )
-from ftsm_fast.mujoco_sim import plant_forces, run_mujoco  # noqa: E402
+from ftsm_fast.embed.mujoco_sim import plant_forces, run_mujoco  # noqa: E402
+from ftsm_fast.sim.experiments import scenario_for  # noqa: E402
 
 RUNNER = Path(__file__).resolve().parent.parent / "examples" / "mujoco" / "run_plugin.c"
 
@@ -336,7 +336,7 @@ def test_a_non_finite_first_sample_is_not_taken_as_the_start(arm3_plugin):
 def test_law31s_mjcf_is_accepted_by_its_own_plugin_with_the_kernels_gain_layout(tmp_path):
     """Law 31's kernel takes 11 gains (each exponent as numerator and denominator): the plugin's
     defaults and checks follow that vector, so its own MJCF loads and a sample does not fault."""
-    from ftsm_fast.manifest import gain_slots
+    from ftsm_fast.core.manifest import gain_slots
 
     model = load_model("arm3")
     slots = gain_slots(model.controllers["law31"])

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from step_reference import symbolic_dynamics
 
-from ftsm_fast.experiments import run_scenario, simulate_batch
-from ftsm_fast.gains import gain_vector
-from ftsm_fast.loader import load_model
-from ftsm_fast.numpy_reference import law44_step
-from ftsm_fast.realism import RealismError
+from ftsm_fast.core.gains import gain_vector
+from ftsm_fast.core.loader import load_model
+from ftsm_fast.sim.experiments import run_scenario, simulate_batch
+from ftsm_fast.sim.realism import RealismError
+from ftsm_fast.testing.numpy_reference import law44_step
 
 RATE, T_F, DELAY = 1000.0, 2.0, 0.05
 K_F, K_SW = 2000, 2050  # the samples of t_f and t_f + detection delay at 1 kHz

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast import load_model
-from ftsm_fast.gains import GainError, gain_vector, named_gains
+from ftsm_fast.core.gains import GainError, gain_vector, named_gains
 
 #: Transcribed from the paper, Section IV-A (after eq. 91) and IV-B (after eq. 92).
 PAPER_IV_A = dict(eta_p=1.0, gamma_p=5 / 3, k1=1.0, k2=0.4, phi=2.0, eps0=2.0, eps1=5.2,

@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen import fit as fits
 from codegen.__main__ import main as codegen_main
-from codegen.identify import read_spec
-from codegen.regressor import random_states
 from ftsm_fast import load_model
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.standard import random_states
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.identify import fit as fits
+from ftsm_fast.identify.pipeline import read_spec
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples/identification/double_pendulum"
 SPEC = EXAMPLE / "identify.toml"
@@ -124,7 +124,7 @@ def _spec(tmp_path, **changes) -> Path:
 ])
 def test_spec_errors_name_the_field(tmp_path, changes, message):
     with pytest.raises(SpecError, match=message.replace("(", r"\(")):
-        from codegen.identify import identify
+        from ftsm_fast.identify.pipeline import identify
 
         identify(_spec(tmp_path, **changes), tmp_path / "out")
 
@@ -132,7 +132,7 @@ def test_spec_errors_name_the_field(tmp_path, changes, message):
 def test_cut_off_above_nyquist_is_refused(tmp_path):
     path = _spec(tmp_path)
     path.write_text(path.read_text() + "\n[filter]\ncutoff_hz = 300.0\n")
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     with pytest.raises(SpecError, match=r"cutoff_hz = 300 is not below the Nyquist frequency"
                                         r" .* of 20230629-143339"):
@@ -185,7 +185,7 @@ def test_pinocchio_reads_the_same_friction_and_torques(identified):
                            rtol=1e-10, atol=1e-10)
     # the structure URDF's <dynamics> as Pinocchio reads it is what our reader recorded
     structure = pin.buildModelFromUrdf(str(EXAMPLE / "double_pendulum.urdf"))
-    from ftsm_fast.urdf import load_urdf
+    from ftsm_fast.describe.urdf import load_urdf
 
     ours = load_urdf(EXAMPLE / "double_pendulum.urdf")
     assert [j.damping for j in ours.joints] == pytest.approx(list(structure.damping))
@@ -206,7 +206,7 @@ def test_excitation_keeps_its_limits_and_beats_a_random_start(identified, tmp_pa
     t = table[:, 0]
     assert np.allclose(np.gradient(q, t, axis=0)[5:-5], qd[5:-5], atol=2e-3)
     assert np.allclose(table[0, 1:], 0.0, atol=1e-9)
-    from codegen.excite import excite, fourier
+    from ftsm_fast.identify.excite import excite, fourier
 
     model = load_model(out / "model")
     exc = excite(model, duration=8.0, harmonics=3, limits=(1.0, 2.0, 6.0))
@@ -230,11 +230,11 @@ def test_planar_arm_identified_from_its_logs_has_its_base_parameters_and_its_tor
     tests/test_regressor.py); arm3.toml's nominal values are the structure. The physical fit
     finds the truth's base parameters, the planar TOML it writes builds, and that model's
     torques are the fit's Y π (each rotor made one rotor, τ unchanged)."""
-    from codegen.excite import fourier
-    from codegen.fit import regrouping
-    from codegen.identify import identify
-    from codegen.regressor import standard_values
-    from ftsm_fast.descriptions import ROBOTS_DIR
+    from ftsm_fast.core.standard import standard_values
+    from ftsm_fast.describe.descriptions import ROBOTS_DIR
+    from ftsm_fast.identify.excite import fourier
+    from ftsm_fast.identify.fit import regrouping
+    from ftsm_fast.identify.pipeline import identify
 
     rng = np.random.default_rng(21)
     truth = load_model("arm3")
@@ -273,7 +273,7 @@ def test_planar_arm_identified_from_its_logs_has_its_base_parameters_and_its_tor
     (-30, "does not increase at data row 3"),
 ])
 def test_bad_logs_are_refused_naming_the_file_and_row(tmp_path, rows, message):
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     n = abs(rows)
     table = np.column_stack([np.arange(n) * 0.002, np.zeros((n, 6))])
@@ -364,7 +364,7 @@ def test_build_never_replaces_a_folder_that_holds_no_model(tmp_path):
 
 
 def test_a_mapped_column_twice_in_a_header_is_refused_naming_it(tmp_path):
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     def doubled(name, rows):  # a zeroed tau_meas1 first, the real one after it
         header = rows[0].split(",")
@@ -391,7 +391,7 @@ def test_an_unreadable_log_is_one_line_and_exit_2(tmp_path, capsys, damage, mess
 
 
 def test_a_latin1_byte_in_a_column_the_spec_does_not_map_is_read(tmp_path):
-    from codegen.identify import read_log, read_spec
+    from ftsm_fast.identify.pipeline import read_log, read_spec
 
     spec = read_spec(_copied_logs(tmp_path))
     log = tmp_path / "data/20230629-143339.csv.gz"
@@ -408,7 +408,7 @@ def test_one_glitched_torque_sample_does_not_move_the_model(tmp_path):
     inside the limit on joint 2: masked on the raw samples before the filter, reported, and
     the estimates within 10 % of the clean log's (unmasked, the filter smears the spike over
     about a second and doubles link 1's first moment)."""
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     def glitched(name, rows):
         if name != "20230629-143339.csv.gz":
@@ -431,7 +431,7 @@ def test_one_glitched_torque_sample_does_not_move_the_model(tmp_path):
 
 
 def test_too_many_glitches_refuse_the_log_saying_why(tmp_path):
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     def spiky(name, rows):  # a 1e6 cell every 100 rows: every kept sample is near one
         header = rows[0].split(",")
@@ -450,7 +450,7 @@ def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path)
     """friction = []: the model keeps the URDF's friction, so the report's held-out RMSE is
     that of the written model (its own inverse dynamics on the held-out samples), not of the
     fit's columns alone."""
-    from codegen.identify import identify, load_samples, read_spec
+    from ftsm_fast.identify.pipeline import identify, load_samples, read_spec
 
     spec_path = _spec(tmp_path, friction="[]")
     report = identify(spec_path, tmp_path / "out")
@@ -465,7 +465,7 @@ def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path)
 def test_excitation_keeps_the_urdfs_velocity_and_effort_limits(identified, tmp_path):
     """--limits above the URDF's (velocity 20 rad/s, effort 10 N m): the URDF's bind; the margins
     say how much of each is used."""
-    from codegen.excite import excite
+    from ftsm_fast.identify.excite import excite
 
     out, _ = identified
     model = load_model(out / "model")
@@ -478,7 +478,7 @@ def test_excitation_keeps_the_urdfs_velocity_and_effort_limits(identified, tmp_p
 
 
 def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(capsys):
-    from codegen.excite import excite
+    from ftsm_fast.identify.excite import excite
 
     arm = load_model("arm3")  # joint 3 passive (braked): no actuator plays its trajectory
     exc = excite(arm, duration=4.0, harmonics=2, starts=1, points=30)
@@ -495,7 +495,7 @@ def test_the_report_flags_what_the_data_could_not_tell(identified):
     """Joint 1's viscous friction is pushed to 0 (1.25e-9) and its armature (no rotor on the
     base joint's side that the logs excite) likewise: at bound, not estimates; a base parameter
     whose std exceeds its value is not identifiable."""
-    from codegen import identify_report
+    from ftsm_fast.identify import report as identify_report
 
     out, _ = identified
     report = json.loads((out / "report.json").read_text())
@@ -517,7 +517,7 @@ def test_the_report_flags_what_the_data_could_not_tell(identified):
 def test_a_burst_of_glitches_beyond_the_velocity_limit_is_masked(tmp_path):
     """Eight samples of 50 rad/s (the URDF's limit is 20): longer than the running median's
     half-window, so only the limit catches them; masked, not fitted."""
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     def burst(name, rows):
         if name != "20230629-143339.csv.gz":
@@ -538,7 +538,7 @@ def test_a_burst_of_glitches_beyond_the_velocity_limit_is_masked(tmp_path):
     ("decimate = 10000", "no sample is left after trimming"),
 ])
 def test_extreme_filter_settings_end_in_a_result_or_a_clear_error(tmp_path, table, message):
-    from codegen.identify import identify
+    from ftsm_fast.identify.pipeline import identify
 
     path = _spec(tmp_path)
     path.write_text(path.read_text() + f"\n[filter]\n{table}\n")
@@ -550,12 +550,12 @@ def test_extreme_filter_settings_end_in_a_result_or_a_clear_error(tmp_path, tabl
 
 
 def test_a_report_with_an_unidentifiable_parameter_is_valid_json_and_flags_it():
-    from ftsm_fast.outputs import finite_json, json_text
+    from ftsm_fast.core.outputs import finite_json, json_text
 
     text = json_text(finite_json({"std": float("nan"), "x": [1.0, float("inf")]}),
                      allow_nan=False)
     assert json.loads(text) == {"std": None, "x": [1.0, None]}
-    from codegen import identify_report
+    from ftsm_fast.identify import report as identify_report
 
     class _Result:
         kind, beta, beta_std = "ols", np.array([1.0]), np.array([np.nan])

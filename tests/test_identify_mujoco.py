@@ -24,7 +24,7 @@ COMMITTED = EXAMPLES.parent.parent / "docs/identification/synthetic.json"
 
 
 def excitation(name: str):
-    """The robot's exciting trajectory: the committed coefficients ``codegen excite`` found."""
+    """The robot's exciting trajectory: the committed coefficients ``ftsm_fast excite`` found."""
     rows = {r["robot"]: r for r in json.loads(COMMITTED.read_text())}
     return truth.excitation(name, rows[name])[0]
 

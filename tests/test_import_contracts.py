@@ -4,6 +4,7 @@ violation."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -29,45 +30,103 @@ def test_the_layer_contracts_hold_on_this_tree():
     assert "Contracts: 6 kept, 0 broken." in proc.stdout
 
 
-def test_the_generators_core_and_its_identification_cover_every_module_of_codegen():
-    """A new module of codegen is in the core's contracts or is one the build leaves out of
-    its hash (:data:`codegen.build.NOT_BUILD`: the identification and the command line)."""
-    import tomllib
+def import_circles(root: Path) -> list[list[str]]:
+    """The import circles (strongly connected sets of modules) among the packages of the tree
+    at ``root``: every import, also inside functions and under ``TYPE_CHECKING`` (grimp's
+    graph, in a child process so the tree's own packages are the ones read). A package's
+    ``__init__`` importing its own submodules is not a circle of design and is left out."""
+    code = f"""
+import json, sys
+sys.path[:0] = [{str(root / "src")!r}, {str(root)!r}]
+import grimp
+graph = grimp.build_graph("ftsm_fast", "codegen", "benchmarks", cache_dir=None,
+                          exclude_type_checking_imports=False)
+edges = {{m: sorted(t for t in graph.find_modules_directly_imported_by(m)
+                   if not t.startswith(m + ".")) for m in graph.modules}}
+print(json.dumps(edges))
+"""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    edges = json.loads(proc.stdout)
+    # Tarjan's strongly connected components
+    index, low, stack, on, found, counter = {}, {}, [], set(), [], [0]
 
-    from codegen.build import NOT_BUILD
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                found.append(sorted(comp))
 
-    contracts = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"][
-        "contracts"]
-    core = set(contracts[0]["source_modules"])
-    assert core == set(contracts[1]["source_modules"])
-    outside = {f"codegen.{name[:-3]}" for name in NOT_BUILD}
-    assert outside == set(contracts[1]["forbidden_modules"])
-    modules = {f"codegen.{p.stem}" for p in (REPO / "codegen").glob("*.py")
-               if p.stem != "__init__"} | {"codegen.emit"}
-    assert modules == core | outside
+    sys.setrecursionlimit(10000)
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_module_imports_itself_around_a_circle():
+    assert import_circles(REPO) == []
+
+
+def test_an_import_under_type_checking_that_closes_a_circle_is_found(tmp_path):
+    root = tmp_path / "tree"
+    ignore = shutil.ignore_patterns("__pycache__", "*.casadi", "c", "csrc", "robot_files")
+    for part in ("src", "codegen", "benchmarks"):
+        shutil.copytree(REPO / part, root / part, ignore=ignore)
+    validation = root / "src/ftsm_fast/core/validation.py"
+    validation.write_text(validation.read_text() + "\nfrom typing import TYPE_CHECKING\n"
+                          "if TYPE_CHECKING:\n    from ftsm_fast.core.loader import Model\n")
+    circles = import_circles(root)
+    assert len(circles) == 1
+    assert {"ftsm_fast.core.validation", "ftsm_fast.core.loader"} <= set(circles[0])
 
 
 VIOLATIONS = [
-    ("src/ftsm_fast/metrics.py", "import codegen.ir",
+    ("src/ftsm_fast/sim/metrics.py", "import codegen.ir",
      "The runtime never imports the generator, the describe wing or SymPy"),
-    ("src/ftsm_fast/loader.py", "import ftsm_fast.spec",
+    ("src/ftsm_fast/core/loader.py", "import ftsm_fast.describe.spec",
      "The runtime never imports the generator, the describe wing or SymPy"),
-    ("codegen/paper.py", "import ftsm_fast.loader",
-     "The generator never imports the runtime's loader or simulator"),
-    ("codegen/lumping.py", "import codegen.fit",
-     "The generator's core never imports the identification"),
-    ("src/ftsm_fast/chain.py", "import ftsm_fast.campaign",
+    ("src/ftsm_fast/identify/fit.py", "import codegen.regressor",
+     "Identification and deployment build models in a child process"),
+    ("src/ftsm_fast/deploy/report.py", "import sympy",
+     "Identification and deployment build models in a child process"),
+    ("codegen/paper.py", "import ftsm_fast.core.loader",
+     "The generator reads descriptions and the core's readers, never the runtime"),
+    ("codegen/lumping.py", "import ftsm_fast.identify.fit",
+     "The generator reads descriptions and the core's readers, never the runtime"),
+    ("src/ftsm_fast/describe/chain.py", "import sympy",
      "The describe wing reads robot files only"),
+    ("src/ftsm_fast/describe/chain.py", "import ftsm_fast.campaign",
+     "Each folder of the runtime imports only the layers below it"),
+    ("src/ftsm_fast/core/gains.py", "import ftsm_fast.sim.closed_loop",
+     "Each folder of the runtime imports only the layers below it"),
+    ("src/ftsm_fast/embed/mujoco_sim.py", "import ftsm_fast.testing.engines",
+     "Each folder of the runtime imports only the layers below it"),
+    ("src/ftsm_fast/embed/fmu.py", "import ftsm_fast.deploy.franka",
+     "Each folder of the runtime imports only the layers below it"),
     ("generated/arm3/kernels.py", "import numpy",
      "Generated code imports only the standard library, Numba and its llvmlite"),
-    ("src/ftsm_fast/spec.py", "import ftsm_fast.urdf",
-     "No import cycles within the generator or the runtime"),
-    ("codegen/ir.py", "import codegen.kernels",
-     "No import cycles within the generator or the runtime"),
 ]
 
 
-@pytest.mark.parametrize("path, line, contract", VIOLATIONS, ids=[v[0] for v in VIOLATIONS])
+@pytest.mark.parametrize("path, line, contract", VIOLATIONS,
+                         ids=[f"{v[0]}:{v[1]}" for v in VIOLATIONS])
 def test_a_deliberate_violation_breaks_its_contract(tmp_path, path, line, contract):
     root = tmp_path / "tree"
     ignore = shutil.ignore_patterns("__pycache__", "*.casadi", "c")

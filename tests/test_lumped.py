@@ -11,7 +11,7 @@ import sympy as sp
 from conftest import random_params, random_state
 
 from ftsm_fast import load_model
-from ftsm_fast.gains import gain_vector
+from ftsm_fast.core.gains import gain_vector
 
 #: Relative agreement of a twin with its kernel (the issue's bound), scaled by max(|raw|, 1) and,
 #: for the kernels that solve with B, by cond(B): both routes round differently before the solve.
@@ -105,7 +105,7 @@ def test_planar_twins_are_the_raw_kernels_exactly():
     from codegen.kernels import KernelBuilder
     from codegen.lumping import lump
     from codegen.model import derive
-    from ftsm_fast.descriptions import load_spec
+    from ftsm_fast.describe.descriptions import load_spec
 
     kb = KernelBuilder(derive(load_spec("arm3")))
     raw = {k.name: k for k in kb.dynamics_kernels()}
@@ -136,7 +136,7 @@ def test_twins_of_the_paper_arm_do_fewer_operations(kernel, most):
 
 
 def test_lump_refuses_bad_parameters_naming_them():
-    from ftsm_fast.validation import SpecError
+    from ftsm_fast.core.validation import SpecError
 
     model = load_model("arm3")
     bad = model.params.copy()

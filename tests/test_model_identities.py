@@ -9,7 +9,7 @@ from spatial_helpers import rk4
 
 from codegen.model import derive
 from codegen.paper import equal
-from ftsm_fast.spec import uniform_spec
+from ftsm_fast.describe.spec import uniform_spec
 
 
 def _numeric(model, expr):

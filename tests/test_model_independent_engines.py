@@ -16,10 +16,10 @@ from reference_dynamics import lagrangian_dynamics
 
 from codegen.model import derive
 from ftsm_fast import load_model
-from ftsm_fast.descriptions import load_spec
-from ftsm_fast.engines import mujoco_xml, pinocchio_model
-from ftsm_fast.spec import uniform_spec
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.descriptions import load_spec
+from ftsm_fast.describe.spec import uniform_spec
+from ftsm_fast.embed.mjcf import mujoco_xml, pinocchio_model
 
 RTOL = 1e-10
 

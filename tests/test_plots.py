@@ -10,7 +10,8 @@ from pathlib import Path
 import matplotlib.colors as mcolors
 import pytest
 
-from ftsm_fast import plots, run_scenario
+from ftsm_fast import run_scenario
+from ftsm_fast.sim import plots
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -21,9 +21,9 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from ftsm_fast import load_model
-from ftsm_fast.gains import GainError, gain_vector
-from ftsm_fast.parameters import validate_params
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.gains import GainError, gain_vector
+from ftsm_fast.core.parameters import validate_params
+from ftsm_fast.core.validation import SpecError
 
 PROPERTY = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])

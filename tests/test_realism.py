@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from ftsm_fast.experiments import run_scenario, simulate_batch
-from ftsm_fast.loader import load_model
-from ftsm_fast.realism import (
+from ftsm_fast.core.loader import load_model
+from ftsm_fast.sim.experiments import run_scenario, simulate_batch
+from ftsm_fast.sim.realism import (
     RealismError,
     add_payload,
     draw_parameters,
@@ -224,7 +224,7 @@ def test_every_reader_of_realism_options_reads_the_one_table():
 
     from ftsm_fast.__main__ import REALISM_FLAGS, build_parser
     from ftsm_fast.campaign.spec import REALISM_FIELDS
-    from ftsm_fast.realism import FAILURE_OPTIONS, REALISM_OPTIONS, SENSOR_OPTIONS, realism
+    from ftsm_fast.sim.realism import FAILURE_OPTIONS, REALISM_OPTIONS, SENSOR_OPTIONS, realism
 
     keywords = [k for k, p in inspect.signature(realism).parameters.items()
                 if p.kind is p.KEYWORD_ONLY]

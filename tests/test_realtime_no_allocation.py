@@ -15,8 +15,8 @@ PROBE = textwrap.dedent("""
     from numba import njit
     from numba.core.runtime import rtsys
     from ftsm_fast import load_model
-    from ftsm_fast.experiments import run_scenario
-    from ftsm_fast.gains import gain_vector
+    from ftsm_fast.sim.experiments import run_scenario
+    from ftsm_fast.core.gains import gain_vector
     arm = load_model("arm3")
     k, p = arm.kernels, arm.params
     q, qd = np.array([0.1, 0.2, 0.3]), np.array([0.3, -0.2, 0.0])

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast import run_scenario
-from ftsm_fast.records import _joint_unit, save, signals
+from ftsm_fast.sim.records import _joint_unit, save, signals
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +87,7 @@ def test_save_refuses_an_unknown_format_before_the_run(tmp_path):
 def test_a_one_joint_robots_blocks_keep_their_joint_number():
     """A block's size does not say whether it is per joint: a robot tracking one joint has
     one-entry s and z blocks, still per joint (named after it, in its units)."""
-    from ftsm_fast.sim import Trajectory
+    from ftsm_fast.sim.simulate import Trajectory
 
     N = 4
     traj = Trajectory(np.arange(N) * 1e-3, np.zeros((N, 2)), np.zeros((N, 2)), np.zeros((N, 1)),

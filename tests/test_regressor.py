@@ -12,7 +12,6 @@ import sympy as sp
 from conftest import random_params
 from spatial_helpers import PANDA, UR5, pinocchio_model, random_inertial_params
 
-from codegen.fit import regrouping
 from codegen.regressor import (
     CHAIN_FIELDS,
     PLANAR_FIELDS,
@@ -22,8 +21,9 @@ from codegen.regressor import (
     standard_values,
 )
 from ftsm_fast import load_model
-from ftsm_fast.descriptions import load_spec
-from ftsm_fast.spec import uniform_spec
+from ftsm_fast.describe.descriptions import load_spec
+from ftsm_fast.describe.spec import uniform_spec
+from ftsm_fast.identify.fit import regrouping
 
 
 def _raw_params(model, rng) -> np.ndarray:

@@ -17,8 +17,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 PROBE = textwrap.dedent("""
     import importlib.util, numpy as np, ftsm_fast
-    from ftsm_fast.experiments import run_scenario
-    from ftsm_fast.gains import gain_vector
+    from ftsm_fast.sim.experiments import run_scenario
+    from ftsm_fast.core.gains import gain_vector
     for absent in ("sympy", "casadi"):
         assert importlib.util.find_spec(absent) is None, absent
     arm = ftsm_fast.load_model("arm3")

@@ -16,12 +16,12 @@ import pytest
 from step_reference import reference_step, symbolic_dynamics
 
 from ftsm_fast import load_model
-from ftsm_fast.experiments import run_scenario
-from ftsm_fast.gains import gain_vector, named_gains
-from ftsm_fast.metrics import measure
-from ftsm_fast.reproduce import reproduce
-from ftsm_fast.scenarios import SCENARIOS, initial_manifold, lemma1_bound
-from ftsm_fast.sim import SimulationError
+from ftsm_fast.core.gains import gain_vector, named_gains
+from ftsm_fast.core.scenarios import SCENARIOS, initial_manifold, lemma1_bound
+from ftsm_fast.paper.reproduce import reproduce
+from ftsm_fast.sim.experiments import run_scenario
+from ftsm_fast.sim.metrics import measure
+from ftsm_fast.sim.simulate import SimulationError
 
 
 @pytest.mark.parametrize("name, paper_v3, paper_t", [("A1", 6.38, 0.62), ("A2", 3.3, 0.51)])
@@ -178,7 +178,7 @@ def test_simulate_batch_gives_each_runs_metrics_in_parallel_and_flags_divergence
     of the same run simulated alone; 1 thread and 2 threads give identical rows; a diverging run
     is a row with its flag (its second half never came: NaN RMS), not an exception."""
     import ftsm_fast
-    from ftsm_fast.metrics import measure
+    from ftsm_fast.sim.metrics import measure
 
     arm = ftsm_fast.load_model("arm3")
     scale = [1.0, 1.2, 0.8, 1e-3]
@@ -267,7 +267,7 @@ def test_a_plant_whose_inertia_no_rigid_body_has_is_refused_by_run_and_body():
 def test_track_on_a_braked_model_runs_the_locked_plant_with_its_law_by_default():
     """A brake locks the joint: track's default on a braked model is the locked plant with the
     law of that plant (step_locked), as mujoco track; the paper's plant only on request."""
-    from ftsm_fast.mujoco_sim import default_controller, locked_joints
+    from ftsm_fast.embed.mujoco_sim import default_controller, locked_joints
 
     run = run_scenario("track", duration=0.05)  # arm3: joint 3 braked
     assert (run.settings["plant"], run.settings["controller"]) == ("locked", "step_locked")
@@ -325,8 +325,8 @@ def test_an_initial_state_and_a_bad_reference_file(tmp_path, capsys):
 
 
 def test_a_reference_with_some_joints_accelerations_is_refused(tmp_path):
-    from ftsm_fast.metrics import measure
-    from ftsm_fast.scenarios import read_reference
+    from ftsm_fast.core.scenarios import read_reference
+    from ftsm_fast.sim.metrics import measure
 
     path = tmp_path / "r.csv"
     path.write_text("time,pos1,pos2,vel1,vel2,acc1\n0,0,0,0,0,1\n1,0,0,0,0,1\n")

@@ -12,7 +12,7 @@ import sympy as sp
 from spatial_helpers import evaluator, random_inertia
 
 from codegen.spatial import derive_chain
-from ftsm_fast.chain import Body, ChainSpec, JointSpec
+from ftsm_fast.describe.chain import Body, ChainSpec, JointSpec
 
 
 def _rotation(rng) -> np.ndarray:

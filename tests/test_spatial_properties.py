@@ -15,7 +15,7 @@ from spatial_helpers import (
     rk4,
 )
 
-from ftsm_fast.descriptions import load_spec
+from ftsm_fast.describe.descriptions import load_spec
 
 ROBOTS = sorted(ROBOT_FILES) + ["ur5_failed_wrist", "puma560"]
 EXAMPLE_FILES = {"ur5_failed_wrist": EXAMPLE_WRIST, "puma560": EXAMPLE_PUMA}
@@ -89,7 +89,7 @@ def test_the_failed_wrist_ur5_steps_fault_free_with_the_braked_law(built_robots)
     assert {"step", "step_locked", "baseline_ctc"} <= set(model.controllers)
     assert "step_free" in model.controllers  # law 58, for the brake released
     assert model.manifest["brake"] == [False, False, False, False, True, False]
-    from ftsm_fast.gains import gain_vector
+    from ftsm_fast.core.gains import gain_vector
 
     step, gains = model.kernel("step"), gain_vector(model, "step")
     u, state_next, diag, fault = model.output_buffers("step")

@@ -25,8 +25,8 @@ from spatial_helpers import (
     set_pinocchio_params,
 )
 
-from ftsm_fast.descriptions import load_spec
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.descriptions import load_spec
 
 TOL = 1e-10
 

@@ -7,9 +7,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from ftsm_fast.descriptions import load_spec
-from ftsm_fast.parameters import validate_params
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.parameters import validate_params
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.descriptions import load_spec
 
 LINK = 'a = 1.0\nl = 0.5\nm_l = 10.0\nI_l = 1.0\nm_m = 1.0\nI_m = 1.0\nk_r = 1.0\n'
 
@@ -173,7 +173,7 @@ def test_a_manifests_default_parameters_are_validated_at_load(tmp_path):
     import shutil
 
     from ftsm_fast import load_model
-    from ftsm_fast.manifest import builtin_models, model_folder
+    from ftsm_fast.core.manifest import builtin_models, model_folder
 
     assert "arm3" in builtin_models()
     folder = tmp_path / "arm3"
@@ -196,7 +196,7 @@ def test_a_manifests_default_parameters_are_validated_at_load(tmp_path):
     ([0.0, 0.0], "home must be a list of 3 joint positions"),
 ])
 def test_a_track_home_is_validated_before_it_is_used(home, words):
-    from ftsm_fast.scenarios import track
+    from ftsm_fast.core.scenarios import track
 
     with pytest.raises(ValueError, match=f"track: {words}"):
         track(3, (0, 1), (True, True, True), home=home)

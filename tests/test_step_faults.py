@@ -9,7 +9,7 @@ from step_reference import random_step_inputs
 from test_backends_agree import STEP_INPUTS, run_casadi_step, run_numba_step
 
 from ftsm_fast import load_model
-from ftsm_fast.gains import gain_vector
+from ftsm_fast.core.gains import gain_vector
 
 FAULT_NONFINITE_INPUT, FAULT_ILL_CONDITIONED, FAULT_NONFINITE_OUTPUT, FAULT_BAD_VALUE = 1, 2, 3, 5
 

@@ -145,7 +145,7 @@ def test_every_generated_kernels_file_carries_the_compiler_verbatim():
     from pathlib import Path
 
     from codegen.emit.numba_backend import _straight_line_source
-    from ftsm_fast.manifest import builtin_models, model_folder
+    from ftsm_fast.core.manifest import builtin_models, model_folder
 
     text = _straight_line_source()
     for name in builtin_models():

@@ -23,8 +23,8 @@ from hypothesis import strategies as st
 
 from ftsm_fast.__main__ import main
 from ftsm_fast.campaign import campaign_from_dict
-from ftsm_fast.gains import GainError, gain_vector, gains_toml, read_gains_file
-from ftsm_fast.loader import load_model
+from ftsm_fast.core.gains import GainError, gain_vector, gains_toml, read_gains_file
+from ftsm_fast.core.loader import load_model
 from ftsm_fast.tuning import TuneError, gains_of, metrics, run_tune, tuning_from_dict
 from ftsm_fast.tuning.report import best_and_pareto
 from ftsm_fast.tuning.space import default_range
@@ -457,7 +457,7 @@ def test_a_tuned_gains_file_records_its_settings_and_simulate_uses_them(referenc
                                                                          capsys):
     """best.toml's [tuned] table holds the rate, duration and plant the gains were tuned at:
     simulate --gains runs at them unless told, and warns where told otherwise."""
-    from ftsm_fast.gains import read_tuned
+    from ftsm_fast.core.gains import read_tuned
 
     best = reference / "best.toml"
     tuned = read_tuned(best)
@@ -473,7 +473,7 @@ def test_a_tuned_gains_file_records_its_settings_and_simulate_uses_them(referenc
 
 
 def test_the_history_of_a_two_objective_tune_marks_its_pareto_trials(tmp_path, monkeypatch):
-    from ftsm_fast import plots
+    from ftsm_fast.sim import plots
 
     made = {}
     monkeypatch.setattr(plots, "_save", lambda fig, path: made.setdefault(path.name, fig)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import pytest
 
-from ftsm_fast.descriptions import load_spec
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.descriptions import load_spec
 
 LINK = '<link name="{name}"><inertial><mass value="1"/><inertia ixx="0.1" ixy="0" ixz="0"' \
        ' iyy="0.1" iyz="0" izz="0.1"/></inertial></link>'
@@ -186,7 +186,7 @@ def test_an_inertia_too_large_once_lumped_is_refused_by_joint_and_parameter(tmp_
 
 
 def test_an_inertia_breaking_the_triangle_inequality_is_kept_with_a_warning(tmp_path):
-    from ftsm_fast.chain import InertiaWarning
+    from ftsm_fast.describe.chain import InertiaWarning
 
     odd = LINK.format(name="a").replace('izz="0.1"', 'izz="5"')
     path = urdf(tmp_path, links("base") + odd + joint("j1", "base", "a"))

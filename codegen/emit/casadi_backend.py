@@ -198,9 +198,9 @@ def model_header(programs: list[Program], spec) -> str:
 
 def _scenario_lines(spec) -> list[str]:
     """The paper's scenarios that fit this model and its ``track`` scenario with the default
-    options, as constants (their one definition is ``ftsm_fast.scenarios``), so a C closed loop
+    options, as constants (their one definition is ``ftsm_fast.core.scenarios``), so a C closed loop
     needs no copy of them."""
-    from ftsm_fast.scenarios import SCENARIOS, fits, track
+    from ftsm_fast.core.scenarios import SCENARIOS, fits, track
 
     up, m, n = spec.name.upper(), spec.m, len(spec.active)
     lines = []

@@ -6,7 +6,7 @@ inertias off the URDF's, armature 0.05–0.3 kg m², one viscous damping on ever
 simulator's plant friction f_d q̇ holds that), simulated by our closed loop with MuJoCo's values.
 The controller's model is either the URDF's nominal values (no armature) or the estimates of
 an identification from that plant's noisy logs (MuJoCo's inverse dynamics along the trajectory
-of ``codegen excite``, σ 0.5 N m on τ). Same scenario (``track``), gains and seed.
+of ``ftsm_fast excite``, σ 0.5 N m on τ). Same scenario (``track``), gains and seed.
 
     python examples/identification/close_the_loop.py --out out/identification
 
@@ -22,9 +22,9 @@ from pathlib import Path
 import mujoco_truth as truth
 import numpy as np
 
-from codegen import fit as fits
-from codegen.identify_report import publish
 from ftsm_fast import load_model, run_scenario
+from ftsm_fast.identify import fit as fits
+from ftsm_fast.identify.report import publish
 
 NAME = "ur5"
 DURATION = 4.0

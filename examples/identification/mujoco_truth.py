@@ -1,7 +1,7 @@
 """Synthetic truth by an engine no one here wrote: MuJoCo reads the UR5 and Panda URDFs itself,
 its masses, centres of mass and inertias are then perturbed away from the file's (the robot is
 not its nominal model) and armature and viscous damping set; its inverse dynamics (``mj_inverse``)
-along the exciting trajectory of ``python -m codegen excite`` make the logs (500 Hz, 20 s). The
+along the exciting trajectory of ``python -m ftsm_fast excite`` make the logs (500 Hz, 20 s). The
 identification pipeline (CSV → zero-phase filter → the built-in model's generated regressor →
 physical fit) then recovers MuJoCo's base parameters, and with sensor noise predicts torques on
 another (random) trajectory; the noise floor is what MuJoCo's own parameters predict there.
@@ -26,13 +26,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from codegen import fit as fits
-from codegen.excite import excite, fourier
-from codegen.identify import load_samples, read_spec
-from codegen.identify_report import publish
-from codegen.regressor import standard_values
 from ftsm_fast import load_model
-from ftsm_fast.descriptions import ROBOTS_DIR
+from ftsm_fast.core.standard import standard_values
+from ftsm_fast.describe.descriptions import ROBOTS_DIR
+from ftsm_fast.identify import fit as fits
+from ftsm_fast.identify.excite import excite, fourier
+from ftsm_fast.identify.pipeline import load_samples, read_spec
+from ftsm_fast.identify.report import publish
 
 RATE, DURATION = 500.0, 20.0
 #: Sensor noise of the noisy logs: σ on q (rad), on q̇ (rad/s) and on τ (N m).
@@ -118,7 +118,8 @@ def write_log(path, t, q, qd, tau) -> None:
 
 def excitation(name: str, committed: dict | None = None):
     """The exciting trajectory of the robot: (t, q, qd, qdd) at 500 Hz over 20 s, and its
-    Fourier coefficients (m, 2, H) and rest position q0 (m,): optimised by ``codegen.excite``
+    Fourier coefficients (m, 2, H) and rest position q0 (m,): optimised by
+    ``ftsm_fast.identify.excite``
     (q0 mid-range), or those of ``committed`` (a row of ``synthetic.json``: the tests replay
     the committed trajectory rather than optimise again)."""
     if committed is None:

@@ -1,5 +1,5 @@
 /* A plain MuJoCo application running the generated controller as an engine plugin: no Python,
- * nothing of ours but the plugin library. It loads LIBRARY (python -m codegen mujoco-plugin),
+ * nothing of ours but the plugin library. It loads LIBRARY (python -m ftsm_fast mujoco-plugin),
  * then MJCF (the model with the plugin wired in), resets to its first keyframe if it has one and
  * calls mj_step for SECONDS of simulated time. It prints the number of steps, the wall-clock time
  * per mj_step (ns), the final qpos and the plugin state ([started, sample due, the last sample's

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 import ftsm_fast
-from codegen.identify import identify
+from ftsm_fast.identify.pipeline import identify
 
 spec = Path(__file__).resolve().parent.parent / "identification/double_pendulum/identify.toml"
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples") / "identified"

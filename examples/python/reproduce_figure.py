@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast import run_scenario
-from ftsm_fast.plots import scenario_figures
+from ftsm_fast.sim.plots import scenario_figures
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/examples")
 out.mkdir(parents=True, exist_ok=True)

@@ -10,15 +10,15 @@ metrics only), :func:`load_campaign` and :func:`run_campaign` (Monte-Carlo campa
 campaign entry points are imported on first use.
 """
 
-from ftsm_fast.loader import Model, load_model
-from ftsm_fast.validation import SpecError
-from ftsm_fast.version import __version__ as __version__  # (re-exported, not in __all__)
+from ftsm_fast.core.loader import Model, load_model
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.core.version import __version__ as __version__  # (re-exported, not in __all__)
 
 __all__ = ["Model", "SpecError", "load_campaign", "load_model", "load_tuning", "run_campaign",
            "run_scenario", "run_tune", "simulate_batch"]
 
 #: The entry points imported on first use: name → module.
-_LAZY = {"run_scenario": "ftsm_fast.experiments", "simulate_batch": "ftsm_fast.experiments",
+_LAZY = {"run_scenario": "ftsm_fast.sim.experiments", "simulate_batch": "ftsm_fast.sim.experiments",
          "load_campaign": "ftsm_fast.campaign", "run_campaign": "ftsm_fast.campaign",
          "load_tuning": "ftsm_fast.tuning", "run_tune": "ftsm_fast.tuning"}
 

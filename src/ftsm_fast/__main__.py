@@ -1,5 +1,5 @@
-"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, tune, gains, mujoco, deploy,
-list}``."""
+"""Command line: ``python -m ftsm_fast {reproduce, simulate, campaign, tune, gains, mujoco,
+mujoco-plugin, fmu, deploy, identify, excite, list}``."""
 
 from __future__ import annotations
 
@@ -23,19 +23,21 @@ from ftsm_fast.cli import (
     refuse_unknown_options,
     run,
 )
-from ftsm_fast.gains import GainError
-from ftsm_fast.outputs import json_text
-from ftsm_fast.realism import REALISM_OPTIONS
-from ftsm_fast.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
-from ftsm_fast.sim import SimulationError
-from ftsm_fast.validation import SpecError
+from ftsm_fast.core.gains import GainError
+from ftsm_fast.core.outputs import json_text
+from ftsm_fast.core.scenarios import DEFAULTS, MAX_RATE, MAX_SUBSTEPS, SCENARIOS, SWITCHING, TRACK
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.embed.commands import add_commands as embed_commands
+from ftsm_fast.identify.commands import add_commands as identify_commands
+from ftsm_fast.sim.realism import REALISM_OPTIONS
+from ftsm_fast.sim.simulate import SimulationError
 
 DURATION = bounded_float(0.0, 1e5, "s")
 RATE = bounded_float(0.0, MAX_RATE, "Hz")
 
 
 def _reproduce(args) -> int:
-    from ftsm_fast.reproduce import reproduce, summary_table
+    from ftsm_fast.paper.reproduce import reproduce, summary_table
 
     start = time.perf_counter()
     summary = reproduce(args.out, progress=lambda msg: print(msg, flush=True),
@@ -70,8 +72,9 @@ def _torque_limit(text: str):
 
 
 def _realism_arguments(p) -> None:
-    """The realism flags of ``simulate`` (:func:`ftsm_fast.realism.realism`; all off by default)."""
-    from ftsm_fast.realism import MAX_DELAY, VELOCITY
+    """The realism flags of ``simulate`` (:func:`ftsm_fast.sim.realism.realism`; all off by
+    default)."""
+    from ftsm_fast.sim.realism import MAX_DELAY, VELOCITY
 
     g = p.add_argument_group("realism (sensors and actuators; all off by default)")
     g.add_argument("--torque-limit", type=_torque_limit, nargs="+", default=None,
@@ -103,7 +106,7 @@ def _realism_arguments(p) -> None:
                                       " from the fully actuated law, s (default 0)")
 
 
-#: The realism flags: every realism option (:data:`ftsm_fast.realism.REALISM_OPTIONS`).
+#: The realism flags: every realism option (:data:`ftsm_fast.sim.realism.REALISM_OPTIONS`).
 REALISM_FLAGS = REALISM_OPTIONS
 
 
@@ -122,7 +125,7 @@ def _realism_options(args) -> dict:
 def _replay(args):
     """The run ``args.replay`` = (DIR, RUN_ID) of a campaign, exactly as the campaign ran it."""
     from ftsm_fast.campaign import replay_settings
-    from ftsm_fast.experiments import run_scenario
+    from ftsm_fast.sim.experiments import run_scenario
 
     folder, run_id = args.replay
     c, controller, level, params, real = replay_settings(folder, run_id)
@@ -141,7 +144,7 @@ def _gain_options(args) -> tuple[str | None, dict | None]:
     gains on every command."""
     controller, gains = args.controller, None
     if args.gains is not None:
-        from ftsm_fast.gains import gains_for
+        from ftsm_fast.core.gains import gains_for
 
         controller, gains = gains_for(args.gains, args.controller)
     names = [name for name, _ in args.gain]
@@ -167,7 +170,7 @@ def _tuned_settings(args, duration):
     """A tuned gains file's ``[tuned]`` settings for what the command line left out (rate,
     duration, plant, substeps), said on stderr; a warning for each it sets otherwise, and for
     another scenario or model. Returns the duration to run."""
-    from ftsm_fast.gains import read_tuned
+    from ftsm_fast.core.gains import read_tuned
 
     tuned = read_tuned(args.gains)
     used, other = [], []
@@ -196,8 +199,8 @@ def _tuned_settings(args, duration):
 
 
 def _simulate(args) -> int:
-    from ftsm_fast.experiments import run_scenario
-    from ftsm_fast.metrics import measure
+    from ftsm_fast.sim.experiments import run_scenario
+    from ftsm_fast.sim.metrics import measure
 
     row = None
     if args.replay:
@@ -231,7 +234,7 @@ def _simulate(args) -> int:
         result["campaign_row"] = row  # the campaign table's metrics, from this replay
     print(json_text(result, default=float), end="")
     if args.save:
-        from ftsm_fast.records import save
+        from ftsm_fast.sim.records import save
 
         save(run.traj, args.save, dict(run.settings, model=run.model.name,
                                        scenario=run.scenario.name), every=args.save_every)
@@ -241,7 +244,7 @@ def _simulate(args) -> int:
               + ("; --save-every N keeps every N-th" if size > 20e6 and args.save_every == 1
                  else "") + ")", file=sys.stderr)
     if args.plot:
-        from ftsm_fast.plots import scenario_figures
+        from ftsm_fast.sim.plots import scenario_figures
 
         print("figures:", ", ".join(scenario_figures(run, args.out)), "in", args.out,
               file=sys.stderr)  # stdout stays one JSON document
@@ -298,8 +301,8 @@ def _shown(x) -> str:
 
 
 def _gains(args) -> int:
-    from ftsm_fast.gains import gain_vector, gains_for
-    from ftsm_fast.loader import load_model
+    from ftsm_fast.core.gains import gain_vector, gains_for
+    from ftsm_fast.core.loader import load_model
 
     model = load_model(args.model)
     controller, values = gains_for(args.file, args.controller)
@@ -322,22 +325,22 @@ def _gains(args) -> int:
 
 
 def _mujoco(args) -> int:
-    from ftsm_fast.mujoco_sim import compare
+    from ftsm_fast.embed.mujoco_sim import compare
 
     cmp = compare(args.scenario, args.duration, controller=args.controller, model=args.model,
                   track_options=_track_options(args))
     run, ours = cmp.pop("run"), cmp.pop("ours")
     print(json.dumps(cmp, indent=1, ensure_ascii=False))
     if args.plot:
-        from ftsm_fast.plots import mujoco_figure
+        from ftsm_fast.sim.plots import mujoco_figure
 
         print("figure:", args.out / mujoco_figure(dict(cmp, run=run), ours, args.out))
     return 0
 
 
 def _deploy(args) -> int:
-    from ftsm_fast.franka import DeployError, deploy
-    from ftsm_fast.franka_sim import SimulatorError
+    from ftsm_fast.deploy.franka import DeployError, deploy
+    from ftsm_fast.deploy.franka_sim import SimulatorError
 
     controller, gains = _gain_options(args)
     try:
@@ -358,7 +361,7 @@ def _deploy(args) -> int:
         print(f"error: the robot: {type(exc).__name__}: {exc} (the report of what ran is in"
               f" {args.out})", file=sys.stderr)
         return 2
-    from ftsm_fast.franka_report import saturation_warnings
+    from ftsm_fast.deploy.report import saturation_warnings
 
     print((args.out / "report.md").read_text())
     for line in saturation_warnings(summary):
@@ -368,8 +371,8 @@ def _deploy(args) -> int:
 
 
 def _list(args) -> int:
-    from ftsm_fast.loader import load_model
-    from ftsm_fast.scenarios import fits, track
+    from ftsm_fast.core.loader import load_model
+    from ftsm_fast.core.scenarios import fits, track
 
     model = load_model(args.model)
     why = model.manifest.get("passive_source")
@@ -444,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reference", default=None, type=nonempty_path, metavar="FILE",
                    help="track a reference from a CSV file instead of the scenario's sines:"
                         " time, pos<i> or q<i>, vel<i> or qd<i> (acc<i> or qdd<i> optional) of"
-                        " every joint (DFKI's trajectory format; codegen excite's); the run"
+                        " every joint (DFKI's trajectory format; ftsm_fast excite's); the run"
                         " starts at its first sample")
     p.add_argument("--q0", type=finite_float, nargs="+", default=None, metavar="Q",
                    help="the initial positions, one per joint (default: the scenario's, or the"
@@ -555,6 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="arm3", type=nonempty,
                    help="a built-in model or a model folder (default arm3)")
     p.set_defaults(func=_list)
+    embed_commands(sub)
+    identify_commands(sub)
     parser.subcommands = sub.choices  # for errors raised after parsing, in argparse's form
     return parser
 
@@ -578,7 +583,7 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
             except argparse.ArgumentTypeError as exc:
                 sub.error(f"argument --out: {exc}")
     if args.command == "simulate" and args.save is not None:
-        from ftsm_fast.records import FORMATS
+        from ftsm_fast.sim.records import FORMATS
 
         if args.save.suffix not in FORMATS:
             sub.error(f"argument --save: {args.save}: the format is chosen by the suffix, one"

@@ -132,7 +132,7 @@ def c_identifier(text: str) -> str:
 def parser_for(module_prog: str, script: str, description: str | None) -> argparse.ArgumentParser:
     """The top-level parser of a command line that runs as ``module_prog`` (``python -m …``) or
     as the console script ``script``, named as it was called, with ``--version``."""
-    from ftsm_fast.version import __version__
+    from ftsm_fast.core.version import __version__
 
     prog = script if Path(sys.argv[0]).name == script else module_prog
     parser = argparse.ArgumentParser(prog=prog, description=description)

@@ -2,7 +2,7 @@
 
     python examples/identification/double_pendulum/compare.py --out out/identification
 
-runs ``python -m codegen identify identify.toml`` into ``OUT/identified`` (the model, the report,
+runs ``python -m ftsm_fast identify identify.toml`` into ``OUT/identified`` (the model, the report,
 the figures: that command's own folder), copies its report and figures into ``OUT`` and evaluates
 the lab's
 identified parameter set model_2.0 (``dfki_model_2.0.yml``) with the lab's plant equations
@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen.identify import identify, load_samples, read_log, read_spec, velocity_term
-from codegen.identify_report import publish, torque_metrics
 from ftsm_fast import load_model
+from ftsm_fast.identify.pipeline import identify, load_samples, read_log, read_spec, velocity_term
+from ftsm_fast.identify.report import publish, torque_metrics
 
 HERE = Path(__file__).resolve().parent
 SPEC = HERE / "identify.toml"
@@ -41,7 +41,8 @@ def read_yml(path: Path) -> dict[str, float]:
 
 def dfki_torque(p: dict[str, float], q, qd, qdd, atan_qd) -> np.ndarray:
     """τ = M q̈ + C q̇ − G + F of the lab's plant, for (N, 2) arrays; ``atan_qd`` is
-    atan(100 q̇) of F filtered as the measured torque was (codegen.identify.velocity_term)."""
+    atan(100 q̇) of F filtered as the measured torque was
+    (ftsm_fast.identify.pipeline.velocity_term)."""
     I1, I2, Ir, gr, m1, m2 = p["I1"], p["I2"], p["Ir"], p["gr"], p["m1"], p["m2"]
     l1, r1, r2, g = p["l1"], p["r1"], p["r2"], p["g"]
     c2, s2 = np.cos(q[:, 1]), np.sin(q[:, 1])

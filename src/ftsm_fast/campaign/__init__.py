@@ -9,7 +9,7 @@ One module per job: :mod:`~ftsm_fast.campaign.spec` (the spec and spec.json, val
 
 * Spec: :func:`load_campaign` validates every field before any work (docs/campaigns.md).
 * Randomness: run i draws its plant and its noise from (seed, i) alone
-  (:func:`ftsm_fast.realism.run_seeds`), the same for every controller and sweep level, so the
+  (:func:`ftsm_fast.sim.realism.run_seeds`), the same for every controller and sweep level, so the
   controllers and the levels meet the same draws, and the table does not depend on workers,
   batch sizes or resumption.
 * Engine: Dask distributed, a ``LocalCluster`` (one single-threaded worker process per core)

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast.campaign.spec import Campaign, model_of, plant_table
-from ftsm_fast.closed_loop import DIVERGED, DONE
-from ftsm_fast.realism import draw_parameters, run_seeds
+from ftsm_fast.sim.closed_loop import DIVERGED, DONE
+from ftsm_fast.sim.realism import draw_parameters, run_seeds
 
 
 def draw_plants(c: Campaign, level: int, runs: range) -> tuple[np.ndarray, np.ndarray]:
@@ -68,7 +68,7 @@ def warm_numba(c: Campaign) -> None:
 
 
 def simulate_batch_of(c: Campaign, level: int, controller: str, runs: range):
-    from ftsm_fast.experiments import simulate_batch
+    from ftsm_fast.sim.experiments import simulate_batch
 
     params, seeds = draw_plants(c, level, runs)
     _, real = c.at_level(level)
@@ -107,7 +107,7 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
         "samples": res.samples,
         "rms_error": rms,
     }
-    from ftsm_fast.experiments import scenario_for
+    from ftsm_fast.sim.experiments import scenario_for
 
     sc = scenario_for(model, c.scenario, c.track or None)
     ref = range(model.m) if sc.free else model.active
@@ -124,7 +124,7 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
 
 def batch_columns(c: Campaign) -> list[str]:
     """The columns of a batch file and of runs.parquet, in order (docs/campaigns.md)."""
-    from ftsm_fast.experiments import scenario_for
+    from ftsm_fast.sim.experiments import scenario_for
 
     model = model_of(c.model)
     sc = scenario_for(model, c.scenario, c.track or None)

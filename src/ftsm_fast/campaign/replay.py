@@ -20,7 +20,7 @@ from ftsm_fast.campaign.spec import (
 
 
 def trajectory_row(c: Campaign, run) -> dict:
-    """The campaign table's metrics of a replayed run (:class:`ftsm_fast.experiments.Run`),
+    """The campaign table's metrics of a replayed run (:class:`ftsm_fast.sim.experiments.Run`),
     computed from its recorded trajectory as the compiled loop accumulates them."""
     tr = run.traj
     e = tr.q[:, run.ref_idx] - tr.q_ref

@@ -14,8 +14,8 @@ import numpy as np
 from ftsm_fast.campaign.batch import batch_columns
 from ftsm_fast.campaign.folder import batch_files, stale_batch, unwritable, write_text
 from ftsm_fast.campaign.spec import Campaign, CampaignError
-from ftsm_fast.closed_loop import CONTROLLER_FAULT
-from ftsm_fast.outputs import json_text
+from ftsm_fast.core.outputs import json_text
+from ftsm_fast.sim.closed_loop import CONTROLLER_FAULT
 
 #: The number of worst runs listed per controller and level.
 WORST = 5
@@ -49,7 +49,7 @@ def _check_batch(table, path: Path, c: Campaign, ci: int, lv: int, start: int, s
                  columns: list[str], schema) -> None:
     """A batch file holds exactly the runs its name says, with the campaign's columns and
     each run's own noise seed; anything else is refused naming the file."""
-    from ftsm_fast.realism import noise_seed
+    from ftsm_fast.sim.realism import noise_seed
 
     if table.column_names != columns:
         missing = [k for k in columns if k not in table.column_names]
@@ -131,7 +131,7 @@ def finish(c: Campaign, out: Path) -> dict:
     except OSError as exc:
         tmp.unlink(missing_ok=True)
         raise unwritable(out / "runs.parquet", exc) from None
-    from ftsm_fast.plots import campaign_figures
+    from ftsm_fast.sim.plots import campaign_figures
 
     summary["figures"] = campaign_figures(summary, histograms(c, done, spread), out)
     return summary

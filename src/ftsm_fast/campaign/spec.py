@@ -11,16 +11,16 @@ import json
 import math
 from pathlib import Path
 
-from ftsm_fast.closed_loop import PLANTS
-from ftsm_fast.realism import (
+from ftsm_fast.core.scenarios import SCENARIOS, run_settings, sample_count
+from ftsm_fast.core.validation import SpecError, check_table, integer, load_toml, number, shown
+from ftsm_fast.sim.closed_loop import PLANTS
+from ftsm_fast.sim.realism import (
     DISTRIBUTIONS,
     REALISM_OPTIONS,
     RealismError,
     realism,
     spread_table,
 )
-from ftsm_fast.scenarios import SCENARIOS, run_settings, sample_count
-from ftsm_fast.validation import SpecError, check_table, integer, load_toml, number, shown
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
           "substeps", "success_rms", "settle_tol", "uncertainty", "realism", "sweep", "gains",
@@ -113,7 +113,7 @@ def campaign_from_dict(data: dict, source: str, *, check_gains: bool = True) -> 
     controllers apply to the scenario, its parameters, every level's realism and spreads;
     ``check_gains=False`` (a tune) leaves the gains' values to the tune's own check (its
     searched gains replace the defaults a campaign would check them with)."""
-    from ftsm_fast.experiments import scenario_for, scenario_gains, split_realism
+    from ftsm_fast.sim.experiments import scenario_for, scenario_gains, split_realism
 
     check_table(source, data, FIELDS)
     for field in ("scenario", "controllers", "runs", "success_rms"):
@@ -157,7 +157,7 @@ def campaign_from_dict(data: dict, source: str, *, check_gains: bool = True) -> 
     check_table(f"{source}: table [realism]", real, REALISM_FIELDS)
     gains = d.get("gains", {})
     if isinstance(gains, str):  # a gains file (tune's best.toml), relative to the command's folder
-        from ftsm_fast.gains import GainError, read_gains_file
+        from ftsm_fast.core.gains import GainError, read_gains_file
 
         try:
             gains = read_gains_file(gains)
@@ -233,7 +233,7 @@ def campaign_from_dict(data: dict, source: str, *, check_gains: bool = True) -> 
 def model_of(name: str):
     """The loaded model of a campaign's ``model`` field: loaded once per process (the client
     validates the spec with it and times a run; each worker runs its batches on it)."""
-    from ftsm_fast.loader import load_model
+    from ftsm_fast.core.loader import load_model
 
     return load_model(name)
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 from ftsm_fast.campaign.execute import run_campaign
 from ftsm_fast.campaign.folder import write_text
-from ftsm_fast.gains import gains_toml
-from ftsm_fast.outputs import json_text
+from ftsm_fast.core.gains import gains_toml
+from ftsm_fast.core.outputs import json_text
 from ftsm_fast.tuning.objective import COLUMNS, OBJECTIVES, metrics
 from ftsm_fast.tuning.spec import Tuning
 
@@ -124,7 +124,7 @@ def importances(t: Tuning, study) -> dict:
 
 def finish(t: Tuning, out: Path, study, client) -> dict:
     """Validate, then write best.toml, summary.json, summary.md and the figures."""
-    from ftsm_fast.plots import tune_figures
+    from ftsm_fast.sim.plots import tune_figures
 
     best, front = best_and_pareto(t, study)
     default_trial = next((tr for tr in complete_trials(study)

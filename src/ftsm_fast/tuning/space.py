@@ -2,15 +2,15 @@
 which scale. Every point of the space is an admissible gain set *by construction*: a gain whose
 bound is another gain (α1 < ε1, eq. 44) is searched as a fraction of the way to that bound, and
 the space is refused unless every corner of its box passes the registry's checks
-(:func:`ftsm_fast.gains.gain_vector`; the bounds are linear, so the corners bound the box)."""
+(:func:`ftsm_fast.core.gains.gain_vector`; the bounds are linear, so the corners bound the box)."""
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
 
-from ftsm_fast.gains import GainError, controller, gain_vector
-from ftsm_fast.validation import SpecError, number, shown
+from ftsm_fast.core.gains import GainError, controller, gain_vector
+from ftsm_fast.core.validation import SpecError, number, shown
 
 #: A gain with one end of its range infinite is searched from its default / SPAN to × SPAN.
 SPAN = 10.0

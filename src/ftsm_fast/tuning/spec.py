@@ -12,9 +12,9 @@ import re
 from pathlib import Path
 
 from ftsm_fast.campaign.spec import Campaign, campaign_from_dict, model_of
+from ftsm_fast.core.validation import SpecError, check_table, integer, load_toml, shown
 from ftsm_fast.tuning.objective import OBJECTIVES
 from ftsm_fast.tuning.space import Dimension, TuneError, search_space
-from ftsm_fast.validation import SpecError, check_table, integer, load_toml, shown
 
 FIELDS = ("gains", "objectives", "trials", "seed", "startup_trials", "population",
           "validation_runs", "validation_seed", "compare")
@@ -46,7 +46,7 @@ class Tuning:
     def registry_gains(self) -> dict:
         """The controller's gains as the registry (and the scenario) give them, none of the
         spec's: the baseline a tune is compared with."""
-        from ftsm_fast.experiments import scenario_for, scenario_gains
+        from ftsm_fast.sim.experiments import scenario_for, scenario_gains
 
         c = self.campaign
         model = model_of(c.model)
@@ -87,7 +87,7 @@ def load_tuning(path: str | Path) -> Tuning:
 
 def tuning_from_dict(data: dict, source: str) -> Tuning:
     """Validate a parsed tune spec (``source`` names it in errors)."""
-    from ftsm_fast.experiments import scenario_for, scenario_gains
+    from ftsm_fast.sim.experiments import scenario_for, scenario_gains
 
     data = dict(data)
     tune = data.pop("tune", None)
