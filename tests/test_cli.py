@@ -3,6 +3,9 @@ naming the argument; 0 is never read as "default"."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 
 from ftsm_fast.__main__ import main
@@ -82,11 +85,23 @@ def test_the_codegen_command_line_refuses_bad_paths_and_names(tmp_path, capsys):
     afile.write_text("x")
     for argv, message in ((["build", "--out", str(afile)], "exists and is not a folder"),
                           (["build", "--out", ""], "an empty path is not a path"),
-                          (["build", "--model", ""], "an empty path is not a path"),
-                          (["fmu", "--model", ""], "an empty path is not a path")):
+                          (["build", "--model", ""], "an empty path is not a path")):
         with pytest.raises(SystemExit) as info:
             codegen_main(argv)
         assert info.value.code == 2 and message in capsys.readouterr().err, argv
+    with pytest.raises(SystemExit) as info:
+        main(["fmu", "--model", ""])
+    assert info.value.code == 2 and "an empty path is not a path" in capsys.readouterr().err
+
+
+def test_the_generators_aliases_hand_over_to_the_runtimes_command_line(tmp_path):
+    """``python -m codegen fmu|mujoco-plugin|identify|excite`` run ``python -m ftsm_fast``'s
+    command: the same refusal, the same exit code, in the runtime's words."""
+    proc = subprocess.run([sys.executable, "-m", "codegen", "fmu", "--model", ""],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "usage: python -m ftsm_fast fmu" in proc.stderr
+    assert "an empty path is not a path" in proc.stderr
 
 
 def test_an_output_path_that_is_a_file_or_read_only_is_refused_before_the_run(tmp_path, capsys):

@@ -281,14 +281,24 @@ def test_a_non_finite_first_sample_does_not_latch_a_fault(slave):
     assert slave.getReal([vr["s[1]"]])[0] == 0.0
 
 
-def test_fmu_of_a_description_that_is_not_built_says_which_model_and_how(tmp_path):
-    from ftsm_fast.core.validation import SpecError
-
+@pytest.mark.slow
+def test_fmu_of_a_description_builds_it_once_then_reuses_the_build(tmp_path, monkeypatch):
+    """One way from a description to a model (ensure_built): the FMU of a .toml that is not
+    built builds it into ./models (as ``python -m codegen build --model`` would), and a second
+    FMU of the unchanged file loads that build instead of building again."""
+    monkeypatch.chdir(tmp_path)
     toml = tmp_path / "zz.toml"
     toml.write_text((REPO / "src/ftsm_fast/robots/arm3.toml").read_text().replace(
         'name = "arm3"', 'name = "zz"'))
-    with pytest.raises(SpecError, match="describes model 'zz', which is not built.*build it first"):
-        build_fmu(toml)
+    fmu = build_fmu(toml, tmp_path / "fmu")
+    manifest = tmp_path / "models" / "zz" / "manifest.json"
+    assert fmu.name == "zz_controller.fmu" and manifest.is_file()
+    stamp = manifest.stat().st_mtime_ns
+    assert build_fmu(toml, tmp_path / "fmu2").name == "zz_controller.fmu"
+    assert manifest.stat().st_mtime_ns == stamp  # reused, not rebuilt
+    toml.write_text(toml.read_text().replace("m_l = 10.0", "m_l = 9.0"))
+    build_fmu(toml, tmp_path / "fmu3")
+    assert manifest.stat().st_mtime_ns != stamp  # an edited description is built again
 
 
 def _fresh_slave(fmu_path, name="ctrl"):

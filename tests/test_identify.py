@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from codegen.__main__ import main as codegen_main
 from ftsm_fast import load_model
+from ftsm_fast.__main__ import main as cli_main
 from ftsm_fast.core.standard import random_states
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.identify import fit as fits
@@ -87,7 +87,7 @@ def test_unconstrained_fit_of_the_pendulum_is_not_a_robot_and_builds_no_model(tm
     text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
         '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"')
     spec.write_text(text)
-    assert codegen_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 0
+    assert cli_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 0
     report = json.loads((tmp_path / "out/report.json").read_text())
     assert report["model"] is None and "[joint.Joint1]: field 'damping' must be >= 0" in \
         report["no_model"]
@@ -195,7 +195,7 @@ def test_pinocchio_reads_the_same_friction_and_torques(identified):
 def test_excitation_keeps_its_limits_and_beats_a_random_start(identified, tmp_path):
     out, _ = identified
     csv = tmp_path / "traj.csv"
-    assert codegen_main(["excite", str(out / "model"), "--out", str(csv), "--duration", "8",
+    assert cli_main(["excite", str(out / "model"), "--out", str(csv), "--duration", "8",
                          "--harmonics", "3", "--limits", "1.0", "2.0", "6.0"]) == 0
     table = np.loadtxt(csv, delimiter=",", skiprows=1)
     q, qd, qdd = table[:, 1:3], table[:, 3:5], table[:, 5:7]
@@ -334,7 +334,7 @@ def test_a_spec_name_that_is_a_path_is_refused_before_anything_is_written(tmp_pa
                                                                           capsys):
     spec = _spec(tmp_path, name=f'"{tmp_path / name if name.startswith("/") else name}"')
     out = tmp_path / "deep/er/out"
-    assert codegen_main(["identify", str(spec), "--out", str(out)]) == 2
+    assert cli_main(["identify", str(spec), "--out", str(out)]) == 2
     assert "field 'name'" in capsys.readouterr().err
     # (the command line checks that --out can be written: an empty folder)
     assert not any(out.iterdir()) and [p.name for p in tmp_path.rglob("*.toml")] == ["spec.toml"]
@@ -344,12 +344,12 @@ def test_identify_never_deletes_a_folder_it_did_not_write(tmp_path, capsys):
     mine = tmp_path / "model"
     mine.mkdir()
     (mine / "arm.step").write_text("a CAD export")
-    assert codegen_main(["identify", str(_spec(tmp_path)), "--out", str(tmp_path)]) == 2
+    assert cli_main(["identify", str(_spec(tmp_path)), "--out", str(tmp_path)]) == 2
     assert "holds files no ftsm-fast command wrote" in capsys.readouterr().err
     assert (mine / "arm.step").read_text() == "a CAD export"
     out = tmp_path / "ours"  # a folder the command made is its own: a rerun replaces it
     for _ in range(2):
-        assert codegen_main(["identify", str(_spec(tmp_path)), "--out", str(out)]) == 0
+        assert cli_main(["identify", str(_spec(tmp_path)), "--out", str(out)]) == 0
     assert (out / "model" / "manifest.json").is_file()
 
 
@@ -385,7 +385,7 @@ def test_an_unreadable_log_is_one_line_and_exit_2(tmp_path, capsys, damage, mess
     spec = _copied_logs(tmp_path)
     log = tmp_path / "data/20230629-143339.csv.gz"
     log.write_bytes(damage(log.read_bytes()))
-    assert codegen_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 2
+    assert cli_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"error: {log}: {message}") and "Traceback" not in err
 
@@ -486,7 +486,7 @@ def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(ca
     # its parameters the held joint hides are counted, the condition number is of the rest
     # (before: 1.9e300, the optimiser blind)
     assert exc.unexcited >= 1 and exc.cond < 1e6
-    assert codegen_main(["excite", "panda", "--duration", "3600", "--rate", "100000", "--out",
+    assert cli_main(["excite", "panda", "--duration", "3600", "--rate", "100000", "--out",
                          "unused.csv"]) == 2
     assert "3.6e+08 samples, more than 1e+07" in capsys.readouterr().err
 

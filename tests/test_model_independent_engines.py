@@ -19,7 +19,8 @@ from ftsm_fast import load_model
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.describe.descriptions import load_spec
 from ftsm_fast.describe.spec import uniform_spec
-from ftsm_fast.embed.mjcf import mujoco_xml, pinocchio_model
+from ftsm_fast.embed.mjcf import mujoco_xml
+from ftsm_fast.testing.engines import pinocchio_model
 
 RTOL = 1e-10
 

@@ -12,15 +12,9 @@ import sympy as sp
 from conftest import random_params
 from spatial_helpers import PANDA, UR5, pinocchio_model, random_inertial_params
 
-from codegen.regressor import (
-    CHAIN_FIELDS,
-    PLANAR_FIELDS,
-    base_parameters,
-    derive_regressor,
-    random_states,
-    standard_values,
-)
+from codegen.regressor import base_parameters, derive_regressor
 from ftsm_fast import load_model
+from ftsm_fast.core.standard import CHAIN_FIELDS, PLANAR_FIELDS, random_states, standard_values
 from ftsm_fast.describe.descriptions import load_spec
 from ftsm_fast.describe.spec import uniform_spec
 from ftsm_fast.identify.fit import regrouping

@@ -17,6 +17,8 @@ from ftsm_fast.core.loader import Model, load_model
 from ftsm_fast.core.progress import announced
 from ftsm_fast.core.validation import SpecError
 
+#: The suffixes of a description file (a DH table is a robot TOML).
+DESCRIPTIONS = (".toml", ".urdf")
 #: The line of the generator's summary that names the model folder it built or found current.
 FOLDER_LINE = "model folder: "
 
@@ -54,12 +56,8 @@ def ensure_built(description: str | Path, root: str | Path | None = None, *,
     path = Path(description)
     if (path / "manifest.json").is_file():
         return load_model(path)
-    if root is None and path.suffix == "" and not path.exists() and name is None \
-            and tip is None:
-        try:  # a built-in model needs no build
-            return load_model(str(description))
-        except SpecError:
-            pass
+    if root is None and path.suffix not in DESCRIPTIONS:
+        return load_model(description)  # a built-in model (or the loader's error)
     cmd = [sys.executable, "-m", "codegen", "build", "--model", str(description), "--if-stale"]
     cmd += ["--out", str(root)] if root is not None else []
     cmd += ["--name", name] if name is not None else []
