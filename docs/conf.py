@@ -1,5 +1,5 @@
 """Sphinx configuration of the documentation site: ``python -m sphinx -W -b html docs
-docs/_build/html`` (tests/test_docs.py builds it with warnings as errors)."""
+docs/_build/html`` (tests/project/test_docs.py builds it with warnings as errors)."""
 
 from __future__ import annotations
 

@@ -26,7 +26,7 @@ Adding a backend (say, JAX or Rust):
    backend implements in its idiom, with the fault codes of :mod:`codegen.controllers`.
 2. Add the module to :data:`BACKENDS` below.
 3. Rebuild (``python -m codegen build``), commit ``generated/``, and add a test that the new
-   backend agrees with the Numba kernels (``tests/test_backends_agree.py`` shows how).
+   backend agrees with the Numba kernels (``tests/codegen/test_backends_agree.py`` shows how).
 """
 
 from codegen.emit import casadi_backend, numba_backend

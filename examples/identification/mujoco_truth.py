@@ -8,12 +8,12 @@ another (random) trajectory; the noise floor is what MuJoCo's own parameters pre
 
     python examples/identification/mujoco_truth.py --out out/identification
 
-writes ``synthetic.md`` and ``synthetic.json`` (tests/test_identify_mujoco.py holds the
+writes ``synthetic.md`` and ``synthetic.json`` (tests/identify/test_identify_mujoco.py holds the
 claims).
 
 MuJoCo's Coulomb friction (``frictionloss``) is a constraint force solved with the dynamics, not
 a function of q̇ that inverse dynamics returns, so the logs carry viscous friction only (the
-friction columns are checked on the real pendulum's logs, tests/test_identify.py).
+friction columns are checked on the real pendulum's logs, tests/identify/test_identify.py).
 """
 
 from __future__ import annotations

@@ -177,7 +177,7 @@ def report(spec, structure, desc, problem, result, fitted, held, model_dir, why_
     # the written model's torques: Y π of the fitted columns plus the friction the spec left
     # out at the structure's values (the model keeps it), every term filtered as the measured τ
     # was, with the fitted sensor offsets (the built model's inverse dynamics is the same
-    # without the offsets: tests/test_identify.py)
+    # without the offsets: tests/identify/test_identify.py)
     def predict(samples):
         return problem.torque(structure, samples, pi)
 

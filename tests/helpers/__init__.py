@@ -1,0 +1,1 @@
+"""What several tests share: reference dynamics, spatial robots, the NumPy step, randoms."""
