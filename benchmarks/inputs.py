@@ -63,4 +63,4 @@ def recorded_inputs(duration: float = 1.0) -> Inputs:
         qdd_ref=qdd_ref, e0=np.array(sc.q0)[list(model.active)] - sc.reference(0.0)[0],
         gains=gains, params=model.params.copy(), lumped=model.lumped.copy(),
         dt=1.0 / run.settings["rate"],
-        state0=tr.state[0].copy(), gain_names=tuple(model.controllers["step"]["gain_vector"]))
+        state0=tr.state[0].copy(), gain_names=model.controllers["step"].gain_vector)

@@ -307,7 +307,7 @@ def _gains(args) -> int:
     model = load_model(args.model)
     controller, values = gains_for(args.file, args.controller)
     vector = gain_vector(model, controller, values)
-    order = model.controllers[controller]["gain_vector"]
+    order = model.controllers[controller].gain_vector
     if args.header is None:
         print(json_text({"model": model.name, "controller": controller,
                          "gain_vector": dict(zip(order, vector.tolist(), strict=True))}), end="")
@@ -389,8 +389,8 @@ def _list(args) -> int:
           f" options --amp, --omega, --home; {TRACK['duration']:g} s")
     print(f"controllers of {model.name} (gains: name = default):")
     for name, c in model.controllers.items():
-        gains = ", ".join(f"{g['name']} = {g['default']:.6g}" for g in c["gains"])
-        print(f"  {name}: {c['doc']}; assumes the {c['assumes']} plant\n    {gains}")
+        gains = ", ".join(f"{g.name} = {g.default:.6g}" for g in c.gains)
+        print(f"  {name}: {c.doc}; assumes the {c.assumes} plant\n    {gains}")
     return 0
 
 

@@ -241,7 +241,7 @@ def test_progress_is_quiet_unless_a_terminal():
     (dict(controllers=[]), ["controllers"]),
     (dict(controllers=["step", "step"]), ["controllers", "distinct"]),
     (dict(controllers=["step_free"]), ["step_free", "does not apply"]),
-    (dict(controllers=["nope"]), ["nope", "unknown controller"]),
+    (dict(controllers=["nope"]), ["nope", "has no controller"]),
     (dict(runs=0), ["runs"]),
     (dict(seed=-1), ["seed"]),
     (dict(rate=-5.0), ["rate"]),

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast import load_model
+from ftsm_fast.core.registry import UnknownController
 from tests.helpers.step_reference import random_step_inputs
 from tests.helpers.steps import STEP_INPUTS
 
@@ -157,7 +158,7 @@ def test_checked_casadi_step_refuses_casadi_broadcasting_and_empty_arrays(name, 
 def test_cfunc_of_a_kernel_that_is_not_a_step_is_refused():
     from ftsm_fast.embed.cabi import step_cfunc
 
-    with pytest.raises(KeyError, match="no step kernel 'mass_matrix'"):
+    with pytest.raises(UnknownController, match="has no controller 'mass_matrix'"):
         step_cfunc("arm3", "mass_matrix")
 
 

@@ -69,7 +69,7 @@ def admissible(model, kernel: str, x: dict) -> bool:
     """The Python-side validation (gain_vector, validate_params) of the gains, params and dt."""
     entry = model.controllers[kernel]
     try:
-        gain_vector(model, kernel, dict(zip(entry["gain_vector"], x["gains"], strict=True)))
+        gain_vector(model, kernel, dict(zip(entry.gain_vector, x["gains"], strict=True)))
         validate_params(model.param_names, tuple(x["params"]),
                         dict(zip(model.param_names, x["params"], strict=True)))
     except (GainError, SpecError):
@@ -165,11 +165,11 @@ GAIN_VALUES = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integ
        data=st.data())
 def test_gain_vector_returns_valid_gains_or_a_gain_error(kernel, data):
     arm = load_model("arm3")
-    names = [g["name"] for g in arm.controllers[kernel]["gains"]]
+    names = [g.name for g in arm.controllers[kernel].gains]
     picked = data.draw(st.dictionaries(st.sampled_from(names), GAIN_VALUES, max_size=3))
     try:
         g = gain_vector(arm, kernel, picked)
     except GainError:
         return
-    assert g.shape == (len(arm.controllers[kernel]["gain_vector"]),)
+    assert g.shape == (len(arm.controllers[kernel].gain_vector),)
     assert np.all(np.isfinite(g))

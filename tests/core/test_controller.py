@@ -12,6 +12,7 @@ import pytest
 
 from ftsm_fast import load_model, run_scenario
 from ftsm_fast.core.gains import GainError
+from ftsm_fast.core.registry import UnknownController
 
 
 @pytest.mark.parametrize("scenario, kernel", [("A1", "step"), ("A2", "step_locked"),
@@ -84,7 +85,7 @@ def test_controller_refuses_a_bad_set_up_naming_the_argument():
         arm.controller("step", dt=0.0)
     with pytest.raises(GainError, match="alpha1"):
         arm.controller("step", dt=1e-3, gains={"alpha1": 9.0})
-    with pytest.raises(KeyError, match="no step kernel 'stepp'"):
+    with pytest.raises(UnknownController, match="has no controller 'stepp'"):
         arm.controller("stepp", dt=1e-3)
     ctrl = arm.controller("step", dt=1e-3)
     with pytest.raises(ValueError, match=r"q0 must have shape \(3,\)"):

@@ -10,6 +10,8 @@ import pytest
 
 from ftsm_fast import load_model
 from ftsm_fast.core.gains import GainError, gain_vector, named_gains
+from ftsm_fast.core.registry import UnknownController
+from ftsm_fast.core.validation import SpecError
 
 #: Transcribed from the paper, Section IV-A (after eq. 91) and IV-B (after eq. 92).
 PAPER_IV_A = dict(eta_p=1.0, gamma_p=5 / 3, k1=1.0, k2=0.4, phi=2.0, eps0=2.0, eps1=5.2,
@@ -30,7 +32,7 @@ def test_registry_defaults_are_the_papers_section_iv_values(model):
 
 def test_law31_exponents_as_fractions_fill_num_and_den(model):
     g = gain_vector(model, "law31", dict(gamma="5/3", eta=Fraction(3, 5)))
-    names = model.controllers["law31"]["gain_vector"]
+    names = model.controllers["law31"].gain_vector
     assert g[names.index("gamma_num")] == 5 and g[names.index("gamma_den")] == 3
     assert g[names.index("eta_num")] == 3 and g[names.index("eta_den")] == 5
 
@@ -63,16 +65,24 @@ def test_law31_refuses_exponents_without_a_real_power(model, gamma, eta, match):
     ("law31", {"eta": "abc"}, "'eta' must be a fraction"),
     ("step_free", {"k4": np.inf}, "'k4' must be finite"),
     ("step_free", {"k3": -1}, r"'k3' = -1.0 must lie in \(0, ∞\)"),
-    ("no_such", {}, "has no controller 'no_such'"),
 ])
 def test_out_of_range_or_non_numeric_gains_are_refused(model, kernel, values, match):
     with pytest.raises(GainError, match=match):
         gain_vector(model, kernel, values)
 
 
+def test_an_unknown_controller_is_the_registrys_one_error(model):
+    """Every route names a controller through the registry: one error type, one wording."""
+    with pytest.raises(UnknownController, match=r"model 'arm3' has no controller 'no_such'"
+                                                r" \(controllers: step, step_sat"):
+        gain_vector(model, "no_such", {})
+    with pytest.raises(SpecError):  # and a SpecError, as every invalid argument
+        model.controllers["no_such"]
+
+
 def test_numpy_numbers_are_gains(model):
     g = gain_vector(model, "step", {"eps0": np.float32(3.0), "k1": np.int64(2)})
-    names = model.controllers["step"]["gain_vector"]
+    names = model.controllers["step"].gain_vector
     assert g[names.index("eps0")] == 3.0 and g[names.index("k1")] == 2.0
     assert g.dtype == np.float64
 

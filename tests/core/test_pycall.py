@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ftsm_fast import load_model
+from ftsm_fast.core.registry import UnknownController
 from tests.helpers.step_reference import random_step_inputs
 from tests.helpers.steps import STEP_INPUTS, run_numba_step
 
@@ -80,7 +81,7 @@ def test_the_buffers_are_the_extensions_own_and_sized_once():
     u[:] = 1.0
     with pytest.raises(TypeError, match="takes no arguments"):
         model.py_call("step").run(1.0)
-    with pytest.raises(KeyError, match="no step kernel 'mass_matrix'"):
+    with pytest.raises(UnknownController, match="has no controller 'mass_matrix'"):
         model.py_call("mass_matrix")
 
 

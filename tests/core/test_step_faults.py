@@ -93,7 +93,7 @@ def test_a_gain_parameter_or_dt_out_of_range_gives_fault_5(models, rng, field, i
 
 def test_law31_exponents_must_be_odd_denominator_rationals_in_the_kernel(models, rng):
     nb = models[0]
-    names = nb.controllers["law31"]["gain_vector"]
+    names = nb.controllers["law31"].gain_vector
     for slot, value in (("gamma_den", 2.0), ("gamma_num", 5.5), ("eta_den", 0.0),
                         ("gamma_num", 7.0)):  # 7/3 > 2
         x = random_step_inputs(rng, nb)

@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import LogVectorOutput  # noqa: E402
 
 from ftsm_fast.core.loader import load_model  # noqa: E402
+from ftsm_fast.core.registry import UnknownController
 from ftsm_fast.embed.drake_system import controller_system, sine_reference_system  # noqa: E402
 from ftsm_fast.sim.experiments import run_scenario, scenario_for  # noqa: E402
 
@@ -94,7 +95,7 @@ def test_bad_settings_are_refused_naming_them():
     model = load_model("arm3")
     with pytest.raises(ValueError, match="dt"):
         controller_system(model, "step", dt=0.0)
-    with pytest.raises(KeyError, match="no step kernel 'nope'"):
+    with pytest.raises(UnknownController, match="has no controller 'nope'"):
         controller_system(model, "nope", dt=1e-3)
 
 

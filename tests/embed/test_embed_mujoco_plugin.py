@@ -336,11 +336,9 @@ def test_a_non_finite_first_sample_is_not_taken_as_the_start(arm3_plugin):
 def test_law31s_mjcf_is_accepted_by_its_own_plugin_with_the_kernels_gain_layout(tmp_path):
     """Law 31's kernel takes 11 gains (each exponent as numerator and denominator): the plugin's
     defaults and checks follow that vector, so its own MJCF loads and a sample does not fault."""
-    from ftsm_fast.core.manifest import gain_slots
-
     model = load_model("arm3")
-    slots = gain_slots(model.controllers["law31"])
-    assert [s["name"] for s in slots] == model.controllers["law31"]["gain_vector"]
+    slots = model.controllers["law31"].gain_slots()
+    assert tuple(s["name"] for s in slots) == model.controllers["law31"].gain_vector
     lib = build_plugin(model, ["law31"], tmp_path)
     mujoco.mj_loadPluginLibrary(str(lib))
     for xml in (scenario_mjcf(model, "A2", "law31"),

@@ -44,6 +44,6 @@ def reference_step(dyn, model, x: dict) -> dict:
     B, nb = dyn(x["q"], x["qd"])
     entry = model.controllers["step"]
     out = law44_step(np.linalg.inv(B), nb, model.active, x,
-                     dict(zip(entry["gain_vector"], x["gains"], strict=True)))
-    out["diag"] = np.concatenate([out["diag"][name] for name, _ in entry["diag"]])
+                     dict(zip(entry.gain_vector, x["gains"], strict=True)))
+    out["diag"] = np.concatenate([out["diag"][name] for name, _ in entry.diag])
     return out

@@ -58,7 +58,7 @@ LIBRARY_REFUSED = [
     (["simulate", "B", "--controller", "step"], "controller 'step' (observer (eqs. 16–18) + law"
                                                 " 44) does not apply to scenario B"),
     (["simulate", "A1", "--controller", "step_free"], "does not apply to scenario A1"),
-    (["mujoco", "A1", "--controller", "foo"], "unknown controller 'foo' (known: step,"),
+    (["mujoco", "A1", "--controller", "foo"], "has no controller 'foo' (controllers: step,"),
 ]
 
 

@@ -31,7 +31,7 @@ def test_step_full_is_law_44_on_every_joint(arm3_symbolic, rng):
     dyn = symbolic_dynamics(arm3_symbolic, model.params)
     entry = model.controllers["step_full"]
     m = model.m
-    assert entry["assumes"] == "full" and entry["reference_size"] == m
+    assert entry.assumes == "full" and entry.reference_size == m
     for _ in range(20):
         x = dict(t=float(rng.uniform(0, 2)), q=rng.uniform(-np.pi, np.pi, m),
                  qd=rng.uniform(-3, 3, m), state=rng.uniform(-2, 2, 2 * m),
@@ -40,7 +40,7 @@ def test_step_full_is_law_44_on_every_joint(arm3_symbolic, rng):
                  gains=gain_vector(model, "step_full"), params=model.params.copy(), dt=1e-3)
         B, nb = dyn(x["q"], x["qd"])
         ref = law44_step(np.linalg.inv(B), nb, tuple(range(m)), x,
-                         dict(zip(entry["gain_vector"], x["gains"], strict=True)))
+                         dict(zip(entry.gain_vector, x["gains"], strict=True)))
         u, state_next, diag, fault = model.output_buffers("step_full")
         model.kernels.step_full(*(x[k] for k in ("t", "q", "qd", "state", "q_ref", "qd_ref",
                                                   "qdd_ref", "e0", "gains", "params", "dt")),

@@ -6,6 +6,7 @@ error names its field."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -25,6 +26,7 @@ from ftsm_fast.__main__ import main
 from ftsm_fast.campaign import campaign_from_dict
 from ftsm_fast.core.gains import GainError, gain_vector, gains_toml, read_gains_file
 from ftsm_fast.core.loader import load_model
+from ftsm_fast.core.registry import Gain
 from ftsm_fast.tuning import TuneError, gains_of, metrics, run_tune, tuning_from_dict
 from ftsm_fast.tuning.report import best_and_pareto
 from ftsm_fast.tuning.space import default_range
@@ -108,9 +110,10 @@ def _wide():
 
 
 def test_default_range_of_a_gain_without_finite_bounds_is_clipped_to_the_registry():
-    g = {"low": 0.0, "high": None, "low_open": True, "high_open": True}
+    g = Gain(name="x", symbol="x", unit="", doc="", default=2.0, kind="real", low=0.0,
+             high=None, low_open=True, high_open=True)
     assert default_range(g, 2.0) == pytest.approx((0.2, 20.0))
-    g = {"low": None, "high": 1.0, "low_open": True, "high_open": False}
+    g = dataclasses.replace(g, low=None, high=1.0, high_open=False)
     assert default_range(g, 0.5) == pytest.approx((0.05, 1.0))
 
 
@@ -443,9 +446,8 @@ def test_the_registry_baseline_is_validated_with_the_registrys_own_gains(tmp_pat
     run_tune(tuning_from_dict(spec, "spec"), out, workers=1, progress=False)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["default"]["all_gains"]["eps1"] == 20.0
-    registry = load_model("arm3").controllers["step"]["gains"]
-    assert summary["registry"]["all_gains"]["eps1"] == next(
-        g["default"] for g in registry if g["name"] == "eps1")
+    registry = load_model("arm3").controllers["step"]
+    assert summary["registry"]["all_gains"]["eps1"] == registry.gain("eps1").default
     ran = json.loads((out / summary["registry"]["validation"]["folder"] / "spec.json")
                      .read_text())
     assert ran["gains"]["step"] == summary["registry"]["all_gains"]

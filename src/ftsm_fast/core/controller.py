@@ -56,15 +56,16 @@ class Controller:
         Gain overrides by name, validated against the registry (``gain_vector``).
     dt : float
         The sample period (s) the loop calls the controller at, > 0.
-    delta0 : float
-        δ(0) of every tracked joint in z(0) = q̇(0) + δ(0) (eq. 16; Section IV's 1.0).
+    delta0 : float or array_like, shape (R,)
+        δ(0) of every tracked joint (or one per tracked joint) in z(0) = q̇(0) + δ(0)
+        (eq. 16; Section IV's 1.0).
 
     Attributes
     ----------
     u : ndarray, shape (n,)
         The last torque command (a view, overwritten by the next call; copy it to keep it).
     diag : ndarray, shape (D,)
-        The last diagnostics, layout ``model.controllers[kernel]["diag"]`` (a view).
+        The last diagnostics, layout ``model.controllers[kernel].diag`` (a view).
     state : ndarray, shape (S,)
         The controller state the next call starts from (a view).
     tracked : tuple of int
@@ -80,34 +81,31 @@ class Controller:
         step.gains[:] = gain_vector(model, kernel, gains)
         step.dt[0] = dt
         self.dt = dt
-        self.delta0 = number("controller: delta0", delta0, error=ValueError)
-        entry = model.controllers[kernel]
-        R = entry["reference_size"]
-        self.tracked = tuple(range(model.m)) if R == model.m else tuple(model.active)
-        self._layout = tuple((name, size) for name, size in entry["diag"])
-        self._state = tuple((name, size) for name, size in entry["state"])
+        self.entry = entry = model.controllers[kernel]
+        R = entry.reference_size
+        self.delta0 = number("controller: delta0", delta0, error=ValueError) \
+            if np.ndim(delta0) == 0 else as_vector("controller: delta0", delta0, R).copy()
+        self.tracked = entry.tracked
+        self._layout = entry.diag
         self.u, self.diag, self.state = step.u, step.diag, step.state
         self._zeros = np.zeros(R)
         self._m, self._R = model.m, R
         self.t0 = 0.0
         self.reset(np.zeros(model.m), np.zeros(model.m))
 
-    def reset(self, q0, qd0, t0: float = 0.0, q_ref0=None) -> None:
+    def reset(self, q0, qd0, t0: float = 0.0, q_ref0=None, h1_0: float = 0.0) -> None:
         """Start a run at time ``t0`` from ``q0``, ``qd0`` (m,): the controller state of t = 0
-        ([z, δ_prev] = [q̇(0) + δ(0), 0] of the tracked joints, or ĥ1 = 0 for law 58) and
-        e(0) = q(0) − q_d(0) of the tracked joints (eq. 29), ``q_ref0`` (R,) defaulting to 0."""
+        ([z, δ_prev] = [q̇(0) + δ(0), 0] of the tracked joints, or ĥ1 = ``h1_0`` for law 58)
+        and e(0) = q(0) − q_d(0) of the tracked joints (eq. 29), ``q_ref0`` (R,) defaulting to
+        0 (:meth:`~ftsm_fast.core.registry.ControllerEntry.initial_state`)."""
         t0 = number("controller.reset: t0", t0, error=ValueError)  # all checked before any write
         q0 = as_vector("controller.reset: q0", q0, self.model.m)
         qd0 = as_vector("controller.reset: qd0", qd0, self.model.m)
         q_ref0 = self._zeros if q_ref0 is None else \
             as_vector("controller.reset: q_ref0", q_ref0, len(self.tracked))
-        tracked = list(self.tracked)
-        offset = 0
-        for name, size in self._state:
-            block = self.state[offset:offset + size]
-            block[:] = qd0[tracked] + self.delta0 if name == "z" else 0.0
-            offset += size
-        self._step.e0[:] = q0[tracked] - q_ref0
+        h1_0 = number("controller.reset: h1_0", h1_0, error=ValueError)
+        self.entry.initial_state(qd0, self.delta0, h1_0, out=self.state)
+        self._step.e0[:] = self.entry.initial_error(q0, q_ref0)
         self._step.q_ref[:], self._step.qd_ref[:], self._step.qdd_ref[:] = 0.0, 0.0, 0.0
         self.t0 = t0
         self.u[:] = 0.0
@@ -151,7 +149,7 @@ class Controller:
 
     def __repr__(self) -> str:
         joints = [j["name"] for j in self.model.manifest["joints"]]
-        return (f"<Controller {self.kernel!r} (law {self.model.controllers[self.kernel]['law']}) of"
+        return (f"<Controller {self.kernel!r} (law {self.entry.law}) of"
                 f" {self.model.name!r}: joints [{self.model.joint_summary()}], tracks"
                 f" [{', '.join(joints[k] for k in self.tracked)}], dt = {self.dt:g} s, fault"
                 f" {self.fault}>")

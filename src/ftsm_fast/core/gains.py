@@ -18,6 +18,7 @@ from fractions import Fraction
 import numpy as np
 
 from ftsm_fast.core.manifest import BuiltModel
+from ftsm_fast.core.registry import Gain
 from ftsm_fast.core.validation import number, shown
 
 
@@ -25,18 +26,9 @@ class GainError(ValueError):
     """A gain is unknown, not a number, or outside the range the law's proof needs."""
 
 
-def controller(model: BuiltModel, kernel: str) -> dict:
-    """The registry entry of ``kernel`` in ``model`` (law, gains, layouts)."""
-    entry = model.controllers.get(kernel)
-    if entry is None:
-        raise GainError(f"gains: model {model.name!r} has no controller {kernel!r} (controllers:"
-                        f" {', '.join(model.controllers)})")
-    return entry
-
-
 def defaults(model: BuiltModel, kernel: str) -> dict[str, float]:
     """The registry's default gains of ``kernel`` by name (law 31's exponents as fractions)."""
-    return {g["name"]: g["default"] for g in controller(model, kernel)["gains"]}
+    return model.controllers[kernel].defaults
 
 
 #: Law 31's exponents p/q: denominators up to this (a float must be such a fraction exactly).
@@ -72,23 +64,22 @@ def _fraction(kernel: str, name: str, value) -> Fraction:
     return frac
 
 
-def _bound(g: dict, side: str, named: dict[str, float]) -> float | None:
-    b = g[side]
+def _bound(b: float | str | None, named: dict[str, float]) -> float | None:
     return named.get(b) if isinstance(b, str) else b
 
 
-def _check_range(kernel: str, g: dict, x, named: dict[str, float]) -> None:
-    low, high = _bound(g, "low", named), _bound(g, "high", named)
-    too_low = low is not None and (x <= low if g["low_open"] else x < low)
-    too_high = high is not None and (x >= high if g["high_open"] else x > high)
+def _check_range(kernel: str, g: Gain, x, named: dict[str, float]) -> None:
+    low, high = _bound(g.low, named), _bound(g.high, named)
+    too_low = low is not None and (x <= low if g.low_open else x < low)
+    too_high = high is not None and (x >= high if g.high_open else x > high)
     if too_low or too_high:
-        lo = "−∞" if g["low"] is None else (f"{g['low']} = {low:g}" if isinstance(g["low"], str)
-                                            else f"{low:g}")
-        hi = "∞" if g["high"] is None else (f"{g['high']} = {high:g}"
-                                            if isinstance(g["high"], str) else f"{high:g}")
-        interval = f"{'(' if g['low_open'] else '['}{lo}, {hi}{')' if g['high_open'] else ']'}"
-        raise GainError(f"gains of {kernel}: '{g['name']}' = {x} must lie in {interval}"
-                        f" ({g['doc']})")
+        lo = "−∞" if g.low is None else (f"{g.low} = {low:g}" if isinstance(g.low, str)
+                                         else f"{low:g}")
+        hi = "∞" if g.high is None else (f"{g.high} = {high:g}"
+                                         if isinstance(g.high, str) else f"{high:g}")
+        interval = f"{'(' if g.low_open else '['}{lo}, {hi}{')' if g.high_open else ']'}"
+        raise GainError(f"gains of {kernel}: '{g.name}' = {x} must lie in {interval}"
+                        f" ({g.doc})")
 
 
 def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> np.ndarray:
@@ -106,29 +97,32 @@ def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> n
     Returns
     -------
     ndarray, shape (G,)
-        In the order of ``manifest["controllers"][kernel]["gain_vector"]``.
+        In the order of ``model.controllers[kernel].gain_vector``.
 
     Raises
     ------
+    UnknownController
+        ``kernel`` is not a controller of the model.
     GainError
-        For an unknown name, a value that is not a real number, or one outside its range.
+        For an unknown gain, a value that is not a real number, or one outside its range.
     """
-    entry = controller(model, kernel)
-    gains = entry["gains"]
+    entry = model.controllers[kernel]
+    gains = entry.gains
     if values is not None and not isinstance(values, dict):
         raise GainError(f"gains of {kernel}: values must be a dict of gain name → value, got"
                         f" {type(values).__name__}")
     given = dict(values or {})
-    slots = set(entry["gain_vector"])
-    unknown = [k for k in given if k not in slots and k not in {g["name"] for g in gains}]
+    slots = set(entry.gain_vector)
+    unknown = [k for k in given if k not in slots and k not in {g.name for g in gains}]
     if unknown:
-        raise GainError(f"gains of {kernel}: unknown {unknown}; expected {entry['gain_vector']}"
+        raise GainError(f"gains of {kernel}: unknown {unknown}; expected"
+                        f" {list(entry.gain_vector)}"
                         " (law 31 also takes gamma and eta as fractions)")
     named: dict[str, float] = {}
     vector: dict[str, float] = {}
     for g in gains:
-        name = g["name"]
-        if g["kind"] == "odd_rational":
+        name = g.name
+        if g.kind == "odd_rational":
             slots_given = f"{name}_num" in given or f"{name}_den" in given
             if slots_given and name in given:
                 raise GainError(f"gains of {kernel}: give '{name}' or '{name}_num'/'{name}_den',"
@@ -141,7 +135,7 @@ def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> n
                                     f" numerator and integer denominator in 1..{MAX_DENOMINATOR}")
                 frac = Fraction(int(num), int(den))
             else:
-                frac = _fraction(kernel, name, given.get(name, g["default"]))
+                frac = _fraction(kernel, name, given.get(name, g.default))
             if frac.denominator % 2 == 0:
                 raise GainError(f"gains of {kernel}: '{name}' = {frac} has an even denominator;"
                                 " the real power of a negative base is undefined (Remark 1): use"
@@ -150,27 +144,27 @@ def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> n
             named[name] = float(frac)
             vector[f"{name}_num"], vector[f"{name}_den"] = frac.numerator, frac.denominator
             continue
-        x = _real(kernel, name, given.get(name, g["default"]))
-        if g["kind"] == "choice" and x not in g["choices"]:
+        x = _real(kernel, name, given.get(name, g.default))
+        if g.kind == "choice" and x not in g.choices:
             raise GainError(f"gains of {kernel}: '{name}' = {x} must be one of"
-                            f" {[int(c) if c == int(c) else c for c in g['choices']]}"
-                            f" ({g['doc']})")
+                            f" {[int(c) if c == int(c) else c for c in g.choices]}"
+                            f" ({g.doc})")
         named[name] = vector[name] = x
     for g in gains:  # ranges last: a bound may name a gain given later (α1 < ε1)
-        if g["kind"] == "real":
-            _check_range(kernel, g, named[g["name"]], named)
-    return np.array([float(vector[k]) for k in entry["gain_vector"]])
+        if g.kind == "real":
+            _check_range(kernel, g, named[g.name], named)
+    return np.array([float(vector[k]) for k in entry.gain_vector])
 
 
 def named_gains(model: BuiltModel, kernel: str, values: dict | None = None) -> dict[str, float]:
     """Every gain of ``kernel`` by name: the defaults overridden by ``values`` (validated)."""
     vector = gain_vector(model, kernel, values)
-    entry = controller(model, kernel)
-    slots = dict(zip(entry["gain_vector"], vector.tolist(), strict=True))
+    entry = model.controllers[kernel]
+    slots = dict(zip(entry.gain_vector, vector.tolist(), strict=True))
     out = {}
-    for g in entry["gains"]:
-        name = g["name"]
-        out[name] = (slots[f"{name}_num"] / slots[f"{name}_den"] if g["kind"] == "odd_rational"
+    for g in entry.gains:
+        name = g.name
+        out[name] = (slots[f"{name}_num"] / slots[f"{name}_den"] if g.kind == "odd_rational"
                      else slots[name])
     return out
 
@@ -180,19 +174,19 @@ def gain_table(model: BuiltModel, kernel: str) -> str:
     admissible range and source (the tables of docs/kernels.md are this function's output)."""
     lines = ["| gain | symbol | default | unit | range | meaning and source |",
              "|---|---|---|---|---|---|"]
-    for g in controller(model, kernel)["gains"]:
-        if g["kind"] == "choice":
-            rng = " or ".join(f"{c:g}" for c in g["choices"])
+    for g in model.controllers[kernel].gains:
+        if g.kind == "choice":
+            rng = " or ".join(f"{c:g}" for c in g.choices)
         else:
-            lo = "−∞" if g["low"] is None else g["low"]
-            hi = "∞" if g["high"] is None else g["high"]
-            rng = (f"{'(' if g['low_open'] else '['}{lo:g}" if not isinstance(lo, str)
+            lo = "−∞" if g.low is None else g.low
+            hi = "∞" if g.high is None else g.high
+            rng = (f"{'(' if g.low_open else '['}{lo:g}" if not isinstance(lo, str)
                    else f"({lo}") + f", {hi if isinstance(hi, str) else format(hi, 'g')}" + (
-                ")" if g["high_open"] else "]")
-            if g["kind"] == "odd_rational":
+                ")" if g.high_open else "]")
+            if g.kind == "odd_rational":
                 rng += ", odd denominator"
-        doc = g["doc"].replace("|", "\\|")  # |s| inside a Markdown table cell
-        lines.append(f"| `{g['name']}` | {g['symbol']} | {g['default']:.6g} | {g['unit']} |"
+        doc = g.doc.replace("|", "\\|")  # |s| inside a Markdown table cell
+        lines.append(f"| `{g.name}` | {g.symbol} | {g.default:.6g} | {g.unit} |"
                      f" {rng} | {doc} |")
     return "\n".join(lines)
 

@@ -31,6 +31,7 @@ from ftsm_fast.core.manifest import (
 )
 from ftsm_fast.core.numba_cache import ensure_cache_for
 from ftsm_fast.core.parameters import COULOMB_VELOCITY, INERTIA_ENTRIES, validate_params
+from ftsm_fast.core.registry import Controllers
 from ftsm_fast.core.validation import SpecError, as_vector
 
 BACKENDS = ("numba", "casadi")
@@ -170,6 +171,8 @@ class Model:
         self.active = tuple(self.manifest["active"])
         self.passive = tuple(self.manifest["passive"])
         self.n = len(self.active)
+        self.controllers = Controllers(self.name, self.manifest)
+        """The controller registry (name → :class:`~ftsm_fast.core.registry.ControllerEntry`)."""
         self.param_names = tuple(self.manifest["param_names"])
         self.params = np.ascontiguousarray(
             validate_params(self.param_names, tuple(self.manifest["param_values"]), params,
@@ -188,11 +191,6 @@ class Model:
         return (f"<Model {self.name!r} ({self.manifest['family']}, {self.backend}): {self.m}"
                 f" joints [{self.joint_summary()}], {self.n} actuated; {len(self.controllers)}"
                 f" controllers; {self.folder}>")
-
-    @property
-    def controllers(self) -> dict[str, dict]:
-        """The controller registry of this model (name → law, gains, layouts), from the build."""
-        return self.manifest["controllers"]
 
     def arguments(self, kernel: str) -> list[dict]:
         """The arguments of ``kernel`` in call order: dicts with ``name``, ``size``, ``kind``."""
@@ -332,7 +330,7 @@ class Model:
         return PyStep(self, kernel, lumped)
 
     def controller(self, kernel: str = "step", *, gains: dict | None = None, dt: float,
-                   delta0: float = 1.0):
+                   delta0=1.0):
         """Step kernel ``kernel`` with its state, for your own loop: a
         :class:`ftsm_fast.core.controller.Controller` (``ctrl.reset(q0, qd0)``, then
         ``u = ctrl(q, qd, t, q_ref, qd_ref, qdd_ref)`` every ``dt`` seconds), :meth:`py_call`'s

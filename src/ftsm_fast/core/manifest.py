@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import tempfile
+from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any, Protocol
@@ -141,53 +141,6 @@ def cache_folder(folder: Path) -> Path:
     return Path(tempfile.mkdtemp(prefix="ftsm-fast-cache-"))
 
 
-def gain_range(g: dict, index: dict[str, int]) -> dict:
-    """The range check of one gain from its manifest entry, as the C wrappers (the FMU, the
-    MuJoCo plugin) test it: ``check`` ("range" or "integer"), ``low``, ``high`` (± inf where
-    open-ended), ``high_ref`` (``index[name]`` of the gain that bounds it above, −1: ``high``),
-    ``low_open``, ``high_open``."""
-    if g["kind"] == "choice":
-        choices = sorted(g["choices"])
-        if choices != list(range(int(choices[0]), int(choices[-1]) + 1)):
-            raise ValueError(f"gain {g['name']}: the C wrappers check only consecutive integer"
-                             " choices")
-        return dict(check="integer", low=choices[0], high=choices[-1], low_open=False,
-                    high_open=False)
-    high = g["high"]
-    return dict(check="range", low=-math.inf if g["low"] is None else g["low"],
-                high=math.inf if high is None or isinstance(high, str) else high,
-                high_ref=index[high] if isinstance(high, str) else -1,
-                low_open=g["low_open"], high_open=g["high_open"])
-
-
-def gain_slots(entry: dict) -> list[dict]:
-    """The gain vector of a controller entry (``manifest["controllers"][kernel]``) as its kernel
-    reads it, slot by slot in ``entry["gain_vector"]`` order: ``name``, ``default`` and the
-    range check of :func:`gain_range` (``high_ref`` an index into these slots). Every C
-    wrapper lays out its gains by this, so none can disagree with the kernel's vector (law 31's
-    exponents are two slots each, an integer numerator and denominator; their ratio's range and
-    the odd denominator are the kernel's own checks, fault 5)."""
-    from fractions import Fraction
-
-    index = {name: k for k, name in enumerate(entry["gain_vector"])}
-    out = []
-    for g in entry["gains"]:
-        if g["kind"] == "odd_rational":
-            frac = Fraction(g["default"]).limit_denominator(1000)
-            for part, value, low in (("num", frac.numerator, -math.inf),
-                                     ("den", frac.denominator, 1.0)):
-                out.append(dict(name=f"{g['name']}_{part}", default=float(value),
-                                check="integer", low=low, high=math.inf, high_ref=-1,
-                                low_open=False, high_open=False))
-            continue
-        out.append(dict(name=g["name"], default=float(g["default"]), **gain_range(g, index)))
-    if [s["name"] for s in out] != list(entry["gain_vector"]):
-        raise ValueError(f"gain slots {[s['name'] for s in out]} are not the kernel's vector"
-                         f" {entry['gain_vector']}")
-    return out
-
-
-
 class BuiltModel(Protocol):
     """What the gains, the py_call step and the controller object read of a loaded model
     (:class:`ftsm_fast.core.loader.Model` is one): they take it through this interface, so the
@@ -200,8 +153,7 @@ class BuiltModel(Protocol):
     active: tuple[int, ...]
     params: np.ndarray
 
-    @property
-    def controllers(self) -> dict[str, dict]: ...
+    controllers: Mapping[str, Any]  # (a Controllers: the registry's typed view)
 
     def arguments(self, kernel: str) -> list: ...
 

@@ -103,9 +103,7 @@ class PyStep:
     def __init__(self, model, kernel: str, lumped: bool = True) -> None:
         from ftsm_fast.core.gains import gain_vector
 
-        if kernel not in model.controllers:
-            raise KeyError(f"model {model.name!r} has no step kernel {kernel!r} (step kernels:"
-                           f" {', '.join(model.controllers)})")
+        model.controllers[kernel]  # the registry's one error for an unknown one
         if not isinstance(lumped, bool):
             raise TypeError(f"py_call: lumped must be True or False, got {lumped!r}")
         compiled = model.lumped_twin(kernel) if lumped else kernel

@@ -277,15 +277,6 @@ def unknown_scenario(name: str) -> KeyError:
     return KeyError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}, track")
 
 
-def initial_state(sc: Scenario, active: tuple[int, ...]) -> np.ndarray:
-    """The controller state at t = 0: [z(0), δ_prev] = [q̇_a(0) + δ(0), 0] for the braked laws
-    (shape (2n,)), [ĥ1(0)] for law 58 (shape (1,))."""
-    if sc.free:
-        return np.array([sc.h1_0])
-    qd_a = np.array(sc.qd0)[list(active)]
-    return np.concatenate([qd_a + np.array(sc.delta0), np.zeros(len(active))])
-
-
 def initial_manifold(sc: Scenario, active: tuple[int, ...],
                      g: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
     """σ2(0) and δ(0) as Section IV computes them from law 44's gains ``g`` (phi, k2, eta_p):

@@ -545,9 +545,8 @@ def _command(model: Model, mode: str, gains: dict | None):
     if mode == "pd":
         return PDCommand(model)
     if mode not in model.controllers:
-        raise DeployError(f"--controller {mode}: model {model.name!r} has the step kernels"
-                          f" {', '.join(model.controllers)} (and the baselines"
-                          f" {', '.join(BASELINES)})")
+        raise DeployError(f"--controller {mode}: {model.controllers.unknown(mode)} (and the"
+                          f" baselines {', '.join(BASELINES)})")
     return LawCommand(model, mode, gains)
 
 

@@ -41,9 +41,7 @@ def step_cfunc(model: Model | str = "arm3", kernel: str = "step"):
         behind the pointers must have the sizes of ``load_model(model).arguments(kernel)``.
     """
     mdl = as_model(model)
-    if kernel not in mdl.controllers:
-        raise KeyError(f"model {mdl.name!r} has no step kernel {kernel!r} (step kernels: "
-                       f"{', '.join(mdl.controllers)})")
+    mdl.controllers[kernel]  # the registry's one error for an unknown one
     fn = getattr(mdl.kernels, kernel)
     # every step kernel has the same argument kinds in the same order (t, q, qd, state, q_ref,
     # qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault); the sizes differ

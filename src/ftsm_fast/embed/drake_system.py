@@ -44,14 +44,7 @@ def controller_system(model, kernel: str = "step", *, dt: float, gains: dict | N
     step.gains[:] = gain_vector(model, kernel, gains)
     step.dt[0] = dt
     entry = model.controllers[kernel]
-    m, n, R = model.m, model.n, entry["reference_size"]
-    tracked = list(range(m)) if R == m else list(model.active)
-    S = sum(size for _, size in entry["state"])
-    z = None
-    offset = 0
-    for block, size in entry["state"]:
-        z = offset if block == "z" else z
-        offset += size
+    m, n, R, S = model.m, model.n, entry.reference_size, entry.state_size
     U, C, E, STARTED, T0, FAULT = 0, n, n + S, n + S + R, n + S + R + 1, n + S + R + 2
     NONFINITE_INPUT = float(next(code for code, f in model.manifest["faults"].items()
                                  if f["name"] == "NONFINITE_INPUT"))
@@ -85,11 +78,9 @@ def controller_system(model, kernel: str = "step", *, dt: float, gains: dict | N
                                        and np.isfinite(step.qdd_ref).all()):
                 x[U:U + n], x[FAULT] = 0.0, NONFINITE_INPUT  # not the start: e(0) would be NaN
                 return EventStatus.Succeeded()
-            if not x[STARTED]:
-                x[E:E + R] = q[tracked] - step.q_ref
-                x[C:C + S] = 0.0
-                if z is not None:
-                    x[C + z:C + z + R] = qd[tracked] + delta0
+            if not x[STARTED]:  # the run starts: z(0), e(0) as the controller object sets them
+                x[E:E + R] = entry.initial_error(q, step.q_ref)
+                entry.initial_state(qd, delta0, out=x[C:C + S])
                 x[STARTED], x[T0] = 1.0, t
             step.t[0] = t - x[T0]
             step.q[:], step.qd[:], step.state[:], step.e0[:] = q, qd, x[C:C + S], x[E:E + R]

@@ -20,7 +20,7 @@ from xml.sax.saxutils import quoteattr
 
 from ftsm_fast.core.building import ensure_built
 from ftsm_fast.core.compiler import c_compiler
-from ftsm_fast.core.manifest import gain_slots
+from ftsm_fast.core.loader import Model
 from ftsm_fast.core.progress import announced
 from ftsm_fast.core.validation import SpecError
 
@@ -50,9 +50,9 @@ def fmi_headers() -> Path:
     return path
 
 
-def variables(manifest: dict) -> list[dict]:
+def variables(model: Model) -> list[dict]:
     """Scalar variables in value-reference order, parameters with their range checks."""
-    m, n = manifest["m"], len(manifest["active"])
+    manifest, m, n = model.manifest, model.m, model.n
     out = []
 
     def add(name, causality, variability, start=None, description="", **check):
@@ -66,19 +66,19 @@ def variables(manifest: dict) -> list[dict]:
                              ("qdd_ref", n, "reference acceleration (rad/s2)")):
         for i in range(size):
             add(f"{base}[{i + 1}]", "input", "continuous", 0.0, desc)
-    step = manifest["controllers"]["step"]
+    step = model.controllers["step"]
     for i in range(n):
         add(f"u[{i + 1}]", "output", "discrete", None,
             "joint torque command, held over the step (N m)")
-    for block, size in step["diag"]:  # the registry's diagnostics, in the kernel's order
+    for block, size in step.diag:  # the registry's diagnostics, in the kernel's order
         for i in range(size):
             add(f"{block}[{i + 1}]" if size > 1 else block, "output", "discrete", None,
-                step["diag_meaning"][block])
+                step.diag_meaning[block])
     add("fault", "output", "discrete", None, "; ".join(
         f"{code} {f['meaning']}" for code, f in manifest["faults"].items()))
-    by_name = {g["name"]: g for g in step["gains"]}
+    by_name = {g.name: g for g in step.gains}
     first = len(out)
-    for slot in gain_slots(step):  # the kernel's vector, slot by slot
+    for slot in step.gain_slots():  # the kernel's vector, slot by slot
         g = by_name.get(slot["name"]) or by_name[slot["name"].rsplit("_", 1)[0]]
         check = {k: v for k, v in slot.items() if k not in ("name", "default")}
         if check.get("high_ref", -1) >= 0:
@@ -86,7 +86,7 @@ def variables(manifest: dict) -> list[dict]:
         part = "" if slot["name"] in by_name else \
             ("numerator of " if slot["name"].endswith("_num") else "denominator of ")
         add(slot["name"], "parameter", "fixed", slot["default"],
-            f"{part}{g['symbol']} ({g['unit']}): {g['doc']}", **check)
+            f"{part}{g.symbol} ({g.unit}): {g.doc}", **check)
     for name, value, kind in zip(manifest["param_names"], manifest["param_values"],
                                  manifest["param_kinds"], strict=True):
         if kind == "real":
@@ -102,8 +102,8 @@ def variables(manifest: dict) -> list[dict]:
     return out
 
 
-def _first_output(manifest: dict) -> str:
-    block, size = manifest["controllers"]["step"]["diag"][0]
+def _first_output(model: Model) -> str:
+    block, size = model.controllers["step"].diag[0]
     return f"{block}[1]" if size > 1 else block
 
 
@@ -111,8 +111,9 @@ def _c_double(x: float) -> str:
     return "INFINITY" if x == math.inf else "-INFINITY" if x == -math.inf else repr(float(x))
 
 
-def config_header(model: str, guid: str, manifest: dict, vs: list[dict]) -> str:
+def config_header(built: Model, guid: str, vs: list[dict]) -> str:
     """``fmu_config.h``: everything model-specific the FMU's C source needs, as data."""
+    model, manifest = built.name, built.manifest
     index = {v["name"]: v["vr"] for v in vs}
     cause = {"input": "CAUSALITY_INPUT", "output": "CAUSALITY_OUTPUT",
              "parameter": "CAUSALITY_PARAMETER"}
@@ -141,9 +142,9 @@ def config_header(model: str, guid: str, manifest: dict, vs: list[dict]) -> str:
               f"#define DIAG_LEN {sizes['diag']}", f"#define FAULT_NONFINITE_INPUT {fault_input}"]
     for macro, var in (("Q", "q[1]"), ("QD", "qd[1]"), ("QREF", "q_ref[1]"),
                        ("QDREF", "qd_ref[1]"), ("QDDREF", "qdd_ref[1]"), ("U", "u[1]"),
-                       ("DIAG", _first_output(manifest)), ("FAULT", "fault"),
+                       ("DIAG", _first_output(built)), ("FAULT", "fault"),
                        ("DELTA0", "delta0[1]"),
-                       ("GAINS", manifest["controllers"]["step"]["gain_vector"][0]),
+                       ("GAINS", built.controllers["step"].gain_vector[0]),
                        ("PARAMS", manifest["param_names"][0])):
         lines.append(f"#define VR_{macro} {index[var]}")
     lines += [
@@ -199,11 +200,11 @@ def build_fmu(model: str | Path = "arm3", out: str | Path | None = None) -> Path
     if "lumped" not in manifest:
         raise SpecError(f"model {name!r} ({folder}) has no lumped kernels, which the FMU runs on"
                         f" (built before they existed): build it again")
-    vs = variables(manifest)
+    vs = variables(built)
     c_src = (folder / "c" / f"{name}.c").read_bytes()
     h = hashlib.sha256(c_src + SOURCE.read_bytes() + json.dumps(vs).encode()).hexdigest()
     guid = f"{{{h[:8]}-{h[8:12]}-{h[12:16]}-{h[16:20]}-{h[20:32]}}}"
-    config = config_header(name, guid, manifest, vs)
+    config = config_header(built, guid, vs)
     ident = f"{name}_controller"
     out_dir = Path(out) if out else Path.cwd() / "build" / "fmu"
     out_dir.mkdir(parents=True, exist_ok=True)

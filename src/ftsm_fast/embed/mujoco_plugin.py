@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast.core.compiler import c_compiler
-from ftsm_fast.core.manifest import gain_slots, read_verified
+from ftsm_fast.core.manifest import read_verified
 from ftsm_fast.core.progress import announced
 from ftsm_fast.embed.mjcf import Plugin
 
@@ -97,19 +97,16 @@ def config_header(model, laws: list[str]) -> str:
     for i, law in enumerate(laws):
         entry = model.controllers[law]
         twin = model.lumped_twin(law)
-        r = entry["reference_size"]
-        tracked = range(model.m) if r == model.m else model.active
-        s = sum(size for _, size in entry["state"])
-        d = sum(size for _, size in entry["diag"])
+        r, s, d = entry.reference_size, entry.state_size, entry.diag_size
         offset, z = 0, -1
-        for block, size in entry["state"]:
+        for block, size in entry.state:
             z = offset if block == "z" else z
             offset += size
-        gains = checks = gain_slots(entry)  # the kernel's vector, slot by slot
+        gains = checks = entry.gain_slots()  # the kernel's vector, slot by slot
         sizes.append((r, s, d, len(gains)))
         lines += [
-            f"/* {law}: {entry['doc']} */",
-            _c_list("int", f"TRACKED_{i}", map(str, tracked)),
+            f"/* {law}: {entry.doc} */",
+            _c_list("int", f"TRACKED_{i}", map(str, entry.tracked)),
             _c_list("double", f"GAINS_{i}", (repr(float(g["default"])) for g in gains)),
             _c_list("char *const", f"GAIN_NAMES_{i}", (json.dumps(g["name"]) for g in gains)),
             _c_list("double", f"LOW_{i}", (_c_double(c["low"]) for c in checks)),
@@ -148,10 +145,11 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
 
     model = as_model(model)
     laws = list(dict.fromkeys(laws))
-    unknown = [law for law in laws if law not in model.controllers]
-    if not laws or unknown:
-        raise ValueError(f"laws: {unknown or 'none given'}: the model {model.name!r} has the step"
-                         f" kernels {', '.join(model.controllers)}")
+    if not laws:
+        raise ValueError(f"laws: none given: the model {model.name!r} has the controllers"
+                         f" {', '.join(model.controllers)}")
+    for law in laws:
+        model.controllers[law]  # the registry's one error for an unknown one
     wide = [law for law in laws if next(a["size"] for a in model.arguments(law)
                                         if a["name"] == "u") != model.n]
     if wide:  # step_full drives the joint that is passive here: no actuator takes its torque

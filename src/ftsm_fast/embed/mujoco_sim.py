@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftsm_fast.core.loader import Model, as_model, load_model
-from ftsm_fast.core.scenarios import Scenario, initial_state, run_settings, sample_count
+from ftsm_fast.core.scenarios import Scenario, run_settings, sample_count
 from ftsm_fast.embed.mjcf import Plugin, chain_mujoco_xml, mujoco_holdable, mujoco_xml
 from ftsm_fast.sim.closed_loop import load, reference
 from ftsm_fast.sim.experiments import Run, scenario_for, scenario_gains
@@ -50,7 +50,7 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     sc = scenario_for(model, name, track_options)
     controller = controller or default_controller(sc)
     settings = run_settings(rate, substeps, duration)
-    gains, _ = scenario_gains(model, controller, sc)
+    _, named = scenario_gains(model, controller, sc)
     rate = settings["rate"]
     dt = 1.0 / rate
     h = dt / settings["substeps"]
@@ -61,18 +61,14 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
     joints = [j for j in range(model.m) if j not in locked]  # MuJoCo dof k ↔ joint joints[k]
     data.qpos[:] = [sc.q0[j] for j in joints]
     data.qvel[:] = 0.0
-    # the lumped twin, as the closed loop runs it: one compilation serves both
-    step, lumped = getattr(model.kernels, model.lumped_twin(controller)), model.lumped
-    ref_idx = list(range(model.m)) if sc.free else list(model.active)
+    # the controller object: its z(0), e(0) and the generated C step (the lumped twin)
+    ctrl = model.controller(controller, gains=named, dt=dt,
+                            delta0=1.0 if sc.free else sc.delta0)  # (law 58 has no observer)
+    ref_idx = ctrl.tracked
     table, tau = sc.ref_table, np.array(sc.tau, dtype=float)
-    e0 = np.array(sc.q0)[ref_idx] - sc.reference(0.0)[0]  # e(0) = q(0) − q_d(0)
-    n = model.n
-    c = initial_state(sc, model.active)
-    c_next = c.copy()
+    ctrl.reset(sc.q0, sc.qd0, q_ref0=sc.reference(0.0)[0], h1_0=sc.h1_0)
     qr, qdr, qddr = np.zeros(len(ref_idx)), np.zeros(len(ref_idx)), np.zeros(len(ref_idx))
-    u = np.zeros(n)
-    diag = np.zeros(sum(size for _, size in model.controllers[controller]["diag"]))
-    fault = np.zeros(1, dtype=np.int64)
+    n = model.n
     steps = sample_count(duration, rate)
     rec = dict(t=np.zeros(steps), q=np.zeros((steps, model.m)), qd=np.zeros((steps, model.m)),
                q_ref=np.zeros((steps, len(ref_idx))), u=np.zeros((steps, n)))
@@ -83,11 +79,10 @@ def run_mujoco(name: str, *, controller: str | None = None, duration: float = 10
         t = k * dt
         q[joints], qd[joints] = data.qpos, data.qvel
         reference(t, table, qr, qdr, qddr)
-        step(t, q, qd, c, qr, qdr, qddr, e0, gains, lumped, dt, u, c_next, diag, fault)
-        if fault[0]:
-            raise SimulationError(f"controller fault {int(fault[0])}"
-                                  f" ({fault_meaning(model, fault[0])}) at t = {t:g} s in MuJoCo")
-        c[:] = c_next
+        u = ctrl(q, qd, t, qr, qdr, qddr)
+        if ctrl.fault:
+            raise SimulationError(f"controller fault {ctrl.fault}"
+                                  f" ({fault_meaning(model, ctrl.fault)}) at t = {t:g} s in MuJoCo")
         rec["t"][k], rec["q"][k], rec["qd"][k], rec["q_ref"][k], rec["u"][k] = t, q, qd, qr, u
         data.ctrl[:] = u
         if k % 100 == 0:  # MuJoCo's inertia against ours on the joints MuJoCo has

@@ -621,7 +621,7 @@ def run_batch_loop(model, controller: str, plant: Plant, control: Control, real:
     from concurrent.futures import ThreadPoolExecutor
 
     step, dyn = kernels_for(model, controller, before, plant.kind)
-    n_diag = sum(size for _, size in model.controllers[controller]["diag"])
+    n_diag = model.controllers[controller].diag_size
     runs = x0s.shape[0]
     bounds = np.linspace(0, runs, min(threads, runs) + 1).astype(int)
 

@@ -11,12 +11,12 @@ import numpy as np
 
 from ftsm_fast.core.gains import GainError, gain_vector, named_gains
 from ftsm_fast.core.loader import Model, as_model
+from ftsm_fast.core.registry import ControllerEntry
 from ftsm_fast.core.scenarios import (
     SCENARIOS,
     SWITCHING,
     Scenario,
     fits,
-    initial_state,
     run_settings,
     sample_count,
     track,
@@ -108,7 +108,7 @@ def failure_plan(model: Model, sc: Scenario, options: dict, duration: float,
     return FailurePlan(time=float(t_f), detection_delay=float(delay),
                        brake=bool(model.manifest["brake"][joint - 1]) and not sc.free,
                        gains=gain_vector(model, "step_full"),
-                       state0=np.concatenate([qd0 + 1.0, np.zeros(m)]), ref=ref)
+                       state0=model.controllers["step_full"].initial_state(qd0, 1.0), ref=ref)
 
 
 def split_realism(model: Model, sc: Scenario, realism: dict | None, duration: float,
@@ -121,6 +121,12 @@ def split_realism(model: Model, sc: Scenario, realism: dict | None, duration: fl
     if plant is None:
         plant = sc.plant if plan is None else ("locked" if plan.brake else "free")
     return options, plan, plant
+
+
+def start_state(entry: ControllerEntry, sc: Scenario) -> np.ndarray:
+    """The controller state at t = 0 of scenario ``sc`` (its q̇(0), δ(0) and law 58's ĥ1(0);
+    :meth:`~ftsm_fast.core.registry.ControllerEntry.initial_state`)."""
+    return entry.initial_state(sc.qd0, 1.0 if sc.free else np.array(sc.delta0), sc.h1_0)
 
 
 def post_failure_state(sc: Scenario, c0: np.ndarray, n: int) -> np.ndarray:
@@ -166,28 +172,25 @@ def scenario_gains(model: Model, controller: str, sc: Scenario,
     defaults, then the scenario's overrides, then ``overrides`` (None entries ignored).
     ``check=False`` (a tune, whose searched gains replace some of these): the names are
     checked, the values not (then the vector is None)."""
-    entry = model.controllers.get(controller)
-    if entry is None:
-        raise ValueError(f"unknown controller {controller!r} (known: "
-                         f"{', '.join(model.controllers)})")
-    if entry["assumes"] == "full":
+    entry = model.controllers[controller]
+    if entry.assumes == "full":
         raise ValueError(f"controller {controller!r} is the fully actuated law that runs"
                          " before an actuator fails; name the law for after the failure and"
                          " give the failure options (failure_joint, failure_time)")
-    if (entry["assumes"] == "free") != sc.free:
-        fits = [k for k, v in model.controllers.items() if (v["assumes"] == "free") == sc.free]
-        raise ValueError(f"controller {controller!r} ({entry['doc']}) does not apply to scenario"
+    if entry.free != sc.free:
+        fits = [k for k, v in model.controllers.items() if v.free == sc.free]
+        raise ValueError(f"controller {controller!r} ({entry.doc}) does not apply to scenario"
                          f" {sc.name} ({sc.title}); controllers for it: {', '.join(fits)}")
     values = dict(sc.gains)
     values.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    known = {g["name"] for g in entry["gains"]}
+    known = {g.name for g in entry.gains}
     extra = sorted(set(values) - known - set(sc.gains))
     if extra:
         raise GainError(f"gains {extra} do not apply to controller {controller!r} (its gains:"
                         f" {', '.join(sorted(known))})")
     values = {k: v for k, v in values.items() if k in known}
     if not check:
-        defaults = {g["name"]: float(g["default"]) for g in entry["gains"]}
+        defaults = {k: float(v) for k, v in entry.defaults.items()}
         return None, {**defaults, **{k: float(v) for k, v in values.items()}}
     return gain_vector(model, controller, values), named_gains(model, controller, values)
 
@@ -257,9 +260,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
     ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
         name, model, controller, switching, plant, rate, substeps, duration, track_options,
         realism)
+    entry = ctrl_model.controllers[controller]
     if reference is not None or q0 is not None or qd0 is not None:
-        tracked = tuple(range(ctrl_model.m)) if sc.free else tuple(ctrl_model.active)
-        sc = with_start(sc, ctrl_model.m, tracked, reference=reference, q0=q0, qd0=qd0)
+        sc = with_start(sc, ctrl_model.m, entry.tracked, reference=reference, q0=q0, qd0=qd0)
     scale = dict(plant_scale or {})
     nominal = dict(zip(ctrl_model.param_names, ctrl_model.params.tolist(), strict=True))
     for key, factor in scale.items():
@@ -280,8 +283,8 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
                       if v is not None})
     gains, named = scenario_gains(ctrl_model, controller, sc, overrides)
     n = ctrl_model.n
-    c0 = initial_state(sc, ctrl_model.active)
-    ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
+    c0 = start_state(entry, sc)
+    ref_idx = list(entry.tracked)
     real = make_realism(ctrl_model, **real_options)
     traj = simulate_loop(ctrl_model, controller, plant, q0=sc.q0, qd0=sc.qd0,
                          c0=c0 if plan is None else post_failure_state(sc, c0, n),
@@ -351,9 +354,10 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                              for r, row in enumerate(rows)])
     q0 = np.tile(sc.q0, (count, 1)) if q0 is None else np.asarray(q0, float)
     gain_values, _ = scenario_gains(ctrl_model, controller, sc, gains)
-    ref_idx = list(range(ctrl_model.m)) if sc.free else list(ctrl_model.active)
+    entry = ctrl_model.controllers[controller]
+    ref_idx = list(entry.tracked)
     real = make_realism(ctrl_model, **real_options)
-    c0 = initial_state(sc, ctrl_model.active)
+    c0 = start_state(entry, sc)
     return simulate_runs(ctrl_model, controller, plant, q0=q0, qd0=np.zeros_like(q0),
                          c0=c0 if plan is None else post_failure_state(sc, c0, ctrl_model.n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gain_values,

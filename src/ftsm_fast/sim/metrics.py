@@ -75,7 +75,7 @@ def measure(run: Run) -> dict:
         "notes": [],
     }
     g = run.settings["gains"]
-    if ctrl["law"] == "44":
+    if ctrl.law == "44":
         sigma0, delta0 = initial_manifold(run.scenario, run.model.active, g)
         out["t_bound"] = lemma1_bound(sigma0, delta0, g["eps0"], g["alpha1"])
         out["t_bound_paper"] = run.scenario.paper_t_bound
@@ -85,14 +85,14 @@ def measure(run: Run) -> dict:
         verdict = "within" if out["t_reach"] <= out["t_bound"] else "EXCEEDS"
         notes.append(f"measured t_reach {out['t_reach']:.4f} s {verdict} Lemma 1's bound "
                      f"{out['t_bound']:.4f} s")
-    if ctrl["switching"] == "sign" and not run.scenario.free:
+    if ctrl.switching == "sign" and not run.scenario.free:
         notes.append(f"sign() sampled at {run.settings['rate']:g} Hz: σ, δ chatter in a band of "
                      f"{max(out['sigma_max_late'], out['delta_max_late'] or 0):.2g} instead of "
                      "reaching 0 (Lemma 1 assumes continuous time)")
-    if run.plant == "locked" and ctrl["assumes"] == "paper":
+    if run.plant == "locked" and ctrl.assumes == "paper":
         notes.append("locked plant: true active dynamics use B_aa⁻¹, the controller the paper's "
                      "M0 (a block of B⁻¹); the mismatch is a disturbance beyond ε1")
-    if run.plant == "paper" and ctrl["assumes"] == "locked":
+    if run.plant == "paper" and ctrl.assumes == "locked":
         notes.append("controller models a locked joint (B_aa) but the plant is eqs. 88-91")
     if run.scenario.free:
         notes.append(f"law 58's (M'M'ᵀ)⁻¹ does not exist (M' is {m}×{n}); with M'⁺ only the part"

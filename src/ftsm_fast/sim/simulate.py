@@ -48,7 +48,7 @@ class Trajectory:
     """Recorded samples of one run. Row k is the controller sample at ``t[k]``.
 
     ``diag`` and ``state`` hold the controller's diagnostics and state in the layout of
-    ``model.controllers[controller]["diag"]`` / ``["state"]``; :meth:`block` reads one by name.
+    ``model.controllers[controller].diag`` / ``.state``; :meth:`block` reads one by name.
     """
 
     t: np.ndarray          # (N,)
@@ -177,7 +177,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
         One of :data:`ftsm_fast.sim.closed_loop.PLANTS`.
     q0, qd0 : array, shape (m,)
     c0 : array, shape (S,)
-        Initial controller state (``model.controllers[controller]["state"]``).
+        Initial controller state (``model.controllers[controller].state``).
     ref_idx : array of int, shape (R,)
         The tracked joints; ``ref`` : array, shape (4, R): amp, ω, phase, offset of each q_d.
     tau : array, shape (3,)
@@ -201,15 +201,11 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
                          " failure tracks the scenario's sines; give one of them")
     if isinstance(record_every, bool) or not isinstance(record_every, int) or record_every < 1:
         raise ValueError(f"record_every = {record_every!r} must be an integer >= 1")
-    entry = model.controllers.get(controller)
-    if entry is None:
-        raise ValueError(f"unknown controller {controller!r} (known: "
-                         f"{', '.join(model.controllers)})")
+    entry = model.controllers[controller]
     dt = 1.0 / rate
     nsteps = sample_count(duration, rate)
     m = model.m
-    layout = tuple((name, size) for name, size in entry["diag"])
-    n_diag = sum(size for _, size in layout)
+    layout, n_diag = entry.diag, entry.diag_size
     rows = -(-nsteps // record_every)
     rec = Recording(t=np.zeros(rows), q=np.zeros((rows, m)), qd=np.zeros((rows, m)),
                     y=np.zeros((rows, 2 * m)), q_ref=np.zeros((rows, len(ref_idx))),
@@ -243,13 +239,12 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
             f"controller fault {int(rec.fault[r])} ({fault_meaning(model, rec.fault[r])}) at"
             f" t = {k * dt:.6g} s;"
             f" q = {np.array2string(rec.q[r], precision=4)}")
-    meanings = dict(entry["diag_meaning"], **entry.get("state_meaning", {}))
+    meanings = dict(entry.diag_meaning, **entry.state_meaning)
     return Trajectory(rec.t, rec.q, rec.qd, rec.q_ref, rec.u, rec.diag, rec.state, rec.fault,
                       layout, rec.y, rec.u_cmd,
                       joint_kinds=tuple(j["kind"] for j in model.manifest["joints"]),
                       ref_idx=tuple(int(i) for i in ref_idx), active=tuple(model.active),
-                      state_layout=tuple((name, size) for name, size in entry["state"]),
-                      meanings=meanings, per_joint=tuple(entry["per_joint"]))
+                      state_layout=entry.state, meanings=meanings, per_joint=entry.per_joint)
 
 
 @dataclass
@@ -309,9 +304,7 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     every run, run r drawing its noise from ``seeds[r]`` (int, shape (R,); default 0…R−1);
     ``settle_tol`` (rad) defines ``t_settle``; ``failure`` as :func:`simulate_loop`.
     """
-    if controller not in model.controllers:
-        raise ValueError(f"unknown controller {controller!r} (known: "
-                         f"{', '.join(model.controllers)})")
+    model.controllers[controller]  # the registry's one error for an unknown one
     q0, qd0 = np.atleast_2d(np.asarray(q0, float)), np.atleast_2d(np.asarray(qd0, float))
     plant_params = np.ascontiguousarray(np.atleast_2d(plant_params), float)
     runs = plant_params.shape[0]

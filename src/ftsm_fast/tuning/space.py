@@ -9,7 +9,8 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
-from ftsm_fast.core.gains import GainError, controller, gain_vector
+from ftsm_fast.core.gains import GainError, gain_vector
+from ftsm_fast.core.registry import Gain
 from ftsm_fast.core.validation import SpecError, number, shown
 
 #: A gain with one end of its range infinite is searched from its default / SPAN to × SPAN.
@@ -107,22 +108,22 @@ def _range(where: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-def default_range(g: dict, default: float) -> tuple[float, float]:
+def default_range(g: Gain, default: float) -> tuple[float, float]:
     """A real gain's default search range: its registry range narrowed to finite bounds (open
     ends moved in by OPEN_MARGIN of the width), or default / SPAN … default × SPAN where an end
     is infinite, clipped to the registry's range."""
-    lo_r, hi_r = g["low"], g["high"]
+    lo_r, hi_r = g.low, g.high
     if lo_r is not None and hi_r is not None:
         margin = OPEN_MARGIN * (hi_r - lo_r)
-        return (lo_r + margin if g["low_open"] else lo_r,
-                hi_r - margin if g["high_open"] else hi_r)
+        return (lo_r + margin if g.low_open else lo_r,
+                hi_r - margin if g.high_open else hi_r)
     size = abs(default) if default else 1.0
     lo, hi = (default - size, default + size) if default <= 0 else (default / SPAN,
                                                                   default * SPAN)
     if lo_r is not None:
-        lo = max(lo, lo_r + (OPEN_MARGIN * size if g["low_open"] else 0.0))
+        lo = max(lo, lo_r + (OPEN_MARGIN * size if g.low_open else 0.0))
     if hi_r is not None:
-        hi = min(hi, hi_r - (OPEN_MARGIN * size if g["high_open"] else 0.0))
+        hi = min(hi, hi_r - (OPEN_MARGIN * size if g.high_open else 0.0))
     return lo, hi
 
 
@@ -140,8 +141,7 @@ def search_space(model, kernel: str, table, fixed: dict[str, float], source: str
     if not isinstance(table, dict) or not table:
         raise TuneError(f"{where} is required: the gains to search (a list of names, or a"
                         " table of name → [low, high])")
-    entry = controller(model, kernel)
-    registry = {g["name"]: g for g in entry["gains"]}
+    registry = {g.name: g for g in model.controllers[kernel].gains}
     unknown = [n for n in table if n not in registry]
     if unknown:
         raise TuneError(f"{where}: {kernel} has no gain {', '.join(map(repr, unknown))} (its"
@@ -157,40 +157,40 @@ def search_space(model, kernel: str, table, fixed: dict[str, float], source: str
         if not isinstance(spec, dict):
             raise TuneError(f"{at} must be [low, high] or a table (range, log, fraction), got"
                             f" {shown(spec)}")
-        allowed = ("fraction",) if isinstance(g["high"], str) and g["high"] in table else \
+        allowed = ("fraction",) if isinstance(g.high, str) and g.high in table else \
             ("range", "log")
         extra = sorted(set(spec) - set(allowed))
         if extra:
-            hint = (f"; its bound {g['high']} is searched too, so it is searched as a fraction"
+            hint = (f"; its bound {g.high} is searched too, so it is searched as a fraction"
                     f" of the way to it: {name} = {{ fraction = [0.05, 0.95] }}"
                     if allowed == ("fraction",) else "")
             raise TuneError(f"{at}: unknown key {', '.join(extra)} (allowed:"
                             f" {', '.join(allowed)}){hint}")
-        if g["kind"] == "odd_rational":
+        if g.kind == "odd_rational":
             raise TuneError(f"{at}: law 31's exponents are fractions with odd denominators and"
                             " are not searched; tune law 44 (gamma_p, eta_p) instead")
-        if g["kind"] == "choice":
+        if g.kind == "choice":
             if spec:
-                raise TuneError(f"{at} takes one of {list(g['choices'])}: list it with no range")
-            space.append(Dimension(name, choices=tuple(float(c) for c in g["choices"])))
+                raise TuneError(f"{at} takes one of {list(g.choices)}: list it with no range")
+            space.append(Dimension(name, choices=tuple(float(c) for c in g.choices)))
             continue
-        if isinstance(g["low"], str):
+        if isinstance(g.low, str):
             raise TuneError(f"{at}: a gain bounded below by another gain is not searched")
         if allowed == ("fraction",):
             lo, hi = _range(f"{at}: fraction", spec.get("fraction", list(FRACTION)))
             if not 0 < lo < hi < 1:
                 raise TuneError(f"{at}: fraction = [{lo:g}, {hi:g}] must lie inside (0, 1)")
-            space.append(Dimension(name, lo, hi, bound=g["high"], origin=g["low"] or 0.0))
+            space.append(Dimension(name, lo, hi, bound=g.high, origin=g.low or 0.0))
             continue
         if "range" in spec:
             lo, hi = _range(f"{at}: range", spec["range"])
         else:
-            resolved = dict(g, high=fixed[g["high"]]) if isinstance(g["high"], str) else g
+            resolved = dataclasses.replace(g, high=fixed[g.high]) if isinstance(g.high, str) else g
             lo, hi = default_range(resolved, fixed[name])
             # a fixed gain bounded by this one (α1 < ε1): the range starts above it
             for h in registry.values():
-                if h["high"] == name and h["name"] not in table:
-                    lo = max(lo, fixed[h["name"]] * (1 + OPEN_MARGIN))
+                if h.high == name and h.name not in table:
+                    lo = max(lo, fixed[h.name] * (1 + OPEN_MARGIN))
             if not lo < hi:
                 raise TuneError(f"{at}: no default range (give one: {name} = [low, high])")
         log = spec.get("log", lo > 0 and hi / lo >= LOG_SPAN)
