@@ -37,7 +37,6 @@ from codegen.regressor import base_parameters, derive_regressor, regressor_kerne
 from ftsm_fast.core.outputs import plural
 from ftsm_fast.core.parameters import COULOMB_VELOCITY
 from ftsm_fast.core.validation import SpecError
-from ftsm_fast.describe.chain import ChainSpec
 from ftsm_fast.describe.descriptions import ROBOTS_DIR, load_spec
 
 REPO = Path(__file__).resolve().parent.parent
@@ -171,7 +170,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
                                                 for f in spec.inputs)).hexdigest(),
         "generator_sha256": _generator_hash(),
         "tools": {name: metadata.version(name) for name in ("sympy", "casadi")},
-        "family": "chain" if isinstance(spec, ChainSpec) else "planar",
+        "family": spec.family,
         "m": m,
         "active": list(spec.active),
         "passive": list(spec.passive),
@@ -230,7 +229,7 @@ def _joints(spec) -> list[dict]:
     URDF <limit>), whether it is continuous, its
     friction (viscous ``damping``, Coulomb ``friction``: URDF <dynamics>) and position limits
     ``lower``, ``upper`` (None: unlimited; URDF <limit>)."""
-    if not isinstance(spec, ChainSpec):
+    if spec.family == "planar":
         return [{"name": f"joint{i + 1}", "kind": "revolute", "effort": None,
                  "velocity": None, "continuous": True, "damping": link.damping,
                  "friction": link.friction, "lower": None, "upper": None}
@@ -377,8 +376,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             shutil.rmtree(staging, ignore_errors=True)
             raise
     total = time.perf_counter() - start
-    names = [j.name for j in spec.joints] if isinstance(spec, ChainSpec) else \
-        [f"joint{i + 1}" for i in range(spec.m)]
+    names = spec.joint_names
     passive = ", ".join(f"{i + 1} ({names[i]}{', braked' if spec.brakes[i] else ''})"
                         for i in spec.passive) or "none"
     why = getattr(spec, "passive_source", "")

@@ -92,8 +92,8 @@ def _kind(field: str) -> str:
 def derive_regressor(spec) -> Regressor:
     """The regressor of ``spec`` (a :class:`~ftsm_fast.describe.chain.ChainSpec` or a planar
     :class:`~ftsm_fast.describe.spec.ArmSpec`)."""
-    chain = isinstance(spec, ChainSpec)
-    family = "chain" if chain else "planar"
+    family = spec.family
+    chain = family == "chain"
     m = spec.m
     qdd = sp.Matrix([sp.Symbol(f"qdd{i}", real=True) for i in range(1, m + 1)])
     vc = sp.Symbol(COULOMB_SCALE, positive=True)

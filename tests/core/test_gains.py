@@ -88,8 +88,14 @@ def test_numpy_numbers_are_gains(model):
 
 
 def test_a_bound_may_name_a_gain_given_in_the_same_call(model):
-    # α1 < ε1 is checked against the ε1 of this call, not the default
-    gain_vector(model, "step", {"eps1": 60.0, "alpha1": 50.0})
+    """α1 < ε1 is checked against the ε1 of this call, not the default; the vector holds the
+    two given values in their slots and the paper's values (Section IV-A) in every other, in
+    the kernel's order (eq. 44's gains, then φ and the δ̇ mode)."""
+    g = gain_vector(model, "step", {"eps1": 60.0, "alpha1": 50.0})
+    want = dict(PAPER_IV_A, eps1=60.0, alpha1=50.0, delta_dot_mode=0.0)
+    order = ("eps0", "eps1", "alpha1", "k1", "k2", "gamma_p", "eta_p", "phi", "delta_dot_mode")
+    assert model.controllers["step"].gain_vector == order
+    assert g.tolist() == [want[k] for k in order]
 
 
 @pytest.mark.parametrize("values, match", [

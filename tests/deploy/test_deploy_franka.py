@@ -130,14 +130,26 @@ def test_pd_baseline_compensates_coriolis_and_leaves_gravity_to_the_robot(fr3, r
     assert np.allclose(tau, fr3.coriolis(q, qd) @ qd, rtol=1e-12, atol=1e-12)
 
 
-def test_law_command_sends_u_minus_gravity(fr3):
+def test_law_command_sends_law_44_of_the_models_dynamics_minus_gravity(fr3):
+    """The torque the loop sends, against observer + law 44 written in NumPy from the model's
+    own B(q), n(q, q̇) = C q̇ + g and g(q) (dense inverse, no generated step): τ = u − g off
+    the reference, after a reset that starts the run on it (e(0) = 0, δ(0) = 0)."""
+    from ftsm_fast.core.gains import named_gains
+    from ftsm_fast.testing.numpy_reference import law44_step
+
     law = franka.LawCommand(fr3, "step", None)
-    q, qd = HOME.copy(), np.zeros(7)
-    ref = (q.copy(), np.zeros(7), np.zeros(7))
-    law.reset(q, qd)
+    law.reset(HOME.copy(), np.zeros(7))
+    q, qd = HOME + 0.01 * np.arange(1, 8), np.full(7, 0.1)
+    ref = (HOME + 0.005, np.full(7, 0.05), np.full(7, 0.2))
     tau = np.empty(7)
-    assert law(0.0, q, qd, ref, tau) == 0
-    assert np.allclose(tau, law.controller.u - fr3.gravity(q), atol=1e-12)
+    assert law(0.002, q, qd, ref, tau) == 0
+    x = dict(t=0.002, q=q, qd=qd, state=np.zeros(14), q_ref=ref[0], qd_ref=ref[1],
+             qdd_ref=ref[2], e0=np.zeros(7), dt=1e-3)
+    want = law44_step(np.linalg.inv(fr3.mass_matrix(q)), fr3.bias(q, qd), fr3.active, x,
+                      named_gains(fr3, "step"))
+    expected = want["u"] - fr3.gravity(q)
+    assert np.max(np.abs(want["u"])) > 1.0  # off the reference: a command, not 0
+    assert np.allclose(tau, expected, rtol=1e-8, atol=1e-8 * np.max(np.abs(expected)))
 
 
 def test_manifest_joints_carry_the_urdf_limits(fr3):

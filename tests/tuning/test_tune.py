@@ -309,14 +309,32 @@ def test_validation_meets_fresh_plants_the_same_for_tuned_and_registry_gains(ref
 
 
 def test_the_best_is_the_best_trial_and_outputs_are_written(reference):
+    """The best is read back from the study's own storage (Optuna's SQLite file, not the
+    summary this code wrote): the highest success bound of the complete trials, ties broken
+    as docs/tuning.md says; and with 3 searched gains over 12 trials whose objective varies,
+    fANOVA's importances exist: one per searched parameter, each >= 0, summing to 1."""
+    import optuna
+
     summary = json.loads((reference / "summary.json").read_text())
-    best = max(r["values"][0] for r in summary["trials"])
-    assert summary["best"]["values"][0] == best
     for name in ("best.toml", "summary.md", "history.png", "pareto.png", "importances.png",
                  "study.db"):
         assert (reference / name).is_file(), name
-    assert summary["importances"]["success_lower"] is None or \
-        set(summary["importances"]["success_lower"]) == {"eps1", "alpha1_fraction", "k2"}
+    (name,) = optuna.get_all_study_names(f"sqlite:///{reference / 'study.db'}")
+    study = optuna.load_study(study_name=name, storage=f"sqlite:///{reference / 'study.db'}")
+    done = [tr for tr in study.trials if tr.state == optuna.trial.TrialState.COMPLETE]
+    assert len(done) == SPEC["tune"]["trials"]
+    top = max(tr.values[0] for tr in done)
+    def rank(tr):  # docs/tuning.md: ties by rms_p95, tv_u_median, max_abs_u_p95, the number
+        m = tr.user_attrs["metrics"]
+        return (*(np.inf if m[k] is None else m[k]
+                  for k in ("rms_p95", "tv_u_median", "max_abs_u_p95")), tr.number)
+    best = min((tr for tr in done if tr.values[0] == top), key=rank)
+    assert summary["best"]["trial"] == best.number
+    assert summary["best"]["values"][0] == top
+    assert len({tr.values[0] for tr in done}) >= 2  # the objective varies: fANOVA can split
+    imp = summary["importances"]["success_lower"]
+    assert imp is not None and set(imp) == {"eps1", "alpha1_fraction", "k2"}
+    assert all(v >= 0 for v in imp.values()) and sum(imp.values()) == pytest.approx(1.0)
 
 
 def test_two_objectives_give_the_non_dominated_trials_as_the_pareto_front(tmp_path):

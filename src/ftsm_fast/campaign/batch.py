@@ -107,11 +107,7 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
         "samples": res.samples,
         "rms_error": rms,
     }
-    from ftsm_fast.sim.experiments import scenario_for
-
-    sc = scenario_for(model, c.scenario, c.track or None)
-    ref = range(model.m) if sc.free else model.active
-    for j, joint in enumerate(ref):
+    for j, joint in enumerate(model.controllers[controller].tracked):
         cols[f"rms_error_q{joint + 1}"] = res.rms_error[:, j]
     cols["max_abs_u"] = res.max_abs_u.max(axis=1)
     cols["t_settle"] = res.t_settle
@@ -124,11 +120,9 @@ def run_batch(spec: dict, ci: int, level: int, start: int, stop: int) -> dict:
 
 def batch_columns(c: Campaign) -> list[str]:
     """The columns of a batch file and of runs.parquet, in order (docs/campaigns.md)."""
-    from ftsm_fast.sim.experiments import scenario_for
-
     model = model_of(c.model)
-    sc = scenario_for(model, c.scenario, c.track or None)
-    ref = range(model.m) if sc.free else model.active
+    # every controller of a campaign runs its scenario: they track the same joints
+    ref = model.controllers[c.controllers[0]].tracked
     return ["controller", "level_index", "level", "run", "noise_seed", "success", "diverged",
             "fault", "reason", "samples", "rms_error",
             *(f"rms_error_q{j + 1}" for j in ref), "max_abs_u", "t_settle",

@@ -149,10 +149,18 @@ class ChainSpec:
                                 f" exceeds {MAX_MAGNITUDE:g}: positions, masses or inertias"
                                 " too large")
 
+    #: The description family (:class:`~ftsm_fast.describe.robot.RobotSpec`).
+    family = "chain"
+
     @property
     def m(self) -> int:
         """Number of joints."""
         return len(self.joints)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The joints' names, base to tip."""
+        return tuple(j.name for j in self.joints)
 
     @property
     def active(self) -> tuple[int, ...]:

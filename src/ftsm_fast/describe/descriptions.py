@@ -11,6 +11,7 @@ from pathlib import Path
 
 from ftsm_fast.core.validation import SpecError, read_toml
 from ftsm_fast.describe.dh import chain_from_dh
+from ftsm_fast.describe.robot import RobotSpec
 from ftsm_fast.describe.spec import spec_from_dict
 from ftsm_fast.describe.urdf import chain_from_toml, load_urdf
 
@@ -23,7 +24,7 @@ def embedded_models() -> list[str]:
 
 
 def load_spec(model: str | Path = "arm3", *, name: str | None = None,
-              tip: str | None = None):
+              tip: str | None = None) -> RobotSpec:
     """Load a robot description: an embedded name (``"arm3"``), a planar-arm or robot TOML, or a
     URDF (``name`` and ``tip`` apply to a URDF only; a robot TOML states them itself).
 

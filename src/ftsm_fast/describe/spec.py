@@ -61,10 +61,18 @@ class ArmSpec:
     f_s: float
     f_d: float
 
+    #: The description family (:class:`~ftsm_fast.describe.robot.RobotSpec`).
+    family = "planar"
+
     @property
     def m(self) -> int:
         """Number of joints."""
         return len(self.links)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """``joint1`` … ``joint<m>`` (a planar file names no joints)."""
+        return tuple(f"joint{i + 1}" for i in range(self.m))
 
     @property
     def active(self) -> tuple[int, ...]:
