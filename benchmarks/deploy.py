@@ -29,12 +29,15 @@ PAUSE = 0.0009
 def cycle_section(calls: int = 5000) -> dict:
     """Percentiles (ns) of one cycle's work, back to back and with :data:`PAUSE` between calls."""
     import ftsm_fast
-    from ftsm_fast.deploy import franka
+    from ftsm_fast.deploy.commands import LawCommand
+    from ftsm_fast.deploy.guard import Guard
+    from ftsm_fast.deploy.limits import RATE
+    from ftsm_fast.deploy.reference import Reference
 
     model = ftsm_fast.load_model("fr3")
-    law = franka.LawCommand(model, "step", None)
-    guard = franka.Guard(model.manifest["joints"])
-    traj = franka.Trajectory(HOME.copy(), np.ones(7), duration=calls / franka.RATE + 2.0)
+    law = LawCommand(model, "step", None)
+    guard = Guard(model.manifest["joints"])
+    traj = Reference(HOME.copy(), np.ones(7), duration=calls / RATE + 2.0)
     q, qd, tau = HOME.copy(), np.zeros(7), np.zeros(7)
     ref = (np.empty(7), np.empty(7), np.empty(7))
     traj.at(0.0, *ref)
@@ -49,7 +52,7 @@ def cycle_section(calls: int = 5000) -> dict:
             if pause:
                 time.sleep(pause)
             start = time.perf_counter_ns()
-            t = k / franka.RATE
+            t = k / RATE
             traj.at(t, *ref)
             guard.state_fault(q, qd)
             law(t, q, qd, ref, tau)
@@ -89,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from ftsm_fast.identify.report import publish
+    from ftsm_fast.core.outputs import publish
 
     print(publish(args.out, "benchmark", cycle_section(args.calls), markdown))
     return 0

@@ -86,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from ftsm_fast.identify.report import publish
+    from ftsm_fast.core.outputs import publish
 
     print(publish(args.out, "benchmark",
                   tune_section(args.trials, progress=lambda m: print(m, file=sys.stderr)),

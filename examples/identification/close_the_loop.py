@@ -23,8 +23,8 @@ import mujoco_truth as truth
 import numpy as np
 
 from ftsm_fast import load_model, run_scenario
+from ftsm_fast.core.outputs import publish
 from ftsm_fast.identify import fit as fits
-from ftsm_fast.identify.report import publish
 
 NAME = "ur5"
 DURATION = 4.0

@@ -27,12 +27,12 @@ import mujoco
 import numpy as np
 
 from ftsm_fast import load_model
+from ftsm_fast.core.outputs import publish
 from ftsm_fast.core.standard import standard_values
 from ftsm_fast.describe.descriptions import ROBOTS_DIR
 from ftsm_fast.identify import fit as fits
 from ftsm_fast.identify.excite import excite, fourier
 from ftsm_fast.identify.pipeline import load_samples, read_spec
-from ftsm_fast.identify.report import publish
 
 RATE, DURATION = 500.0, 20.0
 #: Sensor noise of the noisy logs: σ on q (rad), on q̇ (rad/s) and on τ (N m).

@@ -339,8 +339,9 @@ def _mujoco(args) -> int:
 
 
 def _deploy(args) -> int:
-    from ftsm_fast.deploy.franka import DeployError, deploy
+    from ftsm_fast.deploy.franka import deploy
     from ftsm_fast.deploy.franka_sim import SimulatorError
+    from ftsm_fast.deploy.limits import DeployError
 
     controller, gains = _gain_options(args)
     try:

@@ -26,6 +26,11 @@ import pytest
 
 import ftsm_fast
 from ftsm_fast.deploy import franka
+from ftsm_fast.deploy.commands import LawCommand, PDCommand
+from ftsm_fast.deploy.connection import check_robot, connect
+from ftsm_fast.deploy.guard import Guard
+from ftsm_fast.deploy.limits import RATE, RATE_MARGIN, TORQUE_RATE, DeployError
+from ftsm_fast.deploy.reference import Reference
 
 FR3_URDF = Path(ftsm_fast.__file__).parent / "robots" / "fr3.urdf"
 HOME = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])  # the server's start posture
@@ -37,7 +42,7 @@ def fr3():
 
 
 def test_reference_starts_and_ends_at_rest_and_its_derivatives_are_right():
-    traj = franka.Trajectory(HOME.copy(), np.ones(7), amp=0.2, omega=1.3, duration=4.0, ramp=1.0)
+    traj = Reference(HOME.copy(), np.ones(7), amp=0.2, omega=1.3, duration=4.0, ramp=1.0)
     q, qd, qdd = np.empty(7), np.empty(7), np.empty(7)
     for t in (0.0, 4.0):
         traj.at(t, q, qd, qdd)
@@ -57,7 +62,7 @@ def test_reference_starts_and_ends_at_rest_and_its_derivatives_are_right():
 def test_a_passive_joint_holds_its_posture_in_the_reference():
     moving = np.ones(7)
     moving[6] = 0.0
-    traj = franka.Trajectory(HOME.copy(), moving, duration=4.0)
+    traj = Reference(HOME.copy(), moving, duration=4.0)
     q, qd, qdd = np.empty(7), np.empty(7), np.empty(7)
     traj.at(1.5, q, qd, qdd)
     assert q[6] == HOME[6] and qd[6] == 0.0 and qdd[6] == 0.0
@@ -65,8 +70,8 @@ def test_a_passive_joint_holds_its_posture_in_the_reference():
 
 
 def test_guard_clips_the_torque_and_its_rate_and_counts_every_clipped_entry(fr3):
-    guard = franka.Guard(fr3.manifest["joints"])
-    step = franka.RATE_MARGIN * franka.TORQUE_RATE / franka.RATE
+    guard = Guard(fr3.manifest["joints"])
+    step = RATE_MARGIN * TORQUE_RATE / RATE
     tau = np.array([1e6, -1e6, 0.5, 0.0, 30.0, 0.0, 0.0])
     zero = np.zeros(7)
     assert guard.command(tau, zero)
@@ -86,7 +91,7 @@ def test_guard_clips_the_torque_and_its_rate_and_counts_every_clipped_entry(fr3)
 
 
 def test_guard_refuses_a_non_finite_command_and_leaves_it_for_the_caller(fr3):
-    guard = franka.Guard(fr3.manifest["joints"])
+    guard = Guard(fr3.manifest["joints"])
     for bad in (math.nan, math.inf):
         tau = np.zeros(7)
         tau[3] = bad
@@ -96,7 +101,7 @@ def test_guard_refuses_a_non_finite_command_and_leaves_it_for_the_caller(fr3):
 
 
 def test_a_state_past_the_limits_is_a_fault_that_names_the_joint(fr3):
-    guard = franka.Guard(fr3.manifest["joints"])
+    guard = Guard(fr3.manifest["joints"])
     assert guard.state_fault(HOME, np.zeros(7)) is None
     q = HOME.copy()
     upper = -0.1458  # joint 4's upper limit (URDF); a fault within POSITION_MARGIN / 2 of it
@@ -114,15 +119,15 @@ def test_a_state_past_the_limits_is_a_fault_that_names_the_joint(fr3):
 def test_a_reference_past_a_position_limit_is_refused_before_any_motion(fr3):
     home = HOME.copy()
     home[3] = -0.2  # joint 4 sits 0.054 rad below its upper limit
-    with pytest.raises(franka.DeployError, match=r"joint 4 \(joint4\).*--amp"):
-        franka.Trajectory(home, np.ones(7), amp=0.2).check(fr3.manifest["joints"])
-    with pytest.raises(franka.DeployError, match="velocity limit"):
-        franka.Trajectory(HOME.copy(), np.ones(7), amp=0.5, omega=10.0).check(
+    with pytest.raises(DeployError, match=r"joint 4 \(joint4\).*--amp"):
+        Reference(home, np.ones(7), amp=0.2).check(fr3.manifest["joints"])
+    with pytest.raises(DeployError, match="velocity limit"):
+        Reference(HOME.copy(), np.ones(7), amp=0.5, omega=10.0).check(
             fr3.manifest["joints"])
 
 
 def test_pd_baseline_compensates_coriolis_and_leaves_gravity_to_the_robot(fr3, rng):
-    pd = franka.PDCommand(fr3)
+    pd = PDCommand(fr3)
     q, qd = HOME + 0.2 * rng.standard_normal(7), rng.standard_normal(7)
     ref = (q.copy(), qd.copy(), np.zeros(7))  # on the reference: no PD term
     tau = np.empty(7)
@@ -137,7 +142,7 @@ def test_law_command_sends_law_44_of_the_models_dynamics_minus_gravity(fr3):
     from ftsm_fast.core.gains import named_gains
     from ftsm_fast.testing.numpy_reference import law44_step
 
-    law = franka.LawCommand(fr3, "step", None)
+    law = LawCommand(fr3, "step", None)
     law.reset(HOME.copy(), np.zeros(7))
     q, qd = HOME + 0.01 * np.arange(1, 8), np.full(7, 0.1)
     ref = (HOME + 0.005, np.full(7, 0.05), np.full(7, 0.2))
@@ -248,23 +253,23 @@ def test_a_model_of_another_robot_is_refused_before_any_motion(fr3):
     """A 3-joint model on the 7-joint robot: refused naming both counts (before, it reached the
     torque loop and the guard's kernels indexed past its 3-entry limit arrays)."""
     arm3 = ftsm_fast.load_model("arm3")
-    with pytest.raises(franka.DeployError, match="model 'arm3' has 3 joints, the robot reports"
+    with pytest.raises(DeployError, match="model 'arm3' has 3 joints, the robot reports"
                                                  " 7"):
-        franka.check_robot(arm3, _State(list(HOME)))
+        check_robot(arm3, _State(list(HOME)))
     far = HOME.copy()
     far[0] = 4.0
-    with pytest.raises(franka.DeployError, match=r"joint 1 \(joint1\) of model 'fr3': the"
+    with pytest.raises(DeployError, match=r"joint 1 \(joint1\) of model 'fr3': the"
                                                  r" robot is at q = 4 rad, outside"):
-        franka.check_robot(fr3, _State(list(far)))
-    franka.check_robot(fr3, _State(list(HOME)))
+        check_robot(fr3, _State(list(far)))
+    check_robot(fr3, _State(list(HOME)))
 
     class _Robot:
         def read_once(self):
             return _State(list(HOME))
-    traj = franka.Trajectory(HOME[:3].copy(), np.ones(3), duration=1.0)
-    with pytest.raises(franka.DeployError, match="joint counts disagree"):
-        franka.run(_Robot(), franka.LawCommand(arm3, "step", None), traj,
-                   franka.Guard(arm3.manifest["joints"]), 1.0)
+    traj = Reference(HOME[:3].copy(), np.ones(3), duration=1.0)
+    with pytest.raises(DeployError, match="joint counts disagree"):
+        franka.run(_Robot(), LawCommand(arm3, "step", None), traj,
+                   Guard(arm3.manifest["joints"]), 1.0)
 
 
 # -- against a franka-sim server on loopback ----------------------------------------------------
@@ -275,7 +280,7 @@ def robot(tmp_path_factory):
 
     log = tmp_path_factory.mktemp("franka-sim") / "server.log"
     with franka_sim.simulator(log, lifetime=600.0) as (address, proc):
-        yield franka.connect(address, 120.0, lambda: franka_sim.wait_alive(proc, log))
+        yield connect(address, 120.0, lambda: franka_sim.wait_alive(proc, log))
 
 
 class _Bad:
@@ -300,9 +305,9 @@ class _Bad:
 def test_a_nan_command_is_caught_before_it_is_sent(fr3):
     from ftsm_fast.deploy.lockstep import LockstepRobot
 
-    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
+    traj = Reference(HOME.copy(), np.zeros(7), duration=2.0)
     log = franka.run(LockstepRobot(), _Bad(300, math.nan), traj,
-                     franka.Guard(fr3.manifest["joints"]), 2.0)
+                     Guard(fr3.manifest["joints"]), 2.0)
     n = log.cycles
     assert [f["fault"] for f in log.faults] == ["a non-finite torque command"]
     assert np.all(np.isfinite(log.tau[:n]))
@@ -311,14 +316,14 @@ def test_a_nan_command_is_caught_before_it_is_sent(fr3):
 
 @pytest.mark.slow
 def test_a_torque_far_past_the_limit_is_clipped_not_sent(robot, fr3):
-    guard = franka.Guard(fr3.manifest["joints"])
-    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=2.0)
+    guard = Guard(fr3.manifest["joints"])
+    traj = Reference(HOME.copy(), np.zeros(7), duration=2.0)
     log = franka.run(robot, _Bad(100, 1e4), traj, guard, 0.12)  # ends before it moves far
     n = log.cycles
     assert log.faults == []                    # no reflex of the robot: the guard clipped it
-    step = franka.RATE_MARGIN * franka.TORQUE_RATE / franka.RATE
+    step = RATE_MARGIN * TORQUE_RATE / RATE
     assert np.allclose(log.tau[100:n, 0], step * np.arange(1, n - 99))  # the rate, not 1e4
-    assert np.abs(np.diff(log.tau[:n], axis=0)).max() <= franka.TORQUE_RATE / franka.RATE
+    assert np.abs(np.diff(log.tau[:n], axis=0)).max() <= TORQUE_RATE / RATE
     assert guard.saturated[0] == n - 100   # every cycle from the 100th on
 
 
@@ -364,7 +369,7 @@ def test_deploy_in_lockstep_tracks_with_zero_faults_whatever_the_load(tmp_path):
 
 
 def test_gains_for_a_baseline_are_refused_not_ignored(tmp_path):
-    with pytest.raises(franka.DeployError, match="the baseline 'pd' has fixed gains"):
+    with pytest.raises(DeployError, match="the baseline 'pd' has fixed gains"):
         franka.deploy(lockstep=True, duration=2.5, controller="pd", gains={"k1": 3.0},
                       out=tmp_path / "d")
 
@@ -394,7 +399,7 @@ def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatc
     assert lo <= 0.0 <= hi and hi - lo < 0.2    # not driven along the others' 0.2 rad sine
     model = ftsm_fast.load_model(tmp_path / "models" / "fr3_passive7")
     assert model.passive == (6,)
-    law = franka.LawCommand(model, "step", None)   # zero net torque: −g on the passive joint
+    law = LawCommand(model, "step", None)   # zero net torque: −g on the passive joint
     q, qd = HOME.copy(), np.zeros(7)
     law.reset(q, qd)
     tau = np.empty(7)
@@ -405,11 +410,11 @@ def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatc
 
 
 def test_passive_joint_of_a_given_model_must_match():
-    with pytest.raises(franka.DeployError, match="--passive 7: model 'fr3' has passive joints"):
+    with pytest.raises(DeployError, match="--passive 7: model 'fr3' has passive joints"):
         franka.model_for("fr3", 7)
 
 
-class _NoClip(franka.Guard):
+class _NoClip(Guard):
     """A guard that lets every finite command through: what the robot does without ours."""
 
     def command(self, tau, g) -> bool:
@@ -418,14 +423,14 @@ class _NoClip(franka.Guard):
 
 @pytest.mark.slow
 def test_a_robot_reflex_ends_the_run_with_the_error_and_the_robot_recovers(robot, fr3):
-    traj = franka.Trajectory(HOME.copy(), np.zeros(7), duration=1.0)
+    traj = Reference(HOME.copy(), np.zeros(7), duration=1.0)
     log = franka.run(robot, _Bad(50, 20.0), traj, _NoClip(fr3.manifest["joints"]), 1.0)
     assert log.robot_error and log.cycles == 51       # the step of 20 N m reached the robot
     (fault,) = log.faults
     assert fault["fault"].startswith("robot: ") and "controller_torque_discontinuity" in \
         fault["fault"]
     robot.automatic_error_recovery()                  # out of the reflex: a new motion runs
-    log = franka.run(robot, _Bad(10**9, 0.0), traj, franka.Guard(fr3.manifest["joints"]), 0.2)
+    log = franka.run(robot, _Bad(10**9, 0.0), traj, Guard(fr3.manifest["joints"]), 0.2)
     assert log.faults == [] and log.cycles >= 190
 
 
@@ -437,7 +442,7 @@ def test_the_simulator_ends_when_the_process_that_started_it_is_killed(tmp_path)
 
     log = tmp_path / "server.log"
     parent = subprocess.Popen([sys.executable, "-c", (
-        "import sys, time\nfrom pathlib import Path\nfrom ftsm_fast import franka_sim\n"
+        "import sys, time\nfrom pathlib import Path\nfrom ftsm_fast.deploy import franka_sim\n"
         "with franka_sim.simulator(Path(sys.argv[1]), 600.0) as (address, proc):\n"
         "    print(proc.pid, flush=True)\n    time.sleep(600)\n"), str(log)],
         stdout=subprocess.PIPE, text=True)

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from ftsm_fast import load_model
+from ftsm_fast.core.outputs import publish
 from ftsm_fast.identify.pipeline import identify, load_samples, read_log, read_spec, velocity_term
-from ftsm_fast.identify.report import publish, torque_metrics
+from ftsm_fast.identify.report import torque_metrics
 
 HERE = Path(__file__).resolve().parent
 SPEC = HERE / "identify.toml"

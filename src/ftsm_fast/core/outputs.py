@@ -90,3 +90,14 @@ def plural(n: int, word: str, many: str | None = None) -> str:
     """``n`` and the noun in its number: "1 torque", "2 torques" (``many`` where the plural is
     not ``word`` + "s")."""
     return f"{n} {word if n == 1 else many or word + 's'}"
+
+
+def publish(folder: Path, stem: str, data, markdown_of) -> str:
+    """``folder/<stem>.json`` (the numbers) and ``folder/<stem>.md`` (their tables, by
+    ``markdown_of``): what the benchmarks with ``--out`` and the scripts of
+    examples/identification write, and the docs include; returns the markdown."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{stem}.json").write_text(json_text(data))
+    text = markdown_of(data)
+    (folder / f"{stem}.md").write_text(text)
+    return text

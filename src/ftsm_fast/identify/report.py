@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.core.outputs import json_text, replace_folder
+from ftsm_fast.core.outputs import replace_folder
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.describe.toml_writer import robot_toml
 from ftsm_fast.identify import fit as fits
@@ -198,17 +198,6 @@ def run_means(samples, predicted: np.ndarray, paths) -> dict[str, list[float]]:
     """Per log: the mean of predicted − measured τ per joint (a torque offset of that run)."""
     return {Path(p).name: (predicted - samples.tau)[samples.run == k].mean(axis=0).tolist()
             for k, p in enumerate(paths) if np.any(samples.run == k)}
-
-
-def publish(folder: Path, stem: str, data, markdown_of) -> str:
-    """``folder/<stem>.json`` (the numbers) and ``folder/<stem>.md`` (their tables, by
-    ``markdown_of``): what the scripts of examples/identification and its benchmark write, and
-    the docs include; returns the markdown."""
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"{stem}.json").write_text(json_text(data))
-    text = markdown_of(data)
-    (folder / f"{stem}.md").write_text(text)
-    return text
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
