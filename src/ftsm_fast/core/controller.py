@@ -1,4 +1,4 @@
-"""A step kernel with its state, for your own loop: ``Model.controller(kernel, gains=…, dt=…)``.
+"""A step kernel with its state, for your own loop: ``Model.controller(name, gains=…, dt=…)``.
 
 :class:`Controller` wraps :class:`ftsm_fast.core.pycall.PyStep` (the generated C step bound to
 packed
@@ -43,15 +43,16 @@ def _lossy(x) -> bool:
 
 
 class Controller:
-    """Step kernel ``kernel`` of ``model`` with its state, sample period and gains.
+    """The step kernel of controller ``controller`` of ``model`` with its state, sample period
+    and gains.
 
     Parameters
     ----------
     model : BuiltModel
         The controller's model (its parameters are the controller's nominal ones; the lumped
         twin of the step runs on them).
-    kernel : str
-        A step kernel of ``model.controllers`` (``"step"``: observer + law 44).
+    controller : str
+        A controller of ``model.controllers`` (``"step"``: observer + law 44).
     gains : dict, optional
         Gain overrides by name, validated against the registry (``gain_vector``).
     dt : float
@@ -65,7 +66,7 @@ class Controller:
     u : ndarray, shape (n,)
         The last torque command (a view, overwritten by the next call; copy it to keep it).
     diag : ndarray, shape (D,)
-        The last diagnostics, layout ``model.controllers[kernel].diag`` (a view).
+        The last diagnostics, layout ``model.controllers[controller].diag`` (a view).
     state : ndarray, shape (S,)
         The controller state the next call starts from (a view).
     tracked : tuple of int
@@ -73,15 +74,15 @@ class Controller:
         law, every joint of ``step_full`` and ``step_free``).
     """
 
-    def __init__(self, model: BuiltModel, kernel: str = "step", *, gains: dict | None = None,
+    def __init__(self, model: BuiltModel, controller: str = "step", *, gains: dict | None = None,
                  dt: float, delta0: float = 1.0) -> None:
         dt = number("controller: dt", dt, kind="positive", error=ValueError)
-        self.model, self.kernel = model, kernel
-        self._step = step = PyStep(model, kernel)
-        step.gains[:] = gain_vector(model, kernel, gains)
+        self.model, self.name = model, controller
+        self._step = step = PyStep(model, controller)
+        step.gains[:] = gain_vector(model, controller, gains)
         step.dt[0] = dt
         self.dt = dt
-        self.entry = entry = model.controllers[kernel]
+        self.entry = entry = model.controllers[controller]
         R = entry.reference_size
         self.delta0 = number("controller: delta0", delta0, error=ValueError) \
             if np.ndim(delta0) == 0 else as_vector("controller: delta0", delta0, R).copy()
@@ -149,7 +150,7 @@ class Controller:
 
     def __repr__(self) -> str:
         joints = [j["name"] for j in self.model.manifest["joints"]]
-        return (f"<Controller {self.kernel!r} (law {self.entry.law}) of"
+        return (f"<Controller {self.name!r} (law {self.entry.law}) of"
                 f" {self.model.name!r}: joints [{self.model.joint_summary()}], tracks"
                 f" [{', '.join(joints[k] for k in self.tracked)}], dt = {self.dt:g} s, fault"
                 f" {self.fault}>")

@@ -26,29 +26,29 @@ class GainError(ValueError):
     """A gain is unknown, not a number, or outside the range the law's proof needs."""
 
 
-def defaults(model: BuiltModel, kernel: str) -> dict[str, float]:
-    """The registry's default gains of ``kernel`` by name (law 31's exponents as fractions)."""
-    return model.controllers[kernel].defaults
+def defaults(model: BuiltModel, controller: str) -> dict[str, float]:
+    """The registry's default gains of ``controller`` by name (law 31's exponents as fractions)."""
+    return model.controllers[controller].defaults
 
 
 #: Law 31's exponents p/q: denominators up to this (a float must be such a fraction exactly).
 MAX_DENOMINATOR = 1000
 
 
-def _real(kernel: str, name: str, value) -> float:
+def _real(controller: str, name: str, value) -> float:
     if isinstance(value, np.bool_):  # (numbers.Real does not hold NumPy's bool; bool it does)
         value = bool(value)
-    return number(f"gains of {kernel}: '{name}'", value, error=GainError)
+    return number(f"gains of {controller}: '{name}'", value, error=GainError)
 
 
-def _fraction(kernel: str, name: str, value) -> Fraction:
+def _fraction(controller: str, name: str, value) -> Fraction:
     """An exponent as a fraction p/q (q ≤ MAX_DENOMINATOR): a Fraction, an int, a "p/q" string,
     or a float that is such a fraction to rounding (5/3 as 1.6666666666666667, not 1.6667)."""
     if not isinstance(value, str | Fraction | numbers.Integral) or isinstance(value, bool):
-        x = _real(kernel, name, value)
+        x = _real(controller, name, value)
         frac = Fraction(x).limit_denominator(MAX_DENOMINATOR)
         if float(frac) != x:
-            raise GainError(f"gains of {kernel}: '{name}' = {x!r} is not a fraction p/q with q"
+            raise GainError(f"gains of {controller}: '{name}' = {x!r} is not a fraction p/q with q"
                             f" <= {MAX_DENOMINATOR}; give it as a fraction, e.g. '5/3'")
         return frac
     try:
@@ -56,10 +56,10 @@ def _fraction(kernel: str, name: str, value) -> Fraction:
             raise ValueError
         frac = Fraction(value.strip() if isinstance(value, str) else value)
     except (ValueError, ZeroDivisionError):
-        raise GainError(f"gains of {kernel}: '{name}' must be a fraction p/q, got"
+        raise GainError(f"gains of {controller}: '{name}' must be a fraction p/q, got"
                         f" {shown(value)}") from None
     if frac.denominator > MAX_DENOMINATOR or abs(frac.numerator) > 2 * MAX_DENOMINATOR:
-        raise GainError(f"gains of {kernel}: '{name}' = {shown(value)} needs a denominator"
+        raise GainError(f"gains of {controller}: '{name}' = {shown(value)} needs a denominator"
                         f" <= {MAX_DENOMINATOR}")
     return frac
 
@@ -68,7 +68,7 @@ def _bound(b: float | str | None, named: dict[str, float]) -> float | None:
     return named.get(b) if isinstance(b, str) else b
 
 
-def _check_range(kernel: str, g: Gain, x, named: dict[str, float]) -> None:
+def _check_range(controller: str, g: Gain, x, named: dict[str, float]) -> None:
     low, high = _bound(g.low, named), _bound(g.high, named)
     too_low = low is not None and (x <= low if g.low_open else x < low)
     too_high = high is not None and (x >= high if g.high_open else x > high)
@@ -78,17 +78,17 @@ def _check_range(kernel: str, g: Gain, x, named: dict[str, float]) -> None:
         hi = "∞" if g.high is None else (f"{g.high} = {high:g}"
                                          if isinstance(g.high, str) else f"{high:g}")
         interval = f"{'(' if g.low_open else '['}{lo}, {hi}{')' if g.high_open else ']'}"
-        raise GainError(f"gains of {kernel}: '{g.name}' = {x} must lie in {interval}"
+        raise GainError(f"gains of {controller}: '{g.name}' = {x} must lie in {interval}"
                         f" ({g.doc})")
 
 
-def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> np.ndarray:
-    """The gain vector of ``kernel``: the registry's defaults, overridden by ``values``.
+def gain_vector(model: BuiltModel, controller: str, values: dict | None = None) -> np.ndarray:
+    """The gain vector of ``controller``: the registry's defaults, overridden by ``values``.
 
     Parameters
     ----------
     model : BuiltModel
-    kernel : str
+    controller : str
         A controller of the model (``"step"``, ``"law31"``, ``"step_free"``, …).
     values : dict, optional
         Gain name → value. Law 31's exponents are given as ``gamma``/``eta`` (a Fraction, a
@@ -97,25 +97,25 @@ def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> n
     Returns
     -------
     ndarray, shape (G,)
-        In the order of ``model.controllers[kernel].gain_vector``.
+        In the order of ``model.controllers[controller].gain_vector``.
 
     Raises
     ------
     UnknownController
-        ``kernel`` is not a controller of the model.
+        ``controller`` is not a controller of the model.
     GainError
         For an unknown gain, a value that is not a real number, or one outside its range.
     """
-    entry = model.controllers[kernel]
+    entry = model.controllers[controller]
     gains = entry.gains
     if values is not None and not isinstance(values, dict):
-        raise GainError(f"gains of {kernel}: values must be a dict of gain name → value, got"
+        raise GainError(f"gains of {controller}: values must be a dict of gain name → value, got"
                         f" {type(values).__name__}")
     given = dict(values or {})
     slots = set(entry.gain_vector)
     unknown = [k for k in given if k not in slots and k not in {g.name for g in gains}]
     if unknown:
-        raise GainError(f"gains of {kernel}: unknown {unknown}; expected"
+        raise GainError(f"gains of {controller}: unknown {unknown}; expected"
                         f" {list(entry.gain_vector)}"
                         " (law 31 also takes gamma and eta as fractions)")
     named: dict[str, float] = {}
@@ -125,41 +125,41 @@ def gain_vector(model: BuiltModel, kernel: str, values: dict | None = None) -> n
         if g.kind == "odd_rational":
             slots_given = f"{name}_num" in given or f"{name}_den" in given
             if slots_given and name in given:
-                raise GainError(f"gains of {kernel}: give '{name}' or '{name}_num'/'{name}_den',"
-                                " not both")
+                raise GainError(f"gains of {controller}: give '{name}' or"
+                                f" '{name}_num'/'{name}_den', not both")
             if slots_given:
-                num = _real(kernel, f"{name}_num", given.get(f"{name}_num"))
-                den = _real(kernel, f"{name}_den", given.get(f"{name}_den"))
+                num = _real(controller, f"{name}_num", given.get(f"{name}_num"))
+                den = _real(controller, f"{name}_den", given.get(f"{name}_den"))
                 if num != int(num) or den != int(den) or not 0 < den <= MAX_DENOMINATOR:
-                    raise GainError(f"gains of {kernel}: '{name}' = {num}/{den} needs integer"
+                    raise GainError(f"gains of {controller}: '{name}' = {num}/{den} needs integer"
                                     f" numerator and integer denominator in 1..{MAX_DENOMINATOR}")
                 frac = Fraction(int(num), int(den))
             else:
-                frac = _fraction(kernel, name, given.get(name, g.default))
+                frac = _fraction(controller, name, given.get(name, g.default))
             if frac.denominator % 2 == 0:
-                raise GainError(f"gains of {kernel}: '{name}' = {frac} has an even denominator;"
+                raise GainError(f"gains of {controller}: '{name}' = {frac} has an even denominator;"
                                 " the real power of a negative base is undefined (Remark 1): use"
                                 " an odd denominator")
-            _check_range(kernel, g, frac, named)
+            _check_range(controller, g, frac, named)
             named[name] = float(frac)
             vector[f"{name}_num"], vector[f"{name}_den"] = frac.numerator, frac.denominator
             continue
-        x = _real(kernel, name, given.get(name, g.default))
+        x = _real(controller, name, given.get(name, g.default))
         if g.kind == "choice" and x not in g.choices:
-            raise GainError(f"gains of {kernel}: '{name}' = {x} must be one of"
+            raise GainError(f"gains of {controller}: '{name}' = {x} must be one of"
                             f" {[int(c) if c == int(c) else c for c in g.choices]}"
                             f" ({g.doc})")
         named[name] = vector[name] = x
     for g in gains:  # ranges last: a bound may name a gain given later (α1 < ε1)
         if g.kind == "real":
-            _check_range(kernel, g, named[g.name], named)
+            _check_range(controller, g, named[g.name], named)
     return np.array([float(vector[k]) for k in entry.gain_vector])
 
 
-def named_gains(model: BuiltModel, kernel: str, values: dict | None = None) -> dict[str, float]:
-    """Every gain of ``kernel`` by name: the defaults overridden by ``values`` (validated)."""
-    vector = gain_vector(model, kernel, values)
-    entry = model.controllers[kernel]
+def named_gains(model: BuiltModel, controller: str, values: dict | None = None) -> dict[str, float]:
+    """Every gain of ``controller`` by name: the defaults overridden by ``values`` (validated)."""
+    vector = gain_vector(model, controller, values)
+    entry = model.controllers[controller]
     slots = dict(zip(entry.gain_vector, vector.tolist(), strict=True))
     out = {}
     for g in entry.gains:
@@ -169,12 +169,12 @@ def named_gains(model: BuiltModel, kernel: str, values: dict | None = None) -> d
     return out
 
 
-def gain_table(model: BuiltModel, kernel: str) -> str:
-    """Markdown table of ``kernel``'s gains from the registry: name, symbol, default, unit,
+def gain_table(model: BuiltModel, controller: str) -> str:
+    """Markdown table of ``controller``'s gains from the registry: name, symbol, default, unit,
     admissible range and source (the tables of docs/kernels.md are this function's output)."""
     lines = ["| gain | symbol | default | unit | range | meaning and source |",
              "|---|---|---|---|---|---|"]
-    for g in model.controllers[kernel].gains:
+    for g in model.controllers[controller].gains:
         if g.kind == "choice":
             rng = " or ".join(f"{c:g}" for c in g.choices)
         else:

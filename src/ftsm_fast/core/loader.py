@@ -320,25 +320,25 @@ class Model:
             cached = self.__dict__["_lumped"] = (self.params.copy(), self.lump())
         return cached[1]
 
-    def py_call(self, kernel: str = "step", lumped: bool = True):
-        """Step kernel ``kernel`` as a :class:`ftsm_fast.core.pycall.PyStep`: packed buffers bound
-        once, ``run()`` at almost the cost of the C step (compiled once with the system C
-        compiler; see :mod:`ftsm_fast.core.pycall`); by default its lumped twin, bound to
+    def py_call(self, controller: str = "step", lumped: bool = True):
+        """The step kernel of ``controller`` as a :class:`ftsm_fast.core.pycall.PyStep`: packed
+        buffers bound once, ``run()`` at almost the cost of the C step (compiled once with the
+        system C compiler; see :mod:`ftsm_fast.core.pycall`); by default its lumped twin, bound to
         :attr:`lumped` (``lumped=False``: the raw step, bound to :attr:`params`)."""
         from ftsm_fast.core.pycall import PyStep
 
-        return PyStep(self, kernel, lumped)
+        return PyStep(self, controller, lumped)
 
-    def controller(self, kernel: str = "step", *, gains: dict | None = None, dt: float,
+    def controller(self, controller: str = "step", *, gains: dict | None = None, dt: float,
                    delta0=1.0):
-        """Step kernel ``kernel`` with its state, for your own loop: a
+        """The step kernel of ``controller`` with its state, for your own loop: a
         :class:`ftsm_fast.core.controller.Controller` (``ctrl.reset(q0, qd0)``, then
         ``u = ctrl(q, qd, t, q_ref, qd_ref, qdd_ref)`` every ``dt`` seconds), :meth:`py_call`'s
         compiled step underneath, on this model's parameters and ``gains`` (overrides by
         name)."""
         from ftsm_fast.core.controller import Controller
 
-        return Controller(self, kernel, gains=gains, dt=dt, delta0=delta0)
+        return Controller(self, controller, gains=gains, dt=dt, delta0=delta0)
 
     @property
     def step_kernel(self):

@@ -1,4 +1,4 @@
-"""A step kernel called from Python at almost the cost of the C step: ``Model.py_call(kernel)``.
+"""A step kernel called from Python at almost the cost of the C step: ``Model.py_call(controller)``.
 
 The model's generated C (CasADi codegen, the same operations as the Numba kernels) and
 ``pycall.c`` are compiled once per model and kernel with the system C compiler into a CPython
@@ -100,13 +100,13 @@ class PyStep:
                                  f" cannot be rebound; write into it: step.{name}[:] = value")
         object.__setattr__(self, name, value)
 
-    def __init__(self, model, kernel: str, lumped: bool = True) -> None:
+    def __init__(self, model, controller: str, lumped: bool = True) -> None:
         from ftsm_fast.core.gains import gain_vector
 
-        model.controllers[kernel]  # the registry's one error for an unknown one
+        model.controllers[controller]  # the registry's one error for an unknown one
         if not isinstance(lumped, bool):
             raise TypeError(f"py_call: lumped must be True or False, got {lumped!r}")
-        compiled = model.lumped_twin(kernel) if lumped else kernel
+        compiled = model.lumped_twin(controller) if lumped else controller
         args = model.arguments(compiled)
         ins = [a for a in args if a["kind"] in ("scalar", "in")]
         outs = [a for a in args if a["kind"] in ("out", "fault")]
@@ -133,4 +133,4 @@ class PyStep:
             extension.lump(np.ascontiguousarray(model.params, dtype=np.float64), self.lumped)
         else:
             self.params[:] = model.params
-        self.gains[:] = gain_vector(model, kernel)
+        self.gains[:] = gain_vector(model, controller)

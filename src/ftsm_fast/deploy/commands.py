@@ -21,11 +21,11 @@ class LawCommand:
     """A step kernel of the model: τ = S u − g(q), S placing the driven joints' u (n,) into the
     m joints (a passive joint's command is −g there: zero net actuator torque)."""
 
-    def __init__(self, model: Model, kernel: str, gains: dict | None) -> None:
-        self.name = kernel
+    def __init__(self, model: Model, controller: str, gains: dict | None) -> None:
+        self.name = controller
         # δ(0) = 0: the observer starts from rest with no disturbance assumed (Section IV's
         # δ(0) = 1 would command a torque step the rate limit clips)
-        self.controller = model.controller(kernel, gains=gains, dt=1.0 / RATE, delta0=0.0)
+        self.controller = model.controller(controller, gains=gains, dt=1.0 / RATE, delta0=0.0)
         self.tracked = list(self.controller.tracked)
         m, driven = model.m, list(model.active)
         self.S = np.zeros((m, len(driven)))

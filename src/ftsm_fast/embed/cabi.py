@@ -24,29 +24,29 @@ from ftsm_fast.core.loader import Model, as_model
 _PTR = types.CPointer(types.float64)
 
 
-def step_cfunc(model: Model | str = "arm3", kernel: str = "step"):
-    """Compile step kernel ``kernel`` of ``model`` as a C function.
+def step_cfunc(model: Model | str = "arm3", controller: str = "step"):
+    """Compile the step kernel of controller ``controller`` of ``model`` as a C function.
 
     Parameters
     ----------
     model : Model, str or path
         A built model (name or folder).
-    kernel : str
-        A step kernel of the model's registry (``model.controllers``).
+    controller : str
+        A controller of the model's registry (``model.controllers``).
 
     Returns
     -------
     numba.core.ccallback.CFunc
         Its ``.address`` is the C function pointer (valid while the object lives); the buffers
-        behind the pointers must have the sizes of ``load_model(model).arguments(kernel)``.
+        behind the pointers must have the sizes of ``load_model(model).arguments(controller)``.
     """
     mdl = as_model(model)
-    mdl.controllers[kernel]  # the registry's one error for an unknown one
-    fn = getattr(mdl.kernels, kernel)
+    mdl.controllers[controller]  # the registry's one error for an unknown one
+    fn = getattr(mdl.kernels, controller)
     # every step kernel has the same argument kinds in the same order (t, q, qd, state, q_ref,
     # qd_ref, qdd_ref, e0, gains, params, dt, u, state_next, diag, fault); the sizes differ
     (nq, _, nobs, nr, _, _, _, ng, npar, _, nu, nobs_next, ndiag, _) = [
-        a["size"] for a in mdl.arguments(kernel)[1:]]
+        a["size"] for a in mdl.arguments(controller)[1:]]
     sig = types.void(types.float64, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR, _PTR,
                      types.float64, _PTR, _PTR, _PTR, types.CPointer(types.int64))
 

@@ -19,8 +19,8 @@ def _mujoco_plugin(args: argparse.Namespace) -> int:
     from ftsm_fast.embed.mujoco_plugin import write
 
     try:
-        paths = write(args.model, args.out, args.scenario, args.law, rate=args.rate)
-    except ValueError as exc:  # a scenario, law or gain that does not apply to the model
+        paths = write(args.model, args.out, args.scenario, args.controllers, rate=args.rate)
+    except ValueError as exc:  # a scenario, controller or gain that does not apply to the model
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {paths['library']} and {paths['mjcf']}")
@@ -44,10 +44,11 @@ def add_commands(sub) -> None:
     p.add_argument("--scenario", default=None, type=nonempty,
                    help="the scenario the MJCF runs: its robot, reference, gains and rate"
                         " (default: A2 for the paper's arm, track for any other)")
-    p.add_argument("--law", action="append", default=None, type=nonempty,
-                   help="a step kernel to compile as a plugin, repeatable; the first is wired"
-                        " into the MJCF (default: the scenario's law in MuJoCo, step_locked"
-                        " with a brake, step_free without)")
+    p.add_argument("--controller", "--law", dest="controllers", action="append", default=None,
+                   type=nonempty,
+                   help="a controller to compile as a plugin, repeatable; the first is wired"
+                        " into the MJCF (default: the scenario's controller in MuJoCo,"
+                        " step_locked with a brake, step_free without; --law is the same)")
     p.add_argument("--rate", type=bounded_float(0.0, 1e5, "Hz"), default=None,
                    help="the controller's sample rate and MuJoCo's step rate, Hz (default: the"
                         " scenario's, 10000)")

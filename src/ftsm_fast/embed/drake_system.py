@@ -31,26 +31,26 @@ from ftsm_fast.core.validation import number
 from ftsm_fast.sim.closed_loop import reference as sine_reference
 
 
-def controller_system(model, kernel: str = "step", *, dt: float, gains: dict | None = None,
+def controller_system(model, controller: str = "step", *, dt: float, gains: dict | None = None,
                       delta0: float = 1.0):
-    """Step kernel ``kernel`` of ``model`` as a Drake ``LeafSystem`` updated every ``dt`` s
+    """Controller ``controller`` of ``model`` as a Drake ``LeafSystem`` updated every ``dt`` s
     (see the module docstring for its ports and state); ``gains`` override the registry's
     defaults by name, ``delta0`` is δ(0) of every tracked joint (eq. 16)."""
     from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
     dt = number("controller_system: dt", dt, kind="positive", error=ValueError)
     delta0 = number("controller_system: delta0", delta0, error=ValueError)
-    step = model.py_call(kernel)
-    step.gains[:] = gain_vector(model, kernel, gains)
+    step = model.py_call(controller)
+    step.gains[:] = gain_vector(model, controller, gains)
     step.dt[0] = dt
-    entry = model.controllers[kernel]
+    entry = model.controllers[controller]
     m, n, R, S = model.m, model.n, entry.reference_size, entry.state_size
     U, C, E, STARTED, T0, FAULT = 0, n, n + S, n + S + R, n + S + R + 1, n + S + R + 2
     NONFINITE_INPUT = float(next(code for code, f in model.manifest["faults"].items()
                                  if f["name"] == "NONFINITE_INPUT"))
 
     class SlidingModeController(LeafSystem):
-        """Observer + sliding-mode law ``kernel`` of ``model`` (ftsm-fast), ZOH at ``dt``."""
+        """Observer + sliding-mode law ``controller`` of ``model`` (ftsm-fast), ZOH at ``dt``."""
 
         def __init__(self) -> None:
             super().__init__()

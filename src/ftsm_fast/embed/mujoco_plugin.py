@@ -1,17 +1,17 @@
 """The controller inside MuJoCo: a model's step kernels as a MuJoCo engine plugin.
 
 :func:`build_plugin` compiles ``mujoco_plugin.c`` (model-independent) with the model's generated
-C and a generated table of its laws into one shared library per model,
+C and a generated table of its controllers into one shared library per model,
 ``libftsm_fast_<model>.so``, against the headers and ``libmujoco`` of the installed ``mujoco``
 wheel. Loading it (``mujoco.mj_loadPluginLibrary``, or ``simulate``'s plugin folder) registers one
-actuator plugin per law, ``ftsm_fast.<model>.<law>``; an MJCF instantiates it in
+actuator plugin per controller, ``ftsm_fast.<model>.<controller>``; an MJCF instantiates it in
 ``<extension>`` and names it on the actuators it drives (:func:`scenario_mjcf` writes the
 robot's MJCF so for a scenario). From then on the controller runs inside ``mj_step``, in C, with
 no Python in the control path: its sample rate, zero-order hold and state (``plugin_state``:
 started, sample due, the last sample's index k, time origin, fault, u, e(0), the controller
 state, the diagnostics) are
-described in ``mujoco_plugin.c``. Config keys: ``gains`` (the law's gain vector, registry
-order), ``rate`` (Hz; default 1/timestep), ``params`` (the model parameters the law assumes;
+described in ``mujoco_plugin.c``. Config keys: ``gains`` (the controller's gain vector, registry
+order), ``rate`` (Hz; default 1/timestep), ``params`` (the model parameters the controller assumes;
 default the built ones), ``delta0``, ``reference`` (``sine``: q_d = amplitude sin(omega t +
 phase) + offset per tracked joint, from those four keys; ``userdata``: q_d, q̇_d, q̈_d written
 into ``mjData.userdata`` by the user), ``joints`` (the MJCF joint of each model joint, or the
@@ -45,9 +45,9 @@ FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-Werror", 
 SANITIZE = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g")
 
 
-def plugin_name(model: str, law: str) -> str:
-    """The registered name of ``law``'s plugin in ``model``'s library."""
-    return f"ftsm_fast.{model}.{law}"
+def plugin_name(model: str, controller: str) -> str:
+    """The registered name of ``controller``'s plugin in ``model``'s library."""
+    return f"ftsm_fast.{model}.{controller}"
 
 
 def library_name(model: str) -> str:
@@ -75,8 +75,8 @@ def _c_double(x: float) -> str:
     return "INFINITY" if x == math.inf else "-INFINITY" if x == -math.inf else repr(float(x))
 
 
-def config_header(model, laws: list[str]) -> str:
-    """``ftsm_plugin_config.h``: the model's sizes and defaults and each law's kernel, sizes,
+def config_header(model, controllers: list[str]) -> str:
+    """``ftsm_plugin_config.h``: the model's sizes and defaults and each controller's kernel, sizes,
     tracked joints, default gains and the gains' range checks, as C data."""
     name, man = model.name, model.manifest
     faults = {f["name"]: int(code) for code, f in man["faults"].items()}
@@ -94,9 +94,9 @@ def config_header(model, laws: list[str]) -> str:
         _c_list("unsigned char", "PARAM_KIND",  # 0 any finite value, 1 > 0, 2 >= 0
                 (str(("real", "positive", "nonnegative").index(k)) for k in man["param_kinds"]))]
     sizes = []
-    for i, law in enumerate(laws):
-        entry = model.controllers[law]
-        twin = model.lumped_twin(law)
+    for i, controller in enumerate(controllers):
+        entry = model.controllers[controller]
+        twin = model.lumped_twin(controller)
         r, s, d = entry.reference_size, entry.state_size, entry.diag_size
         offset, z = 0, -1
         for block, size in entry.state:
@@ -105,7 +105,7 @@ def config_header(model, laws: list[str]) -> str:
         gains = checks = entry.gain_slots()  # the kernel's vector, slot by slot
         sizes.append((r, s, d, len(gains)))
         lines += [
-            f"/* {law}: {entry.doc} */",
+            f"/* {controller}: {entry.doc} */",
             _c_list("int", f"TRACKED_{i}", map(str, entry.tracked)),
             _c_list("double", f"GAINS_{i}", (repr(float(g["default"])) for g in gains)),
             _c_list("char *const", f"GAIN_NAMES_{i}", (json.dumps(g["name"]) for g in gains)),
@@ -118,24 +118,24 @@ def config_header(model, laws: list[str]) -> str:
             _c_list("unsigned char", f"INTEGER_{i}",
                     (str(int(c["check"] == "integer")) for c in checks))]
         entries.append(
-            f'  {{"{plugin_name(name, law)}", {name}_{twin}, {name}_{twin}_work,'
+            f'  {{"{plugin_name(name, controller)}", {name}_{twin}, {name}_{twin}_work,'
             f" {name}_{twin}_sparsity_out, {r}, {s}, {d},"
             f" {len(gains)}, {z}, TRACKED_{i}, GAINS_{i}, GAIN_NAMES_{i}, LOW_{i}, HIGH_{i},"
             f" HIGH_REF_{i}, LOW_OPEN_{i}, HIGH_OPEN_{i}, INTEGER_{i}}}")
     lines += [f"#define FT_MAX_S {max(s for _, s, _, _ in sizes)}",
               f"#define FT_MAX_G {max(g for *_, g in sizes)}",
               f"#define FT_MAX_LIST {max(len(model.params), model.m, *(g for *_, g in sizes)) + 1}",
-              f"#define N_LAWS {len(laws)}",
+              f"#define N_LAWS {len(controllers)}",
               "static const Law LAWS[N_LAWS] = {\n" + ",\n".join(entries) + "\n};", ""]
     return "\n".join(lines)
 
 
-def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
+def build_plugin(model, controllers: list[str] | tuple[str, ...] = ("step",),
                  out: str | Path | None = None, *, sanitize: bool = False) -> Path:
-    """Compile ``model``'s plugin library with ``laws`` (step kernels of
+    """Compile ``model``'s plugin library with ``controllers`` (step kernels of
     ``model.controllers``) into ``out`` (default ``./build/mujoco``); returns its path.
 
-    The library also holds every law built into ``out`` before (listed in
+    The library also holds every controller built into ``out`` before (listed in
     ``libftsm_fast_<model>.laws.json``), so the MJCF of an earlier build still loads; it is
     rebuilt only when an input changed (its hash is in a file beside it).
     ``sanitize`` builds it with AddressSanitizer and UBSan (a process loading it needs
@@ -144,32 +144,32 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
     from ftsm_fast.core.loader import as_model
 
     model = as_model(model)
-    laws = list(dict.fromkeys(laws))
-    if not laws:
-        raise ValueError(f"laws: none given: the model {model.name!r} has the controllers"
+    controllers = list(dict.fromkeys(controllers))
+    if not controllers:
+        raise ValueError(f"controllers: none given: the model {model.name!r} has the controllers"
                          f" {', '.join(model.controllers)}")
-    for law in laws:
-        model.controllers[law]  # the registry's one error for an unknown one
-    wide = [law for law in laws if next(a["size"] for a in model.arguments(law)
-                                        if a["name"] == "u") != model.n]
+    for controller in controllers:
+        model.controllers[controller]  # the registry's one error for an unknown one
+    wide = [c for c in controllers
+            if next(a["size"] for a in model.arguments(c) if a["name"] == "u") != model.n]
     if wide:  # step_full drives the joint that is passive here: no actuator takes its torque
-        raise ValueError(f"laws: {wide} command more joints than the model's {model.n} active"
-                         " ones (the fully actuated law before a failure); a plugin drives the"
-                         " active joints")
+        raise ValueError(f"controllers: {wide} command more joints than the model's {model.n}"
+                         " active ones (the fully actuated law before a failure); a plugin"
+                         " drives the active joints")
     out = Path(out) if out is not None else Path.cwd() / "build" / "mujoco"
     out.mkdir(parents=True, exist_ok=True)
     target = out / library_name(model.name)
-    # one library per model and folder holds every law built into the folder, so an MJCF of an
-    # earlier build (another scenario, another law) still finds its plugin
+    # one library per model and folder holds every controller built into the folder, so an MJCF
+    # of an earlier build (another scenario, another controller) still finds its plugin
     record = target.with_suffix(".laws.json")
     try:
         earlier = json.loads(record.read_text()) if record.is_file() else []
     except ValueError:
         earlier = []
-    laws = list(dict.fromkeys([*(law for law in earlier if isinstance(law, str)
-                                 and law in model.controllers), *laws]))
+    controllers = list(dict.fromkeys([*(c for c in earlier if isinstance(c, str)
+                                        and c in model.controllers), *controllers]))
     c_src = read_verified(model.folder, model.manifest, f"c/{model.name}.c")
-    header = config_header(model, laws)
+    header = config_header(model, controllers)
     include, libmujoco = mujoco_dirs()
     cc, *cc_flags = c_compiler(f"the MuJoCo plugin of {model.name}")
     flags = [*FLAGS, *(SANITIZE if sanitize else ())]
@@ -186,25 +186,24 @@ def build_plugin(model, laws: list[str] | tuple[str, ...] = ("step",),
         cmd = [cc, *cc_flags, *flags, f"-I{include}", f"-I{tmp}", f"-DMODEL={model.name}",
                str(SOURCE), str(libmujoco), f"-Wl,-rpath,{libmujoco.parent}", "-lm", "-o",
                str(built)]
-        with announced(f"the MuJoCo plugin of {model.name} ({', '.join(laws)}; {cc})"):
+        with announced(f"the MuJoCo plugin of {model.name} ({', '.join(controllers)}; {cc})"):
             proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode:
             raise RuntimeError(f"compiling the MuJoCo plugin of {model.name} failed:\n"
                                f"{proc.stderr[-4000:]}")
         os.replace(built, target)
     stamp.write_text(key)
-    record.write_text(json.dumps(laws) + "\n")
+    record.write_text(json.dumps(controllers) + "\n")
     return target
 
 
-def scenario_mjcf(model, scenario: str, law: str | None = None, *, rate: float | None = None,
-                  substeps: int = 1, track_options: dict | None = None,
-                  gains: dict | None = None) -> str:
-    """The MJCF of ``model`` running scenario ``scenario`` in MuJoCo with ``law``'s plugin as
-    the controller (the default law as :func:`ftsm_fast.embed.mujoco_sim.run_mujoco`'s): the same
-    robot, time step (1/(rate·substeps)), locked brake and gains as that Python-driven loop, the
-    scenario's
-    reference as the plugin's sine reference, q(0) as the keyframe ``start``. The plant's
+def scenario_mjcf(model, scenario: str, controller: str | None = None, *,
+                  rate: float | None = None, substeps: int = 1,
+                  track_options: dict | None = None, gains: dict | None = None) -> str:
+    """The MJCF of ``model`` running scenario ``scenario`` in MuJoCo with ``controller``'s plugin
+    (default: the controller :func:`ftsm_fast.embed.mujoco_sim.run_mujoco` runs): the same robot,
+    time step (1/(rate·substeps)), locked brake and gains as that Python-driven loop, the
+    scenario's reference as the plugin's sine reference, q(0) as the keyframe ``start``. The plant's
     Coulomb friction and load τ1 are not in it (applied forces of the caller's loop, as there).
     """
     from ftsm_fast.core.loader import as_model
@@ -214,8 +213,8 @@ def scenario_mjcf(model, scenario: str, law: str | None = None, *, rate: float |
 
     model = as_model(model)
     sc = scenario_for(model, scenario, track_options)
-    law = law or default_controller(sc)
-    vector, _ = scenario_gains(model, law, sc, gains)
+    controller = controller or default_controller(sc)
+    vector, _ = scenario_gains(model, controller, sc, gains)
     settings = run_settings(rate, substeps, 1.0)
     rate = settings["rate"]
     dt = 1.0 / rate  # as the Python-driven loop: the same time step and sample period
@@ -233,15 +232,15 @@ def scenario_mjcf(model, scenario: str, law: str | None = None, *, rate: float |
         config["delta0"] = fmt(map(repr, map(float, sc.delta0)))
     qpos = tuple(float(sc.q0[j]) for j in range(model.m) if j not in locked)
     xml, _ = robot_mjcf(model, sc, dt / settings["substeps"],
-                        Plugin(plugin_name(model.name, law), config, qpos))
+                        Plugin(plugin_name(model.name, controller), config, qpos))
     return xml
 
 
-def write(model, out: str | Path, scenario: str | None = None, laws: list[str] | None = None,
-          **options) -> dict[str, Path]:
-    """``python -m ftsm_fast mujoco-plugin``: the library of ``laws`` (default: the scenario's
-    law) and ``<model>_<scenario>.xml`` with the first of them wired in, into ``out``.
-    ``scenario`` defaults to A2 where the paper's scenarios fit the model, else ``track``."""
+def write(model, out: str | Path, scenario: str | None = None,
+          controllers: list[str] | None = None, **options) -> dict[str, Path]:
+    """``python -m ftsm_fast mujoco-plugin``: the library of ``controllers`` (default: the
+    scenario's controller) and ``<model>_<scenario>.xml`` with the first of them wired in, into
+    ``out``. ``scenario`` defaults to A2 where the paper's scenarios fit the model, else ``track``."""
     from ftsm_fast.core.loader import as_model
     from ftsm_fast.core.scenarios import SCENARIOS, fits
     from ftsm_fast.embed.mujoco_sim import default_controller
@@ -250,9 +249,9 @@ def write(model, out: str | Path, scenario: str | None = None, laws: list[str] |
     model = as_model(model)
     if scenario is None:
         scenario = "A2" if fits(SCENARIOS["A2"], model.m, model.n) else "track"
-    laws = list(laws or [default_controller(scenario_for(model, scenario,
+    controllers = list(controllers or [default_controller(scenario_for(model, scenario,
                                                          options.get("track_options")))])
-    library = build_plugin(model, laws, out)
+    library = build_plugin(model, controllers, out)
     mjcf = Path(out) / f"{model.name}_{scenario}.xml"
-    mjcf.write_text(scenario_mjcf(model, scenario, laws[0], **options))
+    mjcf.write_text(scenario_mjcf(model, scenario, controllers[0], **options))
     return {"library": library, "mjcf": mjcf}

@@ -127,7 +127,7 @@ def default_range(g: Gain, default: float) -> tuple[float, float]:
     return lo, hi
 
 
-def search_space(model, kernel: str, table, fixed: dict[str, float], source: str
+def search_space(model, controller: str, table, fixed: dict[str, float], source: str
                  ) -> tuple[Dimension, ...]:
     """The search space of ``[tune] gains`` (``table``): a list of gain names (each over its
     default range) or a table of gain name → ``[low, high]``, or an inline table with
@@ -141,10 +141,10 @@ def search_space(model, kernel: str, table, fixed: dict[str, float], source: str
     if not isinstance(table, dict) or not table:
         raise TuneError(f"{where} is required: the gains to search (a list of names, or a"
                         " table of name → [low, high])")
-    registry = {g.name: g for g in model.controllers[kernel].gains}
+    registry = {g.name: g for g in model.controllers[controller].gains}
     unknown = [n for n in table if n not in registry]
     if unknown:
-        raise TuneError(f"{where}: {kernel} has no gain {', '.join(map(repr, unknown))} (its"
+        raise TuneError(f"{where}: {controller} has no gain {', '.join(map(repr, unknown))} (its"
                         f" gains: {', '.join(registry)})")
     if len(table) > MAX_DIMENSIONS:
         raise TuneError(f"{where}: {len(table)} gains; a tune searches at most"
@@ -199,18 +199,18 @@ def search_space(model, kernel: str, table, fixed: dict[str, float], source: str
                             f" got {shown(log)}")
         space.append(Dimension(name, lo, hi, log=log))
     space = tuple(space)
-    _check_corners(model, kernel, space, fixed, where)
+    _check_corners(model, controller, space, fixed, where)
     return space
 
 
-def _check_corners(model, kernel: str, space: tuple[Dimension, ...], fixed: dict,
+def _check_corners(model, controller: str, space: tuple[Dimension, ...], fixed: dict,
                    where: str) -> None:
     """Every corner of the box passes the registry's checks, or the spec is refused naming the
     corner: then no point inside it can fail them (each bound is linear in the gains)."""
     for corner in itertools.product(*(d.ends() for d in space)):
         params = {d.param: x for d, x in zip(space, corner, strict=True)}
         try:
-            gain_vector(model, kernel, gains_of(space, params, fixed))
+            gain_vector(model, controller, gains_of(space, params, fixed))
         except GainError as exc:
             shown_corner = ", ".join(f"{k} = {v:g}" for k, v in params.items())
             raise TuneError(f"{where}: the corner ({shown_corner}) of the ranges is not an"
