@@ -240,7 +240,8 @@ def write(model, out: str | Path, scenario: str | None = None,
           controllers: list[str] | None = None, **options) -> dict[str, Path]:
     """``python -m ftsm_fast mujoco-plugin``: the library of ``controllers`` (default: the
     scenario's controller) and ``<model>_<scenario>.xml`` with the first of them wired in, into
-    ``out``. ``scenario`` defaults to A2 where the paper's scenarios fit the model, else ``track``."""
+    ``out``. ``scenario`` defaults to A2 where the paper's scenarios fit the model, else
+    ``track``."""
     from ftsm_fast.core.loader import as_model
     from ftsm_fast.core.scenarios import SCENARIOS, fits
     from ftsm_fast.embed.mujoco_sim import default_controller
