@@ -29,10 +29,10 @@ PAUSE = 0.0009
 def cycle_section(calls: int = 5000) -> dict:
     """Percentiles (ns) of one cycle's work, back to back and with :data:`PAUSE` between calls."""
     import ftsm_fast
-    from ftsm_fast.deploy.commands import LawCommand
     from ftsm_fast.deploy.guard import Guard
     from ftsm_fast.deploy.limits import RATE
     from ftsm_fast.deploy.reference import Reference
+    from ftsm_fast.deploy.torque import LawCommand
 
     model = ftsm_fast.load_model("fr3")
     law = LawCommand(model, "step", None)

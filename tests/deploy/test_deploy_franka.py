@@ -26,11 +26,11 @@ import pytest
 
 import ftsm_fast
 from ftsm_fast.deploy import franka
-from ftsm_fast.deploy.commands import LawCommand, PDCommand
 from ftsm_fast.deploy.connection import check_robot, connect
 from ftsm_fast.deploy.guard import Guard
 from ftsm_fast.deploy.limits import RATE, RATE_MARGIN, TORQUE_RATE, DeployError
 from ftsm_fast.deploy.reference import Reference
+from ftsm_fast.deploy.torque import LawCommand, PDCommand
 
 FR3_URDF = Path(ftsm_fast.__file__).parent / "robots" / "fr3.urdf"
 HOME = np.array([0.0, 0.0, 0.0, -1.57, 0.0, 1.57, 0.785])  # the server's start posture

@@ -1,7 +1,7 @@
 """``deploy franka``: the generated controller in a Franka robot's 1 kHz torque loop (pylibfranka).
 
 One cycle: ``readOnce`` (blocks until the robot's next state, 1 ms of robot time) → the command
-(:mod:`ftsm_fast.deploy.commands`: our generated step through
+(:mod:`ftsm_fast.deploy.torque`: our generated step through
 :class:`ftsm_fast.core.controller.Controller`, the py_call C step, nothing converted or
 allocated inside it) → :class:`~ftsm_fast.deploy.guard.Guard` → ``writeOnce``. The robot's
 conventions (the FCI documentation, "Robot and interface specifications"), each handled here:
@@ -43,11 +43,11 @@ from ftsm_fast.core.building import ensure_built
 from ftsm_fast.core.loader import Model, load_model
 from ftsm_fast.core.scenarios import TRACK
 from ftsm_fast.core.validation import SpecError
-from ftsm_fast.deploy.commands import BASELINES, PD_DAMPING, command_for
 from ftsm_fast.deploy.connection import check_robot, connect
 from ftsm_fast.deploy.guard import Guard
 from ftsm_fast.deploy.limits import RATE, TORQUE_RATE, DeployError
 from ftsm_fast.deploy.reference import Reference, _smoothstep
+from ftsm_fast.deploy.torque import BASELINES, PD_DAMPING, command_for
 from ftsm_fast.describe.toml_writer import robot_toml
 
 #: Cycles of damping after a fault before the motion ends.

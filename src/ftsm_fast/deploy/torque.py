@@ -1,4 +1,4 @@
-"""What a deploy sends: the torque of a step kernel (:class:`LawCommand`) or of the PD baseline
+"""What a deploy sends each cycle: the torque of a step kernel (:class:`LawCommand`) or of the PD
 (:class:`PDCommand`), or libfranka's joint impedance (``"impedance"``)."""
 
 from __future__ import annotations
