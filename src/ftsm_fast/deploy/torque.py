@@ -1,5 +1,5 @@
-"""What a deploy sends each cycle: the torque of a step kernel (:class:`LawCommand`) or of the PD
-(:class:`PDCommand`), or libfranka's joint impedance (``"impedance"``)."""
+"""What a deploy sends each cycle: the torque of a step kernel (:class:`LawCommand`) or of the
+PD baseline (:class:`PDCommand`), or libfranka's joint impedance (``"impedance"``)."""
 
 from __future__ import annotations
 
