@@ -216,13 +216,14 @@ def test_gains_are_spelled_one_way_on_simulate_and_deploy(tmp_path, capsys):
     on both commands: the same file and the same override give the same gains."""
     import json
 
-    from ftsm_fast.__main__ import _gain_options, parse
+    from ftsm_fast.__main__ import parse
+    from ftsm_fast.sim.commands import gain_options
 
     gains = tmp_path / "g.toml"
     gains.write_text("[gains.step_implicit]\neps1 = 6.0\nk2 = 0.5\n")
     for argv in (["simulate", "A1", "--gains", str(gains), "--gain", "k2=0.3"],
                  ["deploy", "franka", "--lockstep", "--gains", str(gains), "--gain", "k2=0.3"]):
-        assert _gain_options(parse(argv)) == ("step_implicit", {"eps1": 6.0, "k2": 0.3}), argv
+        assert gain_options(parse(argv)) == ("step_implicit", {"eps1": 6.0, "k2": 0.3}), argv
     assert main(["simulate", "A1", "--duration", "0.05", "--gain", "k2=0.3"]) == 0
     assert json.loads(capsys.readouterr().out)["settings"]["gains"]["k2"] == 0.3
     assert main(["simulate", "A1", "--duration", "0.05", "--gain", "k2=0.3", "--gain",

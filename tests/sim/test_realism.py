@@ -222,8 +222,9 @@ def test_every_reader_of_realism_options_reads_the_one_table():
     a campaign's [realism] fields, the command line's flags); each now reads one table."""
     import inspect
 
-    from ftsm_fast.__main__ import REALISM_FLAGS, build_parser
+    from ftsm_fast.__main__ import build_parser
     from ftsm_fast.campaign.spec import REALISM_FIELDS
+    from ftsm_fast.sim.commands import REALISM_FLAGS
     from ftsm_fast.sim.realism import FAILURE_OPTIONS, REALISM_OPTIONS, SENSOR_OPTIONS, realism
 
     keywords = [k for k, p in inspect.signature(realism).parameters.items()
