@@ -18,6 +18,7 @@ from ftsm_fast.deploy import commands as deploy_commands
 from ftsm_fast.embed import commands as embed_commands
 from ftsm_fast.identify import commands as identify_commands
 from ftsm_fast.paper import commands as paper_commands
+from ftsm_fast.realaigym import commands as realaigym_commands
 from ftsm_fast.sim import commands as sim_commands
 from ftsm_fast.sim.simulate import SimulationError
 from ftsm_fast.tuning import commands as tuning_commands
@@ -37,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim_commands.add_list(sub)
     embed_commands.add_commands(sub)
     identify_commands.add_commands(sub)
+    realaigym_commands.add_commands(sub)
     parser.subcommands = sub.choices  # for errors raised after parsing, in argparse's form
     return parser
 

@@ -13,6 +13,12 @@ from ftsm_fast.core.validation import SpecError, field_number
 
 #: Per-link fields of a planar arm, in the order of the flattened parameter vector.
 LINK_FIELDS = ("a", "l", "m_l", "I_l", "m_m", "I_m", "k_r")
+#: The admissible values of each link field: a link has length, mass and a centre of mass
+#: beyond its joint; a point mass (I_l = 0) and a joint without a motor (m_m = I_m = 0, as
+#: DFKI's double pendulum) are allowed, and a gear ratio of either sign: a rotor turning
+#: against its joint (k_r < 0; the double pendulum's elbow rotor, k_r = -gr).
+LINK_KINDS = {"a": "positive", "l": "positive", "m_l": "positive", "I_l": "nonnegative",
+              "m_m": "nonnegative", "I_m": "nonnegative", "k_r": "real"}
 #: Global fields, appended after the per-link (or per-joint) ones.
 GLOBAL_FIELDS = ("g0", "f_s", "f_d")
 #: Per-joint inertial fields, in the order of the flattened parameter vector.
@@ -37,14 +43,15 @@ def validate_params(names: tuple[str, ...], values: tuple[float, ...], overrides
     """Apply ``overrides`` (flattened name → value) to a parameter vector, validating each.
 
     ``kinds`` (one of :data:`ftsm_fast.core.validation.PARAM_KINDS` per name) says which values are
-    admissible; without it, the planar rule: per-link fields finite and > 0, ``g0``, ``f_s``,
-    ``f_d`` finite and >= 0; every magnitude at most
+    admissible; without it, the planar rule: per-link fields as :data:`LINK_KINDS`, ``g0``,
+    ``f_s``, ``f_d`` finite and >= 0; every magnitude at most
     :data:`~ftsm_fast.core.validation.MAX_MAGNITUDE`. An unknown name lists the known ones. With
     ``defaults_source`` (what ``values`` were read from: a manifest) the values that are not
     overridden are validated too, and errors about them name that source.
     """
     kind = dict(zip(names, kinds, strict=True)) if kinds is not None else {
-        n: "nonnegative" if n in GLOBAL_FIELDS else "positive" for n in names}
+        n: "nonnegative" if n in GLOBAL_FIELDS else LINK_KINDS[n.rstrip("0123456789")]
+        for n in names}
     out = dict(zip(names, values, strict=True))
     if overrides is not None and not isinstance(overrides, dict):
         raise SpecError(f"{source}: must be a dict of parameter name → value, got"

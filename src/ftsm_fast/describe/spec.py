@@ -10,7 +10,7 @@ import keyword
 import re
 from dataclasses import dataclass
 
-from ftsm_fast.core.parameters import GLOBAL_FIELDS, LINK_FIELDS
+from ftsm_fast.core.parameters import GLOBAL_FIELDS, LINK_FIELDS, LINK_KINDS
 from ftsm_fast.core.validation import SpecError, check_table, field_number
 
 #: Optional top-level lists of 1-based joint numbers.
@@ -97,10 +97,9 @@ class ArmSpec:
 
     @property
     def param_kinds(self) -> tuple[str, ...]:
-        """Per parameter, one of :data:`ftsm_fast.core.validation.PARAM_KINDS`: link fields > 0,
-        global fields >= 0."""
-        return tuple("nonnegative" if n in GLOBAL_FIELDS else "positive"
-                     for n in self.param_names)
+        """Per parameter, one of :data:`ftsm_fast.core.validation.PARAM_KINDS`
+        (:data:`LINK_KINDS` per link field, global fields >= 0)."""
+        return param_kinds(self.m)
 
     @property
     def brakes(self) -> tuple[bool, ...]:
@@ -111,6 +110,12 @@ class ArmSpec:
     def inputs(self) -> tuple[str, ...]:
         """The files the description was read from (hashed into the build manifest)."""
         return (self.source,)
+
+
+def param_kinds(m: int) -> tuple[str, ...]:
+    """The kinds of :func:`param_names` (m links)."""
+    return tuple(LINK_KINDS[f] for _ in range(m) for f in LINK_FIELDS) + \
+        ("nonnegative",) * len(GLOBAL_FIELDS)
 
 
 def param_names(m: int) -> tuple[str, ...]:
@@ -178,7 +183,7 @@ def spec_from_dict(data: dict, source: str) -> ArmSpec:
         for field in LINK_FIELDS:
             if field not in raw:
                 raise SpecError(f"{where}: missing field '{field}'")
-            values[field] = field_number(where, field, raw[field])
+            values[field] = field_number(where, field, raw[field], kind=LINK_KINDS[field])
         for field in FRICTION_FIELDS:
             values[field] = field_number(where, field, raw.get(field, 0.0), kind="nonnegative")
         links.append(values)

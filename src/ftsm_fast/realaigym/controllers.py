@@ -1,0 +1,132 @@
+"""What the benchmark runs: one of our generated laws (compiled, :class:`GeneratedLaw`) or a
+DFKI leaderboard entry, a ``con_*.py`` file that defines ``controller`` (called from Python,
+:func:`load_entry`).
+
+A generated law runs on the nominal parameters (the controller never sees the plant's
+variations) and tracks a reference read from a trajectory file (DFKI's CSV format or ours,
+:func:`ftsm_fast.core.scenarios.read_reference`), in our angles (q_1 shifted by
+:data:`~ftsm_fast.describe.double_pendulum.Q1_OFFSET`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ftsm_fast.core.validation import SpecError
+from ftsm_fast.describe.double_pendulum import Q1_OFFSET, DoublePendulum, check_robot
+from ftsm_fast.realaigym.engine import Law
+
+
+def model_of(robot: str):
+    """The generated model of ``robot`` (embedded: ``generated/<robot>``)."""
+    from ftsm_fast.core.building import ensure_built
+
+    check_robot(robot)
+    return ensure_built(robot)
+
+
+def raw_lumped(model, plant: DoublePendulum) -> np.ndarray:
+    """The lumped vector of ``plant`` without the kind checks of ``Model.lump``: the protocol's
+    sweeps hold sets no body has (the m1r1 sweep's I_l,1 < 0), which the plant must still
+    simulate as DFKI's does."""
+    values = np.array(plant.planar_values(), dtype=float)
+    out = np.empty(model.manifest["lumped"]["size"])
+    model.kernels.lumped(values, out)
+    return out
+
+
+@dataclass(frozen=True)
+class GeneratedLaw:
+    """A registry controller of the robot's generated model with its gains and reference."""
+
+    robot: str
+    controller: str
+    gains: dict
+    trajectory: str
+
+    def law(self, nominal: DoublePendulum) -> Law:
+        """The compiled loop's :class:`~ftsm_fast.realaigym.engine.Law` on ``nominal``."""
+        from ftsm_fast.core.gains import gain_vector
+        from ftsm_fast.core.scenarios import read_reference
+
+        model = model_of(self.robot)
+        entry = model.controllers[self.controller]
+        samples = read_reference(self.trajectory, 2, tuple(entry.tracked)).copy()
+        for i, joint in enumerate(entry.tracked):
+            if joint == 0:
+                samples[:, 1 + i] += Q1_OFFSET
+        return Law(gain_vector(model, self.controller, self.gains),
+                   raw_lumped(model, nominal),
+                   entry.initial_state(np.zeros(2)),
+                   np.asarray(entry.tracked, np.int64), np.asarray(model.active, np.int64),
+                   np.ascontiguousarray(samples), entry.diag_size)
+
+    def kernels(self):
+        """((law,), (plant kernels)): the lumped twins the compiled loop calls."""
+        model = model_of(self.robot)
+        return ((getattr(model.kernels, model.lumped_twin(self.controller)),),
+                plant_kernels(model))
+
+
+def plant_kernels(model):
+    """((mass_matrix,), (bias,)): the lumped twins of B(q) and n(q, q̇) the engine's plant
+    calls (Numba first-class functions, each in a 1-tuple)."""
+    k, twin = model.kernels, model.lumped_twin
+    return ((getattr(k, twin("mass_matrix")),), (getattr(k, twin("bias")),))
+
+
+def default_controller(robot: str) -> str:
+    """The registry controller for a passive joint without a brake: the one that assumes the
+    free plant (the paper's case B, law 58)."""
+    model = model_of(robot)
+    free = [name for name, e in model.controllers.items() if e.assumes == "free"]
+    return free[0]
+
+
+@contextlib.contextmanager
+def _entry_folder(folder: Path):
+    """DFKI's entries import ``sim_parameters`` from their folder and open files relative to
+    it: import one from there."""
+    before, cwd = list(sys.path), os.getcwd()
+    sys.path.insert(0, str(folder))
+    os.chdir(folder)
+    try:
+        yield
+    finally:
+        os.chdir(cwd)
+        sys.path[:] = before
+
+
+_ENTRIES: dict[str, object] = {}
+
+
+def load_entry(path: str | Path):
+    """The ``controller`` object a DFKI entry file defines (imported once per process, from
+    its folder); needs DFKI's ``double_pendulum`` package."""
+    path = Path(path).resolve()
+    key = str(path)
+    if key in _ENTRIES:
+        return _ENTRIES[key]
+    if not path.is_file():
+        raise SpecError(f"--controller {path}: no such file")
+    try:
+        import double_pendulum  # noqa: F401
+    except ImportError:
+        raise SpecError(f"--controller {path.name}: a DFKI entry needs DFKI's double_pendulum"
+                        " package: pip install <dfki>/src/python") from None
+    spec = importlib.util.spec_from_file_location(f"_realaigym_entry_{len(_ENTRIES)}", path)
+    module = importlib.util.module_from_spec(spec)
+    with _entry_folder(path.parent):
+        sys.modules.pop("sim_parameters", None)  # the entry's own folder's, not another's
+        spec.loader.exec_module(module)
+    if not hasattr(module, "controller"):
+        raise SpecError(f"--controller {path}: defines no 'controller' (a DFKI entry does)")
+    _ENTRIES[key] = module.controller
+    return module.controller

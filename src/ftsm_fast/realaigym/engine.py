@@ -1,0 +1,218 @@
+"""The leaderboard's sampled-data loop on our generated double pendulum, compiled.
+
+A second loop beside :mod:`ftsm_fast.sim.closed_loop`, because the protocol fixes an order of
+operations that loop does not have: per step k (DFKI's ``Simulator.controller_step``)
+
+1. measure: the state ``delay`` steps back (x_0 before the start), plus σ_meas ν (ν standard
+   normal draws, 4 per step; :data:`~ftsm_fast.realaigym.protocol.DRAWS_PER_STEP`);
+2. the controller's torque u for that measurement at t_k;
+3. the motor: τ = τ_prev + k (u − τ_prev) (τ_prev the torque applied at the last step, 0 at
+   the first), plus σ_u ν, clipped to ±tl per joint, plus the perturbation of the step;
+4. RK4 over dt with τ held, the actuation matrix zeroing the torque of a joint whose limit is
+   0, and per-joint friction b q̇ + cf atan(100 q̇).
+
+The plant is the generated model's B(q) and n(q, q̇) (its lumped kernels), in DFKI's angles
+(:data:`~ftsm_fast.describe.double_pendulum.Q1_OFFSET`). Steps 1 and 3–4 are :func:`measure`
+and :func:`advance`, shared by the compiled loop (:func:`run_compiled`, our generated laws) and
+the Python loop (:func:`run_python`, any object with DFKI's ``get_control_output(x, t)``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+from numba.core.errors import NumbaExperimentalFeatureWarning
+
+from ftsm_fast.core.numba_cache import ensure_cache_for
+from ftsm_fast.describe.double_pendulum import Q1_OFFSET
+from ftsm_fast.sim.closed_loop import sampled_at
+
+ensure_cache_for(__file__)
+
+#: |x| beyond this ends a run (DFKI's loop goes on with inf/NaN; the check fails either way).
+DIVERGENCE_LIMIT = 1e6
+
+
+class PlantSetup(NamedTuple):
+    """The protocol plant of one case (contiguous float64 arrays)."""
+
+    lumped: np.ndarray   # the generated model's lumped vector of the case's parameters
+    b: np.ndarray        # (2,) viscous friction
+    cf: np.ndarray       # (2,) Coulomb friction (cf atan(100 q̇))
+    select: np.ndarray   # (2,) the actuation matrix's diagonal (DFKI: from the torque limits)
+    tl: np.ndarray       # (2,) torque limits (the motor's clip)
+
+
+class Perturbations(NamedTuple):
+    """What a case does to the loop (every field at its "off" value: the nominal case)."""
+
+    delay: int               # measurement lag in steps (DFKI: int(delay / dt))
+    meas_sigma: np.ndarray   # (4,) σ of the measurement noise per state
+    u_sigma: np.ndarray      # (2,) σ of the torque noise per joint
+    response: float          # k of τ = τ_prev + k (u − τ_prev)
+    draws: np.ndarray        # (N, 10) standard normals (zeros if the case draws none)
+    disturbance: np.ndarray  # (N, 2) the perturbation torque added at each step
+
+
+@njit(cache=True)
+def _rhs(x, tau, plant, mass_matrix, bias, q, qd, bflat, nb, out):
+    """ẋ of DFKI's state x = (q1, q2, q̇1, q̇2) under torque ``tau``: B(q) q̈ = S τ − n − F."""
+    q[0] = x[0] + Q1_OFFSET
+    q[1] = x[1]
+    qd[0] = x[2]
+    qd[1] = x[3]
+    mass_matrix(q, plant.lumped, bflat)
+    bias(q, qd, plant.lumped, nb)
+    f0 = plant.select[0] * tau[0] - nb[0] - (plant.b[0] * x[2]
+                                             + plant.cf[0] * math.atan(100.0 * x[2]))
+    f1 = plant.select[1] * tau[1] - nb[1] - (plant.b[1] * x[3]
+                                             + plant.cf[1] * math.atan(100.0 * x[3]))
+    det = bflat[0] * bflat[3] - bflat[1] * bflat[2]
+    out[0] = x[2]
+    out[1] = x[3]
+    out[2] = (bflat[3] * f0 - bflat[1] * f1) / det
+    out[3] = (bflat[0] * f1 - bflat[2] * f0) / det
+
+
+@njit(cache=True)
+def measure(k, states, pert, out):
+    """Step 1 of the module docstring: what the controller sees at step k (``states`` row j
+    the state after j steps)."""
+    j = max(k - pert.delay, 0)
+    for i in range(4):
+        out[i] = states[j, i] + pert.meas_sigma[i] * pert.draws[k, i]
+
+
+@njit(cache=True)
+def advance(k, u, dyn, plant, pert, dt, states, torques, scratch):
+    """Steps 3–4: the motor's torque for command ``u`` (2,), recorded in ``torques[k]``, and
+    the RK4 step from ``states[k]`` into ``states[k + 1]``. Returns False if the state left
+    :data:`DIVERGENCE_LIMIT` or is not finite."""
+    mass_matrix, bias = dyn[0][0], dyn[1][0]
+    tau = scratch[0, :2]
+    for i in range(2):
+        last = torques[k - 1, i] if k > 0 else 0.0
+        v = last + pert.response * (u[i] - last)
+        v = v + pert.u_sigma[i] * pert.draws[k, 4 + i]
+        v = min(max(v, -plant.tl[i]), plant.tl[i])
+        tau[i] = v + pert.disturbance[k, i]
+        torques[k, i] = tau[i]
+    x = states[k]
+    q, qd, bflat, nb = scratch[1, :2], scratch[1, 2:4], scratch[2], scratch[3, :2]
+    k1, k2, k3, k4, y = scratch[4], scratch[5], scratch[6], scratch[7], scratch[8]
+    _rhs(x, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k1)
+    for i in range(4):
+        y[i] = x[i] + 0.5 * dt * k1[i]
+    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k2)
+    for i in range(4):
+        y[i] = x[i] + 0.5 * dt * k2[i]
+    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k3)
+    for i in range(4):
+        y[i] = x[i] + dt * k3[i]
+    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k4)
+    ok = True
+    for i in range(4):
+        v = x[i] + dt * ((k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0)
+        states[k + 1, i] = v
+        if not abs(v) < DIVERGENCE_LIMIT:
+            ok = False
+    return ok
+
+
+class Law(NamedTuple):
+    """One of our generated laws as the compiled loop runs it (all in our angles)."""
+
+    gains: np.ndarray     # (G,)
+    lumped: np.ndarray    # the controller's (nominal) lumped vector
+    state0: np.ndarray    # (S,) initial controller state
+    tracked: np.ndarray   # int64 (R,) tracked joints
+    active: np.ndarray    # int64 (n,) actuated joints
+    samples: np.ndarray   # (K, 1 + 3R) the sampled reference (t, q_d, q̇_d, q̈_d)
+    n_diag: int
+
+
+@njit(cache=True)
+def _run_compiled(step, dyn, plant, pert, law, times, dt, states, torques):
+    ctrl = step[0]
+    steps = times.shape[0] - 1
+    nref, n = law.tracked.shape[0], law.active.shape[0]
+    yq, yqd, xm = np.zeros(2), np.zeros(2), np.zeros(4)
+    qr, qdr, qddr, e0 = np.zeros(nref), np.zeros(nref), np.zeros(nref), np.zeros(nref)
+    c, c_next = law.state0.copy(), law.state0.copy()
+    u_ctrl, u = np.zeros(n), np.zeros(2)
+    diag = np.zeros(law.n_diag)
+    fault = np.zeros(1, dtype=np.int64)
+    scratch = np.zeros((9, 4))
+    first_fault = 0
+    cursor = 0
+    for k in range(steps):
+        t = times[k]
+        measure(k, states, pert, xm)
+        yq[0] = xm[0] + Q1_OFFSET
+        yq[1] = xm[1]
+        yqd[0] = xm[2]
+        yqd[1] = xm[3]
+        cursor = sampled_at(law.samples, cursor, t, qr, qdr, qddr)
+        if k == 0:
+            for i in range(nref):
+                e0[i] = yq[law.tracked[i]] - qr[i]
+        ctrl(t, yq, yqd, c, qr, qdr, qddr, e0, law.gains, law.lumped, dt, u_ctrl, c_next, diag,
+             fault)
+        if fault[0] != 0 and first_fault == 0:
+            first_fault = fault[0]
+        for i in range(c.shape[0]):
+            c[i] = c_next[i]
+        u[0] = 0.0
+        u[1] = 0.0
+        for a in range(n):
+            u[law.active[a]] = u_ctrl[a]
+        if not advance(k, u, dyn, plant, pert, dt, states, torques, scratch):
+            return k + 1, first_fault
+    return steps, first_fault
+
+
+def run_compiled(kernels, plant: PlantSetup, pert: Perturbations, law: Law, times: np.ndarray,
+                 dt: float, states: np.ndarray, torques: np.ndarray) -> tuple[int, int]:
+    """Run one case with a generated law; ``kernels`` = ((law,), ((mass_matrix,), (bias,))),
+    the lumped twins. ``states`` (N + 1, 4) holds x_0 in row 0 and receives the rest,
+    ``torques`` (N, 2) the applied torques. Returns (steps done, the law's first fault)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        return _run_compiled(kernels[0], kernels[1], plant, pert, law, times, dt, states,
+                             torques)
+
+
+def python_stepper(dyn):
+    """``advance`` with the plant kernels ``dyn`` frozen in (compiled once per process): called
+    from Python each step, a tuple of first-class functions costs ~100 µs to type per call."""
+    mass_matrix, bias = dyn[0][0], dyn[1][0]
+
+    @njit
+    def step(k, u, plant, pert, dt, states, torques, scratch):
+        return advance(k, u, ((mass_matrix,), (bias,)), plant, pert, dt, states, torques,
+                       scratch)
+    return step
+
+
+def run_python(controller, stepper, plant: PlantSetup, pert: Perturbations, times: np.ndarray,
+               dt: float, states: np.ndarray, torques: np.ndarray) -> int:
+    """Run one case with ``controller.get_control_output(x=…, t=…)`` (DFKI's controller API,
+    in DFKI's angles) called from Python each step; ``stepper`` is :func:`python_stepper`'s.
+    Returns the steps done."""
+    steps = times.size - 1
+    xm = np.zeros(4)
+    scratch = np.zeros((9, 4))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        for k in range(steps):
+            measure(k, states, pert, xm)
+            u = np.asarray(controller.get_control_output(x=xm.copy(), t=float(times[k])),
+                           dtype=float).reshape(2)
+            if not stepper(k, np.ascontiguousarray(u), plant, pert, dt, states, torques,
+                           scratch):
+                return k + 1
+    return steps
