@@ -12,7 +12,7 @@ Where DFKI's code differs from what its parameters suggest, the protocol follows
   passive joint has no effect (half of every perturbation profile is void);
 * the simulator's clock accumulates t += dt, so the number of steps (``while t < t_final``)
   and the perturbation sample of a step (``int(t / dt)``) follow that float sum, and a delay of
-  d seconds lags ``int(d / dt)`` steps (0.006 s is 2 steps, not 3);
+  d seconds lags ``int(d / dt)`` steps, truncated (the sweep's 0.002 i s lag exactly i);
 * the success check looks at the final state only, angles wrapped (q1 mod 2π, q2 into
   [−π, π)), within ε = (0.35, 0.35, 1.0, 1.0) of the goal (π, 0, 0, 0) (strictly).
 """

@@ -1,0 +1,68 @@
+"""Our engine and DFKI's simulator run the same cases to the same end: DFKI's TVLQR entry
+called from our compiled plant, and our generated law called from DFKI's simulator through the
+adapter (one case of every criterion; the committed sample, benchmarks/realaigym_equivalence.py,
+has 60)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+import pytest
+
+from ftsm_fast.realaigym import protocol as P
+from ftsm_fast.realaigym.benchmark import Settings, run_cases
+from tests.helpers.dfki import dfki, entry, trajectory
+
+#: One case of each criterion (and the nominal one): (criterion, parameter, index, repetition).
+PICKS = (("nominal", "", 0, 0), ("model", "b1", 0, 0), ("measurement_noise", "", 10, 3),
+         ("u_noise", "", 20, 0), ("u_responsiveness", "", 0, 0), ("delay", "", 8, 0),
+         ("perturbation", "", 0, 7))
+
+
+def _picked(robot):
+    cases = P.cases(P.leaderboard_plant(robot), (P.NOMINAL, *P.CRITERIA))
+    return [next(c for c in cases if (c.criterion, c.parameter, c.index, c.repetition) == k)
+            for k in PICKS]
+
+
+@pytest.mark.slow
+def test_dfkis_tvlqr_entry_on_our_engine_ends_where_dfkis_simulator_ends():
+    dfki()
+    from ftsm_fast.realaigym.controllers import load_entry
+    from ftsm_fast.testing.dfki import dfki_case
+
+    robot = "pendubot"
+    settings = Settings(robot, str(entry(robot)), "python", {}, None, None, P.CRITERIA, 0)
+    picked = _picked(robot)
+    ours = run_cases(asdict(settings), [asdict(c) for c in picked], keep_states=True)
+    controller = load_entry(entry(robot))
+    outcomes = set()
+    for case, row in zip(picked, ours, strict=True):
+        theirs = dfki_case(case, settings.plant(), controller)
+        assert theirs.shape == row["states"].shape, case.case_id
+        assert row["success"] == P.success(theirs[-1]), case.case_id
+        assert np.max(np.abs(theirs - row["states"])) < 1e-6, case.case_id
+        outcomes.add(row["success"])
+    assert outcomes == {True, False}  # delay 8 succeeds, torque response 0.1 fails
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_our_generated_law_in_dfkis_simulator_through_the_adapter_ends_where_our_engine_ends(
+        robot):
+    dfki()
+    from ftsm_fast.realaigym.dfki_adapter import GeneratedController
+    from ftsm_fast.testing.dfki import dfki_case
+
+    settings = Settings(robot, "step_free", "generated", {}, str(trajectory(robot)), None,
+                        P.CRITERIA, 0)
+    picked = [c for c in _picked(robot) if c.criterion in ("nominal", "u_noise", "delay")]
+    ours = run_cases(asdict(settings), [asdict(c) for c in picked], keep_states=True)
+    adapter = GeneratedController(robot, "step_free", trajectory(robot))
+    for case, row in zip(picked, ours, strict=True):
+        theirs = dfki_case(case, settings.plant(), adapter)
+        assert adapter.faults == row["fault"] == 0, case.case_id
+        assert theirs.shape == row["states"].shape
+        assert row["success"] == P.success(theirs[-1])
+        assert np.max(np.abs(theirs - row["states"])) < 1e-6, case.case_id
