@@ -66,3 +66,43 @@ def test_our_generated_law_in_dfkis_simulator_through_the_adapter_ends_where_our
         assert theirs.shape == row["states"].shape
         assert row["success"] == P.success(theirs[-1])
         assert np.max(np.abs(theirs - row["states"])) < 1e-6, case.case_id
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
+def test_the_example_entry_runs_in_dfkis_folder_as_their_entries_do(robot, tmp_path):
+    """examples/realaigym/con_ftsm_step_free.py copied into (a copy of) DFKI's leaderboard
+    folder imports there, is a DFKI AbstractController, and runs DFKI's benchmarker."""
+    import shutil
+    from pathlib import Path
+
+    dfki()
+    from double_pendulum.analysis.benchmark import benchmarker
+    from double_pendulum.controller.abstract_controller import AbstractController
+
+    from ftsm_fast.realaigym.controllers import load_entry
+    from tests.helpers.dfki import shared
+
+    root = tmp_path / "dfki"
+    shutil.copytree(shared("leaderboard"), root / "leaderboard")
+    shutil.copytree(shared("data"), root / "data")
+    folder = root / "leaderboard" / robot / "robustness_v2"
+    example = Path(__file__).resolve().parents[2] / "examples" / "realaigym" / \
+        "con_ftsm_step_free.py"
+    shutil.copy(example, folder)
+    controller = load_entry(folder / example.name)
+    assert isinstance(controller, AbstractController)
+    nominal = P.leaderboard_plant(robot)
+    ben = benchmarker(controller=controller, x0=list(P.X0), dt=P.DT, t_final=P.T_FINAL,
+                      goal=list(P.GOAL), epsilon=list(P.EPSILON), check_only_final_state=True)
+    ben.set_model_parameter(mass=list(nominal.m), length=list(nominal.l), com=list(nominal.r),
+                            damping=list(nominal.b), cfric=list(nominal.cf),
+                            gravity=nominal.g, inertia=list(nominal.I),
+                            motor_inertia=nominal.Ir, torque_limit=list(nominal.tl))
+    res = ben.check_uresponsiveness_robustness(u_responses=[1.0])  # the nominal run
+    settings = Settings(robot, "step_free", "generated", {}, str(trajectory(robot)), None,
+                        P.CRITERIA, 0)
+    nominal_case = P.cases(nominal, (P.NOMINAL,))[0]
+    ours = run_cases(asdict(settings), [asdict(nominal_case)])[0]
+    assert res["successes"] == [ours["success"]]
+    assert controller.faults == 0

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftsm_fast.describe.double_pendulum import DoublePendulum
 from ftsm_fast.realaigym import protocol as P
 
 
-def dfki_case(case: P.Case, nominal: DoublePendulum, controller) -> np.ndarray:
-    """The states (N + 1, 4) of ``case`` on ``nominal`` with ``controller`` (a DFKI
+def dfki_case(case: P.Case, nominal, controller) -> np.ndarray:
+    """The states (N + 1, 4) of ``case`` on ``nominal`` (a
+    :class:`~ftsm_fast.describe.double_pendulum.DoublePendulum`) with ``controller`` (a DFKI
     controller) in DFKI's simulator."""
     from double_pendulum.model.plant import DoublePendulumPlant
     from double_pendulum.simulation.perturbations import get_random_gauss_perturbation_array
