@@ -166,6 +166,49 @@ def speed(robot: str, dfki_cases: int, progress=print) -> dict:
             "protocol_ratio": per_dfki * total / walls["dask_all_cores"]}
 
 
+def gym_speed(robot: str = "pendubot", steps: int = 2000, rounds: int = 3,
+              copies: int = 256) -> dict:
+    """Environment steps per second: ours (single, and vectorized over ``copies``) beside
+    DFKI's ``CustomEnv`` on its Python plant (same dt, no reward), interleaved in rounds."""
+    import gymnasium as gym
+    import numpy as np
+    from double_pendulum.model.plant import DoublePendulumPlant
+    from double_pendulum.simulation.gym_env import CustomEnv, double_pendulum_dynamics_func
+    from double_pendulum.simulation.simulation import Simulator
+
+    from ftsm_fast.realaigym import protocol as P
+    from ftsm_fast.realaigym.gym_env import DoublePendulumEnv, DoublePendulumVectorEnv
+
+    p = P.leaderboard_plant(robot)
+    plant = DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
+                                damping=list(p.b), gravity=p.g, coulomb_fric=list(p.cf),
+                                inertia=list(p.I), motor_inertia=p.Ir, torque_limit=list(p.tl))
+    dyn = double_pendulum_dynamics_func(simulator=Simulator(plant=plant), dt=P.DT,
+                                        integrator="runge_kutta", robot=robot,
+                                        state_representation=2, torque_limit=list(p.tl))
+    theirs = CustomEnv(dyn, lambda obs, act: 0.0, lambda obs: False,
+                       lambda: np.array([-1.0, -1.0, 0.0, 0.0]),
+                       act_space=gym.spaces.Box(np.array([-1.0]), np.array([1.0])),
+                       max_episode_steps=10**9)
+    single = DoublePendulumEnv(robot, max_steps=steps + 1, reward=None)
+    vector = DoublePendulumVectorEnv(copies, robot, max_steps=steps + 1, reward=None)
+    action, actions = np.array([0.1], np.float32), np.full((copies, 1), 0.1)
+    rates = {"dfki": [], "ours": [], "ours_vector": []}
+    for _ in range(rounds + 1):  # the first round warms up (compiles) and is dropped
+        for name, env, act, per in (("dfki", theirs, action, 1), ("ours", single, action, 1),
+                                    ("ours_vector", vector, actions, copies)):
+            env.reset(seed=0)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                env.step(act)
+            rates[name].append(steps * per / (time.perf_counter() - t0))
+    rates = {k: v[1:] for k, v in rates.items()}
+    med = {k: statistics.median(v) for k, v in rates.items()}
+    return {"robot": robot, "steps_per_s": rates, "median_steps_per_s": med,
+            "ratio_single": med["ours"] / med["dfki"],
+            "ratio_vector": med["ours_vector"] / med["dfki"], "copies": copies}
+
+
 def markdown(res: dict) -> str:
     lines = ["# RealAIGym on our engine beside DFKI's code", "",
              "Produced by `python -m benchmarks.realaigym` (one run, 2 cores).", "",
@@ -180,6 +223,13 @@ def markdown(res: dict) -> str:
                      f" [{d['min']:.2f}, {d['max']:.2f}] of {d['cases']} |"
                      f" {1e3 * o['median']:.1f} | {s['dfki_protocol_estimate_s']:.0f} |"
                      f" {s['protocol_ratio']:.0f}× |")
+    g = res["gym"]
+    m = g["median_steps_per_s"]
+    lines += ["", "## Gymnasium environment (steps per second, median of "
+              f"{len(g['steps_per_s']['dfki'])} interleaved rounds, {g['robot']})", "",
+              "| DFKI's CustomEnv | ours | ours, vectorized |", "|---|---|---|",
+              f"| {m['dfki']:.0f} | {m['ours']:.0f} ({g['ratio_single']:.0f}×) |"
+              f" {m['ours_vector']:.0f} over {g['copies']} copies ({g['ratio_vector']:.0f}×) |"]
     lines += ["", "## Equivalence sample", "",
               "| robot | controller | cases | same success flag | DFKI successes |"
               " final state within 1e-6 | largest final difference |",
@@ -199,19 +249,55 @@ def markdown(res: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
+def tvlqr_table(folder: Path) -> str:
+    """DFKI's TVLQR entries scored by our command (``folder/tvlqr_<robot>/score.json``) beside
+    their published fractions: the table of docs/realaigym.md."""
+    from ftsm_fast.realaigym import protocol as P
+    from ftsm_fast.realaigym.scores import published
+
+    entry_name = {"pendubot": "ilqr_tvlqr_lqr", "acrobot": "ilqr_tvlqr"}
+    lines = ["| robot | | " + " | ".join(P.CRITERIA) + " | overall |",
+             "|---|---|" + "---|" * (len(P.CRITERIA) + 1)]
+    for robot in ("pendubot", "acrobot"):
+        score = json.loads((folder / f"tvlqr_{robot}" / "score.json").read_text())
+        pub = next(e for e in published(robot).values() if e["entry"] == entry_name[robot])
+        per = score["criteria"]
+        ours = []
+        for c in P.CRITERIA:
+            cell = f"{per[c]['score']:.3f}"
+            if "interval95" in per[c]:
+                lo, hi = per[c]["interval95"]
+                cell += f" [{lo:.2f}, {hi:.2f}]"
+            ours.append(cell)
+        lines.append(f"| {robot} | published | " + " | ".join(f"{pub[c]:.3f}" for c in P.CRITERIA)
+                     + f" | {pub['overall']:.3f} |")
+        lines.append(f"| {robot} | ours | " + " | ".join(ours) + f" | {score['overall']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.realaigym", description=__doc__)
     parser.add_argument("--cases", type=bounded_int(1, 722), default=30,
                         help="cases per sample (each robot, each controller)")
     parser.add_argument("--dfki-cases", type=bounded_int(1, 21), default=10,
                         help="delay cases DFKI's benchmarker is timed on")
     parser.add_argument("--out", type=output_folder, default=REPO / "docs" / "realaigym")
-    args = parser.parse_args(argv)
+    parser.add_argument("--tvlqr-table", action="store_true",
+                        help="only write OUT/tvlqr.md from OUT/tvlqr_*/score.json")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    if args.tvlqr_table:
+        (out / "tvlqr.md").write_text(tvlqr_table(out))
+        return 0
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     res = {"speed": [speed(r, args.dfki_cases, say) for r in ("pendubot", "acrobot")],
+           "gym": gym_speed(),
            "equivalence": [equivalence(r, k, args.cases, say) for r in ("pendubot", "acrobot")
                            for k in ("generated", "python")]}
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(res, indent=1) + "\n")
     (out / "benchmark.md").write_text(markdown(res))

@@ -330,3 +330,14 @@ def test_the_cli_page_lists_every_command_in_plain_markdown():
                 choice.dest
     assert text.index("| python -m codegen … |") < text.index("```{eval-rst}")
     assert page("api").split("```")[0].count("load_model") >= 1
+
+
+def test_realaigym_tables_are_the_committed_results():
+    from benchmarks.realaigym import markdown, tvlqr_table
+
+    folder = DOCS / "realaigym"
+    assert "```{include} realaigym/tvlqr.md" in page("realaigym")
+    assert (folder / "tvlqr.md").read_text() == tvlqr_table(folder)
+    assert "```{include} realaigym/benchmark.md" in page("realaigym")
+    results = json.loads((folder / "benchmark.json").read_text())
+    assert (folder / "benchmark.md").read_text().strip() == markdown(results).strip()

@@ -39,7 +39,7 @@ class Settings:
     """What one benchmark runs (JSON-able: the workers rebuild everything from it)."""
 
     robot: str
-    controller: str             # a registry name or a DFKI entry file (absolute path)
+    controller: str             # a registry name or a DFKI entry file
     kind: str                   # "generated" or "python"
     gains: dict
     trajectory: str | None

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from ftsm_fast.cli import bounded_int, nonempty, nonempty_path, output_folder
 
 
@@ -33,7 +31,7 @@ def settings_of(args):
         if args.gains is not None or args.trajectory is not None:
             raise SpecError("--gains and --trajectory are for our generated controllers; a"
                             f" DFKI entry ({controller}) sets its own")
-        kind, controller = "python", str(Path(controller).resolve())
+        kind = "python"
     else:
         kind = "generated"
         model = model_of(args.robot)
@@ -45,10 +43,12 @@ def settings_of(args):
         if args.trajectory is None:
             raise SpecError(f"--trajectory: {controller} tracks a reference; give a swing-up"
                             " trajectory (DFKI's CSV: time, pos1, pos2, vel1, vel2, …)")
-    params = None if args.params is None else str(Path(args.params).resolve())
+    # paths as given (relative to where the command runs: the workers of a local cluster
+    # start there too), so settings.json names no folder of this machine
     return Settings(args.robot, controller, kind, gains,
-                    None if args.trajectory is None else str(Path(args.trajectory).resolve()),
-                    params, args.criteria or (NOMINAL, *CRITERIA), args.seed)
+                    None if args.trajectory is None else str(args.trajectory),
+                    None if args.params is None else str(args.params),
+                    args.criteria or (NOMINAL, *CRITERIA), args.seed)
 
 
 def _realaigym(args) -> int:
@@ -64,8 +64,9 @@ def _realaigym(args) -> int:
         print(f"{'overall':18s} {score['overall']:.3f}")
     if "nominal" in score:
         n = score["nominal"]
-        print(f"nominal: success {n['success']}, swing-up time {n['swingup_time']} s, final"
-              f" state {[round(x, 4) for x in n['final_state']]}")
+        swing = "—" if n["swingup_time"] is None else f"{n['swingup_time']:.3f} s"
+        print(f"nominal: success {n['success']}, swing-up time {swing}, final state"
+              f" {[round(x, 4) for x in n['final_state']]}")
     print(f"results: {args.out}/scores.yml, score.json, cases.parquet, scores.png, report.md")
     return 0
 
@@ -84,7 +85,9 @@ def add_commands(sub) -> None:
     """The ``realaigym`` subcommand, added to the subparsers ``sub``."""
     p = sub.add_parser("realaigym", help="score a controller on RealAIGym's robustness"
                        " leaderboard protocol (v2)")
-    p.add_argument("robot", choices=("pendubot", "acrobot"))
+    p.add_argument("robot", choices=("pendubot", "acrobot"),
+                   help="the double pendulum with its elbow (pendubot) or shoulder (acrobot)"
+                   " passive")
     p.add_argument("--controller", type=nonempty, default=None,
                    help="a registry controller (python -m ftsm_fast list; default: the one for"
                    " a free passive joint) or a DFKI entry file con_*.py defining"

@@ -112,8 +112,10 @@ def report(robot: str, score: dict) -> str:
     lines = [f"# RealAIGym robustness (v2), {robot}: `{score['controller']}`", ""]
     if "nominal" in score:
         n = score["nominal"]
-        lines += [f"Nominal plant: success {n['success']}, swing-up time"
-                  f" {n['swingup_time']} s, final state {n['final_state']}.", ""]
+        swing = "—" if n["swingup_time"] is None else f"{n['swingup_time']:.3f} s"
+        final = ", ".join(f"{x:.4f}" for x in n["final_state"])
+        lines += [f"Nominal plant: success {n['success']}, swing-up time {swing}, final state"
+                  f" ({final}).", ""]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     intervals = [f"{c} [{per[c]['interval95'][0]:.3f}, {per[c]['interval95'][1]:.3f}]"

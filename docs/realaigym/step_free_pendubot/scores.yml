@@ -1,0 +1,6 @@
+delay: 0.0
+measurement_noise: 0.0
+model: 0.01904761904761905
+perturbation: 0.0
+u_noise: 0.0
+u_responsiveness: 0.0
