@@ -694,3 +694,19 @@ def test_a_group_summary_streamed_batch_by_batch_is_the_one_of_all_its_runs_at_o
     for part in parts:
         streamed.add(part)
     assert streamed.result(lambda metric: [p[metric] for p in parts]) == whole
+
+
+def test_a_campaigns_joint_friction_reaches_every_plant_and_a_bad_one_names_the_field():
+    from ftsm_fast.campaign.batch import simulate_batch_of
+
+    spec = {"model": "pendubot", "scenario": "track", "controllers": ["step_free"], "runs": 3,
+            "duration": 0.5, "success_rms": 0.05}
+    plain = campaign_from_dict(spec, "spec")
+    rubbing = campaign_from_dict(dict(spec, joint_friction=[[0.3, 0.2], [0.1, 0.1]]), "spec")
+    assert "joint_friction" not in plain.to_dict()  # a spec without it hashes as before
+    assert type(rubbing).from_dict(rubbing.to_dict()) == rubbing
+    _, _, a = simulate_batch_of(plain, 0, "step_free", range(3))
+    _, _, b = simulate_batch_of(rubbing, 0, "step_free", range(3))
+    assert not np.allclose(a.rms_error, b.rms_error)
+    with pytest.raises(CampaignError, match="joint_friction"):
+        campaign_from_dict(dict(spec, joint_friction=[[0.3, 0.2]]), "spec")

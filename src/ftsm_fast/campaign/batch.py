@@ -77,7 +77,8 @@ def simulate_batch_of(c: Campaign, level: int, controller: str, runs: range):
         plant=c.plant, rate=c.rate, substeps=c.substeps,
         duration=c.duration, threads=1,
         track_options=c.track or None, realism=real, seeds=seeds,
-        gains=c.gains.get(controller), settle_tol=c.settle_tol)
+        gains=c.gains.get(controller), settle_tol=c.settle_tol,
+        joint_friction=c.joint_friction)
     return params, seeds, result
 
 

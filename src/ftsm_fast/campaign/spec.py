@@ -24,7 +24,7 @@ from ftsm_fast.sim.realism import (
 
 FIELDS = ("model", "scenario", "plant", "controllers", "runs", "seed", "duration", "rate",
           "substeps", "success_rms", "settle_tol", "uncertainty", "realism", "sweep", "gains",
-          "track")
+          "track", "joint_friction")
 REALISM_FIELDS = tuple(k for k in REALISM_OPTIONS if k != "seed")  # (each run's own seed)
 #: Realism options a sweep cannot take (not numbers on a scale).
 NOT_SWEPT = ("distribution", "torque_limit", "velocity", "failure_joint")
@@ -63,10 +63,16 @@ class Campaign:
     gains: dict                 # controller → gain overrides
     track: dict                 # amp, omega, home of scenario track
     model_sha256: str = ""      # of the model's manifest.json: a rebuilt model is another one
+    #: every plant's per-joint friction (b_i, cf_i) of b q̇ + cf atan(100 q̇), or None
+    joint_friction: tuple | None = None
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["levels"] = [None if math.isnan(v) else v for v in self.levels]
+        if self.joint_friction is None:  # (a spec without it hashes as before it existed)
+            del d["joint_friction"]
+        else:
+            d["joint_friction"] = [list(p) for p in self.joint_friction]
         return d
 
     @classmethod
@@ -74,6 +80,8 @@ class Campaign:
         d = dict(d)
         d["controllers"] = tuple(d["controllers"])
         d["levels"] = tuple(math.nan if v is None else float(v) for v in d["levels"])
+        if d.get("joint_friction") is not None:
+            d["joint_friction"] = tuple(tuple(p) for p in d["joint_friction"])
         return cls(**d)
 
     def at_level(self, level: int) -> tuple[dict, dict]:
@@ -209,6 +217,13 @@ def campaign_from_dict(data: dict, source: str, *, check_gains: bool = True) -> 
     try:
         model = model_of(campaign.model)
         campaign = dataclasses.replace(campaign, model_sha256=manifest_sha256(model))
+        if "joint_friction" in d:
+            from ftsm_fast.sim.simulate import joint_friction_array
+
+            pairs = joint_friction_array(model, d["joint_friction"],
+                                         _where(source, "joint_friction"))
+            campaign = dataclasses.replace(campaign, joint_friction=tuple(
+                tuple(float(x) for x in p) for p in pairs))
         sc = scenario_for(model, scenario, campaign.track or None)
         for c in campaign.controllers:
             scenario_gains(model, c, sc, campaign.gains.get(c), check=check_gains)

@@ -15,6 +15,9 @@ Plants (the joint accelerations for the active torques u_a held by the zero-orde
   differs from the plant (B_aa⁻¹ ≠ M0): the mismatch is a disturbance.
 * ``free``   — no brake: the passive joint moves, u_p = 0: q̈ = B⁻¹(u − n − friction − τ1 1).
 
+A plant may add per-joint friction b_i q̇_i + cf_i atan(100 q̇_i) (``Plant.joint_friction``:
+the law of DFKI's double pendulum, :mod:`ftsm_fast.realaigym`) to the paper's global one.
+
 Between plant and controller sit the realism options of :class:`Realism` (all off by default, so
 the ideal loop is unchanged): sensor noise, encoder quantisation, a measurement delay, q̇ by
 backward difference, torque saturation and a first-order actuator lag.
@@ -22,6 +25,7 @@ backward difference, torque saturation and a first-order actuator lag.
 
 from __future__ import annotations
 
+import math
 import warnings
 from typing import NamedTuple
 
@@ -51,6 +55,9 @@ class Plant(NamedTuple):
     tau: np.ndarray       # (3,): τ1(t) = tau[0] cos(tau[1] t) + tau[2] on every joint
     i_fs: int             # index of f_s in params
     i_fd: int             # index of f_d in params
+    #: (m, 2) per joint i the b_i, cf_i of a further friction b q̇ + cf atan(100 q̇) (DFKI's
+    #: double-pendulum law; either sign); 0 rows: none
+    joint_friction: np.ndarray = np.zeros((0, 2))
 
 
 class Control(NamedTuple):
@@ -283,6 +290,7 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
     active, params, kind = plant.active, plant.params, plant.kind
     n = active.shape[0]
     fs, fdc = params[plant.i_fs], params[plant.i_fd]
+    jf, jf_b = plant.joint_friction, fail.plant.joint_friction
     tau_amp, tau_w, tau_off = plant.tau[0], plant.tau[1], plant.tau[2]
     params_b = fail.plant.params
     fs_b, fdc_b = params_b[fail.plant.i_fs], params_b[fail.plant.i_fd]
@@ -448,6 +456,8 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
         kind_s = FREE if before else kind
         lumped_s = lumped_b if before else lumped
         fs_s, fdc_s = (fs_b, fdc_b) if before else (fs, fdc)
+        jf_s = jf_b if before else jf
+        per_joint = jf_s.shape[0] == m
         amp_s, w_s, off_s = (tau_amp_b, tau_w_b, tau_off_b) if before else \
             (tau_amp, tau_w, tau_off)
         tau1 = 0.0
@@ -472,6 +482,9 @@ def run(step, dyn, plant, control, real, fail, x0, dt, substeps, rec, nsteps, me
                     qd_used[i] = qds[i] if (kind_s == FREE or is_active[i]) else 0.0
                     # friction and the load moved to the right-hand side, then the torques
                     torque[i] = -(fdc_s * qd_used[i] + fs_s * np.sign(qd_used[i]) + tau1)
+                    if per_joint:
+                        torque[i] -= jf_s[i, 0] * qd_used[i] + \
+                            jf_s[i, 1] * math.atan(100.0 * qd_used[i])
                 if before:
                     for i in range(m):
                         torque[i] += u_joint[i]
@@ -537,9 +550,9 @@ def run_many(step, dyn, plant, control, real, fail, x0s, plant_params, seeds, dt
                     np.zeros(1, dtype=np.int64), np.zeros(2 * m), nsteps)
     for r in range(start, stop):
         mine = Plant(plant.kind, plant.active, plant_params[r], plant.tau, plant.i_fs,
-                     plant.i_fd)
+                     plant.i_fd, plant.joint_friction)
         before = Plant(fail.plant.kind, fail.plant.active, plant_params[r], fail.plant.tau,
-                       fail.plant.i_fs, fail.plant.i_fd)
+                       fail.plant.i_fs, fail.plant.i_fd, fail.plant.joint_friction)
         noise = Realism(real.u_limit, real.lag, real.noise, real.quantum, real.delay,
                         real.velocity, seeds[r])
         run(step, dyn, mine, control, noise,

@@ -99,6 +99,17 @@ def realism_options(args) -> dict:
     return options
 
 
+def _pairs(values: list[float] | None) -> list[list[float]] | None:
+    """``--joint-friction``'s flat list as pairs (an odd count is the loop's error, naming
+    it)."""
+    if values is None:
+        return None
+    if len(values) % 2:
+        raise ValueError(f"--joint-friction: give a pair b cf per joint, got {len(values)}"
+                         " numbers")
+    return [values[i:i + 2] for i in range(0, len(values), 2)]
+
+
 def gain_options(args) -> tuple[str | None, dict | None]:
     """(controller, gains) of ``--gains FILE`` (a gains file: the table of --controller, or its
     only table) and ``--gain NAME=VALUE`` (one gain each, over the file's): the one spelling of
@@ -182,7 +193,7 @@ def _simulate(args) -> int:
                                plant_scale=dict(args.plant_scale), model=args.model,
                                track_options=track, realism=realism_options(args),
                                gains=gains, reference=args.reference, q0=args.q0,
-                               qd0=args.qd0)
+                               qd0=args.qd0, joint_friction=_pairs(args.joint_friction))
         except GainError as exc:
             if args.gains is None:
                 raise
@@ -336,6 +347,10 @@ def add_simulate(sub) -> None:
                    type=name_factor(1e-3, 1e3),
                    help="scale plant parameters, e.g. m_l2=1.2, factors in [0.001, 1000]"
                         " (the controller keeps the nominal ones)")
+    p.add_argument("--joint-friction", type=finite_float, nargs="+", default=None,
+                   metavar="B_CF", help="the plant's per-joint friction b q̇ + cf atan(100 q̇)"
+                   " (DFKI's double-pendulum law), b1 cf1 b2 cf2 …, a pair per joint, either"
+                   " sign; besides the global f_d, f_s")
     gain_arguments(p)
     p.add_argument("--reference", default=None, type=nonempty_path, metavar="FILE",
                    help="track a reference from a CSV file instead of the scenario's sines:"

@@ -202,7 +202,8 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
                  plant_scale: dict[str, float] | None = None, model: Model | str = "arm3",
                  track_options: dict | None = None, record_every: int = 1,
                  realism: dict | None = None, plant_params=None,
-                 gains: dict | None = None, reference=None, q0=None, qd0=None) -> Run:
+                 gains: dict | None = None, reference=None, q0=None, qd0=None,
+                 joint_friction=None) -> Run:
     """Simulate scenario ``name`` of the paper's Section IV.
 
     Parameters
@@ -251,6 +252,9 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
         tracked joints. The run starts at its first sample unless ``q0``/``qd0`` say otherwise.
     q0, qd0 : array, shape (m,), optional
         The initial state (default: the scenario's; at rest).
+    joint_friction : array, shape (m, 2), optional
+        The plant's per-joint friction (b_i, cf_i): b q̇ + cf atan(100 q̇) on joint i
+        (DFKI's double-pendulum law), besides the global f_d, f_s (default: none).
 
     Returns
     -------
@@ -290,9 +294,12 @@ def run_scenario(name: str, *, controller: str | None = None, switching: str | N
                          c0=c0 if plan is None else post_failure_state(sc, c0, n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau,
                          gains=gains, plant_params=plant_params, record_every=record_every,
-                         realism=real, failure=plan, ref_samples=sc.samples, **settings)
+                         realism=real, failure=plan, ref_samples=sc.samples,
+                         joint_friction=joint_friction, **settings)
     settings.update(controller=controller, plant=plant, gains=named, plant_scale=scale,
                     realism=dict(realism or {}),
+                    joint_friction=None if joint_friction is None
+                    else np.asarray(joint_friction, float).tolist(),
                     initial_state={"q": list(sc.q0), "qd": list(sc.qd0),
                                    ("h1_hat" if sc.free else "z"): c0[: (1 if sc.free else n)]
                                    .tolist()}, integrator="RK4, zero-order hold")
@@ -308,6 +315,7 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                    substeps: int | None = None, duration: float | None = None,
                    threads: int | None = None, track_options: dict | None = None,
                    realism: dict | None = None, seeds=None, gains: dict | None = None,
+                   joint_friction=None,
                    settle_tol: float | None = None):
     """Many runs of scenario ``name`` in one compiled call, parallel over cores: per-run
     metrics (:class:`ftsm_fast.sim.simulate.BatchResult`), no trajectories.
@@ -333,6 +341,8 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
         Gain overrides by name (validated against the controller's ranges).
     settle_tol : float, optional
         Tolerance of the settling time, rad (default :data:`ftsm_fast.sim.simulate.SETTLE_TOL`).
+    joint_friction : array, shape (m, 2), optional
+        Every plant's per-joint friction (b_i, cf_i), as :func:`run_scenario`.
     """
     ctrl_model, sc, controller, settings, real_options, plan, plant = _prepare(
         name, model, controller, switching, plant, rate, substeps, duration, track_options,
@@ -362,5 +372,6 @@ def simulate_batch(name: str, *, plant_params=None, q0=None, runs: int | None = 
                          c0=c0 if plan is None else post_failure_state(sc, c0, ctrl_model.n),
                          ref_idx=ref_idx, ref=sc.ref_table, tau=sc.tau, gains=gain_values,
                          plant_params=plant_params, threads=threads, realism=real,
+                         joint_friction=joint_friction,
                          seeds=seeds, settle_tol=SETTLE_TOL if settle_tol is None else settle_tol,
                          failure=plan, **settings)

@@ -112,7 +112,8 @@ class FailurePlan:
         """The loop's :class:`Failure` for ``plant`` (the arm after the failure)."""
         m = model.m
         every = np.arange(m, dtype=np.int64)
-        before = Plant(FREE, every, plant.params, plant.tau, plant.i_fs, plant.i_fd)
+        before = Plant(FREE, every, plant.params, plant.tau, plant.i_fs, plant.i_fd,
+                       plant.joint_friction)
         control = Control(model.params, np.ascontiguousarray(self.gains, float),
                           np.ascontiguousarray(self.state0, float), every,
                           np.ascontiguousarray(self.ref, float))
@@ -138,13 +139,29 @@ def fault_meaning(model: Model, code: int) -> str:
     return entry["meaning"] if entry else "unknown fault code"
 
 
+def joint_friction_array(model: Model, value, source: str = "joint_friction") -> np.ndarray:
+    """Per-joint friction (b_i, cf_i) of b q̇ + cf atan(100 q̇) as an (m, 2) array (None:
+    none, 0 rows); anything but m pairs of finite numbers is a ValueError naming ``source``."""
+    if value is None:
+        return np.zeros((0, 2))
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (model.m, 2) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{source} must be {model.m} pairs (b, cf) of finite numbers, one per"
+                         f" joint (b q̇ + cf atan(100 q̇)), got {value!r}")
+    return np.ascontiguousarray(arr)
+
+
 def _setup(model: Model, plant: str, plant_params, tau, gains, c0, ref_idx, ref,
-           ref_samples=None):
+           ref_samples=None, joint_friction=None):
     """The loop's Plant and Control tuples (contiguous float64 / int64 arrays)."""
     names = model.param_names
     plant_setup = Plant(plant_code(plant), np.asarray(model.active, np.int64),
                         np.ascontiguousarray(plant_params, float),
-                        np.ascontiguousarray(tau, float), names.index("f_s"), names.index("f_d"))
+                        np.ascontiguousarray(tau, float), names.index("f_s"), names.index("f_d"),
+                        joint_friction_array(model, joint_friction))
     control = Control(model.params, np.ascontiguousarray(gains, float),
                       np.ascontiguousarray(c0, float), np.asarray(ref_idx, np.int64),
                       np.ascontiguousarray(ref, float),
@@ -164,7 +181,8 @@ SETTLE_TOL = 1e-3
 def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref_idx, ref, tau,
                   gains, plant_params, rate: float, substeps: int, duration: float,
                   record_every: int = 1, realism: Realism | None = None,
-                  failure: FailurePlan | None = None, ref_samples=None) -> Trajectory:
+                  failure: FailurePlan | None = None, ref_samples=None,
+                  joint_friction=None) -> Trajectory:
     """Run the compiled loop and return the recorded trajectory; raise on divergence/fault.
 
     Parameters
@@ -195,6 +213,9 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     ref_samples : array, shape (K, 1 + 3R), optional
         A sampled reference (columns t, q_d, q̇_d, q̈_d of the tracked joints) tracked instead
         of the sines of ``ref`` (:func:`ftsm_fast.sim.closed_loop.sampled_at`).
+    joint_friction : array, shape (m, 2), optional
+        The plant's per-joint friction (b_i, cf_i): b q̇ + cf atan(100 q̇) on joint i, besides
+        the global f_d q̇ + f_s sgn(q̇) of ``plant_params``.
     """
     if ref_samples is not None and failure is not None:
         raise ValueError("a reference from a file with an actuator failure: the law before the"
@@ -214,7 +235,7 @@ def simulate_loop(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
                     fault=np.zeros(rows, dtype=np.int64), x_end=np.zeros(2 * m),
                     every=record_every)
     plant_setup, control = _setup(model, plant, plant_params, tau, gains, c0, ref_idx, ref,
-                                  ref_samples)
+                                  ref_samples, joint_friction)
     x0 = np.concatenate([np.asarray(q0, float), np.asarray(qd0, float)])
     met = np.zeros(metrics_size(len(ref_idx), model.n))
     real = ideal(model.m) if realism is None else realism
@@ -293,7 +314,7 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
                   gains, plant_params, rate: float, substeps: int, duration: float,
                   threads: int | None = None, realism: Realism | None = None,
                   seeds=None, settle_tol: float = SETTLE_TOL,
-                  failure: FailurePlan | None = None) -> BatchResult:
+                  failure: FailurePlan | None = None, joint_friction=None) -> BatchResult:
     """R closed-loop runs in one compiled call, parallel over cores; metrics only.
 
     Parameters as :func:`simulate_loop`, except ``q0``, ``qd0`` of shape (R, m) and
@@ -302,7 +323,8 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
     ``threads`` threads run contiguous chunks of the runs (default: one per core). A run that
     diverges or faults is a row with its ``reason``, never an exception. ``realism`` applies to
     every run, run r drawing its noise from ``seeds[r]`` (int, shape (R,); default 0…R−1);
-    ``settle_tol`` (rad) defines ``t_settle``; ``failure`` as :func:`simulate_loop`.
+    ``settle_tol`` (rad) defines ``t_settle``; ``failure`` and ``joint_friction`` (every
+    run's) as :func:`simulate_loop`.
     """
     model.controllers[controller]  # the registry's one error for an unknown one
     q0, qd0 = np.atleast_2d(np.asarray(q0, float)), np.atleast_2d(np.asarray(qd0, float))
@@ -322,7 +344,8 @@ def simulate_runs(model: Model, controller: str, plant: str, *, q0, qd0, c0, ref
         raise ValueError(f"settle_tol = {settle_tol!r} must be a finite number > 0")
     dt = 1.0 / rate
     nsteps = sample_count(duration, rate)
-    plant_setup, control = _setup(model, plant, model.params, tau, gains, c0, ref_idx, ref)
+    plant_setup, control = _setup(model, plant, model.params, tau, gains, c0, ref_idx, ref,
+                                  joint_friction=joint_friction)
     x0s = np.ascontiguousarray(np.hstack([q0, qd0]))
     n_ref, n = len(ref_idx), model.n
     mets = np.zeros((runs, metrics_size(n_ref, n)))
