@@ -31,7 +31,9 @@ def swing(tmp_path):
     return path
 
 
-def test_the_command_writes_the_leaderboards_files_and_a_rerun_resumes(swing, tmp_path, capsys):
+def test_the_command_writes_the_leaderboards_files_and_a_rerun_resumes(swing, tmp_path, capsys,
+                                                                      monkeypatch):
+    monkeypatch.setitem(sys.modules, "double_pendulum", None)  # our laws never need DFKI's
     out = tmp_path / "out"
     argv = ["realaigym", "pendubot", "--trajectory", str(swing), "--criteria",
             "nominal,delay,u_responsiveness", "--workers", "0", "--out", str(out)]
@@ -83,11 +85,17 @@ def test_bad_requests_are_refused_naming_the_option(swing, tmp_path, capsys, mon
     assert "speed" in capsys.readouterr().err
     entry = tmp_path / "con_mine.py"
     entry.write_text("controller = None\n")
-    monkeypatch.setitem(sys.modules, "double_pendulum", None)  # DFKI's package not installed
+    for name in ("double_pendulum", "double_pendulum.controller",
+                 "double_pendulum.controller.abstract_controller"):
+        monkeypatch.setitem(sys.modules, name, None)  # DFKI's package not installed
     from ftsm_fast.realaigym.controllers import load_entry
 
     with pytest.raises(SpecError, match="pip install"):
         load_entry(entry)
+    sys.modules.pop("ftsm_fast.realaigym.dfki_adapter", None)
+    with pytest.raises(ImportError, match="pip install"):
+        import ftsm_fast.realaigym.dfki_adapter  # noqa: F401
+    sys.modules.pop("ftsm_fast.realaigym.dfki_adapter", None)
 
 
 def test_the_scores_are_those_dfkis_scoring_functions_give():

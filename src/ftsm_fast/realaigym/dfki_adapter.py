@@ -12,7 +12,13 @@ measurement, z(0) from the state at rest, the nominal parameters.
 from __future__ import annotations
 
 import numpy as np
-from double_pendulum.controller.abstract_controller import AbstractController
+
+try:
+    from double_pendulum.controller.abstract_controller import AbstractController
+except ImportError:
+    raise ImportError("ftsm_fast.realaigym.dfki_adapter runs our law in DFKI's simulator and"
+                      " needs DFKI's double_pendulum package: pip install <dfki>/src/python"
+                      ) from None
 
 from ftsm_fast.describe.double_pendulum import Q1_OFFSET
 from ftsm_fast.realaigym import protocol as P
