@@ -65,9 +65,9 @@ def test_mass_matrix_bias_and_forward_dynamics_equal_dfkis_plant_over_every_swep
             kernels.bias(q, x[2:].copy(), params, n)
             _close(n, theirs.coriolis_matrix(x) @ x[2:] - theirs.gravity_vector(x),
                    f"n {label}")
-            out, scratch = np.zeros(4), np.zeros((4, 4))
-            _rhs(x, tau, ours, kernels.mass_matrix_lumped, kernels.bias_lumped,
-                 scratch[0, :2], scratch[0, 2:], scratch[1], scratch[2, :2], out)
+            out, scratch = np.zeros(4), np.zeros((2, 4))
+            _rhs(x, tau, ours, kernels.forward_dynamics_lumped, scratch[0, :2], scratch[0, 2:],
+                 scratch[1, :2], scratch[1, 2:], out)
             _close(out, theirs.rhs(0.0, x, tau), f"forward dynamics {label}")
             checked += 1
     assert checked == 5 * (2 + 210)

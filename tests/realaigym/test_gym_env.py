@@ -51,7 +51,7 @@ def test_the_vector_environment_steps_as_its_copies_and_resets_on_the_next_step(
     obs, _ = vec.reset(seed=11)
     assert obs.shape == (n, 4) and vec.action_space.shape == (n, 1)
     rng = np.random.default_rng(2)
-    for k in range(steps):
+    for _ in range(steps):
         obs, rew, term, trunc, _ = vec.step(rng.uniform(-1, 1, (n, 1)))
         assert obs.dtype == np.float32 and rew.shape == (n,)
     assert trunc.all() and not term.any()

@@ -76,10 +76,9 @@ class GeneratedLaw:
 
 
 def plant_kernels(model):
-    """((mass_matrix,), (bias,)): the lumped twins of B(q) and n(q, q̇) the engine's plant
-    calls (Numba first-class functions, each in a 1-tuple)."""
-    k, twin = model.kernels, model.lumped_twin
-    return ((getattr(k, twin("mass_matrix")),), (getattr(k, twin("bias")),))
+    """((forward_dynamics,),): the lumped twin of q̈ = B⁻¹(u − n) the engine's plant calls (a
+    Numba first-class function in a 1-tuple)."""
+    return ((getattr(model.kernels, model.lumped_twin("forward_dynamics")),),)
 
 
 def default_controller(robot: str) -> str:

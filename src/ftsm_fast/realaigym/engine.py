@@ -11,7 +11,7 @@ operations that loop does not have: per step k (DFKI's ``Simulator.controller_st
 4. RK4 over dt with τ held, the actuation matrix zeroing the torque of a joint whose limit is
    0, and per-joint friction b q̇ + cf atan(100 q̇).
 
-The plant is the generated model's B(q) and n(q, q̇) (its lumped kernels), in DFKI's angles
+The plant is the generated model's forward dynamics (its lumped kernel), in DFKI's angles
 (:data:`~ftsm_fast.describe.double_pendulum.Q1_OFFSET`). Steps 1 and 3–4 are :func:`measure`
 and :func:`advance`, shared by the compiled loop (:func:`run_compiled`, our generated laws) and
 the Python loop (:func:`run_python`, any object with DFKI's ``get_control_output(x, t)``).
@@ -59,23 +59,21 @@ class Perturbations(NamedTuple):
 
 
 @njit(cache=True)
-def _rhs(x, tau, plant, mass_matrix, bias, q, qd, bflat, nb, out):
-    """ẋ of DFKI's state x = (q1, q2, q̇1, q̇2) under torque ``tau``: B(q) q̈ = S τ − n − F."""
+def _rhs(x, tau, plant, forward_dynamics, q, qd, u, acc, out):
+    """ẋ of DFKI's state x = (q1, q2, q̇1, q̇2) under torque ``tau``: B(q) q̈ = S τ − F − n
+    (the generated forward dynamics of the joint torques S τ − F)."""
     q[0] = x[0] + Q1_OFFSET
     q[1] = x[1]
     qd[0] = x[2]
     qd[1] = x[3]
-    mass_matrix(q, plant.lumped, bflat)
-    bias(q, qd, plant.lumped, nb)
-    f0 = plant.select[0] * tau[0] - nb[0] - (plant.b[0] * x[2]
-                                             + plant.cf[0] * math.atan(100.0 * x[2]))
-    f1 = plant.select[1] * tau[1] - nb[1] - (plant.b[1] * x[3]
-                                             + plant.cf[1] * math.atan(100.0 * x[3]))
-    det = bflat[0] * bflat[3] - bflat[1] * bflat[2]
+    for i in range(2):
+        u[i] = plant.select[i] * tau[i] - (plant.b[i] * x[2 + i]
+                                           + plant.cf[i] * math.atan(100.0 * x[2 + i]))
+    forward_dynamics(q, qd, u, plant.lumped, acc)
     out[0] = x[2]
     out[1] = x[3]
-    out[2] = (bflat[3] * f0 - bflat[1] * f1) / det
-    out[3] = (bflat[0] * f1 - bflat[2] * f0) / det
+    out[2] = acc[0]
+    out[3] = acc[1]
 
 
 @njit(cache=True)
@@ -92,7 +90,7 @@ def advance(k, u, dyn, plant, pert, dt, states, torques, scratch):
     """Steps 3–4: the motor's torque for command ``u`` (2,), recorded in ``torques[k]``, and
     the RK4 step from ``states[k]`` into ``states[k + 1]``. Returns False if the state left
     :data:`DIVERGENCE_LIMIT` or is not finite."""
-    mass_matrix, bias = dyn[0][0], dyn[1][0]
+    forward_dynamics = dyn[0][0]
     tau = scratch[0, :2]
     for i in range(2):
         last = torques[k - 1, i] if k > 0 else 0.0
@@ -102,18 +100,18 @@ def advance(k, u, dyn, plant, pert, dt, states, torques, scratch):
         tau[i] = v + pert.disturbance[k, i]
         torques[k, i] = tau[i]
     x = states[k]
-    q, qd, bflat, nb = scratch[1, :2], scratch[1, 2:4], scratch[2], scratch[3, :2]
+    q, qd, u, acc = scratch[1, :2], scratch[1, 2:4], scratch[2, :2], scratch[2, 2:4]
     k1, k2, k3, k4, y = scratch[4], scratch[5], scratch[6], scratch[7], scratch[8]
-    _rhs(x, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k1)
+    _rhs(x, tau, plant, forward_dynamics, q, qd, u, acc, k1)
     for i in range(4):
         y[i] = x[i] + 0.5 * dt * k1[i]
-    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k2)
+    _rhs(y, tau, plant, forward_dynamics, q, qd, u, acc, k2)
     for i in range(4):
         y[i] = x[i] + 0.5 * dt * k2[i]
-    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k3)
+    _rhs(y, tau, plant, forward_dynamics, q, qd, u, acc, k3)
     for i in range(4):
         y[i] = x[i] + dt * k3[i]
-    _rhs(y, tau, plant, mass_matrix, bias, q, qd, bflat, nb, k4)
+    _rhs(y, tau, plant, forward_dynamics, q, qd, u, acc, k4)
     ok = True
     for i in range(4):
         v = x[i] + dt * ((k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) / 6.0)
@@ -177,7 +175,7 @@ def _run_compiled(step, dyn, plant, pert, law, times, dt, states, torques):
 
 def run_compiled(kernels, plant: PlantSetup, pert: Perturbations, law: Law, times: np.ndarray,
                  dt: float, states: np.ndarray, torques: np.ndarray) -> tuple[int, int]:
-    """Run one case with a generated law; ``kernels`` = ((law,), ((mass_matrix,), (bias,))),
+    """Run one case with a generated law; ``kernels`` = ((law,), ((forward_dynamics,),)),
     the lumped twins. ``states`` (N + 1, 4) holds x_0 in row 0 and receives the rest,
     ``torques`` (N, 2) the applied torques. Returns (steps done, the law's first fault)."""
     with warnings.catch_warnings():
@@ -187,13 +185,14 @@ def run_compiled(kernels, plant: PlantSetup, pert: Perturbations, law: Law, time
 
 
 def python_stepper(dyn):
-    """``advance`` with the plant kernels ``dyn`` frozen in (compiled once per process): called
-    from Python each step, a tuple of first-class functions costs ~100 µs to type per call."""
-    mass_matrix, bias = dyn[0][0], dyn[1][0]
+    """``advance`` with the plant kernel of ``dyn`` frozen in (compiled once per process):
+    called from Python each step, a tuple of first-class functions costs ~100 µs to type per
+    call."""
+    forward_dynamics = dyn[0][0]
 
     @njit
     def step(k, u, plant, pert, dt, states, torques, scratch):
-        return advance(k, u, ((mass_matrix,), (bias,)), plant, pert, dt, states, torques,
+        return advance(k, u, ((forward_dynamics,),), plant, pert, dt, states, torques,
                        scratch)
     return step
 

@@ -64,21 +64,21 @@ def _reward(x, u, lengths):
     return -r + (BONUS if tip >= BONUS_HEIGHT else 0.0)
 
 
-def _batch_stepper(mass_matrix, bias):
-    """:func:`_batch_step` with the plant kernels frozen in (typing two first-class functions
-    at every call from Python cost ~7 µs a step; compiled once per process)."""
+def _batch_stepper(forward_dynamics):
+    """:func:`_batch_step` with the plant kernel frozen in (typing a first-class function at
+    every call from Python costs µs a step; compiled once per process)."""
     @njit
     def step(plant, delay, meas_sigma, u_sigma, response, draws, disturbance, dt, k, actions,
              skip, actuated, limit, states, torques, obs, rewards, alive, lengths, with_reward,
              scratch):
-        _batch_step(mass_matrix, bias, plant, delay, meas_sigma, u_sigma, response, draws,
+        _batch_step(forward_dynamics, plant, delay, meas_sigma, u_sigma, response, draws,
                     disturbance, dt, k, actions, skip, actuated, limit, states, torques, obs,
                     rewards, alive, lengths, with_reward, scratch)
     return step
 
 
 @njit(cache=True)
-def _batch_step(mass_matrix, bias, plant, delay, meas_sigma, u_sigma, response, draws,
+def _batch_step(forward_dynamics, plant, delay, meas_sigma, u_sigma, response, draws,
                 disturbance, dt, k, actions, skip, actuated, limit, states, torques, obs,
                 rewards, alive, lengths, with_reward, scratch):
     """One step of every copy but the ``skip`` ones: command from ``actions[e]``,
@@ -92,7 +92,7 @@ def _batch_step(mass_matrix, bias, plant, delay, meas_sigma, u_sigma, response, 
         u[1] = 0.0
         u[actuated] = min(max(actions[e], -1.0), 1.0) * limit
         pert = Perturbations(delay, meas_sigma, u_sigma, response, draws[e], disturbance[e])
-        alive[e] = advance(k[e], u, ((mass_matrix,), (bias,)), plant, pert, dt, states[e],
+        alive[e] = advance(k[e], u, ((forward_dynamics,),), plant, pert, dt, states[e],
                            torques[e], scratch)
         k[e] += 1
         measure(k[e], states[e], pert, xm)
@@ -114,8 +114,8 @@ class _Batch:
         self.params = P.leaderboard_plant(robot) if params is None else params
         model = model_of(robot)
         self.plant = plant_setup(model, self.params)
-        (mm,), (bias,) = plant_kernels(model)
-        self._step = _batch_stepper(mm, bias)
+        (forward_dynamics,), = plant_kernels(model)
+        self._step = _batch_stepper(forward_dynamics)
         self.actuated = 1 - P.check_robot(robot)
         self.limit = float(self.params.tl[self.actuated])
         self.meas_sigma = np.array([0.0, 0.0, meas_noise, meas_noise])

@@ -232,12 +232,10 @@ def perturbation_profile(rng: np.random.RandomState, t_final: float = T_FINAL,
 def disturbance_per_step(profile: np.ndarray, times: np.ndarray, dt: float = DT) -> np.ndarray:
     """The perturbation torque added at each step k (shape (N, 2)): the profile's sample
     ``int(t_k / dt)`` while that is inside it, else 0."""
-    steps = times.size - 1
-    out = np.zeros((steps, 2))
-    for k in range(steps):
-        i = int(times[k] / dt)
-        if i < profile.shape[1]:
-            out[k] = profile[:, i]
+    index = (times[:-1] / dt).astype(np.int64)  # int(t / dt): both truncate the same quotient
+    out = np.zeros((times.size - 1, 2))
+    inside = index < profile.shape[1]
+    out[inside] = profile[:, index[inside]].T
     return out
 
 
