@@ -267,7 +267,7 @@ def tvlqr_table(folder: Path) -> str:
             cell = f"{per[c]['score']:.3f}"
             if "interval95" in per[c]:
                 lo, hi = per[c]["interval95"]
-                cell += f" [{lo:.2f}, {hi:.2f}]"
+                cell += f" [{lo:.3f}, {hi:.3f}]"
             ours.append(cell)
         lines.append(f"| {robot} | published | " + " | ".join(f"{pub[c]:.3f}" for c in P.CRITERIA)
                      + f" | {pub['overall']:.3f} |")

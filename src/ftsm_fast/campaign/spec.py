@@ -285,8 +285,10 @@ def read_spec(out: str | Path) -> dict:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CampaignError(f"{spec_file}: not a campaign's spec.json ({exc})") from None
     fields = {f.name for f in dataclasses.fields(Campaign)}
-    if not isinstance(spec, dict) or set(spec) != fields:
-        missing = sorted(fields - set(spec)) if isinstance(spec, dict) else sorted(fields)
+    optional = {"joint_friction"}  # written only when given (Campaign.to_dict)
+    if not isinstance(spec, dict) or not fields - optional <= set(spec) <= fields:
+        missing = sorted(fields - optional - set(spec)) if isinstance(spec, dict) \
+            else sorted(fields)
         raise CampaignError(f"{spec_file}: not a campaign's spec.json (fields missing:"
                             f" {', '.join(missing) or 'none'}; written by another version?)")
     return spec
