@@ -20,7 +20,7 @@ extensions = ["myst_parser", "numpydoc", "sphinx.ext.autodoc", "sphinxarg.ext"]
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}  # numpydoc loads autosummary
 # command outputs that pages include, the build output, and the campaign folders' own files
 exclude_patterns = ["_build", "benchmarks.md", "campaigns/**", "identification/**", "deploy/**",
-                    "tuning/**"]
+                    "tuning/**", "realaigym/**"]
 myst_enable_extensions = ["dollarmath"]
 myst_heading_anchors = 3
 numpydoc_show_class_members = False

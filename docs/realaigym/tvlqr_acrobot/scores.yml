@@ -1,0 +1,6 @@
+delay: 0.23809523809523808
+measurement_noise: 0.23809523809523808
+model: 0.48095238095238096
+perturbation: 0.66
+u_noise: 1.0
+u_responsiveness: 0.9523809523809523
