@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -226,7 +227,7 @@ def run_benchmark(settings: Settings, out: str | Path, *, workers: int | None = 
         done = _done(folder, digest, spans)
         todo = [s for s in spans if s not in done]
         bar = Progress(len(cases), sum(b - a for a, b in done),
-                       None if progress else open("/dev/null", "w"))
+                       None if progress else open(os.devnull, "w"))
         t0 = time.perf_counter()
 
         def write(span, rows):
