@@ -172,17 +172,15 @@ def gym_speed(robot: str = "pendubot", steps: int = 2000, rounds: int = 3,
     DFKI's ``CustomEnv`` on its Python plant (same dt, no reward), interleaved in rounds."""
     import gymnasium as gym
     import numpy as np
-    from double_pendulum.model.plant import DoublePendulumPlant
     from double_pendulum.simulation.gym_env import CustomEnv, double_pendulum_dynamics_func
     from double_pendulum.simulation.simulation import Simulator
 
     from ftsm_fast.realaigym import protocol as P
     from ftsm_fast.realaigym.gym_env import DoublePendulumEnv, DoublePendulumVectorEnv
+    from ftsm_fast.testing.dfki import dfki_plant
 
     p = P.leaderboard_plant(robot)
-    plant = DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
-                                damping=list(p.b), gravity=p.g, coulomb_fric=list(p.cf),
-                                inertia=list(p.I), motor_inertia=p.Ir, torque_limit=list(p.tl))
+    plant = dfki_plant(p)
     dyn = double_pendulum_dynamics_func(simulator=Simulator(plant=plant), dt=P.DT,
                                         integrator="runge_kutta", robot=robot,
                                         state_representation=2, torque_limit=list(p.tl))

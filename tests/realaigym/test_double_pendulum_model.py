@@ -16,16 +16,8 @@ from ftsm_fast.realaigym import protocol as P
 from ftsm_fast.realaigym.benchmark import plant_setup
 from ftsm_fast.realaigym.controllers import model_of
 from ftsm_fast.realaigym.engine import _rhs
+from ftsm_fast.testing.dfki import dfki_plant
 from tests.helpers.dfki import dfki
-
-
-def _dfki_plant(p, gear_ratio):
-    from double_pendulum.model.plant import DoublePendulumPlant
-
-    return DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
-                               damping=list(p.b), gravity=p.g, coulomb_fric=list(p.cf),
-                               inertia=list(p.I), motor_inertia=p.Ir, gear_ratio=gear_ratio,
-                               torque_limit=list(p.tl))
 
 
 def _plants(robot):
@@ -52,7 +44,7 @@ def test_mass_matrix_bias_and_forward_dynamics_equal_dfkis_plant_over_every_swep
     checked = 0
     for label, p in _plants(robot):
         ours = plant_setup(model, p)
-        theirs = _dfki_plant(p, P.PLANT_GEAR_RATIO)
+        theirs = dfki_plant(p, P.PLANT_GEAR_RATIO)
         params = np.array(p.replace(gr=P.PLANT_GEAR_RATIO).planar_values())
         for _ in range(5):
             x = np.concatenate([rng.uniform(-np.pi, np.pi, 2), rng.uniform(-8, 8, 2)])

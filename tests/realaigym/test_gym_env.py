@@ -22,16 +22,14 @@ def test_gymnasiums_checker_passes_with_every_perturbation_on(robot):
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 def test_the_environment_moves_as_dfkis_plant_under_the_same_torques(robot):
     dfki()
-    from double_pendulum.model.plant import DoublePendulumPlant
     from double_pendulum.simulation.simulation import Simulator
+
+    from ftsm_fast.testing.dfki import dfki_plant
 
     p = P.leaderboard_plant(robot).replace(b=(0.02, -0.01), cf=(0.05, 0.1), Ir=5e-5)
     env = DoublePendulumEnv(robot, p, max_steps=600)
     env.reset(seed=0)
-    sim = Simulator(DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
-                                        damping=list(p.b), gravity=p.g,
-                                        coulomb_fric=list(p.cf), inertia=list(p.I),
-                                        motor_inertia=p.Ir, torque_limit=list(p.tl)))
+    sim = Simulator(dfki_plant(p))
     sim.set_state(0.0, np.zeros(4))
     actuated = 1 - P.check_robot(robot)
     actions = np.sin(np.arange(600) * 0.02) * 0.9

@@ -16,14 +16,13 @@ FRICTION = [[0.08, 0.15], [-0.05, 0.1]]
 
 
 def _dfki_replay(run, friction):
-    from double_pendulum.model.plant import DoublePendulumPlant
     from double_pendulum.simulation.simulation import Simulator
 
-    p = P.leaderboard_plant("pendubot")
-    plant = DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
-                                damping=[f[0] for f in friction], gravity=p.g,
-                                coulomb_fric=[f[1] for f in friction], inertia=list(p.I),
-                                motor_inertia=0.0, gear_ratio=p.gr, torque_limit=list(p.tl))
+    from ftsm_fast.testing.dfki import dfki_plant
+
+    p = P.leaderboard_plant("pendubot").replace(b=tuple(f[0] for f in friction),
+                                                 cf=tuple(f[1] for f in friction))
+    plant = dfki_plant(p, p.gr)
     sim = Simulator(plant=plant)
     q, qd = run.traj.q, run.traj.qd
     sim.set_state(0.0, np.array([q[0, 0] - Q1_OFFSET, q[0, 1], qd[0, 0], qd[0, 1]]))

@@ -10,20 +10,28 @@ import numpy as np
 from ftsm_fast.realaigym import protocol as P
 
 
+def dfki_plant(p, gear_ratio: float | None = None):
+    """DFKI's ``DoublePendulumPlant`` of parameter set ``p`` (a
+    :class:`~ftsm_fast.describe.double_pendulum.DoublePendulum`); without ``gear_ratio``, its
+    default, as DFKI's benchmarker builds it."""
+    from double_pendulum.model.plant import DoublePendulumPlant
+
+    extra = {} if gear_ratio is None else {"gear_ratio": gear_ratio}
+    return DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
+                               damping=list(p.b), gravity=p.g, coulomb_fric=list(p.cf),
+                               inertia=list(p.I), motor_inertia=p.Ir,
+                               torque_limit=list(p.tl), **extra)
+
+
 def dfki_case(case: P.Case, nominal, controller) -> np.ndarray:
     """The states (N + 1, 4) of ``case`` on ``nominal`` (a
     :class:`~ftsm_fast.describe.double_pendulum.DoublePendulum`) with ``controller`` (a DFKI
     controller) in DFKI's simulator."""
-    from double_pendulum.model.plant import DoublePendulumPlant
     from double_pendulum.simulation.perturbations import get_random_gauss_perturbation_array
     from double_pendulum.simulation.simulation import Simulator
 
     p = P.varied(nominal, case.parameter, case.value) if case.criterion == "model" else nominal
-    # as the benchmarker builds it: no gear ratio, so DoublePendulumPlant's default
-    plant = DoublePendulumPlant(mass=list(p.m), length=list(p.l), com=list(p.r),
-                                damping=list(p.b), gravity=p.g, coulomb_fric=list(p.cf),
-                                inertia=list(p.I), motor_inertia=p.Ir,
-                                torque_limit=list(p.tl))
+    plant = dfki_plant(p)  # as the benchmarker builds it: DoublePendulumPlant's gear ratio
     sim = Simulator(plant=plant)
     controller.reset()
     controller.init()
