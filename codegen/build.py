@@ -26,7 +26,7 @@ from concurrent.futures import ProcessPoolExecutor
 from importlib import metadata
 from pathlib import Path
 
-from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for
+from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for, trackers_for
 from codegen.derive import derive_any
 from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
@@ -185,6 +185,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
         "coulomb_velocity": COULOMB_VELOCITY,
         "faults": {str(code): {"name": name, "meaning": text} for code, name, text in FAULTS},
         "controllers": {c.name: c.to_json(m, n) for c in controllers},
+        "trackers": {c.name: c.to_json(m, n) for c in trackers_for(m, tuple(spec.active))},
         "observer_gains": [g.to_json() for g in OBSERVER_GAINS],
         "kernels": {
             p.kernel.name: {

@@ -141,7 +141,11 @@ DIAGNOSTICS = {
     "sigma3": ("joint", "manifold σ3 (eq. 55) (rad)"),
     "w": ("joint", "acceleration law 58 demands of M'u (rad/s²)"),
     "rcond": ("1", "conditioning of the matrix the law inverts (M0⁻¹; M'ᵀM' for law 58): min"
-                   " LDLᵀ pivot / max diagonal; fault 2 below rcond_min"),
+                   " LDLᵀ pivot / max diagonal; fault 2 below rcond_min; for the trajectory"
+                   " tracker the input gain K_v·b / (‖K_v‖ ‖b‖) of its surface"),
+    "surface": ("1", "the tracker's coupled NFTSM surface σ = p + k1|p|^γ' sign(p) + v (rad)"),
+    "position_part": ("1", "its position part p = K_q(t)·e over every joint (rad)"),
+    "velocity_part": ("1", "its velocity part v = K_v(t)·ė over every joint (rad)"),
 }
 #: The controller state's blocks (``state``/``state_next``) and what each holds, unit last.
 STATE = {
@@ -150,6 +154,7 @@ STATE = {
     "h1_hat": "adaptive estimate ĥ1 of law 58 (eq. 56) (rad/s²)",
 }
 BRAKED_DIAG = ("s", "sd", "sigma", "delta", "Dhat", "v", "rcond")
+TRACKER_DIAG = ("surface", "position_part", "velocity_part", "Dhat", "rcond")
 FREE_DIAG = ("s1", "sd1", "sigma3", "rcond")
 
 
@@ -161,9 +166,12 @@ class Controller:
     ``"ctc"``; ``switching`` is the switching function of the observer and the reaching law;
     ``assumes`` is the plant model the law is designed on: ``"paper"`` (eqs. 88–91: M0 is a block
     of B⁻¹), ``"locked"`` (a physically locked brake: M0⁻¹ = B_aa), ``"free"`` (no brake) or
-    ``"full"`` (every joint driven, M0 = B⁻¹: the arm before an actuator fails).
+    ``"full"`` (every joint driven, M0 = B⁻¹: the arm before an actuator fails) or
+    ``"trajectory"`` (a tracker of :data:`TRACKERS`: the free plant driven along a full-state
+    trajectory with its surface's gain schedule, one actuator).
     Braked controllers carry the state [z, δ_prev] (2n; 2m for ``"full"``), the free controller
-    [ĥ1] (1); ``diag`` names the diagnostics each outputs, in order (:data:`DIAGNOSTICS`).
+    [ĥ1] (1), a tracker [z] (m); ``diag`` names the diagnostics each outputs, in order
+    (:data:`DIAGNOSTICS`).
     """
 
     name: str
@@ -189,10 +197,17 @@ class Controller:
         """True for the fully actuated law: every joint driven and tracked."""
         return self.assumes == "full"
 
+    @property
+    def tracker(self) -> bool:
+        """True for a trajectory tracker (:data:`TRACKERS`): its own kernel signature."""
+        return self.assumes == "trajectory"
+
     def state_layout(self, m: int, n: int) -> list[tuple[str, int]]:
         """Controller state (``state`` in, ``state_next`` out): name and size of each block."""
         if self.free:
             return [("h1_hat", 1)]
+        if self.tracker:
+            return [("z", m)]
         driven = m if self.full else n
         return [("z", driven), ("delta_prev", driven)]
 
@@ -203,7 +218,7 @@ class Controller:
 
     def reference_size(self, m: int, n: int) -> int:
         """Length of q_ref, qd_ref, qdd_ref and e0: the tracked joints."""
-        return m if self.free or self.full else n
+        return m if self.free or self.full or self.tracker else n
 
     def to_json(self, m: int, n: int) -> dict:
         return {"law": self.law, "switching": self.switching, "assumes": self.assumes,
@@ -244,7 +259,37 @@ CONTROLLERS: tuple[Controller, ...] = (
                "the no-brake law 58 with the adaptive bound ĥ1 (eq. 56), M'⁺ for M'ᵀ(M'M'ᵀ)⁻¹",
                diag=FREE_DIAG),
 )
-BY_NAME = {c.name: c for c in CONTROLLERS}
+
+TRACKER_GAINS = (
+    Gain("eps0", "ε0", 10.0, "1/s", "reaching-law rate, σ̇ = −ε0 σ − α1 sat(σ/w) (eq. 46's law);"
+         " ours"),
+    Gain("alpha1", "α1", 0.5, "rad/s", "reaching-law switching gain (eq. 46's α1); ours",
+         low_open=False),
+    Gain("width", "w", 0.05, "rad", "boundary-layer width of the reaching law's sat (ours)"),
+    Gain("k1", "k1", 0.0, "rad^(1−γ')", "weight of |p|^γ' sign(p) in σ (eq. 43's k1 term on the"
+         " coupled position part p); ours: 0, the linear surface", low_open=False),
+    Gain("gamma_p", "γ'", 5 / 3, "1", "exponent of |p| in σ, 1 < γ' ≤ 2 (eq. 43); paper IV-A",
+         low=1.0, high=2.0, high_open=False),
+    Gain("observer", "—", 1.0, "—", "1: the TSM observer's D̂ (eqs. 16–18) on every joint enters"
+         " the law; 0: D̂ := 0 (the ablation without observer)", kind="choice",
+         choices=(0.0, 1.0)),
+    Gain("obs_eps0", "ε0 (observer)", 20.0, "1/s", "observer rate of D̂ = −ε0 δ − ε1 sat(δ/w_o)"
+         " (eq. 18); ours"),
+    Gain("obs_eps1", "ε1 (observer)", 0.5, "rad/s²", "observer switching gain (eq. 18); ours",
+         low_open=False),
+    Gain("obs_width", "w_o", 0.1, "rad/s", "boundary-layer width of the observer's sat (ours)"),
+)
+#: Trajectory trackers: full-state tracking through one actuator along a trajectory with a
+#: time-varying surface row K(t) = [K_q, K_v] (the swing-up of an underactuated arm). Their
+#: kernel reads the schedule beside the reference, so they are not step kernels: the step's
+#: consumers (C ABI, FMU, plugins) do not take them (``manifest.json["trackers"]``).
+TRACKERS: tuple[Controller, ...] = (
+    Controller("track_nftsm", "nftsm_tv", "sat", "trajectory", TRACKER_GAINS,
+               "TSM observer (eqs. 16–18) on every joint + the coupled NFTSM surface"
+               " σ = p + k1|p|^γ' sign(p) + v, p = K_q(t)·e, v = K_v(t)·ė, reaching law"
+               " σ̇ = −ε0 σ − α1 sat(σ/w), through the one actuator", diag=TRACKER_DIAG),
+)
+BY_NAME = {c.name: c for c in CONTROLLERS + TRACKERS}
 #: The observer kernel's gains (not a controller: it is the observer alone).
 OBSERVER_GAINS = (EPS0, EPS1)
 
@@ -254,3 +299,8 @@ def controllers_for(passive: tuple[int, ...]) -> tuple[Controller, ...]:
     fully actuated laws, M0 = B⁻¹), the free one and the fully actuated law 44 (the arm before
     its passive joints' actuators failed) only when a joint is passive."""
     return tuple(c for c in CONTROLLERS if not (c.free or c.full) or passive)
+
+
+def trackers_for(m: int, active: tuple[int, ...]) -> tuple[Controller, ...]:
+    """The trackers a model gets: with one actuated joint of several (a pendubot, an acrobot)."""
+    return TRACKERS if len(active) == 1 and m > 1 else ()

@@ -10,7 +10,7 @@ import copy
 import sympy as sp
 
 from codegen import laws
-from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for
+from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for, trackers_for
 from codegen.ir import Check, Guard, Intermediates, Kernel, flat, ldl, ldl_inverse, ldl_solve, vec
 from codegen.lumping import lump
 from codegen.model import Dynamics
@@ -306,6 +306,51 @@ class KernelBuilder:
         named = {"s1": s1, "sd1": sd1, "sigma3": sigma, "w": w, "rcond": [rcond]}
         return self._step(ctrl, ins, c, gains, dt, u, [state_next], named, rcond)
 
+    # -- trajectory trackers: full state through one actuator -----------------------------------
+    def tracker_kernel(self, ctrl: Controller) -> Kernel:
+        """One sample of a tracker (:data:`~codegen.controllers.TRACKERS`): the TSM observer on
+        every joint and the coupled surface's law (:func:`codegen.laws.tracker_u`).
+
+        Inputs: t, q, qd (m), state = z (m), q_ref, qd_ref, qdd_ref (m), k_ref (2m: the
+        surface row [K_q, K_v] at t), gains, params, dt. Outputs: u (1), state_next = z of the
+        next sample (explicit Euler of ż = D̂ + f + b u), diag (``ctrl.diag``), rcond: the
+        surface's normalised input gain K_v·b / (‖K_v‖ ‖b‖), fault 2 below rcond_min (σ has
+        lost its grip on the actuator).
+        """
+        m, a = self.m, self.active[0]
+        t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
+        g = vec("gains", len(ctrl.gain_vector))
+        gains = dict(zip(ctrl.gain_vector, g, strict=True))
+        z = vec("state", m)
+        q_ref, qd_ref, qdd_ref = (vec(x, m) for x in ("q_ref", "qd_ref", "qdd_ref"))
+        k_ref = vec("k_ref", 2 * m)
+        ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("state", z), ("q_ref", q_ref),
+               ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("k_ref", k_ref), ("gains", g),
+               ("params", self.params), ("dt", [dt])]
+        c = Intermediates("_")
+        _, nb, L, D = self._dynamics(c)
+        f = c.vector("f", -ldl_solve(c, L, D, nb, "F"))
+        unit = sp.Matrix([1 if i == a else 0 for i in range(m)])
+        b = c.vector("b", ldl_solve(c, L, D, unit, "A"))
+        e, ed = self._errors(c, q_ref, qd_ref, range(m))
+        Kq, Kv = sp.Matrix(k_ref[:m]), sp.Matrix(k_ref[m:])
+        p = c.let("p", (Kq.T * e)[0, 0])
+        v = c.let("v", (Kv.T * ed)[0, 0])
+        pd = c.let("pd", (Kq.T * ed)[0, 0])
+        sigma = c.let("sigma", laws.coupled_surface(p, v, gains["k1"], gains["gamma_p"]))
+        delta, Dhat = laws.observer(sp.Matrix(z), sp.Matrix(self.qd), gains["obs_eps0"],
+                                    gains["obs_eps1"], "sat", gains["obs_width"])
+        Dhat = c.vector("Dhat", gains["observer"] * Dhat)
+        reach = c.let("reach", laws.reaching_law(sp.Matrix([sigma]), gains["eps0"],
+                                                 gains["alpha1"], ctrl.switching,
+                                                 gains["width"])[0])
+        u = c.let("u", laws.tracker_u(p, pd, Kv, f, b, Dhat, sp.Matrix(qdd_ref), reach, gains))
+        rcond = (Kv.T * b)[0, 0] / sp.sqrt((Kv.T * Kv)[0, 0] * (b.T * b)[0, 0])
+        named = {"surface": [sigma], "position_part": [p], "velocity_part": [v],
+                 "Dhat": list(Dhat), "rcond": [rcond]}
+        return self._step(ctrl, ins, c, gains, dt, [u], list(sp.Matrix(z) + dt * (
+            Dhat + f + b * u)), named, rcond)
+
     def fully_actuated(self) -> KernelBuilder:
         """This builder with every joint active: the same arm before an actuator failed."""
         full = copy.copy(self)
@@ -327,4 +372,5 @@ class KernelBuilder:
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
         out += [self.step_kernel(ctrl) for ctrl in controllers_for(tuple(self.passive))]
+        out += [self.tracker_kernel(ctrl) for ctrl in trackers_for(self.m, tuple(self.active))]
         return out + lump(out, self.params)

@@ -289,3 +289,30 @@ def law58_w(s1, sd1, f, qdd_d, offset, sigma, h1_hat, gains) -> sp.Matrix:
 def h1_rate(sigma: sp.Matrix, k4: sp.Expr) -> sp.Expr:
     """ĥ̇1 = k4 ‖σ3‖ (eq. 56)."""
     return k4 * sp.sqrt(sum((x**2 for x in sigma), sp.Integer(0)))
+
+
+# --- trajectory tracking through one actuator (ours, from eqs. 43–46) -----------------------------
+# The surface couples every joint's error through a time-varying row K(t) = [K_q, K_v] (the
+# TVLQR gain of the trajectory, so σ is the direction the optimal feedback acts along): the
+# position part p = K_q·e takes eq. 43's fast-terminal term, the velocity part v = K_v·ė is
+# linear (η' = 1). K̇ is left out of σ̇: the schedule is held over each sample.
+
+
+def coupled_surface(p: sp.Expr, v: sp.Expr, k1, gamma_p) -> sp.Expr:
+    """σ = p + k1 |p|^γ' sign(p) + v (eq. 43 with s := p and k2 ṡ := v)."""
+    return p + k1 * sig_pow_gt1(p, gamma_p) + v
+
+
+def coupled_surface_dot(p, pd, vd, k1, gamma_p) -> sp.Expr:
+    """σ̇ = (1 + k1 γ' |p|^{γ'−1}) ṗ + v̇ with ṗ = K_q·ė and v̇ = K_v·ë (K held)."""
+    return (1 + k1 * gamma_p * sp.Abs(p) ** (gamma_p - 1)) * pd + vd
+
+
+def tracker_u(p, pd, Kv: sp.Matrix, f: sp.Matrix, b: sp.Matrix, Dhat: sp.Matrix,
+              qdd_ref: sp.Matrix, reach: sp.Expr, gains: dict) -> sp.Expr:
+    """u: the one torque with σ̇ = reach, for q̈ = f + b u + D (b the actuated column
+    of B⁻¹, D estimated by D̂), derived from :func:`coupled_surface_dot`."""
+    den = (Kv.T * b)[0, 0]
+    drift = (Kv.T * (f + Dhat - qdd_ref))[0, 0]
+    lin = (1 + gains["k1"] * gains["gamma_p"] * sp.Abs(p) ** (gains["gamma_p"] - 1)) * pd
+    return (reach - lin - drift) / den

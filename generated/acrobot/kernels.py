@@ -2551,6 +2551,205 @@ def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     fault[0] = FAULT_OK
 
 
+_body_track_nftsm = straight_line('track_nftsm', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'gains', 'params', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
+_ci0_0 = t*0.0 + q[0]*0.0
+_ci0_1 = q[1]*0.0 + qd[0]*0.0
+_ci0_2 = qd[1]*0.0 + state[0]*0.0
+_ci0_3 = state[1]*0.0 + q_ref[0]*0.0
+_ci0_4 = q_ref[1]*0.0 + qd_ref[0]*0.0
+_ci0_5 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
+_ci0_6 = qdd_ref[1]*0.0 + k_ref[0]*0.0
+_ci0_7 = k_ref[1]*0.0 + k_ref[2]*0.0
+_ci0_8 = k_ref[3]*0.0 + gains[0]*0.0
+_ci0_9 = gains[1]*0.0 + gains[2]*0.0
+_ci0_10 = gains[3]*0.0 + gains[4]*0.0
+_ci0_11 = gains[5]*0.0 + gains[6]*0.0
+_ci0_12 = gains[7]*0.0 + gains[8]*0.0
+_ci0_13 = params[0]*0.0 + params[1]*0.0
+_ci0_14 = params[2]*0.0 + params[3]*0.0
+_ci0_15 = params[4]*0.0 + params[5]*0.0
+_ci0_16 = params[6]*0.0 + params[7]*0.0
+_ci0_17 = params[8]*0.0 + params[9]*0.0
+_ci0_18 = params[10]*0.0 + params[11]*0.0
+_ci0_19 = params[12]*0.0 + params[13]*0.0
+_ci0_20 = params[14]*0.0 + params[15]*0.0
+_ci0_21 = params[16]*0.0 + dt*0.0
+_ci1_0 = _ci0_0 + _ci0_1
+_ci1_1 = _ci0_2 + _ci0_3
+_ci1_2 = _ci0_4 + _ci0_5
+_ci1_3 = _ci0_6 + _ci0_7
+_ci1_4 = _ci0_8 + _ci0_9
+_ci1_5 = _ci0_10 + _ci0_11
+_ci1_6 = _ci0_12 + _ci0_13
+_ci1_7 = _ci0_14 + _ci0_15
+_ci1_8 = _ci0_16 + _ci0_17
+_ci1_9 = _ci0_18 + _ci0_19
+_ci1_10 = _ci0_20 + _ci0_21
+_ci2_0 = _ci1_0 + _ci1_1
+_ci2_1 = _ci1_2 + _ci1_3
+_ci2_2 = _ci1_4 + _ci1_5
+_ci2_3 = _ci1_6 + _ci1_7
+_ci2_4 = _ci1_8 + _ci1_9
+_ci2_5 = _ci1_10
+_ci3_0 = _ci2_0 + _ci2_1
+_ci3_1 = _ci2_2 + _ci2_3
+_ci3_2 = _ci2_4 + _ci2_5
+_ci4_0 = _ci3_0 + _ci3_1
+_ci4_1 = _ci3_2
+_ci5_0 = _ci4_0 + _ci4_1
+_cichk = _ci5_0
+_fault_unless(math.isfinite(_cichk), 1)
+q_0 = q[0]
+q_1 = q[1]
+qd_0 = qd[0]
+qd_1 = qd[1]
+state_0 = state[0]
+state_1 = state[1]
+q_ref_0 = q_ref[0]
+q_ref_1 = q_ref[1]
+qd_ref_0 = qd_ref[0]
+qd_ref_1 = qd_ref[1]
+qdd_ref_0 = qdd_ref[0]
+qdd_ref_1 = qdd_ref[1]
+k_ref_0 = k_ref[0]
+k_ref_1 = k_ref[1]
+k_ref_2 = k_ref[2]
+k_ref_3 = k_ref[3]
+gains_0 = gains[0]
+gains_1 = gains[1]
+gains_2 = gains[2]
+gains_3 = gains[3]
+gains_4 = gains[4]
+gains_5 = gains[5]
+gains_6 = gains[6]
+gains_7 = gains[7]
+gains_8 = gains[8]
+params_0 = params[0]
+params_1 = params[1]
+params_2 = params[2]
+params_3 = params[3]
+params_4 = params[4]
+params_5 = params[5]
+params_6 = params[6]
+params_7 = params[7]
+params_8 = params[8]
+params_9 = params[9]
+params_10 = params[10]
+params_11 = params[11]
+params_12 = params[12]
+params_13 = params[13]
+params_14 = params[14]
+params_15 = params[15]
+params_16 = params[16]
+_ok0 = (gains_0 > 0.0) & (gains_1 >= 0.0) & (gains_2 > 0.0) & (gains_3 >= 0.0) & (gains_4 > 1.0) & (gains_4 <= 2.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_5 >= 0.0)
+_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (params_0 > 0.0) & (params_1 > 0.0) & (params_2 > 0.0) & (params_3 >= 0.0)
+_ok2 = (params_4 >= 0.0) & (params_5 >= 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0) & (params_10 >= 0.0) & (params_11 >= 0.0) & (params_12 >= 0.0)
+_ok3 = (params_14 >= 0.0) & (params_15 >= 0.0) & (params_16 >= 0.0) & (dt > 0.0) & (t >= 0.0)
+_fault_unless(_ok0 & _ok1 & _ok2 & _ok3, 5)
+_c_q_1 = math.cos(q_1)
+_s_q_1 = math.sin(q_1)
+_c_q_0 = math.cos(q_0)
+_s_q_0 = math.sin(q_0)
+_c_q_0pq_1 = (_c_q_0*_c_q_1) - (_s_q_0*_s_q_1)
+_e0 = q_0 - q_ref_0
+_e1 = q_1 - q_ref_1
+_ed0 = qd_0 - qd_ref_0
+_ed1 = qd_1 - qd_ref_1
+_p = (_e0*k_ref_0) + (_e1*k_ref_1)
+_v = (_ed0*k_ref_2) + (_ed1*k_ref_3)
+_pd = (_ed0*k_ref_0) + (_ed1*k_ref_1)
+x0 = params_0*params_0
+x1 = params_0*params_9
+x2 = x1*params_8
+x3 = x2*_c_q_1
+x4 = params_10 + (params_9*(params_8*params_8))
+_b00 = ((((((x4 + params_12) + params_3) + (2.0*x3)) + (x0*params_11)) + (x0*params_9)) + (params_2*(params_1*params_1))) + (params_5*(params_6*params_6))
+_b11 = x4 + (params_12*(params_13*params_13))
+x5 = (x3 + x4) + (params_12*params_13)
+_b10 = x5
+x6 = _c_q_0*params_14
+x7 = ((_c_q_0pq_1*params_14)*params_8)*params_9
+x8 = x2*_s_q_1
+_n0 = ((((x7 + (x1*x6)) - (x8*(qd_1*qd_1))) + ((x6*params_0)*params_11)) + ((x6*params_1)*params_2)) + ((-2.0)*((x8*qd_0)*qd_1))
+_n1 = x7 + (x8*(qd_0*qd_0))
+x9 = 1.0/_b00
+_BL10 = x9*_b10
+_BD1 = _b11 - (_b00*(_BL10*_BL10))
+_Fy1 = _n1 - (_BL10*_n0)
+x10 = 1.0/_BD1
+_Fx1 = x10*_Fy1
+_Fx0 = (x9*_n0) - (_BL10*_Fx1)
+_f0 = -_Fx0
+_f1 = -_Fx1
+_Ax1 = x10
+_Ax0 = -(_Ax1*_BL10)
+x11 = gains_3*(abs(_p)**((-1.0) + gains_4))
+_sigma = (_p + _v) + (x11*_p)
+_reach = (-(_sigma*gains_0)) - (gains_1*max((-1.0), min(1.0, (_sigma/gains_2))))
+x12 = state_0 - qd_0
+x13 = 1.0/gains_8
+_Dhat0 = gains_5*((-(x12*gains_6)) - (gains_7*max((-1.0), min(1.0, (x12*x13)))))
+x14 = state_1 - qd_1
+_Dhat1 = gains_5*((-(x14*gains_6)) - (gains_7*max((-1.0), min(1.0, (x13*x14)))))
+x15 = (_Ax0*k_ref_2) + (_Ax1*k_ref_3)
+x16 = _Dhat0 + _f0
+x17 = _Dhat1 + _f1
+_u = (((_reach - (_pd*(1.0 + (x11*gains_4)))) - (k_ref_2*(x16 - qdd_ref_0))) - (k_ref_3*(x17 - qdd_ref_1)))/x15
+x18 = x15/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3))))
+rcond = x18
+_fault_unless(rcond > 1e-12, 2)
+_o_u_0 = _u
+_o_state_next_0 = state_0 + (dt*(x16 + (_Ax0*_u)))
+_o_state_next_1 = state_1 + (dt*(x17 + (_Ax1*_u)))
+_o_diag_0 = _sigma
+_o_diag_1 = _p
+_o_diag_2 = _v
+_o_diag_3 = _Dhat0
+_o_diag_4 = _Dhat1
+_o_diag_5 = x18
+_co0_0 = _o_u_0*0.0 + _o_state_next_0*0.0
+_co0_1 = _o_state_next_1*0.0 + _o_diag_0*0.0
+_co0_2 = _o_diag_1*0.0 + _o_diag_2*0.0
+_co0_3 = _o_diag_3*0.0 + _o_diag_4*0.0
+_co0_4 = _o_diag_5*0.0
+_co1_0 = _co0_0 + _co0_1
+_co1_1 = _co0_2 + _co0_3
+_co1_2 = _co0_4
+_co2_0 = _co1_0 + _co1_1
+_co2_1 = _co1_2
+_co3_0 = _co2_0 + _co2_1
+_cochk = _co3_0
+_fault_unless(math.isfinite(_cochk), 3)
+u[0] = _o_u_0
+state_next[0] = _o_state_next_0
+state_next[1] = _o_state_next_1
+diag[0] = _o_diag_0
+diag[1] = _o_diag_1
+diag[2] = _o_diag_2
+diag[3] = _o_diag_3
+diag[4] = _o_diag_4
+diag[5] = _o_diag_5
+""")
+
+
+def track_nftsm(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, params, dt, u, state_next, diag, fault):
+    """One control sample: TSM observer (eqs. 16–18) on every joint + the coupled NFTSM surface σ = p + k1|p|^γ' sign(p) + v, p = K_q(t)·e, v = K_v(t)·ė, reaching law σ̇ = −ε0 σ − α1 sat(σ/w), through the one actuator; fault-guarded."""
+    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or gains.shape[0] != 9 or params.shape[0] != 17 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
+        if fault.shape[0] >= 1:
+            fault[0] = 4
+        if u.shape[0] == 1:
+            u[0] = 0.0
+        return
+    code = _body_track_nftsm((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, params, dt, u, state_next, diag, fault,))
+    if code != 0:
+        fault[0] = code
+        _fill(u, 0.0)
+        _hold(state_next, state)
+        _fill(diag, 0.0)
+        return
+    fault[0] = FAULT_OK
+
+
 _body_lumped = straight_line('lumped', ('params', 'out'), """\
 params_0 = params[0]
 params_1 = params[1]
@@ -4549,6 +4748,181 @@ def step_free_lumped(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, lumped,
     fault[0] = FAULT_OK
 
 
+_body_track_nftsm_lumped = straight_line('track_nftsm_lumped', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'gains', 'lumped', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
+_ci0_0 = t*0.0 + q[0]*0.0
+_ci0_1 = q[1]*0.0 + qd[0]*0.0
+_ci0_2 = qd[1]*0.0 + state[0]*0.0
+_ci0_3 = state[1]*0.0 + q_ref[0]*0.0
+_ci0_4 = q_ref[1]*0.0 + qd_ref[0]*0.0
+_ci0_5 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
+_ci0_6 = qdd_ref[1]*0.0 + k_ref[0]*0.0
+_ci0_7 = k_ref[1]*0.0 + k_ref[2]*0.0
+_ci0_8 = k_ref[3]*0.0 + gains[0]*0.0
+_ci0_9 = gains[1]*0.0 + gains[2]*0.0
+_ci0_10 = gains[3]*0.0 + gains[4]*0.0
+_ci0_11 = gains[5]*0.0 + gains[6]*0.0
+_ci0_12 = gains[7]*0.0 + gains[8]*0.0
+_ci0_13 = lumped[0]*0.0 + lumped[1]*0.0
+_ci0_14 = lumped[2]*0.0 + lumped[3]*0.0
+_ci0_15 = lumped[4]*0.0 + lumped[5]*0.0
+_ci0_16 = lumped[6]*0.0 + lumped[7]*0.0
+_ci0_17 = lumped[8]*0.0 + dt*0.0
+_ci1_0 = _ci0_0 + _ci0_1
+_ci1_1 = _ci0_2 + _ci0_3
+_ci1_2 = _ci0_4 + _ci0_5
+_ci1_3 = _ci0_6 + _ci0_7
+_ci1_4 = _ci0_8 + _ci0_9
+_ci1_5 = _ci0_10 + _ci0_11
+_ci1_6 = _ci0_12 + _ci0_13
+_ci1_7 = _ci0_14 + _ci0_15
+_ci1_8 = _ci0_16 + _ci0_17
+_ci2_0 = _ci1_0 + _ci1_1
+_ci2_1 = _ci1_2 + _ci1_3
+_ci2_2 = _ci1_4 + _ci1_5
+_ci2_3 = _ci1_6 + _ci1_7
+_ci2_4 = _ci1_8
+_ci3_0 = _ci2_0 + _ci2_1
+_ci3_1 = _ci2_2 + _ci2_3
+_ci3_2 = _ci2_4
+_ci4_0 = _ci3_0 + _ci3_1
+_ci4_1 = _ci3_2
+_ci5_0 = _ci4_0 + _ci4_1
+_cichk = _ci5_0
+_fault_unless(math.isfinite(_cichk), 1)
+q_0 = q[0]
+q_1 = q[1]
+qd_0 = qd[0]
+qd_1 = qd[1]
+state_0 = state[0]
+state_1 = state[1]
+q_ref_0 = q_ref[0]
+q_ref_1 = q_ref[1]
+qd_ref_0 = qd_ref[0]
+qd_ref_1 = qd_ref[1]
+qdd_ref_0 = qdd_ref[0]
+qdd_ref_1 = qdd_ref[1]
+k_ref_0 = k_ref[0]
+k_ref_1 = k_ref[1]
+k_ref_2 = k_ref[2]
+k_ref_3 = k_ref[3]
+gains_0 = gains[0]
+gains_1 = gains[1]
+gains_2 = gains[2]
+gains_3 = gains[3]
+gains_4 = gains[4]
+gains_5 = gains[5]
+gains_6 = gains[6]
+gains_7 = gains[7]
+gains_8 = gains[8]
+lumped_0 = lumped[0]
+lumped_1 = lumped[1]
+lumped_2 = lumped[2]
+lumped_3 = lumped[3]
+lumped_4 = lumped[4]
+lumped_5 = lumped[5]
+lumped_6 = lumped[6]
+lumped_7 = lumped[7]
+lumped_8 = lumped[8]
+_ok0 = (gains_0 > 0.0) & (gains_1 >= 0.0) & (gains_2 > 0.0) & (gains_3 >= 0.0) & (gains_4 > 1.0) & (gains_4 <= 2.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_5 >= 0.0)
+_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (dt > 0.0) & (t >= 0.0)
+_fault_unless(_ok0 & _ok1, 5)
+_c_q_1 = math.cos(q_1)
+_s_q_1 = math.sin(q_1)
+_c_q_0 = math.cos(q_0)
+_s_q_0 = math.sin(q_0)
+_c_q_0pq_1 = (_c_q_0*_c_q_1) - (_s_q_0*_s_q_1)
+_b00 = lumped_0 + (_c_q_1*lumped_1)
+_b11 = lumped_4
+_e0 = q_0 - q_ref_0
+_e1 = q_1 - q_ref_1
+_ed0 = qd_0 - qd_ref_0
+_ed1 = qd_1 - qd_ref_1
+_p = (_e0*k_ref_0) + (_e1*k_ref_1)
+_v = (_ed0*k_ref_2) + (_ed1*k_ref_3)
+_pd = (_ed0*k_ref_0) + (_ed1*k_ref_1)
+x0 = lumped_2 + (_c_q_1*lumped_3)
+_b10 = x0
+x1 = _c_q_0pq_1*lumped_7
+_n0 = ((x1 + (_c_q_0*lumped_6)) + ((_s_q_1*lumped_5)*(qd_1*qd_1))) + (((_s_q_1*lumped_8)*qd_0)*qd_1)
+_n1 = x1 + ((_s_q_1*lumped_3)*(qd_0*qd_0))
+x2 = 1.0/_b00
+_BL10 = x2*_b10
+_BD1 = _b11 - (_b00*(_BL10*_BL10))
+_Fy1 = _n1 - (_BL10*_n0)
+x3 = 1.0/_BD1
+_Fx1 = x3*_Fy1
+_Fx0 = (x2*_n0) - (_BL10*_Fx1)
+_f0 = -_Fx0
+_f1 = -_Fx1
+_Ax1 = x3
+_Ax0 = -(_Ax1*_BL10)
+x4 = gains_3*(abs(_p)**((-1.0) + gains_4))
+_sigma = (_p + _v) + (x4*_p)
+_reach = (-(_sigma*gains_0)) - (gains_1*max((-1.0), min(1.0, (_sigma/gains_2))))
+x5 = state_0 - qd_0
+x6 = 1.0/gains_8
+_Dhat0 = gains_5*((-(x5*gains_6)) - (gains_7*max((-1.0), min(1.0, (x5*x6)))))
+x7 = state_1 - qd_1
+_Dhat1 = gains_5*((-(x7*gains_6)) - (gains_7*max((-1.0), min(1.0, (x6*x7)))))
+x8 = (_Ax0*k_ref_2) + (_Ax1*k_ref_3)
+x9 = _Dhat0 + _f0
+x10 = _Dhat1 + _f1
+_u = (((_reach - (_pd*(1.0 + (x4*gains_4)))) - (k_ref_2*(x9 - qdd_ref_0))) - (k_ref_3*(x10 - qdd_ref_1)))/x8
+x11 = x8/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3))))
+rcond = x11
+_fault_unless(rcond > 1e-12, 2)
+_o_u_0 = _u
+_o_state_next_0 = state_0 + (dt*(x9 + (_Ax0*_u)))
+_o_state_next_1 = state_1 + (dt*(x10 + (_Ax1*_u)))
+_o_diag_0 = _sigma
+_o_diag_1 = _p
+_o_diag_2 = _v
+_o_diag_3 = _Dhat0
+_o_diag_4 = _Dhat1
+_o_diag_5 = x11
+_co0_0 = _o_u_0*0.0 + _o_state_next_0*0.0
+_co0_1 = _o_state_next_1*0.0 + _o_diag_0*0.0
+_co0_2 = _o_diag_1*0.0 + _o_diag_2*0.0
+_co0_3 = _o_diag_3*0.0 + _o_diag_4*0.0
+_co0_4 = _o_diag_5*0.0
+_co1_0 = _co0_0 + _co0_1
+_co1_1 = _co0_2 + _co0_3
+_co1_2 = _co0_4
+_co2_0 = _co1_0 + _co1_1
+_co2_1 = _co1_2
+_co3_0 = _co2_0 + _co2_1
+_cochk = _co3_0
+_fault_unless(math.isfinite(_cochk), 3)
+u[0] = _o_u_0
+state_next[0] = _o_state_next_0
+state_next[1] = _o_state_next_1
+diag[0] = _o_diag_0
+diag[1] = _o_diag_1
+diag[2] = _o_diag_2
+diag[3] = _o_diag_3
+diag[4] = _o_diag_4
+diag[5] = _o_diag_5
+""")
+
+
+def track_nftsm_lumped(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, lumped, dt, u, state_next, diag, fault):
+    """One control sample: TSM observer (eqs. 16–18) on every joint + the coupled NFTSM surface σ = p + k1|p|^γ' sign(p) + v, p = K_q(t)·e, v = K_v(t)·ė, reaching law σ̇ = −ε0 σ − α1 sat(σ/w), through the one actuator; fault-guarded. Lumped: reads the vector of `lumped(params)` instead of params."""
+    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or gains.shape[0] != 9 or lumped.shape[0] != 9 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
+        if fault.shape[0] >= 1:
+            fault[0] = 4
+        if u.shape[0] == 1:
+            u[0] = 0.0
+        return
+    code = _body_track_nftsm_lumped((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, lumped, dt, u, state_next, diag, fault,))
+    if code != 0:
+        fault[0] = code
+        _fill(u, 0.0)
+        _hold(state_next, state)
+        _fill(diag, 0.0)
+        return
+    fault[0] = FAULT_OK
+
+
 _body_regressor = straight_line('regressor', ('q', 'qd', 'qdd', 'params', 'vc', 'out'), """\
 q_0 = q[0]
 q_1 = q[1]
@@ -4691,6 +5065,7 @@ _SIGNATURES = {
     "baseline_ctc": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_full": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_free": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "track_nftsm": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "lumped": "void(float64[::1], float64[::1])",
     "mass_matrix_lumped": "void(float64[::1], float64[::1], float64[::1])",
     "mass_matrix_inv_lumped": "void(float64[::1], float64[::1], float64[::1])",
@@ -4713,6 +5088,7 @@ _SIGNATURES = {
     "baseline_ctc_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_full_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_free_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "track_nftsm_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "regressor": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1])",
     "base_regressor": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1])",
 }

@@ -39,6 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     embed_commands.add_commands(sub)
     identify_commands.add_commands(sub)
     realaigym_commands.add_commands(sub)
+    realaigym_commands.add_swingup(sub)
     parser.subcommands = sub.choices  # for errors raised after parsing, in argparse's form
     return parser
 

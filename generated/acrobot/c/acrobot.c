@@ -69,6 +69,8 @@ extern "C" {
 #define casadi_f42 CASADI_PREFIX(f42)
 #define casadi_f43 CASADI_PREFIX(f43)
 #define casadi_f44 CASADI_PREFIX(f44)
+#define casadi_f45 CASADI_PREFIX(f45)
+#define casadi_f46 CASADI_PREFIX(f46)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
@@ -81,6 +83,7 @@ extern "C" {
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -158,8 +161,9 @@ static const casadi_int casadi_s6[3] = {10, 1, 1};
 static const casadi_int casadi_s7[3] = {11, 1, 1};
 static const casadi_int casadi_s8[3] = {5, 1, 1};
 static const casadi_int casadi_s9[3] = {13, 1, 1};
-static const casadi_int casadi_s10[3] = {36, 1, 1};
-static const casadi_int casadi_s11[3] = {18, 1, 1};
+static const casadi_int casadi_s10[3] = {6, 1, 1};
+static const casadi_int casadi_s11[3] = {36, 1, 1};
+static const casadi_int casadi_s12[3] = {18, 1, 1};
 
 /* acrobot_mass_matrix:(q[2],params[17])->(out[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -7413,8 +7417,617 @@ CASADI_SYMBOL_EXPORT int acrobot_step_free_work_bytes(casadi_int *sz_arg, casadi
   return 0;
 }
 
-/* acrobot_lumped:(params[17])->(out[9]) */
+/* acrobot_track_nftsm:(t,q[2],qd[2],state[2],q_ref[2],qd_ref[2],qdd_ref[2],k_ref[4],gains[9],params[17],dt)->(u,state_next[2],diag[6],fault) */
 static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][1] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[4]? arg[4][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[5]? arg[5][0] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[5]? arg[5][1] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[6]? arg[6][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[7]? arg[7][2] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[7]? arg[7][3] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[8]? arg[8][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][6] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][7] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][8] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[9]? arg[9][1] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][2] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][3] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][6] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][7] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][8] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][9] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][10] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][11] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][12] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][13] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][14] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][15] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][16] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[10]? arg[10][0] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a27=(a27&&a43);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a43=(a01?a27:0);
+  a01=(!a01);
+  a47=0.;
+  a49=(a47<a19);
+  a50=(a47<=a21);
+  a49=(a49&&a50);
+  a50=(a47<a23);
+  a51=(a47<=a22);
+  a50=(a50&&a51);
+  a49=(a49&&a50);
+  a50=(a27<a25);
+  a51=2.;
+  a52=(a25<=a51);
+  a50=(a50&&a52);
+  a52=casadi_fabs(a26);
+  a52=fmod(a52,a27);
+  a52=(a52==a47);
+  a53=(a47<=a26);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a50=(a26<=a27);
+  a52=(a47<a28);
+  a50=(a50&&a52);
+  a52=(a47<=a24);
+  a53=(a47<a29);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a52=(a47<a30);
+  a53=(a47<a32);
+  a52=(a52&&a53);
+  a53=(a47<a31);
+  a54=(a47<=a34);
+  a53=(a53&&a54);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a35=(a47<=a35);
+  a50=(a47<=a37);
+  a35=(a35&&a50);
+  a33=(a47<a33);
+  a50=(a47<a36);
+  a33=(a33&&a50);
+  a35=(a35&&a33);
+  a33=(a47<a39);
+  a50=(a47<=a38);
+  a33=(a33&&a50);
+  a50=(a47<=a41);
+  a52=(a47<=a42);
+  a50=(a50&&a52);
+  a33=(a33&&a50);
+  a35=(a35&&a33);
+  a33=(a47<=a40);
+  a45=(a47<=a45);
+  a33=(a33&&a45);
+  a46=(a47<=a46);
+  a45=(a47<a48);
+  a46=(a46&&a45);
+  a33=(a33&&a46);
+  a00=(a47<=a00);
+  a33=(a33&&a00);
+  a35=(a35&&a33);
+  a49=(a49&&a35);
+  a49=(!a49);
+  a35=5.;
+  a35=(a49?a35:0);
+  a49=(!a49);
+  a33=9.9999999999999998e-13;
+  a00=(a36*a36);
+  a00=(a39*a00);
+  a38=(a38+a00);
+  a00=(a44*a44);
+  a00=(a42*a00);
+  a00=(a38+a00);
+  a46=(a38+a42);
+  a46=(a46+a34);
+  a34=(a30*a39);
+  a45=(a34*a36);
+  a50=cos(a04);
+  a52=(a45*a50);
+  a53=(a51*a52);
+  a46=(a46+a53);
+  a53=(a30*a30);
+  a54=(a53*a41);
+  a46=(a46+a54);
+  a53=(a53*a39);
+  a46=(a46+a53);
+  a53=(a32*a32);
+  a53=(a31*a53);
+  a46=(a46+a53);
+  a16=(a16*a16);
+  a37=(a37*a16);
+  a46=(a46+a37);
+  a37=(a27/a46);
+  a52=(a52+a38);
+  a42=(a42*a44);
+  a52=(a52+a42);
+  a52=(a37*a52);
+  a42=(a52*a52);
+  a46=(a46*a42);
+  a00=(a00-a46);
+  a00=(a27/a00);
+  a46=(a00*a52);
+  a46=(-a46);
+  a42=(a46*a20);
+  a44=(a00*a10);
+  a42=(a42+a44);
+  a44=(a46*a46);
+  a38=(a00*a00);
+  a44=(a44+a38);
+  a44=sqrt(a44);
+  a38=(a20*a20);
+  a16=(a10*a10);
+  a38=(a38+a16);
+  a38=sqrt(a38);
+  a44=(a44*a38);
+  a44=(a42/a44);
+  a33=(a33<a44);
+  a33=(!a33);
+  a51=(a33?a51:0);
+  a33=(!a33);
+  a11=(a03-a11);
+  a11=(a11*a17);
+  a07=(a04-a07);
+  a07=(a07*a18);
+  a11=(a11+a07);
+  a12=(a06-a12);
+  a07=(a12*a20);
+  a13=(a05-a13);
+  a38=(a13*a10);
+  a07=(a07+a38);
+  a38=(a11+a07);
+  a16=casadi_fabs(a11);
+  a53=-1.;
+  a54=(a53+a25);
+  a16=pow(a16,a54);
+  a22=(a22*a16);
+  a16=(a22*a11);
+  a38=(a38+a16);
+  a19=(a38*a19);
+  a19=(-a19);
+  a23=(a38/a23);
+  a23=casadi_fmin(a27,a23);
+  a23=casadi_fmax(a53,a23);
+  a21=(a21*a23);
+  a19=(a19-a21);
+  a12=(a12*a17);
+  a13=(a13*a18);
+  a12=(a12+a13);
+  a22=(a22*a25);
+  a22=(a27+a22);
+  a12=(a12*a22);
+  a19=(a19-a12);
+  a12=(a08-a06);
+  a22=(a12*a28);
+  a22=(-a22);
+  a29=(a27/a29);
+  a12=(a12*a29);
+  a12=casadi_fmin(a27,a12);
+  a12=casadi_fmax(a53,a12);
+  a12=(a24*a12);
+  a22=(a22-a12);
+  a22=(a26*a22);
+  a12=cos(a03);
+  a50=(a12*a50);
+  a03=sin(a03);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a50=(a50-a03);
+  a50=(a50*a40);
+  a50=(a50*a36);
+  a50=(a50*a39);
+  a12=(a12*a40);
+  a34=(a34*a12);
+  a34=(a50+a34);
+  a45=(a45*a04);
+  a04=(a05*a05);
+  a04=(a45*a04);
+  a34=(a34-a04);
+  a30=(a12*a30);
+  a30=(a30*a41);
+  a34=(a34+a30);
+  a12=(a12*a32);
+  a12=(a12*a31);
+  a34=(a34+a12);
+  a12=-2.;
+  a31=(a45*a06);
+  a31=(a31*a05);
+  a12=(a12*a31);
+  a34=(a34+a12);
+  a37=(a37*a34);
+  a06=(a06*a06);
+  a45=(a45*a06);
+  a50=(a50+a45);
+  a34=(a52*a34);
+  a50=(a50-a34);
+  a50=(a00*a50);
+  a52=(a52*a50);
+  a37=(a37-a52);
+  a37=(-a37);
+  a37=(a22+a37);
+  a15=(a37-a15);
+  a20=(a20*a15);
+  a19=(a19-a20);
+  a05=(a09-a05);
+  a28=(a05*a28);
+  a28=(-a28);
+  a29=(a29*a05);
+  a27=casadi_fmin(a27,a29);
+  a53=casadi_fmax(a53,a27);
+  a24=(a24*a53);
+  a28=(a28-a24);
+  a26=(a26*a28);
+  a50=(-a50);
+  a50=(a26+a50);
+  a14=(a50-a14);
+  a10=(a10*a14);
+  a19=(a19-a10);
+  a19=(a19/a42);
+  a42=casadi_fabs(a19);
+  a42=(a42<a02);
+  a46=(a46*a19);
+  a37=(a37+a46);
+  a37=(a48*a37);
+  a37=(a08+a37);
+  a46=casadi_fabs(a37);
+  a46=(a46<a02);
+  a42=(a42&&a46);
+  a00=(a00*a19);
+  a50=(a50+a00);
+  a48=(a48*a50);
+  a48=(a09+a48);
+  a50=casadi_fabs(a48);
+  a50=(a50<a02);
+  a00=casadi_fabs(a38);
+  a00=(a00<a02);
+  a50=(a50&&a00);
+  a42=(a42&&a50);
+  a50=casadi_fabs(a11);
+  a50=(a50<a02);
+  a00=casadi_fabs(a07);
+  a00=(a00<a02);
+  a50=(a50&&a00);
+  a00=casadi_fabs(a22);
+  a00=(a00<a02);
+  a46=casadi_fabs(a26);
+  a46=(a46<a02);
+  a00=(a00&&a46);
+  a50=(a50&&a00);
+  a42=(a42&&a50);
+  a50=casadi_fabs(a44);
+  a50=(a50<a02);
+  a42=(a42&&a50);
+  a42=(!a42);
+  a50=3.;
+  a50=(a42?a50:0);
+  a42=(!a42);
+  a42=(a42?a47:0);
+  a50=(a50+a42);
+  a33=(a33?a50:0);
+  a51=(a51+a33);
+  a49=(a49?a51:0);
+  a35=(a35+a49);
+  a01=(a01?a35:0);
+  a43=(a43+a01);
+  a01=(a43==a47);
+  a19=(a01?a19:0);
+  a35=(!a01);
+  a35=(a35?a47:0);
+  a19=(a19+a35);
+  if (res[0]!=0) res[0][0]=a19;
+  a37=(a01?a37:0);
+  a19=(!a01);
+  a35=casadi_fabs(a08);
+  a35=(a35<a02);
+  a08=(a35?a08:0);
+  a35=(!a35);
+  a35=(a35?a47:0);
+  a08=(a08+a35);
+  a19=(a19?a08:0);
+  a37=(a37+a19);
+  if (res[1]!=0) res[1][0]=a37;
+  a48=(a01?a48:0);
+  a37=(!a01);
+  a19=casadi_fabs(a09);
+  a19=(a19<a02);
+  a09=(a19?a09:0);
+  a19=(!a19);
+  a19=(a19?a47:0);
+  a09=(a09+a19);
+  a37=(a37?a09:0);
+  a48=(a48+a37);
+  if (res[1]!=0) res[1][1]=a48;
+  a38=(a01?a38:0);
+  a48=(!a01);
+  a48=(a48?a47:0);
+  a38=(a38+a48);
+  if (res[2]!=0) res[2][0]=a38;
+  a11=(a01?a11:0);
+  a38=(!a01);
+  a38=(a38?a47:0);
+  a11=(a11+a38);
+  if (res[2]!=0) res[2][1]=a11;
+  a07=(a01?a07:0);
+  a11=(!a01);
+  a11=(a11?a47:0);
+  a07=(a07+a11);
+  if (res[2]!=0) res[2][2]=a07;
+  a22=(a01?a22:0);
+  a07=(!a01);
+  a07=(a07?a47:0);
+  a22=(a22+a07);
+  if (res[2]!=0) res[2][3]=a22;
+  a26=(a01?a26:0);
+  a22=(!a01);
+  a22=(a22?a47:0);
+  a26=(a26+a22);
+  if (res[2]!=0) res[2][4]=a26;
+  a44=(a01?a44:0);
+  a01=(!a01);
+  a01=(a01?a47:0);
+  a44=(a44+a01);
+  if (res[2]!=0) res[2][5]=a44;
+  if (res[3]!=0) res[3][0]=a43;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int acrobot_track_nftsm_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int acrobot_track_nftsm_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real acrobot_track_nftsm_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* acrobot_track_nftsm_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "k_ref";
+    case 8: return "gains";
+    case 9: return "params";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* acrobot_track_nftsm_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* acrobot_track_nftsm_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    case 8: return casadi_s4;
+    case 9: return casadi_s1;
+    case 10: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* acrobot_track_nftsm_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s10;
+    case 3: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* acrobot_lumped:(params[17])->(out[9]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=arg[0]? arg[0][10] : 0;
@@ -7479,7 +8092,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_lumped_checkout(void) {
@@ -7550,7 +8163,7 @@ CASADI_SYMBOL_EXPORT int acrobot_lumped_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* acrobot_mass_matrix_lumped:(q[2],lumped[9])->(out[4]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[0]? arg[0][1] : 0;
@@ -7571,7 +8184,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_lumped_checkout(void) {
@@ -7644,7 +8257,7 @@ CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_lumped_work_bytes(casadi_int *sz_ar
 }
 
 /* acrobot_mass_matrix_inv_lumped:(q[2],lumped[9])->(out[4]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=1.;
   a1=arg[1]? arg[1][0] : 0;
@@ -7676,7 +8289,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_inv_lumped_checkout(void) {
@@ -7749,7 +8362,7 @@ CASADI_SYMBOL_EXPORT int acrobot_mass_matrix_inv_lumped_work_bytes(casadi_int *s
 }
 
 /* acrobot_coriolis_lumped:(q[2],qd[2],lumped[9])->(out[4]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][1] : 0;
   a0=sin(a0);
@@ -7772,7 +8385,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_coriolis_lumped_checkout(void) {
@@ -7847,7 +8460,7 @@ CASADI_SYMBOL_EXPORT int acrobot_coriolis_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* acrobot_gravity_lumped:(q[2],lumped[9])->(out[2]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -7869,7 +8482,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_gravity_lumped_checkout(void) {
@@ -7942,7 +8555,7 @@ CASADI_SYMBOL_EXPORT int acrobot_gravity_lumped_work_bytes(casadi_int *sz_arg, c
 }
 
 /* acrobot_bias_lumped:(q[2],qd[2],lumped[9])->(out[2]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -7981,7 +8594,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_bias_lumped_checkout(void) {
@@ -8056,7 +8669,7 @@ CASADI_SYMBOL_EXPORT int acrobot_bias_lumped_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* acrobot_f_lumped:(q[2],qd[2],lumped[9])->(out[2]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=1.;
   a1=arg[2]? arg[2][0] : 0;
@@ -8117,7 +8730,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_f_lumped_checkout(void) {
@@ -8192,7 +8805,7 @@ CASADI_SYMBOL_EXPORT int acrobot_f_lumped_work_bytes(casadi_int *sz_arg, casadi_
 }
 
 /* acrobot_forward_dynamics_lumped:(q[2],qd[2],u[2],lumped[9])->(out[2]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=1.;
   a1=arg[3]? arg[3][0] : 0;
@@ -8255,7 +8868,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f28(arg, res, iw, w, mem);
+  return casadi_f29(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_forward_dynamics_lumped_checkout(void) {
@@ -8332,7 +8945,7 @@ CASADI_SYMBOL_EXPORT int acrobot_forward_dynamics_lumped_work_bytes(casadi_int *
 }
 
 /* acrobot_inverse_dynamics_lumped:(q[2],qd[2],qdd[2],lumped[9])->(out[2]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -8389,7 +9002,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_inverse_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f29(arg, res, iw, w, mem);
+  return casadi_f30(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_inverse_dynamics_lumped_checkout(void) {
@@ -8466,7 +9079,7 @@ CASADI_SYMBOL_EXPORT int acrobot_inverse_dynamics_lumped_work_bytes(casadi_int *
 }
 
 /* acrobot_M0_lumped:(q[2],lumped[9])->(out) */
-static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=1.;
   a1=arg[1]? arg[1][4] : 0;
@@ -8491,7 +9104,7 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f30(arg, res, iw, w, mem);
+  return casadi_f31(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_M0_lumped_checkout(void) {
@@ -8564,7 +9177,7 @@ CASADI_SYMBOL_EXPORT int acrobot_M0_lumped_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* acrobot_Mprime_lumped:(q[2],lumped[9])->(out[2]) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=1.;
   a1=arg[1]? arg[1][4] : 0;
@@ -8592,7 +9205,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f32(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_Mprime_lumped_checkout(void) {
@@ -8665,7 +9278,7 @@ CASADI_SYMBOL_EXPORT int acrobot_Mprime_lumped_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* acrobot_observer_lumped:(q[2],qd[2],z,u,gains[2],lumped[9],dt)->(z_next,Dhat,delta) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][0] : 0;
@@ -8740,7 +9353,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f32(arg, res, iw, w, mem);
+  return casadi_f33(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_observer_lumped_checkout(void) {
@@ -8827,7 +9440,7 @@ CASADI_SYMBOL_EXPORT int acrobot_observer_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* acrobot_step_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9196,7 +9809,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f33(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_lumped_checkout(void) {
@@ -9293,7 +9906,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_lumped_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* acrobot_step_sat_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[10],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9673,7 +10286,7 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f34(arg, res, iw, w, mem);
+  return casadi_f35(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_sat_lumped_checkout(void) {
@@ -9770,7 +10383,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_sat_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* acrobot_step_tanh_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[10],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10148,7 +10761,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f35(arg, res, iw, w, mem);
+  return casadi_f36(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_tanh_lumped_checkout(void) {
@@ -10245,7 +10858,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_tanh_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* acrobot_step_implicit_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10629,7 +11242,7 @@ static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f36(arg, res, iw, w, mem);
+  return casadi_f37(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_implicit_lumped_checkout(void) {
@@ -10726,7 +11339,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_implicit_lumped_work_bytes(casadi_int *sz_
 }
 
 /* acrobot_step_locked_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31;
@@ -11066,7 +11679,7 @@ static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f37(arg, res, iw, w, mem);
+  return casadi_f38(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_locked_lumped_checkout(void) {
@@ -11163,7 +11776,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_locked_lumped_work_bytes(casadi_int *sz_ar
 }
 
 /* acrobot_law31_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[11],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -11577,7 +12190,7 @@ static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f38(arg, res, iw, w, mem);
+  return casadi_f39(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_law31_lumped_checkout(void) {
@@ -11674,7 +12287,7 @@ CASADI_SYMBOL_EXPORT int acrobot_law31_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* acrobot_baseline_smc_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[5],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -11985,7 +12598,7 @@ static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f39(arg, res, iw, w, mem);
+  return casadi_f40(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_baseline_smc_lumped_checkout(void) {
@@ -12082,7 +12695,7 @@ CASADI_SYMBOL_EXPORT int acrobot_baseline_smc_lumped_work_bytes(casadi_int *sz_a
 }
 
 /* acrobot_baseline_ctc_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[5],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -12382,7 +12995,7 @@ static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f40(arg, res, iw, w, mem);
+  return casadi_f41(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_baseline_ctc_lumped_checkout(void) {
@@ -12479,7 +13092,7 @@ CASADI_SYMBOL_EXPORT int acrobot_baseline_ctc_lumped_work_bytes(casadi_int *sz_a
 }
 
 /* acrobot_step_full_lumped:(t,q[2],qd[2],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[9],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -13024,7 +13637,7 @@ static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_full_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f41(arg, res, iw, w, mem);
+  return casadi_f42(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_full_lumped_checkout(void) {
@@ -13121,7 +13734,7 @@ CASADI_SYMBOL_EXPORT int acrobot_step_full_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* acrobot_step_free_lumped:(t,q[2],qd[2],state,q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[4],lumped[9],dt)->(u,state_next,diag[7],fault) */
-static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -13476,7 +14089,7 @@ static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_free_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f42(arg, res, iw, w, mem);
+  return casadi_f43(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_step_free_lumped_checkout(void) {
@@ -13572,8 +14185,523 @@ CASADI_SYMBOL_EXPORT int acrobot_step_free_lumped_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
+/* acrobot_track_nftsm_lumped:(t,q[2],qd[2],state[2],q_ref[2],qd_ref[2],qdd_ref[2],k_ref[4],gains[9],lumped[9],dt)->(u,state_next[2],diag[6],fault) */
+static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][1] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[4]? arg[4][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[5]? arg[5][0] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[5]? arg[5][1] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[6]? arg[6][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[7]? arg[7][2] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[7]? arg[7][3] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[8]? arg[8][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][6] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][7] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][8] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[9]? arg[9][1] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][2] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][3] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][6] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][7] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][8] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[10]? arg[10][0] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a38=(a01?a27:0);
+  a01=(!a01);
+  a40=0.;
+  a41=(a40<a19);
+  a42=(a40<=a21);
+  a41=(a41&&a42);
+  a42=(a40<a23);
+  a43=(a40<=a22);
+  a42=(a42&&a43);
+  a41=(a41&&a42);
+  a42=(a27<a25);
+  a43=2.;
+  a44=(a25<=a43);
+  a42=(a42&&a44);
+  a44=casadi_fabs(a26);
+  a44=fmod(a44,a27);
+  a44=(a44==a40);
+  a45=(a40<=a26);
+  a44=(a44&&a45);
+  a42=(a42&&a44);
+  a41=(a41&&a42);
+  a42=(a26<=a27);
+  a44=(a40<a28);
+  a42=(a42&&a44);
+  a44=(a40<=a24);
+  a45=(a40<a29);
+  a44=(a44&&a45);
+  a42=(a42&&a44);
+  a44=(a40<a39);
+  a00=(a40<=a00);
+  a44=(a44&&a00);
+  a42=(a42&&a44);
+  a41=(a41&&a42);
+  a41=(!a41);
+  a42=5.;
+  a42=(a41?a42:0);
+  a41=(!a41);
+  a44=9.9999999999999998e-13;
+  a00=cos(a04);
+  a32=(a00*a32);
+  a30=(a30+a32);
+  a32=(a27/a30);
+  a45=(a00*a34);
+  a31=(a31+a45);
+  a31=(a32*a31);
+  a45=(a31*a31);
+  a30=(a30*a45);
+  a35=(a35-a30);
+  a35=(a27/a35);
+  a30=(a35*a31);
+  a30=(-a30);
+  a45=(a30*a20);
+  a46=(a35*a10);
+  a45=(a45+a46);
+  a46=(a30*a30);
+  a47=(a35*a35);
+  a46=(a46+a47);
+  a46=sqrt(a46);
+  a47=(a20*a20);
+  a48=(a10*a10);
+  a47=(a47+a48);
+  a47=sqrt(a47);
+  a46=(a46*a47);
+  a46=(a45/a46);
+  a44=(a44<a46);
+  a44=(!a44);
+  a43=(a44?a43:0);
+  a44=(!a44);
+  a11=(a03-a11);
+  a11=(a11*a17);
+  a07=(a04-a07);
+  a07=(a07*a18);
+  a11=(a11+a07);
+  a12=(a06-a12);
+  a07=(a12*a20);
+  a13=(a05-a13);
+  a47=(a13*a10);
+  a07=(a07+a47);
+  a47=(a11+a07);
+  a48=casadi_fabs(a11);
+  a49=-1.;
+  a50=(a49+a25);
+  a48=pow(a48,a50);
+  a22=(a22*a48);
+  a48=(a22*a11);
+  a47=(a47+a48);
+  a19=(a47*a19);
+  a19=(-a19);
+  a23=(a47/a23);
+  a23=casadi_fmin(a27,a23);
+  a23=casadi_fmax(a49,a23);
+  a21=(a21*a23);
+  a19=(a19-a21);
+  a12=(a12*a17);
+  a13=(a13*a18);
+  a12=(a12+a13);
+  a22=(a22*a25);
+  a22=(a27+a22);
+  a12=(a12*a22);
+  a19=(a19-a12);
+  a12=(a08-a06);
+  a22=(a12*a28);
+  a22=(-a22);
+  a29=(a27/a29);
+  a12=(a12*a29);
+  a12=casadi_fmin(a27,a12);
+  a12=casadi_fmax(a49,a12);
+  a12=(a24*a12);
+  a22=(a22-a12);
+  a22=(a26*a22);
+  a12=cos(a03);
+  a00=(a12*a00);
+  a03=sin(a03);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a00=(a00-a03);
+  a00=(a00*a33);
+  a12=(a12*a16);
+  a12=(a00+a12);
+  a37=(a04*a37);
+  a16=(a05*a05);
+  a37=(a37*a16);
+  a12=(a12+a37);
+  a36=(a04*a36);
+  a36=(a36*a06);
+  a36=(a36*a05);
+  a12=(a12+a36);
+  a32=(a32*a12);
+  a04=(a04*a34);
+  a06=(a06*a06);
+  a04=(a04*a06);
+  a00=(a00+a04);
+  a12=(a31*a12);
+  a00=(a00-a12);
+  a00=(a35*a00);
+  a31=(a31*a00);
+  a32=(a32-a31);
+  a32=(-a32);
+  a32=(a22+a32);
+  a15=(a32-a15);
+  a20=(a20*a15);
+  a19=(a19-a20);
+  a05=(a09-a05);
+  a28=(a05*a28);
+  a28=(-a28);
+  a29=(a29*a05);
+  a27=casadi_fmin(a27,a29);
+  a49=casadi_fmax(a49,a27);
+  a24=(a24*a49);
+  a28=(a28-a24);
+  a26=(a26*a28);
+  a00=(-a00);
+  a00=(a26+a00);
+  a14=(a00-a14);
+  a10=(a10*a14);
+  a19=(a19-a10);
+  a19=(a19/a45);
+  a45=casadi_fabs(a19);
+  a45=(a45<a02);
+  a30=(a30*a19);
+  a32=(a32+a30);
+  a32=(a39*a32);
+  a32=(a08+a32);
+  a30=casadi_fabs(a32);
+  a30=(a30<a02);
+  a45=(a45&&a30);
+  a35=(a35*a19);
+  a00=(a00+a35);
+  a39=(a39*a00);
+  a39=(a09+a39);
+  a00=casadi_fabs(a39);
+  a00=(a00<a02);
+  a35=casadi_fabs(a47);
+  a35=(a35<a02);
+  a00=(a00&&a35);
+  a45=(a45&&a00);
+  a00=casadi_fabs(a11);
+  a00=(a00<a02);
+  a35=casadi_fabs(a07);
+  a35=(a35<a02);
+  a00=(a00&&a35);
+  a35=casadi_fabs(a22);
+  a35=(a35<a02);
+  a30=casadi_fabs(a26);
+  a30=(a30<a02);
+  a35=(a35&&a30);
+  a00=(a00&&a35);
+  a45=(a45&&a00);
+  a00=casadi_fabs(a46);
+  a00=(a00<a02);
+  a45=(a45&&a00);
+  a45=(!a45);
+  a00=3.;
+  a00=(a45?a00:0);
+  a45=(!a45);
+  a45=(a45?a40:0);
+  a00=(a00+a45);
+  a44=(a44?a00:0);
+  a43=(a43+a44);
+  a41=(a41?a43:0);
+  a42=(a42+a41);
+  a01=(a01?a42:0);
+  a38=(a38+a01);
+  a01=(a38==a40);
+  a19=(a01?a19:0);
+  a42=(!a01);
+  a42=(a42?a40:0);
+  a19=(a19+a42);
+  if (res[0]!=0) res[0][0]=a19;
+  a32=(a01?a32:0);
+  a19=(!a01);
+  a42=casadi_fabs(a08);
+  a42=(a42<a02);
+  a08=(a42?a08:0);
+  a42=(!a42);
+  a42=(a42?a40:0);
+  a08=(a08+a42);
+  a19=(a19?a08:0);
+  a32=(a32+a19);
+  if (res[1]!=0) res[1][0]=a32;
+  a39=(a01?a39:0);
+  a32=(!a01);
+  a19=casadi_fabs(a09);
+  a19=(a19<a02);
+  a09=(a19?a09:0);
+  a19=(!a19);
+  a19=(a19?a40:0);
+  a09=(a09+a19);
+  a32=(a32?a09:0);
+  a39=(a39+a32);
+  if (res[1]!=0) res[1][1]=a39;
+  a47=(a01?a47:0);
+  a39=(!a01);
+  a39=(a39?a40:0);
+  a47=(a47+a39);
+  if (res[2]!=0) res[2][0]=a47;
+  a11=(a01?a11:0);
+  a47=(!a01);
+  a47=(a47?a40:0);
+  a11=(a11+a47);
+  if (res[2]!=0) res[2][1]=a11;
+  a07=(a01?a07:0);
+  a11=(!a01);
+  a11=(a11?a40:0);
+  a07=(a07+a11);
+  if (res[2]!=0) res[2][2]=a07;
+  a22=(a01?a22:0);
+  a07=(!a01);
+  a07=(a07?a40:0);
+  a22=(a22+a07);
+  if (res[2]!=0) res[2][3]=a22;
+  a26=(a01?a26:0);
+  a22=(!a01);
+  a22=(a22?a40:0);
+  a26=(a26+a22);
+  if (res[2]!=0) res[2][4]=a26;
+  a46=(a01?a46:0);
+  a01=(!a01);
+  a01=(a01?a40:0);
+  a46=(a46+a01);
+  if (res[2]!=0) res[2][5]=a46;
+  if (res[3]!=0) res[3][0]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f44(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void acrobot_track_nftsm_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int acrobot_track_nftsm_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int acrobot_track_nftsm_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real acrobot_track_nftsm_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* acrobot_track_nftsm_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "k_ref";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* acrobot_track_nftsm_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* acrobot_track_nftsm_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    case 8: return casadi_s4;
+    case 9: return casadi_s4;
+    case 10: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* acrobot_track_nftsm_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s10;
+    case 3: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int acrobot_track_nftsm_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* acrobot_regressor:(q[2],qd[2],qdd[2],params[17],vc)->(out[36]) */
-static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f45(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=0.;
@@ -13666,7 +14794,7 @@ static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f43(arg, res, iw, w, mem);
+  return casadi_f45(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_regressor_checkout(void) {
@@ -13723,7 +14851,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* acrobot_regressor_sparsity_in(casadi_int 
 
 CASADI_SYMBOL_EXPORT const casadi_int* acrobot_regressor_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s10;
+    case 0: return casadi_s11;
     default: return 0;
   }
 }
@@ -13745,7 +14873,7 @@ CASADI_SYMBOL_EXPORT int acrobot_regressor_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* acrobot_base_regressor:(q[2],qd[2],qdd[2],params[17],vc)->(out[18]) */
-static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f46(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][0] : 0;
   a01=cos(a00);
@@ -13815,7 +14943,7 @@ static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f44(arg, res, iw, w, mem);
+  return casadi_f46(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int acrobot_base_regressor_checkout(void) {
@@ -13872,7 +15000,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* acrobot_base_regressor_sparsity_in(casadi
 
 CASADI_SYMBOL_EXPORT const casadi_int* acrobot_base_regressor_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s11;
+    case 0: return casadi_s12;
     default: return 0;
   }
 }

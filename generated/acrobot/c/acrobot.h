@@ -395,6 +395,24 @@ int acrobot_step_free_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_
 #define acrobot_step_free_SZ_RES 4
 #define acrobot_step_free_SZ_IW 0
 #define acrobot_step_free_SZ_W 0
+int acrobot_track_nftsm(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int acrobot_track_nftsm_checkout(void);
+void acrobot_track_nftsm_release(int mem);
+void acrobot_track_nftsm_incref(void);
+void acrobot_track_nftsm_decref(void);
+casadi_int acrobot_track_nftsm_n_in(void);
+casadi_int acrobot_track_nftsm_n_out(void);
+casadi_real acrobot_track_nftsm_default_in(casadi_int i);
+const char* acrobot_track_nftsm_name_in(casadi_int i);
+const char* acrobot_track_nftsm_name_out(casadi_int i);
+const casadi_int* acrobot_track_nftsm_sparsity_in(casadi_int i);
+const casadi_int* acrobot_track_nftsm_sparsity_out(casadi_int i);
+int acrobot_track_nftsm_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int acrobot_track_nftsm_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define acrobot_track_nftsm_SZ_ARG 11
+#define acrobot_track_nftsm_SZ_RES 4
+#define acrobot_track_nftsm_SZ_IW 0
+#define acrobot_track_nftsm_SZ_W 0
 int acrobot_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int acrobot_lumped_checkout(void);
 void acrobot_lumped_release(int mem);
@@ -791,6 +809,24 @@ int acrobot_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define acrobot_step_free_lumped_SZ_RES 4
 #define acrobot_step_free_lumped_SZ_IW 0
 #define acrobot_step_free_lumped_SZ_W 0
+int acrobot_track_nftsm_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int acrobot_track_nftsm_lumped_checkout(void);
+void acrobot_track_nftsm_lumped_release(int mem);
+void acrobot_track_nftsm_lumped_incref(void);
+void acrobot_track_nftsm_lumped_decref(void);
+casadi_int acrobot_track_nftsm_lumped_n_in(void);
+casadi_int acrobot_track_nftsm_lumped_n_out(void);
+casadi_real acrobot_track_nftsm_lumped_default_in(casadi_int i);
+const char* acrobot_track_nftsm_lumped_name_in(casadi_int i);
+const char* acrobot_track_nftsm_lumped_name_out(casadi_int i);
+const casadi_int* acrobot_track_nftsm_lumped_sparsity_in(casadi_int i);
+const casadi_int* acrobot_track_nftsm_lumped_sparsity_out(casadi_int i);
+int acrobot_track_nftsm_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int acrobot_track_nftsm_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define acrobot_track_nftsm_lumped_SZ_ARG 11
+#define acrobot_track_nftsm_lumped_SZ_RES 4
+#define acrobot_track_nftsm_lumped_SZ_IW 0
+#define acrobot_track_nftsm_lumped_SZ_W 0
 int acrobot_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int acrobot_regressor_checkout(void);
 void acrobot_regressor_release(int mem);

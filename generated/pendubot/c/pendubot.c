@@ -69,6 +69,8 @@ extern "C" {
 #define casadi_f42 CASADI_PREFIX(f42)
 #define casadi_f43 CASADI_PREFIX(f43)
 #define casadi_f44 CASADI_PREFIX(f44)
+#define casadi_f45 CASADI_PREFIX(f45)
+#define casadi_f46 CASADI_PREFIX(f46)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
 #define casadi_f7 CASADI_PREFIX(f7)
@@ -81,6 +83,7 @@ extern "C" {
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -158,8 +161,9 @@ static const casadi_int casadi_s6[3] = {10, 1, 1};
 static const casadi_int casadi_s7[3] = {11, 1, 1};
 static const casadi_int casadi_s8[3] = {5, 1, 1};
 static const casadi_int casadi_s9[3] = {13, 1, 1};
-static const casadi_int casadi_s10[3] = {36, 1, 1};
-static const casadi_int casadi_s11[3] = {18, 1, 1};
+static const casadi_int casadi_s10[3] = {6, 1, 1};
+static const casadi_int casadi_s11[3] = {36, 1, 1};
+static const casadi_int casadi_s12[3] = {18, 1, 1};
 
 /* pendubot_mass_matrix:(q[2],params[17])->(out[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -7474,8 +7478,619 @@ CASADI_SYMBOL_EXPORT int pendubot_step_free_work_bytes(casadi_int *sz_arg, casad
   return 0;
 }
 
-/* pendubot_lumped:(params[17])->(out[9]) */
+/* pendubot_track_nftsm:(t,q[2],qd[2],state[2],q_ref[2],qd_ref[2],qdd_ref[2],k_ref[4],gains[9],params[17],dt)->(u,state_next[2],diag[6],fault) */
 static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][1] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[4]? arg[4][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[5]? arg[5][0] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[5]? arg[5][1] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[6]? arg[6][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[7]? arg[7][2] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[7]? arg[7][3] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[8]? arg[8][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][6] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][7] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][8] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[9]? arg[9][1] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][2] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][3] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][6] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][7] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][8] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[9]? arg[9][9] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a38=arg[9]? arg[9][10] : 0;
+  a40=casadi_fabs(a38);
+  a40=(a40<a02);
+  a41=arg[9]? arg[9][11] : 0;
+  a42=casadi_fabs(a41);
+  a42=(a42<a02);
+  a40=(a40&&a42);
+  a42=arg[9]? arg[9][12] : 0;
+  a43=casadi_fabs(a42);
+  a43=(a43<a02);
+  a44=arg[9]? arg[9][13] : 0;
+  a45=casadi_fabs(a44);
+  a45=(a45<a02);
+  a43=(a43&&a45);
+  a40=(a40&&a43);
+  a27=(a27&&a40);
+  a40=arg[9]? arg[9][14] : 0;
+  a43=casadi_fabs(a40);
+  a43=(a43<a02);
+  a45=arg[9]? arg[9][15] : 0;
+  a46=casadi_fabs(a45);
+  a46=(a46<a02);
+  a43=(a43&&a46);
+  a46=arg[9]? arg[9][16] : 0;
+  a47=casadi_fabs(a46);
+  a47=(a47<a02);
+  a48=arg[10]? arg[10][0] : 0;
+  a49=casadi_fabs(a48);
+  a49=(a49<a02);
+  a47=(a47&&a49);
+  a43=(a43&&a47);
+  a27=(a27&&a43);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a43=(a01?a27:0);
+  a01=(!a01);
+  a47=0.;
+  a49=(a47<a19);
+  a50=(a47<=a21);
+  a49=(a49&&a50);
+  a50=(a47<a23);
+  a51=(a47<=a22);
+  a50=(a50&&a51);
+  a49=(a49&&a50);
+  a50=(a27<a25);
+  a51=2.;
+  a52=(a25<=a51);
+  a50=(a50&&a52);
+  a52=casadi_fabs(a26);
+  a52=fmod(a52,a27);
+  a52=(a52==a47);
+  a53=(a47<=a26);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a50=(a26<=a27);
+  a52=(a47<a28);
+  a50=(a50&&a52);
+  a52=(a47<=a24);
+  a53=(a47<a29);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a52=(a47<a30);
+  a53=(a47<a32);
+  a52=(a52&&a53);
+  a53=(a47<a31);
+  a54=(a47<=a34);
+  a53=(a53&&a54);
+  a52=(a52&&a53);
+  a50=(a50&&a52);
+  a49=(a49&&a50);
+  a35=(a47<=a35);
+  a50=(a47<=a37);
+  a35=(a35&&a50);
+  a33=(a47<a33);
+  a50=(a47<a36);
+  a33=(a33&&a50);
+  a35=(a35&&a33);
+  a33=(a47<a39);
+  a50=(a47<=a38);
+  a33=(a33&&a50);
+  a50=(a47<=a41);
+  a52=(a47<=a42);
+  a50=(a50&&a52);
+  a33=(a33&&a50);
+  a35=(a35&&a33);
+  a33=(a47<=a40);
+  a45=(a47<=a45);
+  a33=(a33&&a45);
+  a46=(a47<=a46);
+  a45=(a47<a48);
+  a46=(a46&&a45);
+  a33=(a33&&a46);
+  a00=(a47<=a00);
+  a33=(a33&&a00);
+  a35=(a35&&a33);
+  a49=(a49&&a35);
+  a49=(!a49);
+  a35=5.;
+  a35=(a49?a35:0);
+  a49=(!a49);
+  a33=9.9999999999999998e-13;
+  a00=(a36*a36);
+  a00=(a39*a00);
+  a38=(a38+a00);
+  a00=(a38+a42);
+  a00=(a00+a34);
+  a34=(a30*a39);
+  a46=(a34*a36);
+  a45=cos(a04);
+  a50=(a46*a45);
+  a52=(a51*a50);
+  a00=(a00+a52);
+  a52=(a30*a30);
+  a53=(a52*a41);
+  a00=(a00+a53);
+  a52=(a52*a39);
+  a00=(a00+a52);
+  a52=(a32*a32);
+  a52=(a31*a52);
+  a00=(a00+a52);
+  a16=(a16*a16);
+  a37=(a37*a16);
+  a00=(a00+a37);
+  a37=(a27/a00);
+  a16=(a44*a44);
+  a16=(a42*a16);
+  a16=(a38+a16);
+  a50=(a50+a38);
+  a42=(a42*a44);
+  a50=(a50+a42);
+  a50=(a37*a50);
+  a42=(a50*a50);
+  a00=(a00*a42);
+  a16=(a16-a00);
+  a16=(a27/a16);
+  a00=(-a50);
+  a00=(a16*a00);
+  a42=(a00*a50);
+  a42=(a37-a42);
+  a44=(a42*a20);
+  a38=(a00*a10);
+  a44=(a44+a38);
+  a38=(a42*a42);
+  a52=(a00*a00);
+  a38=(a38+a52);
+  a38=sqrt(a38);
+  a52=(a20*a20);
+  a53=(a10*a10);
+  a52=(a52+a53);
+  a52=sqrt(a52);
+  a38=(a38*a52);
+  a38=(a44/a38);
+  a33=(a33<a38);
+  a33=(!a33);
+  a51=(a33?a51:0);
+  a33=(!a33);
+  a11=(a03-a11);
+  a11=(a11*a17);
+  a07=(a04-a07);
+  a07=(a07*a18);
+  a11=(a11+a07);
+  a12=(a06-a12);
+  a07=(a12*a20);
+  a13=(a05-a13);
+  a52=(a13*a10);
+  a07=(a07+a52);
+  a52=(a11+a07);
+  a53=casadi_fabs(a11);
+  a54=-1.;
+  a55=(a54+a25);
+  a53=pow(a53,a55);
+  a22=(a22*a53);
+  a53=(a22*a11);
+  a52=(a52+a53);
+  a19=(a52*a19);
+  a19=(-a19);
+  a23=(a52/a23);
+  a23=casadi_fmin(a27,a23);
+  a23=casadi_fmax(a54,a23);
+  a21=(a21*a23);
+  a19=(a19-a21);
+  a12=(a12*a17);
+  a13=(a13*a18);
+  a12=(a12+a13);
+  a22=(a22*a25);
+  a22=(a27+a22);
+  a12=(a12*a22);
+  a19=(a19-a12);
+  a12=(a08-a06);
+  a22=(a12*a28);
+  a22=(-a22);
+  a29=(a27/a29);
+  a12=(a12*a29);
+  a12=casadi_fmin(a27,a12);
+  a12=casadi_fmax(a54,a12);
+  a12=(a24*a12);
+  a22=(a22-a12);
+  a22=(a26*a22);
+  a12=cos(a03);
+  a45=(a12*a45);
+  a03=sin(a03);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a45=(a45-a03);
+  a45=(a45*a40);
+  a45=(a45*a36);
+  a45=(a45*a39);
+  a12=(a12*a40);
+  a34=(a34*a12);
+  a34=(a45+a34);
+  a46=(a46*a04);
+  a04=(a05*a05);
+  a04=(a46*a04);
+  a34=(a34-a04);
+  a30=(a12*a30);
+  a30=(a30*a41);
+  a34=(a34+a30);
+  a12=(a12*a32);
+  a12=(a12*a31);
+  a34=(a34+a12);
+  a12=-2.;
+  a31=(a46*a06);
+  a31=(a31*a05);
+  a12=(a12*a31);
+  a34=(a34+a12);
+  a37=(a37*a34);
+  a06=(a06*a06);
+  a46=(a46*a06);
+  a45=(a45+a46);
+  a34=(a50*a34);
+  a45=(a45-a34);
+  a16=(a16*a45);
+  a50=(a50*a16);
+  a37=(a37-a50);
+  a37=(-a37);
+  a37=(a22+a37);
+  a15=(a37-a15);
+  a20=(a20*a15);
+  a19=(a19-a20);
+  a05=(a09-a05);
+  a28=(a05*a28);
+  a28=(-a28);
+  a29=(a29*a05);
+  a27=casadi_fmin(a27,a29);
+  a54=casadi_fmax(a54,a27);
+  a24=(a24*a54);
+  a28=(a28-a24);
+  a26=(a26*a28);
+  a16=(-a16);
+  a16=(a26+a16);
+  a14=(a16-a14);
+  a10=(a10*a14);
+  a19=(a19-a10);
+  a19=(a19/a44);
+  a44=casadi_fabs(a19);
+  a44=(a44<a02);
+  a42=(a42*a19);
+  a37=(a37+a42);
+  a37=(a48*a37);
+  a37=(a08+a37);
+  a42=casadi_fabs(a37);
+  a42=(a42<a02);
+  a44=(a44&&a42);
+  a00=(a00*a19);
+  a16=(a16+a00);
+  a48=(a48*a16);
+  a48=(a09+a48);
+  a16=casadi_fabs(a48);
+  a16=(a16<a02);
+  a00=casadi_fabs(a52);
+  a00=(a00<a02);
+  a16=(a16&&a00);
+  a44=(a44&&a16);
+  a16=casadi_fabs(a11);
+  a16=(a16<a02);
+  a00=casadi_fabs(a07);
+  a00=(a00<a02);
+  a16=(a16&&a00);
+  a00=casadi_fabs(a22);
+  a00=(a00<a02);
+  a42=casadi_fabs(a26);
+  a42=(a42<a02);
+  a00=(a00&&a42);
+  a16=(a16&&a00);
+  a44=(a44&&a16);
+  a16=casadi_fabs(a38);
+  a16=(a16<a02);
+  a44=(a44&&a16);
+  a44=(!a44);
+  a16=3.;
+  a16=(a44?a16:0);
+  a44=(!a44);
+  a44=(a44?a47:0);
+  a16=(a16+a44);
+  a33=(a33?a16:0);
+  a51=(a51+a33);
+  a49=(a49?a51:0);
+  a35=(a35+a49);
+  a01=(a01?a35:0);
+  a43=(a43+a01);
+  a01=(a43==a47);
+  a19=(a01?a19:0);
+  a35=(!a01);
+  a35=(a35?a47:0);
+  a19=(a19+a35);
+  if (res[0]!=0) res[0][0]=a19;
+  a37=(a01?a37:0);
+  a19=(!a01);
+  a35=casadi_fabs(a08);
+  a35=(a35<a02);
+  a08=(a35?a08:0);
+  a35=(!a35);
+  a35=(a35?a47:0);
+  a08=(a08+a35);
+  a19=(a19?a08:0);
+  a37=(a37+a19);
+  if (res[1]!=0) res[1][0]=a37;
+  a48=(a01?a48:0);
+  a37=(!a01);
+  a19=casadi_fabs(a09);
+  a19=(a19<a02);
+  a09=(a19?a09:0);
+  a19=(!a19);
+  a19=(a19?a47:0);
+  a09=(a09+a19);
+  a37=(a37?a09:0);
+  a48=(a48+a37);
+  if (res[1]!=0) res[1][1]=a48;
+  a52=(a01?a52:0);
+  a48=(!a01);
+  a48=(a48?a47:0);
+  a52=(a52+a48);
+  if (res[2]!=0) res[2][0]=a52;
+  a11=(a01?a11:0);
+  a52=(!a01);
+  a52=(a52?a47:0);
+  a11=(a11+a52);
+  if (res[2]!=0) res[2][1]=a11;
+  a07=(a01?a07:0);
+  a11=(!a01);
+  a11=(a11?a47:0);
+  a07=(a07+a11);
+  if (res[2]!=0) res[2][2]=a07;
+  a22=(a01?a22:0);
+  a07=(!a01);
+  a07=(a07?a47:0);
+  a22=(a22+a07);
+  if (res[2]!=0) res[2][3]=a22;
+  a26=(a01?a26:0);
+  a22=(!a01);
+  a22=(a22?a47:0);
+  a26=(a26+a22);
+  if (res[2]!=0) res[2][4]=a26;
+  a38=(a01?a38:0);
+  a01=(!a01);
+  a01=(a01?a47:0);
+  a38=(a38+a01);
+  if (res[2]!=0) res[2][5]=a38;
+  if (res[3]!=0) res[3][0]=a43;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f21(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_track_nftsm_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_track_nftsm_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendubot_track_nftsm_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_track_nftsm_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "k_ref";
+    case 8: return "gains";
+    case 9: return "params";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_track_nftsm_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_track_nftsm_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    case 8: return casadi_s4;
+    case 9: return casadi_s1;
+    case 10: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_track_nftsm_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s10;
+    case 3: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pendubot_lumped:(params[17])->(out[9]) */
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=arg[0]? arg[0][10] : 0;
@@ -7540,7 +8155,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_lumped_checkout(void) {
@@ -7611,7 +8226,7 @@ CASADI_SYMBOL_EXPORT int pendubot_lumped_work_bytes(casadi_int *sz_arg, casadi_i
 }
 
 /* pendubot_mass_matrix_lumped:(q[2],lumped[9])->(out[4]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2;
   a0=arg[1]? arg[1][0] : 0;
   a1=arg[0]? arg[0][1] : 0;
@@ -7632,7 +8247,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_lumped_checkout(void) {
@@ -7705,7 +8320,7 @@ CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_lumped_work_bytes(casadi_int *sz_a
 }
 
 /* pendubot_mass_matrix_inv_lumped:(q[2],lumped[9])->(out[4]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=1.;
   a1=arg[1]? arg[1][0] : 0;
@@ -7737,7 +8352,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_inv_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_inv_lumped_checkout(void) {
@@ -7810,7 +8425,7 @@ CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_inv_lumped_work_bytes(casadi_int *
 }
 
 /* pendubot_coriolis_lumped:(q[2],qd[2],lumped[9])->(out[4]) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][1] : 0;
   a0=sin(a0);
@@ -7833,7 +8448,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_coriolis_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_coriolis_lumped_checkout(void) {
@@ -7908,7 +8523,7 @@ CASADI_SYMBOL_EXPORT int pendubot_coriolis_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* pendubot_gravity_lumped:(q[2],lumped[9])->(out[2]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -7930,7 +8545,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_gravity_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f25(arg, res, iw, w, mem);
+  return casadi_f26(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_gravity_lumped_checkout(void) {
@@ -8003,7 +8618,7 @@ CASADI_SYMBOL_EXPORT int pendubot_gravity_lumped_work_bytes(casadi_int *sz_arg, 
 }
 
 /* pendubot_bias_lumped:(q[2],qd[2],lumped[9])->(out[2]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -8042,7 +8657,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_bias_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f26(arg, res, iw, w, mem);
+  return casadi_f27(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_bias_lumped_checkout(void) {
@@ -8117,7 +8732,7 @@ CASADI_SYMBOL_EXPORT int pendubot_bias_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* pendubot_f_lumped:(q[2],qd[2],lumped[9])->(out[2]) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=1.;
   a1=arg[2]? arg[2][0] : 0;
@@ -8178,7 +8793,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_f_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_f_lumped_checkout(void) {
@@ -8253,7 +8868,7 @@ CASADI_SYMBOL_EXPORT int pendubot_f_lumped_work_bytes(casadi_int *sz_arg, casadi
 }
 
 /* pendubot_forward_dynamics_lumped:(q[2],qd[2],u[2],lumped[9])->(out[2]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=1.;
   a1=arg[3]? arg[3][0] : 0;
@@ -8316,7 +8931,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_forward_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f28(arg, res, iw, w, mem);
+  return casadi_f29(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_forward_dynamics_lumped_checkout(void) {
@@ -8393,7 +9008,7 @@ CASADI_SYMBOL_EXPORT int pendubot_forward_dynamics_lumped_work_bytes(casadi_int 
 }
 
 /* pendubot_inverse_dynamics_lumped:(q[2],qd[2],qdd[2],lumped[9])->(out[2]) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][0] : 0;
   a1=cos(a0);
@@ -8450,7 +9065,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_inverse_dynamics_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f29(arg, res, iw, w, mem);
+  return casadi_f30(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_inverse_dynamics_lumped_checkout(void) {
@@ -8527,7 +9142,7 @@ CASADI_SYMBOL_EXPORT int pendubot_inverse_dynamics_lumped_work_bytes(casadi_int 
 }
 
 /* pendubot_M0_lumped:(q[2],lumped[9])->(out) */
-static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=1.;
   a1=arg[1]? arg[1][0] : 0;
@@ -8556,7 +9171,7 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_M0_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f30(arg, res, iw, w, mem);
+  return casadi_f31(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_M0_lumped_checkout(void) {
@@ -8629,7 +9244,7 @@ CASADI_SYMBOL_EXPORT int pendubot_M0_lumped_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* pendubot_Mprime_lumped:(q[2],lumped[9])->(out[2]) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=1.;
   a1=arg[1]? arg[1][0] : 0;
@@ -8659,7 +9274,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_Mprime_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f32(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_Mprime_lumped_checkout(void) {
@@ -8732,7 +9347,7 @@ CASADI_SYMBOL_EXPORT int pendubot_Mprime_lumped_work_bytes(casadi_int *sz_arg, c
 }
 
 /* pendubot_observer_lumped:(q[2],qd[2],z,u,gains[2],lumped[9],dt)->(z_next,Dhat,delta) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15;
   a00=arg[2]? arg[2][0] : 0;
@@ -8814,7 +9429,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_observer_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f32(arg, res, iw, w, mem);
+  return casadi_f33(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_observer_lumped_checkout(void) {
@@ -8901,7 +9516,7 @@ CASADI_SYMBOL_EXPORT int pendubot_observer_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* pendubot_step_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9273,7 +9888,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f33(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_lumped_checkout(void) {
@@ -9370,7 +9985,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_lumped_work_bytes(casadi_int *sz_arg, cas
 }
 
 /* pendubot_step_sat_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[10],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -9753,7 +10368,7 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_sat_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f34(arg, res, iw, w, mem);
+  return casadi_f35(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_sat_lumped_checkout(void) {
@@ -9850,7 +10465,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_sat_lumped_work_bytes(casadi_int *sz_arg,
 }
 
 /* pendubot_step_tanh_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[10],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10231,7 +10846,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_tanh_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f35(arg, res, iw, w, mem);
+  return casadi_f36(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_tanh_lumped_checkout(void) {
@@ -10328,7 +10943,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_tanh_lumped_work_bytes(casadi_int *sz_arg
 }
 
 /* pendubot_step_implicit_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -10715,7 +11330,7 @@ static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_implicit_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f36(arg, res, iw, w, mem);
+  return casadi_f37(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_implicit_lumped_checkout(void) {
@@ -10812,7 +11427,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_implicit_lumped_work_bytes(casadi_int *sz
 }
 
 /* pendubot_step_locked_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[9],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33;
@@ -11157,7 +11772,7 @@ static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_locked_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f37(arg, res, iw, w, mem);
+  return casadi_f38(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_locked_lumped_checkout(void) {
@@ -11254,7 +11869,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_locked_lumped_work_bytes(casadi_int *sz_a
 }
 
 /* pendubot_law31_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[11],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -11671,7 +12286,7 @@ static int casadi_f38(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_law31_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f38(arg, res, iw, w, mem);
+  return casadi_f39(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_law31_lumped_checkout(void) {
@@ -11768,7 +12383,7 @@ CASADI_SYMBOL_EXPORT int pendubot_law31_lumped_work_bytes(casadi_int *sz_arg, ca
 }
 
 /* pendubot_baseline_smc_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[5],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -12082,7 +12697,7 @@ static int casadi_f39(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_baseline_smc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f39(arg, res, iw, w, mem);
+  return casadi_f40(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_baseline_smc_lumped_checkout(void) {
@@ -12179,7 +12794,7 @@ CASADI_SYMBOL_EXPORT int pendubot_baseline_smc_lumped_work_bytes(casadi_int *sz_
 }
 
 /* pendubot_baseline_ctc_lumped:(t,q[2],qd[2],state[2],q_ref,qd_ref,qdd_ref,e0,gains[5],lumped[9],dt)->(u,state_next[2],diag[7],fault) */
-static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34;
@@ -12482,7 +13097,7 @@ static int casadi_f40(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_baseline_ctc_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f40(arg, res, iw, w, mem);
+  return casadi_f41(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_baseline_ctc_lumped_checkout(void) {
@@ -12579,7 +13194,7 @@ CASADI_SYMBOL_EXPORT int pendubot_baseline_ctc_lumped_work_bytes(casadi_int *sz_
 }
 
 /* pendubot_step_full_lumped:(t,q[2],qd[2],state[4],q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[9],lumped[9],dt)->(u[2],state_next[4],diag[13],fault) */
-static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -13124,7 +13739,7 @@ static int casadi_f41(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_full_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f41(arg, res, iw, w, mem);
+  return casadi_f42(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_full_lumped_checkout(void) {
@@ -13221,7 +13836,7 @@ CASADI_SYMBOL_EXPORT int pendubot_step_full_lumped_work_bytes(casadi_int *sz_arg
 }
 
 /* pendubot_step_free_lumped:(t,q[2],qd[2],state,q_ref[2],qd_ref[2],qdd_ref[2],e0[2],gains[4],lumped[9],dt)->(u,state_next,diag[7],fault) */
-static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -13578,7 +14193,7 @@ static int casadi_f42(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_free_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f42(arg, res, iw, w, mem);
+  return casadi_f43(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_step_free_lumped_checkout(void) {
@@ -13674,8 +14289,525 @@ CASADI_SYMBOL_EXPORT int pendubot_step_free_lumped_work_bytes(casadi_int *sz_arg
   return 0;
 }
 
+/* pendubot_track_nftsm_lumped:(t,q[2],qd[2],state[2],q_ref[2],qd_ref[2],qdd_ref[2],k_ref[4],gains[9],lumped[9],dt)->(u,state_next[2],diag[6],fault) */
+static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=casadi_fabs(a00);
+  a02=casadi_inf;
+  a01=(a01<a02);
+  a03=arg[1]? arg[1][0] : 0;
+  a04=casadi_fabs(a03);
+  a04=(a04<a02);
+  a01=(a01&&a04);
+  a04=arg[1]? arg[1][1] : 0;
+  a05=casadi_fabs(a04);
+  a05=(a05<a02);
+  a06=arg[2]? arg[2][0] : 0;
+  a07=casadi_fabs(a06);
+  a07=(a07<a02);
+  a05=(a05&&a07);
+  a01=(a01&&a05);
+  a05=arg[2]? arg[2][1] : 0;
+  a07=casadi_fabs(a05);
+  a07=(a07<a02);
+  a08=arg[3]? arg[3][0] : 0;
+  a09=casadi_fabs(a08);
+  a09=(a09<a02);
+  a07=(a07&&a09);
+  a09=arg[3]? arg[3][1] : 0;
+  a10=casadi_fabs(a09);
+  a10=(a10<a02);
+  a11=arg[4]? arg[4][0] : 0;
+  a12=casadi_fabs(a11);
+  a12=(a12<a02);
+  a10=(a10&&a12);
+  a07=(a07&&a10);
+  a01=(a01&&a07);
+  a07=arg[4]? arg[4][1] : 0;
+  a10=casadi_fabs(a07);
+  a10=(a10<a02);
+  a12=arg[5]? arg[5][0] : 0;
+  a13=casadi_fabs(a12);
+  a13=(a13<a02);
+  a10=(a10&&a13);
+  a13=arg[5]? arg[5][1] : 0;
+  a14=casadi_fabs(a13);
+  a14=(a14<a02);
+  a15=arg[6]? arg[6][0] : 0;
+  a16=casadi_fabs(a15);
+  a16=(a16<a02);
+  a14=(a14&&a16);
+  a10=(a10&&a14);
+  a14=arg[6]? arg[6][1] : 0;
+  a16=casadi_fabs(a14);
+  a16=(a16<a02);
+  a17=arg[7]? arg[7][0] : 0;
+  a18=casadi_fabs(a17);
+  a18=(a18<a02);
+  a16=(a16&&a18);
+  a18=arg[7]? arg[7][1] : 0;
+  a19=casadi_fabs(a18);
+  a19=(a19<a02);
+  a20=arg[7]? arg[7][2] : 0;
+  a21=casadi_fabs(a20);
+  a21=(a21<a02);
+  a19=(a19&&a21);
+  a16=(a16&&a19);
+  a10=(a10&&a16);
+  a01=(a01&&a10);
+  a10=arg[7]? arg[7][3] : 0;
+  a16=casadi_fabs(a10);
+  a16=(a16<a02);
+  a19=arg[8]? arg[8][0] : 0;
+  a21=casadi_fabs(a19);
+  a21=(a21<a02);
+  a16=(a16&&a21);
+  a21=arg[8]? arg[8][1] : 0;
+  a22=casadi_fabs(a21);
+  a22=(a22<a02);
+  a23=arg[8]? arg[8][2] : 0;
+  a24=casadi_fabs(a23);
+  a24=(a24<a02);
+  a22=(a22&&a24);
+  a16=(a16&&a22);
+  a22=arg[8]? arg[8][3] : 0;
+  a24=casadi_fabs(a22);
+  a24=(a24<a02);
+  a25=arg[8]? arg[8][4] : 0;
+  a26=casadi_fabs(a25);
+  a26=(a26<a02);
+  a24=(a24&&a26);
+  a26=arg[8]? arg[8][5] : 0;
+  a27=casadi_fabs(a26);
+  a27=(a27<a02);
+  a28=arg[8]? arg[8][6] : 0;
+  a29=casadi_fabs(a28);
+  a29=(a29<a02);
+  a27=(a27&&a29);
+  a24=(a24&&a27);
+  a16=(a16&&a24);
+  a24=arg[8]? arg[8][7] : 0;
+  a27=casadi_fabs(a24);
+  a27=(a27<a02);
+  a29=arg[8]? arg[8][8] : 0;
+  a30=casadi_fabs(a29);
+  a30=(a30<a02);
+  a27=(a27&&a30);
+  a30=arg[9]? arg[9][0] : 0;
+  a31=casadi_fabs(a30);
+  a31=(a31<a02);
+  a32=arg[9]? arg[9][1] : 0;
+  a33=casadi_fabs(a32);
+  a33=(a33<a02);
+  a31=(a31&&a33);
+  a27=(a27&&a31);
+  a31=arg[9]? arg[9][2] : 0;
+  a33=casadi_fabs(a31);
+  a33=(a33<a02);
+  a34=arg[9]? arg[9][3] : 0;
+  a35=casadi_fabs(a34);
+  a35=(a35<a02);
+  a33=(a33&&a35);
+  a35=arg[9]? arg[9][4] : 0;
+  a36=casadi_fabs(a35);
+  a36=(a36<a02);
+  a37=arg[9]? arg[9][5] : 0;
+  a38=casadi_fabs(a37);
+  a38=(a38<a02);
+  a36=(a36&&a38);
+  a33=(a33&&a36);
+  a27=(a27&&a33);
+  a16=(a16&&a27);
+  a01=(a01&&a16);
+  a16=arg[9]? arg[9][6] : 0;
+  a27=casadi_fabs(a16);
+  a27=(a27<a02);
+  a33=arg[9]? arg[9][7] : 0;
+  a36=casadi_fabs(a33);
+  a36=(a36<a02);
+  a27=(a27&&a36);
+  a36=arg[9]? arg[9][8] : 0;
+  a38=casadi_fabs(a36);
+  a38=(a38<a02);
+  a39=arg[10]? arg[10][0] : 0;
+  a40=casadi_fabs(a39);
+  a40=(a40<a02);
+  a38=(a38&&a40);
+  a27=(a27&&a38);
+  a01=(a01&&a27);
+  a01=(!a01);
+  a27=1.;
+  a38=(a01?a27:0);
+  a01=(!a01);
+  a40=0.;
+  a41=(a40<a19);
+  a42=(a40<=a21);
+  a41=(a41&&a42);
+  a42=(a40<a23);
+  a43=(a40<=a22);
+  a42=(a42&&a43);
+  a41=(a41&&a42);
+  a42=(a27<a25);
+  a43=2.;
+  a44=(a25<=a43);
+  a42=(a42&&a44);
+  a44=casadi_fabs(a26);
+  a44=fmod(a44,a27);
+  a44=(a44==a40);
+  a45=(a40<=a26);
+  a44=(a44&&a45);
+  a42=(a42&&a44);
+  a41=(a41&&a42);
+  a42=(a26<=a27);
+  a44=(a40<a28);
+  a42=(a42&&a44);
+  a44=(a40<=a24);
+  a45=(a40<a29);
+  a44=(a44&&a45);
+  a42=(a42&&a44);
+  a44=(a40<a39);
+  a00=(a40<=a00);
+  a44=(a44&&a00);
+  a42=(a42&&a44);
+  a41=(a41&&a42);
+  a41=(!a41);
+  a42=5.;
+  a42=(a41?a42:0);
+  a41=(!a41);
+  a44=9.9999999999999998e-13;
+  a00=cos(a04);
+  a32=(a00*a32);
+  a30=(a30+a32);
+  a32=(a27/a30);
+  a45=(a00*a34);
+  a31=(a31+a45);
+  a31=(a32*a31);
+  a45=(a31*a31);
+  a30=(a30*a45);
+  a35=(a35-a30);
+  a35=(a27/a35);
+  a30=(-a31);
+  a30=(a35*a30);
+  a45=(a30*a31);
+  a45=(a32-a45);
+  a46=(a45*a20);
+  a47=(a30*a10);
+  a46=(a46+a47);
+  a47=(a45*a45);
+  a48=(a30*a30);
+  a47=(a47+a48);
+  a47=sqrt(a47);
+  a48=(a20*a20);
+  a49=(a10*a10);
+  a48=(a48+a49);
+  a48=sqrt(a48);
+  a47=(a47*a48);
+  a47=(a46/a47);
+  a44=(a44<a47);
+  a44=(!a44);
+  a43=(a44?a43:0);
+  a44=(!a44);
+  a11=(a03-a11);
+  a11=(a11*a17);
+  a07=(a04-a07);
+  a07=(a07*a18);
+  a11=(a11+a07);
+  a12=(a06-a12);
+  a07=(a12*a20);
+  a13=(a05-a13);
+  a48=(a13*a10);
+  a07=(a07+a48);
+  a48=(a11+a07);
+  a49=casadi_fabs(a11);
+  a50=-1.;
+  a51=(a50+a25);
+  a49=pow(a49,a51);
+  a22=(a22*a49);
+  a49=(a22*a11);
+  a48=(a48+a49);
+  a19=(a48*a19);
+  a19=(-a19);
+  a23=(a48/a23);
+  a23=casadi_fmin(a27,a23);
+  a23=casadi_fmax(a50,a23);
+  a21=(a21*a23);
+  a19=(a19-a21);
+  a12=(a12*a17);
+  a13=(a13*a18);
+  a12=(a12+a13);
+  a22=(a22*a25);
+  a22=(a27+a22);
+  a12=(a12*a22);
+  a19=(a19-a12);
+  a12=(a08-a06);
+  a22=(a12*a28);
+  a22=(-a22);
+  a29=(a27/a29);
+  a12=(a12*a29);
+  a12=casadi_fmin(a27,a12);
+  a12=casadi_fmax(a50,a12);
+  a12=(a24*a12);
+  a22=(a22-a12);
+  a22=(a26*a22);
+  a12=cos(a03);
+  a00=(a12*a00);
+  a03=sin(a03);
+  a04=sin(a04);
+  a03=(a03*a04);
+  a00=(a00-a03);
+  a00=(a00*a33);
+  a12=(a12*a16);
+  a12=(a00+a12);
+  a37=(a04*a37);
+  a16=(a05*a05);
+  a37=(a37*a16);
+  a12=(a12+a37);
+  a36=(a04*a36);
+  a36=(a36*a06);
+  a36=(a36*a05);
+  a12=(a12+a36);
+  a32=(a32*a12);
+  a04=(a04*a34);
+  a06=(a06*a06);
+  a04=(a04*a06);
+  a00=(a00+a04);
+  a12=(a31*a12);
+  a00=(a00-a12);
+  a35=(a35*a00);
+  a31=(a31*a35);
+  a32=(a32-a31);
+  a32=(-a32);
+  a32=(a22+a32);
+  a15=(a32-a15);
+  a20=(a20*a15);
+  a19=(a19-a20);
+  a05=(a09-a05);
+  a28=(a05*a28);
+  a28=(-a28);
+  a29=(a29*a05);
+  a27=casadi_fmin(a27,a29);
+  a50=casadi_fmax(a50,a27);
+  a24=(a24*a50);
+  a28=(a28-a24);
+  a26=(a26*a28);
+  a35=(-a35);
+  a35=(a26+a35);
+  a14=(a35-a14);
+  a10=(a10*a14);
+  a19=(a19-a10);
+  a19=(a19/a46);
+  a46=casadi_fabs(a19);
+  a46=(a46<a02);
+  a45=(a45*a19);
+  a32=(a32+a45);
+  a32=(a39*a32);
+  a32=(a08+a32);
+  a45=casadi_fabs(a32);
+  a45=(a45<a02);
+  a46=(a46&&a45);
+  a30=(a30*a19);
+  a35=(a35+a30);
+  a39=(a39*a35);
+  a39=(a09+a39);
+  a35=casadi_fabs(a39);
+  a35=(a35<a02);
+  a30=casadi_fabs(a48);
+  a30=(a30<a02);
+  a35=(a35&&a30);
+  a46=(a46&&a35);
+  a35=casadi_fabs(a11);
+  a35=(a35<a02);
+  a30=casadi_fabs(a07);
+  a30=(a30<a02);
+  a35=(a35&&a30);
+  a30=casadi_fabs(a22);
+  a30=(a30<a02);
+  a45=casadi_fabs(a26);
+  a45=(a45<a02);
+  a30=(a30&&a45);
+  a35=(a35&&a30);
+  a46=(a46&&a35);
+  a35=casadi_fabs(a47);
+  a35=(a35<a02);
+  a46=(a46&&a35);
+  a46=(!a46);
+  a35=3.;
+  a35=(a46?a35:0);
+  a46=(!a46);
+  a46=(a46?a40:0);
+  a35=(a35+a46);
+  a44=(a44?a35:0);
+  a43=(a43+a44);
+  a41=(a41?a43:0);
+  a42=(a42+a41);
+  a01=(a01?a42:0);
+  a38=(a38+a01);
+  a01=(a38==a40);
+  a19=(a01?a19:0);
+  a42=(!a01);
+  a42=(a42?a40:0);
+  a19=(a19+a42);
+  if (res[0]!=0) res[0][0]=a19;
+  a32=(a01?a32:0);
+  a19=(!a01);
+  a42=casadi_fabs(a08);
+  a42=(a42<a02);
+  a08=(a42?a08:0);
+  a42=(!a42);
+  a42=(a42?a40:0);
+  a08=(a08+a42);
+  a19=(a19?a08:0);
+  a32=(a32+a19);
+  if (res[1]!=0) res[1][0]=a32;
+  a39=(a01?a39:0);
+  a32=(!a01);
+  a19=casadi_fabs(a09);
+  a19=(a19<a02);
+  a09=(a19?a09:0);
+  a19=(!a19);
+  a19=(a19?a40:0);
+  a09=(a09+a19);
+  a32=(a32?a09:0);
+  a39=(a39+a32);
+  if (res[1]!=0) res[1][1]=a39;
+  a48=(a01?a48:0);
+  a39=(!a01);
+  a39=(a39?a40:0);
+  a48=(a48+a39);
+  if (res[2]!=0) res[2][0]=a48;
+  a11=(a01?a11:0);
+  a48=(!a01);
+  a48=(a48?a40:0);
+  a11=(a11+a48);
+  if (res[2]!=0) res[2][1]=a11;
+  a07=(a01?a07:0);
+  a11=(!a01);
+  a11=(a11?a40:0);
+  a07=(a07+a11);
+  if (res[2]!=0) res[2][2]=a07;
+  a22=(a01?a22:0);
+  a07=(!a01);
+  a07=(a07?a40:0);
+  a22=(a22+a07);
+  if (res[2]!=0) res[2][3]=a22;
+  a26=(a01?a26:0);
+  a22=(!a01);
+  a22=(a22?a40:0);
+  a26=(a26+a22);
+  if (res[2]!=0) res[2][4]=a26;
+  a47=(a01?a47:0);
+  a01=(!a01);
+  a01=(a01?a40:0);
+  a47=(a47+a01);
+  if (res[2]!=0) res[2][5]=a47;
+  if (res[3]!=0) res[3][0]=a38;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f44(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_lumped_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_lumped_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_lumped_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_track_nftsm_lumped_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_track_nftsm_lumped_n_in(void) { return 11;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_track_nftsm_lumped_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendubot_track_nftsm_lumped_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_track_nftsm_lumped_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "t";
+    case 1: return "q";
+    case 2: return "qd";
+    case 3: return "state";
+    case 4: return "q_ref";
+    case 5: return "qd_ref";
+    case 6: return "qdd_ref";
+    case 7: return "k_ref";
+    case 8: return "gains";
+    case 9: return "lumped";
+    case 10: return "dt";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_track_nftsm_lumped_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "u";
+    case 1: return "state_next";
+    case 2: return "diag";
+    case 3: return "fault";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_track_nftsm_lumped_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s0;
+    case 3: return casadi_s0;
+    case 4: return casadi_s0;
+    case 5: return casadi_s0;
+    case 6: return casadi_s0;
+    case 7: return casadi_s2;
+    case 8: return casadi_s4;
+    case 9: return casadi_s4;
+    case 10: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_track_nftsm_lumped_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s0;
+    case 2: return casadi_s10;
+    case 3: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_track_nftsm_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
 /* pendubot_regressor:(q[2],qd[2],qdd[2],params[17],vc)->(out[36]) */
-static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f45(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
   a00=0.;
@@ -13768,7 +14900,7 @@ static int casadi_f43(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f43(arg, res, iw, w, mem);
+  return casadi_f45(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_regressor_checkout(void) {
@@ -13825,7 +14957,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendubot_regressor_sparsity_in(casadi_int
 
 CASADI_SYMBOL_EXPORT const casadi_int* pendubot_regressor_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s10;
+    case 0: return casadi_s11;
     default: return 0;
   }
 }
@@ -13847,7 +14979,7 @@ CASADI_SYMBOL_EXPORT int pendubot_regressor_work_bytes(casadi_int *sz_arg, casad
 }
 
 /* pendubot_base_regressor:(q[2],qd[2],qdd[2],params[17],vc)->(out[18]) */
-static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f46(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10;
   a00=arg[0]? arg[0][0] : 0;
   a01=cos(a00);
@@ -13917,7 +15049,7 @@ static int casadi_f44(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_base_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f44(arg, res, iw, w, mem);
+  return casadi_f46(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_base_regressor_checkout(void) {
@@ -13974,7 +15106,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendubot_base_regressor_sparsity_in(casad
 
 CASADI_SYMBOL_EXPORT const casadi_int* pendubot_base_regressor_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s11;
+    case 0: return casadi_s12;
     default: return 0;
   }
 }

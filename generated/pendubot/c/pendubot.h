@@ -395,6 +395,24 @@ int pendubot_step_free_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define pendubot_step_free_SZ_RES 4
 #define pendubot_step_free_SZ_IW 0
 #define pendubot_step_free_SZ_W 0
+int pendubot_track_nftsm(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_track_nftsm_checkout(void);
+void pendubot_track_nftsm_release(int mem);
+void pendubot_track_nftsm_incref(void);
+void pendubot_track_nftsm_decref(void);
+casadi_int pendubot_track_nftsm_n_in(void);
+casadi_int pendubot_track_nftsm_n_out(void);
+casadi_real pendubot_track_nftsm_default_in(casadi_int i);
+const char* pendubot_track_nftsm_name_in(casadi_int i);
+const char* pendubot_track_nftsm_name_out(casadi_int i);
+const casadi_int* pendubot_track_nftsm_sparsity_in(casadi_int i);
+const casadi_int* pendubot_track_nftsm_sparsity_out(casadi_int i);
+int pendubot_track_nftsm_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_track_nftsm_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_track_nftsm_SZ_ARG 11
+#define pendubot_track_nftsm_SZ_RES 4
+#define pendubot_track_nftsm_SZ_IW 0
+#define pendubot_track_nftsm_SZ_W 0
 int pendubot_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendubot_lumped_checkout(void);
 void pendubot_lumped_release(int mem);
@@ -791,6 +809,24 @@ int pendubot_step_free_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define pendubot_step_free_lumped_SZ_RES 4
 #define pendubot_step_free_lumped_SZ_IW 0
 #define pendubot_step_free_lumped_SZ_W 0
+int pendubot_track_nftsm_lumped(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_track_nftsm_lumped_checkout(void);
+void pendubot_track_nftsm_lumped_release(int mem);
+void pendubot_track_nftsm_lumped_incref(void);
+void pendubot_track_nftsm_lumped_decref(void);
+casadi_int pendubot_track_nftsm_lumped_n_in(void);
+casadi_int pendubot_track_nftsm_lumped_n_out(void);
+casadi_real pendubot_track_nftsm_lumped_default_in(casadi_int i);
+const char* pendubot_track_nftsm_lumped_name_in(casadi_int i);
+const char* pendubot_track_nftsm_lumped_name_out(casadi_int i);
+const casadi_int* pendubot_track_nftsm_lumped_sparsity_in(casadi_int i);
+const casadi_int* pendubot_track_nftsm_lumped_sparsity_out(casadi_int i);
+int pendubot_track_nftsm_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_track_nftsm_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_track_nftsm_lumped_SZ_ARG 11
+#define pendubot_track_nftsm_lumped_SZ_RES 4
+#define pendubot_track_nftsm_lumped_SZ_IW 0
+#define pendubot_track_nftsm_lumped_SZ_W 0
 int pendubot_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendubot_regressor_checkout(void);
 void pendubot_regressor_release(int mem);

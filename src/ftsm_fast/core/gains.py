@@ -106,7 +106,8 @@ def gain_vector(model: BuiltModel, controller: str, values: dict | None = None) 
     GainError
         For an unknown gain, a value that is not a real number, or one outside its range.
     """
-    entry = model.controllers[controller]
+    entry = model.trackers[controller] if controller in model.trackers else \
+        model.controllers[controller]
     gains = entry.gains
     if values is not None and not isinstance(values, dict):
         raise GainError(f"gains of {controller}: values must be a dict of gain name → value, got"

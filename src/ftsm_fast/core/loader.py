@@ -70,6 +70,9 @@ class Model:
         self.n = len(self.active)
         self.controllers = Controllers(self.name, self.manifest)
         """The controller registry (name → :class:`~ftsm_fast.core.registry.ControllerEntry`)."""
+        self.trackers = Controllers(self.name, self.manifest, "trackers")
+        """The trajectory trackers (``manifest.json["trackers"]``; none for most models): their
+        kernels also read a gain schedule, so they are not :attr:`controllers`."""
         self.param_names = tuple(self.manifest["param_names"])
         self.params = np.ascontiguousarray(
             validate_params(self.param_names, tuple(self.manifest["param_values"]), params,

@@ -22,7 +22,7 @@ from ftsm_fast.core.validation import SpecError
 #: What a controller assumes of the plant (``ControllerEntry.assumes``): the paper's arm with its
 #: passive joints free of actuation ("paper"), their brakes engaged ("locked"), no brake at all
 #: ("free", law 58), or every joint actuated ("full").
-ASSUMPTIONS = ("paper", "locked", "free", "full")
+ASSUMPTIONS = ("paper", "locked", "free", "full", "trajectory")
 
 
 class UnknownController(SpecError, KeyError):
@@ -217,11 +217,11 @@ class ControllerEntry:
 class Controllers(Mapping[str, ControllerEntry]):
     """The registry of one model: name → :class:`ControllerEntry`, in the build's order."""
 
-    def __init__(self, model_name: str, manifest: dict) -> None:
+    def __init__(self, model_name: str, manifest: dict, section: str = "controllers") -> None:
         m, active = int(manifest["m"]), tuple(manifest["active"])
         self.model_name = model_name
         self._entries = {name: ControllerEntry.of(name, entry, m, active)
-                         for name, entry in manifest["controllers"].items()}
+                         for name, entry in manifest.get(section, {}).items()}
 
     def __getitem__(self, name: str) -> ControllerEntry:
         try:

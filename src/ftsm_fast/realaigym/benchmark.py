@@ -29,10 +29,11 @@ from ftsm_fast.realaigym.engine import (
     python_stepper,
     run_compiled,
     run_python,
+    run_tracker,
 )
 
 #: Cases per Dask task (a generated law: ~3 ms a case; a Python controller: ~1 s).
-BATCH = {"generated": 64, "python": 4}
+BATCH = {"generated": 64, "tracker": 64, "python": 4}
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class Settings:
 
     robot: str
     controller: str             # a registry name or a DFKI entry file
-    kind: str                   # "generated" or "python"
+    kind: str                   # "generated", "tracker" or "python"
     gains: dict
     trajectory: str | None
     params: str | None          # the nominal parameter file (None: the leaderboard's)
@@ -101,7 +102,13 @@ def case_inputs(case: P.Case, nominal: DoublePendulum, times: np.ndarray,
 
 def _runner(settings: Settings):
     """(run one case: (plant, pert, states, torques) → (steps, fault)) for ``settings``."""
-    from ftsm_fast.realaigym.controllers import GeneratedLaw, load_entry, model_of, plant_kernels
+    from ftsm_fast.realaigym.controllers import (
+        GeneratedLaw,
+        TrackerLaw,
+        load_entry,
+        model_of,
+        plant_kernels,
+    )
 
     model = model_of(settings.robot)
     times = P.clock()
@@ -112,6 +119,13 @@ def _runner(settings: Settings):
 
         def run(plant, pert, states, torques):
             return run_compiled(kernels, plant, pert, law, times, P.DT, states, torques)
+    elif settings.kind == "tracker":
+        gen = TrackerLaw(settings.robot, settings.controller, settings.gains,
+                         settings.trajectory)
+        tracked, kernels = gen.law(settings.plant()), gen.kernels()
+
+        def run(plant, pert, states, torques):
+            return run_tracker(kernels, plant, pert, tracked, times, P.DT, states, torques)
     else:
         controller = load_entry(settings.controller)
         stepper = python_stepper(plant_kernels(model))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ftsm_fast.cli import bounded_int, nonempty, nonempty_path, output_folder
+from ftsm_fast.cli import bounded_float, bounded_int, nonempty, nonempty_path, output_folder
 
 
 def _criteria(text: str) -> tuple[str, ...]:
@@ -25,6 +25,21 @@ def settings_of(args):
     from ftsm_fast.realaigym.controllers import default_controller, model_of
     from ftsm_fast.realaigym.protocol import CRITERIA, NOMINAL
 
+    if args.entry is not None:
+        if args.controller or args.trajectory or args.params:
+            raise SpecError("--entry sets the controller, trajectory and parameters; leave"
+                            " out --controller, --trajectory and --params")
+        from ftsm_fast.realaigym.swingup import read_entry
+
+        e = read_entry(args.entry, args.robot)
+        model_of(args.robot).trackers[e.tracker]  # an unknown name: the registry's error
+        gains = dict(e.gains)
+        if args.gains is not None:  # a [gains.<tracker>] table overrides the entry's gains
+            from ftsm_fast.core.gains import gains_for
+
+            gains.update(gains_for(args.gains, e.tracker)[1])
+        return Settings(args.robot, e.tracker, "tracker", gains, e.trajectory, e.params,
+                        args.criteria or (NOMINAL, *CRITERIA), args.seed)
     controller = args.controller or default_controller(args.robot)
     gains: dict = {}
     if controller.endswith(".py"):
@@ -92,12 +107,16 @@ def add_commands(sub) -> None:
                    help="a registry controller (python -m ftsm_fast list; default: the one for"
                    " a free passive joint) or a DFKI entry file con_*.py defining"
                    " 'controller' (needs DFKI's double_pendulum package)")
+    p.add_argument("--entry", type=nonempty, default=None, metavar="DIR|ftsm",
+                   help="a swing-up entry folder (entry.toml + trajectory.csv, written by"
+                   " `swingup`), or 'ftsm': the tuned entry shipped for the robot")
     p.add_argument("--params", type=nonempty_path, default=None, metavar="FILE.yml",
                    help="DFKI model_parameters.yml of the nominal plant (default: the"
                    " leaderboard's, design C.1 model 1.0 with Ir = b = cf = 0); the"
                    " leaderboard's torque limits apply")
     p.add_argument("--gains", type=nonempty_path, default=None, metavar="FILE",
-                   help="a gains file ([gains.<controller>] tables) for a registry controller")
+                   help="a gains file ([gains.<controller>] tables) for a registry controller;"
+                   " with --entry, its [gains.<tracker>] table overrides the entry's gains")
     p.add_argument("--trajectory", type=nonempty_path, default=None, metavar="FILE.csv",
                    help="the reference a registry controller tracks (DFKI's trajectory CSV)")
     p.add_argument("--criteria", type=_criteria, default=None,
@@ -113,3 +132,87 @@ def add_commands(sub) -> None:
     p.add_argument("--out", required=True, type=output_folder,
                    help="folder of the results; rerunning into it resumes")
     p.set_defaults(func=_realaigym, check=_check, interrupted=_interrupted)
+
+
+def _swingup(args) -> int:
+    import shutil
+
+    from ftsm_fast.describe.double_pendulum import read_parameters
+    from ftsm_fast.realaigym import protocol as P
+    from ftsm_fast.realaigym import swingup as S
+    from ftsm_fast.realaigym import trajectory_file as T
+    from ftsm_fast.realaigym.controllers import model_of
+
+    model = model_of(args.robot)
+    nominal = None if args.params is None else read_parameters(args.params)
+    plant = P.leaderboard_plant(args.robot) if nominal is None else \
+        nominal.replace(tl=P.leaderboard_plant(args.robot).tl)
+    design = S.Design(duration=args.duration, torque_fraction=args.torque_fraction,
+                      Q=tuple(args.q), R=args.r)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    if args.trajectory is None:
+        print(f"swingup {args.robot}: multiple shooting, {design.duration} s, |u| <="
+              f" {design.torque_fraction} x the limit (IPOPT) …", flush=True)
+        times, states, torques, stats = S.optimize(model, plant, design)
+        print(f"  {stats['return_status']} after {stats['iterations']} iterations, cost"
+              f" {stats['cost']:.4g}, max |u| {abs(torques).max():.3f} N m")
+        source = "our multiple shooting (IPOPT)"
+    else:
+        times, states, torques, _ = T.read_schedule(args.trajectory, args.robot)
+        source = f"the trajectory of {args.trajectory.name}"
+    params = None
+    if args.params is not None:
+        shutil.copyfile(args.params, out / "model_parameters.yml")
+        params = "model_parameters.yml"
+    if args.tune:
+        from dataclasses import replace
+
+        from ftsm_fast.realaigym.swingup_tuning import tune
+
+        print(f"tuning {args.tune} trials on the full protocol (tuning seed) …", flush=True)
+        best = tune(args.robot, out, model, plant, design, states, torques, times,
+                    None if params is None else str(out / params), args.tune)
+        design = replace(design, Q=tuple(best["design"]["Q"]), R=best["design"]["R"])
+        gains, how = best["gains"], f"tuned ({args.tune} trials, overall {best['score']:.3f})"
+    else:
+        gains, how = S.read_entry("ftsm", args.robot).gains, "gains of the shipped entry"
+    K = S.tvlqr(model, plant, states, torques, design)
+    T.write_trajectory(out / "trajectory.csv", args.robot, times, states, torques, K)
+    S.write_entry(out, args.robot, gains, design, params,
+                  f"{args.robot} swing-up: {source}, TVLQR surface rows from our"
+                  f" linearisation; {how}")
+    print(f"wrote {out}/trajectory.csv and {out}/entry.toml; score it with"
+          f" `python -m ftsm_fast realaigym {args.robot} --entry {out} --out RESULTS`")
+    return 0
+
+
+def add_swingup(sub) -> None:
+    """The ``swingup`` subcommand, added to the subparsers ``sub``."""
+    from ftsm_fast.realaigym.swingup import Design
+
+    d = Design()
+    p = sub.add_parser("swingup", help="design a swing-up for the pendubot or acrobot: a"
+                       " trajectory (IPOPT) and its TVLQR surface schedule, as an entry folder")
+    p.add_argument("robot", choices=("pendubot", "acrobot"), help="the double pendulum to swing up")
+    p.add_argument("--params", type=nonempty_path, default=None, metavar="FILE.yml",
+                   help="DFKI model_parameters.yml of the plant (default: the leaderboard's);"
+                   " the leaderboard's torque limits apply")
+    p.add_argument("--trajectory", type=nonempty_path, default=None, metavar="FILE.csv",
+                   help="track this trajectory (DFKI's CSV, e.g. their iLQR swing-up) instead"
+                   " of optimizing one")
+    p.add_argument("--duration", type=bounded_float(0.5, 10.0, "s"), default=d.duration,
+                   help=f"seconds of the swing-up (default {d.duration})")
+    p.add_argument("--torque-fraction", type=bounded_float(0.0, 1.0), default=d.torque_fraction,
+                   help="the trajectory's torque bound as a fraction of the limit (default"
+                   f" {d.torque_fraction}): the rest is the feedback's")
+    p.add_argument("--q", type=bounded_float(0.0, 1e6), nargs=4, default=list(d.Q),
+                   metavar=("Q1", "Q2", "Q3", "Q4"),
+                   help=f"TVLQR state weights (default {' '.join(map(str, d.Q))})")
+    p.add_argument("--tune", type=bounded_int(0, 100000), default=0, metavar="TRIALS",
+                   help="tune the gains and the TVLQR weights on the full protocol (Optuna,"
+                   " a tuning seed the validation does not use; every trial in tune.jsonl)")
+    p.add_argument("--r", type=bounded_float(0.0, 1e6), default=d.R,
+                   help=f"TVLQR torque weight (default {d.R})")
+    p.add_argument("--out", required=True, type=output_folder, help="the entry folder")
+    p.set_defaults(func=_swingup)

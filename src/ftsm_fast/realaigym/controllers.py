@@ -21,7 +21,7 @@ import numpy as np
 
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.describe.double_pendulum import Q1_OFFSET, DoublePendulum, check_robot
-from ftsm_fast.realaigym.engine import Law
+from ftsm_fast.realaigym.engine import Law, Tracked
 
 
 def model_of(robot: str):
@@ -72,6 +72,58 @@ class GeneratedLaw:
         """((law,), (plant kernels)): the lumped twins the compiled loop calls."""
         model = model_of(self.robot)
         return ((getattr(model.kernels, model.lumped_twin(self.controller)),),
+                plant_kernels(model))
+
+
+@dataclass(frozen=True)
+class TrackerLaw:
+    """A trajectory tracker of the robot's generated model (``model.trackers``) with its gains
+    and the trajectory file whose K rows are its surface schedule
+    (:func:`ftsm_fast.realaigym.trajectory_file.read_schedule`)."""
+
+    robot: str
+    tracker: str
+    gains: dict
+    trajectory: str
+
+    def law(self, nominal: DoublePendulum) -> Tracked:
+        """The compiled loop's :class:`~ftsm_fast.realaigym.engine.Tracked` on ``nominal``:
+        q̈_d of each sample is the nominal plant's (the benchmark's gear ratio, its friction)
+        under the trajectory's torque."""
+        from ftsm_fast.core.gains import gain_vector
+        from ftsm_fast.realaigym.protocol import PLANT_GEAR_RATIO
+        from ftsm_fast.realaigym.trajectory_file import read_schedule
+
+        model = model_of(self.robot)
+        entry = model.trackers[self.tracker]
+        times, states, torques, K = read_schedule(Path(self.trajectory), self.robot)
+        if K is None or not np.any(K):
+            raise SpecError(f"trajectory {self.trajectory}: no gain rows K of the actuated"
+                            " joint; `python -m ftsm_fast swingup ROBOT --trajectory FILE"
+                            " --out DIR` computes them")
+        a = model.active[0]
+        lumped = raw_lumped(model, nominal.replace(gr=PLANT_GEAR_RATIO))
+        plant_kernel = getattr(model.kernels, model.lumped_twin("forward_dynamics"))
+        schedule = np.zeros((times.size, 11))
+        schedule[:, 0] = times
+        q, qd, tau, acc = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
+        for k in range(times.size):
+            q[:] = states[k, 0] + Q1_OFFSET, states[k, 1]
+            qd[:] = states[k, 2:]
+            tau[:] = 0.0
+            tau[a] = torques[k]
+            tau -= np.asarray(nominal.b) * qd + np.asarray(nominal.cf) * np.arctan(100 * qd)
+            plant_kernel(q, qd, tau, lumped, acc)
+            schedule[k, 1:3], schedule[k, 3:5], schedule[k, 5:7] = q, qd, acc
+        schedule[-1, 5:7] = 0.0  # held after the end: the goal at rest
+        schedule[:, 7:11] = K
+        return Tracked(gain_vector(model, self.tracker, self.gains), lumped,
+                       entry.initial_state(np.zeros(2)), int(a), schedule, entry.diag_size)
+
+    def kernels(self):
+        """((tracker,), (plant kernels)): the lumped twins the compiled loop calls."""
+        model = model_of(self.robot)
+        return ((getattr(model.kernels, model.lumped_twin(self.tracker)),),
                 plant_kernels(model))
 
 

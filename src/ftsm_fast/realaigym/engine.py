@@ -215,3 +215,75 @@ def run_python(controller, stepper, plant: PlantSetup, pert: Perturbations, time
                            scratch):
                 return k + 1
     return steps
+
+
+class Tracked(NamedTuple):
+    """A trajectory tracker as the compiled loop runs it (our angles)."""
+
+    gains: np.ndarray     # (G,)
+    lumped: np.ndarray    # the controller's (nominal) lumped vector
+    state0: np.ndarray    # (2,) initial observer state z
+    active: int           # the actuated joint
+    schedule: np.ndarray  # (K, 11): t, q_d (2), q̇_d (2), q̈_d (2), the surface row K (4)
+    n_diag: int
+
+
+@njit(cache=True)
+def schedule_at(schedule, j, t, row):
+    """Row ``row`` (10,) of the schedule at t, linear between samples, the last row held after
+    the end (the goal at rest, the upright LQR row); ``j`` the cursor. Returns the new j."""
+    K = schedule.shape[0]
+    while j < K - 2 and schedule[j + 1, 0] <= t:
+        j += 1
+    t0, t1 = schedule[j, 0], schedule[j + 1, 0]
+    w = 0.0 if t <= t0 else 1.0 if t >= t1 else (t - t0) / (t1 - t0)
+    for i in range(row.shape[0]):
+        a = schedule[j, 1 + i]
+        row[i] = a + w * (schedule[j + 1, 1 + i] - a)
+    return j
+
+
+@njit(cache=True)
+def _run_tracker(step, dyn, plant, pert, tr, times, dt, states, torques):
+    ctrl = step[0]
+    steps = times.shape[0] - 1
+    yq, yqd, xm = np.zeros(2), np.zeros(2), np.zeros(4)
+    row = np.zeros(10)
+    c, c_next = tr.state0.copy(), tr.state0.copy()
+    u_ctrl, u = np.zeros(1), np.zeros(2)
+    diag = np.zeros(tr.n_diag)
+    fault = np.zeros(1, dtype=np.int64)
+    scratch = np.zeros((9, 4))
+    first_fault = 0
+    cursor = 0
+    for k in range(steps):
+        t = times[k]
+        measure(k, states, pert, xm)
+        yq[0] = xm[0] + Q1_OFFSET
+        yq[1] = xm[1]
+        yqd[0] = xm[2]
+        yqd[1] = xm[3]
+        cursor = schedule_at(tr.schedule, cursor, t, row)
+        ctrl(t, yq, yqd, c, row[0:2], row[2:4], row[4:6], row[6:10], tr.gains, tr.lumped, dt,
+             u_ctrl, c_next, diag, fault)
+        if fault[0] != 0 and first_fault == 0:
+            first_fault = fault[0]
+        for i in range(c.shape[0]):
+            c[i] = c_next[i]
+        u[0] = 0.0
+        u[1] = 0.0
+        u[tr.active] = u_ctrl[0]
+        if not advance(k, u, dyn, plant, pert, dt, states, torques, scratch):
+            return k + 1, first_fault
+    return steps, first_fault
+
+
+def run_tracker(kernels, plant: PlantSetup, pert: Perturbations, tr: Tracked,
+                times: np.ndarray, dt: float, states: np.ndarray,
+                torques: np.ndarray) -> tuple[int, int]:
+    """:func:`run_compiled` for a trajectory tracker (``kernels`` = ((tracker,), plant
+    kernels))."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaExperimentalFeatureWarning)
+        return _run_tracker(kernels[0], kernels[1], plant, pert, tr, times, dt, states,
+                            torques)
