@@ -278,6 +278,10 @@ TRACKER_GAINS = (
     Gain("obs_eps1", "ε1 (observer)", 0.5, "rad/s²", "observer switching gain (eq. 18); ours",
          low_open=False),
     Gain("obs_width", "w_o", 0.1, "rad/s", "boundary-layer width of the observer's sat (ours)"),
+    Gain("feedback", "—", 0.0, "—", "0: the NFTSM law throughout, its balancer the same law on"
+         " the held upright LQR row; 1: the NFTSM law along the trajectory, then the LQR catch"
+         " u = −K x̃ once its phase input is 1 (after the trajectory's end); 2: TVLQR"
+         " u = u_ref − K x̃ throughout (the ablation)", kind="choice", choices=(0.0, 1.0, 2.0)),
 )
 #: Trajectory trackers: full-state tracking through one actuator along a trajectory with a
 #: time-varying surface row K(t) = [K_q, K_v] (the swing-up of an underactuated arm). Their

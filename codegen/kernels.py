@@ -15,6 +15,9 @@ from codegen.ir import Check, Guard, Intermediates, Kernel, flat, ldl, ldl_inver
 from codegen.lumping import lump
 from codegen.model import Dynamics
 
+#: The slope k of DFKI's smooth Coulomb friction cf atan(k q̇) (their plant, k = 100 s/rad).
+DFKI_COULOMB_SLOPE = 100
+
 
 def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],
                  param_kinds: tuple[str, ...], dt: sp.Symbol,
@@ -312,10 +315,17 @@ class KernelBuilder:
         every joint and the coupled surface's law (:func:`codegen.laws.tracker_u`).
 
         Inputs: t, q, qd (m), state = z (m), q_ref, qd_ref, qdd_ref (m), k_ref (2m: the
-        surface row [K_q, K_v] at t), gains, params, dt. Outputs: u (1), state_next = z of the
-        next sample (explicit Euler of ż = D̂ + f + b u), diag (``ctrl.diag``), rcond: the
+        surface row [K_q, K_v] at t), u_ref (1: the trajectory's torque), phase (1: 0 along the
+        trajectory, 1 after it), friction (2m: b and cf of each joint, the plant's nominal
+        b q̇ + cf atan(100 q̇) in the law's drift f), gains, params, dt. Outputs: u (1),
+        state_next = z of the next sample (explicit Euler of ż = D̂ + f + b u), diag
+        (``ctrl.diag``), rcond: the
         surface's normalised input gain K_v·b / (‖K_v‖ ‖b‖), fault 2 below rcond_min (σ has
-        lost its grip on the actuator).
+        lost its grip on the actuator), 1 where the linear feedback acts.
+
+        The gain ``feedback`` f ∈ {0, 1, 2} weighs the linear feedback u_ref − K x̃ against the
+        NFTSM law by w = phase f (2 − f) + f (f − 1)/2: 0 (f = 0), the phase (f = 1: the LQR
+        catch after the trajectory), 1 (f = 2: TVLQR throughout).
         """
         m, a = self.m, self.active[0]
         t, dt = sp.Symbol("t", real=True), sp.Symbol("dt", real=True)
@@ -324,12 +334,17 @@ class KernelBuilder:
         z = vec("state", m)
         q_ref, qd_ref, qdd_ref = (vec(x, m) for x in ("q_ref", "qd_ref", "qdd_ref"))
         k_ref = vec("k_ref", 2 * m)
+        u_ref, phase = sp.Symbol("u_ref_0", real=True), sp.Symbol("phase_0", real=True)
+        fr = vec("friction", 2 * m)
         ins = [("t", [t]), ("q", self.q), ("qd", self.qd), ("state", z), ("q_ref", q_ref),
-               ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("k_ref", k_ref), ("gains", g),
-               ("params", self.params), ("dt", [dt])]
+               ("qd_ref", qd_ref), ("qdd_ref", qdd_ref), ("k_ref", k_ref), ("u_ref", [u_ref]),
+               ("phase", [phase]), ("friction", fr), ("gains", g), ("params", self.params),
+               ("dt", [dt])]
         c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
-        f = c.vector("f", -ldl_solve(c, L, D, nb, "F"))
+        joint_friction = sp.Matrix([fr[i] * self.qd[i] + fr[m + i] * sp.atan(
+            DFKI_COULOMB_SLOPE * self.qd[i]) for i in range(m)])
+        f = c.vector("f", -ldl_solve(c, L, D, nb + joint_friction, "F"))
         unit = sp.Matrix([1 if i == a else 0 for i in range(m)])
         b = c.vector("b", ldl_solve(c, L, D, unit, "A"))
         e, ed = self._errors(c, q_ref, qd_ref, range(m))
@@ -344,8 +359,13 @@ class KernelBuilder:
         reach = c.let("reach", laws.reaching_law(sp.Matrix([sigma]), gains["eps0"],
                                                  gains["alpha1"], ctrl.switching,
                                                  gains["width"])[0])
-        u = c.let("u", laws.tracker_u(p, pd, Kv, f, b, Dhat, sp.Matrix(qdd_ref), reach, gains))
-        rcond = (Kv.T * b)[0, 0] / sp.sqrt((Kv.T * Kv)[0, 0] * (b.T * b)[0, 0])
+        fb = gains["feedback"]
+        w = c.let("w", phase * fb * (2 - fb) + fb * (fb - 1) / 2)
+        # where the linear feedback acts alone (w = 1) the law's division is by 1, not K_v·b
+        u_smc = laws.tracker_u(p, pd, Kv, f, b, Dhat, sp.Matrix(qdd_ref), reach, gains,
+                               blend=w)
+        u = c.let("u", (1 - w) * u_smc + w * (u_ref - p - v))
+        rcond = (1 - w) * (Kv.T * b)[0, 0] / sp.sqrt((Kv.T * Kv)[0, 0] * (b.T * b)[0, 0]) + w
         named = {"surface": [sigma], "position_part": [p], "velocity_part": [v],
                  "Dhat": list(Dhat), "rcond": [rcond]}
         return self._step(ctrl, ins, c, gains, dt, [u], list(sp.Matrix(z) + dt * (

@@ -309,10 +309,12 @@ def coupled_surface_dot(p, pd, vd, k1, gamma_p) -> sp.Expr:
 
 
 def tracker_u(p, pd, Kv: sp.Matrix, f: sp.Matrix, b: sp.Matrix, Dhat: sp.Matrix,
-              qdd_ref: sp.Matrix, reach: sp.Expr, gains: dict) -> sp.Expr:
+              qdd_ref: sp.Matrix, reach: sp.Expr, gains: dict, blend=0) -> sp.Expr:
     """u: the one torque with σ̇ = reach, for q̈ = f + b u + D (b the actuated column
-    of B⁻¹, D estimated by D̂), derived from :func:`coupled_surface_dot`."""
-    den = (Kv.T * b)[0, 0]
+    of B⁻¹, D estimated by D̂), derived from :func:`coupled_surface_dot`. ``blend`` w moves
+    the divisor K_v·b to (1 − w) K_v·b + w: where a linear feedback replaces the law (w = 1)
+    it stays finite whatever K_v·b."""
+    den = (1 - blend) * (Kv.T * b)[0, 0] + blend
     drift = (Kv.T * (f + Dhat - qdd_ref))[0, 0]
     lin = (1 + gains["k1"] * gains["gamma_p"] * sp.Abs(p) ** (gains["gamma_p"] - 1)) * pd
     return (reach - lin - drift) / den

@@ -19,7 +19,7 @@ Adding a backend (say, JAX or Rust):
 
 1. Write ``codegen/emit/<name>_backend.py`` with a class implementing the walker's
    :class:`~codegen.emit.walker.Ops` (one method per operation: ``add``, ``sub``, ``mul``,
-   ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/tanh/exp/abs/sign, ``max``, ``min``,
+   ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/atan/tanh/exp/abs/sign, ``max``, ``min``,
    ``symbol``, ``number``) and ``emit`` as above. The argument list of each kernel, with sizes
    and kinds, is :func:`codegen.ir.arguments`; step kernels carry a
    :class:`~codegen.ir.Guard` (finite inputs, the conditioning output, safe values) that the

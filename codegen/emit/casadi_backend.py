@@ -28,8 +28,8 @@ from codegen.ir import RCOND_MIN, arguments
 class CasadiOps:
     """The walker's operations as CasADi SX (so the SX graph has the walker's operation order)."""
 
-    _CALLS = {"sqrt": ca.sqrt, "sin": ca.sin, "cos": ca.cos, "tanh": ca.tanh, "exp": ca.exp,
-              "abs": ca.fabs, "sign": ca.sign}
+    _CALLS = {"sqrt": ca.sqrt, "sin": ca.sin, "cos": ca.cos, "atan": ca.atan, "tanh": ca.tanh,
+              "exp": ca.exp, "abs": ca.fabs, "sign": ca.sign}
 
     def __init__(self, env: dict[sp.Symbol, ca.SX]) -> None:
         self.env = env

@@ -122,7 +122,8 @@ def optimize(kernel: Kernel) -> Program:
 
 def op_counts(program: Program) -> dict[str, int]:
     """Floating-point operations the backends execute for a program (the walker's count): add
-    (with subtractions and negations), mul, div, sqrt, pow, trig, exp (and tanh), abs/sign/max/min.
+    (with subtractions and negations), mul, div, sqrt, pow, trig (and atan), exp (and tanh),
+    abs/sign/max/min.
     """
     ops, memo = CountOps(), {}
     for _, expr in program.assignments:

@@ -19,7 +19,7 @@ The body language, one statement a line:
 Expressions: float and integer literals (read as float64), names, ``array[i]`` loads, ``+ - * /
 **`` and ``%`` (Python's floored modulo) on floats, unary ``-``, comparisons ``> >= < <= == !=``
 (one operator each; NaN compares false, ``!=`` true, as in Python), ``&`` and ``not`` on
-booleans, and the calls ``math.sin cos tan exp log sqrt tanh isfinite``, ``abs``, ``max``,
+booleans, and the calls ``math.sin cos tan atan exp log sqrt tanh isfinite``, ``abs``, ``max``,
 ``min`` (two arguments, Python's order: ``max(a, b)`` is ``b if b > a else a``) and ``_sign``
 (sign(±0) = ±0, sign(NaN) = NaN). Every operation is IEEE-754 double in the order written, with
 no fast-math flags, so the values are those Numba compiles from the same text (a division by
@@ -43,7 +43,7 @@ _BIN = {ast.Add: "fadd", ast.Sub: "fsub", ast.Mult: "fmul", ast.Div: "fdiv"}
 _CMP = {ast.Gt: ">", ast.GtE: ">=", ast.Lt: "<", ast.LtE: "<=", ast.Eq: "=="}
 #: math functions → LLVM intrinsic (llvm.<name>.f64) or C library function
 _INTRINSIC = {"sin", "cos", "exp", "log", "sqrt"}
-_LIBM = {"tan", "tanh"}
+_LIBM = {"tan", "tanh", "atan"}
 
 
 class BodyError(ValueError):

@@ -11,7 +11,8 @@ they execute.
 
 Supported nodes: symbols, numbers, Add, Mul (factors with a negative numeric exponent become one
 division), Pow (small integer exponents as multiplications, ½ as sqrt, anything else as pow), sin,
-cos, tanh, exp, Abs, sign, Max and Min. Any other node raises :class:`UnsupportedNode` naming it.
+cos, atan, tanh, exp, Abs, sign, Max and Min. Any other node raises :class:`UnsupportedNode`
+naming it.
 """
 
 from __future__ import annotations
@@ -42,13 +43,13 @@ class Ops(Protocol):
     def div(self, a: Any, b: Any) -> Any: ...
     def neg(self, a: Any) -> Any: ...
     def pow(self, a: Any, b: Any) -> Any: ...
-    def call(self, fn: str, a: Any) -> Any: ...  # sqrt, sin, cos, tanh, exp, abs, sign
+    def call(self, fn: str, a: Any) -> Any: ...  # sqrt, sin, cos, atan, tanh, exp, abs, sign
     def max(self, a: Any, b: Any) -> Any: ...
     def min(self, a: Any, b: Any) -> Any: ...
 
 
 _FUNCTIONS = {sp.sin: "sin", sp.cos: "cos", sp.tanh: "tanh", sp.exp: "exp", sp.Abs: "abs",
-              sp.sign: "sign"}
+              sp.sign: "sign", sp.atan: "atan"}
 
 
 def _is_reciprocal(f: sp.Expr) -> bool:
@@ -154,8 +155,8 @@ class CountOps:
         self._op("pow")
 
     def call(self, fn, a):
-        self._op({"sqrt": "sqrt", "sin": "trig", "cos": "trig", "tanh": "exp", "exp": "exp",
-                  "abs": "abs_sign", "sign": "abs_sign"}[fn])
+        self._op({"sqrt": "sqrt", "sin": "trig", "cos": "trig", "atan": "trig", "tanh": "exp",
+                  "exp": "exp", "abs": "abs_sign", "sign": "abs_sign"}[fn])
 
     def max(self, a, b):
         self._op("abs_sign")

@@ -26,7 +26,7 @@ _BIN = {ast.Add: "fadd", ast.Sub: "fsub", ast.Mult: "fmul", ast.Div: "fdiv"}
 _CMP = {ast.Gt: ">", ast.GtE: ">=", ast.Lt: "<", ast.LtE: "<=", ast.Eq: "=="}
 #: math functions → LLVM intrinsic (llvm.<name>.f64) or C library function
 _INTRINSIC = {"sin", "cos", "exp", "log", "sqrt"}
-_LIBM = {"tan", "tanh"}
+_LIBM = {"tan", "tanh", "atan"}
 
 
 class BodyError(ValueError):

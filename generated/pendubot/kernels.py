@@ -26,7 +26,7 @@ _BIN = {ast.Add: "fadd", ast.Sub: "fsub", ast.Mult: "fmul", ast.Div: "fdiv"}
 _CMP = {ast.Gt: ">", ast.GtE: ">=", ast.Lt: "<", ast.LtE: "<=", ast.Eq: "=="}
 #: math functions → LLVM intrinsic (llvm.<name>.f64) or C library function
 _INTRINSIC = {"sin", "cos", "exp", "log", "sqrt"}
-_LIBM = {"tan", "tanh"}
+_LIBM = {"tan", "tanh", "atan"}
 
 
 class BodyError(ValueError):
@@ -2555,7 +2555,7 @@ def step_free(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, params, dt, u,
     fault[0] = FAULT_OK
 
 
-_body_track_nftsm = straight_line('track_nftsm', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'gains', 'params', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
+_body_track_nftsm = straight_line('track_nftsm', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'u_ref', 'phase', 'friction', 'gains', 'params', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
 _ci0_0 = t*0.0 + q[0]*0.0
 _ci0_1 = q[1]*0.0 + qd[0]*0.0
 _ci0_2 = qd[1]*0.0 + state[0]*0.0
@@ -2564,20 +2564,24 @@ _ci0_4 = q_ref[1]*0.0 + qd_ref[0]*0.0
 _ci0_5 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
 _ci0_6 = qdd_ref[1]*0.0 + k_ref[0]*0.0
 _ci0_7 = k_ref[1]*0.0 + k_ref[2]*0.0
-_ci0_8 = k_ref[3]*0.0 + gains[0]*0.0
-_ci0_9 = gains[1]*0.0 + gains[2]*0.0
-_ci0_10 = gains[3]*0.0 + gains[4]*0.0
-_ci0_11 = gains[5]*0.0 + gains[6]*0.0
-_ci0_12 = gains[7]*0.0 + gains[8]*0.0
-_ci0_13 = params[0]*0.0 + params[1]*0.0
-_ci0_14 = params[2]*0.0 + params[3]*0.0
-_ci0_15 = params[4]*0.0 + params[5]*0.0
-_ci0_16 = params[6]*0.0 + params[7]*0.0
-_ci0_17 = params[8]*0.0 + params[9]*0.0
-_ci0_18 = params[10]*0.0 + params[11]*0.0
-_ci0_19 = params[12]*0.0 + params[13]*0.0
-_ci0_20 = params[14]*0.0 + params[15]*0.0
-_ci0_21 = params[16]*0.0 + dt*0.0
+_ci0_8 = k_ref[3]*0.0 + u_ref[0]*0.0
+_ci0_9 = phase[0]*0.0 + friction[0]*0.0
+_ci0_10 = friction[1]*0.0 + friction[2]*0.0
+_ci0_11 = friction[3]*0.0 + gains[0]*0.0
+_ci0_12 = gains[1]*0.0 + gains[2]*0.0
+_ci0_13 = gains[3]*0.0 + gains[4]*0.0
+_ci0_14 = gains[5]*0.0 + gains[6]*0.0
+_ci0_15 = gains[7]*0.0 + gains[8]*0.0
+_ci0_16 = gains[9]*0.0 + params[0]*0.0
+_ci0_17 = params[1]*0.0 + params[2]*0.0
+_ci0_18 = params[3]*0.0 + params[4]*0.0
+_ci0_19 = params[5]*0.0 + params[6]*0.0
+_ci0_20 = params[7]*0.0 + params[8]*0.0
+_ci0_21 = params[9]*0.0 + params[10]*0.0
+_ci0_22 = params[11]*0.0 + params[12]*0.0
+_ci0_23 = params[13]*0.0 + params[14]*0.0
+_ci0_24 = params[15]*0.0 + params[16]*0.0
+_ci0_25 = dt*0.0
 _ci1_0 = _ci0_0 + _ci0_1
 _ci1_1 = _ci0_2 + _ci0_3
 _ci1_2 = _ci0_4 + _ci0_5
@@ -2589,17 +2593,21 @@ _ci1_7 = _ci0_14 + _ci0_15
 _ci1_8 = _ci0_16 + _ci0_17
 _ci1_9 = _ci0_18 + _ci0_19
 _ci1_10 = _ci0_20 + _ci0_21
+_ci1_11 = _ci0_22 + _ci0_23
+_ci1_12 = _ci0_24 + _ci0_25
 _ci2_0 = _ci1_0 + _ci1_1
 _ci2_1 = _ci1_2 + _ci1_3
 _ci2_2 = _ci1_4 + _ci1_5
 _ci2_3 = _ci1_6 + _ci1_7
 _ci2_4 = _ci1_8 + _ci1_9
-_ci2_5 = _ci1_10
+_ci2_5 = _ci1_10 + _ci1_11
+_ci2_6 = _ci1_12
 _ci3_0 = _ci2_0 + _ci2_1
 _ci3_1 = _ci2_2 + _ci2_3
 _ci3_2 = _ci2_4 + _ci2_5
+_ci3_3 = _ci2_6
 _ci4_0 = _ci3_0 + _ci3_1
-_ci4_1 = _ci3_2
+_ci4_1 = _ci3_2 + _ci3_3
 _ci5_0 = _ci4_0 + _ci4_1
 _cichk = _ci5_0
 _fault_unless(math.isfinite(_cichk), 1)
@@ -2619,6 +2627,12 @@ k_ref_0 = k_ref[0]
 k_ref_1 = k_ref[1]
 k_ref_2 = k_ref[2]
 k_ref_3 = k_ref[3]
+u_ref_0 = u_ref[0]
+phase_0 = phase[0]
+friction_0 = friction[0]
+friction_1 = friction[1]
+friction_2 = friction[2]
+friction_3 = friction[3]
 gains_0 = gains[0]
 gains_1 = gains[1]
 gains_2 = gains[2]
@@ -2628,6 +2642,7 @@ gains_5 = gains[5]
 gains_6 = gains[6]
 gains_7 = gains[7]
 gains_8 = gains[8]
+gains_9 = gains[9]
 params_0 = params[0]
 params_1 = params[1]
 params_2 = params[2]
@@ -2646,9 +2661,9 @@ params_14 = params[14]
 params_15 = params[15]
 params_16 = params[16]
 _ok0 = (gains_0 > 0.0) & (gains_1 >= 0.0) & (gains_2 > 0.0) & (gains_3 >= 0.0) & (gains_4 > 1.0) & (gains_4 <= 2.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_5 >= 0.0)
-_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (params_0 > 0.0) & (params_1 > 0.0) & (params_2 > 0.0) & (params_3 >= 0.0)
-_ok2 = (params_4 >= 0.0) & (params_5 >= 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0) & (params_10 >= 0.0) & (params_11 >= 0.0) & (params_12 >= 0.0)
-_ok3 = (params_14 >= 0.0) & (params_15 >= 0.0) & (params_16 >= 0.0) & (dt > 0.0) & (t >= 0.0)
+_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (abs(gains_9) % 1.0 == 0.0) & (gains_9 >= 0.0) & (gains_9 <= 2.0) & (params_0 > 0.0)
+_ok2 = (params_1 > 0.0) & (params_2 > 0.0) & (params_3 >= 0.0) & (params_4 >= 0.0) & (params_5 >= 0.0) & (params_7 > 0.0) & (params_8 > 0.0) & (params_9 > 0.0)
+_ok3 = (params_10 >= 0.0) & (params_11 >= 0.0) & (params_12 >= 0.0) & (params_14 >= 0.0) & (params_15 >= 0.0) & (params_16 >= 0.0) & (dt > 0.0) & (t >= 0.0)
 _fault_unless(_ok0 & _ok1 & _ok2 & _ok3, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
@@ -2662,6 +2677,7 @@ _ed1 = qd_1 - qd_ref_1
 _p = (_e0*k_ref_0) + (_e1*k_ref_1)
 _v = (_ed0*k_ref_2) + (_ed1*k_ref_3)
 _pd = (_ed0*k_ref_0) + (_ed1*k_ref_1)
+_w = (0.5*(gains_9*((-1.0) + gains_9))) + ((gains_9*phase_0)*(2.0 - gains_9))
 x0 = params_0*params_0
 x1 = params_0*params_9
 x2 = x1*params_8
@@ -2676,42 +2692,45 @@ x7 = ((_c_q_0pq_1*params_14)*params_8)*params_9
 x8 = x2*_s_q_1
 _n0 = ((((x7 + (x1*x6)) - (x8*(qd_1*qd_1))) + ((x6*params_0)*params_11)) + ((x6*params_1)*params_2)) + ((-2.0)*((x8*qd_0)*qd_1))
 _n1 = x7 + (x8*(qd_0*qd_0))
+_Fy0 = (_n0 + (friction_0*qd_0)) + (friction_2*math.atan((100.0*qd_0)))
 x9 = 1.0/_b00
 _BL10 = x9*_b10
 _BD1 = _b11 - (_b00*(_BL10*_BL10))
-_Fy1 = _n1 - (_BL10*_n0)
+_Fy1 = ((_n1 + (friction_1*qd_1)) + (friction_3*math.atan((100.0*qd_1)))) - (_BL10*_Fy0)
 _Ay1 = -_BL10
 x10 = 1.0/_BD1
 _Fx1 = x10*_Fy1
-_Fx0 = (x9*_n0) - (_BL10*_Fx1)
+_Fx0 = (x9*_Fy0) - (_BL10*_Fx1)
 _f0 = -_Fx0
 _f1 = -_Fx1
 _Ax1 = x10*_Ay1
 _Ax0 = x9 - (_Ax1*_BL10)
 x11 = gains_3*(abs(_p)**((-1.0) + gains_4))
-_sigma = (_p + _v) + (x11*_p)
+x12 = _p + _v
+_sigma = x12 + (x11*_p)
 _reach = (-(_sigma*gains_0)) - (gains_1*max((-1.0), min(1.0, (_sigma/gains_2))))
-x12 = state_0 - qd_0
-x13 = 1.0/gains_8
-_Dhat0 = gains_5*((-(x12*gains_6)) - (gains_7*max((-1.0), min(1.0, (x12*x13)))))
-x14 = state_1 - qd_1
-_Dhat1 = gains_5*((-(x14*gains_6)) - (gains_7*max((-1.0), min(1.0, (x13*x14)))))
-x15 = (_Ax0*k_ref_2) + (_Ax1*k_ref_3)
-x16 = _Dhat0 + _f0
-x17 = _Dhat1 + _f1
-_u = (((_reach - (_pd*(1.0 + (x11*gains_4)))) - (k_ref_2*(x16 - qdd_ref_0))) - (k_ref_3*(x17 - qdd_ref_1)))/x15
-x18 = x15/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3))))
-rcond = x18
+x13 = state_0 - qd_0
+x14 = 1.0/gains_8
+_Dhat0 = gains_5*((-(x13*gains_6)) - (gains_7*max((-1.0), min(1.0, (x13*x14)))))
+x15 = state_1 - qd_1
+_Dhat1 = gains_5*((-(x15*gains_6)) - (gains_7*max((-1.0), min(1.0, (x14*x15)))))
+x16 = 1.0 - _w
+x17 = x16*((_Ax0*k_ref_2) + (_Ax1*k_ref_3))
+x18 = _Dhat0 + _f0
+x19 = _Dhat1 + _f1
+_u = (_w*(u_ref_0 - x12)) + ((x16*(((_reach - (_pd*(1.0 + (x11*gains_4)))) - (k_ref_2*(x18 - qdd_ref_0))) - (k_ref_3*(x19 - qdd_ref_1))))/(x17 + _w))
+x20 = _w + (x17/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3)))))
+rcond = x20
 _fault_unless(rcond > 1e-12, 2)
 _o_u_0 = _u
-_o_state_next_0 = state_0 + (dt*(x16 + (_Ax0*_u)))
-_o_state_next_1 = state_1 + (dt*(x17 + (_Ax1*_u)))
+_o_state_next_0 = state_0 + (dt*(x18 + (_Ax0*_u)))
+_o_state_next_1 = state_1 + (dt*(x19 + (_Ax1*_u)))
 _o_diag_0 = _sigma
 _o_diag_1 = _p
 _o_diag_2 = _v
 _o_diag_3 = _Dhat0
 _o_diag_4 = _Dhat1
-_o_diag_5 = x18
+_o_diag_5 = x20
 _co0_0 = _o_u_0*0.0 + _o_state_next_0*0.0
 _co0_1 = _o_state_next_1*0.0 + _o_diag_0*0.0
 _co0_2 = _o_diag_1*0.0 + _o_diag_2*0.0
@@ -2737,15 +2756,15 @@ diag[5] = _o_diag_5
 """)
 
 
-def track_nftsm(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, params, dt, u, state_next, diag, fault):
+def track_nftsm(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, u_ref, phase, friction, gains, params, dt, u, state_next, diag, fault):
     """One control sample: TSM observer (eqs. 16–18) on every joint + the coupled NFTSM surface σ = p + k1|p|^γ' sign(p) + v, p = K_q(t)·e, v = K_v(t)·ė, reaching law σ̇ = −ε0 σ − α1 sat(σ/w), through the one actuator; fault-guarded."""
-    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or gains.shape[0] != 9 or params.shape[0] != 17 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
+    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or u_ref.shape[0] != 1 or phase.shape[0] != 1 or friction.shape[0] != 4 or gains.shape[0] != 10 or params.shape[0] != 17 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 1:
             u[0] = 0.0
         return
-    code = _body_track_nftsm((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, params, dt, u, state_next, diag, fault,))
+    code = _body_track_nftsm((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, u_ref, phase, friction, gains, params, dt, u, state_next, diag, fault,))
     if code != 0:
         fault[0] = code
         _fill(u, 0.0)
@@ -4754,7 +4773,7 @@ def step_free_lumped(t, q, qd, state, q_ref, qd_ref, qdd_ref, e0, gains, lumped,
     fault[0] = FAULT_OK
 
 
-_body_track_nftsm_lumped = straight_line('track_nftsm_lumped', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'gains', 'lumped', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
+_body_track_nftsm_lumped = straight_line('track_nftsm_lumped', ('t', 'q', 'qd', 'state', 'q_ref', 'qd_ref', 'qdd_ref', 'k_ref', 'u_ref', 'phase', 'friction', 'gains', 'lumped', 'dt', 'u', 'state_next', 'diag', 'fault'), """\
 _ci0_0 = t*0.0 + q[0]*0.0
 _ci0_1 = q[1]*0.0 + qd[0]*0.0
 _ci0_2 = qd[1]*0.0 + state[0]*0.0
@@ -4763,16 +4782,20 @@ _ci0_4 = q_ref[1]*0.0 + qd_ref[0]*0.0
 _ci0_5 = qd_ref[1]*0.0 + qdd_ref[0]*0.0
 _ci0_6 = qdd_ref[1]*0.0 + k_ref[0]*0.0
 _ci0_7 = k_ref[1]*0.0 + k_ref[2]*0.0
-_ci0_8 = k_ref[3]*0.0 + gains[0]*0.0
-_ci0_9 = gains[1]*0.0 + gains[2]*0.0
-_ci0_10 = gains[3]*0.0 + gains[4]*0.0
-_ci0_11 = gains[5]*0.0 + gains[6]*0.0
-_ci0_12 = gains[7]*0.0 + gains[8]*0.0
-_ci0_13 = lumped[0]*0.0 + lumped[1]*0.0
-_ci0_14 = lumped[2]*0.0 + lumped[3]*0.0
-_ci0_15 = lumped[4]*0.0 + lumped[5]*0.0
-_ci0_16 = lumped[6]*0.0 + lumped[7]*0.0
-_ci0_17 = lumped[8]*0.0 + dt*0.0
+_ci0_8 = k_ref[3]*0.0 + u_ref[0]*0.0
+_ci0_9 = phase[0]*0.0 + friction[0]*0.0
+_ci0_10 = friction[1]*0.0 + friction[2]*0.0
+_ci0_11 = friction[3]*0.0 + gains[0]*0.0
+_ci0_12 = gains[1]*0.0 + gains[2]*0.0
+_ci0_13 = gains[3]*0.0 + gains[4]*0.0
+_ci0_14 = gains[5]*0.0 + gains[6]*0.0
+_ci0_15 = gains[7]*0.0 + gains[8]*0.0
+_ci0_16 = gains[9]*0.0 + lumped[0]*0.0
+_ci0_17 = lumped[1]*0.0 + lumped[2]*0.0
+_ci0_18 = lumped[3]*0.0 + lumped[4]*0.0
+_ci0_19 = lumped[5]*0.0 + lumped[6]*0.0
+_ci0_20 = lumped[7]*0.0 + lumped[8]*0.0
+_ci0_21 = dt*0.0
 _ci1_0 = _ci0_0 + _ci0_1
 _ci1_1 = _ci0_2 + _ci0_3
 _ci1_2 = _ci0_4 + _ci0_5
@@ -4782,14 +4805,17 @@ _ci1_5 = _ci0_10 + _ci0_11
 _ci1_6 = _ci0_12 + _ci0_13
 _ci1_7 = _ci0_14 + _ci0_15
 _ci1_8 = _ci0_16 + _ci0_17
+_ci1_9 = _ci0_18 + _ci0_19
+_ci1_10 = _ci0_20 + _ci0_21
 _ci2_0 = _ci1_0 + _ci1_1
 _ci2_1 = _ci1_2 + _ci1_3
 _ci2_2 = _ci1_4 + _ci1_5
 _ci2_3 = _ci1_6 + _ci1_7
-_ci2_4 = _ci1_8
+_ci2_4 = _ci1_8 + _ci1_9
+_ci2_5 = _ci1_10
 _ci3_0 = _ci2_0 + _ci2_1
 _ci3_1 = _ci2_2 + _ci2_3
-_ci3_2 = _ci2_4
+_ci3_2 = _ci2_4 + _ci2_5
 _ci4_0 = _ci3_0 + _ci3_1
 _ci4_1 = _ci3_2
 _ci5_0 = _ci4_0 + _ci4_1
@@ -4811,6 +4837,12 @@ k_ref_0 = k_ref[0]
 k_ref_1 = k_ref[1]
 k_ref_2 = k_ref[2]
 k_ref_3 = k_ref[3]
+u_ref_0 = u_ref[0]
+phase_0 = phase[0]
+friction_0 = friction[0]
+friction_1 = friction[1]
+friction_2 = friction[2]
+friction_3 = friction[3]
 gains_0 = gains[0]
 gains_1 = gains[1]
 gains_2 = gains[2]
@@ -4820,6 +4852,7 @@ gains_5 = gains[5]
 gains_6 = gains[6]
 gains_7 = gains[7]
 gains_8 = gains[8]
+gains_9 = gains[9]
 lumped_0 = lumped[0]
 lumped_1 = lumped[1]
 lumped_2 = lumped[2]
@@ -4830,8 +4863,9 @@ lumped_6 = lumped[6]
 lumped_7 = lumped[7]
 lumped_8 = lumped[8]
 _ok0 = (gains_0 > 0.0) & (gains_1 >= 0.0) & (gains_2 > 0.0) & (gains_3 >= 0.0) & (gains_4 > 1.0) & (gains_4 <= 2.0) & (abs(gains_5) % 1.0 == 0.0) & (gains_5 >= 0.0)
-_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (dt > 0.0) & (t >= 0.0)
-_fault_unless(_ok0 & _ok1, 5)
+_ok1 = (gains_5 <= 1.0) & (gains_6 > 0.0) & (gains_7 >= 0.0) & (gains_8 > 0.0) & (abs(gains_9) % 1.0 == 0.0) & (gains_9 >= 0.0) & (gains_9 <= 2.0) & (dt > 0.0)
+_ok2 = (t >= 0.0)
+_fault_unless(_ok0 & _ok1 & _ok2, 5)
 _c_q_1 = math.cos(q_1)
 _s_q_1 = math.sin(q_1)
 _c_q_0 = math.cos(q_0)
@@ -4846,47 +4880,51 @@ _ed1 = qd_1 - qd_ref_1
 _p = (_e0*k_ref_0) + (_e1*k_ref_1)
 _v = (_ed0*k_ref_2) + (_ed1*k_ref_3)
 _pd = (_ed0*k_ref_0) + (_ed1*k_ref_1)
+_w = (0.5*(gains_9*((-1.0) + gains_9))) + ((gains_9*phase_0)*(2.0 - gains_9))
 x0 = lumped_2 + (_c_q_1*lumped_3)
 _b10 = x0
 x1 = _c_q_0pq_1*lumped_7
 _n0 = ((x1 + (_c_q_0*lumped_6)) + ((_s_q_1*lumped_5)*(qd_1*qd_1))) + (((_s_q_1*lumped_8)*qd_0)*qd_1)
 _n1 = x1 + ((_s_q_1*lumped_3)*(qd_0*qd_0))
+_Fy0 = (_n0 + (friction_0*qd_0)) + (friction_2*math.atan((100.0*qd_0)))
 x2 = 1.0/_b00
 _BL10 = x2*_b10
 _BD1 = _b11 - (_b00*(_BL10*_BL10))
-_Fy1 = _n1 - (_BL10*_n0)
+_Fy1 = ((_n1 + (friction_1*qd_1)) + (friction_3*math.atan((100.0*qd_1)))) - (_BL10*_Fy0)
 _Ay1 = -_BL10
 x3 = 1.0/_BD1
 _Fx1 = x3*_Fy1
-_Fx0 = (x2*_n0) - (_BL10*_Fx1)
+_Fx0 = (x2*_Fy0) - (_BL10*_Fx1)
 _f0 = -_Fx0
 _f1 = -_Fx1
 _Ax1 = x3*_Ay1
 _Ax0 = x2 - (_Ax1*_BL10)
 x4 = gains_3*(abs(_p)**((-1.0) + gains_4))
-_sigma = (_p + _v) + (x4*_p)
+x5 = _p + _v
+_sigma = x5 + (x4*_p)
 _reach = (-(_sigma*gains_0)) - (gains_1*max((-1.0), min(1.0, (_sigma/gains_2))))
-x5 = state_0 - qd_0
-x6 = 1.0/gains_8
-_Dhat0 = gains_5*((-(x5*gains_6)) - (gains_7*max((-1.0), min(1.0, (x5*x6)))))
-x7 = state_1 - qd_1
-_Dhat1 = gains_5*((-(x7*gains_6)) - (gains_7*max((-1.0), min(1.0, (x6*x7)))))
-x8 = (_Ax0*k_ref_2) + (_Ax1*k_ref_3)
-x9 = _Dhat0 + _f0
-x10 = _Dhat1 + _f1
-_u = (((_reach - (_pd*(1.0 + (x4*gains_4)))) - (k_ref_2*(x9 - qdd_ref_0))) - (k_ref_3*(x10 - qdd_ref_1)))/x8
-x11 = x8/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3))))
-rcond = x11
+x6 = state_0 - qd_0
+x7 = 1.0/gains_8
+_Dhat0 = gains_5*((-(x6*gains_6)) - (gains_7*max((-1.0), min(1.0, (x6*x7)))))
+x8 = state_1 - qd_1
+_Dhat1 = gains_5*((-(x8*gains_6)) - (gains_7*max((-1.0), min(1.0, (x7*x8)))))
+x9 = 1.0 - _w
+x10 = x9*((_Ax0*k_ref_2) + (_Ax1*k_ref_3))
+x11 = _Dhat0 + _f0
+x12 = _Dhat1 + _f1
+_u = (_w*(u_ref_0 - x5)) + ((x9*(((_reach - (_pd*(1.0 + (x4*gains_4)))) - (k_ref_2*(x11 - qdd_ref_0))) - (k_ref_3*(x12 - qdd_ref_1))))/(x10 + _w))
+x13 = _w + (x10/(math.sqrt(((_Ax0*_Ax0) + (_Ax1*_Ax1)))*math.sqrt(((k_ref_2*k_ref_2) + (k_ref_3*k_ref_3)))))
+rcond = x13
 _fault_unless(rcond > 1e-12, 2)
 _o_u_0 = _u
-_o_state_next_0 = state_0 + (dt*(x9 + (_Ax0*_u)))
-_o_state_next_1 = state_1 + (dt*(x10 + (_Ax1*_u)))
+_o_state_next_0 = state_0 + (dt*(x11 + (_Ax0*_u)))
+_o_state_next_1 = state_1 + (dt*(x12 + (_Ax1*_u)))
 _o_diag_0 = _sigma
 _o_diag_1 = _p
 _o_diag_2 = _v
 _o_diag_3 = _Dhat0
 _o_diag_4 = _Dhat1
-_o_diag_5 = x11
+_o_diag_5 = x13
 _co0_0 = _o_u_0*0.0 + _o_state_next_0*0.0
 _co0_1 = _o_state_next_1*0.0 + _o_diag_0*0.0
 _co0_2 = _o_diag_1*0.0 + _o_diag_2*0.0
@@ -4912,15 +4950,15 @@ diag[5] = _o_diag_5
 """)
 
 
-def track_nftsm_lumped(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, lumped, dt, u, state_next, diag, fault):
+def track_nftsm_lumped(t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, u_ref, phase, friction, gains, lumped, dt, u, state_next, diag, fault):
     """One control sample: TSM observer (eqs. 16–18) on every joint + the coupled NFTSM surface σ = p + k1|p|^γ' sign(p) + v, p = K_q(t)·e, v = K_v(t)·ė, reaching law σ̇ = −ε0 σ − α1 sat(σ/w), through the one actuator; fault-guarded. Lumped: reads the vector of `lumped(params)` instead of params."""
-    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or gains.shape[0] != 9 or lumped.shape[0] != 9 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
+    if q.shape[0] != 2 or qd.shape[0] != 2 or state.shape[0] != 2 or q_ref.shape[0] != 2 or qd_ref.shape[0] != 2 or qdd_ref.shape[0] != 2 or k_ref.shape[0] != 4 or u_ref.shape[0] != 1 or phase.shape[0] != 1 or friction.shape[0] != 4 or gains.shape[0] != 10 or lumped.shape[0] != 9 or u.shape[0] != 1 or state_next.shape[0] != 2 or diag.shape[0] != 6 or fault.shape[0] != 1:
         if fault.shape[0] >= 1:
             fault[0] = 4
         if u.shape[0] == 1:
             u[0] = 0.0
         return
-    code = _body_track_nftsm_lumped((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, gains, lumped, dt, u, state_next, diag, fault,))
+    code = _body_track_nftsm_lumped((t, q, qd, state, q_ref, qd_ref, qdd_ref, k_ref, u_ref, phase, friction, gains, lumped, dt, u, state_next, diag, fault,))
     if code != 0:
         fault[0] = code
         _fill(u, 0.0)
@@ -5072,7 +5110,7 @@ _SIGNATURES = {
     "baseline_ctc": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_full": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_free": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
-    "track_nftsm": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "track_nftsm": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "lumped": "void(float64[::1], float64[::1])",
     "mass_matrix_lumped": "void(float64[::1], float64[::1], float64[::1])",
     "mass_matrix_inv_lumped": "void(float64[::1], float64[::1], float64[::1])",
@@ -5095,7 +5133,7 @@ _SIGNATURES = {
     "baseline_ctc_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_full_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "step_free_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
-    "track_nftsm_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
+    "track_nftsm_lumped": "void(float64, float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1], float64[::1], float64[::1], int64[::1])",
     "regressor": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1])",
     "base_regressor": "void(float64[::1], float64[::1], float64[::1], float64[::1], float64, float64[::1])",
 }

@@ -35,13 +35,13 @@ def test_tracker_law_substituted_back_gives_its_reaching_law():
     assert sp.simplify(sigma_dot - reach) == 0
 
 
-def _numpy_tracker(model, q, qd, z, qr, qdr, qddr, k, g, params, dt):
+def _numpy_tracker(model, q, qd, z, qr, qdr, qddr, k, u_ref, phase, fr, g, params, dt):
     """The law from the mass matrix and bias kernels with NumPy's solve (not the IR's LDLᵀ)."""
     B, n = np.zeros(4), np.zeros(2)
     model.kernels.mass_matrix(q, params, B)
     model.kernels.bias(q, qd, params, n)
     B = B.reshape(2, 2)
-    f = -np.linalg.solve(B, n)
+    f = -np.linalg.solve(B, n + fr[:2] * qd + fr[2:] * np.arctan(100 * qd))
     a = model.active[0]
     b = np.linalg.solve(B, np.eye(2)[a])
     e, ed = q - qr, qd - qdr
@@ -52,43 +52,51 @@ def _numpy_tracker(model, q, qd, z, qr, qdr, qddr, k, g, params, dt):
                             - g["obs_eps1"] * np.clip(delta / g["obs_width"], -1, 1))
     reach = -g["eps0"] * sigma - g["alpha1"] * np.clip(sigma / g["width"], -1, 1)
     lin = (1 + g["k1"] * g["gamma_p"] * abs(p) ** (g["gamma_p"] - 1)) * pd
-    u = (reach - lin - k[2:] @ (f + Dhat - qddr)) / (k[2:] @ b)
+    w = {0: 0.0, 1: phase, 2: 1.0}[int(g["feedback"])]
+    u_smc = (reach - lin - k[2:] @ (f + Dhat - qddr)) / ((1 - w) * (k[2:] @ b) + w)
+    u = (1 - w) * u_smc + w * (u_ref - k @ np.r_[e, ed])
     return u, z + dt * (Dhat + f + b * u), sigma
 
 
 @pytest.mark.parametrize("robot", ["pendubot", "acrobot"])
 @pytest.mark.parametrize("backend", ["numba", "casadi"])
-def test_generated_tracker_is_the_law_at_random_inputs(robot, backend, rng):
+@pytest.mark.parametrize("feedback", [0, 1, 2])
+def test_generated_tracker_is_the_law_at_random_inputs(robot, backend, feedback, rng):
     from ftsm_fast.core.gains import gain_vector
 
     model = model_of(robot)
     entry = model.trackers["track_nftsm"]
     g = {"eps0": 7.0, "alpha1": 0.8, "width": 0.2, "k1": 0.3, "gamma_p": 1.5,
-         "observer": 1.0, "obs_eps0": 15.0, "obs_eps1": 0.4, "obs_width": 0.3}
+         "observer": 1.0, "obs_eps0": 15.0, "obs_eps1": 0.4, "obs_width": 0.3,
+         "feedback": float(feedback)}
     gv = gain_vector(model, "track_nftsm", g)
     params = np.array(model.params)
     fn = model.casadi_function("track_nftsm") if backend == "casadi" else None
+    checked = 0
     for _ in range(20):
         q, qd, z, qr, qdr, qddr = (rng.uniform(-2, 2, 2) for _ in range(6))
         k = rng.uniform(-3, 3, 4)
-        want_u, want_z, want_sigma = _numpy_tracker(model, q, qd, z, qr, qdr, qddr, k, g,
-                                                    params, 0.002)
+        u_ref, phase, fr = rng.uniform(-1, 1, 1), rng.uniform(0, 1, 1), rng.uniform(0, 0.2, 4)
+        want_u, want_z, want_sigma = _numpy_tracker(model, q, qd, z, qr, qdr, qddr, k,
+                                                    u_ref[0], phase[0], fr, g, params, 0.002)
         if backend == "numba":
             u, zn, diag, fault = np.zeros(1), np.zeros(2), np.zeros(entry.diag_size), \
                 np.zeros(1, np.int64)
-            model.kernels.track_nftsm(0.1, q, qd, z, qr, qdr, qddr, k, gv, params, 0.002, u,
-                                      zn, diag, fault)
+            model.kernels.track_nftsm(0.1, q, qd, z, qr, qdr, qddr, k, u_ref, phase, fr, gv,
+                                      params, 0.002, u, zn, diag, fault)
             if fault[0] == 2:  # K_v·b <= 0 at this draw: refused, as it must be
                 continue
             assert fault[0] == 0
         else:
-            out = fn(0.1, q, qd, z, qr, qdr, qddr, k, gv, params, 0.002)
+            out = fn(0.1, q, qd, z, qr, qdr, qddr, k, u_ref, phase, fr, gv, params, 0.002)
             u, zn, diag = (np.array(x).ravel() for x in out[:3])
             if int(np.array(out[3]).ravel()[0]) == 2:
                 continue
         np.testing.assert_allclose(u[0], want_u, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(zn, want_z, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(diag[0], want_sigma, rtol=1e-9, atol=1e-12)
+        checked += 1
+    assert checked >= 5
 
 
 @pytest.fixture(scope="module")
@@ -197,3 +205,28 @@ def test_swingup_command_writes_an_entry_the_benchmark_scores(tmp_path):
                                 "step_free", "--out", str(out)], capture_output=True, text=True)
     assert bad.returncode != 0 and "--entry sets the controller, trajectory" in bad.stderr
     assert "Traceback" not in bad.stderr
+
+
+def test_swingup_on_a_set_with_friction_and_motor_inertia_swings_up_its_nominal_plant(tmp_path):
+    """DFKI's model 1.0 as identified (Ir, b, cf kept; the leaderboard zeroes them): its own
+    trajectory, rows and checked gains swing up its nominal plant, where the drift without the
+    friction terms failed."""
+    from ftsm_fast.realaigym.protocol import NOMINAL_FILE
+
+    run = [sys.executable, "-m", "ftsm_fast"]
+    entry = tmp_path / "entry"
+    done = subprocess.run(run + ["swingup", "pendubot", "--params", str(NOMINAL_FILE), "--out",
+                                 str(entry)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert "checked on this plant" in done.stdout
+    e = S.read_entry(str(entry), "pendubot")
+    assert e.params is not None and e.params.endswith("model_parameters.yml")
+    from dataclasses import asdict
+
+    from ftsm_fast.realaigym.benchmark import Settings, run_cases
+
+    s = Settings("pendubot", e.tracker, "tracker", e.gains, e.trajectory, e.params,
+                 (P.NOMINAL,), 0)
+    assert s.plant().cf != (0.0, 0.0)
+    (row,) = run_cases(asdict(s), [asdict(c) for c in P.cases(s.plant(), (P.NOMINAL,), 0)])
+    assert row["success"]

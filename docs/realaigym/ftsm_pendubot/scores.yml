@@ -1,6 +1,6 @@
-delay: 0.47619047619047616
-measurement_noise: 0.8095238095238095
-model: 0.6
-perturbation: 1.0
+delay: 0.5714285714285714
+measurement_noise: 0.9523809523809523
+model: 0.5476190476190477
+perturbation: 0.94
 u_noise: 1.0
 u_responsiveness: 1.0

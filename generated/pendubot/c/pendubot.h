@@ -409,7 +409,7 @@ const casadi_int* pendubot_track_nftsm_sparsity_in(casadi_int i);
 const casadi_int* pendubot_track_nftsm_sparsity_out(casadi_int i);
 int pendubot_track_nftsm_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int pendubot_track_nftsm_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendubot_track_nftsm_SZ_ARG 11
+#define pendubot_track_nftsm_SZ_ARG 14
 #define pendubot_track_nftsm_SZ_RES 4
 #define pendubot_track_nftsm_SZ_IW 0
 #define pendubot_track_nftsm_SZ_W 0
@@ -823,7 +823,7 @@ const casadi_int* pendubot_track_nftsm_lumped_sparsity_in(casadi_int i);
 const casadi_int* pendubot_track_nftsm_lumped_sparsity_out(casadi_int i);
 int pendubot_track_nftsm_lumped_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int pendubot_track_nftsm_lumped_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendubot_track_nftsm_lumped_SZ_ARG 11
+#define pendubot_track_nftsm_lumped_SZ_ARG 14
 #define pendubot_track_nftsm_lumped_SZ_RES 4
 #define pendubot_track_nftsm_lumped_SZ_IW 0
 #define pendubot_track_nftsm_lumped_SZ_W 0

@@ -147,8 +147,13 @@ def _swingup(args) -> int:
     nominal = None if args.params is None else read_parameters(args.params)
     plant = P.leaderboard_plant(args.robot) if nominal is None else \
         nominal.replace(tl=P.leaderboard_plant(args.robot).tl)
+    shipped = S.read_entry("ftsm", args.robot)
+    # the TVLQR weights the shipped gains were tuned with, unless given
+    weights = shipped.design if not args.tune else {}
+    Q = args.q if args.q is not None else weights.get("Q", S.Design.Q)
+    R = args.r if args.r is not None else weights.get("R", S.Design.R)
     design = S.Design(duration=args.duration, torque_fraction=args.torque_fraction,
-                      Q=tuple(args.q), R=args.r)
+                      Q=tuple(float(x) for x in Q), R=float(R))
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     if args.trajectory is None:
@@ -165,6 +170,8 @@ def _swingup(args) -> int:
     if args.params is not None:
         shutil.copyfile(args.params, out / "model_parameters.yml")
         params = "model_parameters.yml"
+    K = S.tvlqr(model, plant, states, torques, design)
+    T.write_trajectory(out / "trajectory.csv", args.robot, times, states, torques, K)
     if args.tune:
         from dataclasses import replace
 
@@ -175,10 +182,21 @@ def _swingup(args) -> int:
                     None if params is None else str(out / params), args.tune)
         design = replace(design, Q=tuple(best["design"]["Q"]), R=best["design"]["R"])
         gains, how = best["gains"], f"tuned ({args.tune} trials, overall {best['score']:.3f})"
+        K = S.tvlqr(model, plant, states, torques, design)
+        T.write_trajectory(out / "trajectory.csv", args.robot, times, states, torques, K)
     else:
-        gains, how = S.read_entry("ftsm", args.robot).gains, "gains of the shipped entry"
-    K = S.tvlqr(model, plant, states, torques, design)
-    T.write_trajectory(out / "trajectory.csv", args.robot, times, states, torques, K)
+        from ftsm_fast.realaigym.swingup_tuning import select_variant
+
+        gains, checked = select_variant(args.robot, out, shipped.gains,
+                                        None if params is None else str(out / params))
+        print("checked on this plant (nominal case; model criterion):")
+        for variant, ok, model_score in checked:
+            print(f"  {variant or 'the shipped gains'}: nominal {'swings up' if ok else 'fails'},"
+                  f" model {model_score:.3f}")
+        how = ("the shipped entry's gains and TVLQR weights, "
+               + (", ".join(f"{k} = {v:g}" for k, v in gains.items()
+                            if shipped.gains.get(k) != v) or "unchanged")
+               + " after the check on this plant")
     S.write_entry(out, args.robot, gains, design, params,
                   f"{args.robot} swing-up: {source}, TVLQR surface rows from our"
                   f" linearisation; {how}")
@@ -206,13 +224,14 @@ def add_swingup(sub) -> None:
     p.add_argument("--torque-fraction", type=bounded_float(0.0, 1.0), default=d.torque_fraction,
                    help="the trajectory's torque bound as a fraction of the limit (default"
                    f" {d.torque_fraction}): the rest is the feedback's")
-    p.add_argument("--q", type=bounded_float(0.0, 1e6), nargs=4, default=list(d.Q),
+    p.add_argument("--q", type=bounded_float(0.0, 1e6), nargs=4, default=None,
                    metavar=("Q1", "Q2", "Q3", "Q4"),
-                   help=f"TVLQR state weights (default {' '.join(map(str, d.Q))})")
+                   help="TVLQR state weights (default: the shipped entry's; with --tune, searched"
+                   f" from {' '.join(map(str, d.Q))})")
     p.add_argument("--tune", type=bounded_int(0, 100000), default=0, metavar="TRIALS",
                    help="tune the gains and the TVLQR weights on the full protocol (Optuna,"
                    " a tuning seed the validation does not use; every trial in tune.jsonl)")
-    p.add_argument("--r", type=bounded_float(0.0, 1e6), default=d.R,
-                   help=f"TVLQR torque weight (default {d.R})")
+    p.add_argument("--r", type=bounded_float(0.0, 1e6), default=None,
+                   help="TVLQR torque weight (default: the shipped entry's)")
     p.add_argument("--out", required=True, type=output_folder, help="the entry folder")
     p.set_defaults(func=_swingup)

@@ -104,8 +104,8 @@ class TrackerLaw:
         a = model.active[0]
         lumped = raw_lumped(model, nominal.replace(gr=PLANT_GEAR_RATIO))
         plant_kernel = getattr(model.kernels, model.lumped_twin("forward_dynamics"))
-        schedule = np.zeros((times.size, 11))
-        schedule[:, 0] = times
+        schedule = np.zeros((times.size + 1, 13))
+        schedule[:-1, 0] = times
         q, qd, tau, acc = np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2)
         for k in range(times.size):
             q[:] = states[k, 0] + Q1_OFFSET, states[k, 1]
@@ -115,10 +115,17 @@ class TrackerLaw:
             tau -= np.asarray(nominal.b) * qd + np.asarray(nominal.cf) * np.arctan(100 * qd)
             plant_kernel(q, qd, tau, lumped, acc)
             schedule[k, 1:3], schedule[k, 3:5], schedule[k, 5:7] = q, qd, acc
-        schedule[-1, 5:7] = 0.0  # held after the end: the goal at rest
-        schedule[:, 7:11] = K
+        schedule[:-1, 7:11] = K
+        schedule[:-1, 11] = torques
+        # the held row, one sample after the end: the goal at rest, the last (upright LQR) row,
+        # phase 1 (the LQR catch's switch)
+        schedule[-1, 0] = times[-1] + (times[-1] - times[-2])
+        schedule[-1, 1:5] = schedule[-2, 1:5]
+        schedule[-1, 7:11] = K[-1]
+        schedule[-1, 12] = 1.0
         return Tracked(gain_vector(model, self.tracker, self.gains), lumped,
-                       entry.initial_state(np.zeros(2)), int(a), schedule, entry.diag_size)
+                       entry.initial_state(np.zeros(2)), int(a),
+                       np.array([*nominal.b, *nominal.cf], float), schedule, entry.diag_size)
 
     def kernels(self):
         """((tracker,), (plant kernels)): the lumped twins the compiled loop calls."""

@@ -88,3 +88,64 @@ class GeneratedController(AbstractController):
         for a, joint in enumerate(self._active):
             out[joint] = u[a]
         return out
+
+
+class TrackerController(AbstractController):
+    """A swing-up entry (``entry.toml`` + ``trajectory.csv``; ``"ftsm"``: the one shipped for
+    the robot) as a DFKI controller: the generated tracker (Numba) called each step exactly as
+    :func:`ftsm_fast.realaigym.engine.run_tracker` calls it.
+
+    Parameters
+    ----------
+    robot : str
+        ``"pendubot"`` or ``"acrobot"``.
+    entry : str
+        An entry folder, or ``"ftsm"``.
+    dt : float
+        The sample period the simulator calls it at (s).
+    """
+
+    def __init__(self, robot: str, entry: str = "ftsm", dt: float = P.DT) -> None:
+        super().__init__()
+        from ftsm_fast.realaigym.benchmark import Settings
+        from ftsm_fast.realaigym.controllers import TrackerLaw
+        from ftsm_fast.realaigym.swingup import read_entry
+
+        e = read_entry(entry, robot)
+        nominal = Settings(robot, e.tracker, "tracker", e.gains, e.trajectory, e.params,
+                           (), 0).plant()
+        law = TrackerLaw(robot, e.tracker, e.gains, e.trajectory)
+        self._tr = law.law(nominal)
+        self._kernel = law.kernels()[0][0]
+        self._dt = dt
+        self._q, self._qd, self._row = np.zeros(2), np.zeros(2), np.zeros(12)
+        self._c, self._c_next = self._tr.state0.copy(), self._tr.state0.copy()
+        self._u, self._diag = np.zeros(1), np.zeros(self._tr.n_diag)
+        self._fault = np.zeros(1, dtype=np.int64)
+        self.init_()
+
+    def init_(self) -> None:
+        self._cursor = 0
+        self._c[:] = self._tr.state0
+        self.faults = 0
+
+    def reset_(self) -> None:
+        self.init_()
+
+    def get_control_output_(self, x, t=None):
+        from ftsm_fast.realaigym.engine import schedule_at
+
+        x = np.asarray(x, dtype=float)
+        self._q[0], self._q[1] = x[0] + Q1_OFFSET, x[1]
+        self._qd[0], self._qd[1] = x[2], x[3]
+        t = 0.0 if t is None else float(t)
+        tr, row = self._tr, self._row
+        self._cursor = schedule_at(tr.schedule, self._cursor, t, row)
+        self._kernel(t, self._q, self._qd, self._c, row[0:2], row[2:4], row[4:6], row[6:10],
+                     row[10:11], row[11:12], tr.friction, tr.gains, tr.lumped, self._dt, self._u,
+                     self._c_next, self._diag, self._fault)
+        self._c[:] = self._c_next
+        self.faults += int(self._fault[0] != 0)
+        out = np.zeros(2)
+        out[tr.active] = self._u[0]
+        return out

@@ -224,13 +224,15 @@ class Tracked(NamedTuple):
     lumped: np.ndarray    # the controller's (nominal) lumped vector
     state0: np.ndarray    # (2,) initial observer state z
     active: int           # the actuated joint
-    schedule: np.ndarray  # (K, 11): t, q_d (2), q̇_d (2), q̈_d (2), the surface row K (4)
+    friction: np.ndarray  # (4,) the nominal b1, b2, cf1, cf2 the law's drift holds
+    schedule: np.ndarray  # (K, 13): t, q_d (2), q̇_d (2), q̈_d (2), the surface row K (4),
+    #                       u_d (1), phase (1: 0 along the trajectory, 1 in its held last row)
     n_diag: int
 
 
 @njit(cache=True)
 def schedule_at(schedule, j, t, row):
-    """Row ``row`` (10,) of the schedule at t, linear between samples, the last row held after
+    """Row ``row`` (12,) of the schedule at t, linear between samples, the last row held after
     the end (the goal at rest, the upright LQR row); ``j`` the cursor. Returns the new j."""
     K = schedule.shape[0]
     while j < K - 2 and schedule[j + 1, 0] <= t:
@@ -248,7 +250,7 @@ def _run_tracker(step, dyn, plant, pert, tr, times, dt, states, torques):
     ctrl = step[0]
     steps = times.shape[0] - 1
     yq, yqd, xm = np.zeros(2), np.zeros(2), np.zeros(4)
-    row = np.zeros(10)
+    row = np.zeros(12)
     c, c_next = tr.state0.copy(), tr.state0.copy()
     u_ctrl, u = np.zeros(1), np.zeros(2)
     diag = np.zeros(tr.n_diag)
@@ -264,8 +266,8 @@ def _run_tracker(step, dyn, plant, pert, tr, times, dt, states, torques):
         yqd[0] = xm[2]
         yqd[1] = xm[3]
         cursor = schedule_at(tr.schedule, cursor, t, row)
-        ctrl(t, yq, yqd, c, row[0:2], row[2:4], row[4:6], row[6:10], tr.gains, tr.lumped, dt,
-             u_ctrl, c_next, diag, fault)
+        ctrl(t, yq, yqd, c, row[0:2], row[2:4], row[4:6], row[6:10], row[10:11], row[11:12],
+             tr.friction, tr.gains, tr.lumped, dt, u_ctrl, c_next, diag, fault)
         if fault[0] != 0 and first_fault == 0:
             first_fault = fault[0]
         for i in range(c.shape[0]):

@@ -43,7 +43,7 @@ class Design:
 
 def _casadi_step(model, plant: DoublePendulum, dt: float):
     """x⁺ = RK4(x, u) over ``dt`` of the protocol's plant (DFKI's angles; u the actuated
-    joint's torque), as a CasADi function of SX, and its lumped vector."""
+    joint's torque), as a CasADi function of SX."""
     import casadi as ca
 
     from ftsm_fast.realaigym.controllers import raw_lumped
@@ -130,7 +130,9 @@ def tvlqr(model, plant: DoublePendulum, states: np.ndarray, torques: np.ndarray,
           design: Design = Design(), dt: float = P.DT) -> np.ndarray:
     """The TVLQR gains K_k (K, 4) of the discrete plant x⁺ = RK4(x, u) along the trajectory:
     the Riccati recursion of Q dt, R dt from S_N = the DARE's solution at the goal (so the
-    last row is the upright LQR's), u_k = u_ref,k − K_k (x_k − x_ref,k)."""
+    last row is the upright LQR's), u_k = u_ref,k − K_k (x_k − x_ref,k). The linearisation
+    keeps Coulomb friction's slope 100 cf at q̇ = 0, as DFKI's LQR does: left out, the upright
+    LQR of model 2.0 (cf = 0.17, 0.11 N m) diverges in the protocol's plant, kept it balances."""
     import casadi as ca
     from scipy import linalg
 
@@ -180,14 +182,15 @@ def write_entry(folder: Path, robot: str, gains: dict, design: Design, params: s
 
 @dataclass(frozen=True)
 class Entry:
-    """A swing-up entry: the robot, the tracker, its gains, the trajectory file and the
-    nominal parameter file (None: the leaderboard's)."""
+    """A swing-up entry: the robot, the tracker, its gains, the trajectory file, the
+    nominal parameter file (None: the leaderboard's) and the design that made it."""
 
     robot: str
     tracker: str
     gains: dict
     trajectory: str
     params: str | None
+    design: dict
 
 
 def read_entry(where: str, robot: str) -> Entry:
@@ -215,6 +218,9 @@ def read_entry(where: str, robot: str) -> Entry:
         p = Path(name)
         return str(p if p.is_absolute() else folder / p)
     params = data.get("params")
+    design = data.get("design", {})
+    if not isinstance(design, dict):
+        raise SpecError(f"--entry {path}: [design] must be a table")
     return Entry(robot, data["tracker"], dict(gains), rel(data["trajectory"]),
-                 None if params is None else rel(params))
+                 None if params is None else rel(params), dict(design))
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 from dataclasses import asdict, replace
 from pathlib import Path
 
@@ -62,13 +63,15 @@ def tune(robot: str, folder: Path, model, plant, design, states, torques, times,
         nonlocal best
         x = {k: trial.suggest_float(k, lo, hi, log=lg) for k, (lo, hi, lg) in SPACE.items()}
         x["observer"] = float(trial.suggest_categorical("observer", [0, 1]))
+        # the sliding-mode balancer or the LQR catch (2, TVLQR throughout, is the ablation's)
+        x["feedback"] = float(trial.suggest_categorical("feedback", [0, 1]))
         d = replace(design, Q=(x["Q1"], x["Q2"], x["Q3"], x["Q4"]), R=x["R"])
         K = S.tvlqr(model, plant, states, torques, d)
         trial_folder = folder / ".trial"
         trial_folder.mkdir(exist_ok=True)
         T.write_trajectory(trial_folder / "trajectory.csv", robot, times, states, torques, K)
         gains = {k: x[k] for k in ("eps0", "alpha1", "width", "k1", "observer", "obs_eps0",
-                                   "obs_eps1", "obs_width")}
+                                   "obs_eps1", "obs_width", "feedback")}
         score, scores = overall(robot, trial_folder, gains, params)
         row = {"trial": trial.number, "score": score, "scores": scores, "gains": gains,
                "design": d.to_dict()}
@@ -83,4 +86,31 @@ def tune(robot: str, folder: Path, model, plant, design, states, torques, times,
     study = optuna.create_study(direction="maximize",
                                 sampler=optuna.samplers.TPESampler(seed=seed))
     study.optimize(objective, n_trials=trials)
+    shutil.rmtree(folder / ".trial", ignore_errors=True)
     return best
+
+
+#: The variants an untuned entry is checked in on its own plant: the gains as given, without
+#: the observer, with the LQR catch, with both changes.
+VARIANTS = ({}, {"observer": 0.0}, {"feedback": 1.0}, {"observer": 0.0, "feedback": 1.0})
+
+
+def select_variant(robot: str, folder: Path, gains: dict, params: str | None) -> tuple[dict,
+                                                                                      list]:
+    """The gains to ship for a plant nobody tuned for: each of :data:`VARIANTS` applied to
+    ``gains`` is run on the nominal case and the model criterion of the folder's own plant
+    (211 cases, about a second); the first that swings up the nominal plant with the best
+    model score wins. Returns (gains, [(variant, nominal success, model score)])."""
+    from ftsm_fast.realaigym.benchmark import Settings, run_cases
+
+    rows = []
+    for variant in VARIANTS:
+        g = {**gains, **variant}
+        s = Settings(robot, "track_nftsm", "tracker", g, str(folder / "trajectory.csv"),
+                     params, (P.NOMINAL, "model"), 0)
+        out = run_cases(asdict(s), [asdict(c) for c in P.cases(s.plant(), s.criteria, 0)])
+        nominal = next(r["success"] for r in out if r["criterion"] == P.NOMINAL)
+        model = float(np.mean([r["success"] for r in out if r["criterion"] == "model"]))
+        rows.append((variant, bool(nominal), model))
+    best = max(range(len(rows)), key=lambda i: (rows[i][1], rows[i][2], -i))
+    return {**gains, **VARIANTS[best]}, rows

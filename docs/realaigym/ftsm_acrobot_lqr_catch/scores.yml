@@ -1,0 +1,6 @@
+delay: 0.7142857142857143
+measurement_noise: 0.3333333333333333
+model: 0.44761904761904764
+perturbation: 0.74
+u_noise: 1.0
+u_responsiveness: 0.9523809523809523

@@ -1,0 +1,6 @@
+delay: 0.8095238095238095
+measurement_noise: 0.23809523809523808
+model: 0.2857142857142857
+perturbation: 0.0
+u_noise: 0.5714285714285714
+u_responsiveness: 1.0
