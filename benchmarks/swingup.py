@@ -144,11 +144,16 @@ def _markdown(table: dict) -> str:
     return head + "\n" + "\n".join(rows) + "\n"
 
 
-def main() -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.swingup",
                                      description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=output_folder, default=REPO / "docs/realaigym/swingup")
-    args = parser.parse_args()
+    parser.add_argument("--out", type=output_folder, default=REPO / "docs/realaigym/swingup",
+                        help="folder of performance.json, performance.md and the figures")
+    return parser
+
+
+def main() -> int:
+    args = build_parser().parse_args()
     from ftsm_fast.realaigym import protocol as P
     from ftsm_fast.realaigym.benchmark import Settings
     from ftsm_fast.realaigym.controllers import model_of

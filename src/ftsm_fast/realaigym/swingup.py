@@ -73,7 +73,7 @@ def optimize(model, plant: DoublePendulum, design: Design = Design(), dt: float 
              verbose: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """The swing-up from hanging at rest (0, 0, 0, 0) to upright at rest (π, 0, 0, 0):
     multiple shooting over ``duration`` with one torque per interval of ``substeps`` RK4
-    steps of ``dt``, |u| ≤ ``torque_fraction`` × the limit, cost h Σ u² + w_du Σ (Δu)²/h,
+    steps of ``dt``, ``|u|`` ≤ ``torque_fraction`` × the limit, cost h Σ u² + w_du Σ (Δu)²/h,
     solved by IPOPT. Returns (times (K,), states (K, 4), torques (K,) of the actuated joint,
     every dt; the last torque 0) and IPOPT's statistics."""
     import casadi as ca
