@@ -31,19 +31,26 @@ SPACE = {
 TUNING_SEED = 1000
 
 
-def overall(robot: str, folder: Path, gains: dict, params: str | None,
-            seed: int = TUNING_SEED) -> tuple[float, dict]:
-    """The protocol's overall score of the tracker on ``folder/trajectory.csv`` (all six
-    criteria, in this process) and each criterion's."""
+def criterion_scores(robot: str, folder: Path, gains: dict, params: str | None,
+                     criteria: tuple[str, ...], seed: int) -> dict[str, float]:
+    """Each criterion's success fraction for the tracker on ``folder/trajectory.csv`` (run in
+    this process; ``nominal`` is 0 or 1)."""
     from ftsm_fast.realaigym.benchmark import Settings, run_cases
 
     s = Settings(robot, "track_nftsm", "tracker", gains, str(folder / "trajectory.csv"),
-                 params, P.CRITERIA, seed)
-    rows = run_cases(asdict(s), [asdict(c) for c in P.cases(s.plant(), P.CRITERIA, seed)])
+                 params, criteria, seed)
+    rows = run_cases(asdict(s), [asdict(c) for c in P.cases(s.plant(), criteria, seed)])
     by: dict[str, list] = {}
     for r in rows:
         by.setdefault(r["criterion"], []).append(r["success"])
-    scores = {c: float(np.mean(by[c])) for c in P.CRITERIA}
+    return {c: float(np.mean(by[c])) for c in criteria}
+
+
+def overall(robot: str, folder: Path, gains: dict, params: str | None,
+            seed: int = TUNING_SEED) -> tuple[float, dict]:
+    """The protocol's overall score of the tracker on ``folder/trajectory.csv`` (all six
+    criteria) and each criterion's."""
+    scores = criterion_scores(robot, folder, gains, params, P.CRITERIA, seed)
     return float(np.mean(list(scores.values()))), scores
 
 
@@ -101,16 +108,10 @@ def select_variant(robot: str, folder: Path, gains: dict, params: str | None) ->
     ``gains`` is run on the nominal case and the model criterion of the folder's own plant
     (211 cases, about a second); the first that swings up the nominal plant with the best
     model score wins. Returns (gains, [(variant, nominal success, model score)])."""
-    from ftsm_fast.realaigym.benchmark import Settings, run_cases
-
     rows = []
     for variant in VARIANTS:
-        g = {**gains, **variant}
-        s = Settings(robot, "track_nftsm", "tracker", g, str(folder / "trajectory.csv"),
-                     params, (P.NOMINAL, "model"), 0)
-        out = run_cases(asdict(s), [asdict(c) for c in P.cases(s.plant(), s.criteria, 0)])
-        nominal = next(r["success"] for r in out if r["criterion"] == P.NOMINAL)
-        model = float(np.mean([r["success"] for r in out if r["criterion"] == "model"]))
-        rows.append((variant, bool(nominal), model))
+        scores = criterion_scores(robot, folder, {**gains, **variant}, params,
+                                  (P.NOMINAL, "model"), 0)
+        rows.append((variant, scores[P.NOMINAL] == 1.0, scores["model"]))
     best = max(range(len(rows)), key=lambda i: (rows[i][1], rows[i][2], -i))
     return {**gains, **VARIANTS[best]}, rows
