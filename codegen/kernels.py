@@ -14,9 +14,7 @@ from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for, tra
 from codegen.ir import Check, Guard, Intermediates, Kernel, flat, ldl, ldl_inverse, ldl_solve, vec
 from codegen.lumping import lump
 from codegen.model import Dynamics
-
-#: The slope k of DFKI's smooth Coulomb friction cf atan(k q̇) (their plant, k = 100 s/rad).
-DFKI_COULOMB_SLOPE = 100
+from ftsm_fast.describe.double_pendulum import COULOMB_SLOPE
 
 
 def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],
@@ -343,7 +341,7 @@ class KernelBuilder:
         c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
         joint_friction = sp.Matrix([fr[i] * self.qd[i] + fr[m + i] * sp.atan(
-            DFKI_COULOMB_SLOPE * self.qd[i]) for i in range(m)])
+            COULOMB_SLOPE * self.qd[i]) for i in range(m)])
         f = c.vector("f", -ldl_solve(c, L, D, nb + joint_friction, "F"))
         unit = sp.Matrix([1 if i == a else 0 for i in range(m)])
         b = c.vector("b", ldl_solve(c, L, D, unit, "A"))

@@ -32,7 +32,8 @@ from ftsm_fast.core.standard import standard_values
 from ftsm_fast.describe.descriptions import ROBOTS_DIR
 from ftsm_fast.identify import fit as fits
 from ftsm_fast.identify.excite import excite, fourier
-from ftsm_fast.identify.pipeline import load_samples, read_spec
+from ftsm_fast.identify.logs import load_samples
+from ftsm_fast.identify.spec import read_spec
 
 RATE, DURATION = 500.0, 20.0
 #: Sensor noise of the noisy logs: σ on q (rad), on q̇ (rad/s) and on τ (N m).

@@ -1,9 +1,9 @@
 """Identification on the real logs of the DFKI double pendulum (examples/identification): the
 physical fit is feasible (every pseudo-inertia ⪰ 0) where the unconstrained one is not a robot,
 the model it writes loads with the estimates as its defaults and its inverse dynamics is the fit's
-Y π, held-out torques are predicted better than by the lab's own model_2.0; the spec's errors name
-the field; ``Model.inverse_dynamics`` holds batches and the description's friction; ``excite``
-keeps its limits and beats a random start."""
+Y π, cross-validated torques are predicted better than by the lab's own model_2.0; the spec's
+errors name the field; ``Model.inverse_dynamics`` holds batches and the description's friction;
+``excite`` keeps its limits and beats a random start."""
 
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ from ftsm_fast.__main__ import main as cli_main
 from ftsm_fast.core.standard import random_states
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.identify import fit as fits
-from ftsm_fast.identify.pipeline import read_spec
+from ftsm_fast.identify.spec import read_spec
+from tests.helpers.dfki import dfki
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples/identification/double_pendulum"
 SPEC = EXAMPLE / "identify.toml"
@@ -29,10 +30,23 @@ import compare  # noqa: E402  (the example's comparison with the lab's model)
 
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory):
-    """compare.py's run: the identification into a folder, and its comparison numbers."""
+    """compare.py's run (cross-validated, DFKI's refits: the lab's package): the
+    identification into a folder, and its comparison numbers."""
+    dfki()
     out = tmp_path_factory.mktemp("identified")
     numbers = compare.comparison(out)
     return out / "identified", numbers  # identify's own folder: model/, report.json
+
+
+@pytest.fixture(scope="module")
+def split_fit(tmp_path_factory):
+    """The physical fit of the first four logs, the last two held out, the Coulomb columns
+    filtered in parallel (the tests of the flags and of the excitation were measured on it)."""
+    from ftsm_fast.identify.pipeline import identify
+
+    folder = tmp_path_factory.mktemp("split")
+    identify(_spec(folder, friction_filter='"parallel"'), folder / "out")
+    return folder / "out"
 
 
 def test_physical_fit_of_the_pendulum_is_a_robot(identified):
@@ -65,9 +79,9 @@ def test_identified_model_loads_with_the_estimates_and_its_inverse_dynamics_is_y
     assert np.allclose(tau, Y @ pi, rtol=1e-9, atol=1e-9)
 
 
-def test_held_out_torques_are_predicted_better_than_by_the_labs_model(identified):
+def test_cross_validated_torques_are_predicted_better_than_by_the_labs_model(identified):
     _, c = identified
-    ours, theirs = np.array(c["ours"]["rmse"]), np.array(c["dfki"]["rmse"])
+    ours, theirs = np.array(c["ours"]["mean"]), np.array(c["dfki"]["mean"])
     assert np.all(ours <= theirs), (ours, theirs)
 
 
@@ -75,17 +89,17 @@ def test_committed_comparison_is_what_compare_py_computes_here(identified):
     docs = Path(__file__).resolve().parents[2] / "docs/identification"
     committed = json.loads((docs / "comparison.json").read_text())
     _, fresh = identified  # the same numbers on this machine, to the rounding of the fits
-    assert np.allclose(fresh["ours"]["rmse"], committed["ours"]["rmse"], rtol=1e-3)
-    assert np.allclose(fresh["dfki"]["rmse"], committed["dfki"]["rmse"], rtol=1e-6)
+    for who, rtol in (("ours", 1e-3), ("dfki_refit", 1e-3), ("dfki", 1e-6)):
+        assert np.allclose(fresh[who]["mean"], committed[who]["mean"], rtol=rtol), who
 
 
 def test_unconstrained_fit_of_the_pendulum_is_not_a_robot_and_builds_no_model(tmp_path):
-    """OLS on the base parameters, each change put on the parameter it is named after: the
-    data give joint 1 a negative viscous friction, which the description refuses, naming it."""
+    """OLS on the base parameters (the Coulomb columns filtered in parallel), each change put on
+    the parameter it is named after: the data give joint 1 a negative viscous friction, which
+    the description refuses, naming it."""
     spec = tmp_path / "ols.toml"
-    text = SPEC.read_text().replace('fit = "physical"', 'fit = "ols"')
-    text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
-        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"')
+    text = _spec_text().replace('fit = "physical"', 'fit = "ols"').replace(
+        'friction_filter = "plain"', 'friction_filter = "parallel"')
     spec.write_text(text)
     assert cli_main(["identify", str(spec), "--out", str(tmp_path / "out")]) == 0
     report = json.loads((tmp_path / "out/report.json").read_text())
@@ -94,24 +108,36 @@ def test_unconstrained_fit_of_the_pendulum_is_not_a_robot_and_builds_no_model(tm
     assert not (tmp_path / "out/model").exists()
 
 
-def _spec(tmp_path, **changes) -> Path:
-    lines = {k: v for k, v in (line.split(" = ", 1) for line in SPEC.read_text().splitlines()
-                               if " = " in line and not line.startswith("#"))}
+def _spec_text() -> str:
+    """The example's spec with absolute paths, the first four logs fitted and the last two held
+    out (``validate``), as the tests of a held-out split need it."""
     text = SPEC.read_text()
+    start = text.index("data = [")
+    end = text.index("]", start) + 1
+    logs = sorted(p.name for p in (EXAMPLE / "data").glob("*.csv.gz"))
+    listed = [", ".join(f'"data/{n}"' for n in part) for part in (logs[:4], logs[4:])]
+    text = text[:start] + f"data = [{listed[0]}]\nvalidate = [{listed[1]}]" + text[end:]
+    return text.replace('"data/', f'"{EXAMPLE}/data/').replace(
+        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"').replace(
+        '"dfki_model_2.0.yml"', f'"{EXAMPLE}/dfki_model_2.0.yml"')
+
+
+def _spec(tmp_path, **changes) -> Path:
+    text = _spec_text()
+    lines = {k: v for k, v in (line.split(" = ", 1) for line in text.splitlines()
+                               if " = " in line and not line.startswith("#"))}
     for key, value in changes.items():
         if key in lines:
             text = text.replace(f"{key} = {lines[key]}", f"{key} = {value}")
         else:
             text = f"{key} = {value}\n" + text
-    text = text.replace('"data/', f'"{EXAMPLE}/data/').replace(
-        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"')
     path = tmp_path / "spec.toml"
     path.write_text(text)
     return path
 
 
 @pytest.mark.parametrize("changes, message", [
-    ({"fit": '"lasso"'}, "field 'fit' must be one of ols, wls, physical"),
+    ({"fit": '"lasso"'}, "field 'fit' must be one of ols, wls, iv, physical"),
     ({"typo": "1"}, "unknown field 'typo'"),
     ({"model": '"robot.xml"'}, "field 'model' must name a URDF, a robot TOML or a planar"),
     ({"validate": '["missing.csv"]'}, "field 'validate': no file 'missing.csv'"),
@@ -120,7 +146,7 @@ def _spec(tmp_path, **changes) -> Path:
     ({"tau": '["tau_meas1", "torque2"]'}, "no column 'torque2'"),
     ({"q": '["pos_meas1", "pos_meas1"]'}, "maps column 'pos_meas1' twice"),
     ({"tau": '["pos_meas1", "pos_meas2"]'}, "maps column 'pos_meas1' twice .'q' and 'tau'"),
-    ({"validate": '["data/20230629-143339.csv.gz"]'}, "which 'data' fits"),
+    ({"validate": f'["{EXAMPLE}/data/20230629-143339.csv.gz"]'}, "which 'data' fits"),
 ])
 def test_spec_errors_name_the_field(tmp_path, changes, message):
     with pytest.raises(SpecError, match=message.replace("(", r"\(")):
@@ -325,7 +351,9 @@ def _copied_logs(tmp_path, edit=None) -> Path:
         (tmp_path / "data" / path.name).write_bytes(gzip.compress("\n".join(rows).encode()))
     spec = tmp_path / "spec.toml"
     spec.write_text(SPEC.read_text().replace(
-        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"'))
+        '"double_pendulum.urdf"', f'"{EXAMPLE}/double_pendulum.urdf"').replace(
+        '"dfki_model_2.0.yml"', f'"{EXAMPLE}/dfki_model_2.0.yml"').replace(
+        'friction_filter = "plain"', 'friction_filter = "parallel"'))
     return spec
 
 
@@ -391,7 +419,8 @@ def test_an_unreadable_log_is_one_line_and_exit_2(tmp_path, capsys, damage, mess
 
 
 def test_a_latin1_byte_in_a_column_the_spec_does_not_map_is_read(tmp_path):
-    from ftsm_fast.identify.pipeline import read_log, read_spec
+    from ftsm_fast.identify.logs import read_log
+    from ftsm_fast.identify.spec import read_spec
 
     spec = read_spec(_copied_logs(tmp_path))
     log = tmp_path / "data/20230629-143339.csv.gz"
@@ -450,7 +479,9 @@ def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path)
     """friction = []: the model keeps the URDF's friction, so the report's held-out RMSE is
     that of the written model (its own inverse dynamics on the held-out samples), not of the
     fit's columns alone."""
-    from ftsm_fast.identify.pipeline import identify, load_samples, read_spec
+    from ftsm_fast.identify.logs import load_samples
+    from ftsm_fast.identify.pipeline import identify
+    from ftsm_fast.identify.spec import read_spec
 
     spec_path = _spec(tmp_path, friction="[]")
     report = identify(spec_path, tmp_path / "out")
@@ -462,12 +493,12 @@ def test_the_report_scores_the_written_model_when_friction_is_left_out(tmp_path)
     assert np.allclose(report["metrics"]["validate"]["rmse"], rmse, rtol=0.05), rmse
 
 
-def test_excitation_keeps_the_urdfs_velocity_and_effort_limits(identified, tmp_path):
+def test_excitation_keeps_the_urdfs_velocity_and_effort_limits(split_fit, tmp_path):
     """--limits above the URDF's (velocity 20 rad/s, effort 10 N m): the URDF's bind; the margins
     say how much of each is used."""
     from ftsm_fast.identify.excite import excite
 
-    out, _ = identified
+    out = split_fit
     model = load_model(out / "model")
     exc = excite(model, duration=1.0, harmonics=3, limits=(3.0, 50.0, 400.0), starts=1)
     assert np.abs(exc.qd).max() <= 20.0 + 1e-9
@@ -491,13 +522,13 @@ def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(ca
     assert "3.6e+08 samples, more than 1e+07" in capsys.readouterr().err
 
 
-def test_the_report_flags_what_the_data_could_not_tell(identified):
+def test_the_report_flags_what_the_data_could_not_tell(split_fit):
     """Joint 1's viscous friction is pushed to 0 (1.25e-9) and its armature (no rotor on the
     base joint's side that the logs excite) likewise: at bound, not estimates; a base parameter
     whose std exceeds its value is not identifiable."""
     from ftsm_fast.identify import report as identify_report
 
-    out, _ = identified
+    out = split_fit
     report = json.loads((out / "report.json").read_text())
     assert report["flags"]["fv1"] == "at bound" and report["flags"]["ia1"] == "at bound"
     assert "fc1" not in report["flags"] and "ia2" not in report["flags"]

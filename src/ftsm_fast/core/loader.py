@@ -11,6 +11,7 @@ checked, NumPy-returning methods. Nothing here imports SymPy.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from functools import cached_property
 from pathlib import Path
@@ -378,15 +379,26 @@ class Model:
         size = self.arguments(kernel)[-1]["size"]
         out = np.empty((len(q), size))
         if self.backend == "numba":
-            fn = getattr(self.kernels, kernel)
-            for k in range(len(q)):
-                fn(q[k], qd[k], qdd[k], self.params, vc, out[k])
+            _batch(getattr(self.kernels, kernel))(q, qd, qdd, self.params, vc, out)
         else:
             fn = self.casadi_function(kernel)
             for k in range(len(q)):
                 out[k] = np.asarray(fn(q[k], qd[k], qdd[k], self.params, vc)).ravel()
         out = out.reshape(len(q), self.m, -1)
         return out[0] if single else out
+
+
+@functools.cache
+def _batch(kernel):
+    """A compiled loop of the Numba ``kernel`` (q, q̇, q̈, params, v_c, out) over the rows of
+    (N, m) inputs into out (N, size): one call from Python for N samples."""
+    import numba
+
+    @numba.njit(cache=False)
+    def batch(q, qd, qdd, params, vc, out):
+        for k in range(q.shape[0]):
+            kernel(q[k], qd[k], qdd[k], params, vc, out[k])
+    return batch
 
 
 def load_model(model: str | Path = "arm3", backend: str = "numba",

@@ -18,10 +18,11 @@ from ftsm_fast.identify.excite import DURATION_S, HARMONICS, LIMIT_KINDS, LIMITS
 
 
 def _identify(args: argparse.Namespace) -> int:
+    from ftsm_fast.identify.crossval import progress
     from ftsm_fast.identify.pipeline import identify
     from ftsm_fast.identify.report import markdown
 
-    report = identify(args.spec, args.out)
+    report = identify(args.spec, args.out, cv=args.cv, compare=args.compare, log=progress)
     print(markdown(report))
     where = f"{args.out}/model" if report["model"] else "(no model: see above)"
     print(f"wrote {where}, {args.out}/report.json, {args.out}/report.md"
@@ -63,6 +64,14 @@ def add_commands(sub) -> None:
                    " docs/identification.md)")
     p.add_argument("--out", required=True, type=output_folder,
                    help="output folder: model/, description/, report.json, report.md, figures")
+    p.add_argument("--cv", action="store_true",
+                   help="choose the filter cut-off, the Coulomb columns' filtering, the estimator"
+                        " and the torque offsets by leave-one-log-out cross-validation over the"
+                        " spec's [cv] grid (writes cv.json, cv.md)")
+    p.add_argument("--compare", choices=("dfki",), default=None,
+                   help="dfki: also refit DFKI's identification (their double_pendulum package)"
+                        " in every fold and score it and the spec's 'dfki' parameter file on"
+                        " the same held-out samples, torque and free simulation")
     p.set_defaults(func=_identify)
     p = sub.add_parser("excite", help="an exciting trajectory (Fourier series per joint) that"
                        " minimises the base regressor's condition number, as a CSV")

@@ -105,6 +105,12 @@ class Problem:
         problem.tau = samples.tau - problem.known_torque(model, samples)
         return problem
 
+    def select(self, rows: np.ndarray) -> Problem:
+        """The problem of the samples ``rows`` (a mask or indices of the stacked samples)."""
+        import dataclasses
+
+        return dataclasses.replace(self, Y=self.Y[rows], tau=self.tau[rows])
+
     def predict(self, pi: np.ndarray, Y: np.ndarray | None = None) -> np.ndarray:
         """τ = Y π for standard values ``pi`` (default: on the fitted samples), shape (N, m)."""
         return (self.Y if Y is None else Y) @ pi
@@ -113,7 +119,7 @@ class Problem:
 def observation(model, samples, columns: list[int], offset: bool) -> np.ndarray:
     """Y (N, m, P) of ``model`` on ``samples``, its standard ``columns`` (then one offset column
     per joint with ``offset``); the Coulomb columns those of the samples (filtered as τ was,
-    :func:`ftsm_fast.identify.pipeline.velocity_term`)."""
+    :func:`ftsm_fast.identify.logs.velocity_term`)."""
     Y = model.regressor(samples.q, samples.qd, samples.qdd)
     names = model.manifest["regressor"]["standard"]
     for j in range(model.m):
@@ -166,8 +172,9 @@ def _lstsq(A: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]
     return beta, cov, float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
 
 
-def estimate(problem: Problem, spec) -> Result:
-    """The fit ``spec.fit`` of ``problem`` (see the module docstring)."""
+def estimate(problem: Problem, spec, model=None, samples=None) -> Result:
+    """The fit ``spec.fit`` of ``problem`` (see the module docstring); IDIM-IV simulates
+    ``model`` (the structure) over ``samples`` (those ``problem`` stacks)."""
     N, m = problem.tau.shape
     Yb = problem.Y[:, :, problem.base]
     A, y = Yb.reshape(N * m, -1), problem.tau.reshape(-1)
@@ -190,12 +197,72 @@ def estimate(problem: Problem, spec) -> Result:
     yw = (tau * w).reshape(-1)
     beta, cov, cond = _lstsq(Aw, yw)
     pi, solver = None, ""
+    if spec.fit == "iv":
+        beta, cov, solver = instrumental(problem.select(keep), model, samples.select(keep),
+                                         beta, w)
     if spec.fit == "physical":
         pi, solver = physical(problem, keep, w, spec.regularization)
         beta = problem.K @ pi
     resid = tau - Yb @ beta
     return Result(spec.fit, pi, beta, np.sqrt(np.diag(cov)), np.sqrt(np.mean(resid ** 2, axis=0)),
                   cond, int((~keep).sum()), keep, solver)
+
+
+#: IDIM-IV: the free-simulation windows the instruments come from (s), and the iterations.
+IV_WINDOW_S = 0.5
+IV_ITERATIONS = 3
+
+
+def instrumental(problem: Problem, model, samples, beta: np.ndarray, w: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, str]:
+    """IDIM-IV (Janot, Vandanjon and Gautier 2014): β = (Zᵀ A)⁻¹ Zᵀ y, the instruments Z the
+    base regressor at the states the model of the previous β simulates (free, driven by the
+    measured τ, :mod:`ftsm_fast.identify.freesim`, windows of :data:`IV_WINDOW_S` s restarted
+    from the measured state: the double pendulum is chaotic, and the logs' controllers are
+    not known to us, so no closed-loop simulation), weighted by ``w`` (m,) as A is. Z carries
+    none of the measurement noise that biases OLS; a sample no window covers, or of a
+    diverged window, is its own instrument. Returns β, its covariance and a status line."""
+    from ftsm_fast.identify.freesim import forward, simulate
+
+    Y, tau = problem.Y[:, :, problem.base], problem.tau
+    n, m = tau.shape
+    A = (Y * w[None, :, None]).reshape(n * m, -1)
+    y = (tau * w).reshape(-1)
+    base = problem.base
+
+    def regressor(q, qd, qdd):
+        s = _States(q, qd, qdd, np.tanh(qd / model.friction["vc"]))
+        return problem.regressor(model, s)[:, :, base]
+
+    for _ in range(IV_ITERATIONS):
+        def torque(q, qd, qdd, b=beta):
+            return regressor(q, qd, qdd) @ b
+
+        Z = Y.copy()  # every log's windows in one batch
+        free = simulate(torque, samples.t, samples.q, samples.qd, tau, IV_WINDOW_S)
+        ok = ~free.diverged
+        idx = free.index[ok].reshape(-1)
+        qs, vs = free.q[ok].reshape(-1, m), free.qd[ok].reshape(-1, m)
+        Z[idx] = regressor(qs, vs, forward(torque, qs, vs, tau[idx]))
+        Zw = (Z * w[None, :, None]).reshape(n * m, -1)
+        beta = np.linalg.lstsq(Zw.T @ A, Zw.T @ y, rcond=None)[0]
+    r = y - A @ beta
+    G = np.linalg.pinv(Zw.T @ A)
+    cov = (r @ r / max(len(y) - A.shape[1], 1)) * G @ (Zw.T @ Zw) @ G.T
+    return beta, cov, f"IDIM-IV: {IV_ITERATIONS} iterations, windows of {IV_WINDOW_S:g} s"
+
+
+@dataclass
+class _States:
+    """Samples-like states for :func:`observation`: the Coulomb columns tanh(q̇ / v_c)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    coulomb: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.q)
 
 
 def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
