@@ -1,8 +1,11 @@
 """The identification's cost: the whole pipeline on the DFKI double pendulum's six logs (filter,
-stack, fit, build), and the base-parameter extraction for the Panda beside the field's usual
-route (Pinocchio's ``computeJointTorqueRegressor`` stacked at the same number of states, then a
-pivoted QR), side by side in one run. Targets (issue 21): the identification ≤ 30 s, the Panda's
-base parameters ≤ 0.5 s.
+stack, fit, build), the same with its leave-one-log-out cross-validation (``--cv``: every choice
+of the default grid, six folds), and the base-parameter extraction for the Panda beside the
+field's usual route (Pinocchio's ``computeJointTorqueRegressor`` stacked at the same number of
+states, then a pivoted QR), side by side in one run. Targets: the identification ≤ 20 s and
+with the cross-validation ≤ 2 min (issue 38), the Panda's base parameters ≤ 0.5 s (issue 21).
+The accuracy targets of issue 38 are the comparison's
+(``examples/identification/double_pendulum/compare.py``: docs/identification/comparison.md).
 
 ``python -m benchmarks.identification [--rounds K] [--out DIR]`` writes
 ``DIR/benchmark.json`` and ``DIR/benchmark.md`` (default ``docs/identification``).
@@ -55,6 +58,9 @@ def identification_section(rounds: int = 3) -> dict:
         def run_identify():
             stages.append(identify(SPEC, Path(tmp) / "out")["timings_s"])
         pendulum = _median(run_identify, rounds)
+        start = time.perf_counter()
+        cv_stages = identify(SPEC, Path(tmp) / "cv", cv=True)["timings_s"]
+        cross_validated = time.perf_counter() - start
     spec = load_spec("panda")
     reg = derive_regressor(spec)
     program = optimize(regressor_kernel(reg))
@@ -77,10 +83,13 @@ def identification_section(rounds: int = 3) -> dict:
         return int(np.sum(np.abs(np.diag(R)) > 1e-8 * abs(R[0, 0])))
     peer = _median(pinocchio_route, 5)
     return {"pendulum_identification_s": pendulum,
+            "pendulum_cross_validated_s": cross_validated,
+            "pendulum_cross_validation_s": cv_stages["cross-validation"],
             "pendulum_stages_s": {k: statistics.median(st[k] for st in stages)
                                   for k in stages[0]},
             "panda_base_parameters_s": ours, "panda_pinocchio_stack_and_qr_s": peer,
-            "targets_s": {"pendulum_identification": 30.0, "panda_base_parameters": 0.5}}
+            "targets_s": {"pendulum_identification": 20.0, "pendulum_cross_validated": 120.0,
+                          "panda_base_parameters": 0.5}}
 
 
 def markdown(r: dict) -> str:
@@ -89,6 +98,9 @@ def markdown(r: dict) -> str:
     rows = ["| job | median (s) | target (s) |", "|---|---|---|",
             f"| the pendulum's identification, six logs (filter, stack, fit, build) |"
             f" {r['pendulum_identification_s']:.2f} | ≤ {t['pendulum_identification']:g} |",
+            f"| the same with its cross-validation (`--cv`, once; the cross-validation"
+            f" {r['pendulum_cross_validation_s']:.1f} s of it) |"
+            f" {r['pendulum_cross_validated_s']:.1f} | ≤ {t['pendulum_cross_validated']:g} |",
             f"| the Panda's base parameters (91 standard, the optimised regressor given) |"
             f" {r['panda_base_parameters_s']:.3f} | ≤ {t['panda_base_parameters']:g} |",
             f"| the same rank by Pinocchio's regressor stacked and a pivoted QR |"

@@ -5,7 +5,9 @@ Standard parameters (the order of π_std, per joint i, then the next joint):
 
 * Spatial chain (:mod:`codegen.spatial`), Pinocchio's order of ``Inertia.toDynamicParameters``
   then the armature: ``m``, ``mx, my, mz`` (the first moment m·c), ``ixx, ixy, iyy, ixz, iyz,
-  izz`` (the inertia about the body frame's origin, I_c + m(|c|² 1 − c cᵀ)), ``ia``.
+  izz`` (the inertia about the body frame's origin, I_c + m(|c|² 1 − c cᵀ)), ``ia``; after
+  every joint's, ``rc<i>``: the rotor coupling κ of each joint whose description has one
+  (:mod:`ftsm_fast.describe.chain`; its column is body i−1's internal angular momentum's).
 * Planar arm (:mod:`codegen.model`): link mass ``m`` = m_l, first moment ``mx`` = m_l l, inertia
   about the joint ``j`` = I_l + m_l l², rotor mass ``mm`` = m_m, and the rotor's
   ``im`` = I_m, ``imk`` = k_r I_m, ``imkk`` = k_r² I_m (its kinetic energy
@@ -43,7 +45,14 @@ from codegen.emit.cse import Program, optimize
 from codegen.emit.walker import walk
 from codegen.ir import Intermediates, Kernel, flat, vec
 from codegen.model import derive, state_symbols
-from codegen.spatial import ASSUMPTIONS, body_wrench, geometry, kinematics, to_parent
+from codegen.spatial import (
+    ASSUMPTIONS,
+    body_wrench,
+    geometry,
+    kinematics,
+    rotor_axis,
+    to_parent,
+)
 from ftsm_fast.core.standard import CHAIN_FIELDS, FRICTION_FIELDS, PLANAR_FIELDS, random_states
 from ftsm_fast.describe.chain import ChainSpec
 
@@ -77,10 +86,12 @@ class Regressor:
     defs: list[tuple[sp.Symbol, sp.Expr]]
 
 
-def standard_names(family: str, m: int) -> tuple[str, ...]:
-    """``m1, mx1, …, fv1, fc1, m2, …`` — the standard parameter vector's names."""
+def standard_names(family: str, m: int, coupled: tuple[int, ...] = ()) -> tuple[str, ...]:
+    """``m1, mx1, …, fv1, fc1, m2, …`` — the standard parameter vector's names — then ``rc<i>``
+    of a chain's ``coupled`` joints (1-based: its rotor couplings)."""
     fields = (CHAIN_FIELDS if family == "chain" else PLANAR_FIELDS) + FRICTION_FIELDS
-    return tuple(f"{f}{i}" for i in range(1, m + 1) for f in fields)
+    return tuple(f"{f}{i}" for i in range(1, m + 1) for f in fields) + tuple(
+        f"rc{i}" for i in coupled)
 
 
 def _kind(field: str) -> str:
@@ -99,7 +110,8 @@ def derive_regressor(spec) -> Regressor:
     vc = sp.Symbol(COULOMB_SCALE, positive=True)
     q, qd, params, columns, defs = (_chain_columns if chain else _planar_columns)(spec, qdd)
     fields = (CHAIN_FIELDS if chain else PLANAR_FIELDS) + FRICTION_FIELDS
-    Y = sp.zeros(m, m * len(fields))
+    coupled = spec.coupled if chain else ()
+    Y = sp.zeros(m, m * len(fields) + len(coupled))
     for i in range(m):
         for k, field in enumerate(fields):
             col = i * len(fields) + k
@@ -110,7 +122,10 @@ def derive_regressor(spec) -> Regressor:
             else:
                 for row, value in columns[(i, field)].items():
                     Y[row, col] = value
-    names = standard_names(family, m)
+    for k, i in enumerate(coupled):
+        for row, value in columns[(i - 1, "rc")].items():
+            Y[row, m * len(fields) + k] = value
+    names = standard_names(family, m, coupled)
     kinds = tuple(_kind(n.rstrip("0123456789")) for n in names)
     return Regressor(family, names, kinds, q, qd, qdd, params, vc, Y, defs)
 
@@ -147,6 +162,19 @@ def _chain_columns(spec: ChainSpec, qdd: sp.Matrix):
                 col[i] = sp.expand((z[i].T * (nk if rev[i] else fk))[0])
             columns[(j, field)] = col
         columns[(j, "ia")] = {j: qdd[j]}
+    for i in spec.coupled:  # the rotor coupling κ_j (codegen.spatial._rnea): per unit κ_j
+        j = i - 1
+        a = rotor_axis(spec, j)
+        w, wd, _ = motion[j - 1]
+        nk = qdd[j] * a + qd[j] * w.cross(a)
+        fk = sp.zeros(3, 1)
+        col = {j: sp.expand((a.T * wd)[0])}
+        for b in reversed(range(j)):
+            if b < j - 1:
+                fk, nk = to_parent(R[b + 1], p[b + 1], fk, nk)
+            nk = sp.Matrix([ch.let(f"nr{j}_{b}_{c}", sp.expand(x)) for c, x in enumerate(nk)])
+            col[b] = sp.expand((z[b].T * (nk if rev[b] else fk))[0])
+        columns[(j, "rc")] = col
     return q, qd, params, columns, ch.defs
 
 

@@ -3,7 +3,8 @@ on named
 intermediates so that expression size grows polynomially with the number of joints.
 
 * B: the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics Algorithms*, §6.2)
-  in body frames, plus the armature on the diagonal.
+  in body frames, plus the armature on the diagonal and the rotor couplings
+  (:mod:`ftsm_fast.describe.chain`) off it.
 * n(q, q̇) = C q̇ + g: recursive Newton–Euler with q̈ = 0 and the base accelerating at +g0 ẑ
   (Luh–Walker–Paul; Siciliano §7.5), g(q) the same pass with q̇ = 0.
 * C: Christoffel symbols of B (c_ijk = ½(∂b_ij/∂q_k + ∂b_ik/∂q_j − ∂b_jk/∂q_i)), the partial
@@ -65,19 +66,28 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
         mass.append(b["m"])
         h.append(_vector(ch, f"h{i}_", b["m"] * c))
         Io.append(_symmetric(ch, f"Io{i}_", Ic + b["m"] * ((c.T * c)[0] * sp.eye(3) - c * c.T)))
-    B = _crba(ch, spec, R, p, z, rev, mass, h, Io, par)
+    rotors = {i - 1: (par[f"rc{i}"], rotor_axis(spec, i - 1)) for i in spec.coupled}
+    B = _crba(ch, spec, R, p, z, rev, mass, h, Io, par, rotors)
     g0 = par["g0"]
-    bias = _rnea(ch, "n", R, p, z, rev, mass, h, Io, qd, g0)
+    bias = _rnea(ch, "n", R, p, z, rev, mass, h, Io, qd, g0, rotors=rotors)
     g = _rnea(ch, "g", R, p, z, rev, mass, h, Io, sp.zeros(m, 1), g0)
     # τ = B q̈ + n by Newton–Euler with q̈ (O(m) operations, not B's O(m²)), the armature
     # as B's diagonal has it; its intermediates (which read q̈) kept apart from ``defs``
     qdd = sp.Matrix(sp.symbols(f"qdd1:{m + 1}", real=True))
     cht = Intermediates(ch.prefix)
-    tau = _rnea(cht, "t", R, p, z, rev, mass, h, Io, qd, g0, qdd) + sp.Matrix(
+    tau = _rnea(cht, "t", R, p, z, rev, mass, h, Io, qd, g0, qdd, rotors) + sp.Matrix(
         [par[f"ia{i + 1}"] * qdd[i] for i in range(m)])
     C = _christoffel(ch, B, q, qd)
     return Dynamics(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias,
                     defs=ch.defs, inverse_dynamics=(qdd, tau, cht.defs))
+
+
+def rotor_axis(spec: ChainSpec, i: int) -> sp.Matrix:
+    """Joint i's (0-based) axis in the previous body's frame (the base's for i = 0): where the
+    rotor that body carries spins (the joint's own rotation leaves its axis fixed)."""
+    joint = spec.joints[i]
+    E = sp.Matrix([[_number(x) for x in row] for row in joint.rotation])
+    return (E * sp.Matrix([_number(a) for a in joint.axis])).applyfunc(sp.expand)
 
 
 def geometry(ch: Intermediates, spec: ChainSpec, q: sp.Matrix):
@@ -106,9 +116,11 @@ def _symmetric(ch: Intermediates, name: str, M: sp.Matrix) -> sp.Matrix:
     return sp.Matrix(3, 3, lambda r, c: e[(min(r, c), max(r, c))])
 
 
-def _crba(ch, spec, R, p, z, rev, mass, h, Io, par) -> sp.Matrix:
+def _crba(ch, spec, R, p, z, rev, mass, h, Io, par, rotors=None) -> sp.Matrix:
     """Composite-rigid-body algorithm: composite (mass, first moment, inertia) of every subtree
-    at its body origin, then each column's unit-acceleration wrench carried to the base."""
+    at its body origin, then each column's unit-acceleration wrench carried to the base; then
+    the rotor couplings ``rotors`` (joint → (κ, its axis a in the previous body's frame)):
+    B_jk += κ_j a_j·(body j−1's angular-velocity column k, in its frame), k < j."""
     m = spec.m
     Mc, Hc, Jc = [None] * m, [None] * m, [None] * m
     for i in reversed(range(m)):
@@ -136,7 +148,31 @@ def _crba(ch, spec, R, p, z, rev, mass, h, Io, par) -> sp.Matrix:
             n = _vector(ch, f"cn{i}_{j}_", R[j + 1] * n + p[j + 1].cross(f_j))
             f = _vector(ch, f"cf{i}_{j}_", f_j)
             B[j, i] = B[i, j] = ch.let(f"B{j}{i}", sp.expand((z[j].T * (n if rev[j] else f))[0]))
+    memo: dict[tuple[int, int], sp.Matrix] = {}
+    for j, (kappa, a) in (rotors or {}).items():
+        for k, column in enumerate(_angular_columns(ch, R, z, rev, j - 1, memo)):
+            if column is not None:
+                B[j, k] = B[k, j] = ch.let(f"Br{k}{j}", sp.expand(
+                    B[j, k] + kappa * (a.T * column)[0]))
     return B
+
+
+def _angular_columns(ch, R, z, rev, body: int, memo: dict) -> list:
+    """Body ``body``'s angular velocity per unit q̇_k, k ≤ body, in its own frame (None for a
+    prismatic joint): z_k carried up through R_{k+1} … R_body (``memo``: (k, t) → the column
+    in body t's frame, each named once)."""
+    out = []
+    for k in range(body + 1):
+        if not rev[k]:
+            out.append(None)
+            continue
+        v = z[k]
+        for t in range(k + 1, body + 1):
+            if (k, t) not in memo:
+                memo[(k, t)] = _vector(ch, f"wc{k}_{t}_", R[t].T * v)
+            v = memo[(k, t)]
+        out.append(v)
+    return out
 
 
 def kinematics(ch: Intermediates, tag: str, R, p, z, rev, qd, qdd, g0):
@@ -178,13 +214,22 @@ def to_parent(R_k: sp.Matrix, p_k: sp.Matrix, f: sp.Matrix, n: sp.Matrix):
     return f_parent, R_k * n + p_k.cross(f_parent)
 
 
-def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0, qdd=None) -> sp.Matrix:
+def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0, qdd=None, rotors=None) -> sp.Matrix:
     """Recursive Newton–Euler: the joint forces for velocities ``qd`` and accelerations ``qdd``
     (None: q̈ = 0) under gravity (see :func:`kinematics`); the rotors' armature is the
-    caller's (it is not a body's)."""
+    caller's (it is not a body's). A rotor coupling (``rotors``: joint j → (κ, a), a in body
+    j−1's frame) is body j−1's internal angular momentum κ q̇_j a: its rate
+    κ (q̈_j a + ω_{j−1} × q̇_j a) is a moment on body j−1, and joint j takes κ a·ω̇_{j−1}."""
     m = len(R)
-    forces = [body_wrench(w, wd, a, mass[i], h[i], Io[i])
-              for i, (w, wd, a) in enumerate(kinematics(ch, tag, R, p, z, rev, qd, qdd, g0))]
+    motion = kinematics(ch, tag, R, p, z, rev, qd, qdd, g0)
+    forces = [body_wrench(w, wd, a, mass[i], h[i], Io[i]) for i, (w, wd, a) in enumerate(motion)]
+    extra = [sp.Integer(0)] * m
+    for j, (kappa, a) in (rotors or {}).items():
+        w, wd, _ = motion[j - 1]
+        qdd_j = sp.Integer(0) if qdd is None else qdd[j]
+        f, n = forces[j - 1]
+        forces[j - 1] = (f, n + kappa * (qdd_j * a + qd[j] * w.cross(a)))
+        extra[j] = kappa * (a.T * wd)[0]
     out = [sp.Integer(0)] * m
     F, N = sp.zeros(3, 1), sp.zeros(3, 1)
     for i in reversed(range(m)):
@@ -195,7 +240,7 @@ def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0, qdd=None) -> sp.Matrix:
         else:
             N, F = n, f
         F, N = _vector(ch, f"{tag}F{i}_", F), _vector(ch, f"{tag}N{i}_", N)
-        out[i] = ch.let(f"{tag}{i}", sp.expand((z[i].T * (N if rev[i] else F))[0]))
+        out[i] = ch.let(f"{tag}{i}", sp.expand((z[i].T * (N if rev[i] else F))[0] + extra[i]))
     return sp.Matrix(out)
 
 

@@ -45,15 +45,15 @@ def _trajectory(seed: int, duration: float = 16.0):
     return t, q + np.array([0.3, -0.5]), qd, qdd
 
 
-def _truth_torque(q, qd, qdd):
-    """τ of the truth: DFKI's plant of model_1.0 with the Coulomb law our models carry,
-    c_f tanh(q̇ / v_c)."""
-    return dfki.plant_torque(TRUTH, q, qd, qdd, coulomb=np.tanh(qd / COULOMB_VELOCITY))
+def _truth_torque(q, qd, qdd, truth=TRUTH):
+    """τ of the truth (default DFKI's plant of model_1.0) with the Coulomb law our models
+    carry, c_f tanh(q̇ / v_c)."""
+    return dfki.plant_torque(truth, q, qd, qdd, coulomb=np.tanh(qd / COULOMB_VELOCITY))
 
 
-def _write_log(path: Path, seed: int) -> None:
+def _write_log(path: Path, seed: int, truth=TRUTH) -> None:
     t, q, qd, qdd = _trajectory(seed)
-    tau = _truth_torque(q, qd, qdd)
+    tau = _truth_torque(q, qd, qdd, truth)
     rng = np.random.default_rng(100 + seed)
     qd_meas = qd + rng.normal(0, 0.05, qd.shape)
     tau_meas = tau + rng.normal(0, 0.03, tau.shape)
@@ -82,7 +82,7 @@ def synthetic(tmp_path_factory):
     return folder
 
 
-def _truth_rmse(folder: Path, structure) -> tuple[np.ndarray, np.ndarray]:
+def _truth_rmse(folder: Path, structure, truth=TRUTH) -> tuple[np.ndarray, np.ndarray]:
     """The torque RMSE (m,) of a fit's standard values (report.json: a model or not) against
     the truth's on fresh states, and the truth's torque standard deviation (m,)."""
     report = json.loads((folder / "report.json").read_text())
@@ -90,7 +90,7 @@ def _truth_rmse(folder: Path, structure) -> tuple[np.ndarray, np.ndarray]:
     pi = np.array([report["standard"].get(n, 0.0) for n in names])
     _, q, qd, qdd = _trajectory(9, 4.0)
     ours = structure.regressor(q, qd, qdd) @ pi
-    truth = _truth_torque(q, qd, qdd)
+    truth = _truth_torque(q, qd, qdd, truth)
     return np.sqrt(np.mean((ours - truth) ** 2, axis=0)), truth.std(axis=0)
 
 
@@ -115,6 +115,45 @@ def test_every_estimator_recovers_the_truths_torques_from_noisy_logs(synthetic, 
     # times the Coulomb law's v_c: the friction of the noisy velocity, filtered, is not quite
     # that of the true one near a reversal)
     assert np.all(rmse < 0.06 * scale), (fit, rmse, scale)
+
+
+def test_a_coupled_structure_identifies_a_coupled_truth_and_writes_its_coupling(tmp_path):
+    """A truth whose elbow rotor is big (I_r = 3e-3, g_r = 6: M12 is g_r I_r = 0.018 below
+    I2 + m2 l1 r2 cos q2). With ``rotor_coupling = ["Joint2"]`` the physical fit estimates κ_2,
+    writes it into the model (which loads with it, its inverse dynamics the fit's Y π) and
+    recovers the truth's torques; without, the fit is the same in torque — κ adds no base
+    parameter, and a planar chain's physical fit absorbs it by a heavier link 2 with its centre
+    of mass nearer the elbow — but its bodies are another decomposition."""
+    from ftsm_fast import load_model
+    from ftsm_fast.core.building import ensure_built
+
+    truth = TRUTH.replace(Ir=3e-3)
+    for k in range(3):
+        _write_log(tmp_path / f"log{k}.csv.gz", k, truth)
+    text = (EXAMPLE / "identify.toml").read_text()
+    columns = text[text.index("[columns]"):]
+    errors, bodies = {}, {}
+    for coupled in (False, True):
+        spec = tmp_path / f"spec_{coupled}.toml"
+        spec.write_text("\n".join([
+            f'model = "{EXAMPLE / "double_pendulum.urdf"}"',
+            'data = ["log0.csv.gz", "log1.csv.gz", "log2.csv.gz"]',
+            'fit = "physical"', 'friction_filter = "parallel"',
+            'rotor_coupling = ["Joint2"]' if coupled else "", columns]))
+        out = tmp_path / f"out_{coupled}"
+        assert cli_main(["identify", str(spec), "--out", str(out)]) == 0
+        report = json.loads((out / "report.json").read_text())
+        assert min(report["pseudo_inertia_min_eigenvalue"]) > -1e-9
+        structure = ensure_built(out / "description" / "double_pendulum_identified.toml",
+                                 tmp_path / f"s_{coupled}", replace=True)
+        errors[coupled], scale = _truth_rmse(out, structure, truth)
+        bodies[coupled] = report["bodies"]["Joint2"]
+    assert np.all(errors[True] < 0.06 * scale), errors
+    assert errors[True] == pytest.approx(errors[False], rel=0.02)
+    kappa = bodies[True]["rotor_coupling"]
+    assert "rotor_coupling" not in bodies[False] and kappa != 0.0
+    model = load_model(tmp_path / "out_True" / "model")
+    assert model.params[model.param_names.index("rc2")] == pytest.approx(kappa, rel=1e-12)
 
 
 def test_iv_is_no_worse_than_ols_on_the_truths_base_parameters(synthetic, tmp_path):

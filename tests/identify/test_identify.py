@@ -41,11 +41,12 @@ def identified(tmp_path_factory):
 @pytest.fixture(scope="module")
 def split_fit(tmp_path_factory):
     """The physical fit of the first four logs, the last two held out, the Coulomb columns
-    filtered in parallel (the tests of the flags and of the excitation were measured on it)."""
+    filtered in parallel, no rotor coupling (the tests of the flags and of the excitation were
+    measured on it)."""
     from ftsm_fast.identify.pipeline import identify
 
     folder = tmp_path_factory.mktemp("split")
-    identify(_spec(folder, friction_filter='"parallel"'), folder / "out")
+    identify(_spec(folder, friction_filter='"parallel"', rotor_coupling="[]"), folder / "out")
     return folder / "out"
 
 

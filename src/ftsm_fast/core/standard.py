@@ -1,5 +1,6 @@
 """The standard parameters π_std of a model: the regressor's column order (per joint: the
-inertial fields of its family, then friction; :mod:`codegen.regressor` derives the columns) and
+inertial fields of its family, then friction; then a chain's rotor couplings ``rc<i>``, of the
+joints that have one; :mod:`codegen.regressor` derives the columns) and
 π_std of a model's raw parameter vector. NumPy only: the generator's regressor and the
 identification (:mod:`ftsm_fast.identify.fit`) both read it."""
 
@@ -46,4 +47,6 @@ def standard_values(family: str, param_names, params, friction=None) -> np.ndarr
             out += [v["m_l"], v["m_l"] * v["l"], v["I_l"] + v["m_l"] * v["l"] ** 2, v["m_m"],
                     v["I_m"], v["I_m"] * v["k_r"], v["I_m"] * v["k_r"] ** 2]
         out += [0.0 if friction is None else float(friction[f][i - 1]) for f in FRICTION_FIELDS]
+    # a chain's rotor couplings, after every joint's fields (codegen.regressor's order)
+    out += [value[n] for n in param_names if n[:2] == "rc" and n[2:].isdigit()]
     return np.array(out)

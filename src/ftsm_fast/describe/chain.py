@@ -11,7 +11,14 @@ paper's known/unknown split, eqs. 3–5, needs them), flattened per joint i (1-b
 
 — mass (kg), centre of mass in the body frame (m), inertia about the centre of mass in body-frame
 axes (kg m²) and the armature (reflected rotor inertia k_r² I_m, kg m² or kg, added to B's
-diagonal) — followed by ``g0, f_s, f_d`` as in the planar model. Gravity is −z of the base frame.
+diagonal) — then ``rc<i>`` for each joint whose description gives a rotor coupling, then
+``g0, f_s, f_d`` as in the planar model. Gravity is −z of the base frame.
+
+A joint's rotor coupling κ = k_r I_m (kg m², its sign the gear's direction) models the motor of
+joint i carried by body i−1: the rotor spins at a·ω_{i−1} + k_r q̇_i about the joint axis a, so
+besides its armature k_r² I_m (and its own inertia, lumped into body i−1) its kinetic energy has
+the cross term κ q̇_i (a·ω_{i−1}): B_ik gains κ a·(ω_{i−1}'s column k) for every k < i
+(:mod:`codegen.spatial`). DFKI's double pendulum has it (κ_2 = −g_r I_r: M12 = … − g_r I_r).
 """
 
 from __future__ import annotations
@@ -117,6 +124,9 @@ class JointSpec:
     friction: float = 0.0  # Coulomb friction, N m (N): URDF <dynamics friction>
     lower: float = float("-inf")  # position limits, rad (m): URDF <limit lower upper>
     upper: float = float("inf")
+    #: κ = k_r I_m of the joint's rotor carried by the previous body (module docstring); None:
+    #: not modelled (no parameter)
+    rotor_coupling: float | None = None
 
 
 @dataclass(frozen=True)
@@ -183,9 +193,16 @@ class ChainSpec:
 
     @property
     def param_names(self) -> tuple[str, ...]:
-        """``m1, cx1, …, ia1, m2, …, ia<m>, g0, f_s, f_d``."""
-        return tuple(f"{f}{i}" for i in range(1, self.m + 1) for f in BODY_FIELDS) + \
-            GLOBAL_FIELDS
+        """``m1, cx1, …, ia1, m2, …, ia<m>``, ``rc<i>`` of every joint with a rotor coupling,
+        ``g0, f_s, f_d``."""
+        return tuple(f"{f}{i}" for i in range(1, self.m + 1) for f in BODY_FIELDS) + tuple(
+            f"rc{i}" for i in self.coupled) + GLOBAL_FIELDS
+
+    @property
+    def coupled(self) -> tuple[int, ...]:
+        """The 1-based joints whose rotor coupling is modelled."""
+        return tuple(i for i, j in enumerate(self.joints, start=1)
+                     if j.rotor_coupling is not None)
 
     @property
     def param_values(self) -> tuple[float, ...]:
@@ -194,12 +211,14 @@ class ChainSpec:
             b, inertia = j.body, j.body.inertia
             out += [b.mass, *b.com, inertia[0][0], inertia[0][1], inertia[0][2], inertia[1][1],
                     inertia[1][2], inertia[2][2], j.armature]
+        out += [self.joints[i - 1].rotor_coupling for i in self.coupled]
         return tuple(float(x) for x in out) + (self.g0, self.f_s, self.f_d)
 
     @property
     def param_kinds(self) -> tuple[str, ...]:
         per_joint = tuple(BODY_KINDS[f] for f in BODY_FIELDS)
-        return per_joint * self.m + ("nonnegative",) * len(GLOBAL_FIELDS)
+        return per_joint * self.m + ("real",) * len(self.coupled) + \
+            ("nonnegative",) * len(GLOBAL_FIELDS)
 
 
 class InertiaWarning(UserWarning):
@@ -270,8 +289,11 @@ def joint_overrides(where: str, table: dict, joint: JointSpec) -> JointSpec:
     ``effort`` (:func:`rotor_data`), friction ``damping`` (viscous) and ``friction`` (Coulomb),
     and the body it moves: ``mass`` (kg), ``com`` (3, m) and ``inertia`` (``[ixx, ixy, ixz, iyy,
     iyz, izz]`` about the centre of mass, kg m²), in the body (joint) frame — the body with every
-    link it carries lumped in, as an identification estimates it."""
+    link it carries lumped in, as an identification estimates it; ``rotor_coupling`` (κ =
+    k_r I_m, kg m², any sign: the module docstring)."""
     armature, effort = rotor_data(where, table, joint.armature, joint.effort)
+    coupling = joint.rotor_coupling if "rotor_coupling" not in table else field_number(
+        where, "rotor_coupling", table["rotor_coupling"], kind="real")
     friction = {f: field_number(where, f, table.get(f, getattr(joint, f)), kind="nonnegative")
                 for f in ("damping", "friction")}
     body = joint.body
@@ -291,7 +313,8 @@ def joint_overrides(where: str, table: dict, joint: JointSpec) -> JointSpec:
         physical_inertia(where, "inertia", matrix)
         body = Body(field_number(where, "mass", table["mass"], kind="nonnegative"), _floats(c),
                     tuple(map(_floats, matrix)))
-    return replace(joint, armature=armature, effort=effort, body=body, **friction)
+    return replace(joint, armature=armature, effort=effort, body=body,
+                   rotor_coupling=coupling, **friction)
 
 
 def with_roles(chain: ChainSpec, data: dict) -> ChainSpec:

@@ -47,7 +47,7 @@ REFUSED = ("floating", "planar")
 #: The robot-TOML fields of a URDF-based description.
 TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint")
 JOINT_FIELDS = ("armature", "I_m", "k_r", "effort", "damping", "friction", "mass", "com",
-                "inertia")
+                "inertia", "rotor_coupling")
 #: A URDF number: a plain ASCII decimal, as urdfdom reads it (no digit separators, no other
 #: scripts' digits, no inf or nan).
 DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")

@@ -171,6 +171,11 @@ def chain_mujoco_xml(manifest: dict, values, *, name: str | None = None,
     p = dict(zip(manifest["param_names"], (float(v) for v in values), strict=True))
     locked = {int(j): float(a) for j, a in (locked or {}).items()}
     active = set(manifest["active"])
+    coupled = [n for n, v in p.items() if n[:2] == "rc" and n[2:].isdigit() and v != 0.0]
+    if coupled:  # MuJoCo's joints have an armature, no rotor riding on the parent
+        raise SpecError(f"params: MuJoCo has no rotor coupling (a motor's rotor carried by the"
+                        f" previous body); {coupled[0]} = {p[coupled[0]]!r}: set it to 0 to"
+                        " run this chain in MuJoCo")
 
     def body(i: int, indent: str) -> str:
         j = joints[i]

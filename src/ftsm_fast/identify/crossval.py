@@ -37,23 +37,27 @@ CHOICE_FIELDS = tuple(CV_GRID)
 
 
 def choices(spec: IdentifySpec) -> list[dict]:
-    """Every combination of the spec's ``[cv]`` grid."""
+    """Every combination of the spec's ``[cv]`` grid, but the rotor coupling only with the
+    physical fit: κ adds no base parameter (:mod:`ftsm_fast.describe.chain`), so an OLS, WLS
+    or IV fit with it is the fit without it."""
     grid = spec.cv or CV_GRID
-    return [dict(zip(CHOICE_FIELDS, values, strict=True))
-            for values in itertools.product(*(grid[k] for k in CHOICE_FIELDS))]
+    every = (dict(zip(CHOICE_FIELDS, values, strict=True))
+             for values in itertools.product(*(grid[k] for k in CHOICE_FIELDS)))
+    return [c for c in every if not (c["rotor_coupling"] and c["fit"] != "physical")]
 
 
 def own_choice(spec: IdentifySpec) -> dict:
     """The spec's own values of the choices."""
     return {"cutoff_hz": spec.filter["cutoff_hz"], "friction_filter": spec.friction_filter,
-            "fit": spec.fit, "offset": spec.offset}
+            "fit": spec.fit, "offset": spec.offset,
+            "rotor_coupling": bool(spec.rotor_coupling) and spec.couple}
 
 
 def with_choice(spec: IdentifySpec, choice: dict) -> IdentifySpec:
     """``spec`` with ``choice``'s values."""
     return dataclasses.replace(spec, filter={**spec.filter, "cutoff_hz": choice["cutoff_hz"]},
                                friction_filter=choice["friction_filter"], fit=choice["fit"],
-                               offset=choice["offset"])
+                               offset=choice["offset"], couple=choice["rotor_coupling"])
 
 
 def folds(spec: IdentifySpec) -> list[list[int]]:
@@ -101,9 +105,11 @@ def _summary(rmse: np.ndarray, scale: np.ndarray) -> dict:
             "score": float(np.mean(rmse.mean(axis=0) / scale))}
 
 
-def cross_validate(spec: IdentifySpec, structure, effort: np.ndarray, velocity: np.ndarray,
-                   grid: list[dict] | None = None, reference=None, log=None) -> dict:
-    """The cross-validation table of ``grid`` (default :func:`choices`) on ``spec.data``, with
+def cross_validate(spec: IdentifySpec, structures: dict, effort: np.ndarray,
+                   velocity: np.ndarray, grid: list[dict] | None = None, reference=None,
+                   log=None) -> dict:
+    """The cross-validation table of ``grid`` (default :func:`choices`) on ``spec.data``, the
+    structure of each choice ``structures[choice["rotor_coupling"]]``, with
     the DFKI peers when ``reference`` (a
     :class:`~ftsm_fast.describe.double_pendulum.DoublePendulum`) is given; ``log(line)`` is
     told of every finished choice (progress). Returns ``choices`` (each ``choice`` and its
@@ -111,7 +117,7 @@ def cross_validate(spec: IdentifySpec, structure, effort: np.ndarray, velocity: 
     ``free_simulation`` and ``seconds``."""
     start = time.perf_counter()
     grid = grid or choices(spec)
-    m = structure.m
+    m = next(iter(structures.values())).m
     plain = dataclasses.replace(spec, friction_filter="plain")
     held = load_samples(spec.data, plain, m, effort, velocity)  # the one evaluation
     scale = np.maximum(held.tau.std(axis=0), 1e-12)
@@ -122,7 +128,9 @@ def cross_validate(spec: IdentifySpec, structure, effort: np.ndarray, velocity: 
     fold_pi: dict[int, list] = {}
     for c, choice in enumerate(grid):
         variant = with_choice(spec, choice)
-        key = (choice["cutoff_hz"], choice["friction_filter"], choice["offset"])
+        key = (choice["cutoff_hz"], choice["friction_filter"], choice["offset"],
+               choice["rotor_coupling"])
+        structure = structures[choice["rotor_coupling"]]
         if key not in cache:
             samples = load_samples(spec.data, variant, m, effort, velocity)
             cache[key] = (samples, fits.Problem.of(structure, variant, samples))
@@ -137,7 +145,7 @@ def cross_validate(spec: IdentifySpec, structure, effort: np.ndarray, velocity: 
             ev = held.select(test)
             rmse.append(_rmse(ev.tau, model_torque(sub, structure, pi)(ev.q, ev.qd, ev.qdd)))
             models.append((sub, pi))
-        fold_pi[c] = models
+        fold_pi[c] = (structure, models)
         rows.append({"choice": choice, **_summary(np.array(rmse), scale)})
         if log is not None:
             log(f"cv {c + 1}/{len(grid)}: " + ", ".join(f"{k} {v}" for k, v in choice.items())
@@ -146,7 +154,8 @@ def cross_validate(spec: IdentifySpec, structure, effort: np.ndarray, velocity: 
     out = {"choices": rows, "best": best, "folds": names, "score_scale": scale.tolist(),
            "evaluation": {"filter": dict(spec.filter), "friction": "of the filtered q̇",
                           "samples": len(held)}}
-    runs = {"ours": [model_torque(sub, structure, pi) for sub, pi in fold_pi[best]]}
+    structure, models = fold_pi[best]
+    runs = {"ours": [model_torque(sub, structure, pi) for sub, pi in models]}
     if reference is not None:
         from ftsm_fast.identify import dfki
 

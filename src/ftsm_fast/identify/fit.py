@@ -60,6 +60,9 @@ class Problem:
     #: structure's: known torques, subtracted from τ before the fit and kept in the model
     fixed: list[int] = dataclass_field(default_factory=list)
     fixed_values: np.ndarray = dataclass_field(default_factory=lambda: np.zeros(0))
+    #: a chain's joint axes (m, 3), each in the previous body's frame (the rotor couplings'
+    #: constraints)
+    axes: np.ndarray | None = None
 
     def regressor(self, model, samples) -> np.ndarray:
         """The problem's regressor (N, m, P) on ``samples`` (:func:`observation`)."""
@@ -100,8 +103,11 @@ class Problem:
             base += list(range(len(cols), len(cols) + m))
             K = np.block([[K, np.zeros((len(K), m))], [np.zeros((m, len(cols))), np.eye(m)]])
             prior = np.concatenate([prior, np.zeros(m)])
+        axes = np.array([np.asarray(j["rotation"]) @ np.asarray(j["axis"])
+                         for j in model.manifest["joints"]]) \
+            if model.manifest["family"] == "chain" else None
         problem = Problem(Y, samples.tau, tuple(names), base, K, prior, m, cols, spec.offset,
-                          model.manifest["family"], fixed, values[fixed])
+                          model.manifest["family"], fixed, values[fixed], axes)
         problem.tau = samples.tau - problem.known_torque(model, samples)
         return problem
 
@@ -289,6 +295,8 @@ def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
         cons += (_chain_constraints if problem.family == "chain" else _planar_constraints)(
             cp, pi, {f: index[f"{f}{j}"] for f in _fields(problem.family)}, problem.prior)
         cons += [pi[index[f"{f}{j}"]] >= 0 for f in FRICTION_FIELDS if f"{f}{j}" in index]
+        if f"rc{j}" in index:
+            cons += _coupling_constraint(cp, pi, index, j, problem.axes[j - 1])
     prob = cp.Problem(cp.Minimize(cost), cons)
     prob.solve(solver=cp.CLARABEL)
     if pi.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
@@ -315,6 +323,24 @@ def _chain_constraints(cp, pi, k: dict, prior) -> list:
     J = cp.bmat([[sigma, cp.reshape(h, (3, 1), order="F")],
                  [cp.reshape(h, (1, 3), order="F"), cp.reshape(mass, (1, 1), order="F")]])
     return [0.5 * (J + J.T) >> 0, pi[k["ia"]] >= 0]
+
+
+def _coupling_constraint(cp, pi, index: dict, j: int, axis: np.ndarray) -> list:
+    """Joint j's rotor coupling κ = k_r I_m with its armature k_r² I_m and the rotor's I_m,
+    which body j−1 carries: κ² = armature × I_m ≤ armature × (body j−1's inertia about the axis
+    through its origin), [[ia_j, κ_j], [κ_j, aᵀ I_o,j−1 a]] ⪰ 0; on the base (j = 1) the rotor
+    turns with nothing: κ_1 = 0."""
+    kappa = pi[index[f"rc{j}"]]
+    if j == 1:
+        return [kappa == 0]
+    b = {f: pi[index[f"{f}{j - 1}"]] for f in ("ixx", "ixy", "iyy", "ixz", "iyz", "izz")}
+    x, y, z = (float(v) for v in axis)
+    about = (x * x * b["ixx"] + y * y * b["iyy"] + z * z * b["izz"]
+             + 2 * (x * y * b["ixy"] + x * z * b["ixz"] + y * z * b["iyz"]))
+    M = cp.bmat([[cp.reshape(pi[index[f"ia{j}"]], (1, 1), order="F"),
+                  cp.reshape(kappa, (1, 1), order="F")],
+                 [cp.reshape(kappa, (1, 1), order="F"), cp.reshape(about, (1, 1), order="F")]])
+    return [0.5 * (M + M.T) >> 0]
 
 
 def _planar_constraints(cp, pi, k: dict, prior) -> list:
@@ -393,5 +419,7 @@ def bodies(names: tuple[str, ...], pi: np.ndarray, m: int) -> list[dict]:
         out.append({"mass": mass, "com": c.tolist(),
                     "inertia": [Ic[0, 0], Ic[0, 1], Ic[0, 2], Ic[1, 1], Ic[1, 2], Ic[2, 2]],
                     "armature": nonneg(v["ia"]), "damping": nonneg(v["fv"]),
-                    "friction": nonneg(v["fc"])})
+                    "friction": nonneg(v["fc"]),
+                    **({"rotor_coupling": float(pi[index[f"rc{j}"]])}
+                       if f"rc{j}" in index else {})})
     return out

@@ -29,12 +29,37 @@ OUTPUTS = ("report.json", "report.md", "cv.json", "cv.md", "model_parameters.yml
            "validation_torque.png", "residual_histogram.png")
 
 
-def _structure(spec: IdentifySpec, root: Path):
-    """The structure model built into ``root`` and loaded, and its description."""
+def _structure(spec: IdentifySpec, root: Path, coupled: bool):
+    """The structure model built into ``root`` and loaded, and its description; with
+    ``coupled``, the spec's ``rotor_coupling`` joints carry a coupling (a robot TOML around
+    the structure's, written into ``root``)."""
     from ftsm_fast.core.building import ensure_built
+    from ftsm_fast.core.validation import SpecError
     from ftsm_fast.describe.descriptions import load_spec
 
-    return ensure_built(spec.model, root, replace=True), load_spec(spec.model)
+    desc = load_spec(spec.model)
+    unknown = [j for j in spec.rotor_coupling if j not in desc.joint_names]
+    if spec.rotor_coupling and (desc.family != "chain" or unknown):
+        raise SpecError(f"{spec.path}: field 'rotor_coupling' names joints of a chain's"
+                        f" structure (joints: {', '.join(desc.joint_names)}), got"
+                        f" {list(spec.rotor_coupling)!r}")
+    path = spec.model
+    if coupled and spec.rotor_coupling:
+        import tomllib
+
+        from ftsm_fast.describe.toml_writer import robot_toml
+
+        doc = tomllib.loads(path.read_text()) if path.suffix == ".toml" else {
+            "name": desc.name}
+        doc["urdf"] = str(Path(desc.files[0] if desc.files else desc.source).resolve())
+        joints = doc.setdefault("joint", {})
+        for j in spec.rotor_coupling:
+            joints.setdefault(j, {})["rotor_coupling"] = 0.0
+        path = Path(root) / "coupled_structure.toml"
+        path.write_text(robot_toml(doc, ["the structure, its rotors coupled (identify)"]))
+        desc = load_spec(path)
+    return ensure_built(path, Path(root) / ("coupled" if coupled else "plain"),
+                        replace=True), desc
 
 
 def identify(spec_path: str | Path, out: str | Path, cv: bool = False,
@@ -73,8 +98,12 @@ def identify(spec_path: str | Path, out: str | Path, cv: bool = False,
     with tempfile.TemporaryDirectory() as tmp:
         with announced("the structure model's kernels (a build of spec.model)", cached=False):
             t0 = time.perf_counter()
-            structure, desc = _structure(spec, Path(tmp))
+            couplings = (False, True) if spec.rotor_coupling and (cv or compare) else (
+                bool(spec.rotor_coupling) and spec.couple,)
+            built = {c: _structure(spec, Path(tmp), c) for c in couplings}
+            structures = {c: b[0] for c, b in built.items()}
             timings["structure build"] = time.perf_counter() - t0
+        structure = structures[couplings[-1]]
         m = structure.m
         joints = structure.manifest["joints"]
         effort = np.array([np.inf if j["effort"] is None else j["effort"] for j in joints])
@@ -84,13 +113,14 @@ def identify(spec_path: str | Path, out: str | Path, cv: bool = False,
         if cv or compare:
             t0 = time.perf_counter()
             grid = None if cv else [crossval.own_choice(spec)]
-            table = crossval.cross_validate(spec, structure, effort, velocity, grid,
+            table = crossval.cross_validate(spec, structures, effort, velocity, grid,
                                             reference if compare else None, log)
             if cv:
                 spec = crossval.with_choice(spec, table["choices"][table["best"]]["choice"])
             (out / "cv.json").write_text(json_text(finite_json(table), allow_nan=False))
             (out / "cv.md").write_text(crossval.markdown(table, [j["name"] for j in joints]))
             timings["cross-validation"] = time.perf_counter() - t0
+        structure, desc = built[bool(spec.rotor_coupling) and spec.couple]
         t0 = time.perf_counter()
         samples = load_samples(spec.data, spec, m, effort, velocity)
         held = load_samples(spec.validate, spec, m, effort, velocity) if spec.validate else None

@@ -230,11 +230,13 @@ def markdown(rep: dict) -> str:
               f" {s['masked'].get('saturation', 0)} saturated, {s['masked'].get('outliers', 0)}"
               f" outliers. Condition number of the weighted base regressor:"
               f" {rep['condition_number']:.4g}.", ""]
-    fields = list(next(iter(rep["bodies"].values())))
-    rows = [[name, *(", ".join(f"{x:.4g}" for x in b[f]) if isinstance(b[f], list)
-                     else f"{b[f]:.5g}" for f in fields)] for name, b in rep["bodies"].items()]
+    fields = list(dict.fromkeys(f for b in rep["bodies"].values() for f in b))
+    rows = [[name, *("—" if f not in b else ", ".join(f"{x:.4g}" for x in b[f])
+                     if isinstance(b[f], list) else f"{b[f]:.5g}" for f in fields)]
+            for name, b in rep["bodies"].items()]
     units = {"mass": "mass (kg)", "com": "com (m)", "inertia": "inertia at com (kg m²)",
-             "armature": "armature (kg m²)", "damping": "viscous (N m s/rad)",
+             "armature": "armature (kg m²)", "rotor_coupling": "rotor coupling κ (kg m²)",
+             "damping": "viscous (N m s/rad)",
              "friction": "Coulomb (N m)", "l": "l (m)", "m_l": "m_l (kg)", "I_l": "I_l (kg m²)",
              "m_m": "m_m (kg)", "I_m": "I_m (kg m²)", "k_r": "k_r"}
     parts += ["## Identified bodies", "", _table(["joint", *(units[f] for f in fields)], rows),

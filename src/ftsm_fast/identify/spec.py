@@ -39,9 +39,16 @@ Spec fields (TOML; paths relative to the spec):
     The identified model's name (default ``<structure>_identified``).
 ``[cv]``
     The choices ``--cv`` compares (:mod:`ftsm_fast.identify.crossval`), each a list:
-    ``cutoff_hz``, ``friction_filter``, ``fit``, ``offset`` (defaults
+    ``cutoff_hz``, ``friction_filter``, ``fit``, ``offset``, ``rotor_coupling`` (true: the
+    ``rotor_coupling`` joints coupled; defaults
     :data:`CV_GRID`); ``groups``: one name per ``data`` log (its design,
     its day): the folds leave one group out (default: one log, one group).
+``rotor_coupling``
+    Joints (by name) whose rotor rides on the previous body: the structure models each one's
+    coupling κ = k_r I_m (:mod:`ftsm_fast.describe.chain`; DFKI's plant has it), estimated with
+    the rest (default none; a chain structure only). It never adds a base parameter (κ
+    regroups into inertias and armatures); it lets the physical fit hold a set such as DFKI's,
+    whose link 2 is below m r² about its joint without it.
 ``dfki``
     A DFKI ``model_parameters.yml`` of the logged double pendulum: its gear ratio, lengths, g
     and torque limits are those of the parameter set ``identify`` writes
@@ -58,7 +65,7 @@ from ftsm_fast.core.validation import SpecError, check_table, field_number, read
 from ftsm_fast.describe.spec import check_model_name
 
 SPEC_FIELDS = ("model", "data", "validate", "columns", "filter", "friction", "friction_filter",
-               "offset", "fit", "regularization", "name", "cv", "dfki")
+               "offset", "fit", "regularization", "name", "cv", "dfki", "rotor_coupling")
 COLUMN_FIELDS = ("time", "q", "qd", "tau")
 FILTER_FIELDS = ("cutoff_hz", "order", "trim_s", "decimate", "saturation", "glitch",
                  "max_masked", "outliers")
@@ -87,6 +94,9 @@ class IdentifySpec:
     name: str | None = None
     cv: dict = field(default_factory=dict)
     groups: list[str] | None = None
+    rotor_coupling: tuple[str, ...] = ()
+    #: whether this fit models the ``rotor_coupling`` joints' couplings (a choice of ``--cv``)
+    couple: bool = True
     dfki: Path | None = None
     raw: dict = field(default_factory=dict)
 
@@ -183,6 +193,13 @@ def read_spec(path: str | Path) -> IdentifySpec:
         raise SpecError(f"{source}: field 'validate' holds {', '.join(seen)}, which 'data' fits:"
                         " a held-out log must be one the fit has not seen")
     grid, groups = _cv_table(source, data.get("cv", {}), len(fitted))
+    coupling = data.get("rotor_coupling", [])
+    if not (isinstance(coupling, list) and all(isinstance(j, str) and j for j in coupling)
+            and len(set(coupling)) == len(coupling)):
+        raise SpecError(f"{source}: field 'rotor_coupling' must be a list of distinct joint"
+                        f" names, got {coupling!r}")
+    if not coupling:  # nothing to couple: the choice has one value
+        grid["rotor_coupling"] = (False,)
     dfki = data.get("dfki")
     if dfki is not None:
         if not isinstance(dfki, str) or not (path.parent / dfki).is_file():
@@ -195,12 +212,12 @@ def read_spec(path: str | Path) -> IdentifySpec:
         offset=offset, fit=fit,
         regularization=field_number(source, "regularization", data.get("regularization", 1e-6),
                                     kind="nonnegative"), name=name, cv=grid, groups=groups,
-        dfki=dfki, raw=data)
+        dfki=dfki, rotor_coupling=tuple(coupling), raw=data)
 
 
 #: The choices ``--cv`` compares by default (``[cv]`` replaces any of them).
 CV_GRID = {"cutoff_hz": (3.0, 5.0, 8.0), "friction_filter": FRICTION_FILTERS,
-           "fit": FITS, "offset": (False, True)}
+           "fit": FITS, "offset": (False, True), "rotor_coupling": (False, True)}
 
 
 def _cv_table(source: str, table: dict, logs: int) -> tuple[dict, list[str] | None]:
@@ -208,7 +225,8 @@ def _cv_table(source: str, table: dict, logs: int) -> tuple[dict, list[str] | No
     its groups (one name per ``data`` log, at least two groups), or a SpecError naming it."""
     check_table(f"{source}: [cv]", table, (*CV_GRID, "groups"))
     grid = dict(CV_GRID)
-    allowed = {"friction_filter": FRICTION_FILTERS, "fit": FITS, "offset": (False, True)}
+    allowed = {"friction_filter": FRICTION_FILTERS, "fit": FITS, "offset": (False, True),
+               "rotor_coupling": (False, True)}
     for key, values in table.items():
         if key == "groups":
             continue
