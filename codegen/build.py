@@ -183,6 +183,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
         "param_kinds": list(spec.param_kinds),
         "rcond_min": RCOND_MIN,
         "coulomb_velocity": COULOMB_VELOCITY,
+        "coulomb_law": getattr(spec, "coulomb_law", "tanh"),
         "faults": {str(code): {"name": name, "meaning": text} for code, name, text in FAULTS},
         "controllers": {c.name: c.to_json(m, n) for c in controllers},
         "trackers": {c.name: c.to_json(m, n) for c in trackers_for(m, tuple(spec.active))},

@@ -14,7 +14,7 @@ from codegen.controllers import OBSERVER_GAINS, Controller, controllers_for, tra
 from codegen.ir import Check, Guard, Intermediates, Kernel, flat, ldl, ldl_inverse, ldl_solve, vec
 from codegen.lumping import lump
 from codegen.model import Dynamics
-from ftsm_fast.describe.double_pendulum import COULOMB_SLOPE
+from ftsm_fast.core.parameters import COULOMB_SLOPE
 
 
 def value_checks(ctrl: Controller, gains: dict[str, sp.Symbol], params: list[sp.Symbol],

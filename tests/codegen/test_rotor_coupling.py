@@ -1,7 +1,8 @@
 """A chain's rotor coupling (the motor of joint i carried by body i−1, κ = k_r I_m): the lab's
 URDF of the DFKI double pendulum with the lab's rotor (armature g_r² I_r on both joints, I_r
-lumped into link 1, κ_2 = −g_r I_r) is DFKI's own plant to 1e-12 — its mass matrix and its
-inverse of DFKI's forward dynamics; the coupled chain keeps B symmetric positive definite,
+lumped into link 1, κ_2 = −g_r I_r) and the lab's friction (``coulomb_law = "atan"``) is DFKI's
+own plant to 1e-12 — its mass matrix and its inverse of DFKI's forward dynamics, friction
+included; the coupled chain keeps B symmetric positive definite,
 Ḃ − 2C skew and C q̇ + g = n (Newton–Euler against the Christoffel symbols of B); its regressor
 holds κ's column (Y π = τ), which regroups into the inertia constants in a planar chain; a
 robot TOML's bad rotor_coupling is refused by name."""
@@ -25,7 +26,8 @@ URDF = ROOT / "examples/identification/double_pendulum/double_pendulum.urdf"
 P = read_parameters(ROOT / "src/ftsm_fast/robots/dfki/model_1.0.yml")
 
 
-def _robot(tmp_path: Path, coupling: float | None = -P.gr * P.Ir, extra: str = "") -> Path:
+def _robot(tmp_path: Path, coupling: float | None = -P.gr * P.Ir, extra: str = "",
+           law: str = "atan") -> Path:
     """A robot TOML of the lab's URDF (its elbow's rotation exactly π: the published -3.1416 is
     7e-6 rad off) with DFKI's bodies: I_i about the joint axis is I_c + m r², link 1 carries
     the elbow's rotor (+I_r about the axis)."""
@@ -34,13 +36,15 @@ def _robot(tmp_path: Path, coupling: float | None = -P.gr * P.Ir, extra: str = "
         text.replace('rpy="-3.1416 0 0"', 'rpy="-3.141592653589793 0 0"'))
     ic = [P.I[i] - P.m[i] * P.r[i] ** 2 for i in range(2)]
     arm = P.gr ** 2 * P.Ir
-    rows = ['name = "dfki_coupled"', 'urdf = "pendulum.urdf"',
+    # DFKI's friction c_f atan(100 q̇) is the atan law of largest torque f_c = c_f π/2
+    fc = [c * np.pi / 2 for c in P.cf]
+    rows = ['name = "dfki_coupled"', 'urdf = "pendulum.urdf"', f'coulomb_law = "{law}"',
             "[joint.Joint1]", f"mass = {P.m[0]!r}", f"com = [0.0, 0.0, {-P.r[0]!r}]",
             f"inertia = [{ic[0] + P.Ir!r}, 0.0, 0.0, {ic[0]!r}, 0.0, {ic[0]!r}]",
-            f"armature = {arm!r}", f"damping = {P.b[0]!r}", "friction = 0.0",
+            f"armature = {arm!r}", f"damping = {P.b[0]!r}", f"friction = {fc[0]!r}",
             "[joint.Joint2]", f"mass = {P.m[1]!r}", f"com = [0.0, 0.0, {P.r[1]!r}]",
             f"inertia = [{ic[1]!r}, 0.0, 0.0, {ic[1]!r}, 0.0, {ic[1]!r}]",
-            f"armature = {arm!r}", f"damping = {P.b[1]!r}", "friction = 0.0"]
+            f"armature = {arm!r}", f"damping = {P.b[1]!r}", f"friction = {fc[1]!r}"]
     if coupling is not None:
         rows.append(f"rotor_coupling = {coupling!r}")
     path = tmp_path / "robot.toml"
@@ -58,7 +62,7 @@ def test_the_coupled_chain_is_dfkis_plant(coupled):
     dfki()
     from ftsm_fast.testing.dfki import dfki_plant
 
-    plant = dfki_plant(P.replace(cf=(0.0, 0.0)), gear_ratio=P.gr)
+    plant = dfki_plant(P, gear_ratio=P.gr)  # its friction included
     assert coupled.param_names[-4:] == ("rc2", "g0", "f_s", "f_d")
     rng = np.random.default_rng(11)
     for _ in range(25):
@@ -68,8 +72,9 @@ def test_the_coupled_chain_is_dfkis_plant(coupled):
         qdd = np.asarray(plant.forward_dynamics(x, u))
         tau = coupled.inverse_dynamics(x[:2], x[2:], qdd)
         assert tau == pytest.approx(u, rel=1e-11, abs=1e-11)
-        # (the forward dynamics has the rigid bodies only: the joints' damping is the plant's)
-        free = coupled.forward_dynamics(x[:2], x[2:], u - np.asarray(P.b) * x[2:])
+        # (the forward dynamics has the rigid bodies only: the joints' friction is the plant's)
+        friction = np.asarray(P.b) * x[2:] + np.asarray(P.cf) * np.arctan(100 * x[2:])
+        free = coupled.forward_dynamics(x[:2], x[2:], u - friction)
         assert free == pytest.approx(qdd, rel=1e-10, abs=1e-10)
 
 

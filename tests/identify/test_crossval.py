@@ -77,7 +77,7 @@ def synthetic(tmp_path_factory):
         f'dfki = "{ROOT / "src/ftsm_fast/robots/dfki/model_1.0.yml"}"',
         'friction_filter = "parallel"',
         "[cv]", 'fit = ["ols", "physical"]', "cutoff_hz = [5.0, 8.0]", "offset = [false]",
-        'friction_filter = ["plain"]', "[columns]" + columns])
+        'friction_filter = ["plain"]', 'coulomb_law = ["tanh"]', "[columns]" + columns])
     (folder / "spec.toml").write_text(spec)
     return folder
 
@@ -269,3 +269,58 @@ def test_cv_spec_errors_name_the_field(synthetic, table, message):
     with pytest.raises(SpecError) as err:
         read_spec(spec)
     assert message in str(err.value)
+
+
+def test_groups_leave_one_group_out(synthetic, tmp_path):
+    """``[cv] groups`` (e.g. two designs): one fold per group, each leaving its logs out."""
+    text = (synthetic / "spec.toml").read_text().replace(
+        "[cv]", '[cv]\ngroups = ["a", "a", "b"]').replace(
+        'cutoff_hz = [5.0, 8.0]', "cutoff_hz = [5.0]").replace(
+        'fit = ["ols", "physical"]', 'fit = ["ols"]')
+    spec = synthetic / "groups.toml"
+    spec.write_text(text)
+    out = tmp_path / "cv"
+    assert cli_main(["identify", str(spec), "--cv", "--out", str(out)]) == 0
+    cv = json.loads((out / "cv.json").read_text())
+    assert cv["folds"] == [["log0.csv.gz", "log1.csv.gz"], ["log2.csv.gz"]]
+    assert len(cv["choices"]) == 1 and len(cv["choices"][0]["rmse"]) == 2
+
+
+@pytest.mark.parametrize("change, args, message", [
+    ('data = ["log0.csv.gz"]', ["--cv"], "needs at least two"),
+    ('coulomb_law = "stribeck"', [], "field 'coulomb_law' must be one of tanh, atan, sign"),
+    ('rotor_coupling = ["Elbow"]', [], "field 'rotor_coupling' names joints"),
+    ("", ["--compare", "dfki"], "the comparison with DFKI's identification needs"),
+])
+def test_what_cv_compare_and_coupling_refuse_is_one_line_naming_it(synthetic, tmp_path,
+                                                                    monkeypatch, capsys,
+                                                                    change, args, message):
+    text = (synthetic / "spec.toml").read_text()
+    if change.startswith("data"):
+        text = text.replace('data = ["log0.csv.gz", "log1.csv.gz", "log2.csv.gz"]', change)
+    elif change:
+        text = change + "\n" + text
+    else:  # DFKI's package missing
+        import sys
+
+        monkeypatch.setitem(sys.modules, "double_pendulum", None)
+        monkeypatch.setitem(sys.modules, "double_pendulum.system_identification", None)
+        monkeypatch.setitem(sys.modules, "double_pendulum.system_identification.dynamics", None)
+    spec = synthetic / "refused.toml"
+    spec.write_text(text)
+    assert cli_main(["identify", str(spec), *args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_a_run_without_cv_leaves_no_earlier_cv_table(synthetic, tmp_path):
+    out = tmp_path / "out"
+    spec = synthetic / "spec.toml"
+    assert cli_main(["identify", str(spec), "--cv", "--out", str(out)]) == 0
+    assert (out / "cv.md").exists() and (out / "model_parameters.yml").exists()
+    plain = synthetic / "plain.toml"
+    plain.write_text("\n".join(line for line in spec.read_text().splitlines()
+                               if not line.startswith("dfki")))
+    assert cli_main(["identify", str(plain), "--out", str(out)]) == 0
+    assert not (out / "cv.md").exists() and not (out / "cv.json").exists()
+    assert not (out / "model_parameters.yml").exists()

@@ -41,12 +41,13 @@ def identified(tmp_path_factory):
 @pytest.fixture(scope="module")
 def split_fit(tmp_path_factory):
     """The physical fit of the first four logs, the last two held out, the Coulomb columns
-    filtered in parallel, no rotor coupling (the tests of the flags and of the excitation were
-    measured on it)."""
+    filtered in parallel, the tanh law, no rotor coupling (the tests of the flags and of the
+    excitation were measured on it)."""
     from ftsm_fast.identify.pipeline import identify
 
     folder = tmp_path_factory.mktemp("split")
-    identify(_spec(folder, friction_filter='"parallel"', rotor_coupling="[]"), folder / "out")
+    identify(_spec(folder, friction_filter='"parallel"', rotor_coupling="[]",
+                   coulomb_law='"tanh"'), folder / "out")
     return folder / "out"
 
 
@@ -167,9 +168,15 @@ def test_cut_off_above_nyquist_is_refused(tmp_path):
     assert read_spec(path).filter["cutoff_hz"] == 300.0
 
 
+def _atan_law(qd):
+    """DFKI's Coulomb shape, which the pendulum's spec chooses: (2/π) atan(100 q̇)."""
+    return 2 / np.pi * np.arctan(100 * np.asarray(qd))
+
+
 def test_inverse_dynamics_takes_batches_and_includes_the_descriptions_friction(identified):
     out, _ = identified
     model = load_model(out / "model")
+    assert model.friction["law"] == "atan"
     s = random_states(2, 6, seed=9)
     batch = model.inverse_dynamics(s["q"], s["qd"], s["qdd"])
     assert batch.shape == (6, 2)
@@ -178,7 +185,7 @@ def test_inverse_dynamics_takes_batches_and_includes_the_descriptions_friction(i
         one = model.inverse_dynamics(s["q"][k], s["qd"][k], s["qdd"][k])
         assert one.shape == (2,) and np.array_equal(one, batch[k])
         rigid = model.mass_matrix(s["q"][k]) @ s["qdd"][k] + model.bias(s["q"][k], s["qd"][k])
-        friction = fr["viscous"] * s["qd"][k] + fr["coulomb"] * np.tanh(s["qd"][k] / fr["vc"])
+        friction = fr["viscous"] * s["qd"][k] + fr["coulomb"] * _atan_law(s["qd"][k])
         assert np.allclose(one, rigid + friction, rtol=1e-13, atol=1e-13)
         assert np.any(np.abs(friction) > 1e-3)
     with pytest.raises(ValueError, match=r"qd must have shape \(2,\) or \(N, 2\)"):
@@ -207,7 +214,7 @@ def test_pinocchio_reads_the_same_friction_and_torques(identified):
     fr = model.friction
     for k in range(5):
         ref = pin.rnea(pm, data, s["q"][k], s["qd"][k], s["qdd"][k]) \
-            + fr["viscous"] * s["qd"][k] + fr["coulomb"] * np.tanh(s["qd"][k] / fr["vc"])
+            + fr["viscous"] * s["qd"][k] + fr["coulomb"] * _atan_law(s["qd"][k])
         assert np.allclose(model.inverse_dynamics(s["q"][k], s["qd"][k], s["qdd"][k]), ref,
                            rtol=1e-10, atol=1e-10)
     # the structure URDF's <dynamics> as Pinocchio reads it is what our reader recorded
@@ -524,9 +531,9 @@ def test_excitation_holds_a_passive_joint_and_bounds_its_size_before_any_work(ca
 
 
 def test_the_report_flags_what_the_data_could_not_tell(split_fit):
-    """Joint 1's viscous friction is pushed to 0 (1.25e-9) and its armature (no rotor on the
-    base joint's side that the logs excite) likewise: at bound, not estimates; a base parameter
-    whose std exceeds its value is not identifiable."""
+    """Joint 1's viscous friction is pushed to 0 (below 1e-6: the solver's residue) and its
+    armature (no rotor on the base joint's side that the logs excite) likewise: at bound, not
+    estimates; a base parameter whose std exceeds its value is not identifiable."""
     from ftsm_fast.identify import report as identify_report
 
     out = split_fit
@@ -535,7 +542,9 @@ def test_the_report_flags_what_the_data_could_not_tell(split_fit):
     assert "fc1" not in report["flags"] and "ia2" not in report["flags"]
     base = {b["name"]: b for b in report["base"]}
     assert base["fv1"]["flag"] == "at bound" and base["mz1"]["flag"] is None
-    assert "| fv1 | 1.25" in (out / "report.md").read_text()
+    row = next(line for line in (out / "report.md").read_text().splitlines()
+               if line.startswith("| fv1 |"))
+    assert row.endswith("| at bound |") and 0 <= float(row.split("|")[2]) < 1e-6
 
     class _Result:  # one base parameter with std twice its value
         kind, beta, beta_std = "ols", np.array([1.0, 2.0]), np.array([0.1, 4.0])

@@ -27,7 +27,12 @@ from ftsm_fast.core.manifest import (
     read_verified,
 )
 from ftsm_fast.core.numba_cache import ensure_cache_for
-from ftsm_fast.core.parameters import COULOMB_VELOCITY, INERTIA_ENTRIES, validate_params
+from ftsm_fast.core.parameters import (
+    COULOMB_VELOCITY,
+    INERTIA_ENTRIES,
+    coulomb_shape,
+    validate_params,
+)
 from ftsm_fast.core.registry import Controllers
 from ftsm_fast.core.validation import SpecError, as_vector
 
@@ -330,11 +335,14 @@ class Model:
         """Per-joint friction of the description: ``viscous`` (shape (m,), N m s/rad: URDF
         <dynamics damping>), ``coulomb`` (shape (m,), N m: <dynamics friction>) and the velocity
         scale ``vc`` of its smooth sign: τ_f = viscous q̇ + coulomb tanh(q̇ / vc). (The paper's
-        plant friction f_d, f_s of eq. 69, a simulation setting, is in :attr:`params`.)"""
+        plant friction f_d, f_s of eq. 69, a simulation setting, is in :attr:`params`.) ``law``:
+        the Coulomb shape s of τ_f = viscous q̇ + coulomb s(q̇)
+        (:data:`~ftsm_fast.core.parameters.COULOMB_LAWS`; tanh(q̇ / vc) by default)."""
         joints = self.manifest["joints"]
         return {"viscous": np.array([float(j.get("damping", 0.0)) for j in joints]),
                 "coulomb": np.array([float(j.get("friction", 0.0)) for j in joints]),
-                "vc": float(self.manifest.get("coulomb_velocity", COULOMB_VELOCITY))}
+                "vc": float(self.manifest.get("coulomb_velocity", COULOMB_VELOCITY)),
+                "law": self.manifest.get("coulomb_law", "tanh")}
 
     def _rows(self, what: str, *arrays) -> tuple[list[np.ndarray], bool]:
         """(N, m) float64 arrays of ``arrays`` (each (m,) or (N, m)), and whether one sample."""
@@ -361,7 +369,7 @@ class Model:
         for k in range(len(q)):
             tau[k] = self._call("inverse_dynamics", (self.m,), q=q[k], qd=qd[k], qdd=qdd[k])
         fr = self.friction
-        tau += fr["viscous"] * qd + fr["coulomb"] * np.tanh(qd / fr["vc"])
+        tau += fr["viscous"] * qd + fr["coulomb"] * coulomb_shape(fr["law"], qd, fr["vc"])
         return tau[0] if single else tau
 
     def regressor(self, q, qd, qdd, *, base: bool = False, vc: float | None = None) -> np.ndarray:
@@ -385,6 +393,13 @@ class Model:
             for k in range(len(q)):
                 out[k] = np.asarray(fn(q[k], qd[k], qdd[k], self.params, vc)).ravel()
         out = out.reshape(len(q), self.m, -1)
+        law = self.friction["law"]
+        if law != "tanh":  # the kernel's Coulomb columns are tanh's: the model's law's instead
+            names = self.manifest["regressor"]["base" if base else "standard"]
+            shape = coulomb_shape(law, qd, vc)
+            for j in range(self.m):
+                if f"fc{j + 1}" in names:
+                    out[:, j, names.index(f"fc{j + 1}")] = shape[:, j]
         return out[0] if single else out
 
 

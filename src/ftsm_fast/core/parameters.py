@@ -32,6 +32,26 @@ BODY_KINDS = {"m": "nonnegative", "cx": "real", "cy": "real", "cz": "real",
 #: The velocity scale v_c of the smooth Coulomb friction f_c tanh(q̇ / v_c) of a joint (rad/s or
 #: m/s): within 1 % of f_c sign(q̇) beyond |q̇| = 2.65 v_c.
 COULOMB_VELOCITY = 0.01
+#: The shapes s(q̇) of a joint's Coulomb friction f_c s(q̇) a model may carry (f_c is its
+#: largest torque in each): ``tanh`` (q̇ / v_c, the default), ``atan`` ((2/π) atan(k q̇), k =
+#: :data:`COULOMB_SLOPE`: DFKI's plant, whose c_f is (2/π) f_c) and ``sign``.
+COULOMB_LAWS = ("tanh", "atan", "sign")
+#: The slope k of DFKI's smooth Coulomb friction c_f atan(k q̇) (its ``plant.py``; s/rad).
+COULOMB_SLOPE = 100
+
+
+def coulomb_shape(law: str, qd, vc: float = COULOMB_VELOCITY):
+    """s(q̇) of the Coulomb law ``law`` (:data:`COULOMB_LAWS`) for joint velocities ``qd`` (any
+    shape; NumPy)."""
+    import numpy as np
+
+    if law == "tanh":
+        return np.tanh(np.asarray(qd) / vc)
+    if law == "atan":
+        return (2 / np.pi) * np.arctan(COULOMB_SLOPE * np.asarray(qd))
+    if law == "sign":
+        return np.sign(qd)
+    raise ValueError(f"coulomb law must be one of {', '.join(COULOMB_LAWS)}, got {law!r}")
 #: A chain body's inertia entries by flattened-parameter stem.
 INERTIA_ENTRIES = {(0, 0): "ixx", (0, 1): "ixy", (0, 2): "ixz", (1, 1): "iyy", (1, 2): "iyz",
                    (2, 2): "izz"}

@@ -143,6 +143,9 @@ class ChainSpec:
     #: what made the passive joints passive when the description did not name them ("the URDF's
     #: <transmission> blocks"), else ""
     passive_source: str = ""
+    #: the shape of every joint's Coulomb friction (:data:`~ftsm_fast.core.parameters.
+    #: COULOMB_LAWS`; a robot TOML's ``coulomb_law``)
+    coulomb_law: str = "tanh"
 
     def __post_init__(self) -> None:
         # The parameters are derived (links lumped and moved into body frames, k_r² I_m): each

@@ -27,8 +27,6 @@ from ftsm_fast.core.validation import SpecError, field_number
 #: The two ways the leaderboard runs the double pendulum, and the joint each leaves passive
 #: (0-based).
 ROBOTS = {"pendubot": 1, "acrobot": 0}
-#: The slope k of DFKI's smooth Coulomb friction c_f atan(k q̇) (``plant.py``; s/rad).
-COULOMB_SLOPE = 100
 #: Our q_1 minus DFKI's (rad).
 Q1_OFFSET = -math.pi / 2
 #: The fields of DFKI's ``model_parameters.yml`` and the kind of value each takes.

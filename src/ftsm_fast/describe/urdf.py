@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ftsm_fast.core.parameters import COULOMB_LAWS
 from ftsm_fast.core.validation import MAX_MAGNITUDE, SpecError, check_table, field_number
 from ftsm_fast.describe.chain import (
     Body,
@@ -45,7 +46,8 @@ from ftsm_fast.describe.spec import MAX_LINKS, NAME_PATTERN, check_model_name
 MOVABLE = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
 REFUSED = ("floating", "planar")
 #: The robot-TOML fields of a URDF-based description.
-TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint")
+TOML_FIELDS = ("name", "urdf", "tip", "passive", "brake", "g0", "f_s", "f_d", "joint",
+               "coulomb_law")
 JOINT_FIELDS = ("armature", "I_m", "k_r", "effort", "damping", "friction", "mass", "com",
                 "inertia", "rotor_coupling")
 #: A URDF number: a plain ASCII decimal, as urdfdom reads it (no digit separators, no other
@@ -336,7 +338,8 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
     """A robot TOML around a URDF (``urdf = "file.urdf"``, relative to the TOML): name, tip,
     passive and braked joints by name, g0/f_s/f_d, and per-joint ``[joint.<name>]`` rotor data
     (``armature``, or ``I_m`` and ``k_r``: armature = k_r² I_m), ``effort`` (N m or N),
-    friction and the body's inertia (:func:`~ftsm_fast.describe.chain.joint_overrides`)."""
+    friction and the body's inertia (:func:`~ftsm_fast.describe.chain.joint_overrides`), and
+    ``coulomb_law``, the shape of every joint's Coulomb friction (default ``"tanh"``)."""
     source = str(path)
     for key in data:
         if key not in TOML_FIELDS:
@@ -366,5 +369,9 @@ def chain_from_toml(data: dict, path: Path) -> ChainSpec:
         where = f"{source}: [joint.{j.name}]"
         check_table(where, extra, JOINT_FIELDS)
         joints.append(joint_overrides(where, extra, j))
+    law = data.get("coulomb_law", "tanh")
+    if law not in COULOMB_LAWS:
+        raise SpecError(f"{source}: field 'coulomb_law' must be one of {', '.join(COULOMB_LAWS)},"
+                        f" got {law!r}")
     return with_roles(replace(chain, source=source, files=(str(urdf_path),),
-                              joints=tuple(joints)), data)
+                              joints=tuple(joints), coulomb_law=law), data)

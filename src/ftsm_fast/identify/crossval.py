@@ -8,10 +8,12 @@ Every choice is scored on the same held-out samples, prepared one way whatever t
 spec's own ``[filter]``, and the model evaluated as a plant evaluates it (friction of the
 filtered q̇, no torque offset: the written model has none). The score of a choice is the mean
 over joints of its mean held-out RMSE divided by that joint's torque standard deviation; the
-lowest wins. With a DFKI parameter file (``--compare dfki``), each fold also refits the lab's
-identification on the same training logs (:func:`ftsm_fast.identify.dfki.refit`) and scores it,
-and the file's own parameters, on the same samples; and the winner, the refit and the file run
-free simulations (:mod:`ftsm_fast.identify.freesim`) on every held-out log.
+lowest wins (a tie within :data:`TIE`, the first in grid order). The choices are scored in
+forked worker processes, one per core (:func:`workers`), each with one BLAS thread. With a DFKI
+parameter file (``--compare dfki``), each fold also refits the lab's identification on the same
+training logs (:func:`ftsm_fast.identify.dfki.refit`) and scores it, and the file's own
+parameters, on the same samples; and the winner, the refit and the file run free simulations
+(:mod:`ftsm_fast.identify.freesim`) on every held-out log.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import time
 
 import numpy as np
 
-from ftsm_fast.core.parameters import COULOMB_VELOCITY
+from ftsm_fast.core.parameters import COULOMB_VELOCITY, coulomb_shape
 from ftsm_fast.identify import fit as fits
 from ftsm_fast.identify import freesim
 from ftsm_fast.identify.logs import Samples, load_samples
@@ -32,6 +34,9 @@ from ftsm_fast.identify.spec import CV_GRID, IdentifySpec
 
 #: Every how many samples the free-simulation trace keeps (the figure's data).
 TRACE_EVERY = 5
+#: Scores within this relative difference of the lowest tie (rounding, which may differ with the
+#: machine and the BLAS threads).
+TIE = 1e-9
 #: The choices' order in tables.
 CHOICE_FIELDS = tuple(CV_GRID)
 
@@ -49,7 +54,7 @@ def choices(spec: IdentifySpec) -> list[dict]:
 def own_choice(spec: IdentifySpec) -> dict:
     """The spec's own values of the choices."""
     return {"cutoff_hz": spec.filter["cutoff_hz"], "friction_filter": spec.friction_filter,
-            "fit": spec.fit, "offset": spec.offset,
+            "coulomb_law": spec.coulomb_law, "fit": spec.fit, "offset": spec.offset,
             "rotor_coupling": bool(spec.rotor_coupling) and spec.couple}
 
 
@@ -57,7 +62,8 @@ def with_choice(spec: IdentifySpec, choice: dict) -> IdentifySpec:
     """``spec`` with ``choice``'s values."""
     return dataclasses.replace(spec, filter={**spec.filter, "cutoff_hz": choice["cutoff_hz"]},
                                friction_filter=choice["friction_filter"], fit=choice["fit"],
-                               offset=choice["offset"], couple=choice["rotor_coupling"])
+                               offset=choice["offset"], couple=choice["rotor_coupling"],
+                               coulomb_law=choice["coulomb_law"])
 
 
 def folds(spec: IdentifySpec) -> list[list[int]]:
@@ -66,31 +72,15 @@ def folds(spec: IdentifySpec) -> list[list[int]]:
     return [[k for k, g in enumerate(groups) if g == name] for name in dict.fromkeys(groups)]
 
 
-@dataclasses.dataclass
-class _States:
-    """States for :meth:`ftsm_fast.identify.fit.Problem.torque`: friction of q̇ as a plant has
-    it."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
-
-    @property
-    def coulomb(self) -> np.ndarray:
-        return np.tanh(self.qd / COULOMB_VELOCITY)
-
-    def __len__(self) -> int:
-        return len(self.q)
-
-
-def model_torque(problem: fits.Problem, structure, pi: np.ndarray):
+def model_torque(problem: fits.Problem, structure, pi: np.ndarray, law: str):
     """The torque model (q, q̇, q̈ → τ, (N, m) each) of standard values ``pi`` as the written
-    model has it: no torque offset, friction of q̇."""
+    model has it: no torque offset, friction of q̇ by the Coulomb ``law``."""
     pi = pi.copy()
     pi[[k for k, n in enumerate(problem.names) if n.startswith("offset")]] = 0.0
 
     def torque(q, qd, qdd):
-        return problem.torque(structure, _States(q, qd, qdd), pi)
+        states = fits.States(q, qd, qdd, coulomb_shape(law, qd, COULOMB_VELOCITY))
+        return problem.torque(structure, states, pi)
     return torque
 
 
@@ -105,15 +95,97 @@ def _summary(rmse: np.ndarray, scale: np.ndarray) -> dict:
             "score": float(np.mean(rmse.mean(axis=0) / scale))}
 
 
+@dataclasses.dataclass
+class _Job:
+    """What every fold of every choice reads (a forked worker's copy): the spec, the
+    structures, the limits, the evaluation samples, the folds, and a cache of each
+    preparation's samples and stacked problem."""
+
+    spec: IdentifySpec
+    structures: dict
+    effort: np.ndarray
+    velocity: np.ndarray
+    held: Samples
+    groups: list[list[int]]
+    cache: dict = dataclasses.field(default_factory=dict)
+
+    def folds(self, choice: dict):
+        """Per fold of ``choice``: its problem, its standard values and its held-out RMSE
+        (m,), and the choice's structure."""
+        variant = with_choice(self.spec, choice)
+        key = tuple(choice[k] for k in CHOICE_FIELDS if k != "fit")
+        structure = self.structures[choice["rotor_coupling"]]
+        if key not in self.cache:
+            samples = load_samples(self.spec.data, variant, structure.m, self.effort,
+                                   self.velocity)
+            self.cache[key] = (samples, fits.Problem.of(structure, variant, samples))
+        samples, problem = self.cache[key]
+        out = []
+        for left in self.groups:
+            train = ~np.isin(samples.run, left)
+            sub = problem.select(train)
+            pi = standard_estimate(sub, fits.estimate(sub, variant, structure,
+                                                      samples.select(train)))
+            ev = self.held.select(np.isin(self.held.run, left))
+            torque = model_torque(sub, structure, pi, choice["coulomb_law"])
+            out.append((sub, pi, _rmse(ev.tau, torque(ev.q, ev.qd, ev.qdd))))
+        return structure, out
+
+
+#: The job a forked worker reads (set before the pool forks).
+_JOB: _Job | None = None
+
+
+def _score(item: tuple[int, dict]) -> tuple[int, np.ndarray]:
+    """A worker's task: the held-out RMSE (folds, m) of choice ``item``."""
+    from threadpoolctl import threadpool_limits
+
+    c, choice = item
+    with threadpool_limits(1):  # the processes share the cores: no BLAS threads on top
+        return c, np.array([r for _, _, r in _JOB.folds(choice)[1]])
+
+
+def workers() -> int:
+    """Processes for the cross-validation: the cores this process may use, at most 8."""
+    import os
+
+    return max(1, min(8, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                      else os.cpu_count() or 1))
+
+
+def _scores(job: _Job, grid: list[dict], processes: int):
+    """(choice index, RMSE (folds, m)) of every choice, in order: forked worker processes
+    (each with its own cache) when ``processes`` > 1 and the platform forks, else here."""
+    import multiprocessing
+
+    global _JOB
+    if processes > 1 and len(grid) > 1 and "fork" in multiprocessing.get_all_start_methods():
+        from concurrent.futures import ProcessPoolExecutor
+
+        _JOB = job
+        try:
+            with ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("fork")
+                                     ) as pool:
+                # contiguous chunks: neighbouring choices share a preparation (the cache)
+                yield from pool.map(_score, enumerate(grid),
+                                    chunksize=max(1, len(grid) // (4 * processes)))
+        finally:
+            _JOB = None
+        return
+    for c, choice in enumerate(grid):
+        yield c, np.array([r for _, _, r in job.folds(choice)[1]])
+
+
 def cross_validate(spec: IdentifySpec, structures: dict, effort: np.ndarray,
                    velocity: np.ndarray, grid: list[dict] | None = None, reference=None,
-                   log=None) -> dict:
+                   log=None, processes: int | None = None) -> dict:
     """The cross-validation table of ``grid`` (default :func:`choices`) on ``spec.data``, the
     structure of each choice ``structures[choice["rotor_coupling"]]``, with
     the DFKI peers when ``reference`` (a
     :class:`~ftsm_fast.describe.double_pendulum.DoublePendulum`) is given; ``log(line)`` is
-    told of every finished choice (progress). Returns ``choices`` (each ``choice`` and its
-    :func:`_summary`), ``best`` (index), ``folds`` (the logs each leaves out), ``peers``,
+    told of every finished choice (progress); ``processes`` (default :func:`workers`) score the
+    choices side by side (the same numbers as one). Returns ``choices`` (each ``choice`` and
+    its :func:`_summary`), ``best`` (index), ``folds`` (the logs each leaves out), ``peers``,
     ``free_simulation`` and ``seconds``."""
     start = time.perf_counter()
     grid = grid or choices(spec)
@@ -123,39 +195,22 @@ def cross_validate(spec: IdentifySpec, structures: dict, effort: np.ndarray,
     scale = np.maximum(held.tau.std(axis=0), 1e-12)
     groups = folds(spec)
     names = [[spec.data[k].name for k in g] for g in groups]
-    cache: dict[tuple, tuple[Samples, fits.Problem]] = {}
-    rows = []
-    fold_pi: dict[int, list] = {}
-    for c, choice in enumerate(grid):
-        variant = with_choice(spec, choice)
-        key = (choice["cutoff_hz"], choice["friction_filter"], choice["offset"],
-               choice["rotor_coupling"])
-        structure = structures[choice["rotor_coupling"]]
-        if key not in cache:
-            samples = load_samples(spec.data, variant, m, effort, velocity)
-            cache[key] = (samples, fits.Problem.of(structure, variant, samples))
-        samples, problem = cache[key]
-        rmse, models = [], []
-        for out in groups:
-            train = ~np.isin(samples.run, out)
-            sub = problem.select(train)
-            result = fits.estimate(sub, variant, structure, samples.select(train))
-            pi = standard_estimate(sub, result)
-            test = np.isin(held.run, out)
-            ev = held.select(test)
-            rmse.append(_rmse(ev.tau, model_torque(sub, structure, pi)(ev.q, ev.qd, ev.qdd)))
-            models.append((sub, pi))
-        fold_pi[c] = (structure, models)
-        rows.append({"choice": choice, **_summary(np.array(rmse), scale)})
+    job = _Job(spec, structures, effort, velocity, held, groups)
+    rows: list[dict] = [{} for _ in grid]
+    for done, (c, rmse) in enumerate(_scores(job, grid, processes or workers()), start=1):
+        rows[c] = {"choice": grid[c], **_summary(rmse, scale)}
         if log is not None:
-            log(f"cv {c + 1}/{len(grid)}: " + ", ".join(f"{k} {v}" for k, v in choice.items())
-                + f": score {rows[-1]['score']:.4f}")
-    best = int(np.argmin([r["score"] for r in rows]))
+            log(f"cv {done}/{len(grid)}: " + ", ".join(f"{k} {v}" for k, v in grid[c].items())
+                + f": score {rows[c]['score']:.4f}")
+    scores = np.array([r["score"] for r in rows])
+    # a tie (within rounding: the coupling's twin fits) goes to the first, the simpler choice
+    best = int(np.flatnonzero(scores <= scores.min() * (1 + TIE))[0])
     out = {"choices": rows, "best": best, "folds": names, "score_scale": scale.tolist(),
            "evaluation": {"filter": dict(spec.filter), "friction": "of the filtered q̇",
                           "samples": len(held)}}
-    structure, models = fold_pi[best]
-    runs = {"ours": [model_torque(sub, structure, pi) for sub, pi in models]}
+    structure, models = job.folds(grid[best])  # the winner's fold models, again here
+    law = grid[best]["coulomb_law"]
+    runs = {"ours": [model_torque(sub, structure, pi, law) for sub, pi, _ in models]}
     if reference is not None:
         from ftsm_fast.identify import dfki
 

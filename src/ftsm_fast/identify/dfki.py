@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ftsm_fast.core.parameters import COULOMB_SLOPE
 from ftsm_fast.core.validation import SpecError
-from ftsm_fast.describe.double_pendulum import COULOMB_SLOPE, YAML_FIELDS, DoublePendulum
+from ftsm_fast.describe.double_pendulum import YAML_FIELDS, DoublePendulum
 
 #: The ten parameters the lab's identification fits, in its order.
 REFIT_PARAMETERS = ("m1r1", "I1", "cf1", "b1", "Ir", "m2r2", "m2", "I2", "cf2", "b2")
@@ -65,8 +66,9 @@ def from_model(model, reference: DoublePendulum) -> DoublePendulum:
     masses are the model's (only m r enters the torques: I1 takes the rest). A chain's
     armature ia_i adds to B_ii alone; in the lab's form Ir = (B22 − B12(π/2)) / (gr² + gr),
     then I2 = B12(π/2) + gr Ir and I1 what makes B11(π/2). Friction: b the viscous, cf =
-    (2/π) f_c (the same largest torque; the model's law is f_c tanh(q̇/v_c), the lab's
-    cf atan(k q̇)). The gear ratio, l2, g and the torque limits are ``reference``'s."""
+    (2/π) f_c (the same largest torque: exact for a model of ``coulomb_law = "atan"``, the
+    lab's law; else the shape differs). The gear ratio, l2, g and the torque limits are
+    ``reference``'s."""
     if model.m != 2:
         raise SpecError(f"a DFKI parameter set is a double pendulum's: {model.name} has"
                         f" {model.m} joints")
@@ -112,12 +114,9 @@ def write_parameters(p: DoublePendulum, path: Path) -> Path:
     return path
 
 
-def refit_matrices(paths: list[Path], reference: DoublePendulum) -> list[tuple[np.ndarray,
-                                                                                np.ndarray]]:
-    """Per log of ``paths`` (the lab's CSV columns: ``time``, ``pos_meas1/2``, ``vel_meas1/2``,
-    ``tau_meas1/2``): the lab's measured torques Q (2N, 1) and regressor φ (2N, 10) of
-    :data:`REFIT_PARAMETERS`, by the lab's ``build_identification_matrices`` (its smoothing
-    included), g, gr, l1, l2 ``reference``'s."""
+def require_package():
+    """DFKI's ``build_identification_matrices`` (its package imported), or a SpecError saying
+    how to install it."""
     try:
         from double_pendulum.system_identification.dynamics import (
             build_identification_matrices,
@@ -125,6 +124,16 @@ def refit_matrices(paths: list[Path], reference: DoublePendulum) -> list[tuple[n
     except ImportError:
         raise SpecError("the comparison with DFKI's identification needs DFKI's double_pendulum"
                         " package (pip install its src/python folder)") from None
+    return build_identification_matrices
+
+
+def refit_matrices(paths: list[Path], reference: DoublePendulum) -> list[tuple[np.ndarray,
+                                                                                np.ndarray]]:
+    """Per log of ``paths`` (the lab's CSV columns: ``time``, ``pos_meas1/2``, ``vel_meas1/2``,
+    ``tau_meas1/2``): the lab's measured torques Q (2N, 1) and regressor φ (2N, 10) of
+    :data:`REFIT_PARAMETERS`, by the lab's ``build_identification_matrices`` (its smoothing
+    included), g, gr, l1, l2 ``reference``'s."""
+    build_identification_matrices = require_package()
     fixed = {"g": reference.g, "gr": reference.gr, "l1": reference.l[0], "l2": reference.l[1]}
     out = []
     for path in paths:

@@ -26,6 +26,7 @@ from dataclasses import field as dataclass_field
 
 import numpy as np
 
+from ftsm_fast.core.parameters import coulomb_shape
 from ftsm_fast.core.standard import (
     CHAIN_FIELDS,
     FRICTION_FIELDS,
@@ -205,7 +206,7 @@ def estimate(problem: Problem, spec, model=None, samples=None) -> Result:
     pi, solver = None, ""
     if spec.fit == "iv":
         beta, cov, solver = instrumental(problem.select(keep), model, samples.select(keep),
-                                         beta, w)
+                                         beta, w, spec.coulomb_law)
     if spec.fit == "physical":
         pi, solver = physical(problem, keep, w, spec.regularization)
         beta = problem.K @ pi
@@ -219,8 +220,8 @@ IV_WINDOW_S = 0.5
 IV_ITERATIONS = 3
 
 
-def instrumental(problem: Problem, model, samples, beta: np.ndarray, w: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray, str]:
+def instrumental(problem: Problem, model, samples, beta: np.ndarray, w: np.ndarray,
+                 law: str = "tanh") -> tuple[np.ndarray, np.ndarray, str]:
     """IDIM-IV (Janot, Vandanjon and Gautier 2014): β = (Zᵀ A)⁻¹ Zᵀ y, the instruments Z the
     base regressor at the states the model of the previous β simulates (free, driven by the
     measured τ, :mod:`ftsm_fast.identify.freesim`, windows of :data:`IV_WINDOW_S` s restarted
@@ -237,7 +238,7 @@ def instrumental(problem: Problem, model, samples, beta: np.ndarray, w: np.ndarr
     base = problem.base
 
     def regressor(q, qd, qdd):
-        s = _States(q, qd, qdd, np.tanh(qd / model.friction["vc"]))
+        s = States(q, qd, qdd, coulomb_shape(law, qd, model.friction["vc"]))
         return problem.regressor(model, s)[:, :, base]
 
     for _ in range(IV_ITERATIONS):
@@ -259,8 +260,9 @@ def instrumental(problem: Problem, model, samples, beta: np.ndarray, w: np.ndarr
 
 
 @dataclass
-class _States:
-    """Samples-like states for :func:`observation`: the Coulomb columns tanh(q̇ / v_c)."""
+class States:
+    """Samples-like states for :func:`observation` (q, q̇, q̈ and the Coulomb columns, (N, m)
+    each): a simulation's or a test's, no log's."""
 
     q: np.ndarray
     qd: np.ndarray
@@ -286,8 +288,33 @@ def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
     z = Q.T @ y
     scale = np.sqrt(np.sum(A * A, axis=0) / n)
     scale = np.maximum(scale, 1e-3 * scale.max())
-    pi = cp.Variable(len(problem.names))
-    cost = cp.sum_squares(R @ pi - z) / n + regularization * cp.sum_squares(
+    prob, pi, params = _program(problem, regularization)
+    for param, value in zip(params, (R / np.sqrt(n), z / np.sqrt(n), scale), strict=True):
+        param.value = value
+    prob.solve(solver=cp.CLARABEL)
+    if pi.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
+        raise RuntimeError(f"physical fit: the solver ended {prob.status!r}")
+    return np.asarray(pi.value, dtype=float), f"Clarabel: {prob.status}"
+
+
+#: The physical fits' programs, by what shapes them (a cross-validation solves one program
+#: for every fold: CVXPY canonicalizes a parametrized program once).
+_PROGRAMS: dict = {}
+
+
+def _program(problem: Problem, regularization: float):
+    """The physical fit's program of ``problem``'s parameters (names, family, prior, axes) and
+    ``regularization``: (problem, π variable, (R, z, scale) parameters), built once."""
+    import cvxpy as cp
+
+    key = (problem.names, problem.family, problem.prior.tobytes(), regularization,
+           None if problem.axes is None else problem.axes.tobytes())
+    if key in _PROGRAMS:
+        return _PROGRAMS[key]
+    P, m = len(problem.names), problem.m
+    R, z, scale = cp.Parameter((P, P)), cp.Parameter(P), cp.Parameter(P, nonneg=True)
+    pi = cp.Variable(P)
+    cost = cp.sum_squares(R @ pi - z) + regularization * cp.sum_squares(
         cp.multiply(scale, pi - problem.prior))
     index = {name: k for k, name in enumerate(problem.names)}
     cons = []
@@ -297,11 +324,10 @@ def physical(problem: Problem, keep: np.ndarray, w: np.ndarray,
         cons += [pi[index[f"{f}{j}"]] >= 0 for f in FRICTION_FIELDS if f"{f}{j}" in index]
         if f"rc{j}" in index:
             cons += _coupling_constraint(cp, pi, index, j, problem.axes[j - 1])
-    prob = cp.Problem(cp.Minimize(cost), cons)
-    prob.solve(solver=cp.CLARABEL)
-    if pi.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
-        raise RuntimeError(f"physical fit: the solver ended {prob.status!r}")
-    return np.asarray(pi.value, dtype=float), f"Clarabel: {prob.status}"
+    if len(_PROGRAMS) > 16:
+        _PROGRAMS.clear()
+    _PROGRAMS[key] = cp.Problem(cp.Minimize(cost), cons), pi, (R, z, scale)
+    return _PROGRAMS[key]
 
 
 def _nonneg(x: float) -> float:

@@ -3,13 +3,14 @@ saturation), filtered zero-phase and differentiated into the samples the fit sta
 
 from __future__ import annotations
 
+import functools
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ftsm_fast.core.parameters import COULOMB_VELOCITY
+from ftsm_fast.core.parameters import COULOMB_VELOCITY, coulomb_shape
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.identify.spec import IdentifySpec
 
@@ -197,13 +198,14 @@ def repaired(log: dict, bad: np.ndarray) -> dict:
 
 def prepare(log: dict, filt: dict, run: int = 0,
             effort: np.ndarray | None = None, velocity: np.ndarray | None = None,
-            friction_filter: str = "parallel") -> Samples:
+            friction_filter: str = "parallel", coulomb_law: str = "tanh") -> Samples:
     """Masking on the raw samples (:func:`raw_masks` against ``effort`` (m,), inf for no
     limit), the glitches repaired (:func:`repaired`); zero-phase low-pass filtering of q, q̇
     (measured, else the derivative of q) and τ with one filter; q̈ the derivative of the
     filtered q̇ — filtered once too, as a derivative commutes with a linear filter — and the
-    Coulomb columns (:func:`velocity_term` of tanh(q̇ / v_c); tanh of the filtered q̇ with
-    ``friction_filter`` "plain"); the edges trimmed; decimated.
+    Coulomb columns (:func:`velocity_term` of the law ``coulomb_law`` of q̇, e.g.
+    tanh(q̇ / v_c); the law of the filtered q̇ with ``friction_filter`` "plain"); the edges
+    trimmed; decimated.
     A kept sample within half a period of the cut-off of a masked raw one is masked (the
     filter mixes samples over about that span); ``masked`` counts the kept samples lost to
     each reason."""
@@ -217,8 +219,9 @@ def prepare(log: dict, filt: dict, run: int = 0,
     qdd = np.gradient(qd, t, axis=0)
     tau = low(log["tau"])
     keep = kept(log, filt)
-    coulomb = velocity_term(log, filt, lambda v: np.tanh(v / COULOMB_VELOCITY)) \
-        if friction_filter == "parallel" else np.tanh(qd[keep] / COULOMB_VELOCITY)
+    shape = functools.partial(coulomb_shape, coulomb_law, vc=COULOMB_VELOCITY)
+    coulomb = velocity_term(log, filt, shape) if friction_filter == "parallel" else \
+        shape(qd[keep])
     from scipy.ndimage import maximum_filter1d
 
     half = min(int(np.ceil(0.5 / (filt["cutoff_hz"] * float(np.median(np.diff(t)))))), len(t))
@@ -247,7 +250,8 @@ def load_samples(paths: list[Path], spec: IdentifySpec, m: int,
         if len(log["time"]) < 4 * rate * spec.filter["trim_s"] or len(log["time"]) < 20:
             raise SpecError(f"{path}: {len(log['time'])} samples: too short to filter and trim"
                             f" {spec.filter['trim_s']:g} s at both ends")
-        part = prepare(log, spec.filter, k, effort, velocity, spec.friction_filter)
+        part = prepare(log, spec.filter, k, effort, velocity, spec.friction_filter,
+                       spec.coulomb_law)
         lost = sum(part.masked.values())
         if lost + len(part) == 0:
             raise SpecError(f"{path}: no sample is left after trimming [filter] trim_s ="

@@ -43,6 +43,9 @@ def _structure(spec: IdentifySpec, root: Path, coupled: bool):
         raise SpecError(f"{spec.path}: field 'rotor_coupling' names joints of a chain's"
                         f" structure (joints: {', '.join(desc.joint_names)}), got"
                         f" {list(spec.rotor_coupling)!r}")
+    if desc.family != "chain" and spec.coulomb_law != "tanh":
+        raise SpecError(f"{spec.path}: field 'coulomb_law' = {spec.coulomb_law!r}: a planar"
+                        " arm's model carries the tanh law only (a chain's carries any)")
     path = spec.model
     if coupled and spec.rotor_coupling:
         import tomllib
@@ -83,6 +86,10 @@ def identify(spec_path: str | Path, out: str | Path, cv: bool = False,
         raise SpecError(f"{spec.path}: --compare {compare} needs the spec's field 'dfki' (the"
                         " lab's model_parameters.yml of this double pendulum)"
                         if compare == "dfki" else f"--compare takes dfki, got {compare!r}")
+    if compare:
+        from ftsm_fast.identify.dfki import require_package
+
+        require_package()  # before any work
     reference = None
     if spec.dfki is not None:
         from ftsm_fast.describe.double_pendulum import read_parameters
@@ -112,6 +119,8 @@ def identify(spec_path: str | Path, out: str | Path, cv: bool = False,
         table = None
         if cv or compare:
             t0 = time.perf_counter()
+            if structure.manifest["family"] != "chain":  # (a planar model: tanh only)
+                spec.cv["coulomb_law"] = ("tanh",)
             grid = None if cv else [crossval.own_choice(spec)]
             table = crossval.cross_validate(spec, structures, effort, velocity, grid,
                                             reference if compare else None, log)

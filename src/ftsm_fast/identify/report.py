@@ -57,6 +57,8 @@ def description(spec, desc, problem, result, folder: Path) -> Path:
         shutil.copyfile(urdf, folder / urdf.name)
         comments.append("the structure (kinematics, axes, conventions) is the URDF's.")
         doc["urdf"] = urdf.name
+        if spec.coulomb_law != "tanh":
+            doc["coulomb_law"] = spec.coulomb_law
         tip = tomllib.loads(spec.model.read_text()).get("tip") \
             if spec.model.suffix == ".toml" else None
         if tip is not None:  # the chain the structure runs along (fields TOML reading checked)

@@ -21,6 +21,10 @@ Spec fields (TOML; paths relative to the spec):
     deviations on some joint are masked).
 ``friction``
     Friction columns per joint: a subset of ``["viscous", "coulomb"]`` (default both).
+``coulomb_law``
+    The shape of the joints' Coulomb friction the model carries
+    (:data:`~ftsm_fast.core.parameters.COULOMB_LAWS`: ``"tanh"``, the default, ``"atan"``,
+    DFKI's, or ``"sign"``), its columns' and the written model's.
 ``friction_filter``
     How the Coulomb columns meet the filter: ``"parallel"`` (default: tanh(q̇ / v_c) of the
     measured q̇, filtered as τ is: the measured τ holds the friction of the true velocity,
@@ -39,7 +43,8 @@ Spec fields (TOML; paths relative to the spec):
     The identified model's name (default ``<structure>_identified``).
 ``[cv]``
     The choices ``--cv`` compares (:mod:`ftsm_fast.identify.crossval`), each a list:
-    ``cutoff_hz``, ``friction_filter``, ``fit``, ``offset``, ``rotor_coupling`` (true: the
+    ``cutoff_hz``, ``friction_filter``, ``coulomb_law``, ``fit``, ``offset``,
+    ``rotor_coupling`` (true: the
     ``rotor_coupling`` joints coupled; defaults
     :data:`CV_GRID`); ``groups``: one name per ``data`` log (its design,
     its day): the folds leave one group out (default: one log, one group).
@@ -61,11 +66,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ftsm_fast.core.parameters import COULOMB_LAWS
 from ftsm_fast.core.validation import SpecError, check_table, field_number, read_toml
 from ftsm_fast.describe.spec import check_model_name
 
 SPEC_FIELDS = ("model", "data", "validate", "columns", "filter", "friction", "friction_filter",
-               "offset", "fit", "regularization", "name", "cv", "dfki", "rotor_coupling")
+               "coulomb_law", "offset", "fit", "regularization", "name", "cv", "dfki",
+               "rotor_coupling")
 COLUMN_FIELDS = ("time", "q", "qd", "tau")
 FILTER_FIELDS = ("cutoff_hz", "order", "trim_s", "decimate", "saturation", "glitch",
                  "max_masked", "outliers")
@@ -88,6 +95,7 @@ class IdentifySpec:
     filter: dict[str, float]
     friction: tuple[str, ...] = ("viscous", "coulomb")
     friction_filter: str = "parallel"
+    coulomb_law: str = "tanh"
     offset: bool = False
     fit: str = "physical"
     regularization: float = 1e-6
@@ -172,6 +180,10 @@ def read_spec(path: str | Path) -> IdentifySpec:
     fit = data.get("fit", "physical")
     if fit not in FITS:
         raise SpecError(f"{source}: field 'fit' must be one of {', '.join(FITS)}, got {fit!r}")
+    coulomb_law = data.get("coulomb_law", "tanh")
+    if coulomb_law not in COULOMB_LAWS:
+        raise SpecError(f"{source}: field 'coulomb_law' must be one of"
+                        f" {', '.join(COULOMB_LAWS)}, got {coulomb_law!r}")
     friction_filter = data.get("friction_filter", "parallel")
     if friction_filter not in FRICTION_FILTERS:
         raise SpecError(f"{source}: field 'friction_filter' must be one of"
@@ -209,6 +221,7 @@ def read_spec(path: str | Path) -> IdentifySpec:
     return IdentifySpec(
         path=path, model=model_path, data=fitted, validate=held,
         columns=cols, filter=filt, friction=tuple(friction), friction_filter=friction_filter,
+        coulomb_law=coulomb_law,
         offset=offset, fit=fit,
         regularization=field_number(source, "regularization", data.get("regularization", 1e-6),
                                     kind="nonnegative"), name=name, cv=grid, groups=groups,
@@ -217,7 +230,8 @@ def read_spec(path: str | Path) -> IdentifySpec:
 
 #: The choices ``--cv`` compares by default (``[cv]`` replaces any of them).
 CV_GRID = {"cutoff_hz": (3.0, 5.0, 8.0), "friction_filter": FRICTION_FILTERS,
-           "fit": FITS, "offset": (False, True), "rotor_coupling": (False, True)}
+           "coulomb_law": ("tanh", "atan"), "fit": FITS, "offset": (False, True),
+           "rotor_coupling": (False, True)}
 
 
 def _cv_table(source: str, table: dict, logs: int) -> tuple[dict, list[str] | None]:
@@ -226,7 +240,7 @@ def _cv_table(source: str, table: dict, logs: int) -> tuple[dict, list[str] | No
     check_table(f"{source}: [cv]", table, (*CV_GRID, "groups"))
     grid = dict(CV_GRID)
     allowed = {"friction_filter": FRICTION_FILTERS, "fit": FITS, "offset": (False, True),
-               "rotor_coupling": (False, True)}
+               "rotor_coupling": (False, True), "coulomb_law": COULOMB_LAWS}
     for key, values in table.items():
         if key == "groups":
             continue
