@@ -34,7 +34,7 @@ def identified(tmp_path_factory):
     identification into a folder, and its comparison numbers."""
     dfki()
     out = tmp_path_factory.mktemp("identified")
-    numbers = compare.comparison(out)
+    numbers = compare.comparison(out, cv=False)  # the spec's choices: the committed CV's pick
     return out / "identified", numbers  # identify's own folder: model/, report.json
 
 
@@ -93,6 +93,18 @@ def test_committed_comparison_is_what_compare_py_computes_here(identified):
     _, fresh = identified  # the same numbers on this machine, to the rounding of the fits
     for who, rtol in (("ours", 1e-3), ("dfki_refit", 1e-3), ("dfki", 1e-6)):
         assert np.allclose(fresh[who]["mean"], committed[who]["mean"], rtol=rtol), who
+    # the spec holds what the committed cross-validation chose, so its own choice is the pick —
+    # its rotor coupling aside, whose twin ties to the solver's tolerance (κ adds no base
+    # parameter)
+    from ftsm_fast.identify.crossval import own_choice
+
+    cv = json.loads((docs / "cv.json").read_text())
+    own, pick = own_choice(read_spec(SPEC)), cv["choices"][cv["best"]]["choice"]
+    assert pick == committed["choice"]
+    assert {k: v for k, v in own.items() if k != "rotor_coupling"} == \
+        {k: v for k, v in pick.items() if k != "rotor_coupling"}
+    twin = next(c for c in cv["choices"] if c["choice"] == {**pick, "rotor_coupling": True})
+    assert twin["score"] == pytest.approx(cv["choices"][cv["best"]]["score"], rel=1e-4)
 
 
 def test_unconstrained_fit_of_the_pendulum_is_not_a_robot_and_builds_no_model(tmp_path):
@@ -192,13 +204,15 @@ def test_inverse_dynamics_takes_batches_and_includes_the_descriptions_friction(i
         model.inverse_dynamics(s["q"], s["qd"][:3], s["qdd"])
 
 
-def test_pinocchio_reads_the_same_friction_and_torques(identified):
-    """The identified model's URDF copy + TOML, read by Pinocchio (its own parser) with the
-    TOML's bodies written in: rnea + friction = our inverse dynamics."""
+def test_pinocchio_reads_the_same_friction_and_torques(split_fit):
+    """An identified model's URDF copy + TOML (the split fit: no rotor coupling, which
+    Pinocchio has not; the tanh law), read by Pinocchio (its own parser) with the TOML's bodies
+    written in: rnea + friction = our inverse dynamics."""
     import pinocchio as pin
 
-    out, _ = identified
+    out = split_fit
     model = load_model(out / "model")
+    assert model.friction["law"] == "tanh"
     urdf = next((out / "description").glob("*.urdf"))
     pm = pin.buildModelFromUrdf(str(urdf))
     data = pm.createData()
@@ -214,7 +228,7 @@ def test_pinocchio_reads_the_same_friction_and_torques(identified):
     fr = model.friction
     for k in range(5):
         ref = pin.rnea(pm, data, s["q"][k], s["qd"][k], s["qdd"][k]) \
-            + fr["viscous"] * s["qd"][k] + fr["coulomb"] * _atan_law(s["qd"][k])
+            + fr["viscous"] * s["qd"][k] + fr["coulomb"] * np.tanh(s["qd"][k] / fr["vc"])
         assert np.allclose(model.inverse_dynamics(s["q"][k], s["qd"][k], s["qdd"][k]), ref,
                            rtol=1e-10, atol=1e-10)
     # the structure URDF's <dynamics> as Pinocchio reads it is what our reader recorded

@@ -30,11 +30,12 @@ HERE = Path(__file__).resolve().parent
 SPEC = HERE / "identify.toml"
 
 
-def comparison(out: Path) -> dict:
+def comparison(out: Path, cv: bool = True) -> dict:
     """Identify into ``out`` by cross-validation with the DFKI comparison: every number of
-    ``comparison.md``."""
+    ``comparison.md``. ``cv=False`` cross-validates the spec's own choices alone (they are what
+    the full cross-validation picked: the same numbers, in a third of the time)."""
     run = out / "identified"
-    report = identify(SPEC, run, cv=True, compare="dfki")
+    report = identify(SPEC, run, cv=cv, compare="dfki")
     for path in [run / "report.json", run / "report.md", run / "cv.md", run / "cv.json",
                  *sorted(run.glob("*.png"))]:
         shutil.copyfile(path, out / path.name)  # the published report, beside the comparison
