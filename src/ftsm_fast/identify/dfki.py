@@ -8,7 +8,8 @@ M12 = I2 + m2 l1 r2 cos q2 − gr Ir, M22 = I2 + gr² Ir, C q̇ = (−2h q̇1 q�
 h = m2 l1 r2 sin q2, G1 = −g (m1 r1 sin q1 + m2 (l1 sin q1 + r2 sin(q1 + q2))),
 G2 = −g m2 r2 sin(q1 + q2) and F_i = b_i q̇_i + cf_i atan(k q̇_i), k = :data:`COULOMB_SLOPE`.
 
-The lab's identification (``double_pendulum/system_identification``, its script for design C.1):
+The lab's identification (``double_pendulum/system_identification``; the parameters, bounds and
+start of its published identification script, written for design A.0, with C.1's lengths):
 per log, its Butterworth smoothing (order 3, Wn = 0.02, ``filtfilt``) and the regressor of the
 ten parameters :data:`REFIT_PARAMETERS` with g, gr, l1, l2 fixed; SciPy's bounded
 ``least_squares`` on the stacked logs, rescaled to the bounds :data:`REFIT_BOUNDS` from the start
