@@ -52,6 +52,21 @@ def _robot(tmp_path: Path, coupling: float | None = -P.gr * P.Ir, extra: str = "
     return path
 
 
+def _check_identities(model, states: dict, *, symmetric: float, skew: float, rel: float,
+                      abs_: float) -> None:
+    """At every state: B symmetric positive definite, Ḃ − 2C skew (Ḃ by central differences
+    along q̇) and C q̇ + g = Newton–Euler's n."""
+    for q, qd in zip(states["q"], states["qd"], strict=True):
+        B = model.mass_matrix(q)
+        assert np.allclose(B, B.T, atol=symmetric) and np.linalg.eigvalsh(B).min() > 0
+        h = 1e-6
+        Bdot = (model.mass_matrix(q + h * qd) - model.mass_matrix(q - h * qd)) / (2 * h)
+        S = Bdot - 2 * model.coriolis(q, qd)
+        assert np.allclose(S, -S.T, atol=skew)
+        assert model.coriolis(q, qd) @ qd + model.gravity(q) == pytest.approx(
+            model.bias(q, qd), rel=rel, abs=abs_)
+
+
 @pytest.fixture(scope="module")
 def coupled(tmp_path_factory):
     folder = tmp_path_factory.mktemp("coupled")
@@ -100,16 +115,8 @@ def test_the_coupled_chain_keeps_the_lagrangian_identities(coupled):
     params = dict(zip(coupled.param_names, coupled.params, strict=True))
     coupled.params[coupled.param_names.index("rc2")] = 10 * params["rc2"]
     try:
-        s = random_states(2, 30, seed=8)
-        for q, qd in zip(s["q"], s["qd"], strict=True):
-            B = coupled.mass_matrix(q)
-            assert np.allclose(B, B.T, atol=1e-14) and np.linalg.eigvalsh(B).min() > 0
-            h = 1e-6
-            Bdot = (coupled.mass_matrix(q + h * qd) - coupled.mass_matrix(q - h * qd)) / (2 * h)
-            S = Bdot - 2 * coupled.coriolis(q, qd)
-            assert np.allclose(S, -S.T, atol=1e-7)
-            assert coupled.coriolis(q, qd) @ qd + coupled.gravity(q) == pytest.approx(
-                coupled.bias(q, qd), rel=1e-10, abs=1e-12)
+        _check_identities(coupled, random_states(2, 30, seed=8), symmetric=1e-14, skew=1e-7,
+                          rel=1e-10, abs_=1e-12)
     finally:
         coupled.params[coupled.param_names.index("rc2")] = params["rc2"]
 
@@ -167,15 +174,7 @@ def test_a_spatial_chains_couplings_keep_the_identities_and_the_regressor(ur5_co
     constraints, not to the torques' span)."""
     model = ur5_coupled
     s = random_states(model.m, 8, seed=12)
-    for q, qd in zip(s["q"], s["qd"], strict=True):
-        B = model.mass_matrix(q)
-        assert np.allclose(B, B.T, atol=1e-13) and np.linalg.eigvalsh(B).min() > 0
-        h = 1e-6
-        Bdot = (model.mass_matrix(q + h * qd) - model.mass_matrix(q - h * qd)) / (2 * h)
-        S = Bdot - 2 * model.coriolis(q, qd)
-        assert np.allclose(S, -S.T, atol=1e-6)
-        assert model.coriolis(q, qd) @ qd + model.gravity(q) == pytest.approx(
-            model.bias(q, qd), rel=1e-9, abs=1e-10)
+    _check_identities(model, s, symmetric=1e-13, skew=1e-6, rel=1e-9, abs_=1e-10)
     fr = model.friction
     pi = standard_values("chain", model.param_names, model.params,
                          {"fv": fr["viscous"], "fc": fr["coulomb"]})
