@@ -13,6 +13,7 @@ from benchmarks import cbuild, lower_bound, variants
 from benchmarks.campaign import campaign_section
 from benchmarks.first_use import first_use
 from benchmarks.inputs import recorded_inputs
+from benchmarks.robots import RATIOS as ROBOT_RATIOS
 from benchmarks.robots import robots
 from benchmarks.scaling import scaling
 from benchmarks.stats import summarize
@@ -338,25 +339,36 @@ def markdown(res: dict) -> str:
                      f"{f(r['pinocchio_minv_nle_ns'])} |")
     if res.get("robots"):
         lines += ["", "| robot | dof | build s | build MiB | ops fd / id / B⁻¹ / step / step"
-                  " (1 passive) | ns fd | ns id | ns B⁻¹ | ns step | ns step (1 passive) |"
-                  " Pinocchio aba ns | Pinocchio Minv+nle ns | codegen aba / rnea / Minv ns |"
-                  " fd ÷ aba | fd ÷ codegen aba | id ÷ codegen rnea | step (1 passive) ÷ fd |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  " (1 passive) | fd kept (ldl / aba ops) | ns fd | ns id | ns B⁻¹ | ns step |"
+                  " ns step (1 passive) | Pinocchio aba ns | Pinocchio Minv+nle ns |"
+                  " codegen aba / rnea / Minv ns |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, r in res["robots"].items():
             o = r["ops"]
-            ratio = r["forward_dynamics_over_aba"]
+            fd = r["formulations"]["forward_dynamics"]
+            routes = " / ".join(str(v) for v in (fd["ops"] or {}).values())
             cg = " / ".join(f(r[f"ns_pinocchio_codegen_{k}"]) for k in ("aba", "rnea", "minv"))
             lines.append(
                 f"| {name} | {r['dof']} | {f(r['build_s'], 1)} | {f(r['build_peak_mib'])} |"
                 f" {o['forward_dynamics']} / {o['inverse_dynamics']} / {o['mass_matrix_inv']} /"
-                f" {o['step']} / {o['step_passive'] or '—'} | {r['ns_forward_dynamics']:.0f} |"
-                f" {r['ns_inverse_dynamics']:.0f} |"
+                f" {o['step']} / {o['step_passive'] or '—'} | {fd['kept']} ({routes}) |"
+                f" {r['ns_forward_dynamics']:.0f} | {r['ns_inverse_dynamics']:.0f} |"
                 f" {r['ns_mass_matrix_inv']:.0f} | {r['ns_step']:.0f} |"
                 f" {f(r['ns_step_passive'])} | {f(r['ns_pinocchio_aba'])} |"
-                f" {f(r['ns_pinocchio_minv_nle'])} | {cg} | {f(ratio, 2)} |"
-                f" {f(r['forward_dynamics_over_codegen_aba'], 2)} |"
-                f" {f(r['inverse_dynamics_over_codegen_rnea'], 2)} |"
-                f" {f(r['step_passive_over_forward_dynamics'], 2)} |")
+                f" {f(r['ns_pinocchio_minv_nle'])} | {cg} |")
+        rounds = next(iter(res["robots"].values()))["rounds"]
+        lines += ["", f"Ratios: the median over {rounds} interleaved rounds of each round's"
+                  " ratio [min–max]; target in the header.", "",
+                  "| robot | fd ÷ aba | fd ÷ codegen aba (≤ 0.5) | id ÷ codegen rnea (≤ 0.7) |"
+                  " B⁻¹ ÷ codegen Minv (≤ 1) | step (1 passive) ÷ fd (≤ 1.5) |",
+                  "|---|---|---|---|---|---|"]
+        for name, r in res["robots"].items():
+            cells = []
+            for key in ROBOT_RATIOS:
+                sp_ = r["spread"].get(key)
+                cells.append("—" if sp_ is None else
+                             f"{sp_['median']:.2f} [{sp_['min']:.2f}–{sp_['max']:.2f}]")
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
         flags = next(iter(res["robots"].values()))["compile_flags"]
         lines += ["", "Compile flags: " + "; ".join(f"{k}: {v}" for k, v in flags.items())]
     if res.get("first_use"):

@@ -1,9 +1,16 @@
-"""Real robots (the built-in UR5 and Panda, and the iiwa of rbd-benchmarks): build time and
-peak memory of a fresh build, op counts, and compiled ns per call of our forward and inverse
-dynamics, B⁻¹ and step (all joints active, and with one passive braked wrist joint), beside
-Pinocchio's C++ ``aba`` and ``computeMinverse`` + ``nonLinearEffects`` and Pinocchio's code
-generation (CppADCodeGen) of ``aba``, ``rnea`` and ``computeMinverse`` on the same URDF, parsed
-by Pinocchio itself."""
+"""Real robots (the built-in UR5 and Panda, the iiwa of rbd-benchmarks and, untuned for, the
+xArm7 of example-robot-data): build time and peak memory of a fresh build, op counts, and
+compiled ns per call of our forward and inverse dynamics, B⁻¹ and step (all joints active, and
+with one passive braked wrist joint), beside Pinocchio's C++ ``aba`` and ``computeMinverse`` +
+``nonLinearEffects`` and Pinocchio's code generation (CppADCodeGen) of ``aba``, ``rnea`` and
+``computeMinverse`` on the same URDF, parsed by Pinocchio itself.
+
+Ours and the peers' are timed in :data:`ROUNDS` interleaved rounds (one batch of each of our
+kernels, then one run of each peer), so a load that comes and goes moves both sides of a round;
+every ratio is the median over the rounds of that round's ratio, with its min and max beside it.
+Ours are batch times (no clock per call); the peers' are medians of per-call ``steady_clock``
+timings, so theirs include a clock read per call (about 20 ns): the ratios favour the peer by
+that much."""
 
 from __future__ import annotations
 
@@ -18,16 +25,21 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.scaling import step_args, time_kernel, time_step
+from benchmarks.scaling import kernel_timer, step_args, step_timer
 from ftsm_fast import load_model
 from ftsm_fast.describe.descriptions import ROBOTS_DIR, load_spec
 
 #: The iiwa of rbd-benchmarks (the model Neuman et al. and GRiD time), benchmarks only.
 IIWA = Path(__file__).resolve().parent / "robot_files" / "iiwa.urdf"
+#: UFACTORY's xArm7 as example-robot-data ships it: picked after the kernels were finished, and
+#: never tuned for (benchmarks only).
+XARM7 = Path(__file__).resolve().parent / "robot_files" / "xarm7.urdf"
 #: Robot → (its description: a built-in robot or a URDF, the joint made passive and braked for
 #: the underactuated step).
 ROBOTS = {"ur5": ("ur5", "wrist_2_joint"), "panda": ("panda", "panda_joint6"),
-          "iiwa": (str(IIWA), "lbr_iiwa_joint_6")}
+          "iiwa": (str(IIWA), "lbr_iiwa_joint_6"), "xarm7": (str(XARM7), "joint6")}
+#: Interleaved rounds of ours and the peers' (module docstring).
+ROUNDS = 5
 #: The robots ``--quick`` times: the built-in ones, as built (the iiwa needs a build).
 BUILT_IN = ("ur5", "panda")
 
@@ -68,19 +80,28 @@ def _passive_variant(robot: str, joint: str, folder: Path) -> Path:
     return path
 
 
-def _ours(model, reps: int) -> dict:
+def _timers(model, reps: int) -> dict:
+    """One-batch timers (ns per call) of our forward and inverse dynamics, B⁻¹ and step."""
     m, p = model.m, model.params
     q, qd = np.linspace(0.1, 0.5, m), np.linspace(0.2, -0.3, m)
     k = model.kernels
     args = [(a["name"], a["size"], a["kind"]) for a in model.arguments("step")]
     return {
-        "forward_dynamics": time_kernel(k.forward_dynamics, (q, qd, np.ones(m), p, np.zeros(m)),
-                                        reps),
-        "inverse_dynamics": time_kernel(k.inverse_dynamics, (q, qd, np.ones(m), p, np.zeros(m)),
-                                        reps),
-        "mass_matrix_inv": time_kernel(k.mass_matrix_inv, (q, p, np.zeros(m * m)), reps),
-        "step": time_step(k.step, step_args(args, p), reps, model.name),
+        "forward_dynamics": kernel_timer(k.forward_dynamics, (q, qd, np.ones(m), p,
+                                                              np.zeros(m)), reps),
+        "inverse_dynamics": kernel_timer(k.inverse_dynamics, (q, qd, np.ones(m), p,
+                                                              np.zeros(m)), reps),
+        "mass_matrix_inv": kernel_timer(k.mass_matrix_inv, (q, p, np.zeros(m * m)), reps),
+        "step": step_timer(k.step, step_args(args, p), reps, model.name),
     }
+
+
+def spread(values) -> dict:
+    """Median, min and max over the rounds (None where a side was not measured)."""
+    if not values or any(v is None for v in values):
+        return None
+    v = np.asarray(values, float)
+    return {"median": float(np.median(v)), "min": float(v.min()), "max": float(v.max())}
 
 
 #: Pinocchio's joint model classes → the peer's type codes.
@@ -172,6 +193,14 @@ def _pinocchio_codegen(peer: Path | None, robot: str, reps: int, folder: Path,
             "minv": float(vals["cg_minv_ns"]), "check_rel_error": errors}
 
 
+#: Our figure ÷ the peer's, the ratios the issue sets targets for (name → (ours, peer)).
+RATIOS = {"forward_dynamics_over_aba": ("forward_dynamics", "aba"),
+          "forward_dynamics_over_codegen_aba": ("forward_dynamics", "cg_aba"),
+          "inverse_dynamics_over_codegen_rnea": ("inverse_dynamics", "cg_rnea"),
+          "mass_matrix_inv_over_codegen_minv": ("mass_matrix_inv", "cg_minv"),
+          "step_passive_over_forward_dynamics": ("step_passive", "forward_dynamics")}
+
+
 def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS),
            builds: bool = True, codegen_peer: Path | None = None) -> dict:
     """The ``robots`` section of the benchmark JSON, one entry per robot of ``names``; without
@@ -186,40 +215,53 @@ def robots(reps: int, peer: Path | None, progress=print, names=tuple(ROBOTS),
             progress(f"  robots: {robot} ({'fresh build, then ' if builds else ''}timings)")
             build_s, build_mib = build_model(source, tmp) if builds else (None, None)
             model = load_model(tmp / robot if builds else robot)
-            ns = _ours(model, reps)
-            passive_build_s = ns_passive = passive = None
+            timers = _timers(model, reps)
+            passive_build_s = passive = None
             if builds:
                 passive_src = _passive_variant(robot, joint, tmp)
                 passive_build_s, _ = build_model(passive_src, tmp)
                 passive = load_model(tmp / f"{robot}_passive")
-                ns_passive = _ours(passive, reps)["step"]
-            pin = _pinocchio(peer, robot, reps, tmp, model.m)
-            progress(f"  robots: {robot}, Pinocchio's code generation"
-                     f" ({'compiled once, minutes' if codegen_peer else 'not built'})")
-            cg = _pinocchio_codegen(codegen_peer, robot, reps, tmp, model)
+                timers["step_passive"] = _timers(passive, reps)["step"]
+            progress(f"  robots: {robot}, {ROUNDS} rounds of ours and Pinocchio's (its code"
+                     f" generation {'compiled once, minutes' if codegen_peer else 'not built'})")
+            rounds = []
+            for _ in range(ROUNDS):
+                ns = {name: timer() for name, timer in timers.items()}
+                pin = _pinocchio(peer, robot, reps, tmp, model.m)
+                cg = _pinocchio_codegen(codegen_peer, robot, reps, tmp, model)
+                ns.update(aba=pin["aba"], minv_nle=pin["minv_nle"])
+                ns.update({f"cg_{k}": None if cg is None else cg[k]
+                           for k in ("aba", "rnea", "minv")})
+                rounds.append(ns)
+            med = {k: spread([r[k] for r in rounds]) for k in rounds[0]}
+            figure = {k: None if v is None else v["median"] for k, v in med.items()}.get
+
+            ratios = {name: spread([None if r.get(b) is None or r.get(a) is None else
+                                    r[a] / r[b] for r in rounds])
+                      for name, (a, b) in RATIOS.items()}
             ops = {k: sum(model.manifest["kernels"][k]["ops"].values())
                    for k in ("forward_dynamics", "inverse_dynamics", "mass_matrix_inv", "step")}
             ops["step_passive"] = None if passive is None else \
                 sum(passive.manifest["kernels"]["step"]["ops"].values())
+            kernels = model.manifest["kernels"]
             out[robot] = {
                 "dof": model.m, "passive_joint": joint, "build_s": build_s,
                 "build_peak_mib": build_mib, "build_passive_s": passive_build_s, "ops": ops,
-                "ns_forward_dynamics": ns["forward_dynamics"],
-                "ns_mass_matrix_inv": ns["mass_matrix_inv"], "ns_step": ns["step"],
-                "ns_step_passive": ns_passive,
-                "ns_inverse_dynamics": ns["inverse_dynamics"],
-                "ns_pinocchio_aba": pin["aba"], "ns_pinocchio_minv_nle": pin["minv_nle"],
-                "ns_pinocchio_codegen_aba": None if cg is None else cg["aba"],
-                "ns_pinocchio_codegen_rnea": None if cg is None else cg["rnea"],
-                "ns_pinocchio_codegen_minv": None if cg is None else cg["minv"],
-                "pinocchio_codegen_check_rel_error": None if cg is None else cg["check_rel_error"],
-                "forward_dynamics_over_aba": None if pin["aba"] is None
-                else ns["forward_dynamics"] / pin["aba"],
-                "forward_dynamics_over_codegen_aba": None if cg is None
-                else ns["forward_dynamics"] / cg["aba"],
-                "inverse_dynamics_over_codegen_rnea": None if cg is None
-                else ns["inverse_dynamics"] / cg["rnea"],
-                "step_passive_over_forward_dynamics": None if ns_passive is None
-                else ns_passive / ns["forward_dynamics"],
+                "formulations": {k: {"kept": kernels[k].get("formulation"),
+                                     "ops": kernels[k].get("formulation_ops")}
+                                 for k in ("forward_dynamics", "f")},
+                "rounds": ROUNDS,
+                "ns_forward_dynamics": figure("forward_dynamics"),
+                "ns_mass_matrix_inv": figure("mass_matrix_inv"), "ns_step": figure("step"),
+                "ns_step_passive": figure("step_passive"),
+                "ns_inverse_dynamics": figure("inverse_dynamics"),
+                "ns_pinocchio_aba": figure("aba"), "ns_pinocchio_minv_nle": figure("minv_nle"),
+                "ns_pinocchio_codegen_aba": figure("cg_aba"),
+                "ns_pinocchio_codegen_rnea": figure("cg_rnea"),
+                "ns_pinocchio_codegen_minv": figure("cg_minv"),
+                **{name: None if r is None else r["median"] for name, r in ratios.items()},
+                "spread": {name: r for name, r in {**med, **ratios}.items() if r is not None},
+                "pinocchio_codegen_check_rel_error": None if cg is None
+                else cg["check_rel_error"],
             }
     return out

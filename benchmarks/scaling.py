@@ -25,9 +25,9 @@ from ftsm_fast.describe.spec import uniform_spec
 KERNELS = ("mass_matrix_inv", "f", "step")
 
 
-def time_kernel(fn, args, reps: int) -> float:
-    """ns per call of a kernel in a compiled loop (batch time: no per-call clock), the median
-    of :data:`REPEATS` batches."""
+def kernel_timer(fn, args, reps: int):
+    """A function timing one batch of ``reps`` calls of a kernel in a compiled loop (batch
+    time: no per-call clock), in ns per call; compiled once, here."""
 
     @njit
     def loop(reps, q, *rest):
@@ -36,7 +36,13 @@ def time_kernel(fn, args, reps: int) -> float:
             fn(q, *rest)
 
     loop(2, *args)
-    return float(np.median([_timed(loop, reps, args) for _ in range(REPEATS)]))
+    return lambda: _timed(loop, reps, args)
+
+
+def time_kernel(fn, args, reps: int) -> float:
+    """ns per call of a kernel in a compiled loop, the median of :data:`REPEATS` batches."""
+    timer = kernel_timer(fn, args, reps)
+    return float(np.median([timer() for _ in range(REPEATS)]))
 
 
 #: Batches timed per kernel; their median is the figure (a preemption moves one batch only).
@@ -71,6 +77,12 @@ def step_args(arguments, params: np.ndarray):
 def time_step(step, args, reps: int, what: str) -> float:
     """ns per call of a step kernel in a compiled loop (the median of :data:`REPEATS`
     batches); refuses a step that faults."""
+    timer = step_timer(step, args, reps, what)
+    return float(np.median([timer() for _ in range(REPEATS)]))
+
+
+def step_timer(step, args, reps: int, what: str):
+    """:func:`kernel_timer` of a step kernel; refuses a step that faults."""
 
     @njit
     def step_loop(reps, t, q, qd, state, qr, qdr, qddr, e0, g, p, dt, u, on, dg, fl):
@@ -82,7 +94,7 @@ def time_step(step, args, reps: int, what: str) -> float:
     if args[-1][0] != 0:
         raise RuntimeError(f"{what}: the step reports fault {args[-1][0]}; timing a faulting"
                            " step would be worthless")
-    return float(np.median([_timed(step_loop, reps, args) for _ in range(REPEATS)]))
+    return lambda: _timed(step_loop, reps, args)
 
 
 def scale_one(m: int, passive: tuple[int, ...], reps: int, pin_peer: Path | None) -> dict:

@@ -61,14 +61,6 @@ def _build(args: argparse.Namespace) -> int:
     return 0
 
 
-
-
-
-
-
-
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line's parser."""
     parser = parser_for("python -m codegen", "ftsm-codegen", __doc__)

@@ -30,6 +30,7 @@ from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for, tracker
 from codegen.derive import derive_any
 from codegen.emit import BACKENDS
 from codegen.emit.cse import op_counts, optimize
+from codegen.formulations import choose
 from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
 from codegen.lumping import LUMP_KERNEL, SUFFIX
@@ -157,9 +158,12 @@ def _write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, base) -> dict:
+def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, base,
+                formulations: dict[str, dict[str, int]] | None = None) -> dict:
     """The build manifest: the model, the registry of its controllers, every kernel's
-    arguments and operation count, and the hash of every file written."""
+    arguments, operation count and formulation (with what each one counted where there were
+    several: ``formulations``, :func:`codegen.formulations.choose`), and the hash of every
+    file written."""
     m, n = spec.m, len(spec.active)
     controllers = controllers_for(spec.passive)
     return {
@@ -194,6 +198,9 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
                 "arguments": [{"name": name, "size": size, "kind": kind}
                               for name, size, kind in arguments(p.kernel)],
                 "ops": op_counts(p),
+                **({"formulation": p.kernel.formulation} if p.kernel.formulation else {}),
+                **({"formulation_ops": (formulations or {})[p.kernel.name]}
+                   if p.kernel.name in (formulations or {}) else {}),
             }
             for p in programs
         },
@@ -350,19 +357,25 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             regressor = optimize(regressor_kernel(reg))
             base = base_parameters(reg, spec.param_values, program=regressor)
             stage("simplifying the kernels (common subexpressions)")
-            *programs, base_program = optimize_all(KernelBuilder(sym).all_kernels() + [
+            builder = KernelBuilder(sym)
+            *programs, base_program = optimize_all(builder.raw_kernels() + [
                 regressor_kernel(
                     reg, base.kept, name="base_regressor",
                     doc="Y_b(q, q̇, q̈): τ = Y_b β for the base parameters β (row-major m × B;"
                         " manifest \"regressor\" gives each as an expression of π_std).")],
                 workers)
+            # the cheapest formulation of each kernel, then the lumped twins of those alone
+            programs, formulations = choose(programs)
+            programs += optimize_all(builder.lumped_kernels([p.kernel for p in programs]),
+                                     workers)
             programs += [regressor, base_program]
             stage("emitting Numba, CasADi and C")
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
             stage("checking the mass matrix")
             _refuse_singular_mass_matrix(spec, staging)
-            manifest = manifest_of(spec, source, programs, staging, options, reg, base)
+            manifest = manifest_of(spec, source, programs, staging, options, reg, base,
+                                   formulations)
             (staging / MANIFEST).write_text(json.dumps(manifest, indent=1, ensure_ascii=False)
                                             + "\n")
             _write_text_atomic(root / "__init__.py", init_text or _init_text(root))
@@ -388,8 +401,10 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
     for p in programs:
         ops = op_counts(p)
+        routes = ", ".join(f"{f} {n}" for f, n in formulations.get(p.kernel.name, {}).items())
         lines.append(f"  {p.kernel.name:<18} {sum(ops.values()):>5} ops  "
-                     + " ".join(f"{k}={v}" for k, v in ops.items() if v))
+                     + " ".join(f"{k}={v}" for k, v in ops.items() if v)
+                     + (f"  ({p.kernel.formulation} of {routes})" if routes else ""))
     return "\n".join([*lines, f"model folder: {target}"])
 
 

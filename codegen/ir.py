@@ -56,6 +56,9 @@ class Kernel:
     defs: list[tuple[sp.Symbol, sp.Expr]] = field(default_factory=list)
     guard: Guard | None = None
     scalar_inputs: tuple[str, ...] = ()
+    #: how the outputs are computed where a kernel has several routes (e.g. "ldl", "aba");
+    #: the build keeps the cheapest of the kernels of one name (:mod:`codegen.formulations`)
+    formulation: str = ""
 
 
 class Intermediates:

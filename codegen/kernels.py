@@ -139,15 +139,20 @@ class KernelBuilder:
         out.append(direct("bias", "n(q, q̇) = C q̇ + g (eq. 4).", qqp, model.bias))
         c = Intermediates("_")
         _, nb, L, D = self._dynamics(c)
-        out.append(Kernel("f", "f(q, q̇) = −B⁻¹ n (eq. 6).", qqp,
-                          [("out", list(-ldl_solve(c, L, D, nb, "F")))], c.defs))
+        f_doc = "f(q, q̇) = −B⁻¹ n (eq. 6)."
+        out.append(Kernel("f", f_doc, qqp, [("out", list(-ldl_solve(c, L, D, nb, "F")))], c.defs,
+                          formulation="ldl"))
         c = Intermediates("_")
         u = vec("u", self.m)
         _, nb, L, D = self._dynamics(c)
         acc = ldl_solve(c, L, D, sp.Matrix(u) - nb, "F")
-        out.append(Kernel("forward_dynamics", "q̈ = B⁻¹ (u − n) for joint torques u (m).",
-                          [("q", self.q), ("qd", self.qd), ("u", u), ("params", self.params)],
-                          [("out", list(acc))], c.defs))
+        fd_doc = "q̈ = B⁻¹ (u − n) for joint torques u (m)."
+        fd_args = [("q", self.q), ("qd", self.qd), ("u", u), ("params", self.params)]
+        out.append(Kernel("forward_dynamics", fd_doc, fd_args, [("out", list(acc))], c.defs,
+                          formulation="ldl"))
+        if model.forward_dynamics is not None:  # the recursive route beside it
+            out += [self._articulated("f", f_doc, qqp, [sp.Integer(0)] * self.m),
+                    self._articulated("forward_dynamics", fd_doc, fd_args, u)]
         out.append(self._inverse_dynamics())
         c = Intermediates("_")
         B, _, L, D = self._dynamics(c)
@@ -159,6 +164,15 @@ class KernelBuilder:
         out.append(Kernel("Mprime", "M′ = B⁻¹[:, active] (eq. 51; row-major m×n).", qp,
                           [("out", flat(blocks["Mprime"]))], list(c.defs)))
         return out
+
+    def _articulated(self, name: str, doc: str, args, tau) -> Kernel:
+        """Kernel ``name`` by the derivation's articulated-body algorithm at joint forces
+        ``tau`` (the kernel's u, or zeros for f)."""
+        own, expr, defs = self.model.forward_dynamics
+        c = Intermediates("_")
+        sub = dict(self.to_args) | dict(zip(own, tau, strict=True))
+        (acc,) = self._in_args(c, expr, sub=sub, defs=defs)
+        return Kernel(name, doc, args, [("out", list(acc))], c.defs, formulation="aba")
 
     def _inverse_dynamics(self) -> Kernel:
         """τ = B q̈ + n: the derivation's Newton–Euler where it has one, else the product."""
@@ -384,11 +398,24 @@ class KernelBuilder:
             return self.fully_actuated().braked_step_kernel(ctrl)
         return self.braked_step_kernel(ctrl)
 
-    def all_kernels(self) -> list[Kernel]:
-        """Every kernel of the model: dynamics, observer, the registry's steps, then the lumped
-        vector's kernel and each kernel's lumped twin (:mod:`codegen.lumping`)."""
+    def raw_kernels(self) -> list[Kernel]:
+        """Every kernel of the model that reads the raw parameters: dynamics (every formulation
+        of a kernel that has several, :mod:`codegen.formulations`), observer, the registry's
+        steps and trackers."""
         out = self.dynamics_kernels()
         out.append(self.observer_kernel())
         out += [self.step_kernel(ctrl) for ctrl in controllers_for(tuple(self.passive))]
         out += [self.tracker_kernel(ctrl) for ctrl in trackers_for(self.m, tuple(self.active))]
-        return out + lump(out, self.params)
+        return out
+
+    def lumped_kernels(self, kernels: list[Kernel]) -> list[Kernel]:
+        """The lumped vector's kernel and the lumped twin of each of ``kernels`` (one
+        formulation per name: the vector holds what those twins read, nothing more;
+        :mod:`codegen.lumping`)."""
+        return lump(kernels, self.params)
+
+    def all_kernels(self) -> list[Kernel]:
+        """:meth:`raw_kernels`, then the lumped kernels of the first formulation of each."""
+        raw = self.raw_kernels()
+        first = [k for i, k in enumerate(raw) if all(o.name != k.name for o in raw[:i])]
+        return raw + self.lumped_kernels(first)

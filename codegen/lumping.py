@@ -96,7 +96,7 @@ class Lumper:
                           g.rcond_output, g.safe, g.fault_output, keep)
         doc = f"{kernel.doc} Lumped: reads the vector of `lumped(params)` instead of params."
         return Kernel(kernel.name + SUFFIX, doc, inputs, outputs, defs, guard,
-                      kernel.scalar_inputs)
+                      kernel.scalar_inputs, kernel.formulation)
 
     def kernel(self) -> Kernel:
         """``lumped(params, out)``: the lumped vector of a parameter vector."""

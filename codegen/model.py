@@ -44,6 +44,9 @@ class Dynamics:
     #: derivation has a cheaper route to τ than the product (a chain's Newton–Euler); None: the
     #: product is formed
     inverse_dynamics: tuple[sp.Matrix, sp.Matrix, list] | None = None
+    #: (τ symbols, q̈(q, q̇, τ) = B⁻¹ (τ − n), its intermediates beyond ``defs``) by a recursive
+    #: route (a chain's articulated-body algorithm) beside the LDLᵀ of B; None: no such route
+    forward_dynamics: tuple[sp.Matrix, sp.Matrix, list] | None = None
 
     @property
     def m(self) -> int:

@@ -78,8 +78,15 @@ def derive_chain(spec: ChainSpec) -> Dynamics:
     tau = _rnea(cht, "t", R, p, z, rev, mass, h, Io, qd, g0, qdd, rotors) + sp.Matrix(
         [par[f"ia{i + 1}"] * qdd[i] for i in range(m)])
     C = _christoffel(ch, B, q, qd)
+    forward = None
+    if not rotors:  # a rotor riding on the previous body couples joints ABA does not model
+        u = sp.Matrix(sp.symbols(f"tau1:{m + 1}", real=True))
+        cha = Intermediates(ch.prefix)
+        forward = (u, _aba(cha, R, p, z, rev, mass, h, Io, [par[f"ia{i + 1}"] for i in range(m)],
+                           qd, u, g0), cha.defs)
     return Dynamics(spec=spec, q=q, qd=qd, params=params, B=B, C=C, g=g, bias=bias,
-                    defs=ch.defs, inverse_dynamics=(qdd, tau, cht.defs))
+                    defs=ch.defs, inverse_dynamics=(qdd, tau, cht.defs),
+                    forward_dynamics=forward)
 
 
 def rotor_axis(spec: ChainSpec, i: int) -> sp.Matrix:
@@ -242,6 +249,90 @@ def _rnea(ch, tag, R, p, z, rev, mass, h, Io, qd, g0, qdd=None, rotors=None) -> 
         F, N = _vector(ch, f"{tag}F{i}_", F), _vector(ch, f"{tag}N{i}_", N)
         out[i] = ch.let(f"{tag}{i}", sp.expand((z[i].T * (N if rev[i] else F))[0] + extra[i]))
     return sp.Matrix(out)
+
+
+def _skew(v: sp.Matrix) -> sp.Matrix:
+    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def _aba(ch, R, p, z, rev, mass, h, Io, armature, qd, tau, g0) -> sp.Matrix:
+    """Articulated-body algorithm: q̈ for joint forces ``tau`` (m×1) at velocities ``qd``.
+
+    Spatial quantities in body i's frame at its origin, as 3-vector pairs: motion (ω, v),
+    force (n, f), and an articulated inertia as blocks [[Ī, H], [Hᵀ, M]] acting on (ω̇, a)
+    (a rigid body's: Ī = I_o, H = [h]×, M = m 1). Gravity is the base's acceleration +g0 ẑ (as
+    in :func:`kinematics`); the armature adds to each joint's D = Sᵀ I^A S (Pinocchio's
+    convention, and B's diagonal here). Passes: velocities and bias forces outward, the
+    articulated inertias inward (each projected past its joint and carried to the parent:
+    rotated, then its origin shifted by p), the accelerations outward.
+    """
+    m = len(R)
+    w, v = sp.zeros(3, 1), sp.zeros(3, 1)
+    c, bias, inertia = [], [], []
+    for i in range(m):
+        Rt, zq = R[i].T, z[i] * qd[i]
+        w_i, v_i = Rt * w, Rt * (v + w.cross(p[i]))
+        if rev[i]:
+            w_i = w_i + zq
+        else:
+            v_i = v_i + zq
+        w, v = _vector(ch, f"aw{i}_", w_i), _vector(ch, f"av{i}_", v_i)
+        # c = V × S q̇ (the joint's own S q̇ × S q̇ vanishes)
+        c.append((w.cross(zq), v.cross(zq)) if rev[i] else (sp.zeros(3, 1), w.cross(zq)))
+        Lw = _vector(ch, f"aLw{i}_", Io[i] * w + h[i].cross(v))
+        Lv = _vector(ch, f"aLv{i}_", mass[i] * v - h[i].cross(w))
+        bias.append((w.cross(Lw) + v.cross(Lv), w.cross(Lv)))
+        inertia.append((Io[i], _skew(h[i]), mass[i] * sp.eye(3)))
+    U, D, ud = [None] * m, [None] * m, [None] * m
+    for i in reversed(range(m)):
+        Ib, H, M = inertia[i]
+        n, f = (_vector(ch, f"apn{i}_", bias[i][0]), _vector(ch, f"apf{i}_", bias[i][1]))
+        Ib, M = _symmetric(ch, f"aI{i}_", Ib), _symmetric(ch, f"aM{i}_", M)
+        H = ch.matrix(f"aH{i}_", H.applyfunc(sp.expand))
+        if rev[i]:
+            U1, U2 = Ib * z[i], H.T * z[i]
+            Dz, uz = (z[i].T * U1)[0], (z[i].T * n)[0]
+        else:
+            U1, U2 = H * z[i], M * z[i]
+            Dz, uz = (z[i].T * U2)[0], (z[i].T * f)[0]
+        U1, U2 = _vector(ch, f"aU{i}_", U1), _vector(ch, f"aV{i}_", U2)
+        D[i] = ch.let(f"aD{i}", sp.expand(Dz + armature[i]))
+        ud[i] = ch.let(f"aud{i}", (tau[i] - uz) / D[i])
+        U[i] = (U1, U2)
+        if i == 0:
+            continue
+        Dinv = ch.let(f"aDi{i}", 1 / D[i])
+        Ia = _symmetric(ch, f"aIa{i}_", Ib - U1 * U1.T * Dinv)
+        Ha = ch.matrix(f"aHa{i}_", (H - U1 * U2.T * Dinv).applyfunc(sp.expand))
+        Ma = _symmetric(ch, f"aMa{i}_", M - U2 * U2.T * Dinv)
+        c1, c2 = c[i]
+        na = n + Ia * c1 + Ha * c2 + U1 * ud[i]
+        fa = f + Ha.T * c1 + Ma * c2 + U2 * ud[i]
+        # to the parent: rotate into its axes, then move the origin from p to its own
+        Rk, S = R[i], _skew(p[i])
+        Ir = _symmetric(ch, f"aIr{i}_", Rk * Ia * Rk.T)
+        Hr = ch.matrix(f"aHr{i}_", (Rk * Ha * Rk.T).applyfunc(sp.expand))
+        Mr = _symmetric(ch, f"aMr{i}_", Rk * Ma * Rk.T)
+        HS = ch.matrix(f"aHS{i}_", (Hr * S).applyfunc(sp.expand))
+        f_r = _vector(ch, f"afr{i}_", Rk * fa)
+        n_o = Rk * na + p[i].cross(f_r)
+        Ib_p, H_p, M_p = inertia[i - 1]
+        inertia[i - 1] = (Ib_p + Ir - HS - HS.T - S * Mr * S, H_p + Hr + S * Mr, M_p + Mr)
+        bias[i - 1] = (bias[i - 1][0] + n_o, bias[i - 1][1] + f_r)
+    qdd = [None] * m
+    wd, a = sp.zeros(3, 1), sp.Matrix([0, 0, g0])
+    for i in range(m):
+        Rt = R[i].T
+        wd_i, a_i = Rt * wd + c[i][0], Rt * (a + wd.cross(p[i])) + c[i][1]
+        U1, U2 = U[i]
+        qdd[i] = ch.let(f"aqdd{i}", sp.expand(ud[i] - ((U1.T * wd_i)[0] + (U2.T * a_i)[0])
+                                              / D[i]))
+        if rev[i]:
+            wd_i = wd_i + z[i] * qdd[i]
+        else:
+            a_i = a_i + z[i] * qdd[i]
+        wd, a = _vector(ch, f"awd{i}_", wd_i), _vector(ch, f"aa{i}_", a_i)
+    return sp.Matrix(qdd)
 
 
 def needed_defs(defs: list[tuple[sp.Symbol, sp.Expr]], exprs) -> list[tuple[sp.Symbol, sp.Expr]]:

@@ -66,7 +66,8 @@ def step_inputs(draw, model, kernel: str):
 
 
 def admissible(model, kernel: str, x: dict) -> bool:
-    """The Python-side validation (gain_vector, validate_params) of the gains, params and dt."""
+    """The Python-side validation (gain_vector, validate_params) of the gains, params, dt > 0
+    and t >= 0 (the time since the run started, which the controller object keeps)."""
     entry = model.controllers[kernel]
     try:
         gain_vector(model, kernel, dict(zip(entry.gain_vector, x["gains"], strict=True)))
@@ -74,7 +75,7 @@ def admissible(model, kernel: str, x: dict) -> bool:
                         dict(zip(model.param_names, x["params"], strict=True)))
     except (GainError, SpecError):
         return False
-    return x["dt"] > 0
+    return x["dt"] > 0 and x["t"] >= 0
 
 
 def run_both(models, kernel, x):

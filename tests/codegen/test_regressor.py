@@ -13,6 +13,7 @@ import sympy as sp
 from codegen.regressor import base_parameters, derive_regressor
 from ftsm_fast import load_model
 from ftsm_fast.core.standard import CHAIN_FIELDS, PLANAR_FIELDS, random_states, standard_values
+from ftsm_fast.describe.chain import SNAP
 from ftsm_fast.describe.descriptions import load_spec
 from ftsm_fast.describe.spec import uniform_spec
 from ftsm_fast.identify.fit import regrouping
@@ -62,7 +63,9 @@ def test_chain_regressor_is_pinocchios_joint_torque_regressor(name, urdf, rng):
     for k in range(5):
         ref = pin.computeJointTorqueRegressor(pm, data, states["q"][k], states["qd"][k],
                                               states["qdd"][k])
-        assert np.allclose(Y[k][:, inertial], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        # the reader folds frame entries within SNAP of 0 and ±1 (the UR5's are 4.9e-12 off);
+        # Pinocchio reads them as written
+        assert np.allclose(Y[k][:, inertial], ref, rtol=0, atol=SNAP * np.abs(ref).max())
 
 
 def _pinocchio_rank(urdf, name: str) -> int:

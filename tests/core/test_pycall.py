@@ -79,8 +79,12 @@ def test_the_buffers_are_the_extensions_own_and_sized_once():
     u = step.u
     del step  # the views keep the extension's memory alive
     u[:] = 1.0
+    again = model.py_call("step")
     with pytest.raises(TypeError, match="takes no arguments"):
-        model.py_call("step").run(1.0)
+        again.run(1.0)
+    with pytest.raises(TypeError, match="takes no arguments"):  # the vectorcall path's check
+        again.run(t=1.0)
+    assert again.inputs.ctypes.data % 64 == 0  # on a cache line: no run's alignment is chance
     with pytest.raises(UnknownController, match="has no controller 'mass_matrix'"):
         model.py_call("mass_matrix")
 

@@ -143,18 +143,46 @@ def test_law_command_sends_law_44_of_the_models_dynamics_minus_gravity(fr3):
     from ftsm_fast.testing.numpy_reference import law44_step
 
     law = LawCommand(fr3, "step", None)
+    traj = Reference(HOME.copy(), np.ones(7), amp=0.2, omega=1.3, duration=4.0, ramp=1.0)
+    guard = Guard(fr3.manifest["joints"])
+    guard.effort[:] = np.inf  # the guard's clipping is tested on its own
+    guard.step = np.inf
+    law.bind(traj, guard)
     law.reset(HOME.copy(), np.zeros(7))
     q, qd = HOME + 0.01 * np.arange(1, 8), np.full(7, 0.1)
-    ref = (HOME + 0.005, np.full(7, 0.05), np.full(7, 0.2))
-    tau = np.empty(7)
-    assert law(0.002, q, qd, ref, tau) == 0
-    x = dict(t=0.002, q=q, qd=qd, state=np.zeros(14), q_ref=ref[0], qd_ref=ref[1],
+    t = 1.5
+    assert law.cycle(t, t, q, qd) == 0
+    ref = (np.empty(7), np.empty(7), np.empty(7))
+    traj.at(t, *ref)
+    for mine, want in zip(law.ref, ref, strict=True):  # the reference the law tracked
+        assert np.array_equal(mine, want)
+    x = dict(t=t, q=q, qd=qd, state=np.zeros(14), q_ref=ref[0], qd_ref=ref[1],
              qdd_ref=ref[2], e0=np.zeros(7), dt=1e-3)
     want = law44_step(np.linalg.inv(fr3.mass_matrix(q)), fr3.bias(q, qd), fr3.active, x,
                       named_gains(fr3, "step"))
     expected = want["u"] - fr3.gravity(q)
     assert np.max(np.abs(want["u"])) > 1.0  # off the reference: a command, not 0
-    assert np.allclose(tau, expected, rtol=1e-8, atol=1e-8 * np.max(np.abs(expected)))
+    assert np.allclose(law.tau, expected, rtol=1e-8, atol=1e-8 * np.max(np.abs(expected)))
+    # the state of the sample fed back: the next cycle starts from state_next
+    assert np.allclose(law.cycle.state, want["state_next"], rtol=1e-9, atol=1e-12)
+
+
+def test_the_fused_cycle_reports_each_fault_before_anything_is_sent(fr3):
+    from ftsm_fast.deploy.cycle import NOT_FINITE, STATE_FAULT, STEP_FAULT
+
+    law = LawCommand(fr3, "step", None)
+    guard = Guard(fr3.manifest["joints"])
+    law.bind(Reference(HOME.copy(), np.ones(7), duration=4.0), guard)
+    law.reset(HOME.copy(), np.zeros(7))
+    far = HOME.copy()
+    far[3] = 10.0
+    assert law.cycle(0.1, 0.1, far, np.zeros(7)) == STATE_FAULT
+    assert law.cycle(-1.0, 0.0, HOME.copy(), np.zeros(7)) == STEP_FAULT  # t before the start
+    assert int(law.cycle.fault[0]) == 5
+    law.reset(HOME.copy(), np.zeros(7))
+    law.cycle._f["lumped"][0] = np.inf  # a model that yields no finite command
+    assert law.cycle(0.1, 0.1, HOME.copy(), np.zeros(7)) in (STEP_FAULT, NOT_FINITE)
+    assert guard.saturated.sum() == 0 and np.all(guard.last == 0.0)  # nothing was sent
 
 
 def test_manifest_joints_carry_the_urdf_limits(fr3):
@@ -400,13 +428,15 @@ def test_passive_joint_runs_to_the_end_with_zero_net_torque(tmp_path, monkeypatc
     model = ftsm_fast.load_model(tmp_path / "models" / "fr3_passive7")
     assert model.passive == (6,)
     law = LawCommand(model, "step", None)   # zero net torque: −g on the passive joint
+    guard = Guard(model.manifest["joints"])
+    guard.step = np.inf
+    law.bind(Reference(HOME.copy(), np.ones(7), duration=4.0), guard)
     q, qd = HOME.copy(), np.zeros(7)
     law.reset(q, qd)
-    tau = np.empty(7)
-    assert law(0.0, q, qd, (q.copy(), np.zeros(7), np.zeros(7)), tau) == 0
+    assert law.cycle(0.5, 0.5, q, qd) == 0
     g = model.gravity(q)
-    assert tau[6] == -g[6]
-    assert np.allclose(tau[:6], law.controller.u - g[:6], atol=1e-12)
+    assert law.tau[6] == -g[6]
+    assert np.allclose(law.tau[:6], law.u - g[:6], atol=1e-12)
 
 
 def test_passive_joint_of_a_given_model_must_match():

@@ -54,6 +54,17 @@ def test_the_robots_section_builds_times_and_reports_every_documented_key():
     assert row["ops"]["step_passive"] > 0 and row["ns_pinocchio_aba"] is None  # no peer given
     assert row["ops"]["inverse_dynamics"] > 0 and row["ns_inverse_dynamics"] > 0
     assert row["ns_pinocchio_codegen_aba"] is None
+    # interleaved rounds: every figure is a median with its spread; no peer, no peer ratio
+    from benchmarks.robots import ROUNDS
+
+    assert row["rounds"] == ROUNDS
+    fd = row["spread"]["forward_dynamics"]
+    assert fd["min"] <= fd["median"] == row["ns_forward_dynamics"] <= fd["max"]
+    ratio = row["spread"]["step_passive_over_forward_dynamics"]
+    assert ratio["median"] == row["step_passive_over_forward_dynamics"] > 0
+    assert "forward_dynamics_over_codegen_aba" not in row["spread"]
+    kept = row["formulations"]["forward_dynamics"]
+    assert kept["ops"][kept["kept"]] == min(kept["ops"].values()) == row["ops"]["forward_dynamics"]
 
 
 @pytest.mark.slow
@@ -139,8 +150,11 @@ def test_deploy_cycle_benchmark_times_both_cases():
 
     r = cycle_section(calls=100)
     for case in ("back_to_back", "as_in_the_loop"):
-        assert 0 < r[case]["median"] <= r[case]["p99_9"] <= r[case]["max"]
-    assert "sleep between calls" in deploy_markdown(r)
+        for c in (r[case]["fused"], r[case]["composed"], *r[case]["parts"].values()):
+            assert 0 < c["median"] <= c["p99_9"] <= c["max"]
+        assert set(r[case]["parts"]) == {"state_in", "cycle", "command_out"}
+    assert set(r["targets_met"]) == {"median", "p99_9"}
+    assert "sleep between cycles" in deploy_markdown(r)
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@
 #include <structmember.h>
 #include <stddef.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
@@ -31,6 +32,7 @@
 
 typedef struct {
   PyObject_HEAD
+  vectorcallfunc vectorcall; /* set once initialised: a call then skips building arguments */
   double *block;        /* the packed inputs, then the packed outputs: owned, never moved */
   Py_ssize_t len_in, len_out, len_all, stride;
   const casadi_real **arg;
@@ -43,9 +45,34 @@ typedef struct {
  * regular pattern's colind starts with 0); otherwise colind[ncol]. */
 static casadi_int nnz(const casadi_int *sp) { return sp[2] ? sp[0] * sp[1] : sp[2 + sp[1]]; }
 
+/* n zeroed doubles on a 64-byte boundary: with malloc's 16-byte alignment, which moves with the
+ * heap from process to process, the C step's median moved by a third (benchmarks/csrc/step_loop.c
+ * saw 175 against 245 ns) */
+static double *aligned_doubles(size_t n) {
+  void *p = NULL;
+  size_t bytes = (n * sizeof(double) + 63) / 64 * 64;
+  if (posix_memalign(&p, 64, bytes ? bytes : 64)) return NULL;
+  memset(p, 0, bytes ? bytes : 64);
+  return p;
+}
+
 static void Stepper_dealloc(Stepper *self) {
   free(self->block); free(self->arg); free(self->res); free(self->iw); free(self->w);
   Py_TYPE(self)->tp_free((PyObject *)self);
+}
+
+/* A call through the vectorcall protocol (PEP 590): no argument tuple is made or parsed. Only an
+ * initialised Stepper has it (an uninitialised one is called through tp_call, which refuses). */
+static PyObject *Stepper_vectorcall(PyObject *callable, PyObject *const *args, size_t nargsf,
+                                    PyObject *kwnames) {
+  (void)args;
+  if (PyVectorcall_NARGS(nargsf) || (kwnames && PyTuple_GET_SIZE(kwnames))) {
+    PyErr_SetString(PyExc_TypeError, "a bound step takes no arguments: write its inputs");
+    return NULL;
+  }
+  Stepper *self = (Stepper *)callable;
+  FN(self->arg, self->res, self->iw, self->w, 0);
+  Py_RETURN_NONE;
 }
 
 /* The buffers are the object's own memory, exported through the buffer protocol: NumPy views
@@ -69,11 +96,11 @@ static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
   }
   self->len_all = self->len_in + self->len_out;
   self->stride = sizeof(double);
-  self->block = calloc((size_t)self->len_all + 1, sizeof(double));
+  self->block = aligned_doubles((size_t)self->len_all + 1);
   self->arg = malloc(sizeof(*self->arg) * (sz_arg > n_in ? sz_arg : n_in));
   self->res = malloc(sizeof(*self->res) * (sz_res > n_out ? sz_res : n_out));
   self->iw = malloc(sizeof(*self->iw) * (sz_iw + 1));
-  self->w = malloc(sizeof(*self->w) * (sz_w + 1));
+  self->w = aligned_doubles((size_t)sz_w + 1);
   if (!self->block || !self->arg || !self->res || !self->iw || !self->w) {
     PyErr_NoMemory();
     return -1;
@@ -82,6 +109,7 @@ static int Stepper_init(Stepper *self, PyObject *args, PyObject *kwds) {
   casadi_real *y = self->block + self->len_in;
   for (casadi_int i = 0, off = 0; i < n_in; off += nnz(FN_SP_IN(i)), i++) self->arg[i] = x + off;
   for (casadi_int i = 0, off = 0; i < n_out; off += nnz(FN_SP_OUT(i)), i++) self->res[i] = y + off;
+  self->vectorcall = Stepper_vectorcall;
   return 0;
 }
 
@@ -131,7 +159,8 @@ static PyTypeObject StepperType = {
     .tp_doc = "Stepper(): the step kernel with its own packed float64 buffer (inputs, then "
               "outputs; the buffer protocol exports it); calling it runs one sample.",
     .tp_basicsize = sizeof(Stepper),
-    .tp_flags = Py_TPFLAGS_DEFAULT,
+    .tp_vectorcall_offset = offsetof(Stepper, vectorcall),
+    .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_HAVE_VECTORCALL,
     .tp_new = PyType_GenericNew,
     .tp_init = (initproc)Stepper_init,
     .tp_dealloc = (destructor)Stepper_dealloc,

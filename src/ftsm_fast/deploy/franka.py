@@ -31,6 +31,7 @@ The connection (bounded in time) and the robot check are :mod:`ftsm_fast.deploy.
 
 from __future__ import annotations
 
+import gc
 import sys
 import time
 import tomllib
@@ -44,10 +45,11 @@ from ftsm_fast.core.loader import Model, load_model
 from ftsm_fast.core.scenarios import TRACK
 from ftsm_fast.core.validation import SpecError
 from ftsm_fast.deploy.connection import check_robot, connect
+from ftsm_fast.deploy.cycle import OK, STATE_FAULT, STEP_FAULT
 from ftsm_fast.deploy.guard import Guard
 from ftsm_fast.deploy.limits import RATE, TORQUE_RATE, DeployError
 from ftsm_fast.deploy.reference import Reference, _smoothstep
-from ftsm_fast.deploy.torque import BASELINES, PD_DAMPING, command_for
+from ftsm_fast.deploy.torque import BASELINES, PD_DAMPING, LawCommand, command_for
 from ftsm_fast.describe.toml_writer import robot_toml
 
 #: Cycles of damping after a fault before the motion ends.
@@ -67,6 +69,8 @@ class Log:
     tau: np.ndarray          # (N, m) the torque sent (the guard's output; q_d for impedance)
     compute_ns: np.ndarray   # (N,) from readOnce's return to writeOnce's return
     ours_ns: np.ndarray      # (N,) from readOnce's return to the call of writeOnce
+    state_ns: np.ndarray     # (N,) of it: the robot's state into arrays
+    control_ns: np.ndarray   # (N,) of it: then up to the command object (the control itself)
     success: np.ndarray      # (N,) the state's control_command_success_rate
     cycles: int = 0
     wall_s: float = 0.0
@@ -78,7 +82,7 @@ class Log:
     @classmethod
     def sized(cls, cycles: int, m: int) -> Log:
         return cls(np.zeros(cycles), *(np.zeros((cycles, m)) for _ in range(4)),
-                   np.zeros(cycles, dtype=np.int64), np.zeros(cycles, dtype=np.int64),
+                   *(np.zeros(cycles, dtype=np.int64) for _ in range(4)),
                    np.zeros(cycles), faults=[], checked=[])
 
 
@@ -96,9 +100,10 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
         raise DeployError(f"joint counts disagree: {sizes}; the model must be the robot's")
     log = Log.sized(int(duration * RATE * 1.5) + STOP_CYCLES + 10, m)
     impedance = command == "impedance"
+    fused = isinstance(command, LawCommand)  # reference, guards and step in one call
     q, qd = np.empty(m), np.empty(m)
-    ref = (np.empty(m), np.empty(m), np.empty(m))
-    tau = np.zeros(m)
+    ref = command.ref if fused else (np.empty(m), np.empty(m), np.empty(m))
+    tau = command.tau if fused else np.zeros(m)
     damping = np.array(PD_DAMPING[:m] if m <= len(PD_DAMPING) else [10.0] * m)
     g = getattr(command, "g", np.zeros(m))  # the command's g(q) of its last call, for the guard
     zero = np.zeros(m)
@@ -110,7 +115,10 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
     guard.state_fault(q, qd)
     guard.command(tau, zero)
     guard.saturated[:], guard.last[:] = 0, 0.0  # the warm-up sent nothing
-    if not impedance:
+    if fused:
+        command.bind(trajectory, guard)
+        command.reset(q, qd)
+    elif not impedance:
         command(0.0, q, qd, ref, tau)
         command.reset(q, qd)
         tau[:] = 0.0
@@ -118,6 +126,10 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
     t_ref = 0.0  # the reference's clock: the robot's, slowed to rest over a stop
     sent_last = False
     wall = time.perf_counter()
+    # no collection inside the loop: a cycle allocates a few objects (the robot's state, the
+    # command), and a collection is tens of µs at some cycle's expense; collected after
+    collecting = gc.isenabled()
+    gc.disable()
     try:
         active = robot.start_joint_position_control(pf.ControllerMode.JointImpedance) \
             if impedance else robot.start_torque_control()
@@ -130,12 +142,18 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
             t = now - t_first
             q[:] = state.q
             qd[:] = state.dq
+            got = time.perf_counter_ns()
             if stopping:  # q̇_d and q̈_d brought smoothly to 0 (libfranka's impedance follows)
                 t_ref += (1.0 - _smoothstep((STOP_CYCLES - stop_left) / STOP_CYCLES)[0]) / RATE
             else:
                 t_ref = t
-            trajectory.at(min(t_ref, duration), *ref)
-            if not stopping:
+            if fused and not stopping:
+                code = command.cycle(t, min(t_ref, duration), q, qd)
+                why = None if code == OK else _why(code, guard, q, qd, command)
+            else:
+                trajectory.at(min(t_ref, duration), *ref)
+                why = None
+            if not stopping and not fused:
                 why = guard.state_fault(q, qd)
                 if why is None and not impedance:
                     code = command(t, q, qd, ref, tau)
@@ -143,9 +161,9 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
                         why = f"the step's fault {code}"
                     elif not guard.command(tau, g):
                         why = "a non-finite torque command"
-                if why is not None:
-                    log.faults.append({"cycle": k, "t": t, "fault": why})
-                    stopping = True
+            if why is not None:
+                log.faults.append({"cycle": k, "t": t, "fault": why})
+                stopping = True
             if stopping:
                 if not impedance:
                     np.multiply(damping, qd, out=tau)
@@ -157,6 +175,7 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
             # the end: the duration, the stop after a fault, or the log full (the robot's clock
             # ran slower than the cycles allow)
             finished = t >= duration or stop_left <= 0 or k == len(log.t) - 1
+            controlled = time.perf_counter_ns()
             if impedance:
                 cmd = pf.JointPositions(ref[0].tolist())
             else:
@@ -166,6 +185,7 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
             log.ours_ns[k] = time.perf_counter_ns() - start
             active.writeOnce(cmd)
             log.compute_ns[k] = time.perf_counter_ns() - start
+            log.state_ns[k], log.control_ns[k] = got - start, controlled - got
             sent_last = finished
             log.t[k] = t
             log.q[k], log.qd[k], log.q_ref[k] = q, qd, ref[0]
@@ -187,12 +207,23 @@ def run(robot, command, trajectory: Reference, guard: Guard, duration: float) ->
         log.interrupted = True
     finally:
         log.cycles, log.wall_s = k, time.perf_counter() - wall
+        if collecting:
+            gc.enable()
         if not sent_last:
             try:
                 robot.stop()
             except Exception:  # the connection may be gone: nothing left to stop
                 pass
     return log
+
+
+def _why(code: int, guard: Guard, q: np.ndarray, qd: np.ndarray, command) -> str:
+    """The fault of a fused cycle's ``code`` (:mod:`ftsm_fast.deploy.cycle`), in words."""
+    if code == STATE_FAULT:
+        return guard.state_fault(q, qd)
+    if code == STEP_FAULT:
+        return f"the step's fault {int(command.cycle.fault[0])}"
+    return "a non-finite torque command"
 
 
 def model_for(model: str | None, passive: int | None, root: Path = Path("models")) -> Model:

@@ -36,7 +36,10 @@ def run_summary(log, guard, trajectory, passive: tuple[int, ...]) -> dict:
     rms = np.sqrt(np.mean(e ** 2, axis=0))
     # the last cycle's writeOnce carries motion_finished and waits for the robot to end the
     # motion: not a control cycle
-    c, ours = log.compute_ns[:max(n - 1, 1)], log.ours_ns[:max(n - 1, 1)]
+    cut = max(n - 1, 1)
+    c, ours = log.compute_ns[:cut], log.ours_ns[:cut]
+    parts = {"state_in": log.state_ns[:cut], "control": log.control_ns[:cut],
+             "command_out": ours - log.state_ns[:cut] - log.control_ns[:cut]}
     rates = log.success[1:n] if n > 1 else log.success[:n]
     elapsed = float(log.t[n - 1])
     out = {
@@ -51,6 +54,8 @@ def run_summary(log, guard, trajectory, passive: tuple[int, ...]) -> dict:
         "max_abs_error_rad": float(np.abs(e[:, moving]).max()),
         "compute_ns": _percentiles(c),
         "ours_ns": _percentiles(ours),
+        # its parts: the state into arrays, the control, the command object
+        "ours_parts_ns": {name: _percentiles(v) for name, v in parts.items()},
         "saturations": {"per_joint": guard.saturated.tolist(),
                         "total": int(guard.saturated.sum()),
                         # the share of the control cycles in which the guard clipped the joint
@@ -138,6 +143,15 @@ def report(runs: dict, check: dict, settings: dict) -> dict:
             "settings": settings, "runs": runs}
 
 
+def _parts(r: dict) -> str:
+    """The medians of ours' parts (a report written before they were recorded has none)."""
+    parts = r.get("ours_parts_ns")
+    if not parts:
+        return "—"
+    return " / ".join(f"{parts[k]['median'] / 1e3:.1f}" for k in ("state_in", "control",
+                                                                   "command_out"))
+
+
 def _fmt(x, spec: str) -> str:
     return "—" if x is None else format(x, spec)
 
@@ -151,17 +165,19 @@ def markdown(summary: dict) -> str:
              f" {s['duration']:g} s, ramp {s['ramp']:g} s in and out.", "",
              "| mode | cycles | RMS [rad] | max abs e [rad] | success min / mean |"
              " compute median / p99.9 / max [µs] | of it ours: median / p99.9 [µs] |"
+             " ours' medians: state in / control / command out [µs] |"
              " saturated entries (worst joint's share) | faults |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for mode, r in summary["runs"].items():
         if not r["cycles"]:
-            lines.append(f"| {mode} | 0 | — | — | — | — | — | — | {len(r['faults'])} |")
+            lines.append(f"| {mode} | 0 | — | — | — | — | — | — | — | {len(r['faults'])} |")
             continue
         c, o, sr = r["compute_ns"], r["ours_ns"], r["command_success_rate"]
         lines.append(f"| {mode} | {r['cycles']} | {r['rms_rad']['overall']:.3g} |"
                      f" {r['max_abs_error_rad']:.3g} | {sr['min']:.3f} / {sr['mean']:.4f} |"
                      f" {c['median'] / 1e3:.1f} / {c['p99_9'] / 1e3:.1f} / {c['max'] / 1e3:.1f} |"
                      f" {o['median'] / 1e3:.1f} / {o['p99_9'] / 1e3:.1f} |"
+                     f" {_parts(r)} |"
                      f" {r['saturations']['total']} ({_worst_share(r)}) | {len(r['faults'])} |")
     for mode, r in summary["runs"].items():
         for f in r["faults"]:

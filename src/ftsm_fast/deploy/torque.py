@@ -1,11 +1,13 @@
-"""What a deploy sends each cycle: the torque of a step kernel (:class:`LawCommand`) or of the
-PD baseline (:class:`PDCommand`), or libfranka's joint impedance (``"impedance"``)."""
+"""What a deploy sends each cycle: the torque of a step kernel (:class:`LawCommand`, one fused
+compiled call per cycle) or of the PD baseline (:class:`PDCommand`, called with the reference),
+or libfranka's joint impedance (``"impedance"``)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ftsm_fast.core.loader import Model
+from ftsm_fast.deploy.cycle import LawCycle
 from ftsm_fast.deploy.limits import RATE, DeployError
 
 #: The PD baseline's gains and the stop's damping: the joint impedance of libfranka's example
@@ -19,39 +21,24 @@ BASELINES = ("pd", "impedance")
 
 class LawCommand:
     """A step kernel of the model: τ = S u − g(q), S placing the driven joints' u (n,) into the
-    m joints (a passive joint's command is −g there: zero net actuator torque)."""
+    m joints (a passive joint's command is −g there: zero net actuator torque), with the
+    reference and both guards fused into one compiled call per cycle
+    (:class:`~ftsm_fast.deploy.cycle.LawCycle`)."""
 
     def __init__(self, model: Model, controller: str, gains: dict | None) -> None:
         self.name = controller
         # δ(0) = 0: the observer starts from rest with no disturbance assumed (Section IV's
         # δ(0) = 1 would command a torque step the rate limit clips)
-        self.controller = model.controller(controller, gains=gains, dt=1.0 / RATE, delta0=0.0)
-        self.tracked = list(self.controller.tracked)
-        m, driven = model.m, list(model.active)
-        self.S = np.zeros((m, len(driven)))
-        self.S[driven, range(len(driven))] = 1.0
-        self._gravity = model.kernel("gravity")
-        self.params = model.params
-        self.g = np.zeros(m)
-        R = len(self.tracked)
-        self._ref = (np.empty(R), np.empty(R), np.empty(R))
-        self.all_tracked = R == m
+        self.cycle = LawCycle(model, controller, gains, dt=1.0 / RATE, delta0=0.0)
+        self.g, self.tau, self.ref, self.u = (self.cycle.g, self.cycle.tau, self.cycle.ref,
+                                              self.cycle.u)
+
+    def bind(self, trajectory, guard) -> None:
+        """The run's reference and guard (:meth:`LawCycle.bind`)."""
+        self.cycle.bind(trajectory, guard)
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
-        self.controller.reset(q, qd, 0.0, q[self.tracked])  # e(0) = 0: the run starts on q_d
-
-    def __call__(self, t: float, q, qd, ref, tau: np.ndarray) -> int:
-        """Write the command into ``tau`` (m,); return the step's fault code (0: ok)."""
-        if self.all_tracked:
-            u = self.controller(q, qd, t, *ref)
-        else:
-            for buffer, full in zip(self._ref, ref, strict=True):
-                np.take(full, self.tracked, out=buffer)
-            u = self.controller(q, qd, t, *self._ref)
-        self._gravity(q, self.params, self.g)
-        np.dot(self.S, u, out=tau)
-        tau -= self.g
-        return self.controller.fault
+        self.cycle.reset(q, qd)
 
 
 class PDCommand:

@@ -35,9 +35,10 @@ from ftsm_fast.core.validation import MAX_MAGNITUDE, SpecError, field_number
 JOINT_KINDS = ("revolute", "prismatic")
 
 
-#: Rotation entries within SNAP of 0 or ±1 are snapped to them (cos(π/2) rounds to 6e-17), so
-#: the generated code folds structural zeros and unit axes; the model changes by at most that.
-SNAP = 1e-12
+#: Rotation entries within SNAP of 0 or ±1 are snapped to them (cos(π/2) rounds to 6e-17; a
+#: URDF's π/2 printed to 11 digits, 1.57079632679, leaves 4.9e-12), so the generated code folds
+#: structural zeros and unit axes; the model changes by at most that.
+SNAP = 1e-10
 
 
 def _floats(x) -> tuple[float, ...]:
