@@ -29,7 +29,7 @@ from pathlib import Path
 from codegen.controllers import FAULTS, OBSERVER_GAINS, controllers_for, trackers_for
 from codegen.derive import derive_any
 from codegen.emit import BACKENDS
-from codegen.emit.cse import op_counts, optimize
+from codegen.emit.cse import Compiled, Program, op_counts, optimize
 from codegen.formulations import choose
 from codegen.ir import RCOND_MIN, arguments
 from codegen.kernels import KernelBuilder
@@ -197,7 +197,7 @@ def manifest_of(spec, source: str, programs, folder: Path, options: dict, reg, b
                 "doc": p.kernel.doc,
                 "arguments": [{"name": name, "size": size, "kind": kind}
                               for name, size, kind in arguments(p.kernel)],
-                "ops": op_counts(p),
+                "ops": p.ops,
                 **({"formulation": p.kernel.formulation} if p.kernel.formulation else {}),
                 **({"formulation_ops": (formulations or {})[p.kernel.name]}
                    if p.kernel.name in (formulations or {}) else {}),
@@ -259,33 +259,42 @@ def _init_text(root: Path) -> str:
     return PACKAGE_INIT if root.resolve() == GENERATED.resolve() else USER_INIT
 
 
-def optimize_all(kernels: list, workers: int = 1) -> list:
-    """:func:`~codegen.emit.cse.optimize` of every kernel, in order; on ``workers`` processes
-    when more than one (CSE is most of a build: 60 % of a 7-joint arm's)."""
+def compile_all(kernels: list, model: str, workers: int = 1) -> list[Compiled]:
+    """Every kernel optimised (:func:`~codegen.emit.cse.optimize`) and printed by every backend
+    (:func:`compiled`), in order; on ``workers`` processes when more than one (CSE is most of a
+    build). A worker sends back the backends' text and the operation counts, never the SymPy
+    trees, which cost as much to pickle as to optimise."""
     if workers <= 1 or threading.active_count() > 1:
-        return [optimize(k) for k in kernels]
-    # fork, so the kernels reach the workers without pickling (their SymPy trees cost as much
-    # to send as to optimise); only from a process that runs no other thread, which a fork
-    # would copy in whatever state it is in
-    _FORKED[:] = kernels
+        return [compiled(optimize(k), model) for k in kernels]
+    # fork, so the kernels reach the workers without pickling; only from a process that runs no
+    # other thread, which a fork would copy in whatever state it is in
+    _FORKED[:] = [kernels, model]
     # the largest first (by their definitions and outputs), so no worker is left with a big one
     # at the end; the results go back in the kernels' order
     size = [len(k.defs) + sum(len(es) for _, es in k.outputs) for k in kernels]
     order = sorted(range(len(kernels)), key=lambda i: -size[i])
     try:
         with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-            done = dict(zip(order, pool.map(_optimize_forked, order), strict=True))
+            done = dict(zip(order, pool.map(_compile_forked, order), strict=True))
     finally:
         _FORKED.clear()
-    return [done[i] for i in range(len(kernels))]
+    return [Compiled(kernels[i], *done[i]) for i in range(len(kernels))]
 
 
-#: The kernels :func:`optimize_all` hands to its forked workers.
+def compiled(program: Program, model: str) -> Compiled:
+    """``program``'s operation counts and every backend's part of it."""
+    return Compiled(program.kernel, op_counts(program),
+                    {backend.__name__: backend.part(program, model) for backend in BACKENDS})
+
+
+#: The kernels and the model name :func:`compile_all` hands to its forked workers.
 _FORKED: list = []
 
 
-def _optimize_forked(i: int):
-    return optimize(_FORKED[i])
+def _compile_forked(i: int):
+    kernels, model = _FORKED
+    out = compiled(optimize(kernels[i]), model)
+    return out.ops, out.parts  # the parent has the kernel itself
 
 
 class _Stages:
@@ -294,8 +303,8 @@ class _Stages:
 
     def __init__(self, name: str, m: int, progress: bool) -> None:
         self.name, self.progress, self.t = name, progress, time.perf_counter()
-        # measured on 2 cores: ~1 s for 3 joints, 9–11 s for 6–7, 30 s on a cold first use
-        low = 0.25 * m * m
+        # measured on 2 cores: ~1 s for 3 joints, 9 s for 7, 23 s for the xArm7's unfolded frames
+        low = 0.15 * m * m
         self.say(f"{plural(m, 'joint')}: roughly {max(low, 1):.0f}–{max(3 * low, 3):.0f} s (derive,"
                  " simplify, emit)")
 
@@ -320,7 +329,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
     to a URDF). ``replace`` allows overwriting a model of the same name built from another
     description, or taking a built-in model's name. ``init_text`` is the root's __init__.py
     (default: by the root, see :func:`_init_text`; ``check`` passes the checked root's).
-    ``workers``: processes for the kernels' CSE (:func:`optimize_all`); the output is the same.
+    ``workers``: processes for the kernels' CSE (:func:`compile_all`); the output is the same.
     ``progress``: each stage said on stderr as it starts (:class:`_Stages`). ``if_stale``:
     leave a target built from the same inputs by the same generator as it is (:func:`current`).
     The summary's last line is ``model folder: <target>``.
@@ -358,17 +367,17 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
             base = base_parameters(reg, spec.param_values, program=regressor)
             stage("simplifying the kernels (common subexpressions)")
             builder = KernelBuilder(sym)
-            *programs, base_program = optimize_all(builder.raw_kernels() + [
+            *programs, base_program = compile_all(builder.raw_kernels() + [
                 regressor_kernel(
                     reg, base.kept, name="base_regressor",
                     doc="Y_b(q, q̇, q̈): τ = Y_b β for the base parameters β (row-major m × B;"
                         " manifest \"regressor\" gives each as an expression of π_std).")],
-                workers)
+                spec.name, workers)
             # the cheapest formulation of each kernel, then the lumped twins of those alone
             programs, formulations = choose(programs)
-            programs += optimize_all(builder.lumped_kernels([p.kernel for p in programs]),
-                                     workers)
-            programs += [regressor, base_program]
+            programs += compile_all(builder.lumped_kernels([p.kernel for p in programs]),
+                                    spec.name, workers)
+            programs += [compiled(regressor, spec.name), base_program]
             stage("emitting Numba, CasADi and C")
             for backend in BACKENDS:
                 backend.emit(programs, spec, staging)
@@ -400,7 +409,7 @@ def build(model: str | Path = "arm3", out: str | Path | None = None, *,
              f" {target}",
              f"  derivation {t_derive:.2f} s, total {total:.2f} s"]
     for p in programs:
-        ops = op_counts(p)
+        ops = p.ops
         routes = ", ".join(f"{f} {n}" for f, n in formulations.get(p.kernel.name, {}).items())
         lines.append(f"  {p.kernel.name:<18} {sum(ops.values()):>5} ops  "
                      + " ".join(f"{k}={v}" for k, v in ops.items() if v)

@@ -7,21 +7,25 @@ prints the programs through
 :func:`codegen.emit.walker.walk`. The walker alone decides which expression nodes exist and in
 which order every floating-point operation happens, so all backends compute the same bits.
 
-Every backend module implements one function::
+Every backend module implements two functions::
 
-    emit(programs: list[Program], spec: ArmSpec, out_dir: Path) -> list[Path]
+    part(program: Program, model: str) -> object
+    emit(compiled: list[Compiled], spec: ArmSpec, out_dir: Path) -> list[Path]
 
-writing its files for one model into ``out_dir`` (the build's staging folder) and returning
-their paths; the build then hashes every file into the manifest and renames the folder into
-place.
+``part`` prints one optimised program into something picklable (text, a serialised function);
+it runs where the program was optimised, in a build's worker process, so only that comes back
+(a :class:`~codegen.emit.cse.Compiled` holds it by backend). ``emit`` writes the backend's files
+for one model into ``out_dir`` (the build's staging folder) from the parts of every kernel and
+returns their paths; the build then hashes every file into the manifest and renames the folder
+into place.
 
 Adding a backend (say, JAX or Rust):
 
 1. Write ``codegen/emit/<name>_backend.py`` with a class implementing the walker's
    :class:`~codegen.emit.walker.Ops` (one method per operation: ``add``, ``sub``, ``mul``,
    ``div``, ``neg``, ``pow``, ``call`` for sqrt/sin/cos/atan/tanh/exp/abs/sign, ``max``, ``min``,
-   ``symbol``, ``number``) and ``emit`` as above. The argument list of each kernel, with sizes
-   and kinds, is :func:`codegen.ir.arguments`; step kernels carry a
+   ``symbol``, ``number``), and ``part`` and ``emit`` as above. The argument list of each
+   kernel, with sizes and kinds, is :func:`codegen.ir.arguments`; step kernels carry a
    :class:`~codegen.ir.Guard` (finite inputs, the conditioning output, safe values) that the
    backend implements in its idiom, with the fault codes of :mod:`codegen.controllers`.
 2. Add the module to :data:`BACKENDS` below.

@@ -20,7 +20,7 @@ from codegen.controllers import (
     FAULT_NONFINITE_INPUT,
     FAULT_NONFINITE_OUTPUT,
 )
-from codegen.emit.cse import Program
+from codegen.emit.cse import Compiled, Program
 from codegen.emit.walker import walk
 from codegen.ir import RCOND_MIN, arguments
 
@@ -159,7 +159,7 @@ def _c_array(values) -> str:
     return "{" + ", ".join(repr(float(v)) for v in values) + "}"
 
 
-def model_header(programs: list[Program], spec) -> str:
+def model_header(compiled: list[Compiled], spec) -> str:
     """``c/<model>_model.h``: everything a C caller needs besides the functions: sizes, the
     default parameter vector, the index of every parameter, each controller's gain order and
     default gains, its state and diagnostics layout, and the fault codes."""
@@ -176,12 +176,12 @@ def model_header(programs: list[Program], spec) -> str:
              f"#define {up}_PARAMS_DEFAULT {_c_array(spec.param_values)}"]
     lines += [f"#define {up}_P_{name.upper()} {i}" for i, name in enumerate(spec.param_names)]
     lines += [f"#define {up}_FAULT_{name} {code}  /* {text} */" for code, name, text in FAULTS]
-    for program in programs:
-        kernel = program.kernel.name
+    for c in compiled:
+        kernel = c.kernel.name
         tag = f"{up}_{kernel.upper()}"
         lines.append("")
         lines += [f"#define {tag}_LEN_{name.upper()} {size}"
-                  for name, size, _ in arguments(program.kernel)]
+                  for name, size, _ in arguments(c.kernel)]
         ctrl = BY_NAME.get(kernel)
         if ctrl is None:
             continue
@@ -232,12 +232,17 @@ def _gain_default_slots(gain) -> tuple[float, ...]:
     return (float(frac.numerator), float(frac.denominator))
 
 
-def emit(programs: list[Program], spec, out_dir: Path) -> list[Path]:
+def part(program: Program, model: str) -> str:
+    """One kernel's ``casadi.Function`` (:func:`to_function`), serialised."""
+    return to_function(program, model).serialize()
+
+
+def emit(compiled: list[Compiled], spec, out_dir: Path) -> list[Path]:
     """Write ``<kernel>.casadi``, ``c/<model>.c``, ``c/<model>.h`` and ``c/<model>_model.h``."""
     model = spec.name
     (out_dir / "c").mkdir(parents=True, exist_ok=True)
     written = []
-    functions = [to_function(p, model) for p in programs]
+    functions = [ca.Function.deserialize(c.parts[__name__]) for c in compiled]
     for fn in functions:
         path = out_dir / f"{fn.name()[len(model) + 1:]}.casadi"
         fn.save(str(path))
@@ -248,5 +253,5 @@ def emit(programs: list[Program], spec, out_dir: Path) -> list[Path]:
         gen.add(fn)
     gen.generate(str(out_dir / "c") + "/")
     header = out_dir / "c" / f"{model}_model.h"
-    header.write_text(model_header(programs, spec))
+    header.write_text(model_header(compiled, spec))
     return written + [out_dir / "c" / f"{model}.c", out_dir / "c" / f"{model}.h", header]

@@ -28,6 +28,18 @@ class Program:
     outputs: list[tuple[str, list[sp.Expr]]]
 
 
+@dataclass
+class Compiled:
+    """A kernel as the backends print it, without its SymPy trees: the kernel (the builder's own
+    object), its operation counts (:func:`op_counts`) and each backend's part of it (what
+    ``<backend>.part`` made of its optimised program, by backend module name). Made where the
+    program was optimised, so a build's worker sends back text, not expressions."""
+
+    kernel: Kernel
+    ops: dict[str, int]
+    parts: dict[str, object]
+
+
 class _TrigReducer:
     """Rewrites sin/cos(q_i + q_j + …) over per-angle symbols c_i = cos q_i, s_i = sin q_i."""
 

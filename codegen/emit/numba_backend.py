@@ -22,9 +22,9 @@ from codegen.controllers import (
     FAULT_NONFINITE_INPUT,
     FAULT_NONFINITE_OUTPUT,
 )
-from codegen.emit.cse import Program
+from codegen.emit.cse import Compiled, Program
 from codegen.emit.walker import walk
-from codegen.ir import RCOND_MIN, arguments
+from codegen.ir import RCOND_MIN, Kernel, arguments
 
 
 @dataclass(frozen=True)
@@ -352,6 +352,13 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
            rcond_min: float, config: NumbaConfig | None = None) -> str:
     """The whole ``kernels.py`` source for one model."""
     config = config or NumbaConfig()
+    return assemble([(p.kernel, print_kernel(p, config, rcond_min)) for p in programs], model,
+                    param_names, rcond_min, config)
+
+
+def assemble(printed: list[tuple[Kernel, str]], model: str, param_names: tuple[str, ...],
+             rcond_min: float, config: NumbaConfig) -> str:
+    """``kernels.py`` from each kernel's :func:`print_kernel` text, in order."""
     header = HEADER.format(model=model, params=", ".join(param_names),
                            deco_sign=_decorator("float64(float64)", config),
                            deco_fill=_decorator("void(float64[::1], float64)", config),
@@ -361,16 +368,21 @@ def source(programs: list[Program], model: str, param_names: tuple[str, ...],
                            rcond=rcond_min)
     # the straight-line compiler goes between the imports and the constants
     parts = [header.replace("\nFAULT_OK = ", "\n" + _straight_line_source() + "\n\nFAULT_OK = ", 1)]
-    for program in programs:
-        parts.append("\n" + print_kernel(program, config, rcond_min))
-    signatures = "\n".join(f'    "{p.kernel.name}": "{_signature(arguments(p.kernel))}",'
-                           for p in programs)
+    for _, text in printed:
+        parts.append("\n" + text)
+    signatures = "\n".join(f'    "{k.name}": "{_signature(arguments(k))}",' for k, _ in printed)
     parts.append(FOOTER.format(signatures=signatures, options=_options(config)))
     return "\n".join(parts)
 
 
-def emit(programs: list[Program], model, out_dir: Path) -> list[Path]:
+def part(program: Program, model: str) -> str:
+    """One kernel's source (:func:`print_kernel` with the default configuration)."""
+    return print_kernel(program, NumbaConfig(), RCOND_MIN)
+
+
+def emit(compiled: list[Compiled], spec, out_dir: Path) -> list[Path]:
     """Write ``kernels.py`` into ``out_dir``; return its path."""
     path = out_dir / "kernels.py"
-    path.write_text(source(programs, model.name, model.param_names, RCOND_MIN))
+    path.write_text(assemble([(c.kernel, c.parts[__name__]) for c in compiled], spec.name,
+                             spec.param_names, RCOND_MIN, NumbaConfig()))
     return [path]

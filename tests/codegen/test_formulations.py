@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from codegen.build import compiled
 from codegen.derive import derive_any
 from codegen.emit.casadi_backend import to_function
 from codegen.emit.cse import optimize
@@ -34,6 +35,9 @@ from tests.helpers.spatial import (
 #: KUKA's iiwa 14 (rbd-benchmarks): its joint frames' rpy give π/2 to 11 digits, so its rotation
 #: entries are 4.9e-12 off 0 and 1 before the reader folds them.
 IIWA = Path(__file__).resolve().parents[2] / "benchmarks/robot_files/iiwa.urdf"
+#: DFKI's double pendulum (its elbow's rpy −3.1416: no right angle).
+PENDULUM = Path(__file__).resolve().parents[2] / \
+    "examples/identification/double_pendulum/double_pendulum.urdf"
 #: The agreement of two float64 routes through ~2000 operations (relative to the largest entry).
 TOL = 1e-12
 
@@ -80,6 +84,12 @@ def test_frames_within_1e10_of_a_right_angle_are_folded_to_exact_zeros_and_ones(
     rotations = np.array([j.rotation for j in load_spec(IIWA).joints])
     assert set(np.unique(rotations)) <= {-1.0, 0.0, 1.0}
     assert np.count_nonzero(rotations) == 3 * len(rotations)
+    # but only where the frame stays a rotation: DFKI's pendulum has rpy −3.1416, a cosine
+    # 2.7e-11 off −1 beside a sine of 7.3e-6, and folding the cosine alone would break it
+    (_, elbow) = load_spec(PENDULUM).joints
+    R = np.array(elbow.rotation)
+    assert R[1, 1] != -1.0 and abs(R[1, 1] + 1.0) < 1e-10
+    assert np.abs(R @ R.T - np.eye(3)).max() < 1e-15
 
 
 def test_a_chain_with_rotor_coupling_has_no_articulated_route(tmp_path):
@@ -96,7 +106,7 @@ def test_choose_keeps_the_cheapest_route_per_kernel_and_reports_every_count():
     spec = load_spec("ur5")
     kernels = [k for k in KernelBuilder(derive_any(spec)).dynamics_kernels()
                if k.name in ("forward_dynamics", "gravity")]
-    programs = [optimize(k) for k in kernels]
+    programs = [compiled(optimize(k), spec.name) for k in kernels]
     kept, counted = choose(programs)
     assert [p.kernel.name for p in kept] == ["gravity", "forward_dynamics"]
     ops = {p.kernel.formulation: total_ops(p) for p in programs

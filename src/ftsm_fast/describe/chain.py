@@ -37,20 +37,32 @@ JOINT_KINDS = ("revolute", "prismatic")
 
 #: Rotation entries within SNAP of 0 or ±1 are snapped to them (cos(π/2) rounds to 6e-17; a
 #: URDF's π/2 printed to 11 digits, 1.57079632679, leaves 4.9e-12), so the generated code folds
-#: structural zeros and unit axes; the model changes by at most that.
+#: structural zeros and unit axes; the model changes by at most that. Snapped so far only where
+#: the result is still a rotation to rounding (:func:`snap`); elsewhere entries within
+#: SNAP_ROUNDING only (an rpy of −3.1416 has a cosine 2.7e-11 off −1 beside a sine of 7e-6: that
+#: cosine stays, or the frame would stop being orthonormal by 5e-11).
 SNAP = 1e-10
+SNAP_ROUNDING = 1e-12
 
 
 def _floats(x) -> tuple[float, ...]:
     return tuple(float(v) for v in x)
 
 
-def snap(x: np.ndarray) -> np.ndarray:
-    """``x`` with every entry within :data:`SNAP` of 0, 1 or −1 set to it."""
+def _to_targets(x: np.ndarray, tol: float) -> np.ndarray:
     out = np.array(x, float)
     for target in (0.0, 1.0, -1.0):
-        out[np.abs(out - target) < SNAP] = target
+        out[np.abs(out - target) < tol] = target
     return out
+
+
+def snap(rotation: np.ndarray) -> np.ndarray:
+    """``rotation`` (3×3) with every entry within :data:`SNAP` of 0, 1 or −1 set to it where
+    the result is orthonormal to 1e-15, else with those within :data:`SNAP_ROUNDING` set."""
+    out = _to_targets(rotation, SNAP)
+    if np.abs(out @ out.T - np.eye(3)).max() <= 1e-15:
+        return out
+    return _to_targets(rotation, SNAP_ROUNDING)
 
 
 def as_tuples(x: np.ndarray) -> tuple:
