@@ -93,24 +93,39 @@ def _serial_chains():
     return out
 
 
+def _dynamics(spec) -> tuple:
+    """What a chain's kernels are made of: its joints' kinds, axes and frames, its parameters
+    and its passive, braked and coupled joints (not its name, limits or continuity)."""
+    return (tuple((j.kind, j.axis, j.rotation, j.translation) for j in spec.joints),
+            spec.param_names, spec.param_values, spec.passive, spec.brakes, spec.coupled,
+            spec.coulomb_law)
+
+
 @pytest.mark.slow
 def test_every_serial_chain_in_example_robot_data_builds_and_agrees_with_pinocchio(tmp_path):
     """Every URDF of the package that our reader accepts as a chain (no --tip: 21 in 6.0.0, UR3
     to z1 and the Talos arm), built with the documented entry point and loaded with the CasADi
     backend: B, n, g, aba against crba, nonLinearEffects, computeGeneralizedGravity and aba, and
-    C q̇ + g = n (Christoffel symbols of B against Newton–Euler)."""
+    C q̇ + g = n (Christoffel symbols of B against Newton–Euler). Files whose chains have the
+    same dynamics (the same joints, frames and parameters: they differ in joint limits, or a
+    continuous joint for a revolute one) share one build, the first of them; each file is still
+    checked against Pinocchio's model of that file."""
     from codegen.build import build_many
     from ftsm_fast import load_model
 
     chains = _serial_chains()
     assert len(chains) >= 21
-    for _ in build_many([(path, {"name": f"robot{k}"}) for k, path in enumerate(chains)],
+    built: dict[tuple, str] = {}  # the chain's dynamics → the model built for it
+    for k, path in enumerate(chains):
+        built.setdefault(_dynamics(load_spec(path)), f"robot{k}")
+    assert len(built) >= 17  # 4 pairs in 6.0.0: ur3, ur5, ur10 joint-limited; double_pendulum
+    for _ in build_many([(chains[int(name[5:])], {"name": name}) for name in built.values()],
                         tmp_path):  # one build per core
         pass
     rng = np.random.default_rng(3)
-    for k, path in enumerate(chains):
+    for path in chains:
         spec = load_spec(path)
-        model = load_model(tmp_path / f"robot{k}", backend="casadi")
+        model = load_model(tmp_path / built[_dynamics(spec)], backend="casadi")
         pm = pinocchio_model(path, spec)
         data = pm.createData()
         where = path.relative_to(ROBOTS)
