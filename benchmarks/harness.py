@@ -13,8 +13,8 @@ from benchmarks import cbuild, lower_bound, variants
 from benchmarks.campaign import campaign_section
 from benchmarks.first_use import first_use
 from benchmarks.inputs import recorded_inputs
+from benchmarks.robots import BUILT_IN, ROBOTS, robots
 from benchmarks.robots import RATIOS as ROBOT_RATIOS
-from benchmarks.robots import robots
 from benchmarks.scaling import scaling
 from benchmarks.stats import summarize
 from ftsm_fast import load_model
@@ -265,7 +265,7 @@ def run(quick: bool, progress=print, rounds: int | None = None,
                                               memory_runs=(2_000, 20_000) if quick
                                               else (20_000, 200_000), one_worker=not quick)
     if with_robots:
-        progress("robots: ur5, panda")
+        progress("robots: " + ", ".join(ROBOTS if not quick else BUILT_IN))
         result["robots"] = robots(20_000 if quick else 100_000,
                                   cbuild.pinocchio_chain_peer(allow_compile=not quick), progress,
                                   builds=not quick,
